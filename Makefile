@@ -1,0 +1,50 @@
+# Targets create .venv and install the project on first use; later runs only re-install when
+# pyproject.toml changes (the stamp file below), so `make test` is fast when nothing changed.
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+PORT   ?= 8501
+# torch is pinned to the CPU build that lies on these machines' disk; a looser requirement would
+# pull a multi-GB CUDA build.
+TORCH  := torch==2.13.0
+export SDL_VIDEODRIVER ?= offscreen
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: help install sysdeps app test test-all bench clean
+
+help:
+	@echo "make app    - start the study app on http://localhost:$(PORT) (PORT=NNNN to change)"
+	@echo "make test   - install everything on first use, then run the default (fast) test suite"
+	@echo "make test-all - also run the tests marked slow"
+	@echo "make bench  - run the speed benchmarks in benchmarks/"
+	@echo "make clean  - remove .venv and caches"
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q $(TORCH)
+	$(PY) -m pip install -q -e ".[dev]"
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+# System packages used by the tests: PostgreSQL (database suite) and Debian's Chromium (browser
+# tests). Installed with apt-get when missing and we are root; otherwise a message says what to do.
+sysdeps:
+	@bash scripts/sysdeps.sh
+
+app: $(STAMP)
+	@PORT=$(PORT) bash scripts/run_app.sh
+
+test: $(STAMP) sysdeps
+	$(PY) -m pytest -n 2 --dist loadgroup
+
+test-all: $(STAMP) sysdeps
+	$(PY) -m pytest -n 2 --dist loadgroup -m ""
+
+bench: $(STAMP)
+	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -1,0 +1,1 @@
+"""Active preference learning baseline (APReL-style): belief, acquisition, queries, simulated users."""

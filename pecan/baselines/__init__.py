@@ -1,0 +1,1 @@
+"""Baselines PECAN is compared against: SeGMA and Joint VAE."""

@@ -1,0 +1,75 @@
+"""Shared array preprocessing for PECAN and its baselines: validation, resampling, normalisation.
+
+Every model in `pecan` sees trajectories as float arrays (N, T, D) of states. Inside, trajectories
+are resampled to a fixed length and each state dimension is standardised with statistics computed
+on the training set; the statistics travel with the model's checkpoint so decoded trajectories come
+back in the input's units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def validate_trajectories(trajectories: object, name: str = "trajectories") -> np.ndarray:
+    """Return `trajectories` as a float64 array (N, T, D), or raise ValueError naming the problem."""
+    arr = np.asarray(trajectories, dtype=np.float64)
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3:
+        raise ValueError(f"{name} must have shape (N, T, D); got shape {arr.shape}")
+    if arr.shape[0] < 1 or arr.shape[1] < 2 or arr.shape[2] < 1:
+        raise ValueError(f"{name} needs N>=1, T>=2, D>=1; got shape {arr.shape}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        idx = np.argwhere(bad)[0]
+        raise ValueError(
+            f"{name} contain NaN or inf ({int(bad.sum())} values; first at trajectory {idx[0]}, "
+            f"step {idx[1]}, dim {idx[2]})"
+        )
+    return arr
+
+
+def resample(trajectories: np.ndarray, length: int) -> np.ndarray:
+    """Linearly resample (N, T, D) trajectories in time to (N, length, D), keeping both ends."""
+    arr = np.asarray(trajectories, dtype=np.float64)
+    n, t, d = arr.shape
+    if t == length:
+        return arr.copy()
+    src = np.linspace(0.0, 1.0, t)
+    dst = np.linspace(0.0, 1.0, length)
+    out = np.empty((n, length, d))
+    for i in range(n):
+        for j in range(d):
+            out[i, :, j] = np.interp(dst, src, arr[i, :, j])
+    return out
+
+
+@dataclass(frozen=True)
+class Normalizer:
+    """Per-state-dimension standardisation: (x - mean) / std, with std floored to avoid /0."""
+
+    mean: np.ndarray  # (D,)
+    std: np.ndarray  # (D,)
+
+    @classmethod
+    def fit(cls, trajectories: np.ndarray, min_std: float = 1e-6) -> "Normalizer":
+        """Fit mean and std over all trajectories and time steps of (N, T, D) data."""
+        flat = np.asarray(trajectories, dtype=np.float64).reshape(-1, trajectories.shape[-1])
+        std = flat.std(axis=0)
+        return cls(mean=flat.mean(axis=0), std=np.maximum(std, min_std))
+
+    def transform(self, trajectories: np.ndarray) -> np.ndarray:
+        return (np.asarray(trajectories, dtype=np.float64) - self.mean) / self.std
+
+    def inverse(self, normalised: np.ndarray) -> np.ndarray:
+        return np.asarray(normalised, dtype=np.float64) * self.std + self.mean
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, list[float]]) -> "Normalizer":
+        return cls(mean=np.asarray(data["mean"], float), std=np.asarray(data["std"], float))

@@ -1,0 +1,37 @@
+"""The `pecan-study` command line.
+
+Each command group lives in its own module under `study.cli` and exposes `register(app)`; heavy
+libraries (torch, highway-env, pybullet) are imported inside the commands so `--help` stays fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import typer
+
+app = typer.Typer(
+    name="pecan-study",
+    help="PECAN study platform: database, data sets, benchmark, report, pilots and the study app.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# Modules that add commands; each defines register(app: typer.Typer) -> None.
+COMMAND_MODULES = (
+    "study.cli.db_cmd",
+    "study.cli.participants_cmd",
+    "study.cli.data_cmd",
+    "study.cli.benchmark_cmd",
+    "study.cli.report_cmd",
+    "study.cli.pilot_cmd",
+)
+
+for _name in COMMAND_MODULES:
+    importlib.import_module(_name).register(app)
+
+
+def main() -> None:
+    """Console entry point."""
+    app()

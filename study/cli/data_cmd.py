@@ -1,0 +1,16 @@
+"""`pecan-study data ...`: build demonstration data sets (driving, robot)."""
+
+from __future__ import annotations
+
+import typer
+
+data_app = typer.Typer(help="Build demonstration data sets.", no_args_is_help=True)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the `data` group; its commands are defined in study.cli.data_driving / data_robot."""
+    from study.cli import data_driving, data_robot
+
+    data_driving.register(data_app)
+    data_robot.register(data_app)
+    app.add_typer(data_app, name="data")

@@ -1,0 +1,1 @@
+"""Demonstration data sets built from the environments."""

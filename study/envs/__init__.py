@@ -1,0 +1,1 @@
+"""Simulated environments: driving (highway-env) and the robot arm (pybullet)."""

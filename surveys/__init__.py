@@ -1,0 +1,1 @@
+"""Questionnaires as data: instrument definitions, validation and scoring."""
