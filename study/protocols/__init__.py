@@ -11,7 +11,11 @@ from typing import Any
 
 import yaml
 
+from study.protocols.schema import Protocol, parse_protocol
+
 PROTOCOL_DIR = Path(__file__).resolve().parent
+
+__all__ = ["PROTOCOL_DIR", "Protocol", "available_protocols", "load_protocol", "load_protocol_data"]
 
 
 def available_protocols() -> list[str]:
@@ -30,3 +34,9 @@ def load_protocol_data(study_id: str) -> dict[str, Any]:
     if not isinstance(data, dict) or "conditions" not in data:
         raise ValueError(f"protocol file {path} must be a mapping with a 'conditions' list")
     return data
+
+
+def load_protocol(study_id: str) -> Protocol:
+    """The validated, typed protocol of `study_id` (ValueError naming the file and the field)."""
+    data = load_protocol_data(study_id)
+    return parse_protocol(PROTOCOL_DIR / f"{study_id}.yaml", data)

@@ -1,0 +1,70 @@
+"""The protocol files parse into typed Protocols; bad files fail naming the file and the field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from study.protocols import PROTOCOL_DIR, available_protocols, load_protocol, load_protocol_data
+from study.protocols.schema import parse_protocol
+
+
+def test_shipped_protocols_match_the_studies() -> None:
+    assert available_protocols() == ["driving", "followup", "robot"]
+    robot = load_protocol("robot")
+    assert robot.conditions == ("pecan", "segma") and robot.attempt_limit == 3
+    assert [(t.task, t.count, t.preview) for t in robot.targets] == [
+        ("handover_plate", 1, True), ("place_cup", 1, True), ("pour_coffee", 2, False)]
+    assert robot.tolerance == (3.0,) and robot.practice is None
+    driving = load_protocol("driving")
+    assert driving.tolerance == (15.0, 5.0) and driving.n_targets == 1
+    assert driving.attempt_limit == 30 and "learn" in driving.questionnaire["aprel"]
+    follow = load_protocol("followup")
+    assert follow.n_targets == 4 and follow.attempt_limit == 10
+    assert follow.practice is not None and follow.practice.seconds == 600 and follow.practice.skippable
+    assert follow.aprel is not None and follow.aprel.query_task == "highway"
+
+
+def test_unknown_protocol_lists_valid_ids() -> None:
+    with pytest.raises(ValueError, match="unknown study 'nope'.*driving, followup, robot"):
+        load_protocol("nope")
+
+
+def _raw(study: str) -> dict:
+    return yaml.safe_load((PROTOCOL_DIR / f"{study}.yaml").read_text())
+
+
+@pytest.mark.parametrize(
+    "study, edit, field",
+    [
+        ("robot", lambda d: d.update(attempt_limit=0), "attempt_limit"),
+        ("robot", lambda d: d.update(tolerance=[3.0, 1.0]), "tolerance"),
+        ("robot", lambda d: d["targets"][2].update(task="fly"), r"targets\[2\].task"),
+        ("robot", lambda d: d["targets"][0].pop("count"), r"targets\[0\].count"),
+        ("driving", lambda d: d["aprel"].update(acquisition="guess"), "aprel.acquisition"),
+        ("driving", lambda d: d.pop("aprel"), "aprel"),
+        ("followup", lambda d: d["practice"].update(minutes="ten"), "practice.minutes"),
+        ("followup", lambda d: d.update(domain="boat"), "domain"),
+        ("followup", lambda d: d["interfaces"].update(pecan="dial"), "interfaces.pecan"),
+    ],
+)
+def test_bad_field_is_named(study, edit, field) -> None:
+    data = _raw(study)
+    edit(data)
+    path = PROTOCOL_DIR / f"{study}.yaml"
+    with pytest.raises(ValueError, match=rf"{study}.yaml: field '{field}'"):
+        parse_protocol(path, data)
+
+
+def test_raw_data_keeps_id_title_conditions() -> None:
+    for study in available_protocols():
+        data = load_protocol_data(study)
+        assert data["id"] == study and data["title"] and len(data["conditions"]) == 2
+
+
+def test_id_must_match_file(tmp_path: Path) -> None:
+    data = _raw("robot")
+    with pytest.raises(ValueError, match="field 'id'"):
+        parse_protocol(tmp_path / "other.yaml", data)
