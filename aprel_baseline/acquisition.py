@@ -1,0 +1,126 @@
+"""Query selection over every pair of a discrete pool, and the behaviour to show for a belief.
+
+For a pair (i, j) and posterior samples w_1..w_M, p_m(q) is the softmax probability that the user
+answers q ∈ {i, j} if w_m were true, and p̄(q) = (1/M) Σ_m p_m(q). Scores (all vectorised over
+pairs and samples):
+
+- mutual information (SPEC §5): (1/M) Σ_m Σ_q p_m(q) log2(M p_m(q) / Σ_m' p_m'(q))
+  = H(p̄) − (1/M) Σ_m H(p_m), with 0·log 0 = 0, so it stays finite when probabilities are 0 or 1;
+- volume removal: 1 − Σ_q p̄(q)², the expected volume *removed* (maximised);
+- random: a uniformly random admissible pair.
+
+Pairs of identical feature rows, and pairs listed in `exclude`, are never chosen.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+from scipy.special import entr, expit
+
+from aprel_baseline._checks import as_pool, make_rng
+from aprel_baseline.belief import SamplingBelief
+
+ACQUISITIONS = ("mutual_information", "volume_removal", "random")
+
+
+def all_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays (I, J) of every unordered pair i < j of n items, in row-major order."""
+    return np.triu_indices(n, k=1)
+
+
+def pair_probabilities(samples: np.ndarray, pool: np.ndarray, beta: float) -> np.ndarray:
+    """(n_pairs, M) probabilities p_m(first) that the first of each pair in `all_pairs` is chosen."""
+    rewards = pool @ samples.T  # (n, M)
+    first, second = all_pairs(pool.shape[0])
+    return expit(beta * (rewards[first] - rewards[second]))
+
+
+def _binary_entropy_bits(p: np.ndarray) -> np.ndarray:
+    return (entr(p) + entr(1.0 - p)) / np.log(2.0)
+
+
+def mutual_information(p_first: np.ndarray) -> np.ndarray:
+    """Mutual information (bits) per row of a (n_pairs, M) array of p_m(first)."""
+    p_bar = p_first.mean(axis=1)
+    return _binary_entropy_bits(p_bar) - _binary_entropy_bits(p_first).mean(axis=1)
+
+
+def volume_removal(p_first: np.ndarray) -> np.ndarray:
+    """Expected volume removed, 1 − Σ_q p̄(q)², per row of a (n_pairs, M) array of p_m(first)."""
+    p_bar = p_first.mean(axis=1)
+    return 1.0 - (p_bar**2 + (1.0 - p_bar) ** 2)
+
+
+_SCORES = {"mutual_information": mutual_information, "volume_removal": volume_removal}
+
+
+def admissible_pairs(pool: np.ndarray, exclude: Iterable[tuple[int, int]] | None = None) -> np.ndarray:
+    """Boolean mask over `all_pairs(n)`: the two rows differ and the pair is not in `exclude`."""
+    n = pool.shape[0]
+    _, label = np.unique(pool, axis=0, return_inverse=True)
+    label = label.reshape(-1)
+    if label.max() < 1:
+        raise ValueError("the pool needs at least 2 distinct trajectories (feature rows) to form a query")
+    first, second = all_pairs(n)
+    mask = label[first] != label[second]
+    for pair in exclude or ():
+        i, j = _pair_indices(pair, n)
+        lo, hi = min(i, j), max(i, j)
+        # position of (lo, hi) in the row-major upper triangle
+        mask[lo * n - lo * (lo + 1) // 2 + (hi - lo - 1)] = False
+    if not mask.any():
+        raise ValueError("every pair of distinct trajectories in the pool is excluded")
+    return mask
+
+
+def _pair_indices(pair: Any, n: int) -> tuple[int, int]:
+    try:
+        i, j = (int(v) for v in pair)
+    except (TypeError, ValueError):
+        raise ValueError(f"exclude must hold (i, j) index pairs, got {pair!r}") from None
+    if not (0 <= i < n and 0 <= j < n) or i == j:
+        raise ValueError(f"excluded pair {pair!r} is not a pair of distinct indices in a pool of {n}")
+    return i, j
+
+
+def query_scores(belief: SamplingBelief, pool_features: Any, acquisition: str = "mutual_information") -> np.ndarray:
+    """The acquisition value of every pair in `all_pairs(n)` (no masking)."""
+    if acquisition not in _SCORES:
+        raise ValueError(f"unknown acquisition {acquisition!r}; choose one of {', '.join(_SCORES)}")
+    pool = as_pool(pool_features, belief.dim)
+    return _SCORES[acquisition](pair_probabilities(belief.samples, pool, belief.beta))
+
+
+def select_query(
+    belief: SamplingBelief,
+    pool_features: Any,
+    acquisition: str = "mutual_information",
+    exclude: Iterable[tuple[int, int]] | None = None,
+    rng: Any = None,
+) -> tuple[int, int]:
+    """The pair (i, j), i < j, of pool rows maximising the acquisition; ties go to the first pair.
+
+    `exclude` lists (i, j) pairs (either order) not to ask again. "random" draws from `rng`
+    (default: the belief's rng); the other acquisitions use no randomness.
+    """
+    if acquisition not in ACQUISITIONS:
+        raise ValueError(f"unknown acquisition {acquisition!r}; choose one of {', '.join(ACQUISITIONS)}")
+    pool = as_pool(pool_features, belief.dim)
+    mask = admissible_pairs(pool, exclude)
+    first, second = all_pairs(pool.shape[0])
+    if acquisition == "random":
+        generator = belief.rng if rng is None else make_rng(rng)
+        k = int(generator.choice(np.flatnonzero(mask)))
+    else:
+        scores = np.where(mask, query_scores(belief, pool, acquisition), -np.inf)
+        k = int(np.argmax(scores))
+    return int(first[k]), int(second[k])
+
+
+def best_trajectory(belief: SamplingBelief, pool_features: Any) -> int:
+    """Index of the pool row with the highest estimated reward mean·φ (ties: the first)."""
+    pool = as_pool(pool_features, belief.dim)
+    return int(np.argmax(pool @ belief.mean))
