@@ -1,0 +1,121 @@
+"""The Metropolis–Hastings belief: equals the loop reference, learns from answers, is deterministic."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from aprel_baseline import SamplingBelief, select_query
+from aprel_baseline.belief import log_likelihood
+
+
+def _answers(rng: np.random.Generator, dim: int, k: int) -> list[tuple[np.ndarray, np.ndarray, int]]:
+    return [(rng.normal(size=dim), rng.normal(size=dim), int(rng.integers(2))) for _ in range(k)]
+
+
+def test_initial_belief_samples_the_uniform_prior_on_the_sphere() -> None:
+    belief = SamplingBelief(3, n_samples=4000, rng=0)
+    samples = belief.samples
+    assert samples.shape == (4000, 3)
+    np.testing.assert_allclose(np.linalg.norm(samples, axis=1), 1.0)
+    assert np.abs(samples.mean(axis=0)).max() < 0.05  # no preferred direction
+    assert belief.answers == [] and np.linalg.norm(belief.mean) == pytest.approx(1.0)
+
+
+def test_log_likelihood_vectorised_over_answers_equals_loop(loop_ref) -> None:
+    rng = np.random.default_rng(1)
+    answers = _answers(rng, 3, 6)
+    belief = SamplingBelief(3, beta=2.5, rng=0)
+    for f_a, f_b, preferred in answers:
+        belief.update(f_a, f_b, preferred)
+    differences = np.array([a.difference for a in belief.answers])
+    for w in rng.normal(size=(5, 3)):
+        assert log_likelihood(w, differences, 2.5) == pytest.approx(loop_ref.loop_log_likelihood(w, answers, 2.5))
+
+
+@pytest.mark.parametrize("dim", [1, 2, 4])
+def test_chain_equals_loop_reference_with_the_same_draws(loop_ref, dim: int) -> None:
+    rng = np.random.default_rng(dim)
+    answers = _answers(rng, dim, 5)
+    belief = SamplingBelief(dim, n_samples=30, burnin=40, thin=5, proposal_std=0.3, beta=1.5, rng=7)
+    for f_a, f_b, preferred in answers[:-1]:
+        belief.update(f_a, f_b, preferred)
+    start, rng_before = belief.mean, copy.deepcopy(belief.rng)
+    belief.update(*answers[-1])
+    expected = loop_ref.loop_metropolis_hastings(answers, start, 30, 40, 5, 0.3, 1.5, rng_before)
+    np.testing.assert_allclose(belief.samples, expected, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(belief.samples, axis=1), 1.0)
+    assert len(belief.answers) == 5 and belief.history == belief.answers
+
+
+def test_default_chain_length_and_answers_recorded() -> None:
+    belief = SamplingBelief(2, rng=0)
+    assert (belief.n_samples, belief.burnin, belief.thin, belief.proposal_std, belief.beta) == (100, 200, 20, 0.05, 1.0)
+    belief.update([1.0, 0.0], [0.0, 1.0], 1)
+    assert belief.samples.shape == (100, 2)
+    (answer,) = belief.answers
+    np.testing.assert_array_equal(answer.f_a, [1.0, 0.0])
+    assert answer.preferred == 1 and list(answer.difference) == [-1.0, 1.0]
+    assert 0.0 < belief.acceptance_rate <= 1.0
+
+
+def test_consistent_answers_move_the_mean_towards_the_preferred_feature() -> None:
+    belief = SamplingBelief(2, rng=3)
+    for _ in range(12):
+        belief.update([0.0, 1.0], [1.0, 0.0], 0)  # always prefers more of feature 2
+        belief.update([0.0, 0.0], [0.0, 1.0], 1)
+    assert belief.mean[1] > 0.9
+
+
+def test_same_seed_same_queries_and_samples() -> None:
+    pool = np.random.default_rng(0).random((40, 2))
+
+    def run(seed: int) -> tuple[list[tuple[int, int]], np.ndarray]:
+        belief = SamplingBelief(2, rng=np.random.default_rng(seed))
+        queries = []
+        for k in range(4):
+            i, j = select_query(belief, pool)
+            queries.append((i, j))
+            belief.update(pool[i], pool[j], k % 2)
+        return queries, belief.samples
+
+    q1, s1 = run(11)
+    q2, s2 = run(11)
+    _, s3 = run(12)
+    assert q1 == q2
+    np.testing.assert_array_equal(s1, s2)
+    assert not np.array_equal(s1, s3)
+
+
+@pytest.mark.parametrize("preferred", [2, -1, 0.5, "0", None, True])
+def test_preferred_must_be_zero_or_one(preferred) -> None:
+    belief = SamplingBelief(2, rng=0)
+    with pytest.raises(ValueError, match="preferred"):
+        belief.update([0.0, 1.0], [1.0, 0.0], preferred)
+    assert belief.answers == []
+
+
+@pytest.mark.parametrize(
+    ("f_a", "f_b", "message"),
+    [([np.nan, 1.0], [1.0, 0.0], "f_a contains NaN"), ([0.0, 1.0], [1.0, np.inf], "f_b contains NaN"),
+     ([0.0, 1.0, 2.0], [1.0, 0.0], r"f_a must have shape \(2,\)"), ([0.0, 1.0], 1.0, r"f_b must have shape")],
+)
+def test_bad_features_are_refused_without_recording(f_a, f_b, message: str) -> None:
+    belief = SamplingBelief(2, rng=0)
+    with pytest.raises(ValueError, match=message):
+        belief.update(f_a, f_b, 0)
+    assert belief.answers == []
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [({"dim": 0}, "dim"), ({"dim": 2.0}, "dim"), ({"n_samples": 0}, "n_samples"), ({"burnin": -1}, "burnin"),
+     ({"thin": 0}, "thin"), ({"proposal_std": 0.0}, "proposal_std"), ({"proposal_std": np.nan}, "proposal_std"),
+     ({"beta": -1.0}, "beta"), ({"beta": "x"}, "beta"), ({"rng": "seed"}, "rng")],
+)
+def test_bad_parameters(kwargs: dict, message: str) -> None:
+    args = {"dim": 2, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        SamplingBelief(**args)
