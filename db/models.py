@@ -20,8 +20,10 @@ from sqlalchemy import (
     Float,
     ForeignKey,
     Integer,
+    MetaData,
     String,
     Text,
+    TypeDecorator,
     UniqueConstraint,
     func,
 )
@@ -33,9 +35,53 @@ def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.timezone.utc)
 
 
+class UTCDateTime(TypeDecorator[dt.datetime]):
+    """A timestamp stored in UTC and always read back timezone-aware (UTC).
+
+    SQLite keeps no time zone, PostgreSQL does; this type makes both return aware UTC datetimes.
+    Aware values are converted to UTC before storing; naive values are taken to be UTC already.
+    """
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(
+        self, value: Optional[dt.datetime], dialect: Any
+    ) -> Optional[dt.datetime]:
+        """Convert to UTC before storing."""
+        if value is None:
+            return None
+        if not isinstance(value, dt.datetime):
+            raise TypeError(f"expected a datetime, got {type(value).__name__}")
+        if value.tzinfo is None:
+            return value.replace(tzinfo=dt.timezone.utc)
+        return value.astimezone(dt.timezone.utc)
+
+    def process_result_value(
+        self, value: Optional[dt.datetime], dialect: Any
+    ) -> Optional[dt.datetime]:
+        """Read back as an aware UTC datetime."""
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            return value.replace(tzinfo=dt.timezone.utc)
+        return value.astimezone(dt.timezone.utc)
+
+
+# Named constraints and indexes, so future migrations (SQLite batch mode) can address them.
+# Check constraints keep the explicit names given below.
+NAMING_CONVENTION = {
+    "pk": "pk_%(table_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ix": "ix_%(table_name)s_%(column_0_N_name)s",
+}
+
+
 class Base(DeclarativeBase):
     """Declarative base of every table."""
 
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
     type_annotation_map = {dict[str, Any]: JSON, list[Any]: JSON}
 
 
@@ -50,7 +96,7 @@ class Study(Base):
     # permutations of this list.
     conditions: Mapped[list[Any]] = mapped_column(JSON)
     protocol_version: Mapped[str] = mapped_column(String(64), default="1")
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     sessions: Mapped[list["Session"]] = relationship(back_populates="study")
 
@@ -62,10 +108,10 @@ class Participant(Base):
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     code: Mapped[str] = mapped_column(String(64), unique=True)
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
     # withdrawn participants are kept (audit trail) but excluded from analysis
     withdrawn: Mapped[bool] = mapped_column(default=False)
-    withdrawn_at: Mapped[Optional[dt.datetime]] = mapped_column(DateTime(timezone=True))
+    withdrawn_at: Mapped[Optional[dt.datetime]] = mapped_column(UTCDateTime())
     notes: Mapped[Optional[str]] = mapped_column(Text)
 
     sessions: Mapped[list["Session"]] = relationship(
@@ -94,9 +140,9 @@ class Session(Base):
     # where the participant is (engine-defined step id), so a restart resumes there
     current_step: Mapped[Optional[str]] = mapped_column(String(200))
     seed: Mapped[int] = mapped_column(Integer, default=0)
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    started_at: Mapped[Optional[dt.datetime]] = mapped_column(DateTime(timezone=True))
-    ended_at: Mapped[Optional[dt.datetime]] = mapped_column(DateTime(timezone=True))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    started_at: Mapped[Optional[dt.datetime]] = mapped_column(UTCDateTime())
+    ended_at: Mapped[Optional[dt.datetime]] = mapped_column(UTCDateTime())
     simulated: Mapped[bool] = mapped_column(default=False)
 
     participant: Mapped[Participant] = relationship(back_populates="sessions")
@@ -120,8 +166,8 @@ class Block(Base):
     method: Mapped[str] = mapped_column(String(64))
     position: Mapped[int] = mapped_column(Integer)  # 0-based position in the condition order
     kind: Mapped[str] = mapped_column(String(16), default="test")
-    started_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    ended_at: Mapped[Optional[dt.datetime]] = mapped_column(DateTime(timezone=True))
+    started_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    ended_at: Mapped[Optional[dt.datetime]] = mapped_column(UTCDateTime())
     skipped: Mapped[bool] = mapped_column(default=False)  # practice skipped by the experimenter
 
     session: Mapped[Session] = relationship(back_populates="blocks")
@@ -148,8 +194,8 @@ class Target(Base):
     preview_allowed: Mapped[bool] = mapped_column(default=False)
     # open -> succeeded | exhausted (attempt limit reached)
     status: Mapped[str] = mapped_column(String(16), default="open")
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    finished_at: Mapped[Optional[dt.datetime]] = mapped_column(DateTime(timezone=True))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    finished_at: Mapped[Optional[dt.datetime]] = mapped_column(UTCDateTime())
 
     block: Mapped[Block] = relationship(back_populates="targets")
     attempts: Mapped[list["Attempt"]] = relationship(
@@ -189,8 +235,8 @@ class Attempt(Base):
     style_error: Mapped[Optional[float]] = mapped_column(Float)
     task_error: Mapped[Optional[float]] = mapped_column(Float)  # robot: final position error, cm
     success: Mapped[Optional[bool]] = mapped_column()
-    shown_at: Mapped[Optional[dt.datetime]] = mapped_column(DateTime(timezone=True))
-    acted_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    shown_at: Mapped[Optional[dt.datetime]] = mapped_column(UTCDateTime())
+    acted_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
     decision_time_ms: Mapped[Optional[float]] = mapped_column(Float)
     # client-generated id of the action: a double click or double submit records one row
     action_key: Mapped[Optional[str]] = mapped_column(String(128), unique=True)
@@ -236,7 +282,7 @@ class QuestionnaireAnswer(Base):
     item_id: Mapped[str] = mapped_column(String(64))
     scale: Mapped[Optional[str]] = mapped_column(String(64))
     value: Mapped[int] = mapped_column(Integer)
-    answered_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    answered_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
 
 class OpenAnswer(Base):
@@ -250,7 +296,7 @@ class OpenAnswer(Base):
     method: Mapped[str] = mapped_column(String(64))  # method asked about, or "final"
     question_id: Mapped[str] = mapped_column(String(64))
     text: Mapped[str] = mapped_column(Text)
-    answered_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    answered_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
 
 class Event(Base):
@@ -260,11 +306,11 @@ class Event(Base):
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     session_id: Mapped[Optional[int]] = mapped_column(
-        ForeignKey("sessions.id", ondelete="CASCADE")
+        ForeignKey("sessions.id", ondelete="CASCADE"), index=True
     )
     kind: Mapped[str] = mapped_column(String(64))  # e.g. page_shown, error, withdraw
     message: Mapped[Optional[str]] = mapped_column(Text)
     payload: Mapped[Optional[dict[str, Any]]] = mapped_column(JSON)
     created_at: Mapped[dt.datetime] = mapped_column(
-        DateTime(timezone=True), default=utcnow, server_default=func.now()
+        UTCDateTime(), default=utcnow, server_default=func.now()
     )

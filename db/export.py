@@ -1,0 +1,180 @@
+"""Tables as pandas DataFrames and as long-format CSV files with a data dictionary.
+
+Every table is already long: one row per observation (an attempt, an outcome of an attempt in one
+task, one questionnaire item answered, ...). Column dtypes: integers `Int64`, floats `float64`,
+booleans `boolean`, text `string`, timestamps `datetime64[us, UTC]`, JSON columns Python objects.
+In the CSV files an empty cell is a missing value, booleans are `true`/`false`, timestamps ISO 8601
+with offset, JSON columns JSON text. `load_csv_export` reads such a folder back to the same frames.
+Session tokens (secrets) are never exported (`db.dictionary.NOT_EXPORTED`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from sqlalchemy import JSON, Boolean, Engine, Float, Integer, String, Table, select
+from sqlalchemy.engine import URL
+
+from db.dictionary import NOT_EXPORTED, describe
+from db.models import Base, UTCDateTime
+from db.session import open_existing
+
+DICTIONARY_FILE = "data_dictionary.csv"
+DICTIONARY_COLUMNS = ["table", "column", "type", "nullable", "description"]
+_TIME_DTYPE = "datetime64[us, UTC]"
+
+
+def column_kind(column: Any) -> str:
+    """The data-dictionary type of a column: integer, float, boolean, datetime, json or text."""
+    kinds = ((UTCDateTime, "datetime"), (JSON, "json"), (Boolean, "boolean"),
+             (Float, "float"), (Integer, "integer"), (String, "text"))
+    for cls, kind in kinds:
+        if isinstance(column.type, cls):
+            return kind
+    raise TypeError(f"no export type for {column.table.name}.{column.name} ({column.type})")
+
+
+def exported_columns(table: Table) -> list[Any]:
+    """The columns of `table` that are exported (all but secrets)."""
+    return [c for c in table.columns if (table.name, c.name) not in NOT_EXPORTED]
+
+
+def _to_series(values: list[Any], kind: str) -> pd.Series:
+    if kind == "integer":
+        return pd.Series(pd.array(values, dtype="Int64"))
+    if kind == "float":
+        return pd.Series([math.nan if x is None else x for x in values], dtype="float64")
+    if kind == "boolean":
+        return pd.Series(pd.array(values, dtype="boolean"))
+    if kind == "text":
+        return pd.Series(pd.array(values, dtype=pd.StringDtype()))
+    if kind == "datetime":
+        return pd.Series(pd.to_datetime(pd.Series(values, dtype=object), utc=True)).astype(_TIME_DTYPE)
+    return pd.Series(values, dtype=object)
+
+
+def _engine(url_or_engine: str | URL | Engine) -> tuple[Engine, bool]:
+    if isinstance(url_or_engine, Engine):
+        return url_or_engine, False
+    return open_existing(url_or_engine), True
+
+
+def read_tables(url_or_engine: str | URL | Engine) -> dict[str, pd.DataFrame]:
+    """Every table as a DataFrame (rows ordered by primary key), keyed by table name."""
+    engine, owned = _engine(url_or_engine)
+    frames: dict[str, pd.DataFrame] = {}
+    try:
+        with engine.connect() as conn:
+            for table in Base.metadata.sorted_tables:
+                cols = exported_columns(table)
+                rows = conn.execute(select(*cols).order_by(*table.primary_key.columns)).all()
+                frames[table.name] = pd.DataFrame(
+                    {c.name: _to_series([r[i] for r in rows], column_kind(c))
+                     for i, c in enumerate(cols)}
+                )
+    finally:
+        if owned:
+            engine.dispose()
+    return frames
+
+
+def _formatter(kind: str) -> Callable[[Any], str]:
+    def fmt(x: Any) -> str:
+        if x is None or x is pd.NA or (not isinstance(x, (list, dict)) and pd.isna(x)):
+            return ""
+        if kind == "boolean":
+            return "true" if x else "false"
+        if kind == "float":
+            return repr(float(x))
+        if kind == "datetime":
+            return x.isoformat()
+        if kind == "json":
+            return json.dumps(x, sort_keys=True)
+        return str(x)
+
+    return fmt
+
+
+def data_dictionary() -> pd.DataFrame:
+    """One row per exported column: table, column, type, nullable, description."""
+    rows = [
+        (table.name, c.name, column_kind(c), bool(c.nullable), describe(table.name, c.name))
+        for table in Base.metadata.sorted_tables
+        for c in exported_columns(table)
+    ]
+    return pd.DataFrame(rows, columns=DICTIONARY_COLUMNS)
+
+
+def export_csv(url: str | URL | Engine, out_dir: str | Path) -> list[Path]:
+    """Write `<table>.csv` for every table plus `data_dictionary.csv` into `out_dir`; returns the paths."""
+    frames = read_tables(url)
+    dictionary = data_dictionary()
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"cannot create export folder {out}: {exc.strerror or exc}") from None
+    paths = []
+    kinds = {(t, c): k for t, c, k in zip(dictionary["table"], dictionary["column"], dictionary["type"])}
+    for name, frame in frames.items():
+        path = out / f"{name}.csv"
+        with path.open("w", newline="", encoding="utf-8") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(frame.columns)
+            fmts = [_formatter(kinds[(name, c)]) for c in frame.columns]
+            for row in frame.itertuples(index=False, name=None):
+                writer.writerow([f(x) for f, x in zip(fmts, row)])
+        paths.append(path)
+    dict_path = out / DICTIONARY_FILE
+    dictionary.assign(nullable=dictionary["nullable"].map({True: "true", False: "false"})).to_csv(
+        dict_path, index=False
+    )
+    return paths + [dict_path]
+
+
+def _parse(value: str, kind: str) -> Any:
+    if kind == "integer":
+        return int(value)
+    if kind == "float":
+        return float(value)
+    if kind == "boolean":
+        if value not in ("true", "false"):
+            raise ValueError(f"expected true/false, got {value!r}")
+        return value == "true"
+    if kind == "datetime":
+        return pd.Timestamp(value)
+    if kind == "json":
+        return json.loads(value)
+    return value
+
+
+def load_csv_export(out_dir: str | Path) -> dict[str, pd.DataFrame]:
+    """Read a folder written by `export_csv` back into DataFrames with the dtypes of `read_tables`."""
+    folder = Path(out_dir)
+    dict_path = folder / DICTIONARY_FILE
+    if not dict_path.is_file():
+        raise ValueError(f"{folder} has no {DICTIONARY_FILE}; is it a pecan-study export?")
+    dictionary = pd.read_csv(dict_path, dtype=str, keep_default_na=False)
+    frames: dict[str, pd.DataFrame] = {}
+    for table, cols in dictionary.groupby("table", sort=False):
+        with (folder / f"{table}.csv").open(newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            header = next(reader)
+            rows = list(reader)
+        if header != list(cols["column"]):
+            raise ValueError(f"{table}.csv columns {header} do not match the data dictionary")
+        frames[table] = pd.DataFrame(
+            {
+                name: _to_series(
+                    [None if r[i] == "" else _parse(r[i], kind) for r in rows], kind
+                )
+                for i, (name, kind) in enumerate(zip(cols["column"], cols["type"]))
+            }
+        )
+    return frames

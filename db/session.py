@@ -1,0 +1,251 @@
+"""Engines, transactions and schema set-up.
+
+- `default_url()` — env `PECAN_STUDY_DB_URL`, else the SQLite file `data/study.sqlite` relative to
+  the working directory.
+- `make_engine(url)` — an engine; SQLite gets WAL, foreign keys ON, a 30 s busy timeout,
+  `synchronous=FULL` (a commit survives a crash of the process and of the machine) and write
+  transactions that start with `BEGIN IMMEDIATE` (the write lock is taken up front, so concurrent
+  writers queue on the busy timeout instead of failing with "database is locked").
+- `session_scope(engine)` — one short transaction: commit on exit, rollback on error.
+- `run_write(engine, fn)` — `fn(session)` in its own write transaction with a bounded retry on lock
+  contention, serialization failures and unique-constraint races.
+- `init_db(url)` — Alembic upgrade to the latest revision; returns an engine.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import TypeVar
+
+from sqlalchemy import Engine, create_engine, event, inspect
+from sqlalchemy.engine import URL, make_url
+from sqlalchemy.exc import ArgumentError, DBAPIError, IntegrityError, OperationalError
+from sqlalchemy.orm import Session
+from sqlalchemy.pool import StaticPool
+
+ENV_URL = "PECAN_STUDY_DB_URL"
+DEFAULT_URL = "sqlite:///data/study.sqlite"
+BUSY_TIMEOUT_S = 30.0
+MAX_WRITE_TRIES = 8
+_BACKOFF_S = 0.02
+# execution option marking a read-only transaction (SQLite then begins DEFERRED, not IMMEDIATE)
+_READ_ONLY = "pecan_read_only"
+# PostgreSQL SQLSTATEs worth retrying: serialization failure, deadlock, lock not available
+_PG_RETRY_STATES = {"40001", "40P01", "55P03"}
+
+T = TypeVar("T")
+
+
+def default_url() -> str:
+    """The database URL: env `PECAN_STUDY_DB_URL`, else `sqlite:///data/study.sqlite` (cwd-relative)."""
+    return os.environ.get(ENV_URL) or DEFAULT_URL
+
+
+def parse_url(url: str | URL) -> URL:
+    """Parse a database URL; `postgresql://` means the psycopg 3 driver. ValueError if malformed."""
+    try:
+        parsed = make_url(url)
+    except ArgumentError as exc:
+        raise ValueError(f"malformed database URL {str(url)!r}: {exc}") from None
+    if parsed.drivername in ("postgresql", "postgres"):
+        parsed = parsed.set(drivername="postgresql+psycopg")
+    if parsed.get_backend_name() not in ("sqlite", "postgresql"):
+        raise ValueError(
+            f"unsupported database {parsed.get_backend_name()!r} in URL; use sqlite:///PATH "
+            "or postgresql+psycopg://USER@HOST:PORT/DB"
+        )
+    return parsed
+
+
+def sqlite_path(url: str | URL) -> Path | None:
+    """The file of a SQLite URL (None for PostgreSQL or an in-memory SQLite database)."""
+    parsed = parse_url(url)
+    if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
+        return None
+    return Path(parsed.database)
+
+
+def check_sqlite_location(url: str | URL, create: bool) -> None:
+    """Make sure a SQLite URL's file can be used; ValueError naming the path otherwise.
+
+    With `create=True` the parent folder is created and must be writable; with `create=False`
+    the file must already exist (a read must not leave an empty database behind).
+    """
+    path = sqlite_path(url)
+    if path is None:
+        return
+    if not create:
+        if not path.is_file():
+            raise ValueError(
+                f"no database at {path}; create it with `pecan-study db init --url ...`"
+            )
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(
+            f"cannot create the database folder {path.parent}: {exc.strerror or exc}"
+        ) from None
+    if path.exists() and not path.is_file():
+        raise ValueError(f"database path {path} exists and is not a file")
+    target = path if path.exists() else path.parent
+    if not os.access(target, os.W_OK):
+        raise ValueError(f"database path {path} is not writable")
+
+
+def make_engine(url: str | URL) -> Engine:
+    """An engine for `url` (SQLite or PostgreSQL with psycopg 3), configured for short durable writes."""
+    parsed = parse_url(url)
+    if parsed.get_backend_name() == "postgresql":
+        return create_engine(parsed, pool_pre_ping=True)
+    in_memory = sqlite_path(parsed) is None
+    kwargs: dict = {"connect_args": {"timeout": BUSY_TIMEOUT_S, "check_same_thread": False}}
+    if in_memory:
+        kwargs["poolclass"] = StaticPool
+    engine = create_engine(parsed, **kwargs)
+    _configure_sqlite(engine, wal=not in_memory)
+    return engine
+
+
+def _configure_sqlite(engine: Engine, wal: bool) -> None:
+    """Pragmas on every new connection; explicit BEGIN (IMMEDIATE for writes) on every transaction."""
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_conn, _record) -> None:  # noqa: ANN001
+        # take transaction control away from the sqlite3 module: SQLAlchemy emits BEGIN below
+        dbapi_conn.isolation_level = None
+        cur = dbapi_conn.cursor()
+        if wal:
+            cur.execute("PRAGMA journal_mode=WAL")
+        cur.execute("PRAGMA foreign_keys=ON")
+        cur.execute(f"PRAGMA busy_timeout={int(BUSY_TIMEOUT_S * 1000)}")
+        cur.execute("PRAGMA synchronous=FULL")
+        cur.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(conn) -> None:  # noqa: ANN001
+        read_only = conn.get_execution_options().get(_READ_ONLY, False)
+        conn.exec_driver_sql("BEGIN" if read_only else "BEGIN IMMEDIATE")
+
+
+@contextlib.contextmanager
+def session_scope(engine: Engine, *, read_only: bool = False) -> Iterator[Session]:
+    """One short transaction: commit on exit, rollback on error.
+
+    Objects stay readable after the block (`expire_on_commit=False`). `read_only=True` starts a
+    deferred transaction on SQLite, so reads do not queue behind writers.
+    """
+    bind = engine.execution_options(**{_READ_ONLY: True}) if read_only else engine
+    session = Session(bind=bind, expire_on_commit=False)
+    try:
+        yield session
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    finally:
+        session.close()
+
+
+def _is_transient(exc: DBAPIError) -> bool:
+    """True for lock contention / serialization failures a retry can resolve."""
+    orig = exc.orig
+    if isinstance(exc, IntegrityError):
+        # a concurrent insert won a unique race; re-running re-reads and decides
+        return getattr(orig, "sqlstate", None) == "23505" or "unique" in str(orig).lower()
+    if getattr(orig, "sqlstate", None) in _PG_RETRY_STATES:
+        return True
+    message = str(orig).lower()
+    return isinstance(exc, OperationalError) and ("locked" in message or "busy" in message)
+
+
+def run_write(engine: Engine, fn: Callable[[Session], T], tries: int = MAX_WRITE_TRIES) -> T:
+    """Run `fn(session)` in its own committed write transaction, retrying transient failures.
+
+    `fn` must be safe to re-run (it re-reads whatever it decides on). ValueError raised by `fn`
+    is never retried. After `tries` failed attempts the last database error propagates.
+    """
+    for attempt in range(tries):
+        try:
+            with session_scope(engine) as session:
+                return fn(session)
+        except DBAPIError as exc:
+            if attempt == tries - 1 or not _is_transient(exc):
+                raise
+            # deterministic back-off, staggered by process id so competing writers desynchronise
+            time.sleep(_BACKOFF_S * (2**attempt) * (1 + (os.getpid() % 7) / 7))
+    raise AssertionError("unreachable")
+
+
+def migrations_dir() -> Path:
+    """The Alembic script folder shipped inside the `db` package."""
+    return Path(__file__).resolve().parent / "migrations"
+
+
+def alembic_config(engine: Engine | None = None):  # noqa: ANN201 (alembic.config.Config)
+    """An Alembic Config built in code (no alembic.ini needed, any working directory)."""
+    from alembic.config import Config
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(migrations_dir()))
+    if engine is not None:
+        cfg.attributes["engine"] = engine
+    return cfg
+
+
+def head_revision() -> str:
+    """The latest migration revision id shipped with the code."""
+    from alembic.script import ScriptDirectory
+
+    return ScriptDirectory.from_config(alembic_config()).get_current_head()
+
+
+def current_revision(engine: Engine) -> str | None:
+    """The Alembic revision the database is at (None: not initialised)."""
+    from alembic.runtime.migration import MigrationContext
+
+    with engine.connect() as conn:
+        return MigrationContext.configure(conn).get_current_revision()
+
+
+def init_db(url: str | URL) -> Engine:
+    """Create or migrate the schema at `url` to the latest revision; returns an engine.
+
+    ValueError with a one-line message when the location cannot be written.
+    """
+    from alembic import command
+
+    check_sqlite_location(url, create=True)
+    engine = make_engine(url)
+    try:
+        command.upgrade(alembic_config(engine), "head")
+    except OperationalError as exc:
+        engine.dispose()
+        raise ValueError(f"cannot open database {describe_url(url)}: {exc.orig}") from None
+    return engine
+
+
+def open_existing(url: str | URL) -> Engine:
+    """An engine for a database that must already exist and be at the latest revision."""
+    check_sqlite_location(url, create=False)
+    engine = make_engine(url)
+    try:
+        rev = current_revision(engine)
+    except OperationalError as exc:
+        engine.dispose()
+        raise ValueError(f"cannot open database {describe_url(url)}: {exc.orig}") from None
+    if rev is None or "participants" not in inspect(engine).get_table_names():
+        engine.dispose()
+        raise ValueError(
+            f"database {describe_url(url)} has no study schema; run `pecan-study db init`"
+        )
+    return engine
+
+
+def describe_url(url: str | URL) -> str:
+    """The URL with any password hidden, for messages."""
+    return parse_url(url).render_as_string(hide_password=True)
