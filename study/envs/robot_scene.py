@@ -1,0 +1,208 @@
+"""The pybullet scene: a UFactory xArm6 on a table, a seated user, and the task objects.
+
+One DIRECT client per process, built on first use and cached (`get_scene()`); callers hold
+`SCENE_LOCK` while they use it, because pybullet clients are not thread-safe and the study app
+serves sessions from several threads. Kinematics (FK, IK, collision queries) set joint states with
+`resetJointState`; nothing is reloaded between calls.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from study.envs import robot_geometry as geo
+
+ARM_URDF = "xarm/xarm6_robot.urdf"  # shipped in pybullet_data
+ARM_JOINTS = (1, 2, 3, 4, 5, 6)  # pybullet joint indices of joint1..joint6 (0 is the fixed base)
+EE_LINK = 6  # link6, the flange: its frame origin is "the end effector"
+N_JOINTS = len(ARM_JOINTS)
+# From xarm6_robot.urdf (rad); tests check them against the loaded model.
+JOINT_LOWER = np.array([-2 * np.pi, -2.059, -3.927, -2 * np.pi, -1.69297, -2 * np.pi])
+JOINT_UPPER = np.array([2 * np.pi, 2.0944, 0.19198, 2 * np.pi, np.pi, 2 * np.pi])
+JOINT_EFFORT = np.array([50.0, 50.0, 32.0, 32.0, 32.0, 20.0])  # N·m
+JOINT_MAX_VELOCITY = 3.14  # rad/s, every joint
+# IK seed for the start poses: elbow up, flange pointing down in front of the arm.
+HOME_Q = np.array([0.0, -0.3, -1.0, 0.0, 1.3, 0.0])
+# Links checked against the table (the base and link1 stand on it) and against the user (all).
+TABLE_CHECK_LINKS = (2, 3, 4, 5, 6)
+USER_CHECK_LINKS = (-1, 1, 2, 3, 4, 5, 6)
+
+SCENE_LOCK = threading.RLock()
+
+
+@dataclass(frozen=True)
+class Contact:
+    """An arm link closer than the margin to an obstacle; distance in m (negative: penetration)."""
+
+    link: int
+    obstacle: str
+    distance: float
+
+
+class Scene:
+    """The loaded world and kinematic helpers on one pybullet DIRECT client."""
+
+    def __init__(self) -> None:
+        import pybullet as p
+        import pybullet_data
+
+        self.p = p
+        self.client = p.connect(p.DIRECT)
+        cid = self.client
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=cid)
+        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        self.arm = p.loadURDF(ARM_URDF, useFixedBase=True, physicsClientId=cid)
+        self.table = self._box(
+            half=(
+                (geo.TABLE_X_RANGE[1] - geo.TABLE_X_RANGE[0]) / 2,
+                (geo.TABLE_Y_RANGE[1] - geo.TABLE_Y_RANGE[0]) / 2,
+                geo.TABLE_THICKNESS / 2,
+            ),
+            pos=(
+                sum(geo.TABLE_X_RANGE) / 2,
+                sum(geo.TABLE_Y_RANGE) / 2,
+                -geo.TABLE_THICKNESS / 2,
+            ),
+            rgba=(0.72, 0.56, 0.38, 1.0),
+        )
+        self.user = self._user()
+        self.objects = {name: self._object(name) for name in ("plate", "cup", "kettle")}
+        self.hide_objects()
+
+    # --- building ------------------------------------------------------------------------------
+    def _box(self, half, pos, rgba, collide: bool = True) -> int:
+        p, cid = self.p, self.client
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=cid)
+        col = (
+            p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+            if collide
+            else -1
+        )
+        return p.createMultiBody(0, col, vis, basePosition=pos, physicsClientId=cid)
+
+    def _user(self) -> int:
+        """Torso capsule with a head sphere on top, standing on the user's axis."""
+        p, cid = self.p, self.client
+        z_lo, z_hi = geo.USER_Z_RANGE
+        r, head = geo.USER_BODY_RADIUS, geo.USER_HEAD_RADIUS
+        torso_len = (z_hi - 2 * head) - z_lo - 2 * r
+        torso_z = z_lo + r + torso_len / 2
+        skin = (0.35, 0.55, 0.85, 1.0)
+        shapes = dict(
+            shapeTypes=[p.GEOM_CAPSULE, p.GEOM_SPHERE],
+            radii=[r, head],
+            lengths=[torso_len, 0.0],
+            collisionFramePositions=[[0, 0, 0], [0, 0, z_hi - head - torso_z]],
+        )
+        col = p.createCollisionShapeArray(**shapes, physicsClientId=cid)
+        vis = p.createVisualShapeArray(
+            shapeTypes=shapes["shapeTypes"],
+            radii=shapes["radii"],
+            lengths=shapes["lengths"],
+            visualFramePositions=shapes["collisionFramePositions"],
+            rgbaColors=[skin, (0.95, 0.80, 0.65, 1.0)],
+            physicsClientId=cid,
+        )
+        return p.createMultiBody(
+            0, col, vis, basePosition=(*geo.USER_XY, torso_z), physicsClientId=cid
+        )
+
+    def _object(self, name: str) -> int:
+        """A visual-only object drawn below the flange (no collision shape: it is carried)."""
+        p, cid = self.p, self.client
+        if name == "plate":
+            vis = p.createVisualShape(
+                p.GEOM_CYLINDER, radius=0.08, length=0.012, rgbaColor=(0.95, 0.95, 0.92, 1),
+                visualFramePosition=(0, 0, 0.05), physicsClientId=cid,
+            )
+        elif name == "cup":
+            vis = p.createVisualShape(
+                p.GEOM_CYLINDER, radius=0.035, length=0.09, rgbaColor=(0.85, 0.25, 0.2, 1),
+                visualFramePosition=(0, 0, 0.07), physicsClientId=cid,
+            )
+        else:
+            vis = p.createVisualShapeArray(
+                shapeTypes=[p.GEOM_CYLINDER, p.GEOM_BOX],
+                radii=[0.06, 0.0],
+                lengths=[0.14, 0.0],
+                halfExtents=[[0, 0, 0], [0.06, 0.012, 0.012]],
+                visualFramePositions=[[0, 0, 0.1], [0.09, 0, 0.08]],
+                rgbaColors=[(0.2, 0.2, 0.22, 1), (0.2, 0.2, 0.22, 1)],
+                physicsClientId=cid,
+            )
+        return p.createMultiBody(0, -1, vis, basePosition=(0, 0, -5), physicsClientId=cid)
+
+    def hide_objects(self) -> None:
+        """Move every carried object out of view."""
+        for body in self.objects.values():
+            self.p.resetBasePositionAndOrientation(body, (0, 0, -5), (0, 0, 0, 1),
+                                                   physicsClientId=self.client)
+
+    # --- kinematics ----------------------------------------------------------------------------
+    def set_q(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Set the six joint positions (rad) and velocities (rad/s, default 0) directly."""
+        for i, j in enumerate(ARM_JOINTS):
+            v = 0.0 if qd is None else float(qd[i])
+            self.p.resetJointState(self.arm, j, float(q[i]), v, physicsClientId=self.client)
+
+    def get_q(self) -> np.ndarray:
+        """Current joint positions (rad)."""
+        states = self.p.getJointStates(self.arm, ARM_JOINTS, physicsClientId=self.client)
+        return np.array([s[0] for s in states])
+
+    def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Flange position (m) and orientation quaternion (x, y, z, w) at the current state."""
+        st = self.p.getLinkState(self.arm, EE_LINK, computeForwardKinematics=True,
+                                 physicsClientId=self.client)
+        return np.array(st[4]), np.array(st[5])
+
+    def fk(self, joint_path: np.ndarray) -> np.ndarray:
+        """Flange positions (n, 3) in m for joint rows (n, 6) in rad."""
+        out = np.empty((len(joint_path), 3))
+        for k, q in enumerate(joint_path):
+            self.set_q(q)
+            out[k] = self.ee_pose()[0]
+        return out
+
+    def ik(self, pos, quat, seed_q: np.ndarray, iterations: int = 200) -> np.ndarray:
+        """Joint positions reaching `pos`/`quat`, searched from `seed_q` (bounded iterations)."""
+        self.set_q(seed_q)
+        sol = self.p.calculateInverseKinematics(
+            self.arm, EE_LINK, list(pos), list(quat),
+            maxNumIterations=iterations, residualThreshold=1e-6, physicsClientId=self.client,
+        )
+        return np.asarray(sol[:N_JOINTS], dtype=float)
+
+    def contacts(self, q: np.ndarray, margin: float = 0.0) -> list[Contact]:
+        """Arm links within `margin` m of the table or the user at joint positions `q`."""
+        self.set_q(q)
+        found: list[Contact] = []
+        for body, name, links in ((self.table, "table", TABLE_CHECK_LINKS),
+                                  (self.user, "user", USER_CHECK_LINKS)):
+            for link in links:
+                pts = self.p.getClosestPoints(self.arm, body, margin, linkIndexA=link,
+                                              physicsClientId=self.client)
+                if pts:
+                    found.append(Contact(link, name, min(pt[8] for pt in pts)))
+        return found
+
+
+_SCENE: tuple[int, Scene] | None = None
+
+
+def get_scene() -> Scene:
+    """The process's scene (built on first use; rebuilt in a forked child). Hold SCENE_LOCK."""
+    global _SCENE
+    with SCENE_LOCK:
+        if _SCENE is None or _SCENE[0] != os.getpid():
+            _SCENE = (os.getpid(), Scene())
+        return _SCENE[1]
+
+
+def quat_from_rpy(rpy) -> np.ndarray:
+    """Quaternion (x, y, z, w) of roll-pitch-yaw angles (rad)."""
+    return np.asarray(get_scene().p.getQuaternionFromEuler(list(rpy)))
