@@ -119,3 +119,17 @@ def test_bad_parameters(kwargs: dict, message: str) -> None:
     args = {"dim": 2, **kwargs}
     with pytest.raises(ValueError, match=message):
         SamplingBelief(**args)
+
+
+def test_long_chain_matches_the_exact_posterior_on_the_circle() -> None:
+    # In 2-D the posterior over the angle of w can be computed on a grid; the chain must agree.
+    rng = np.random.default_rng(8)
+    belief = SamplingBelief(2, n_samples=3000, burnin=200, thin=5, proposal_std=0.3, rng=9)
+    for f_a, f_b, preferred in _answers(rng, 2, 8):
+        belief.update(f_a, f_b, preferred)
+    angles = np.linspace(-np.pi, np.pi, 7200, endpoint=False)
+    grid = np.column_stack([np.cos(angles), np.sin(angles)])
+    ll = log_likelihood(grid, np.array([a.difference for a in belief.answers]), 1.0)
+    weights = np.exp(ll - ll.max())
+    exact_mean = (weights[:, None] * grid).sum(axis=0) / weights.sum()
+    np.testing.assert_allclose(belief.samples.mean(axis=0), exact_mean, atol=0.05)
