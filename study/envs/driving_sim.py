@@ -22,6 +22,7 @@ steering) and ``Road.step`` collision checks; every ``SUBSTEPS``-th state is rec
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,8 @@ from study.envs.driving_scene import (
     check_style,
     check_task,
 )
+
+os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")  # highway_env imports pygame
 
 SIM_DT_S = 0.05
 SUBSTEPS = int(round(DT_S / SIM_DT_S))
