@@ -1,0 +1,126 @@
+"""Small, fast stand-ins for the trained models and simulators (tests, demos, dry runs).
+
+The fake driving model decodes z linearly into a style — speed = 70 + 30·z₁ km/h, gap =
+20 + 10·z₂ ft (intersection: +3 km/h, a slightly inconsistent task) — written into the first state
+of a tiny trajectory, and `fake_driving_measure` reads it back. The fake robot model maps the
+slider value v to a distance of 20 + 15·v cm, the fake backend "executes" with a +0.5 cm offset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from study.engine.resources import DrivingResources, LoadedModel, RobotResources
+
+DRIVING_TASKS = ("highway", "intersection")
+ROBOT_TASKS = ("handover_plate", "place_cup", "pour_coffee")
+T_STEPS = 6
+
+
+def _states(speed: float, gap: float) -> np.ndarray:
+    s = np.zeros((T_STEPS, 4))
+    s[:, 0] = np.linspace(0.0, 1.0, T_STEPS)
+    s[0, 2], s[0, 3] = speed, gap
+    return s
+
+
+class FakeDrivingModel:
+    """decode(z) -> (2, T, 4) whose first state carries (speed, gap) of the linear map above."""
+
+    n_tasks, style_dim = 2, 2
+    offsets = (0.0, 3.0)
+
+    def decode(self, z: np.ndarray, task: Optional[int] = None) -> np.ndarray:
+        z = np.asarray(z, dtype=np.float64).reshape(2)
+        out = np.stack([_states(70.0 + 30.0 * z[0] + off, 20.0 + 10.0 * z[1]) for off in self.offsets])
+        return out if task is None else out[task]
+
+
+def fake_driving_measure(states: np.ndarray, task: str, dt: float) -> tuple[float, float]:
+    """Reads back what FakeDrivingModel wrote; ValueError on NaN like the real measure."""
+    arr = np.asarray(states, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 4 or not np.all(np.isfinite(arr)):
+        raise ValueError(f"states must be a finite (T, 4) array, got shape {arr.shape}")
+    return float(arr[0, 2]), float(arr[0, 3])
+
+
+@dataclass(frozen=True)
+class FakeDataset:
+    """The 176-style grid in both tasks, with fake states (what study.preference needs)."""
+
+    states: np.ndarray
+    measured: np.ndarray
+    commanded: np.ndarray
+    task_ids: np.ndarray
+    tasks: tuple[str, ...] = DRIVING_TASKS
+    dt: float = 0.1
+
+
+def fake_driving_dataset() -> FakeDataset:
+    speeds, gaps = np.linspace(40, 100, 16), np.linspace(10, 30, 11)
+    grid = np.array([(s, g) for s in speeds for g in gaps])
+    styles = np.concatenate([grid, grid])
+    states = np.stack([_states(s, g) for s, g in styles])
+    task_ids = np.repeat([0, 1], len(grid))
+    return FakeDataset(states, styles.copy(), styles.copy(), task_ids)
+
+
+def fake_driving_resources(with_pools: bool = True) -> DrivingResources:
+    """Driving resources with the fake model for `pecan` and real APReL pools on the fake grid."""
+    from study.preference import driving_pool, learned_behaviour
+
+    ds = fake_driving_dataset()
+    pools = {t: driving_pool(ds, t) for t in DRIVING_TASKS} if with_pools else None
+    corners = np.array([(40, 10), (40, 30), (100, 10), (100, 30)], dtype=float)
+    return DrivingResources(
+        models={"pecan": LoadedModel(FakeDrivingModel(), {"highway": 0, "intersection": 1})},
+        measure=fake_driving_measure, dt=ds.dt, demo_styles=corners, pools=pools,
+        dataset_states=ds.states, dataset_styles=ds.measured, learned_behaviour=learned_behaviour,
+    )
+
+
+class FakeRobotModel:
+    """decode([v], task) -> (T, 1) path whose first value is the distance 20 + 15·v (+ task offset)."""
+
+    n_tasks, style_dim = 3, 1
+
+    def __init__(self, offset: float = 0.0):
+        self.offset = offset
+
+    def decode(self, z: np.ndarray, task: Optional[int] = None) -> np.ndarray:
+        d = 20.0 + 15.0 * float(np.asarray(z).reshape(-1)[0]) + self.offset
+        path = np.full((T_STEPS, 1), d)
+        return np.stack([path] * 3) if task is None else path
+
+
+@dataclass(frozen=True)
+class FakeExecution:
+    executed_path: np.ndarray
+    style_cm: float
+    task_error_cm: float
+
+
+class FakeBackend:
+    """'Executes' a path: measured style = planned + 0.5 cm, task error 1 cm; counts executions."""
+
+    def __init__(self) -> None:
+        self.executions = 0
+
+    def execute(self, joint_path: np.ndarray, task: str) -> FakeExecution:
+        self.executions += 1
+        return FakeExecution(np.asarray(joint_path), float(joint_path[0, 0]) + 0.5, 1.0)
+
+
+def fake_robot_resources() -> RobotResources:
+    """Robot resources: PECAN and SeGMA fakes (SeGMA offset by 2 cm), style range 5–35 cm."""
+    index = {t: i for i, t in enumerate(ROBOT_TASKS)}
+    return RobotResources(
+        models={"pecan": LoadedModel(FakeRobotModel(), index), "segma": LoadedModel(FakeRobotModel(2.0), index)},
+        measure=lambda path, task: float(np.asarray(path)[0, 0]),
+        backend=FakeBackend(),
+        style_range=lambda task: (5.0, 35.0),
+        demo_styles={t: np.array([5.0, 35.0]) for t in ROBOT_TASKS},
+    )

@@ -1,0 +1,67 @@
+"""What the engine needs besides the database: models and measuring functions (injectable).
+
+`study.models_store` builds the real ones; tests and simulations may pass small fakes with the
+same attributes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+
+@dataclass
+class LoadedModel:
+    """A trained style model plus the map from environment task name to its latent task id."""
+
+    model: Any  # pecan.interface.StyleModel: decode(z, task=None)
+    task_index: dict[str, int]
+
+    def decode_all(self, z: np.ndarray, tasks: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Decode style `z` once for every latent task; return {environment task: states}."""
+        decoded = np.asarray(self.model.decode(np.asarray(z, dtype=np.float64)))
+        return {t: decoded[self.task_index[t]] for t in tasks}
+
+    def decode_task(self, z: np.ndarray, task: str) -> np.ndarray:
+        """Decode style `z` in one environment task."""
+        return np.asarray(self.model.decode(np.asarray(z, dtype=np.float64), task=self.task_index[task]))
+
+
+@dataclass
+class DrivingResources:
+    """Driving: models per square-interface method, the style measure, and the APReL pools.
+
+    `measure(states, task, dt) -> (max_speed_kmh, min_gap_ft)`; `demo_styles` (n, 2) are the
+    training demos' styles (km/h, ft), which targets keep away from. For APReL, `pools` maps task ->
+    `study.preference.PreferencePool` (features (P, 2), indices into the data set, styles (P, 2)),
+    `dataset_states` (N, T, 4) and `dataset_styles` (N, 2) measured styles of the data set.
+    """
+
+    models: dict[str, LoadedModel]
+    measure: Callable[[np.ndarray, str, float], tuple[float, float]]
+    dt: float
+    demo_styles: np.ndarray
+    pools: Optional[dict[str, Any]] = None
+    dataset_states: Optional[np.ndarray] = None
+    dataset_styles: Optional[np.ndarray] = None
+    learned_behaviour: Optional[Callable[[Any, dict[str, Any]], dict[str, int]]] = None
+    speed_range: tuple[float, float] = (40.0, 100.0)
+    gap_range: tuple[float, float] = (10.0, 30.0)
+
+
+@dataclass
+class RobotResources:
+    """Robot: models per slider method, style measure (cm) and the robot backend.
+
+    `measure(joint_path, task) -> cm` scores previews; `backend.execute(joint_path, task)` returns
+    an object with `executed_path`, `style_cm`, `task_error_cm`; `style_range(task) -> (min, max)`
+    cm; `demo_styles[task]` the training demos' styles (cm), which targets keep away from.
+    """
+
+    models: dict[str, LoadedModel]
+    measure: Callable[[np.ndarray, str], float]
+    backend: Any
+    style_range: Callable[[str], tuple[float, float]]
+    demo_styles: dict[str, np.ndarray] = field(default_factory=dict)

@@ -1,0 +1,202 @@
+"""Train, cache and load the models a study needs, and assemble the engine's resources.
+
+- Driving (studies `driving` and `followup`): one PECAN model, trained once on the user-study
+  training set (24 demos: `select_training_set(ds, seed=0, n_random_per_task=8)`) and cached in
+  `<models dir>/driving_pecan.pt` with a JSON sidecar (training indices, latent-task map).
+- Robot (study `robot`): per participant, PECAN and SeGMA trained on
+  `build_robot_dataset(code)` (3 tasks, style_dim 1), cached in `<models dir>/robot/<code>/`.
+
+The models directory is `$PECAN_STUDY_MODELS_DIR`, else `data/models` under the project root.
+Progress callbacks get `(fraction in [0, 1], message)`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+from study.engine.resources import DrivingResources, LoadedModel, RobotResources
+
+ROOT = Path(__file__).resolve().parents[1]
+DRIVING_SEED = 0  # seed of the driving training-set selection and of the PECAN training
+N_RANDOM_PER_TASK = 8  # user study: 8 extremes + 16 random demos (SPEC §4)
+ROBOT_METHODS = ("pecan", "segma")
+Progress = Callable[[float, str], None]
+
+_CACHE: dict[tuple[str, str], Any] = {}
+_LOCK = threading.Lock()
+
+
+def models_dir() -> Path:
+    """Where trained models are cached."""
+    return Path(os.environ.get("PECAN_STUDY_MODELS_DIR", ROOT / "data" / "models"))
+
+
+def driving_model_path() -> Path:
+    return models_dir() / "driving_pecan.pt"
+
+
+def robot_model_dir(code: str) -> Path:
+    return models_dir() / "robot" / code
+
+
+def _sidecar(path: Path) -> Path:
+    return path.with_suffix(".json")
+
+
+def task_index_from(model: Any, trajectories: np.ndarray, task_ids: np.ndarray, tasks: tuple[str, ...]) -> dict[str, int]:
+    """Map each environment task to the latent task most of its demos encode to (majority vote).
+
+    ValueError when two tasks share a latent task (the model did not separate the tasks).
+    """
+    latent = np.asarray(model.encode_tasks(trajectories))
+    out = {}
+    for k, task in enumerate(tasks):
+        mine = latent[np.asarray(task_ids) == k]
+        out[task] = int(np.bincount(mine, minlength=model.n_tasks).argmax())
+    if len(set(out.values())) != len(tasks):
+        raise ValueError(f"the model maps several tasks to one latent task: {out}")
+    return out
+
+
+def _report(progress: Optional[Progress], lo: float, hi: float, message: str) -> Callable[[int, int, float], None]:
+    """Adapt a trainer's progress(step, total, loss) to progress(fraction, message) in [lo, hi]."""
+
+    def cb(step: int, total: int, loss: float) -> None:
+        if progress is not None:
+            progress(lo + (hi - lo) * min(1.0, step / max(total, 1)), f"{message} (loss {loss:.4f})")
+
+    return cb
+
+
+# ---------------------------------------------------------------------------- driving
+def ensure_driving_model(progress: Optional[Progress] = None, force: bool = False) -> Path:
+    """Train and cache the driving PECAN model unless a valid cached one exists; returns its path."""
+    from pecan import PecanConfig, train_pecan
+    from study.datasets.driving import load_or_build_driving_dataset, select_training_set
+
+    path = driving_model_path()
+    if path.is_file() and _sidecar(path).is_file() and not force:
+        return path
+    if progress:
+        progress(0.0, "loading the driving data set")
+    ds = load_or_build_driving_dataset()
+    sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
+    trajs = np.asarray(ds.states)[sel.indices]
+    model = train_pecan(trajs, sel.labels, PecanConfig(n_tasks=len(ds.tasks), style_dim=2), seed=DRIVING_SEED,
+                        progress=_report(progress, 0.05, 0.95, "training PECAN on 24 driving demos"))
+    task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.pt")
+    model.save(tmp)
+    os.replace(tmp, path)
+    _sidecar(path).write_text(json.dumps({
+        "training_indices": [int(i) for i in sel.indices], "labels": [int(x) for x in sel.labels],
+        "task_index": task_index, "seed": DRIVING_SEED,
+    }, indent=1))
+    if progress:
+        progress(1.0, "driving model ready")
+    return path
+
+
+def load_driving_resources() -> DrivingResources:
+    """The cached driving model (trained on first use), the measure and the APReL pools."""
+    from pecan.methods import load_model
+    from study.datasets.driving import load_or_build_driving_dataset
+    from study.envs.driving import measure_style
+    from study.preference import driving_pool, learned_behaviour
+
+    path = ensure_driving_model()
+    meta = json.loads(_sidecar(path).read_text())
+    model = load_model(path)
+    ds = load_or_build_driving_dataset()
+    tasks = tuple(ds.tasks)
+    return DrivingResources(
+        models={"pecan": LoadedModel(model, {t: int(i) for t, i in meta["task_index"].items()})},
+        measure=measure_style, dt=float(ds.dt),
+        demo_styles=np.asarray(ds.commanded, dtype=np.float64)[meta["training_indices"]],
+        pools={t: driving_pool(ds, t) for t in tasks},
+        dataset_states=np.asarray(ds.states), dataset_styles=np.asarray(ds.measured, dtype=np.float64),
+        learned_behaviour=learned_behaviour,
+    )
+
+
+# ---------------------------------------------------------------------------- robot
+def robot_models_ready(code: str) -> bool:
+    """Whether both robot models of participant `code` are trained and cached."""
+    d = robot_model_dir(code)
+    return all((d / f"{m}.pt").is_file() for m in ROBOT_METHODS) and (d / "meta.json").is_file()
+
+
+def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0) -> dict[str, Path]:
+    """Train participant `code`'s PECAN and SeGMA on the shared demos + their Pour Coffee extremes."""
+    from pecan import PecanConfig, train_pecan
+    from pecan.baselines.segma import SegmaConfig, train_segma
+    from study.datasets.robot import build_robot_dataset
+
+    if progress:
+        progress(0.0, "building the demonstrations")
+    ds = build_robot_dataset(code)
+    trajs = np.asarray(ds.trajectories)
+    tasks = tuple(ds.tasks)
+    n = len(tasks)
+    pecan = train_pecan(trajs, np.asarray(ds.labels), PecanConfig(n_tasks=n, style_dim=1), seed=seed,
+                        progress=_report(progress, 0.05, 0.5, "training PECAN"))
+    segma = train_segma(trajs, np.asarray(ds.task_ids), SegmaConfig(n_tasks=n, style_dim=1), seed=seed,
+                        progress=_report(progress, 0.5, 0.95, "training SeGMA"))
+    d = robot_model_dir(code)
+    d.mkdir(parents=True, exist_ok=True)
+    meta: dict[str, Any] = {"tasks": list(tasks), "styles_cm": [float(x) for x in ds.styles_cm],
+                            "task_ids": [int(x) for x in ds.task_ids], "task_index": {}}
+    paths = {}
+    for name, model in (("pecan", pecan), ("segma", segma)):
+        meta["task_index"][name] = task_index_from(model, trajs, np.asarray(ds.task_ids), tasks)
+        paths[name] = d / f"{name}.pt"
+        model.save(paths[name])
+    (d / "meta.json").write_text(json.dumps(meta, indent=1))
+    with _LOCK:
+        _CACHE.pop(("robot", code), None)
+    if progress:
+        progress(1.0, "models ready")
+    return paths
+
+
+def load_robot_resources(code: str) -> RobotResources:
+    """Participant `code`'s robot models (ValueError if not prepared), measure and backend."""
+    from pecan.methods import load_model
+    from study.envs.robot import measure_style, style_range
+    from study.envs.robot_backend import SimulatedRobotBackend
+
+    if not robot_models_ready(code):
+        raise ValueError(f"the robot models of participant {code!r} are not prepared yet (experimenter console: Prepare models)")
+    d = robot_model_dir(code)
+    meta = json.loads((d / "meta.json").read_text())
+    styles = np.asarray(meta["styles_cm"], dtype=np.float64)
+    ids = np.asarray(meta["task_ids"])
+    return RobotResources(
+        models={m: LoadedModel(load_model(d / f"{m}.pt"), meta["task_index"][m]) for m in ROBOT_METHODS},
+        measure=measure_style, backend=SimulatedRobotBackend(), style_range=style_range,
+        demo_styles={t: styles[ids == k] for k, t in enumerate(meta["tasks"])},
+    )
+
+
+# ---------------------------------------------------------------------------- both
+def load_resources(protocol: Any, code: str) -> DrivingResources | RobotResources:
+    """The engine's resources for `protocol` (a study.protocols.Protocol) and participant `code`,
+    cached per process (driving: shared by every participant)."""
+    key = ("robot", code) if protocol.domain == "robot" else ("driving", "")
+    with _LOCK:
+        if key not in _CACHE:
+            _CACHE[key] = load_robot_resources(code) if protocol.domain == "robot" else load_driving_resources()
+        return _CACHE[key]
+
+
+def clear_cache() -> None:
+    """Forget loaded resources (after retraining, or in tests)."""
+    with _LOCK:
+        _CACHE.clear()
