@@ -1,0 +1,129 @@
+"""The statistics report: `build_report(db_url, benchmark_dir, out_dir)` -> report.html (+ .md).
+
+The report covers whatever it is given: the user studies from the database, the simulation
+benchmark from its result CSVs, or both. Same inputs give byte-identical files (no timestamps,
+sorted tables, fixed figure metadata).
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import metadata
+from pathlib import Path
+
+from analysis.benchmark_section import benchmark_section
+from analysis.document import (
+    BulletList,
+    Document,
+    Figure,
+    Heading,
+    Paragraph,
+    Table,
+    to_html,
+    to_markdown,
+)
+from analysis.selection import FILTER_RULES, select_sessions
+from analysis.study_section import study_section
+from analysis.tables import load_tables, redact_url
+from surveys import Instrument, load_instrument
+
+STUDY_ORDER = ("robot", "driving", "followup")
+HTML_NAME, MD_NAME, FIGURE_DIR = "report.html", "report.md", "figures"
+
+
+def _versions() -> str:
+    names = ("pingouin", "statsmodels", "scipy", "pandas", "matplotlib")
+    found = []
+    for name in names:
+        try:
+            found.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            continue
+    return ", ".join(found)
+
+
+def _conditions(value: object) -> list[str]:
+    if isinstance(value, str):
+        try:
+            value = json.loads(value)
+        except ValueError:
+            return []
+    return [str(v) for v in value] if isinstance(value, (list, tuple)) else []
+
+
+def _studies_part(doc: Document, db_url: str, instrument: Instrument) -> None:
+    tables = load_tables(db_url)
+    selection = select_sessions(tables)
+    doc.add(Heading(2, "Data filter"))
+    doc.add(BulletList(FILTER_RULES))
+    doc.add(Table(
+        ("Study", "Enrolled", "Withdrawn (excluded)", "Incomplete (excluded)", "Included",
+         "of which simulated"),
+        tuple((r.study_id, str(r.enrolled), str(r.withdrawn), str(r.incomplete), str(r.included),
+               str(r.simulated_included)) for r in selection.counts.itertuples()),
+        "Sessions per study",
+    ))
+    studies = tables["studies"].copy()
+    studies["conditions"] = [_conditions(v) for v in studies["conditions"]]
+    order = {s: k for k, s in enumerate(STUDY_ORDER)}
+    studies = studies.assign(_o=[order.get(s, len(order)) for s in studies["id"]])
+    studies = studies.sort_values(["_o", "id"])
+    if studies.empty:
+        doc.add(Paragraph("The database holds no study."))
+    for _, study in studies.iterrows():
+        sessions = selection.study_sessions(str(study["id"]))
+        blocks = tables["blocks"]
+        seen = blocks.loc[blocks["session_id"].isin(sessions["session_id"]), "method"].astype(str)
+        study = study.copy()
+        study["conditions"] = study["conditions"] + sorted(set(seen) - set(study["conditions"]))
+        study_section(doc, study, sessions, tables, instrument)
+
+
+def build_report(
+    db_url: str | None = None,
+    benchmark_dir: str | Path | None = None,
+    out_dir: str | Path = "reports",
+    instrument_path: str | Path | None = None,
+) -> Path:
+    """Write report.html (self-contained), report.md and figures/*.svg to `out_dir`.
+
+    Returns the HTML path. ValueError (one line) when nothing is given or an input is unusable.
+    """
+    if db_url is None and benchmark_dir is None:
+        raise ValueError("nothing to report: give a database URL and/or a benchmark directory")
+    instrument = load_instrument(instrument_path)
+    doc = Document("PECAN study report")
+    inputs = []
+    if db_url is not None:
+        inputs.append(f"database {redact_url(db_url)}")
+    if benchmark_dir is not None:
+        inputs.append(f"benchmark results {benchmark_dir}")
+    doc.add(Paragraph(f"Inputs: {'; '.join(inputs)}. Questionnaire: {instrument.path.name} "
+                      f"(version {instrument.version}). Software: {_versions()}."))
+    doc.add(Paragraph(
+        "Paired comparisons: two-tailed paired t-tests; d_z = mean(difference) / sd(difference); "
+        "'n for 80 % power' = participants a two-tailed paired t-test at alpha = .05 needs for "
+        "80 % power at the observed d_z (statsmodels TTestPower). Benchmark: one-way ANOVA and "
+        "Tukey HSD with diff = mean(group2) − mean(group1), as R's TukeyHSD."
+    ))
+    if db_url is not None:
+        _studies_part(doc, db_url, instrument)
+    if benchmark_dir is not None:
+        benchmark_section(doc, Path(benchmark_dir))
+    return write_report(doc, Path(out_dir))
+
+
+def write_report(doc: Document, out_dir: Path) -> Path:
+    """Write the HTML, the Markdown and the figure files of `doc`; return the HTML path."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig_dir = out_dir / FIGURE_DIR
+    figures = [b for b in doc.blocks if isinstance(b, Figure)]
+    if figures:
+        fig_dir.mkdir(exist_ok=True)
+    for fig in figures:
+        (fig_dir / f"{fig.name}.svg").write_text(fig.svg, encoding="utf-8")
+    (out_dir / MD_NAME).write_text(to_markdown(doc, FIGURE_DIR), encoding="utf-8")
+    html_path = out_dir / HTML_NAME
+    html_path.write_text(to_html(doc), encoding="utf-8")
+    return html_path
+

@@ -1,0 +1,71 @@
+"""Reading the study database into one pandas DataFrame per table (read-only).
+
+`load_tables(url)` is the single entry point the report uses: it delegates to
+`db.export.read_tables` when the database package provides it and otherwise reads the `db.models`
+tables itself. Either way every table of the schema is present (possibly empty) with its columns.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from db import models
+
+TABLES = tuple(t.name for t in models.Base.metadata.sorted_tables)
+
+
+def _read_with_sqlalchemy(url: str) -> dict[str, pd.DataFrame]:
+    from sqlalchemy import select
+
+    from db.session import check_sqlite_location, make_engine, session_scope
+
+    check_sqlite_location(url, create=False)  # a read must not create an empty database
+    engine = make_engine(url)
+    try:
+        with session_scope(engine, read_only=True) as session:
+            conn = session.connection()
+            return {
+                t.name: pd.read_sql(select(t).order_by(*t.primary_key.columns), conn)
+                for t in models.Base.metadata.sorted_tables
+            }
+    finally:
+        engine.dispose()
+
+
+def _complete(tables: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
+    """Every schema table present with every schema column (missing ones, e.g. secrets the
+    export leaves out, as empty columns)."""
+    out = {}
+    for table in models.Base.metadata.sorted_tables:
+        df = tables.get(table.name)
+        df = pd.DataFrame() if df is None else df.reset_index(drop=True)
+        for column in table.columns:
+            if column.name not in df.columns:
+                df[column.name] = pd.Series([None] * len(df), dtype=object)
+        out[table.name] = df
+    return out
+
+
+def load_tables(url: str) -> dict[str, pd.DataFrame]:
+    """Every table of the study database at `url`; ValueError with a one-line reason on failure."""
+    try:
+        from db.export import read_tables  # the database package's export, once it exists
+    except ImportError:
+        read_tables = None
+    try:
+        tables = read_tables(url) if read_tables is not None else _read_with_sqlalchemy(url)
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - driver errors become one clear line
+        raise ValueError(f"cannot read the database {redact_url(url)}: {exc}") from exc
+    return _complete(tables)
+
+
+def redact_url(url: str) -> str:
+    """`url` with any password replaced by ***, for printing in the report."""
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(url).render_as_string(hide_password=True)
+    except Exception:  # noqa: BLE001 - an unparsable URL is shown as given, minus credentials
+        return url.split("@")[-1] if "@" in url else url

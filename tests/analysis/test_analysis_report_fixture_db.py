@@ -1,0 +1,149 @@
+"""The report from a small fixture database with known values: the key numbers appear in it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from analysis.report import build_report
+
+PECAN_ATTEMPTS = [2, 3, 4, 5]
+APREL_ATTEMPTS = [4, 4, 7, 9]
+PECAN_STYLE = [1.0, 2.0, 3.0, 6.0]  # style error of the last real attempt
+APREL_STYLE = [3.0, 5.0, 4.0, 8.0]
+
+
+def _target(kit, n_real: int, last_error: float, status: str = "succeeded"):
+    attempts = [kit.Att(style_error=50.0 + k) for k in range(n_real - 1)]
+    attempts.append(kit.Att(style_error=last_error, success=status == "succeeded"))
+    return kit.Tgt(attempts, status)
+
+
+@pytest.fixture
+def driving_db(make_db, kit):
+    people = []
+    for k in range(4):
+        people.append(kit.Person(
+            code=f"P{k + 1}",
+            targets={
+                "pecan": [_target(kit, PECAN_ATTEMPTS[k], PECAN_STYLE[k])],
+                "aprel": [_target(kit, APREL_ATTEMPTS[k], APREL_STYLE[k])],
+            },
+            answers={"pecan": kit.answers_for("driving", 5 + k % 3),
+                     "aprel": kit.answers_for("driving", 2 + k % 2)},
+            preferred="pecan" if k < 3 else "aprel",
+            simulated=(k == 3),
+        ))
+    # these two must be filtered out: their huge values would move every statistic
+    for code, status, withdrawn in (("W1", "completed", True), ("I1", "in_progress", False)):
+        people.append(kit.Person(
+            code=code,
+            targets={"pecan": [_target(kit, 30, 500.0)], "aprel": [_target(kit, 1, 0.0)]},
+            answers={"pecan": kit.answers_for("driving", 1), "aprel": kit.answers_for("driving", 7)},
+            preferred="aprel", status=status, withdrawn=withdrawn,
+        ))
+    return make_db("driving", ["pecan", "aprel"], people)
+
+
+def test_report_contains_the_paired_statistics(driving_db, tmp_path) -> None:
+    html = build_report(db_url=driving_db, out_dir=tmp_path / "out")
+    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    assert html.name == "report.html" and html.is_file()
+
+    # attempts per target: means (SE) and the paired t-test of pecan - aprel
+    a, b = np.array(PECAN_ATTEMPTS, float), np.array(APREL_ATTEMPTS, float)
+    ref = stats.ttest_rel(a, b)
+    assert f"{a.mean():.2f} ({a.std(ddof=1) / 2:.2f})" in md  # 3.50 (0.65)
+    assert f"{b.mean():.2f} ({b.std(ddof=1) / 2:.2f})" in md  # 6.00 (1.22)
+    assert f"t(3) = {ref.statistic:.2f}" in md  # -3.87
+    assert f"| {ref.pvalue:.3f} |" in md
+    d = a - b
+    assert f"| {d.mean() / d.std(ddof=1):.2f} |" in md  # d_z
+
+    # style error of the LAST real attempt (the earlier 50+ errors must not leak in)
+    s = stats.ttest_rel(PECAN_STYLE, APREL_STYLE)
+    assert f"{np.mean(PECAN_STYLE):.2f} (" in md and f"t(3) = {s.statistic:.2f}" in md
+
+    # filter stated, with the withdrawn and incomplete sessions counted and excluded
+    assert "| driving | 6 | 1 | 1 | 4 | 1 |" in md
+    assert "SIMULATED" in md
+    assert "Withdrawn" in md and "not 'completed'" in md
+
+    # preferences: 3 pecan, 1 aprel (the excluded sessions' answers not counted)
+    assert "| pecan | 3 |" in md and "| aprel | 1 |" in md
+    # practice attempts (99.0 style error, 9 tries) never count
+    assert "99.00" not in md and "9.00 (" not in md
+
+
+def test_report_scales_alpha_and_power(driving_db, tmp_path) -> None:
+    build_report(db_url=driving_db, out_dir=tmp_path / "out")
+    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    # answers_for makes every item of a scale agree, so the scale score is the base value
+    pecan = np.array([5 + k % 3 for k in range(4)], float)
+    aprel = np.array([2 + k % 2 for k in range(4)], float)
+    ref = stats.ttest_rel(pecan, aprel)
+    assert f"| Prefer | {pecan.mean():.2f} ({pecan.std(ddof=1) / 2:.2f})" in md
+    assert f"t(3) = {ref.statistic:.2f}" in md
+    assert "1.00 [1.00, 1.00] (n = 8)" in md  # items agree perfectly: alpha = 1 over 8 forms
+    assert "| Learn |" in md  # driving asks Learn
+    from analysis.power import paired_sample_size
+
+    dz = (pecan - aprel).mean() / (pecan - aprel).std(ddof=1)
+    assert f"| {paired_sample_size(dz).n_required} |" in md
+
+
+def test_report_is_deterministic_and_self_contained(driving_db, tmp_path) -> None:
+    one = build_report(db_url=driving_db, out_dir=tmp_path / "a").read_bytes()
+    two = build_report(db_url=driving_db, out_dir=tmp_path / "b").read_bytes()
+    assert one == two
+    text = one.decode("utf-8")
+    assert "<svg" in text and 'src="http' not in text and "<link" not in text
+    md_a = (tmp_path / "a" / "report.md").read_text(encoding="utf-8")
+    assert md_a == (tmp_path / "b" / "report.md").read_text(encoding="utf-8")
+    assert (tmp_path / "a" / "figures" / "driving_performance.svg").is_file()
+    assert "nan" not in md_a.lower().replace("financ", "")
+
+
+def test_degenerate_study_gives_messages_not_crashes(make_db, kit, tmp_path) -> None:
+    # one participant only, and one with identical attempts for both methods
+    people = [kit.Person(code="A", targets={"pecan": [_target(kit, 3, 1.0)],
+                                             "segma": [_target(kit, 3, 2.0)]},
+                         answers={"pecan": {"easy_pos_1": 5}})]
+    url = make_db("robot", ["pecan", "segma"], people)
+    build_report(db_url=url, out_dir=tmp_path / "out")
+    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    assert "not computed: fewer than 2 complete pairs (n = 1)" in md
+    assert "missing items left out" in md
+    assert "No answers to the final question" in md
+    assert "nan" not in md.lower()
+
+
+def test_benchmark_anova_and_tukey_in_report(tmp_path) -> None:
+    # PlantGrowth as a fake benchmark metric; R: summary(aov(...)) F(2, 27) = 4.846, p = 0.01591;
+    # TukeyHSD trt2-trt1 diff 0.865, p adj 0.0120064
+    weights = [4.17, 5.58, 5.18, 6.11, 4.50, 4.61, 5.17, 4.53, 5.33, 5.14,
+               4.81, 4.17, 4.41, 3.59, 5.87, 3.83, 6.03, 4.89, 4.32, 4.69,
+               6.31, 5.12, 5.54, 5.50, 5.37, 5.29, 4.92, 6.15, 5.80, 5.26]  # fmt: skip
+    groups = ["ctrl"] * 10 + ["trt1"] * 10 + ["trt2"] * 10
+    bench = tmp_path / "results"
+    bench.mkdir()
+    pd.DataFrame({"env": "toy", "method": groups, "run": list(range(10)) * 3, "seed": 0,
+                  "metric": "weight", "value": weights}).to_csv(bench / "toy.csv", index=False)
+    (bench / "broken.csv").write_text("a,b\n1,2\n", encoding="utf-8")
+    build_report(benchmark_dir=bench, out_dir=tmp_path / "out")
+    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    assert "F(2, 27) = 4.85" in md and "| 0.016 |" in md
+    assert "| trt1 | trt2 | 0.8650 | [0.1738, 1.5562] | 0.012 |" in md
+    assert "| ctrl | trt1 | -0.3710 |" in md
+    assert "broken.csv: missing column(s)" in md
+
+
+def test_nothing_given_is_a_clear_error(tmp_path) -> None:
+    with pytest.raises(ValueError, match="nothing to report"):
+        build_report(out_dir=tmp_path)
+    with pytest.raises(ValueError, match="no database at"):
+        build_report(db_url=f"sqlite:///{tmp_path / 'missing.sqlite'}", out_dir=tmp_path)
+    with pytest.raises(ValueError, match="does not exist"):
+        build_report(benchmark_dir=tmp_path / "nope", out_dir=tmp_path)
