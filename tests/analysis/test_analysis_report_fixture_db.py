@@ -147,3 +147,16 @@ def test_nothing_given_is_a_clear_error(tmp_path) -> None:
         build_report(db_url=f"sqlite:///{tmp_path / 'missing.sqlite'}", out_dir=tmp_path)
     with pytest.raises(ValueError, match="does not exist"):
         build_report(benchmark_dir=tmp_path / "nope", out_dir=tmp_path)
+
+
+def test_cli_report_command(driving_db, tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from study.cli import app
+
+    out = tmp_path / "cli"
+    result = CliRunner().invoke(app, ["report", "--db", driving_db, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert (out / "report.html").is_file() and "t(3) = -3.87" in (out / "report.md").read_text()
+    bad = CliRunner().invoke(app, ["report", "--benchmark", str(tmp_path / "nope"), "--out", str(out)])
+    assert bad.exit_code == 1 and "does not exist" in bad.output
