@@ -9,7 +9,7 @@ import numpy as np
 
 def as_feature_vector(x: Any, dim: int, name: str) -> np.ndarray:
     """Return `x` as a finite float vector of length `dim`, or raise ValueError naming `name`."""
-    arr = np.asarray(x, dtype=float)
+    arr = np.array(x, dtype=float)  # a copy: callers may keep it
     if arr.shape != (dim,):
         raise ValueError(f"{name} must have shape ({dim},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -106,7 +106,8 @@ class SamplingBelief:
         """Record that trajectory `preferred` (0: f_a, 1: f_b) was chosen and resample on all answers."""
         a = as_feature_vector(f_a, self.dim, "f_a")
         b = as_feature_vector(f_b, self.dim, "f_b")
-        answer = Answer(a.copy(), b.copy(), check_preferred(preferred))
+        a.flags.writeable = b.flags.writeable = False  # as_feature_vector copied them: freeze the record
+        answer = Answer(a, b, check_preferred(preferred))
         self._answers.append(answer)
         self._differences = np.vstack([self._differences, answer.difference[None, :]])
         self._samples, self.acceptance_rate = self._run_chain(self.mean)

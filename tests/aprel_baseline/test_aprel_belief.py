@@ -133,3 +133,14 @@ def test_long_chain_matches_the_exact_posterior_on_the_circle() -> None:
     weights = np.exp(ll - ll.max())
     exact_mean = (weights[:, None] * grid).sum(axis=0) / weights.sum()
     np.testing.assert_allclose(belief.samples.mean(axis=0), exact_mean, atol=0.05)
+
+
+def test_recorded_answers_are_copies_that_cannot_be_changed() -> None:
+    f_a, f_b = np.array([0.0, 1.0]), np.array([1.0, 0.0])
+    belief = SamplingBelief(2, rng=0)
+    belief.update(f_a, f_b, 0)
+    f_a[0] = 5.0  # the caller's array stays writable and the record does not follow it
+    (answer,) = belief.answers
+    np.testing.assert_array_equal(answer.f_a, [0.0, 1.0])
+    with pytest.raises(ValueError):
+        answer.f_a[0] = 3.0

@@ -75,3 +75,19 @@ def test_bad_input() -> None:
         driving_pool(FakeDataset(bad, ds.task_ids), "highway")
     with pytest.raises(ValueError, match="styles must be finite"):
         driving_pool(ds, "highway").to_features([1.0, 2.0, 3.0])
+
+
+@pytest.mark.slow
+def test_pools_of_the_real_driving_data_set(tmp_path) -> None:
+    from study.datasets.driving import load_or_build_driving_dataset
+
+    ds = load_or_build_driving_dataset(tmp_path / "driving.npz", seed=0)  # ~35 s to build
+    pools = {task: driving_pool(ds, task) for task in ds.tasks}
+    belief = SamplingBelief(2, rng=0)
+    belief._samples = np.tile([0.8, -0.6], (belief.n_samples, 1))  # fast and close
+    shown = learned_behaviour(belief, pools)
+    for task, pool in pools.items():
+        assert pool.features.shape == (176, 2) and len(np.unique(pool.features, axis=0)) == 176
+        np.testing.assert_array_equal(pool.indices, ds.task_indices(task))
+        assert pool.features.min() >= 0.0 and pool.features.max() <= 1.0
+        np.testing.assert_allclose(ds.commanded[shown[task]], [100.0, 10.0])
