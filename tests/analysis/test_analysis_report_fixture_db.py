@@ -160,3 +160,32 @@ def test_cli_report_command(driving_db, tmp_path) -> None:
     assert (out / "report.html").is_file() and "t(3) = -3.87" in (out / "report.md").read_text()
     bad = CliRunner().invoke(app, ["report", "--benchmark", str(tmp_path / "nope"), "--out", str(out)])
     assert bad.exit_code == 1 and "does not exist" in bad.output
+
+
+def test_robot_study_previews_task_error_and_open_targets(make_db, kit, tmp_path) -> None:
+    def tgt(previews: int, reals: int, task_error: float, status: str = "succeeded"):
+        atts = [kit.Att(real=False, style_error=1.0) for _ in range(previews)]
+        atts += [kit.Att(style_error=2.0, task_error=task_error) for _ in range(reals)]
+        return kit.Tgt(atts, status)
+
+    people = []
+    for k in range(3):
+        people.append(kit.Person(
+            code=f"R{k}",
+            targets={
+                # two targets each: per-participant means are averaged over targets first
+                "pecan": [tgt(k, 1, 1.0 + k), tgt(0, 1, 3.0 + k)],
+                "segma": [tgt(2 * k + 1, 2, 4.0), tgt(1, 3, 6.0), tgt(9, 9, 99.0, status="open")],
+            },
+        ))
+    url = make_db("robot", ["pecan", "segma"], people)
+    build_report(db_url=url, out_dir=tmp_path / "out")
+    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    # sim attempts: pecan per participant (k + 0) / 2 -> 0, .5, 1 -> M = 0.50
+    assert "| Sim attempts per target | 0.50 (0.29) |" in md
+    # segma per participant (2k + 1 + 1) / 2 -> 1, 2, 3 -> M = 2.00 (SE 0.58)
+    assert "2.00 (0.58)" in md
+    # task error of the last real attempt (cm): pecan (1+k + 3+k) / 2 -> 2, 3, 4; segma 5
+    assert "| Task error (last attempt) (cm) | 3.00 (0.58) | 5.00 (0.00) |" in md
+    assert "3 target(s) still open in completed sessions were left out." in md
+    assert "99.00" not in md
