@@ -14,10 +14,11 @@ from __future__ import annotations
 import io
 import subprocess
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 from study.envs.driving_scene import (
     FT_TO_M,
@@ -45,6 +46,12 @@ _HW_ROAD_Y = (-LANE_WIDTH_M / 2, 1.5 * LANE_WIDTH_M)
 _IX_ROAD_X = (-1.5 * LANE_WIDTH_M, LANE_WIDTH_M / 2)
 _IX_ROAD_Y = (-LANE_WIDTH_M / 2, 1.5 * LANE_WIDTH_M)
 _DASH_M, _DASH_PERIOD_M = 3.0, 9.0
+
+
+@lru_cache(maxsize=1)
+def _font() -> ImageFont.ImageFont:
+    """Pillow's built-in bitmap font: ~100x faster to draw than the default FreeType one."""
+    return ImageFont.load_default_imagefont()
 
 
 def _palette_image(size: tuple[int, int]) -> Image.Image:
@@ -152,7 +159,7 @@ def _draw_frames(
         if hud:
             d.rectangle([0, 0, size[0], 14], fill=OUTLINE)
             d.text((4, 2), f"{task}  t={tf[k]:4.1f} s  speed {speed[k]:5.1f} km/h  gap {gap[k]:5.1f} ft",
-                   fill=TEXT)
+                   fill=TEXT, font=_font())
         frames.append(img)
     return frames
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -79,9 +80,26 @@ class DrivingTrajectory:
     seed: int = 0
 
 
+@lru_cache(maxsize=1)
+def _vehicle_class():
+    """highway-env's kinematic ``Vehicle`` that keeps the lane it starts in.
+
+    Neither car ever changes lane, so the per-step closest-lane search of ``on_state_update``
+    (three quarters of the simulation time) is skipped; the kinematics are unchanged.
+    """
+    from highway_env.vehicle.kinematics import Vehicle
+
+    class LaneKeepingVehicle(Vehicle):
+        def on_state_update(self) -> None:
+            pass
+
+    return LaneKeepingVehicle
+
+
 def _highway_road():
     from highway_env.road.road import Road, RoadNetwork
-    from highway_env.vehicle.kinematics import Vehicle
+
+    Vehicle = _vehicle_class()
 
     net = RoadNetwork.straight_road_network(
         lanes=2, start=-50.0, length=HIGHWAY_LENGTH_M, speed_limit=100 * KMH_TO_MS
@@ -119,7 +137,8 @@ def intersection_network():
 
 def _intersection_road():
     from highway_env.road.road import Road
-    from highway_env.vehicle.kinematics import Vehicle
+
+    Vehicle = _vehicle_class()
 
     road = Road(network=intersection_network(), np_random=np.random.RandomState(0))
     h_auto, h_other = HEADINGS_RAD["intersection"]

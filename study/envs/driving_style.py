@@ -2,11 +2,14 @@
 
 Works for generated and for decoded (model-output, noisy, possibly resampled) trajectories:
 
-1. both cars' positions are lightly smoothed by a centred moving average over about
+1. a coarse trajectory (``dt`` > ``FINE_DT_S``, e.g. one resampled to 30 steps) is first linearly
+   interpolated to a step of at most ``FINE_DT_S``: this changes no finite-difference speed, and it
+   recovers the closest approach of a car that passes between two samples;
+2. both cars' positions are lightly smoothed by a centred moving average over about
    ``SMOOTHING_S`` seconds (an odd number of samples; none when ``dt`` is that coarse already);
    only the fully covered samples are kept, so a straight constant-speed segment is unchanged;
-2. max speed = the largest forward-difference speed ``|p[k+1] - p[k]| / dt`` of the auto car;
-3. min gap = the smallest Euclidean distance between the nearest points of the two cars'
+3. max speed = the largest forward-difference speed ``|p[k+1] - p[k]| / dt`` of the auto car;
+4. min gap = the smallest Euclidean distance between the nearest points of the two cars'
    rectangles (``driving_scene.bumper_distance_m``; lengths and headings fixed by the task).
 
 The scripted driver holds its max speed and its gap for seconds, so smoothing does not bias
@@ -27,7 +30,18 @@ from study.envs.driving_scene import (
     check_task,
 )
 
-SMOOTHING_S = 0.6
+SMOOTHING_S = 1.0
+FINE_DT_S = 0.2
+
+
+def _refine(states: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
+    """Linearly interpolate to a time step of at most ``FINE_DT_S`` (unchanged if already fine)."""
+    k = int(np.ceil(dt / FINE_DT_S - 1e-9))
+    if k <= 1:
+        return states, dt
+    t = np.arange(states.shape[0], dtype=np.float64)
+    tf = np.arange((states.shape[0] - 1) * k + 1) / k
+    return np.stack([np.interp(tf, t, states[:, j]) for j in range(4)], axis=1), dt / k
 
 
 def smoothing_window(dt: float, n_steps: int) -> int:
@@ -55,7 +69,7 @@ def measure_style(states: np.ndarray, task: str, dt: float) -> tuple[float, floa
     """
     check_task(task)
     dt = check_dt(dt)
-    arr = check_states(states, dt)
+    arr, dt = _refine(check_states(states, dt), dt)
     smooth = _smooth(arr, smoothing_window(dt, arr.shape[0]))
     step_m = np.linalg.norm(np.diff(smooth[:, 0:2], axis=0), axis=1)
     max_speed_kmh = float(step_m.max() / dt / KMH_TO_MS)
