@@ -588,12 +588,14 @@ def record_attempt(
                     )
                 return _record(earlier, _real_count(s, earlier.target_id), duplicate=True)
         target = _open_target(s, target_id)
-        real = _real_count(s, target.id)
+        last, real = s.execute(
+            select(func.max(Attempt.number), func.count().filter(Attempt.is_real.is_(True)))
+            .where(Attempt.target_id == target.id)
+        ).one()
         if is_real and target.attempt_limit is not None and real >= target.attempt_limit:
             raise ValueError(
                 f"target {target_id} has used all {target.attempt_limit} real attempts"
             )
-        last = s.scalar(select(func.max(Attempt.number)).where(Attempt.target_id == target.id))
         row = Attempt(target_id=target.id, number=(last or 0) + 1, **values)
         row.outcomes = [
             AttemptOutcome(task=o.task, achieved_style_1=o.style_1, achieved_style_2=o.style_2,

@@ -84,6 +84,9 @@ def check_sqlite_location(url: str | URL, create: bool) -> None:
                 f"no database at {path}; create it with `pecan-study db init --url ...`"
             )
         return
+    blocker = next((p for p in [path.parent, *path.parent.parents] if p.exists()), None)
+    if blocker is not None and not blocker.is_dir():
+        raise ValueError(f"cannot create the database folder {path.parent}: {blocker} is a file")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -225,7 +228,9 @@ def init_db(url: str | URL) -> Engine:
         command.upgrade(alembic_config(engine), "head")
     except OperationalError as exc:
         engine.dispose()
-        raise ValueError(f"cannot open database {describe_url(url)}: {exc.orig}") from None
+        raise ValueError(
+            f"cannot open database {describe_url(url)}: {one_line(exc.orig)}"
+        ) from None
     return engine
 
 
@@ -237,13 +242,20 @@ def open_existing(url: str | URL) -> Engine:
         rev = current_revision(engine)
     except OperationalError as exc:
         engine.dispose()
-        raise ValueError(f"cannot open database {describe_url(url)}: {exc.orig}") from None
+        raise ValueError(
+            f"cannot open database {describe_url(url)}: {one_line(exc.orig)}"
+        ) from None
     if rev is None or "participants" not in inspect(engine).get_table_names():
         engine.dispose()
         raise ValueError(
             f"database {describe_url(url)} has no study schema; run `pecan-study db init`"
         )
     return engine
+
+
+def one_line(error: object) -> str:
+    """An error message on one line (drivers add hints on further lines)."""
+    return " ".join(str(error).split())
 
 
 def describe_url(url: str | URL) -> str:

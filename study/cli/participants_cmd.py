@@ -1,9 +1,97 @@
-"""`pecan-study` commands of this group (filled in by the issue that owns it)."""
+"""`pecan-study participants add|list|withdraw`: enroll pseudonymous participants."""
 
 from __future__ import annotations
 
+from typing import Annotated, Optional
+
 import typer
+
+from study.cli.db_cmd import UrlOption, db_errors, resolve_url
+
+
+def add(
+    code: Annotated[str, typer.Argument(help="Pseudonymous participant code, e.g. P07.")],
+    study: Annotated[str, typer.Option("--study", help="Study id: robot, driving or followup.")],
+    url: UrlOption = None,
+    seed: Annotated[
+        Optional[int],
+        typer.Option(help="Seed of the session's random draws; default: derived from the code."),
+    ] = None,
+) -> None:
+    """Register a participant in a study and print the counterbalanced condition order."""
+    from db.repository import ensure_study, register_participant
+    from db.session import init_db
+    from study.protocols import load_protocol_data
+
+    with db_errors():
+        protocol = load_protocol_data(study)  # unknown study: lists the valid ids
+        engine = init_db(resolve_url(url))
+        try:
+            ensure_study(engine, study, str(protocol.get("title") or study), protocol["conditions"])
+            reg = register_participant(engine, code, study, seed=seed)
+        finally:
+            engine.dispose()
+    order = " -> ".join(reg.condition_order)
+    typer.echo(f"registered {reg.code} in {reg.study_id} (session {reg.session_id}, seed {reg.seed})")
+    typer.echo(f"condition order {reg.order_index}: {order}")
+    typer.echo(f"resume token: {reg.token}")
+
+
+def list_(
+    study: Annotated[Optional[str], typer.Option("--study", help="Only this study.")] = None,
+    url: UrlOption = None,
+) -> None:
+    """List enrolled participants with their condition order and status."""
+    from db.repository import list_sessions
+    from db.session import open_existing
+
+    with db_errors():
+        engine = open_existing(resolve_url(url))
+        try:
+            sessions = list_sessions(engine, study)
+        finally:
+            engine.dispose()
+    if not sessions:
+        typer.echo("no participants" + (f" in study {study}" if study else ""))
+        return
+    rows = [("code", "study", "#", "order", "status", "enrolled (UTC)")]
+    rows += [
+        (
+            s.participant.code + (" (sim)" if s.simulated else ""),
+            s.study_id,
+            str(s.enrollment_index),
+            f"{s.order_index}: {' -> '.join(s.condition_order)}",
+            s.status,
+            s.created_at.strftime("%Y-%m-%d %H:%M"),
+        )
+        for s in sessions
+    ]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        typer.echo("  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip())
+
+
+def withdraw(
+    code: Annotated[str, typer.Argument(help="Participant code.")],
+    url: UrlOption = None,
+) -> None:
+    """Mark a participant withdrawn: rows are kept, later orders rebalance without them."""
+    from db.repository import withdraw_participant
+    from db.session import open_existing
+
+    with db_errors():
+        engine = open_existing(resolve_url(url))
+        try:
+            withdraw_participant(engine, code)
+        finally:
+            engine.dispose()
+    typer.echo(f"withdrew {code}")
 
 
 def register(app: typer.Typer) -> None:
-    """Add this group's commands to the main app."""
+    """Add the `participants` command group to the main app."""
+    group = typer.Typer(help="Enroll and list pseudonymous participants.", no_args_is_help=True)
+    group.command("add")(add)
+    group.command("list")(list_)
+    group.command("withdraw")(withdraw)
+    app.add_typer(group, name="participants")

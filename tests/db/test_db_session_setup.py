@@ -1,0 +1,89 @@
+"""Engines, pragmas, migrations and URL handling."""
+
+from __future__ import annotations
+
+import pytest
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from sqlalchemy import inspect, text
+
+from db.models import Base
+from db.session import (
+    current_revision,
+    default_url,
+    head_revision,
+    init_db,
+    make_engine,
+    open_existing,
+    parse_url,
+    session_scope,
+)
+
+
+def test_default_url_reads_env(monkeypatch) -> None:
+    monkeypatch.delenv("PECAN_STUDY_DB_URL", raising=False)
+    assert default_url() == "sqlite:///data/study.sqlite"
+    monkeypatch.setenv("PECAN_STUDY_DB_URL", "postgresql+psycopg://u@h/db")
+    assert default_url() == "postgresql+psycopg://u@h/db"
+
+
+def test_plain_postgresql_url_uses_psycopg() -> None:
+    assert parse_url("postgresql://u@h:5/db").drivername == "postgresql+psycopg"
+    with pytest.raises(ValueError, match="unsupported database 'mysql'"):
+        parse_url("mysql://u@h/db")
+    with pytest.raises(ValueError, match="malformed database URL"):
+        parse_url("not a url")
+
+
+def test_sqlite_pragmas(tmp_path) -> None:
+    engine = make_engine(f"sqlite:///{tmp_path / 'p.sqlite'}")
+    with engine.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+        assert conn.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
+        assert conn.exec_driver_sql("PRAGMA busy_timeout").scalar() == 30000
+        assert conn.exec_driver_sql("PRAGMA synchronous").scalar() == 2  # FULL
+    engine.dispose()
+
+
+def test_migrations_match_the_models(engine) -> None:
+    assert current_revision(engine) == head_revision()
+    with engine.connect() as conn:
+        diff = compare_metadata(MigrationContext.configure(conn, opts={"compare_type": True}),
+                                Base.metadata)
+    assert diff == []
+    assert set(inspect(engine).get_table_names()) >= {t.name for t in Base.metadata.sorted_tables}
+
+
+def test_init_db_is_idempotent_and_works_from_any_cwd(db_url, tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    init_db(db_url).dispose()
+    engine = init_db(db_url)
+    assert current_revision(engine) == head_revision()
+    engine.dispose()
+
+
+def test_session_scope_rolls_back_on_error(engine) -> None:
+    with pytest.raises(RuntimeError):
+        with session_scope(engine) as s:
+            s.execute(text("INSERT INTO studies (id, title, conditions, protocol_version, created_at)"
+                           " VALUES ('x', 'x', '[]', '1', CURRENT_TIMESTAMP)"))
+            raise RuntimeError("boom")
+    with session_scope(engine, read_only=True) as s:
+        assert s.execute(text("SELECT count(*) FROM studies")).scalar() == 0
+
+
+def test_unwritable_or_missing_sqlite_paths_are_named(tmp_path) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    with pytest.raises(ValueError, match="cannot create the database folder"):
+        init_db(f"sqlite:///{blocker / 'sub' / 'db.sqlite'}")
+    with pytest.raises(ValueError, match="no database at"):
+        open_existing(f"sqlite:///{tmp_path / 'missing.sqlite'}")
+    assert not (tmp_path / "missing.sqlite").exists()
+
+
+def test_open_existing_refuses_an_uninitialised_database(tmp_path) -> None:
+    path = tmp_path / "empty.sqlite"
+    make_engine(f"sqlite:///{path}").connect().close()
+    with pytest.raises(ValueError, match="no study schema"):
+        open_existing(f"sqlite:///{path}")
