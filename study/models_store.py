@@ -7,6 +7,7 @@
   `build_robot_dataset(code)` (3 tasks, style_dim 1), cached in `<models dir>/robot/<code>/`.
 
 The models directory is `$PECAN_STUDY_MODELS_DIR`, else `data/models` under the project root.
+`PECAN_STUDY_FAKE_MODELS=1` swaps in the tiny fakes of `study.engine.fakes` (dry runs, tests).
 Progress callbacks get `(fraction in [0, 1], message)`.
 """
 
@@ -192,8 +193,21 @@ def load_resources(protocol: Any, code: str) -> DrivingResources | RobotResource
     key = ("robot", code) if protocol.domain == "robot" else ("driving", "")
     with _LOCK:
         if key not in _CACHE:
-            _CACHE[key] = load_robot_resources(code) if protocol.domain == "robot" else load_driving_resources()
+            if os.environ.get("PECAN_STUDY_FAKE_MODELS") == "1":
+                _CACHE[key] = _fake_resources(protocol.domain)
+            elif protocol.domain == "robot":
+                _CACHE[key] = load_robot_resources(code)
+            else:
+                _CACHE[key] = load_driving_resources()
         return _CACHE[key]
+
+
+def _fake_resources(domain: str) -> DrivingResources | RobotResources:
+    """PECAN_STUDY_FAKE_MODELS=1: tiny stand-in models (study.engine.fakes) for dry runs and the
+    browser tests; never for a real session."""
+    from study.engine import fakes
+
+    return fakes.fake_robot_resources() if domain == "robot" else fakes.fake_driving_resources(grid=(8, 6))
 
 
 def clear_cache() -> None:

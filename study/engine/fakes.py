@@ -20,6 +20,18 @@ ROBOT_TASKS = ("handover_plate", "place_cup", "pour_coffee")
 T_STEPS = 6
 
 
+def fake_gif(*_args: object) -> bytes:
+    """A tiny two-frame GIF standing in for a rendered animation."""
+    import io
+
+    from PIL import Image
+
+    frames = [Image.new("P", (64, 32), color=c) for c in (1, 2)]
+    buf = io.BytesIO()
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=200, loop=0)
+    return buf.getvalue()
+
+
 def _states(speed: float, gap: float) -> np.ndarray:
     s = np.zeros((T_STEPS, 4))
     s[:, 0] = np.linspace(0.0, 1.0, T_STEPS)
@@ -59,8 +71,9 @@ class FakeDataset:
     dt: float = 0.1
 
 
-def fake_driving_dataset() -> FakeDataset:
-    speeds, gaps = np.linspace(40, 100, 16), np.linspace(10, 30, 11)
+def fake_driving_dataset(grid: tuple[int, int] = (16, 11)) -> FakeDataset:
+    """`grid` = (number of speeds, number of gaps); the paper's pool is 16 × 11 = 176 styles."""
+    speeds, gaps = np.linspace(40, 100, grid[0]), np.linspace(10, 30, grid[1])
     grid = np.array([(s, g) for s in speeds for g in gaps])
     styles = np.concatenate([grid, grid])
     states = np.stack([_states(s, g) for s, g in styles])
@@ -68,17 +81,19 @@ def fake_driving_dataset() -> FakeDataset:
     return FakeDataset(states, styles.copy(), styles.copy(), task_ids)
 
 
-def fake_driving_resources(with_pools: bool = True) -> DrivingResources:
-    """Driving resources with the fake model for `pecan` and real APReL pools on the fake grid."""
+def fake_driving_resources(with_pools: bool = True, grid: tuple[int, int] = (16, 11)) -> DrivingResources:
+    """Driving resources with the fake model for `pecan` and real APReL pools on the fake grid
+    (a smaller `grid` makes query selection much faster in tests)."""
     from study.preference import driving_pool, learned_behaviour
 
-    ds = fake_driving_dataset()
+    ds = fake_driving_dataset(grid)
     pools = {t: driving_pool(ds, t) for t in DRIVING_TASKS} if with_pools else None
     corners = np.array([(40, 10), (40, 30), (100, 10), (100, 30)], dtype=float)
     return DrivingResources(
         models={"pecan": LoadedModel(FakeDrivingModel(), {"highway": 0, "intersection": 1})},
         measure=fake_driving_measure, dt=ds.dt, demo_styles=corners, pools=pools,
         dataset_states=ds.states, dataset_styles=ds.measured, learned_behaviour=learned_behaviour,
+        render=fake_gif,
     )
 
 
@@ -123,4 +138,5 @@ def fake_robot_resources() -> RobotResources:
         backend=FakeBackend(),
         style_range=lambda task: (5.0, 35.0),
         demo_styles={t: np.array([5.0, 35.0]) for t in ROBOT_TASKS},
+        render=fake_gif,
     )

@@ -49,6 +49,8 @@ class DrivingResources:
     learned_behaviour: Optional[Callable[[Any, dict[str, Any]], dict[str, int]]] = None
     speed_range: tuple[float, float] = (40.0, 100.0)
     gap_range: tuple[float, float] = (10.0, 30.0)
+    # render(states, task, dt) -> GIF bytes; None: study.envs.driving.render_trajectory
+    render: Optional[Callable[[np.ndarray, str, float], bytes]] = None
 
 
 @dataclass
@@ -65,3 +67,5 @@ class RobotResources:
     backend: Any
     style_range: Callable[[str], tuple[float, float]]
     demo_styles: dict[str, np.ndarray] = field(default_factory=dict)
+    # render(joint_path, task) -> GIF bytes; None: study.envs.robot.render_path
+    render: Optional[Callable[[np.ndarray, str], bytes]] = None

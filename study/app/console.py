@@ -1,0 +1,205 @@
+"""The experimenter console (password-protected): participants, models, live progress, data."""
+
+from __future__ import annotations
+
+import io
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Optional
+
+import pandas as pd
+import streamlit as st
+from sqlalchemy import func, select
+
+from db import models as m
+from db import repository as repo
+from db.session import session_scope
+from study import models_store
+from study.app import auth, context
+from study.engine import EngineError, SessionEngine
+from study.protocols import available_protocols, load_protocol
+
+
+def login() -> bool:
+    """Ask for the password; True once the experimenter is logged in."""
+    if st.session_state.get("admin"):
+        return True
+    st.title("Experimenter console")
+    with st.form("login"):
+        pw = st.text_input("Password", type="password", key="admin_pw")
+        ok = st.form_submit_button("Log in")
+    if ok:
+        if auth.check_password(pw):
+            st.session_state["admin"] = True
+            repo.log_event(context.db_engine(), "console_login")
+            st.rerun()
+        st.error("Wrong password.")
+        repo.log_event(context.db_engine(), "error", "console login refused", payload={"reason": "bad_password"})
+    return False
+
+
+def progress_table(study_id: str) -> pd.DataFrame:
+    """One row per session: code, order, status, current step, real attempts, targets done."""
+    eng = context.db_engine()
+    with session_scope(eng, read_only=True) as s:
+        attempts = dict(s.execute(
+            select(m.Block.session_id, func.count(m.Attempt.id)).join(m.Target, m.Target.block_id == m.Block.id)
+            .join(m.Attempt, m.Attempt.target_id == m.Target.id).where(m.Attempt.is_real.is_(True)).group_by(m.Block.session_id)
+        ).all())
+        done = dict(s.execute(
+            select(m.Block.session_id, func.count(m.Target.id)).join(m.Target, m.Target.block_id == m.Block.id)
+            .where(m.Target.status != "open", m.Block.kind == "test").group_by(m.Block.session_id)
+        ).all())
+    rows = []
+    for sess in repo.list_sessions(eng, study_id):
+        rows.append({
+            "code": sess.participant.code, "order": " → ".join(sess.condition_order), "status": sess.status,
+            "withdrawn": sess.participant.withdrawn, "step": sess.current_step or "", "real attempts": attempts.get(sess.id, 0),
+            "targets done": done.get(sess.id, 0), "simulated": sess.simulated,
+        })
+    return pd.DataFrame(rows)
+
+
+def participant_link(token: str) -> str:
+    """The absolute participant URL for this server (relative when the URL is unknown)."""
+    base = ""
+    try:
+        base = (st.context.url or "").split("?")[0]
+    except Exception:
+        base = ""
+    return f"{base}?token={token}"
+
+
+def register(study_id: str) -> None:
+    with st.form("register", clear_on_submit=True):
+        code = st.text_input("New participant code (pseudonymous, e.g. P07)", key="new_code")
+        ok = st.form_submit_button("Register")
+    if ok:
+        try:
+            reg = repo.register_participant(context.db_engine(), code.strip(), study_id)
+        except ValueError as exc:
+            st.error(str(exc))
+            repo.log_event(context.db_engine(), "error", str(exc), payload={"reason": "register"})
+            return
+        st.success(f"Registered {reg.code}: order {' → '.join(reg.condition_order)}")
+
+
+def prepare_models(study_id: str, code: str) -> None:
+    """Train (robot: per participant) or check (driving: cached once) the models, with a progress bar."""
+    protocol = load_protocol(study_id)
+    ready = models_store.robot_models_ready(code) if protocol.domain == "robot" else models_store.driving_model_path().is_file()
+    st.markdown(f"Models: **{'ready' if ready else 'not prepared'}**")
+    if st.button("Prepare models" if not ready else "Retrain models", key=f"prep-{code}"):
+        bar = st.progress(0.0, text="starting")
+
+        def progress(frac: float, msg: str) -> None:
+            bar.progress(max(0.0, min(1.0, frac)), text=msg)
+
+        try:
+            if protocol.domain == "robot":
+                models_store.prepare_robot_models(code, progress)
+            else:
+                models_store.ensure_driving_model(progress, force=ready)
+                models_store.clear_cache()
+        except Exception as exc:
+            st.error(f"Model preparation failed: {exc}")
+            repo.log_event(context.db_engine(), "error", f"model preparation failed: {exc}", payload={"reason": "models", "code": code})
+            return
+        repo.log_event(context.db_engine(), "models_prepared", code)
+        st.success("Models ready.")
+
+
+def participant_panel(study_id: str, code: str) -> None:
+    eng = context.db_engine()
+    sess = next((s for s in repo.list_sessions(eng, study_id) if s.participant.code == code), None)
+    if sess is None:
+        st.warning(f"{code} is not registered in this study.")
+        return
+    st.markdown(f"**{code}** — order: {' → '.join(sess.condition_order)} · status: {sess.status} · step: {sess.current_step or '—'}")
+    link = participant_link(sess.token)
+    st.markdown("Participant link (open it on the participant's screen):")
+    st.code(link, language=None)
+    st.link_button("Start the session (open participant view)", link)
+    prepare_models(study_id, code)
+    c1, c2, c3 = st.columns(3)
+    if c1.button("Skip practice", key=f"skip-{code}"):
+        try:
+            SessionEngine.open(eng, sess.token).skip_practice()
+            st.success("Practice skipped.")
+        except EngineError as exc:
+            st.error(str(exc))
+    if c2.button("Mark withdrawn", key=f"wd-{code}"):
+        repo.withdraw_participant(eng, code)
+        repo.log_event(eng, "withdraw", code, session_id=sess.id)
+        st.success(f"{code} withdrawn (kept, excluded from analysis).")
+    confirm = c3.checkbox(f"Yes, delete all data of {code}", key=f"delc-{code}")
+    if c3.button("Delete data", disabled=not confirm, key=f"del-{code}"):
+        repo.delete_participant(eng, code)
+        repo.log_event(eng, "delete", code)
+        st.success(f"All data of {code} deleted.")
+
+
+def data_tools() -> None:
+    url = context.db_url()
+    c1, c2 = st.columns(2)
+    if c1.button("Export CSV", key="export"):
+        from db.export import export_csv
+
+        with tempfile.TemporaryDirectory() as tmp:
+            paths = export_csv(url, tmp)
+            buf = io.BytesIO()
+            with zipfile.ZipFile(buf, "w") as z:
+                for p in paths:
+                    z.write(p, Path(p).name)
+        st.session_state["export_zip"] = buf.getvalue()
+        repo.log_event(context.db_engine(), "export", f"{len(paths)} files")
+    if "export_zip" in st.session_state:
+        c1.download_button("Download export (zip)", st.session_state["export_zip"], "pecan_study_export.zip", key="export_dl")
+    if c2.button("Build report", key="report"):
+        try:
+            from analysis.report import build_report
+
+            out = Path(tempfile.mkdtemp(prefix="pecan_report_"))
+            html = build_report(db_url=url, out_dir=out)
+            st.session_state["report_html"] = Path(html).read_bytes()
+            repo.log_event(context.db_engine(), "report", str(html))
+        except Exception as exc:
+            st.error(f"The report could not be built: {exc}")
+            repo.log_event(context.db_engine(), "error", f"report failed: {exc}", payload={"reason": "report"})
+    if "report_html" in st.session_state:
+        c2.download_button("Download report (HTML)", st.session_state["report_html"], "report.html", key="report_dl")
+
+
+def render() -> None:
+    if not login():
+        return
+    st.title("Experimenter console")
+    study_id = st.selectbox("Study", available_protocols(), key="study")
+    protocol = load_protocol(study_id)
+    if st.session_state.get("ensured") != study_id:
+        repo.ensure_study(context.db_engine(), protocol.id, protocol.title, protocol.conditions)
+        st.session_state["ensured"] = study_id
+    st.caption(protocol.title)
+    tab_p, tab_live, tab_data = st.tabs(["Participants", "Live progress", "Data"])
+    with tab_p:
+        register(study_id)
+        table = progress_table(study_id)
+        codes = list(table["code"]) if len(table) else []
+        code: Optional[str] = st.selectbox("Participant", codes, index=len(codes) - 1 if codes else None, key="pick")
+        if code:
+            participant_panel(study_id, code)
+    with tab_live:
+        live(study_id)
+    with tab_data:
+        data_tools()
+
+
+@st.fragment(run_every=5)
+def live(study_id: str) -> None:
+    """Sessions of the study, refreshed every 5 s."""
+    table = progress_table(study_id)
+    if len(table):
+        st.dataframe(table, hide_index=True)
+    else:
+        st.info("No participants yet.")

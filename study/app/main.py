@@ -1,0 +1,33 @@
+"""Entry point: `streamlit run study/app/main.py`. With `?token=…` the participant's session, else
+the experimenter console."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:  # `streamlit run` puts only this folder on the path
+    sys.path.insert(0, str(ROOT))
+os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+
+import streamlit as st  # noqa: E402
+
+from study.app import auth, console, participant  # noqa: E402
+
+
+@st.cache_resource(show_spinner=False)
+def _first_start() -> bool:
+    """Generate and print the experimenter password once per installation."""
+    auth.ensure_password()
+    return True
+
+
+st.set_page_config(page_title="Robot behaviour study", layout="wide")
+_first_start()
+token = st.query_params.get("token")
+if token:
+    participant.render(token)
+else:
+    console.render()

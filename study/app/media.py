@@ -1,0 +1,63 @@
+"""Animations for the pages: rendered through the resources' renderer, cached, failures shown."""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any, Callable, Optional
+
+import numpy as np
+import streamlit as st
+
+_CACHE_MAX = 256
+_cache: dict[str, bytes] = {}
+
+
+def _key(kind: str, states: np.ndarray, task: str) -> str:
+    arr = np.ascontiguousarray(np.asarray(states, dtype=np.float64))
+    return f"{kind}:{task}:{hashlib.sha1(arr.tobytes()).hexdigest()}"
+
+
+def driving_gif(res: Any, states: np.ndarray, task: str) -> bytes:
+    """GIF of a driving trajectory (ValueError from the renderer propagates)."""
+    key = _key("drive", states, task)
+    if key not in _cache:
+        render: Callable = res.render
+        if render is None:
+            from study.envs.driving import render_trajectory
+
+            _cache[key] = render_trajectory(states, task, res.dt, fmt="gif")
+        else:
+            _cache[key] = render(states, task, res.dt)
+        if len(_cache) > _CACHE_MAX:
+            _cache.pop(next(iter(_cache)))
+    return _cache[key]
+
+
+def robot_gif(res: Any, path: np.ndarray, task: str) -> bytes:
+    """GIF of a robot joint path."""
+    key = _key("robot", path, task)
+    if key not in _cache:
+        if res.render is None:
+            from study.envs.robot import render_path
+
+            _cache[key] = render_path(path, task, fmt="gif")
+        else:
+            _cache[key] = res.render(path, task)
+        if len(_cache) > _CACHE_MAX:
+            _cache.pop(next(iter(_cache)))
+    return _cache[key]
+
+
+def show(make: Callable[[], bytes], caption: str, eng: Optional[Any] = None, width: Optional[int] = None) -> None:
+    """Show an animation; a rendering failure gives a message on the page and an event."""
+    try:
+        data = make()
+    except Exception as exc:  # the renderer refuses implausible states with ValueError
+        st.warning(f"{caption}: the animation could not be shown ({exc}). Your answer was recorded.")
+        if eng is not None:
+            eng.log("error", f"rendering failed: {exc}", reason="render", caption=caption)
+        return
+    if width:
+        st.image(data, caption=caption, width=width)
+    else:
+        st.image(data, caption=caption)

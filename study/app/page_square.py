@@ -1,0 +1,55 @@
+"""PECAN with a 2D canonical space (driving): click the square, watch both tasks."""
+
+from __future__ import annotations
+
+import datetime as dt
+
+import streamlit as st
+
+from study.app import media, results
+from study.app.square import show_square
+from study.engine import SessionEngine, Step
+
+CORNER_NAMES = {(-1.0, 1.0): "top left", (1.0, 1.0): "top right", (-1.0, -1.0): "bottom left", (1.0, -1.0): "bottom right"}
+
+
+def click_key(eng: SessionEngine, target_id: int, n: int) -> str:
+    """Action key of the n-th click on a target: a repeated event of the same page records once."""
+    return f"s{eng.session_id}:t{target_id}:n{n}:click"
+
+
+def corners(eng: SessionEngine, step: Step, expanded: bool) -> None:
+    with st.expander("What the corners of the square do", expanded=expanded):
+        data = eng.corners(step.method)
+        for z in ((-1.0, 1.0), (1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)):
+            st.markdown(f"*Corner {CORNER_NAMES[z]}*")
+            cols = st.columns(len(data[z]))
+            for col, (task, (states, _style)) in zip(cols, data[z].items()):
+                with col:
+                    media.show(lambda s=states, t=task: media.driving_gif(eng.resources, s, t), results.NICE.get(task, task), eng)
+
+
+def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
+    t = step.target
+    results.flash(eng, t.target_id)
+    corners(eng, step, expanded=not t.history)
+    n = len(t.history)
+    key = f"sq-{t.target_id}-{n}"
+    left, right = st.columns([1, 1.2])
+    with left:
+        st.markdown("Click anywhere in the square.")
+        z = show_square(key, [(a.latent[0], a.latent[1]) for a in t.history])
+        z = z or st.session_state.pop(f"{key}-inject", None)  # tests inject clicks here
+    if z is not None and not st.session_state.get(f"{key}-done"):
+        st.session_state[f"{key}-done"] = True
+        result = eng.click(z, action_key=click_key(eng, t.target_id, n), shown_at=shown_at)
+        results.remember(t.target_id, result)
+        st.rerun()
+    with right:
+        last = results.current(t.target_id)
+        if last is not None:
+            results.show_driving(eng, last.trajectories, last.outcomes, f"Your click {last.number}")
+        elif t.history:
+            st.markdown(f"**Your click {t.history[-1].number}**")
+            for o in t.history[-1].outcomes:
+                st.markdown(results.outcome_text(o))

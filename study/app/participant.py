@@ -1,0 +1,99 @@
+"""The participant side: one page per engine step, resumed from the database via `?token=`."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import streamlit as st
+
+from study.app import context, page_queries, page_slider, page_square, pages_fixed
+from study.engine import EngineError, SessionEngine, Step
+
+
+def get_engine(token: str) -> Optional[SessionEngine]:
+    """The session engine of `token`, kept in this browser session (None + message if refused)."""
+    cached = st.session_state.get("engine")
+    if cached is not None and st.session_state.get("engine_token") == token:
+        return cached
+    try:
+        eng = SessionEngine.open(context.db_engine(), token)
+    except EngineError as exc:
+        st.error(str(exc))
+        return None
+    st.session_state["engine"], st.session_state["engine_token"] = eng, token
+    return eng
+
+
+def shown_at(step: Step) -> object:
+    """When the current page (step + attempts so far) was first displayed: the decision-time origin."""
+    n = len(step.target.history) if step.target else 0
+    key = f"shown:{step.id}:{n}"
+    if key not in st.session_state:
+        st.session_state[key] = context.now()
+    return st.session_state[key]
+
+
+def render(token: str) -> None:
+    """Show the participant's current step."""
+    eng = get_engine(token)
+    if eng is None:
+        return
+    try:
+        step = eng.step()
+    except EngineError as exc:
+        st.error(str(exc))
+        return
+    if st.session_state.get("last_logged_step") != step.id:
+        eng.log("page_shown", step.id)
+        st.session_state["last_logged_step"] = step.id
+    when = shown_at(step)
+    pages = {
+        "consent": pages_fixed.consent, "instructions": pages_fixed.instructions,
+        "questionnaire": pages_fixed.questionnaire, "final": pages_fixed.final,
+        "done": pages_fixed.done, "withdrawn": pages_fixed.withdrawn,
+    }
+    try:
+        if step.kind == "target":
+            header(step)
+            {"square": page_square.render, "slider": page_slider.render, "queries": page_queries.render}[
+                step.target.interface](eng, step, when)
+        else:
+            pages[step.kind](eng, step)
+    except EngineError as exc:  # already logged by the engine; progress untouched
+        st.error(str(exc))
+
+
+def header(step: Step) -> None:
+    """Title, target, attempts and (in practice) the remaining time."""
+    t = step.target
+    if t.block_kind == "practice":
+        st.subheader(f"{step.label}: practice")
+        practice_timer(t.practice_remaining_s)
+    else:
+        st.subheader(f"{step.label}: target {t.index + 1} of {t.n_targets}")
+    if len(t.style) == 2:
+        where = "in both tasks" if t.task is None else f"in {t.task}"
+        st.markdown(
+            f"**Target** {where}: maximum speed **{t.style[0]:.0f} km/h** (±{t.tolerance[0]:.0f}) and "
+            f"minimum distance to the other car **{t.style[1]:.0f} ft** (±{t.tolerance[1]:.0f})."
+        )
+    else:
+        st.markdown(f"**Target** in *{t.task.replace('_', ' ')}*: keep **{t.style[0]:.1f} cm** from you (±{t.tolerance[0]:.0f} cm).")
+    if t.limit is not None:
+        st.caption(f"Attempts used: {t.real_attempts} of {t.limit}" + (f" · previews: {t.previews}" if t.preview_allowed else ""))
+
+
+def practice_timer(remaining: Optional[float]) -> None:
+    """A countdown that refreshes every few seconds and moves on when the time is up."""
+
+    @st.fragment(run_every=5)
+    def _tick() -> None:
+        start = st.session_state.setdefault("practice_clock", (context.now(), remaining or 0.0))
+        if abs(start[1] - (remaining or 0.0)) > 10:  # a new practice block (or a resumed one)
+            start = st.session_state["practice_clock"] = (context.now(), remaining or 0.0)
+        left = start[1] - (context.now() - start[0]).total_seconds()
+        if left <= 0:
+            st.rerun(scope="app")
+        st.progress(max(0.0, min(1.0, left / 600.0)), text=f"Practice time left: {int(left // 60)}:{int(left % 60):02d}")
+
+    _tick()
