@@ -27,6 +27,18 @@ class PairedPower:
         return self.message is None
 
 
+def _power_large_effect(solver, dz: float, n: int, alpha: float) -> float:  # noqa: ANN001
+    """Two-tailed power at a large positive d_z; statsmodels returns NaN when the (negligible)
+    lower rejection tail underflows in scipy's noncentral t, so fall back to the upper tail."""
+    from scipy import stats
+
+    achieved = float(solver.power(effect_size=dz, nobs=n, alpha=alpha, alternative="two-sided"))
+    if math.isfinite(achieved):
+        return achieved
+    t_crit = stats.t.isf(alpha / 2, n - 1)
+    return float(stats.nct.sf(t_crit, n - 1, dz * math.sqrt(n)))
+
+
 def paired_sample_size(cohen_dz: float, power: float = 0.8, alpha: float = 0.05) -> PairedPower:
     """Participants (pairs) needed for `power` at effect size d_z, two-tailed, rounded up.
 
@@ -42,10 +54,9 @@ def paired_sample_size(cohen_dz: float, power: float = 0.8, alpha: float = 0.05)
         return PairedPower(cohen_dz, power, alpha, float("inf"), None, "observed effect is zero")
     solver = TTestPower()
     if dz >= HUGE_EFFECT:
-        # the noncentral t loses precision here (NaN power); a direct search over small n is exact
+        # the solver is unreliable here; search the few candidate n directly
         for n_small in range(2, 11):
-            achieved = solver.power(effect_size=dz, nobs=n_small, alpha=alpha, alternative="two-sided")
-            if not math.isfinite(achieved) or achieved >= power:  # NaN only where power is ~1
+            if _power_large_effect(solver, dz, n_small, alpha) >= power:
                 return PairedPower(cohen_dz, power, alpha, float(n_small), n_small)
     try:
         with warnings.catch_warnings():

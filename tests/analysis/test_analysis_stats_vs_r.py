@@ -181,5 +181,9 @@ def test_paired_sample_size_matches_r_pwr() -> None:
     # the sign of d_z does not matter; R: pwr.t.test(d = 1, power = .8, type = "paired") -> 9.937864
     assert paired_sample_size(-1.0).n_exact == pytest.approx(9.937864, abs=1e-3)
     assert paired_sample_size(50.0).n_required == 2
+    # large effects: monotone in d_z even where statsmodels' power is NaN (scipy nct underflow);
+    # power(d = 7.12, n = 2) = 0.570 (< .8, upper tail of scipy's noncentral t) -> n = 3
+    needed = [paired_sample_size(d).n_required for d in (4.0, 5.0, 6.0, 6.58, 7.12, 10.0, 11.26, 22.0)]
+    assert needed == sorted(needed, reverse=True) and needed[4] == 3 and needed[-1] == 2
     assert "zero" in paired_sample_size(0.0).message
     assert not paired_sample_size(float("nan")).ok
