@@ -143,8 +143,13 @@ def _solve_waypoint(task: str, k: int, point, quat, seed_q: np.ndarray) -> np.nd
             f"task {task!r}: waypoint {k} at {np.round(np.asarray(point) * 100, 1).tolist()} cm is "
             f"unreachable (IK misses it by {miss * 100:.1f} cm)"
         )
-    if np.any(q < JOINT_LOWER) or np.any(q > JOINT_UPPER):
-        raise ValueError(f"task {task!r}: waypoint {k} needs a joint outside its limits")
+    out = np.flatnonzero((q < JOINT_LOWER) | (q > JOINT_UPPER))
+    if out.size:
+        j = int(out[0])
+        raise ValueError(
+            f"task {task!r}: waypoint {k} needs joint{j + 1} = {q[j]:.3f} rad, outside its limits "
+            f"[{JOINT_LOWER[j]:.3f}, {JOINT_UPPER[j]:.3f}]"
+        )
     return q
 
 

@@ -29,7 +29,7 @@ STYLE_RANGE_CM = (20.0, 40.0)
 # distance, which the wide styles need near the goal) rises BULGE_LIFT m per m of sideways bulge:
 # wide detours also go up a little, where the arm reaches closer to its own base.
 BULGE_FLATNESS = 0.7
-BULGE_LIFT = 0.25
+BULGE_LIFT = 0.5
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ TASK_SPECS: dict[str, TaskSpec] = {
     ),
     # cup taken from the left, set down on the table on the user's right
     "place_cup": TaskSpec(
-        "place_cup", (0.38, 0.40, 0.16), (0.37, -0.44, 0.12), (np.pi, 0.0, np.pi / 2), "cup"
+        "place_cup", (0.38, 0.40, 0.22), (0.37, -0.44, 0.12), (np.pi, 0.0, np.pi / 2), "cup"
     ),
     # kettle lifted at the left, held over the user's mug on their right
     "pour_coffee": TaskSpec(

@@ -105,3 +105,14 @@ def test_generated_paths_keep_clear_of_user_and_table() -> None:
             for style in R.style_range(task):
                 for q in R.densify(R.generate_demo(task, style)):
                     assert scene.contacts(q, 0.0) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", R.TASKS)
+def test_seeded_variations_track_the_style_everywhere(task: str) -> None:
+    lo, hi = R.style_range(task)
+    for seed in range(1, 21):
+        for style in np.linspace(lo, hi, 6):
+            q = R.generate_demo(task, float(style), seed=seed)
+            assert abs(R.measure_style(q, task) - style) <= 1.0
+            assert R.task_error(q, task) <= 0.5
