@@ -159,21 +159,20 @@ def load_driving_dataset(path: str | os.PathLike) -> DrivingDataset:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such driving data-set file")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not a readable .npz driving data set (not a zip archive)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             missing = [k for k in _KEYS if k not in npz.files]
-            if missing:
-                raise ValueError(f"{path}: not a driving data set (missing {missing})")
-            a = {k: npz[k] for k in _KEYS}
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            a = {k: npz[k] for k in _KEYS if k in npz.files}
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
         raise ValueError(f"{path}: not a readable .npz driving data set ({exc})") from None
-    except ValueError as exc:
-        if str(exc).startswith(str(path)):
-            raise
-        raise ValueError(f"{path}: unreadable driving data set ({exc})") from None
-    if a["format_version"].shape != () or int(a["format_version"]) != FORMAT_VERSION:
+    if missing:
+        raise ValueError(f"{path}: not a driving data set (missing {missing})")
+    version = a["format_version"]
+    if version.shape != () or version.dtype.kind not in "iu" or int(version) != FORMAT_VERSION:
         raise ValueError(
-            f"{path}: format_version {a['format_version']!r} is not supported (expected {FORMAT_VERSION})"
+            f"{path}: format_version {version.tolist()!r} is not supported (expected {FORMAT_VERSION})"
         )
     problem = _check_arrays(a)
     if problem:
