@@ -72,6 +72,11 @@ def as_joint_path(joint_path, name: str = "joint_path") -> np.ndarray:
     return q
 
 
+def clip_to_limits(joint_path) -> np.ndarray:
+    """A (T, 6) path with every joint clipped into its limits (e.g. for a decoder's output)."""
+    return np.clip(np.asarray(joint_path, dtype=float), JOINT_LOWER, JOINT_UPPER)
+
+
 def densify(joint_path: np.ndarray, substeps: int = SUBSTEPS) -> np.ndarray:
     """Linear joint interpolation with `substeps` points per interval (keeps every waypoint)."""
     q = np.asarray(joint_path, dtype=float)

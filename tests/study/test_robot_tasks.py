@@ -116,3 +116,11 @@ def test_seeded_variations_track_the_style_everywhere(task: str) -> None:
             q = R.generate_demo(task, float(style), seed=seed)
             assert abs(R.measure_style(q, task) - style) <= 1.0
             assert R.task_error(q, task) <= 0.5
+
+
+def test_clip_to_limits_makes_a_decoded_path_acceptable() -> None:
+    q = R.generate_demo("place_cup", 30.0)
+    q[3, 2] = 0.4  # a decoder overshooting joint3's upper limit
+    clipped = R.clip_to_limits(q)
+    assert clipped[3, 2] == pytest.approx(JOINT_UPPER[2])
+    assert np.isfinite(R.measure_style(clipped, "place_cup"))
