@@ -1,8 +1,8 @@
 """Query selection over every pair of a discrete pool, and the behaviour to show for a belief.
 
 For a pair (i, j) and posterior samples w_1..w_M, p_m(q) is the softmax probability that the user
-answers q ∈ {i, j} if w_m were true, and p̄(q) = (1/M) Σ_m p_m(q). Scores (all vectorised over
-pairs and samples):
+answers q ∈ {i, j} if w_m were true, and p̄(q) = (1/M) Σ_m p_m(q). Scores (vectorised over pairs and
+samples, in blocks of pairs that stay in cache):
 
 - mutual information (SPEC §5): (1/M) Σ_m Σ_q p_m(q) log2(M p_m(q) / Σ_m' p_m'(q))
   = H(p̄) − (1/M) Σ_m H(p_m), with 0·log 0 = 0, so it stays finite when probabilities are 0 or 1;
@@ -24,6 +24,7 @@ from aprel_baseline._checks import as_pool, make_rng
 from aprel_baseline.belief import SamplingBelief
 
 ACQUISITIONS = ("mutual_information", "volume_removal", "random")
+_BLOCK_PAIRS = 1024  # pairs scored per vectorised block (1024 x 100 samples: ~0.8 MB per array)
 
 
 def all_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -31,26 +32,41 @@ def all_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.triu_indices(n, k=1)
 
 
-def pair_probabilities(samples: np.ndarray, pool: np.ndarray, beta: float) -> np.ndarray:
-    """(n_pairs, M) probabilities p_m(first) that the first of each pair in `all_pairs` is chosen."""
-    rewards = pool @ samples.T  # (n, M)
-    first, second = all_pairs(pool.shape[0])
-    return expit(beta * (rewards[first] - rewards[second]))
+def pair_logits(rewards: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """(len(first), M) logits β(R_first − R_second) of choosing the first; `rewards` is β·(pool @ samples.T)."""
+    x = np.take(rewards, first, axis=0)
+    x -= np.take(rewards, second, axis=0)
+    return x
+
+
+def _probability_and_entropy(logits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Elementwise p = σ(x) and the binary entropy H(p) in nats, finite for any finite x.
+
+    With a = |x| and e = exp(−a): σ(−a) = e / (1 + e) and H = log1p(e) + a·σ(−a), which is 0, not
+    NaN, when p rounds to 0 or 1 (the 0·log 0 of APReL).
+    """
+    a = np.abs(logits)
+    e = np.exp(-a)
+    small = e / (1.0 + e)  # σ(−|x|), the less likely answer
+    entropy = np.log1p(e)
+    entropy += a * small
+    np.subtract(1.0, small, out=small, where=logits >= 0)  # now σ(x)
+    return small, entropy
 
 
 def _binary_entropy_bits(p: np.ndarray) -> np.ndarray:
     return (entr(p) + entr(1.0 - p)) / np.log(2.0)
 
 
-def mutual_information(p_first: np.ndarray) -> np.ndarray:
-    """Mutual information (bits) per row of a (n_pairs, M) array of p_m(first)."""
-    p_bar = p_first.mean(axis=1)
-    return _binary_entropy_bits(p_bar) - _binary_entropy_bits(p_first).mean(axis=1)
+def mutual_information(logits: np.ndarray) -> np.ndarray:
+    """Mutual information (bits) per row of (n_pairs, M) logits: H(p̄) − (1/M) Σ_m H(p_m)."""
+    p, entropy = _probability_and_entropy(logits)
+    return _binary_entropy_bits(p.mean(axis=1)) - entropy.mean(axis=1) / np.log(2.0)
 
 
-def volume_removal(p_first: np.ndarray) -> np.ndarray:
-    """Expected volume removed, 1 − Σ_q p̄(q)², per row of a (n_pairs, M) array of p_m(first)."""
-    p_bar = p_first.mean(axis=1)
+def volume_removal(logits: np.ndarray) -> np.ndarray:
+    """Expected volume removed, 1 − Σ_q p̄(q)², per row of (n_pairs, M) logits."""
+    p_bar = expit(logits).mean(axis=1)
     return 1.0 - (p_bar**2 + (1.0 - p_bar) ** 2)
 
 
@@ -91,7 +107,13 @@ def query_scores(belief: SamplingBelief, pool_features: Any, acquisition: str = 
     if acquisition not in _SCORES:
         raise ValueError(f"unknown acquisition {acquisition!r}; choose one of {', '.join(_SCORES)}")
     pool = as_pool(pool_features, belief.dim)
-    return _SCORES[acquisition](pair_probabilities(belief.samples, pool, belief.beta))
+    rewards = belief.beta * (pool @ belief.samples.T)  # (n, M)
+    first, second = all_pairs(pool.shape[0])
+    scores = np.empty(first.size)
+    for start in range(0, first.size, _BLOCK_PAIRS):  # blocks only keep the arrays in cache
+        block = slice(start, start + _BLOCK_PAIRS)
+        scores[block] = _SCORES[acquisition](pair_logits(rewards, first[block], second[block]))
+    return scores
 
 
 def select_query(

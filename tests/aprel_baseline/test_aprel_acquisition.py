@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.special import expit
 
 from aprel_baseline import SamplingBelief, best_trajectory, query_scores, select_query
-from aprel_baseline.acquisition import all_pairs, mutual_information, pair_probabilities
+from aprel_baseline.acquisition import all_pairs, mutual_information, pair_logits, volume_removal
 
 
 def _belief_with_samples(samples: np.ndarray, beta: float = 1.0) -> SamplingBelief:
@@ -32,13 +33,14 @@ def test_mutual_information_finite_when_probabilities_are_zero_or_one(loop_ref) 
     # Reward gaps of ~1e4: most p_m are exactly 0.0 or 1.0 in floating point.
     pool = np.array([[0.0, 0.0], [1e4, 0.0], [0.0, 1e4], [1e4, 1e4]])
     belief = _belief_with_samples(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.6, 0.8]]))
-    p = pair_probabilities(belief.samples, pool, belief.beta)
+    first, second = all_pairs(4)
+    p = expit(pair_logits(pool @ belief.samples.T, first, second))
     assert (p == 0.0).any() and (p == 1.0).any()
     scores = query_scores(belief, pool)
     assert np.all(np.isfinite(scores))
     np.testing.assert_allclose(scores, loop_ref.loop_mutual_information(belief.samples, pool, 1.0), atol=1e-12)
     # All samples certain and in agreement -> no information; certain but split -> H(p̄) bits.
-    np.testing.assert_allclose(mutual_information(np.array([[1.0, 1.0], [0.0, 1.0]])), [0.0, 1.0])
+    np.testing.assert_allclose(mutual_information(np.array([[800.0, 800.0], [-800.0, 800.0]])), [0.0, 1.0])
 
 
 def test_mutual_information_is_bounded_by_one_bit() -> None:
@@ -139,3 +141,14 @@ def test_bad_input_to_scores_and_best_trajectory() -> None:
         best_trajectory(belief, [[np.inf, 0.0], [1.0, 0.0]])
     with pytest.raises(ValueError, match="empty"):
         best_trajectory(belief, np.empty((0, 2)))
+
+
+@pytest.mark.parametrize("acquisition", ["mutual_information", "volume_removal"])
+def test_blocked_scoring_equals_one_block(acquisition: str) -> None:
+    rng = np.random.default_rng(2)
+    pool = rng.random((60, 2))  # 1770 pairs: more than one block
+    belief = _belief_with_samples(rng.normal(size=(20, 2)), beta=3.0)
+    first, second = all_pairs(60)
+    logits = pair_logits(belief.beta * (pool @ belief.samples.T), first, second)
+    whole = {"mutual_information": mutual_information, "volume_removal": volume_removal}[acquisition](logits)
+    np.testing.assert_allclose(query_scores(belief, pool, acquisition), whole, rtol=1e-12, atol=1e-15)
