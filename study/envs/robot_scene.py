@@ -121,7 +121,7 @@ class Scene:
             )
         elif name == "cup":
             vis = p.createVisualShape(
-                p.GEOM_CYLINDER, radius=0.035, length=0.09, rgbaColor=(0.85, 0.25, 0.2, 1),
+                p.GEOM_CYLINDER, radius=0.035, length=0.09, rgbaColor=(0.95, 0.65, 0.15, 1),
                 visualFramePosition=(0, 0, 0.07), physicsClientId=cid,
             )
         else:

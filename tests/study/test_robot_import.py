@@ -46,56 +46,48 @@ def test_npz_import(tmp_path: Path) -> None:
     assert demo.joints.shape == (30, 6)
 
 
-def test_wrong_columns_are_named(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match=r"demo\.csv row 1: unexpected columns time,a,b"):
-        load_recorded_demo(_csv(tmp_path, "time,a,b,c,d,e,f\n0,0,0,0,0,0,0\n"))
+HEADER = "t,q1,q2,q3,q4,q5,q6\n"
+OK_ROW = "0,0,0,-1,0,1,0\n"
+CSV_CASES = {
+    "wrong columns": ("time,a,b,c,d,e,f\n" + OK_ROW, r" row 1: unexpected columns time,a,b"),
+    "joint count": ("t,q1,q2,q3,q4,q5,q6,q7\n0,0,0,0,0,0,0,0\n", r" row 1: 7 joint columns, the xArm6 has 6"),
+    "nan": (HEADER + OK_ROW + "0.1,0,nan,-1,0,1,0\n", r" row 3: q2 is not a finite number"),
+    "not a number": (HEADER + OK_ROW + "0.1,0,x,-1,0,1,0\n", r" row 3: 'x' in column q2 is not a number"),
+    "short row": (HEADER + "0,0,0\n", r" row 2: 3 values, expected 7"),
+    "time repeats": (HEADER + OK_ROW + "0.2" + OK_ROW[1:] + "0.2" + OK_ROW[1:],
+                     r" row 4: time 0\.2 s is not after .* 0\.2 s"),
+    "time goes back": (HEADER + "1" + OK_ROW[1:] + OK_ROW, r" row 3: time 0 s is not after .* 1 s"),
+    "out of limits": (HEADER + OK_ROW + "0.1,0,0,0.5,0,1,0\n", r" row 3: q3 = 0\.5000 rad is outside"),
+    "too short": (HEADER + OK_ROW, r": 1 sample\(s\); a demonstration needs at least 2"),
+}
 
 
-def test_wrong_joint_count_is_named(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match=r"demo\.csv row 1: 7 joint columns, the xArm6 has 6"):
-        load_recorded_demo(_csv(tmp_path, "t,q1,q2,q3,q4,q5,q6,q7\n0,0,0,0,0,0,0,0\n"))
-    np.savez(tmp_path / "seven.npz", t=np.arange(3.0), q=np.zeros((3, 7)))
-    with pytest.raises(ValueError, match=r"seven\.npz: q has 7 joint columns"):
-        load_recorded_demo(tmp_path / "seven.npz")
-
-
-def test_nan_is_named_with_file_and_row(tmp_path: Path) -> None:
-    text = "t,q1,q2,q3,q4,q5,q6\n0,0,0,-1,0,1,0\n0.1,0,nan,-1,0,1,0\n"
-    with pytest.raises(ValueError, match=r"demo\.csv row 3: q2 is not a finite number"):
-        load_recorded_demo(_csv(tmp_path, text))
-    np.savez(tmp_path / "nan.npz", t=np.arange(3.0), q=np.where(np.eye(3, 6) > 0, np.nan, 0.0) - 0.5)
-    with pytest.raises(ValueError, match=r"nan\.npz row 0: q1"):
-        load_recorded_demo(tmp_path / "nan.npz")
-
-
-def test_non_numbers_and_short_rows_are_named(tmp_path: Path) -> None:
-    text = "t,q1,q2,q3,q4,q5,q6\n0,0,0,-1,0,1,0\n0.1,0,x,-1,0,1,0\n"
-    with pytest.raises(ValueError, match=r"row 3: 'x' in column q2 is not a number"):
-        load_recorded_demo(_csv(tmp_path, text))
-    with pytest.raises(ValueError, match=r"row 2: 3 values, expected 7"):
-        load_recorded_demo(_csv(tmp_path, "t,q1,q2,q3,q4,q5,q6\n0,0,0\n"))
-
-
-def test_non_monotone_time_is_named(tmp_path: Path) -> None:
-    text = "t,q1,q2,q3,q4,q5,q6\n0,0,0,-1,0,1,0\n0.2,0,0,-1,0,1,0\n0.2,0,0,-1,0,1,0\n"
-    with pytest.raises(ValueError, match=r"demo\.csv row 4: time 0\.2 s is not after .* 0\.2 s"):
+@pytest.mark.parametrize("case", sorted(CSV_CASES))
+def test_bad_csv_is_refused_naming_file_and_row(tmp_path: Path, case: str) -> None:
+    text, message = CSV_CASES[case]
+    with pytest.raises(ValueError, match=r"demo\.csv" + message):
         load_recorded_demo(_csv(tmp_path, text))
 
 
-def test_out_of_limits_is_named(tmp_path: Path) -> None:
-    text = "t,q1,q2,q3,q4,q5,q6\n0,0,0,-1,0,1,0\n0.1,0,0,0.5,0,1,0\n"
-    with pytest.raises(ValueError, match=r"demo\.csv row 3: q3 = 0\.5000 rad is outside"):
-        load_recorded_demo(_csv(tmp_path, text))
+NPZ_CASES = {
+    "joint count": ({"t": np.arange(3.0), "q": np.zeros((3, 7))}, r": q has 7 joint columns"),
+    "nan": ({"t": np.arange(3.0), "q": np.where(np.eye(3, 6) > 0, np.nan, -0.5)}, r" row 0: q1"),
+    "time": ({"t": np.array([0.0, 2.0, 1.0]), "q": np.full((3, 6), -0.5)}, r" row 2: time 1 s"),
+    "keys": ({"time": np.arange(3.0)}, r": missing array\(s\) t, q"),
+}
 
 
-def test_too_short_missing_and_unknown_files(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="at least 2"):
-        load_recorded_demo(_csv(tmp_path, "t,q1,q2,q3,q4,q5,q6\n0,0,0,-1,0,1,0\n"))
+@pytest.mark.parametrize("case", sorted(NPZ_CASES))
+def test_bad_npz_is_refused_naming_file_and_row(tmp_path: Path, case: str) -> None:
+    arrays, message = NPZ_CASES[case]
+    np.savez(tmp_path / "rec.npz", **arrays)
+    with pytest.raises(ValueError, match=r"rec\.npz" + message):
+        load_recorded_demo(tmp_path / "rec.npz")
+
+
+def test_missing_and_unknown_files(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no such file"):
         load_recorded_demo(tmp_path / "absent.csv")
     (tmp_path / "demo.txt").write_text("x")
     with pytest.raises(ValueError, match="unsupported file type '.txt'"):
         load_recorded_demo(tmp_path / "demo.txt")
-    np.savez(tmp_path / "keys.npz", time=np.arange(3.0))
-    with pytest.raises(ValueError, match=r"keys\.npz: missing array\(s\) t, q"):
-        load_recorded_demo(tmp_path / "keys.npz")
