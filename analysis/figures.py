@@ -41,15 +41,17 @@ def _draw(ax, panel: Panel) -> None:  # noqa: ANN001 (matplotlib Axes)
     ses = [_finite(s) for s in panel.ses]
     colors = [PALETTE[i % len(PALETTE)] for i in xs]
     ax.bar(xs, means, yerr=ses, capsize=4, color=colors, edgecolor="black", linewidth=0.6)
-    ax.set_xticks(xs, panel.labels, rotation=30 if len(xs) > 3 else 0, ha="right" if len(xs) > 3 else "center")
+    crowded = len(xs) > 3
+    ax.set_xticks(xs, panel.labels, rotation=30 if crowded else 0, ha="right" if crowded else "center")
     ax.set_title(panel.title, fontsize=10)
     tops = [m + s for m, s in zip(means, ses)]
     height = max([abs(t) for t in tops] + [1e-9])
     level = max(tops + [0.0])
     for i, j, p in panel.pairs:
         level += 0.08 * height
-        ax.plot([i, i, j, j], [level, level + 0.02 * height, level + 0.02 * height, level], color="black", linewidth=0.8)
-        ax.text((i + j) / 2, level + 0.025 * height, stars(p), ha="center", va="bottom", fontsize=11)
+        tip = level + 0.02 * height
+        ax.plot([i, i, j, j], [level, tip, tip, level], color="black", linewidth=0.8)
+        ax.text((i + j) / 2, tip + 0.005 * height, stars(p), ha="center", va="bottom", fontsize=11)
         level += 0.06 * height
     ax.set_ylim(top=max(level + 0.05 * height, ax.get_ylim()[1]))
     ax.spines[["top", "right"]].set_visible(False)

@@ -6,12 +6,14 @@ import math
 import warnings
 from dataclasses import dataclass
 
+from analysis.stats import Checked
+
 
 HUGE_EFFECT = 5.0  # d_z above which 2-10 participants suffice and the solver is unreliable
 
 
 @dataclass(frozen=True)
-class PairedPower:
+class PairedPower(Checked):
     """Participants needed to detect `cohen_dz` with a two-tailed paired t-test."""
 
     cohen_dz: float
@@ -20,11 +22,6 @@ class PairedPower:
     n_exact: float
     n_required: int | None
     message: str | None = None
-
-    @property
-    def ok(self) -> bool:
-        """True when `n_required` is a valid number (False: see `message`)."""
-        return self.message is None
 
 
 def _power_large_effect(solver, dz: float, n: int, alpha: float) -> float:  # noqa: ANN001

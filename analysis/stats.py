@@ -31,8 +31,19 @@ import pandas as pd
 NAN = float("nan")
 
 
+class Checked:
+    """Mixin of the result types: `ok` is False when `message` says why there are no numbers."""
+
+    message: str | None
+
+    @property
+    def ok(self) -> bool:
+        """True when the numbers are a valid result (False: see `message`)."""
+        return self.message is None
+
+
 @dataclass(frozen=True)
-class PairedTTest:
+class PairedTTest(Checked):
     """A two-tailed paired t-test of x against y (see the module docstring for conventions)."""
 
     t: float
@@ -45,14 +56,9 @@ class PairedTTest:
     n: int
     message: str | None = None
 
-    @property
-    def ok(self) -> bool:
-        """True when the numbers are a valid result (False: see `message`)."""
-        return self.message is None
-
 
 @dataclass(frozen=True)
-class Anova:
+class Anova(Checked):
     """A one-way between-groups ANOVA."""
 
     f: float
@@ -63,14 +69,9 @@ class Anova:
     n: int
     message: str | None = None
 
-    @property
-    def ok(self) -> bool:
-        """True when the numbers are a valid result (False: see `message`)."""
-        return self.message is None
-
 
 @dataclass(frozen=True)
-class CronbachAlpha:
+class CronbachAlpha(Checked):
     """Cronbach's alpha of k items over n complete respondents, with Feldt's 95 % CI."""
 
     alpha: float
@@ -79,11 +80,6 @@ class CronbachAlpha:
     n: int
     k: int
     message: str | None = None
-
-    @property
-    def ok(self) -> bool:
-        """True when the numbers are a valid result (False: see `message`)."""
-        return self.message is None
 
 
 def _as_float_array(values: Sequence[float] | np.ndarray | pd.Series, name: str) -> np.ndarray:

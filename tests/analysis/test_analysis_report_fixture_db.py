@@ -15,6 +15,12 @@ PECAN_STYLE = [1.0, 2.0, 3.0, 6.0]  # style error of the last real attempt
 APREL_STYLE = [3.0, 5.0, 4.0, 8.0]
 
 
+def _report_md(out, db_url=None, benchmark_dir=None) -> str:
+    """Build the report into `out` and return its Markdown text."""
+    build_report(db_url=db_url, benchmark_dir=benchmark_dir, out_dir=out)
+    return (out / "report.md").read_text(encoding="utf-8")
+
+
 def _target(kit, n_real: int, last_error: float, status: str = "succeeded"):
     attempts = [kit.Att(style_error=50.0 + k) for k in range(n_real - 1)]
     attempts.append(kit.Att(style_error=last_error, success=status == "succeeded"))
@@ -78,8 +84,7 @@ def test_report_contains_the_paired_statistics(driving_db, tmp_path) -> None:
 
 
 def test_report_scales_alpha_and_power(driving_db, tmp_path) -> None:
-    build_report(db_url=driving_db, out_dir=tmp_path / "out")
-    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    md = _report_md(tmp_path / "out", db_url=driving_db)
     # answers_for makes every item of a scale agree, so the scale score is the base value
     pecan = np.array([5 + k % 3 for k in range(4)], float)
     aprel = np.array([2 + k % 2 for k in range(4)], float)
@@ -112,8 +117,7 @@ def test_degenerate_study_gives_messages_not_crashes(make_db, kit, tmp_path) -> 
                                              "segma": [_target(kit, 3, 2.0)]},
                          answers={"pecan": {"easy_pos_1": 5}})]
     url = make_db("robot", ["pecan", "segma"], people)
-    build_report(db_url=url, out_dir=tmp_path / "out")
-    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    md = _report_md(tmp_path / "out", db_url=url)
     assert "not computed: fewer than 2 complete pairs (n = 1)" in md
     assert "missing items left out" in md
     assert "No answers to the final question" in md
@@ -132,8 +136,7 @@ def test_benchmark_anova_and_tukey_in_report(tmp_path) -> None:
     pd.DataFrame({"env": "toy", "method": groups, "run": list(range(10)) * 3, "seed": 0,
                   "metric": "weight", "value": weights}).to_csv(bench / "toy.csv", index=False)
     (bench / "broken.csv").write_text("a,b\n1,2\n", encoding="utf-8")
-    build_report(benchmark_dir=bench, out_dir=tmp_path / "out")
-    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    md = _report_md(tmp_path / "out", benchmark_dir=bench)
     assert "F(2, 27) = 4.85" in md and "| 0.016 |" in md
     assert "| trt1 | trt2 | 0.8650 | [0.1738, 1.5562] | 0.012 |" in md
     assert "| ctrl | trt1 | -0.3710 |" in md
@@ -179,8 +182,7 @@ def test_robot_study_previews_task_error_and_open_targets(make_db, kit, tmp_path
             },
         ))
     url = make_db("robot", ["pecan", "segma"], people)
-    build_report(db_url=url, out_dir=tmp_path / "out")
-    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    md = _report_md(tmp_path / "out", db_url=url)
     # sim attempts: pecan per participant (k + 0) / 2 -> 0, .5, 1 -> M = 0.50
     assert "| Sim attempts per target | 0.50 (0.29) |" in md
     # segma per participant (2k + 1 + 1) / 2 -> 1, 2, 3 -> M = 2.00 (SE 0.58)
