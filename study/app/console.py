@@ -82,6 +82,7 @@ def register(study_id: str) -> None:
             st.error(str(exc))
             repo.log_event(context.db_engine(), "error", str(exc), payload={"reason": "register"})
             return
+        st.session_state["pick"] = reg.code  # show the new participant's panel
         st.success(f"Registered {reg.code}: order {' → '.join(reg.condition_order)}")
 
 

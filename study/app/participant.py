@@ -54,6 +54,7 @@ def render(token: str) -> None:
     }
     try:
         if step.kind == "target":
+            eng.resources  # load the models now: a failure shows here, not after an action
             header(step)
             {"square": page_square.render, "slider": page_slider.render, "queries": page_queries.render}[
                 step.target.interface](eng, step, when)

@@ -1,0 +1,221 @@
+"""Streamlit AppTest of every page and a complete session of each protocol (fake models).
+
+Square clicks can't be driven in AppTest (a Vega-Lite selection), so they are injected through
+session state under the chart's key + "-inject", the path the page reads after the chart.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from sqlalchemy import func, select
+from streamlit.testing.v1 import AppTest
+
+from db import models as m
+from db import repository as repo
+from db.session import init_db, session_scope
+from study import models_store
+from study.engine import SessionEngine
+from study.engine.fakes import fake_driving_resources, fake_robot_resources
+from study.protocols import load_protocol
+
+MAIN = str(Path(__file__).resolve().parents[2] / "study" / "app" / "main.py")
+
+
+@pytest.fixture()
+def app_env(tmp_path: Path, monkeypatch):
+    url = f"sqlite:///{tmp_path / 'app.sqlite'}"
+    monkeypatch.setenv("PECAN_STUDY_DB_URL", url)
+    monkeypatch.setenv("PECAN_STUDY_FAKE_MODELS", "1")
+    monkeypatch.setenv("PECAN_STUDY_ADMIN_PASSWORD", "secret-pw")
+    monkeypatch.setenv("PECAN_STUDY_ADMIN_HASH_FILE", str(tmp_path / "admin.hash"))
+    models_store.clear_cache()
+    engine = init_db(url)
+    for sid in ("robot", "driving", "followup"):
+        p = load_protocol(sid)
+        repo.ensure_study(engine, p.id, p.title, p.conditions)
+    yield engine
+    models_store.clear_cache()
+    engine.dispose()
+
+
+def _app(token: str | None = None) -> AppTest:
+    at = AppTest.from_file(MAIN, default_timeout=60)
+    if token:
+        at.query_params["token"] = token
+    return at.run()
+
+
+def _texts(at: AppTest) -> str:
+    parts = [e.value for kind in ("title", "subheader", "markdown", "error", "success", "info", "warning", "caption")
+             for e in getattr(at, kind)]
+    return "\n".join(str(p) for p in parts)
+
+
+def _observer(engine, token: str, study: str) -> SessionEngine:
+    res = fake_robot_resources() if study == "robot" else fake_driving_resources()
+    return SessionEngine.open(engine, token, resources=res)
+
+
+def _button(at: AppTest, label: str):
+    return next(b for b in at.button if b.label == label)
+
+
+def _drive(at: AppTest, obs: SessionEngine, max_runs: int = 300) -> list[str]:
+    """Act like a participant on each page until the thank-you page; returns the step ids seen."""
+    seen = []
+    for _ in range(max_runs):
+        assert not at.exception, at.exception
+        step = obs.step()
+        seen.append(step.id)
+        if step.kind == "consent":
+            assert "Welcome" in _texts(at)
+            at.checkbox(key="consent_box").check().run()
+            at.button(key="consent_go").click().run()
+        elif step.kind == "instructions":
+            at.button(key="instructions_go").click().run()
+        elif step.kind == "target":
+            t = step.target
+            n = len(t.history)
+            if t.block_kind == "practice":  # the experimenter skips it from the console
+                obs.skip_practice()
+                at.run()
+                continue
+            assert f"target {t.index + 1} of" in _texts(at)
+            if t.interface == "square":
+                z = ((t.style[0] - 71.5) / 30.0, (t.style[1] - 20.0) / 10.0) if n else (0.95, -0.95)
+                at.session_state[f"sq-{t.target_id}-{n}-inject"] = z
+                at.run()
+            elif t.interface == "slider":
+                v = (t.style[0] - 20.5 - (2.0 if step.method == "segma" else 0.0)) / 15.0
+                at.slider(key=f"slider-{t.target_id}").set_value(round(max(-1, min(1, v if n else -v)), 2))
+                at.button(key=f"ex-{t.target_id}-{n}").click().run()
+            else:
+                at.button(key=f"pref-{t.target_id}-{n}-A").click().run()
+        elif step.kind == "questionnaire":
+            for item, _, _ in step.items:
+                at.radio(key=f"q-{step.method}-{item}").set_value(5)
+            _button(at, "Submit").click().run()
+        elif step.kind == "final":
+            at.radio(key="final_pref").set_value(step.labels[0])
+            at.text_area(key="final_comments").input("all good")
+            _button(at, "Finish").click().run()
+        elif step.kind == "done":
+            assert "Thank you" in _texts(at)
+            return seen
+    raise AssertionError(f"no end: {seen[-5:]}")
+
+
+def _count(engine, model, *where) -> int:
+    with session_scope(engine, read_only=True) as s:
+        return s.scalar(select(func.count()).select_from(model).where(*where))
+
+
+@pytest.mark.parametrize("study", ["robot", "driving"])
+def test_complete_session_in_the_app(app_env, study) -> None:
+    reg = repo.register_participant(app_env, "A01", study)
+    at = _app(reg.token)
+    seen = _drive(at, _observer(app_env, reg.token, study))
+    assert seen[0] == "consent" and "final" in seen
+    p = load_protocol(study)
+    with session_scope(app_env, read_only=True) as s:
+        targets = s.scalars(select(m.Target)).all()
+        assert len(targets) == 2 * p.n_targets and all(t.status != "open" for t in targets)
+        assert all(a.decision_time_ms is not None for t in targets for a in t.attempts)
+    assert _count(app_env, m.QuestionnaireAnswer) > 0
+    assert _count(app_env, m.Event, m.Event.kind == "page_shown") >= len(set(seen))
+
+
+@pytest.mark.slow
+def test_complete_followup_session_in_the_app(app_env) -> None:
+    reg = repo.register_participant(app_env, "A02", "followup")
+    at = _app(reg.token)
+    seen = _drive(at, _observer(app_env, reg.token, "followup"), max_runs=400)
+    assert "final" in seen and ("aprel/practice/0" in seen or "pecan/practice/0" in seen)
+    with session_scope(app_env, read_only=True) as s:
+        statuses = s.scalars(select(m.Target.status).join(m.Block).where(m.Block.kind == "test")).all()
+    assert len(statuses) == 8 and "open" not in statuses
+
+
+def test_practice_page_shows_timer_and_console_skip(app_env) -> None:
+    reg = repo.register_participant(app_env, "A03", "followup")
+    obs = _observer(app_env, reg.token, "followup")
+    obs.accept_consent(); obs.finish_instructions()
+    at = _app(reg.token)
+    assert "practice" in _texts(at)
+    assert any("Practice time left" in (p.text or "") for p in at.get("progress")) or at.get("progress")
+    obs.skip_practice()
+    at.run()
+    assert "target 1 of 4" in _texts(at)
+
+
+def test_double_click_on_execute_records_one_attempt(app_env) -> None:
+    reg = repo.register_participant(app_env, "A04", "robot")
+    obs = _observer(app_env, reg.token, "robot")
+    obs.accept_consent(); obs.finish_instructions()
+    at = _app(reg.token)
+    t = obs.step().target
+    # the same rendered button fires twice (double click): the action key is bound at render time
+    btn = at.button(key=f"ex-{t.target_id}-0")
+    btn.click().run()
+    assert _count(app_env, m.Attempt) == 1
+    eng = at.session_state["engine"]
+    eng.slider(0.0, t.task, False, action_key=f"s{eng.session_id}:t{t.target_id}:n0:execute")
+    assert _count(app_env, m.Attempt) == 1
+    assert "Measured distance from you" in _texts(at)
+
+
+def test_pour_coffee_preview_disabled(app_env) -> None:
+    reg = repo.register_participant(app_env, "A05", "robot")
+    obs = _observer(app_env, reg.token, "robot")
+    obs.accept_consent(); obs.finish_instructions()
+    while obs.step().target.task != "pour_coffee":
+        t = obs.step().target
+        obs.slider(1.0, t.task, False, action_key=f"x{t.target_id}{t.real_attempts}")
+    at = _app(reg.token)
+    t = obs.step().target
+    assert at.button(key=f"pv-{t.target_id}-0").disabled
+    assert not at.button(key=f"ex-{t.target_id}-0").disabled
+
+
+def test_bad_token_shows_message_and_logs(app_env) -> None:
+    at = _app("nonsense-token")
+    assert not at.exception
+    assert any("not valid" in e.value for e in at.error)
+    assert _count(app_env, m.Event, m.Event.kind == "error") == 1
+
+
+def test_model_failure_shows_message(app_env, monkeypatch) -> None:
+    monkeypatch.delenv("PECAN_STUDY_FAKE_MODELS")
+    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", "/nonexistent/models")
+    reg = repo.register_participant(app_env, "A06", "robot")
+    obs = _observer(app_env, reg.token, "robot")
+    obs.accept_consent(); obs.finish_instructions()
+    at = _app(reg.token)
+    assert any("could not be loaded" in e.value and "not prepared" in e.value for e in at.error)
+    assert obs.step().id == "pecan/test/0" or obs.step().id == "segma/test/0"
+
+
+def test_console_password_register_withdraw_delete(app_env) -> None:
+    at = _app()
+    assert "Experimenter console" in _texts(at) and not at.tabs
+    at.text_input(key="admin_pw").input("wrong")
+    _button(at, "Log in").click().run()
+    assert any("Wrong password" in e.value for e in at.error)
+    at.text_input(key="admin_pw").input("secret-pw")
+    _button(at, "Log in").click().run()
+    assert len(at.tabs) == 3
+    at.selectbox(key="study").set_value("robot").run()
+    at.text_input(key="new_code").input("C01")
+    _button(at, "Register").click().run()
+    assert any("Registered C01" in s.value for s in at.success)
+    assert "?token=" in "".join(c.value for c in at.code)
+    at.button(key="wd-C01").click().run()
+    with session_scope(app_env, read_only=True) as s:
+        assert s.scalar(select(m.Participant.withdrawn).where(m.Participant.code == "C01"))
+    at.checkbox(key="delc-C01").check().run()
+    at.button(key="del-C01").click().run()
+    assert _count(app_env, m.Participant, m.Participant.code == "C01") == 0
+    at.button(key="export").click().run()
+    assert not at.exception and "export_zip" in at.session_state
