@@ -124,3 +124,17 @@ def test_clip_to_limits_makes_a_decoded_path_acceptable() -> None:
     clipped = R.clip_to_limits(q)
     assert clipped[3, 2] == pytest.approx(JOINT_UPPER[2])
     assert np.isfinite(R.measure_style(clipped, "place_cup"))
+
+
+def test_concurrent_callers_share_the_scene_safely() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    jobs = [(task, style, seed) for task in R.TASKS for style in (21.0, 37.0) for seed in (11, 12)]
+    R._demo.cache_clear()
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        parallel = list(pool.map(lambda job: R.generate_demo(*job), jobs))
+        styles = list(pool.map(lambda qj: R.measure_style(qj[0], qj[1][0]), zip(parallel, jobs)))
+    R._demo.cache_clear()
+    for (task, style, seed), q, measured in zip(jobs, parallel, styles):
+        np.testing.assert_array_equal(q, R.generate_demo(task, style, seed=seed))
+        assert abs(measured - style) <= 1.0
