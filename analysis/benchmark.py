@@ -1,4 +1,9 @@
-"""The simulation benchmark: long-format result CSVs -> ANOVA and Tukey HSD per env and metric."""
+"""The simulation benchmark: long-format result CSVs -> ANOVA and Tukey HSD per env and metric.
+
+Files may carry sweep columns between `seed` and `metric` (e.g. `style_dim`, `n_demos`, as the
+benchmark runner writes them); each (method, sweep setting) is then its own group, labelled
+'pecan (style_dim=2)', as in `study.benchmark.summary`.
+"""
 
 from __future__ import annotations
 
@@ -17,9 +22,14 @@ METRIC_ORDER = ("task_accuracy", "trajectory_error", "inconsistency", "monotonic
 
 
 def ordered(values: list[str] | set[str], preferred: tuple[str, ...]) -> list[str]:
-    """`values` with the `preferred` ones first in that order, then the rest sorted."""
-    values = set(values)
-    return [v for v in preferred if v in values] + sorted(values - set(preferred))
+    """`values` with the `preferred` ones (or their sweep variants 'pecan (...)') first in that
+    order, then the rest sorted."""
+
+    def key(v: str) -> tuple[int, str]:
+        base = v.split(" (")[0]
+        return (preferred.index(base) if base in preferred else len(preferred), v)
+
+    return sorted(set(values), key=key)
 
 
 @dataclass
@@ -43,6 +53,18 @@ class Benchmark:
     notes: list[str] = field(default_factory=list)
 
 
+def _sweep_labels(df: pd.DataFrame, sweep: list[str]) -> pd.Series:
+    """' (style_dim=2, n_demos=16)' per row from the sweep columns (integers shown without .0)."""
+
+    def show(v: object) -> str:
+        return str(int(v)) if isinstance(v, float) and v.is_integer() else str(v)
+
+    return df[sweep].apply(
+        lambda r: " (" + ", ".join(f"{c}={show(r[c])}" for c in sweep if pd.notna(r[c])) + ")",
+        axis=1,
+    ).str.replace(" ()", "", regex=False)
+
+
 def read_results(directory: Path) -> tuple[pd.DataFrame, list[str], list[str]]:
     """Concatenate the valid long-format CSVs of `directory`; (data, files used, notes)."""
     if not directory.is_dir():
@@ -58,7 +80,11 @@ def read_results(directory: Path) -> tuple[pd.DataFrame, list[str], list[str]]:
         if missing:
             notes.append(f"{path.name}: missing column(s) {', '.join(missing)}; skipped")
             continue
-        df = df[list(COLUMNS)].copy()
+        sweep = [c for c in df.columns if c not in COLUMNS]
+        df = df.copy()
+        if sweep:  # a sweep (e.g. style_dim, n_demos): each (method, setting) is its own group
+            df["method"] = df["method"].astype(str) + _sweep_labels(df, sweep)
+        df = df[list(COLUMNS)]
         values = pd.to_numeric(df["value"], errors="coerce")
         bad = int(values.isna().sum())
         if bad:

@@ -191,3 +191,17 @@ def test_robot_study_previews_task_error_and_open_targets(make_db, kit, tmp_path
     assert "| Task error (last attempt) (cm) | 3.00 (0.58) | 5.00 (0.00) |" in md
     assert "3 target(s) still open in completed sessions were left out." in md
     assert "99.00" not in md
+
+
+def test_benchmark_sweep_columns_make_their_own_groups(tmp_path) -> None:
+    bench = tmp_path / "results"
+    bench.mkdir()
+    rows = []
+    for dim, shift in ((1, 0.0), (2, 1.0), (3, 1.1)):
+        for run in range(4):
+            rows.append({"env": "driving", "method": "pecan", "run": run, "seed": run,
+                         "style_dim": dim, "metric": "monotonicity", "value": shift + 0.1 * run})
+    pd.DataFrame(rows).to_csv(bench / "sweep.csv", index=False)
+    md = _report_md(tmp_path / "out", benchmark_dir=bench)
+    assert "| pecan (style_dim=1) | pecan (style_dim=2) | 1.0000 |" in md
+    assert "F(2, 9) = " in md and "duplicate" not in md
