@@ -38,8 +38,8 @@ def select_sessions(tables: dict[str, pd.DataFrame]) -> Selection:
         columns={"id": "participant_id"}
     )
     merged = sessions.merge(participants, on="participant_id", how="left")
-    withdrawn = _as_bool(merged["withdrawn"]) | (merged["status"] == "withdrawn")
-    completed = merged["status"] == "completed"
+    withdrawn = _as_bool(merged["withdrawn"]) | _as_bool(merged["status"] == "withdrawn")
+    completed = (merged["status"] == "completed").fillna(False).astype(bool)
     simulated = _as_bool(merged["simulated"])
     merged = merged.assign(
         _withdrawn=withdrawn.to_numpy(),

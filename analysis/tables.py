@@ -1,8 +1,8 @@
 """Reading the study database into one pandas DataFrame per table (read-only).
 
-`load_tables(url)` is the single entry point the report uses: it delegates to
-`db.export.read_tables` when the database package provides it and otherwise reads the `db.models`
-tables itself. Either way every table of the schema is present (possibly empty) with its columns.
+`load_tables(url)` is the single entry point the report uses. It reads through
+`db.export.read_tables` (which opens only an existing, migrated database) and makes sure every
+table of the schema is present with every column the analysis may touch.
 """
 
 from __future__ import annotations
@@ -10,26 +10,6 @@ from __future__ import annotations
 import pandas as pd
 
 from db import models
-
-TABLES = tuple(t.name for t in models.Base.metadata.sorted_tables)
-
-
-def _read_with_sqlalchemy(url: str) -> dict[str, pd.DataFrame]:
-    from sqlalchemy import select
-
-    from db.session import check_sqlite_location, make_engine, session_scope
-
-    check_sqlite_location(url, create=False)  # a read must not create an empty database
-    engine = make_engine(url)
-    try:
-        with session_scope(engine, read_only=True) as session:
-            conn = session.connection()
-            return {
-                t.name: pd.read_sql(select(t).order_by(*t.primary_key.columns), conn)
-                for t in models.Base.metadata.sorted_tables
-            }
-    finally:
-        engine.dispose()
 
 
 def _complete(tables: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
@@ -48,12 +28,10 @@ def _complete(tables: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
 
 def load_tables(url: str) -> dict[str, pd.DataFrame]:
     """Every table of the study database at `url`; ValueError with a one-line reason on failure."""
+    from db.export import read_tables
+
     try:
-        from db.export import read_tables  # the database package's export, once it exists
-    except ImportError:
-        read_tables = None
-    try:
-        tables = read_tables(url) if read_tables is not None else _read_with_sqlalchemy(url)
+        tables = read_tables(url)
     except ValueError:
         raise
     except Exception as exc:  # noqa: BLE001 - driver errors become one clear line
