@@ -108,7 +108,9 @@ def test_report_is_deterministic_and_self_contained(driving_db, tmp_path) -> Non
     md_a = (tmp_path / "a" / "report.md").read_text(encoding="utf-8")
     assert md_a == (tmp_path / "b" / "report.md").read_text(encoding="utf-8")
     assert (tmp_path / "a" / "figures" / "driving_performance.svg").is_file()
-    assert "nan" not in md_a.lower().replace("financ", "")
+    assert "nan" not in md_a.lower()
+    # the HTML carries the same numbers as the Markdown, escaped
+    assert "t(3) = -3.87" in text and "<td>pecan − aprel</td>" in text
 
 
 def test_degenerate_study_gives_messages_not_crashes(make_db, kit, tmp_path) -> None:
