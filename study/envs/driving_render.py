@@ -33,6 +33,12 @@ from study.envs.driving_scene import (
 )
 
 FORMATS = ("gif", "mp4", "webm")
+_VIDEO_CODECS = {
+    "mp4": ("libx264", ["-preset", "veryfast", "-tune", "animation", "-crf", "26", "-threads", "1",
+                        "-movflags", "+faststart"]),
+    "webm": ("libvpx", ["-deadline", "realtime", "-cpu-used", "16", "-b:v", "500k",
+                        "-auto-alt-ref", "0", "-lag-in-frames", "0", "-threads", "1"]),
+}
 MAX_FRAMES = 600
 
 # palette indices
@@ -174,12 +180,12 @@ def _encode_gif(frames: list[Image.Image], fps: float) -> bytes:
 def _encode_video(frames: list[Image.Image], fps: float, fmt: str) -> bytes:
     import imageio_ffmpeg
 
-    codec, extra = ("libx264", ["-movflags", "+faststart", "-preset", "veryfast"]) if fmt == "mp4" \
-        else ("libvpx", ["-deadline", "realtime", "-cpu-used", "8", "-b:v", "1M"])
+    # one thread each: on a busy machine extra encoder threads cost more than they save
+    codec, extra = _VIDEO_CODECS[fmt]
     size = frames[0].size
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"clip.{fmt}"
-        writer = imageio_ffmpeg.write_frames(str(path), size, fps=fps, codec=codec,
+        writer = imageio_ffmpeg.write_frames(str(path), size, fps=fps, codec=codec, quality=None,
                                              macro_block_size=2, output_params=extra)
         try:
             writer.send(None)
