@@ -9,7 +9,7 @@ Everything here is fixed; only the style (max speed, min gap) changes a trajecto
   auto car cruises at its max speed for several seconds before it has to brake, and so that even at
   40 km/h it settles at its gap well before the end.
 * ``intersection``: the auto car starts at rest with its front bumper ``INTERSECTION_APPROACH_M``
-  south of the crossing lane's near edge, rolls up at no more than ``APPROACH_SPEED_KMH`` and stops
+  south of the near side of a car in the crossing lane, rolls up at no more than ``APPROACH_SPEED_KMH`` and stops
   with its front bumper at the commanded gap from the crossing car's path (the near side of a car in
   the crossing lane). The crossing car drives east at a constant ``CROSS_SPEED_KMH`` and passes in
   front of the waiting car around ``CROSS_ARRIVAL_S``. Once its rear is ``GO_CLEARANCE_M`` plus the
@@ -52,7 +52,7 @@ HIGHWAY_START_GAP_M = 270.0
 HIGHWAY_LENGTH_M = 1000.0
 
 APPROACH_SPEED_KMH = 30.0
-INTERSECTION_APPROACH_M = 30.0
+INTERSECTION_APPROACH_M = 32.0  # auto front bumper to the crossing car's near side, at start
 CROSS_SPEED_KMH = 40.0
 CROSS_ARRIVAL_S = 11.0  # when the crossing car's front reaches the auto car's lane (x = -1 m)
 GO_CLEARANCE_M = 1.0
@@ -63,7 +63,7 @@ AUTO_LANE_X_M = 0.0
 CROSS_LANE_Y_M = 0.0
 # Front bumper y of the auto car at which the gap to the crossing path is zero.
 CROSS_NEAR_SIDE_Y_M = CROSS_LANE_Y_M - CAR_WIDTH_M / 2
-AUTO_START_Y_M = CROSS_NEAR_SIDE_Y_M - LANE_WIDTH_M / 2 - INTERSECTION_APPROACH_M - CAR_LENGTH_M / 2
+AUTO_START_Y_M = CROSS_NEAR_SIDE_Y_M - INTERSECTION_APPROACH_M - CAR_LENGTH_M / 2
 CROSS_START_X_M = (AUTO_LANE_X_M - CAR_WIDTH_M / 2) - CAR_LENGTH_M / 2 - CROSS_SPEED_KMH * KMH_TO_MS * CROSS_ARRIVAL_S
 
 
