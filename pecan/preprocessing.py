@@ -73,3 +73,23 @@ class Normalizer:
     @classmethod
     def from_dict(cls, data: dict[str, list[float]]) -> "Normalizer":
         return cls(mean=np.asarray(data["mean"], float), std=np.asarray(data["std"], float))
+
+
+def interpolation_matrix(src_len: int, dst_len: int) -> np.ndarray:
+    """(dst_len, src_len) matrix W with W @ x == linear resampling of x (src_len, ...) in time.
+
+    The same resampling as `resample` (both ends kept), as one matrix product: cheap to apply to a
+    batch, and what decoders use to return trajectories at the caller's length.
+    """
+    if src_len < 1 or dst_len < 1:
+        raise ValueError(f"lengths must be >= 1; got src_len={src_len}, dst_len={dst_len}")
+    if src_len == 1:
+        return np.ones((dst_len, 1))
+    pos = np.linspace(0.0, src_len - 1.0, dst_len)
+    lo = np.minimum(np.floor(pos).astype(int), src_len - 2)
+    frac = pos - lo
+    w = np.zeros((dst_len, src_len))
+    rows = np.arange(dst_len)
+    w[rows, lo] = 1.0 - frac
+    w[rows, lo + 1] += frac
+    return w

@@ -1,0 +1,155 @@
+"""`TrajectoryCodec`: states (N, T, D) <-> the flat, normalised network features (N, L*D).
+
+Encoding resamples every trajectory linearly in time to L = `seq_len` steps, optionally turns it
+into the reference's delta form (first state, then per-step differences), standardises each row
+group and state dimension with statistics fitted on the training set, and flattens. Decoding
+inverts every step and resamples back to `out_len` (the training length), so decoded trajectories
+are states in the caller's units and length.
+
+Trajectories of different lengths are accepted as a sequence of (T_i, D) arrays; each is resampled
+to L. If the training trajectories have different lengths, `out_len` is L.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .config import REPRESENTATIONS
+from .preprocessing import Normalizer, interpolation_matrix, validate_trajectories
+
+# A row group whose spread is below this fraction of the state dimension's overall spread is
+# treated as (nearly) constant: its std is floored, so tiny differences are not blown up.
+_REL_STD_FLOOR = 1e-3
+
+
+def as_resampled(trajectories: object, length: int, name: str = "trajectories") -> tuple[np.ndarray, list[int]]:
+    """Validate an array (N, T, D) or a sequence of (T_i, D) arrays; resample all to `length`.
+
+    Returns the (N, length, D) float64 array and the original lengths.
+    """
+    if isinstance(trajectories, np.ndarray) or not isinstance(trajectories, Sequence):
+        arr = validate_trajectories(trajectories, name)
+        w = interpolation_matrix(arr.shape[1], length)
+        return np.einsum("lt,ntd->nld", w, arr), [arr.shape[1]] * arr.shape[0]
+    if len(trajectories) == 0:
+        raise ValueError(f"{name} is empty")
+    out, lengths, dims = [], [], set()
+    for i, traj in enumerate(trajectories):
+        one = validate_trajectories(traj, f"{name}[{i}]")
+        if one.shape[0] != 1:
+            raise ValueError(f"{name}[{i}] must be one (T, D) trajectory; got shape {np.shape(traj)}")
+        dims.add(one.shape[2])
+        lengths.append(one.shape[1])
+        out.append(interpolation_matrix(one.shape[1], length) @ one[0])
+    if len(dims) != 1:
+        raise ValueError(f"{name} have different state dimensions {sorted(dims)}")
+    return np.stack(out), lengths
+
+
+@dataclass(frozen=True)
+class TrajectoryCodec:
+    """Fitted mapping between state trajectories and network features (see module docstring)."""
+
+    representation: str
+    seq_len: int
+    out_len: int
+    state_dim: int
+    mean: np.ndarray  # (seq_len, state_dim)
+    std: np.ndarray  # (seq_len, state_dim)
+    _w_out: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.representation not in REPRESENTATIONS:
+            raise ValueError(f"representation must be one of {REPRESENTATIONS}; got {self.representation!r}")
+        shape = (self.seq_len, self.state_dim)
+        for name in ("mean", "std"):
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            if arr.shape != shape:
+                raise ValueError(f"codec {name} has shape {arr.shape}, expected {shape}")
+            object.__setattr__(self, name, arr)
+        if not (np.all(np.isfinite(self.mean)) and np.all(self.std > 0)):
+            raise ValueError("codec statistics must be finite with std > 0")
+        object.__setattr__(self, "_w_out", interpolation_matrix(self.seq_len, self.out_len))
+
+    @property
+    def n_features(self) -> int:
+        return self.seq_len * self.state_dim
+
+    @classmethod
+    def fit(cls, trajectories: object, seq_len: int | None, representation: str) -> "TrajectoryCodec":
+        """Fit the normalisation on training trajectories (array (N, T, D) or list of (T_i, D))."""
+        if isinstance(trajectories, np.ndarray) or not isinstance(trajectories, Sequence):
+            first_len = validate_trajectories(trajectories).shape[1]
+        else:
+            first_len = None
+        length = seq_len if seq_len is not None else first_len
+        if length is None:
+            raise ValueError("seq_len=None needs trajectories of one length (an (N, T, D) array)")
+        resampled, lengths = as_resampled(trajectories, length)
+        out_len = lengths[0] if len(set(lengths)) == 1 else length
+        d = resampled.shape[2]
+        floor = np.maximum(_REL_STD_FLOOR * resampled.reshape(-1, d).std(axis=0), 1e-8)
+        if representation == "states":
+            norm = Normalizer.fit(resampled, min_std=floor)
+            mean = np.broadcast_to(norm.mean, (length, d))
+            std = np.broadcast_to(norm.std, (length, d))
+        elif representation == "deltas":
+            rep = _to_deltas(resampled)
+            first = Normalizer.fit(rep[:, :1], min_std=floor)
+            rest = Normalizer.fit(rep[:, 1:], min_std=floor)
+            mean = np.vstack([first.mean, np.broadcast_to(rest.mean, (length - 1, d))])
+            std = np.vstack([first.std, np.broadcast_to(rest.std, (length - 1, d))])
+        else:
+            raise ValueError(f"representation must be one of {REPRESENTATIONS}; got {representation!r}")
+        return cls(representation, int(length), int(out_len), int(d), mean, std)
+
+    def features(self, trajectories: object, name: str = "trajectories") -> np.ndarray:
+        """States -> (N, seq_len * state_dim) float32 features."""
+        resampled, _ = as_resampled(trajectories, self.seq_len, name)
+        if resampled.shape[2] != self.state_dim:
+            raise ValueError(
+                f"{name} have {resampled.shape[2]} state dimensions; the model was trained on "
+                f"{self.state_dim}"
+            )
+        rep = _to_deltas(resampled) if self.representation == "deltas" else resampled
+        return ((rep - self.mean) / self.std).reshape(len(rep), -1).astype(np.float32)
+
+    def states(self, features: np.ndarray) -> np.ndarray:
+        """(..., seq_len * state_dim) features -> (..., out_len, state_dim) states (float64)."""
+        feats = np.asarray(features, dtype=np.float64)
+        rep = feats.reshape(*feats.shape[:-1], self.seq_len, self.state_dim) * self.std + self.mean
+        if self.representation == "deltas":
+            rep = np.cumsum(rep, axis=-2)
+        if self.out_len == self.seq_len:
+            return rep
+        return np.einsum("ol,...ld->...od", self._w_out, rep)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "representation": self.representation,
+            "seq_len": self.seq_len,
+            "out_len": self.out_len,
+            "state_dim": self.state_dim,
+            "mean": self.mean.tolist(),
+            "std": self.std.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "TrajectoryCodec":
+        return cls(
+            representation=str(data["representation"]),
+            seq_len=int(data["seq_len"]),
+            out_len=int(data["out_len"]),
+            state_dim=int(data["state_dim"]),
+            mean=np.asarray(data["mean"], dtype=np.float64),
+            std=np.asarray(data["std"], dtype=np.float64),
+        )
+
+
+def _to_deltas(states: np.ndarray) -> np.ndarray:
+    """(N, L, D) states -> first state followed by the L-1 per-step differences."""
+    return np.concatenate([states[:, :1], np.diff(states, axis=1)], axis=1)

@@ -1,0 +1,143 @@
+"""`PecanConfig`: every setting of a PECAN model and of its training, with checked defaults.
+
+Defaults follow the reference (SPEC §2: 30 resampled steps, encoders in->64->16->out, decoder
+(|T|+d)->16->64->out, Gumbel temperature 1, equal loss weights) except where measurement showed a
+cheaper or more robust choice (full-batch Adam with a plateau LR schedule and early stopping instead
+of 6000 epochs at batch 8; per-dimension input normalisation; restarts picking the lowest training
+loss). See docs/pecan.md for the measurements behind the defaults.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+ACTIVATIONS = ("tanh", "relu", "elu")
+CLASSIFIER_INITS = ("corners", "zero", "random")
+REPRESENTATIONS = ("states", "deltas")
+
+
+@dataclass(frozen=True)
+class PecanConfig:
+    """Settings of a PECAN model and its training. Only `n_tasks` and `style_dim` are required.
+
+    Model
+      n_tasks: number of tasks |T| (size of the one-hot task latent), >= 1.
+      style_dim: dimension d of the canonical style space [-1, 1]^d, >= 1.
+      seq_len: trajectories are linearly resampled to this many steps inside (None: keep the
+        training length). Decoded trajectories are resampled back to the training length.
+      representation: "states" (normalised absolute states) or "deltas" (first state followed by
+        per-step differences, as the reference encodes them); decoding always returns states.
+      encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
+      activation: hidden activation, one of "tanh", "relu", "elu".
+      classifier_init: "corners" starts class c's classifier weights at the c-th corner of
+        {-1, 1}^d in itertools.product order (the label convention of the data sets: extremes
+        numbered (lo, lo), (lo, hi), (hi, lo), (hi, hi)), so the cross-entropy pulls each label
+        towards its own corner and the label square is not twisted; used only when there are
+        2^d classes, else "zero". "zero": zero weights. "random": Xavier-uniform.
+      gumbel_temperature: temperature of the straight-through Gumbel-softmax task latent.
+    Loss
+      recon_weight, ce_weight: weights of the reconstruction MSE and of the label cross-entropy.
+      use_labels: False trains without the classifier loss (the Ours-L ablation).
+      n_label_classes: number of label classes m (None: 1 + the largest label given).
+    Optimisation
+      lr: Adam learning rate; batch_size: None = full batch (one step = one epoch).
+      max_steps: hard cap on optimiser steps per restart.
+      patience, tolerance: the learning rate is multiplied by `lr_decay` when the training loss has
+        not improved by a relative `tolerance` for `patience` steps; training stops after
+        `max_lr_drops` such drops (the loss plateau) or at `max_steps`.
+      n_restarts: independent initialisations trained per call; the one with the lowest final
+        training loss (no extra supervision) is returned.
+      num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
+        None leaves torch's setting alone.
+    """
+
+    n_tasks: int
+    style_dim: int
+    seq_len: int | None = 30
+    representation: str = "states"
+    encoder_hidden: tuple[int, ...] = (64, 16)
+    decoder_hidden: tuple[int, ...] = (16, 64)
+    activation: str = "tanh"
+    classifier_init: str = "corners"
+    gumbel_temperature: float = 1.0
+    recon_weight: float = 1.0
+    ce_weight: float = 1.0
+    use_labels: bool = True
+    n_label_classes: int | None = None
+    lr: float = 3e-3
+    batch_size: int | None = None
+    max_steps: int = 3000
+    patience: int = 100
+    tolerance: float = 1e-3
+    lr_decay: float = 0.3
+    max_lr_drops: int = 3
+    n_restarts: int = 2
+    num_threads: int | None = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
+        object.__setattr__(self, "decoder_hidden", tuple(int(h) for h in self.decoder_hidden))
+        _check_int(self.n_tasks, "n_tasks", 1)
+        _check_int(self.style_dim, "style_dim", 1)
+        if self.seq_len is not None:
+            _check_int(self.seq_len, "seq_len", 2)
+        if self.representation not in REPRESENTATIONS:
+            raise ValueError(
+                f"representation must be one of {REPRESENTATIONS}; got {self.representation!r}"
+            )
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {ACTIVATIONS}; got {self.activation!r}")
+        if self.classifier_init not in CLASSIFIER_INITS:
+            raise ValueError(
+                f"classifier_init must be one of {CLASSIFIER_INITS}; got {self.classifier_init!r}"
+            )
+        for name in ("encoder_hidden", "decoder_hidden"):
+            if any(h < 1 for h in getattr(self, name)):
+                raise ValueError(f"{name} widths must be >= 1; got {getattr(self, name)}")
+        for name in ("gumbel_temperature", "lr", "lr_decay"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
+        if not self.lr_decay < 1:
+            raise ValueError(f"lr_decay must be < 1; got {self.lr_decay}")
+        for name in ("recon_weight", "ce_weight", "tolerance"):
+            if not float(getattr(self, name)) >= 0:
+                raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
+        if self.n_label_classes is not None:
+            _check_int(self.n_label_classes, "n_label_classes", 2)
+        if self.batch_size is not None:
+            _check_int(self.batch_size, "batch_size", 1)
+        _check_int(self.max_steps, "max_steps", 1)
+        _check_int(self.patience, "patience", 1)
+        _check_int(self.max_lr_drops, "max_lr_drops", 0)
+        _check_int(self.n_restarts, "n_restarts", 1)
+        if self.num_threads is not None:
+            _check_int(self.num_threads, "num_threads", 1)
+
+    def replace(self, **changes: Any) -> "PecanConfig":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict (tuples become lists)."""
+        out = dataclasses.asdict(self)
+        out["encoder_hidden"] = list(self.encoder_hidden)
+        out["decoder_hidden"] = list(self.decoder_hidden)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "PecanConfig":
+        """Inverse of `to_dict`; unknown keys raise ValueError naming them."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown PecanConfig fields: {unknown}")
+        return cls(**data)
+
+
+def _check_int(value: object, name: str, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{name} must be an integer; got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}; got {value}")

@@ -1,0 +1,104 @@
+"""The PECAN networks (SPEC §2) as one torch module: task encoder, style encoder, decoder, classifier.
+
+- task encoder psi_tau: features -> task logits; during training the latent is a straight-through
+  Gumbel-softmax sample (hard one-hot forward, soft gradient backward); at inference the argmax.
+- style encoder psi_theta: features -> tanh -> z_style in [-1, 1]^d (the canonical space).
+- decoder phi: concat(one-hot task, z_style) -> features.
+- classifier Delta: one linear layer z_style -> label-class logits (softmax inside the CE loss).
+
+Weights are initialised from an explicit `torch.Generator` (never torch's global RNG).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import torch
+from torch import nn
+
+_ACT = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+
+
+def mlp(sizes: list[int], activation: str) -> nn.Sequential:
+    """Fully connected layers with `activation` between them and none after the last."""
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        layers.append(nn.Linear(a, b))
+        if i < len(sizes) - 2:
+            layers.append(_ACT[activation]())
+    return nn.Sequential(*layers)
+
+
+def init_linear_layers(module: nn.Module, generator: torch.Generator) -> None:
+    """Xavier-uniform weights, zero biases, drawn from `generator` (deterministic, no global RNG)."""
+    with torch.no_grad():
+        for layer in module.modules():
+            if isinstance(layer, nn.Linear):
+                fan_out, fan_in = layer.weight.shape
+                bound = math.sqrt(6.0 / (fan_in + fan_out))
+                layer.weight.uniform_(-bound, bound, generator=generator)
+                layer.bias.zero_()
+
+
+def init_classifier(classifier: nn.Linear, mode: str, generator: torch.Generator) -> None:
+    """Initialise the label classifier: "corners" (class c -> c-th corner of {-1, 1}^d in
+    itertools.product order; falls back to "zero" unless there are 2^d classes), "zero", "random"."""
+    n_classes, d = classifier.weight.shape
+    with torch.no_grad():
+        classifier.bias.zero_()
+        if mode == "corners" and n_classes == 2**d:
+            corners = torch.tensor(list(itertools.product([-1.0, 1.0], repeat=d)))
+            classifier.weight.copy_(corners)
+        elif mode in ("corners", "zero"):
+            classifier.weight.zero_()
+        elif mode == "random":
+            bound = math.sqrt(6.0 / (n_classes + d))
+            classifier.weight.uniform_(-bound, bound, generator=generator)
+        else:
+            raise ValueError(f"unknown classifier init {mode!r}")
+
+
+def gumbel_straight_through(
+    logits: torch.Tensor, temperature: float, generator: torch.Generator
+) -> torch.Tensor:
+    """Hard one-hot sample of softmax((logits + Gumbel noise) / temperature), soft gradient."""
+    u = torch.rand(logits.shape, generator=generator, dtype=logits.dtype).clamp_(1e-10, 1.0 - 1e-7)
+    soft = torch.softmax((logits - torch.log(-torch.log(u))) / temperature, dim=-1)
+    hard = torch.nn.functional.one_hot(soft.argmax(dim=-1), logits.shape[-1]).to(soft.dtype)
+    return hard - soft.detach() + soft
+
+
+class PecanNet(nn.Module):
+    """The four PECAN networks; sizes come from the config and the data."""
+
+    def __init__(
+        self,
+        n_features: int,
+        n_tasks: int,
+        style_dim: int,
+        n_classes: int,
+        encoder_hidden: tuple[int, ...],
+        decoder_hidden: tuple[int, ...],
+        activation: str,
+    ) -> None:
+        super().__init__()
+        self.n_tasks = n_tasks
+        self.task_encoder = mlp([n_features, *encoder_hidden, n_tasks], activation)
+        self.style_encoder = mlp([n_features, *encoder_hidden, style_dim], activation)
+        self.decoder = mlp([n_tasks + style_dim, *decoder_hidden, n_features], activation)
+        self.classifier = nn.Linear(style_dim, n_classes)
+
+    def task_logits(self, x: torch.Tensor) -> torch.Tensor:
+        return self.task_encoder(x)
+
+    def style(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.style_encoder(x))
+
+    def task_onehot(self, x: torch.Tensor) -> torch.Tensor:
+        """Deterministic hard one-hot of the most likely task (inference)."""
+        idx = self.task_logits(x).argmax(dim=-1)
+        return torch.nn.functional.one_hot(idx, self.n_tasks).to(x.dtype)
+
+    def decode(self, z_task: torch.Tensor, z_style: torch.Tensor) -> torch.Tensor:
+        return self.decoder(torch.cat([z_task, z_style], dim=-1))

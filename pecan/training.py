@@ -1,0 +1,228 @@
+"""`train_pecan`: fit PECAN (reconstruction + label cross-entropy, SPEC §2) to demonstrations.
+
+Schedule: Adam on the full batch (or minibatches with `batch_size`), the learning rate cut by
+`lr_decay` whenever the training loss stalls for `patience` steps, stop after `max_lr_drops` cuts
+(the plateau) or `max_steps`. `n_restarts` independent initialisations; the restart with the lowest
+final training loss (measured deterministically, argmax task latent) is returned.
+
+What the seed controls: one integer `seed` determines, through a `numpy.random.SeedSequence`, one
+`torch.Generator` per restart, which draws that restart's weight initialisation, every Gumbel noise
+sample and the minibatch order. Torch's and numpy's global RNGs are neither used nor changed. Same
+data, config and seed give identical weights on the same CPU build.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from .checkpoint import build_net
+from .codec import TrajectoryCodec
+from .config import PecanConfig
+from .model import PecanModel, TrainingInfo
+from .network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers
+
+ProgressFn = Callable[[int, int, float], None]
+
+# How many progress calls a training run makes at most (plus the final one).
+_PROGRESS_CALLS = 200
+
+
+def check_labels(labels: object, n: int, cfg: PecanConfig) -> tuple[np.ndarray, int]:
+    """Validate style labels: ints in {-1 (unlabeled), 0..m-1}. Returns (labels, m).
+
+    With `cfg.use_labels=False` the labels are ignored (may be None) and m is
+    `cfg.n_label_classes` or 2^style_dim. Otherwise: at least 2 classes must be present; m is
+    `cfg.n_label_classes` or 1 + the largest label; m != 2^style_dim warns (SPEC §2: the extremes of
+    a d-dimensional style are its 2^d corners).
+    """
+    default_m = cfg.n_label_classes or 2**cfg.style_dim
+    if not cfg.use_labels:
+        return np.full(n, -1, dtype=np.int64), default_m
+    if labels is None:
+        raise ValueError("labels are required when cfg.use_labels is True (use_labels=False trains without)")
+    arr = np.asarray(labels)
+    if arr.shape != (n,):
+        raise ValueError(f"labels must have shape ({n},) (one per trajectory); got {arr.shape}")
+    if arr.dtype.kind == "f":
+        if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
+            raise ValueError("labels must be integers (-1 = unlabeled); got non-integer values")
+    elif arr.dtype.kind not in "iu":
+        raise ValueError(f"labels must be integers (-1 = unlabeled); got dtype {arr.dtype}")
+    arr = arr.astype(np.int64)
+    if np.any(arr < -1):
+        raise ValueError(f"labels must be -1 (unlabeled) or >= 0; got {sorted(set(arr[arr < -1].tolist()))}")
+    m = cfg.n_label_classes or int(arr.max()) + 1
+    if np.any(arr >= m):
+        raise ValueError(
+            f"labels out of range: n_label_classes={m} allows 0..{m - 1}; got "
+            f"{sorted(set(arr[arr >= m].tolist()))}"
+        )
+    present = np.unique(arr[arr >= 0])
+    if len(present) < 2:
+        raise ValueError(
+            f"PECAN needs style labels of at least 2 classes; got {len(present)} "
+            f"({present.tolist()}); use ours-l (use_labels=False) to train without labels"
+        )
+    if m != 2**cfg.style_dim:
+        warnings.warn(
+            f"{m} label classes for style_dim={cfg.style_dim}: PECAN expects the 2^d = "
+            f"{2**cfg.style_dim} extremes of the style range as label classes",
+            stacklevel=3,
+        )
+    if len(present) < m:
+        missing = sorted(set(range(m)) - set(present.tolist()))
+        warnings.warn(f"label classes {missing} have no labeled trajectory", stacklevel=3)
+    return arr, m
+
+
+def _loss_terms(
+    net: PecanNet,
+    x: torch.Tensor,
+    lab_idx: torch.Tensor,
+    lab_y: torch.Tensor,
+    cfg: PecanConfig,
+    generator: torch.Generator | None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(reconstruction MSE, label CE) on features x; Gumbel sample if a generator is given."""
+    z_style = net.style(x)
+    if generator is None:
+        z_task = net.task_onehot(x)
+    else:
+        z_task = gumbel_straight_through(net.task_logits(x), cfg.gumbel_temperature, generator)
+    recon = torch.mean((net.decode(z_task, z_style) - x) ** 2)
+    if len(lab_idx) and cfg.use_labels and cfg.ce_weight > 0:
+        ce = torch.nn.functional.cross_entropy(net.classifier(z_style[lab_idx]), lab_y)
+    else:
+        ce = torch.zeros(())
+    return recon, ce
+
+
+def _fit_restart(
+    net: PecanNet,
+    x: torch.Tensor,
+    labels: torch.Tensor,
+    cfg: PecanConfig,
+    generator: torch.Generator,
+    report: Callable[[float], None],
+) -> int:
+    """Optimise one initialisation in place; returns the number of steps taken."""
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
+    lr, best, since_best, drops = cfg.lr, float("inf"), 0, 0
+    all_idx = torch.nonzero(labels >= 0).flatten()
+    lab_rows = torch.arange(len(all_idx))
+    n = x.shape[0]
+    step = 0
+    for step in range(1, cfg.max_steps + 1):
+        if cfg.batch_size is None or cfg.batch_size >= n:
+            batches = [torch.arange(n)]
+        else:
+            perm = torch.randperm(n, generator=generator)
+            batches = list(torch.split(perm, cfg.batch_size))
+        total = 0.0
+        for rows in batches:
+            if len(batches) == 1:  # full batch: one forward pass gives both terms
+                recon, ce = _loss_terms(net, x, all_idx, labels[all_idx], cfg, generator)
+            else:  # minibatch: the CE term sees every labeled trajectory (as the reference does)
+                recon, _ = _loss_terms(net, x[rows], all_idx[:0], labels[:0], cfg, generator)
+                _, ce = _loss_terms(net, x[all_idx], lab_rows, labels[all_idx], cfg, None)
+            loss = cfg.recon_weight * recon + cfg.ce_weight * ce
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(rows) / n
+        report(total)
+        if total < best * (1.0 - cfg.tolerance):
+            best, since_best = total, 0
+        else:
+            since_best += 1
+        if since_best >= cfg.patience:
+            drops += 1
+            if drops > cfg.max_lr_drops:
+                break
+            lr *= cfg.lr_decay
+            for group in opt.param_groups:
+                group["lr"] = lr
+            since_best = 0
+    return step
+
+
+def train_pecan(
+    trajectories: object,
+    labels: object,
+    cfg: PecanConfig,
+    seed: int = 0,
+    progress: ProgressFn | None = None,
+    method: str = "pecan",
+) -> PecanModel:
+    """Train PECAN on demonstrations and return the fitted `PecanModel`.
+
+    trajectories: float array (N, T, D) of states, or a list of (T_i, D) arrays (resampled inside).
+    labels: int array (N,), -1 = unlabeled, 0..m-1 = style label class (ignored, may be None, when
+      `cfg.use_labels` is False). seed: see the module docstring. progress(step, total, loss): called
+      up to ~200 times per run and once at the end with step == total; `total` is
+      n_restarts * max_steps (early stopping jumps ahead). method: the name stored in the model.
+    """
+    if not isinstance(cfg, PecanConfig):
+        raise ValueError(f"cfg must be a PecanConfig; got {type(cfg).__name__}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative int; got {seed!r}")
+    started = time.perf_counter()
+    codec = TrajectoryCodec.fit(trajectories, cfg.seq_len, cfg.representation)
+    x = torch.from_numpy(codec.features(trajectories))
+    n = x.shape[0]
+    if n < cfg.n_tasks:
+        warnings.warn(f"{n} trajectories for n_tasks={cfg.n_tasks}: some tasks cannot be seen", stacklevel=2)
+    y_np, n_classes = check_labels(labels, n, cfg)
+    y = torch.from_numpy(y_np)
+
+    total_steps = cfg.n_restarts * cfg.max_steps
+    every = max(1, total_steps // _PROGRESS_CALLS)
+    seeds = np.random.SeedSequence(int(seed)).generate_state(cfg.n_restarts, dtype=np.uint64)
+    old_threads = torch.get_num_threads()
+    if cfg.num_threads is not None:
+        torch.set_num_threads(cfg.num_threads)
+    best_net, best_loss, best_terms, best_r, best_steps = None, float("inf"), (0.0, 0.0), 0, 0
+    restart_losses: list[float] = []
+    try:
+        for r in range(cfg.n_restarts):
+            gen = torch.Generator().manual_seed(int(seeds[r]) & 0x7FFF_FFFF_FFFF_FFFF)
+            net = build_net(cfg, codec.n_features, n_classes)
+            init_linear_layers(net, gen)
+            init_classifier(net.classifier, cfg.classifier_init, gen)
+            counter = {"step": r * cfg.max_steps}
+
+            def report(loss: float) -> None:
+                counter["step"] += 1
+                if progress is not None and counter["step"] % every == 0:
+                    progress(counter["step"], total_steps, loss)
+
+            steps = _fit_restart(net, x, y, cfg, gen, report)
+            with torch.no_grad():
+                recon, ce = _loss_terms(net, x, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None)
+            loss = float(cfg.recon_weight * recon + cfg.ce_weight * ce)
+            restart_losses.append(loss)
+            if not np.isfinite(loss):
+                continue
+            if loss < best_loss:
+                best_net, best_loss, best_terms, best_r, best_steps = net, loss, (float(recon), float(ce)), r, steps
+    finally:
+        torch.set_num_threads(old_threads)
+    if best_net is None:
+        raise RuntimeError(f"training diverged in every restart (losses {restart_losses}); lower cfg.lr")
+    if progress is not None:
+        progress(total_steps, total_steps, best_loss)
+    info = TrainingInfo(
+        steps=best_steps,
+        final_loss=best_loss,
+        recon_loss=best_terms[0],
+        ce_loss=best_terms[1],
+        restart=best_r,
+        restart_losses=restart_losses,
+        seconds=time.perf_counter() - started,
+    )
+    return PecanModel(best_net, cfg, codec, n_classes, method=method, info=info)
