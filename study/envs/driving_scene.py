@@ -38,6 +38,8 @@ HEADINGS_RAD: dict[str, tuple[float, float]] = {
 
 # Plausibility bound of measure_style / render_trajectory: no car moves faster than this in a step.
 MAX_PLAUSIBLE_SPEED_KMH = 200.0
+# ... and no position lies farther than this from the scene's origin (the drives span < 1 km).
+MAX_ABS_POSITION_M = 10_000.0
 
 
 def check_task(task: object) -> str:
@@ -63,7 +65,8 @@ def check_states(states: object, dt: float) -> np.ndarray:
 
     Refuses (``ValueError``): non-numeric data, a shape other than (T, 4) with T >= 2, NaN or
     infinite values, and a step in which either car moves faster than
-    ``MAX_PLAUSIBLE_SPEED_KMH`` (the message names the step and the car).
+    ``MAX_PLAUSIBLE_SPEED_KMH`` (the message names the step and the car), and positions farther
+    than ``MAX_ABS_POSITION_M`` from the origin (e.g. un-normalised model output).
     """
     try:
         arr = np.asarray(states, dtype=np.float64)
@@ -80,6 +83,13 @@ def check_states(states: object, dt: float) -> np.ndarray:
     if bad.any():
         step, col = np.argwhere(bad)[0]
         raise ValueError(f"driving states contain NaN or inf (first at step {step}, column {col})")
+    far = np.abs(arr) > MAX_ABS_POSITION_M
+    if far.any():
+        step, col = np.argwhere(far)[0]
+        raise ValueError(
+            f"driving states lie implausibly far from the scene (|{arr[step, col]:.3g}| m > "
+            f"{MAX_ABS_POSITION_M:.0f} m at step {step}, column {col})"
+        )
     limit_m = MAX_PLAUSIBLE_SPEED_KMH * KMH_TO_MS * dt
     for car, cols in (("auto", slice(0, 2)), ("other", slice(2, 4))):
         jumps = np.linalg.norm(np.diff(arr[:, cols], axis=0), axis=1)

@@ -148,6 +148,7 @@ def test_bumper_distance_definition() -> None:
         (np.zeros((1, 4)), 0.2, "at least 2 steps"),
         (np.where(np.eye(10, 4) > 0, np.nan, 0.0), 0.2, "NaN or inf"),
         (np.full((10, 4), np.inf), 0.2, "NaN or inf"),
+        (np.full((10, 4), 1e6), 0.2, "implausibly far from the scene"),
         ([["a", "b", "c", "d"]] * 3, 0.2, "numeric array"),
         (np.zeros((10, 4)), 0.0, "dt must be a finite positive"),
         (np.zeros((10, 4)), float("nan"), "dt must be a finite positive"),
