@@ -18,21 +18,20 @@ def click_key(eng: SessionEngine, target_id: int, n: int) -> str:
     return f"s{eng.session_id}:t{target_id}:n{n}:click"
 
 
-def corners(eng: SessionEngine, step: Step, expanded: bool) -> None:
-    with st.expander("What the corners of the square do", expanded=expanded):
-        data = eng.corners(step.method)
-        for z in ((-1.0, 1.0), (1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)):
-            st.markdown(f"*Corner {CORNER_NAMES[z]}*")
-            cols = st.columns(len(data[z]))
-            for col, (task, (states, _style)) in zip(cols, data[z].items()):
-                with col:
-                    media.show(lambda s=states, t=task: media.driving_gif(eng.resources, s, t), results.NICE.get(task, task), eng)
+def corners(eng: SessionEngine, step: Step) -> None:
+    """The behaviours at the four corners of the square, in both tasks."""
+    data = eng.corners(step.method)
+    for z in ((-1.0, 1.0), (1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)):
+        st.markdown(f"*Corner {CORNER_NAMES[z]}*")
+        cols = st.columns(len(data[z]))
+        for col, (task, (states, _style)) in zip(cols, data[z].items()):
+            with col:
+                media.show(lambda s=states, t=task: media.driving_gif(eng.resources, s, t), results.NICE.get(task, task), eng)
 
 
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     t = step.target
     results.flash(eng, t.target_id)
-    corners(eng, step, expanded=not t.history)
     n = len(t.history)
     key = f"sq-{t.target_id}-{n}"
     left, right = st.columns([1, 1.2])
@@ -47,9 +46,15 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
         st.rerun()
     with right:
         last = results.current(t.target_id)
-        if last is not None:
+        if not t.history:
+            st.markdown("**What the corners of the square do**")
+            corners(eng, step)
+        elif last is not None:
             results.show_driving(eng, last.trajectories, last.outcomes, f"Your click {last.number}")
         elif t.history:
             st.markdown(f"**Your click {t.history[-1].number}**")
             for o in t.history[-1].outcomes:
                 st.markdown(results.outcome_text(o))
+    if t.history:
+        with st.expander("What the corners of the square do"):
+            corners(eng, step)

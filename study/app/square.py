@@ -31,7 +31,7 @@ def square_chart(previous: Sequence[tuple[float, float]], size: int = 420) -> al
         )
         .transform_calculate(x0=f"datum.zx - {half}", x1=f"datum.zx + {half}",
                              y0=f"datum.zy - {half}", y1=f"datum.zy + {half}")
-        .mark_rect(color="#dfe7f2", strokeWidth=0)
+        .mark_rect(color="#dfe7f2", stroke="#dfe7f2", strokeWidth=0.6)
         .encode(
             x=alt.X("x0:Q", scale=scale_x, axis=None), x2="x1:Q",
             y=alt.Y("y0:Q", scale=scale_y, axis=None), y2="y1:Q",

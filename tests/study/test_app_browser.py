@@ -1,0 +1,139 @@
+"""The real server in Chromium: a click in the square lands in the database; a killed and
+restarted server resumes the participant at the same step with nothing duplicated."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+from sqlalchemy import select
+
+from db import models as m
+from db import repository as repo
+from db.session import init_db, session_scope
+from study.protocols import load_protocol
+
+ROOT = Path(__file__).resolve().parents[2]
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-gpu", "--disable-component-update",
+        "--disable-sync", "--no-first-run"]
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed"),
+]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    """`scripts/run_app.sh` on a free port with its own database and fake models."""
+
+    def __init__(self, env: dict[str, str]):
+        self.env, self.proc, self.port = env, None, 0
+
+    def start(self) -> "Server":
+        self.port = _free_port()
+        env = dict(self.env, PORT=str(self.port), PY=sys.executable)
+        self.proc = subprocess.Popen(["bash", str(ROOT / "scripts" / "run_app.sh")], env=env, cwd=ROOT,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            try:
+                if urllib.request.urlopen(f"http://127.0.0.1:{self.port}/_stcore/health", timeout=2).read() == b"ok":
+                    return self
+            except OSError:
+                time.sleep(0.3)
+        raise RuntimeError("the app did not answer its health check within 60 s")
+
+    def kill(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+
+
+@pytest.fixture()
+def setup(tmp_path: Path):
+    url = f"sqlite:///{tmp_path / 'browser.sqlite'}"
+    engine = init_db(url)
+    p = load_protocol("driving")
+    repo.ensure_study(engine, p.id, p.title, p.conditions)
+    reg = repo.register_participant(engine, "B01", "driving")  # first enrollment: PECAN first
+    env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_FAKE_MODELS="1",
+               PECAN_STUDY_ADMIN_PASSWORD="pw", PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"))
+    server = Server(env)
+    yield engine, reg, server
+    server.kill()
+    engine.dispose()
+
+
+def _attempts(engine) -> list[tuple[int, float, float]]:
+    with session_scope(engine, read_only=True) as s:
+        return [(a.number, a.latent_1, a.latent_2) for a in s.scalars(select(m.Attempt).order_by(m.Attempt.id))]
+
+
+def _wait(pred, timeout: float = 20.0):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        value = pred()
+        if value:
+            return value
+        time.sleep(0.2)
+    raise AssertionError("timed out waiting")
+
+
+def _square(page):
+    page.locator("[data-testid='stVegaLiteChart']").first.scroll_into_view_if_needed(timeout=30000)
+    chart = page.locator(".vega-embed canvas, .vega-embed svg.marks").first
+    try:
+        chart.wait_for(timeout=30000)
+    except Exception:
+        page.screenshot(path="/tmp/browser_fail.png", full_page=True)
+        raise
+    page.wait_for_timeout(500)
+    return chart.bounding_box()
+
+
+def test_click_in_square_then_restart_resumes(setup) -> None:
+    from playwright.sync_api import sync_playwright
+
+    engine, reg, server = setup
+    server.start()
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        page = browser.new_page()
+        page.goto(f"http://127.0.0.1:{server.port}/?token={reg.token}")
+        page.get_by_text("I have read the information above").click()
+        page.get_by_role("button", name="Continue").click()
+        page.get_by_role("button", name="Start").click()
+        box = _square(page)
+        # upper right quarter of the square: z ≈ (0.5, 0.5)
+        page.mouse.click(box["x"] + 0.75 * box["width"], box["y"] + 0.25 * box["height"])
+        rows = _wait(lambda: _attempts(engine))
+        assert len(rows) == 1 and rows[0][1] == pytest.approx(0.5, abs=0.05) and rows[0][2] == pytest.approx(0.5, abs=0.05)
+        page.get_by_text("Your click 1").wait_for(timeout=20000)
+
+        server.kill()  # SIGKILL mid-session
+        server.start()
+        page.goto(f"http://127.0.0.1:{server.port}/?token={reg.token}")
+        page.get_by_text("target 1 of 1").wait_for(timeout=30000)
+        assert page.get_by_text("Your click 1").count() >= 1  # the recorded click is shown again
+        assert len(_attempts(engine)) == 1  # nothing duplicated by the reload
+        box = _square(page)
+        page.mouse.click(box["x"] + 0.2 * box["width"], box["y"] + 0.8 * box["height"])
+        rows = _wait(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
+        assert [r[0] for r in rows] == [1, 2] and rows[1][1] < -0.4 and rows[1][2] < -0.4
+        browser.close()
+    with session_scope(engine, read_only=True) as s:
+        assert s.scalar(select(m.Session.current_step)) == "pecan/test/0"
