@@ -91,3 +91,33 @@ def test_pools_of_the_real_driving_data_set(tmp_path) -> None:
         np.testing.assert_array_equal(pool.indices, ds.task_indices(task))
         assert pool.features.min() >= 0.0 and pool.features.max() <= 1.0
         np.testing.assert_allclose(ds.commanded[shown[task]], [100.0, 10.0])
+
+
+def test_quadratic_features_let_the_learned_behaviour_be_an_interior_style() -> None:
+    """With the quadratic map a reward can peak inside the grid; with the linear map it cannot."""
+    import numpy as np
+
+    from aprel_baseline import best_trajectory
+    from study.preference import driving_pool
+
+    speeds, gaps = np.meshgrid(np.linspace(40, 100, 16), np.linspace(10, 30, 11), indexing="ij")
+    styles = np.column_stack([speeds.ravel(), gaps.ravel()])
+
+    class _Data:
+        measured = styles
+        task_ids = np.zeros(len(styles), dtype=int)
+        tasks = ("highway",)
+
+    quad = driving_pool(_Data(), "highway", features="quadratic")
+    assert quad.features.shape == (176, 4)
+
+    class _Belief:
+        dim = 4
+        mean = np.array([0.0, 0.0, 1.0, 1.0]) / np.sqrt(2.0)
+
+    best = styles[best_trajectory(_Belief(), quad.features)]
+    # the middle of the grid: 70 km/h (grid step 4 km/h) and 20 ft
+    assert abs(best[0] - 70.0) <= 2.0 and best[1] == 20.0
+    np.testing.assert_allclose(quad.to_features(styles), quad.features)
+    with pytest.raises(ValueError, match="cubic.*linear"):
+        driving_pool(_Data(), "highway", features="cubic")
