@@ -22,6 +22,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from study.envs.driving_scene import (
     FT_TO_M,
+    HEADINGS_RAD,
     KMH_TO_MS,
     LANE_WIDTH_M,
     bumper_distance_m,
@@ -29,7 +30,6 @@ from study.envs.driving_scene import (
     check_dt,
     check_states,
     check_task,
-    HEADINGS_RAD,
 )
 
 FORMATS = ("gif", "mp4", "webm")

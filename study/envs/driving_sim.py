@@ -119,7 +119,7 @@ def intersection_network():
     from highway_env.road.road import RoadNetwork
 
     net = RoadNetwork()
-    n, c, s = LineType.NONE, LineType.CONTINUOUS, LineType.STRIPED
+    c, s = LineType.CONTINUOUS, LineType.STRIPED
     far, w = ROAD_HALF_LENGTH_M, LANE_WIDTH_M
     x0, y0 = AUTO_LANE_X_M, CROSS_LANE_Y_M
     lanes = {
@@ -131,7 +131,6 @@ def intersection_network():
     for (a, b), lane in lanes.items():
         lane.speed_limit = 100 * KMH_TO_MS
         net.add_lane(a, b, lane)
-    del n
     return net
 
 
