@@ -6,8 +6,10 @@ server is used; otherwise a throwaway cluster is started from the server binarie
 free localhost port with its unix socket in the temp dir, stopped at the end of the session. As
 root the cluster runs as the `postgres` system user (initdb refuses root). Each test gets a fresh
 database. Without binaries the PostgreSQL variants are skipped, except when env `CI` is `true`:
-then they fail. The PostgreSQL variants share one xdist group, so `-n 2 --dist loadgroup` starts
-one cluster (any worker that still gets one would start its own, on its own port and folder).
+then they fail. Under pytest-xdist every worker that runs a PostgreSQL test starts its own cluster
+(own temp folder, own free port), so workers never share state. The variants also carry
+`xdist_group("postgres")`, meant to keep them on one worker with `--dist loadgroup`; pytest 9.2
+with xdist 3.8 ignores that mark (xdist renames `item._nodeid`, which pytest 9 no longer reads).
 """
 
 from __future__ import annotations
