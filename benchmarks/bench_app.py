@@ -1,0 +1,109 @@
+"""Speed of the study app's two interactive paths, measured through the session engine.
+
+1. PECAN click: decode z for both tasks, measure both styles, record the attempt (SQLite), and
+   render both tasks' GIFs (what the page shows) — target ≤ 1.5 s.
+2. APReL: the next query after an answer (belief rebuilt/updated + query selection over the
+   176-style pool, 15,400 pairs) — target ≤ 1 s; also the answer itself (update + learned
+   behaviour + record).
+
+Uses the real driving PECAN model (trained once and cached by study.models_store), the real
+highway-env measure and renderer, and a temporary SQLite database. Prints medians over runs.
+
+    .venv/bin/python benchmarks/bench_app.py [--runs 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+
+import numpy as np  # noqa: E402
+
+from db import repository as repo  # noqa: E402
+from db.session import init_db  # noqa: E402
+from study import models_store  # noqa: E402
+from study.engine import SessionEngine  # noqa: E402
+from study.protocols import load_protocol  # noqa: E402
+
+
+def _session(engine, code: str, first: str) -> SessionEngine:
+    """A driving session of `code` at its first target of method `first`."""
+    p = load_protocol("followup")
+    repo.ensure_study(engine, p.id, p.title, p.conditions)
+    while True:
+        reg = repo.register_participant(engine, code, "followup")
+        if reg.condition_order[0] == first:
+            break
+        code += "x"
+    eng = SessionEngine.open(engine, reg.token)
+    eng.accept_consent()
+    eng.finish_instructions()
+    eng.skip_practice()
+    return eng
+
+
+def bench_clicks(eng: SessionEngine, runs: int, rng: np.random.Generator) -> dict[str, list[float]]:
+    from study.envs.driving import render_trajectory
+
+    res = eng.resources
+    times: dict[str, list[float]] = {"engine (decode+measure+record)": [], "render 2 GIFs": [], "total": []}
+    for i in range(runs):
+        z = rng.uniform(-1, 1, 2)
+        t0 = time.perf_counter()
+        r = eng.click(z, action_key=f"bench-click-{i}-{rng.integers(1 << 30)}")
+        t1 = time.perf_counter()
+        for task, states in r.trajectories.items():
+            render_trajectory(states, task, res.dt, fmt="gif")
+        t2 = time.perf_counter()
+        times["engine (decode+measure+record)"].append(t1 - t0)
+        times["render 2 GIFs"].append(t2 - t1)
+        times["total"].append(t2 - t0)
+        if r.target_status != "open":
+            eng.step()
+    return times
+
+
+def bench_queries(eng: SessionEngine, runs: int, rng: np.random.Generator) -> dict[str, list[float]]:
+    times: dict[str, list[float]] = {"next query": [], "answer (update+learned+record)": []}
+    for i in range(runs):
+        t0 = time.perf_counter()
+        eng.next_query()
+        t1 = time.perf_counter()
+        r = eng.answer_query(int(rng.integers(2)), action_key=f"bench-q-{i}-{rng.integers(1 << 30)}")
+        t2 = time.perf_counter()
+        times["next query"].append(t1 - t0)
+        times["answer (update+learned+record)"].append(t2 - t1)
+        if r.target_status != "open":
+            eng.step()
+    return times
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=15)
+    args = ap.parse_args()
+    t = time.perf_counter()
+    models_store.ensure_driving_model()
+    print(f"driving model ready in {time.perf_counter() - t:.1f} s (cached after the first run)")
+    rng = np.random.default_rng(0)
+    with tempfile.TemporaryDirectory() as tmp:
+        engine = init_db(f"sqlite:///{Path(tmp) / 'bench.sqlite'}")
+        click = bench_clicks(_session(engine, "BENCH-P", "pecan"), args.runs, rng)
+        query = bench_queries(_session(engine, "BENCH-A", "aprel"), args.runs, rng)
+        engine.dispose()
+    print(f"medians over {args.runs} runs (min–max); machine shared with other jobs, timings noisy")
+    for name, values in {**click, **query}.items():
+        print(f"  {name:34s} {statistics.median(values) * 1000:7.0f} ms   ({min(values) * 1000:.0f}–{max(values) * 1000:.0f})")
+    ok_click = statistics.median(click["total"]) <= 1.5
+    ok_query = statistics.median(query["next query"]) <= 1.0
+    print(f"click → result ≤ 1.5 s: {'yes' if ok_click else 'NO'};  next query ≤ 1 s: {'yes' if ok_query else 'NO'}")
+
+
+if __name__ == "__main__":
+    main()
