@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,7 +24,7 @@ from study.envs.driving import TASKS, generate_trajectory, measure_style
 log = logging.getLogger(__name__)
 
 FORMAT_VERSION = 1
-GENERATOR_VERSION = "1"  # bump when driving_sim/driving_control change trajectories
+GENERATOR_VERSION = "2"  # bump when driving_sim/driving_control change trajectories
 SPEED_GRID_KMH = np.linspace(40.0, 100.0, 16)
 GAP_GRID_FT = np.linspace(10.0, 30.0, 11)
 CORNERS: tuple[tuple[float, float], ...] = ((40.0, 10.0), (40.0, 30.0), (100.0, 10.0), (100.0, 30.0))
@@ -110,9 +109,9 @@ def save_driving_dataset(ds: DrivingDataset, path: str | os.PathLike) -> Path:
     """Write ``ds`` to ``path`` (.npz) atomically (a temporary file renamed into place)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with os.fdopen(fd, "wb") as fh:
+        with open(tmp, "wb") as fh:
             np.savez_compressed(
                 fh, states=ds.states, commanded=ds.commanded, measured=ds.measured,
                 task_ids=ds.task_ids, tasks=np.array(ds.tasks), dt=np.float64(ds.dt), units=UNITS,
@@ -121,7 +120,7 @@ def save_driving_dataset(ds: DrivingDataset, path: str | os.PathLike) -> Path:
             )
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 

@@ -82,16 +82,23 @@ class DrivingTrajectory:
 
 @lru_cache(maxsize=1)
 def _vehicle_class():
-    """highway-env's kinematic ``Vehicle`` that keeps the lane it starts in.
+    """highway-env's kinematic ``Vehicle``, kept exactly on the centre line of the lane it starts in.
 
     Neither car ever changes lane, so the per-step closest-lane search of ``on_state_update``
-    (three quarters of the simulation time) is skipped; the kinematics are unchanged.
+    (three quarters of the simulation time) is skipped, and the lateral coordinate is pinned to its
+    start value (``cos(pi/2)`` would otherwise drift it by 1e-14 m); the kinematics along the lane
+    are unchanged.
     """
     from highway_env.vehicle.kinematics import Vehicle
 
     class LaneKeepingVehicle(Vehicle):
+        def __init__(self, road, position, heading: float = 0.0, speed: float = 0.0) -> None:
+            super().__init__(road, position, heading, speed)
+            self._lateral_axis = 1 if abs(np.cos(heading)) > 0.5 else 0
+            self._lateral_value = float(self.position[self._lateral_axis])
+
         def on_state_update(self) -> None:
-            pass
+            self.position[self._lateral_axis] = self._lateral_value
 
     return LaneKeepingVehicle
 

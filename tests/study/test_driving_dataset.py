@@ -64,7 +64,7 @@ def test_two_full_builds_are_bit_identical(dataset: dd.DrivingDataset) -> None:
 
 def test_save_load_round_trip(dataset: dd.DrivingDataset, tmp_path: Path) -> None:
     path = dd.save_driving_dataset(dataset, tmp_path / "sub" / "d.npz")
-    assert path.is_file() and not list(path.parent.glob("*.tmp"))
+    assert path.is_file() and not list(path.parent.glob(".*.tmp"))
     back = dd.load_driving_dataset(path)
     for field in ("states", "commanded", "measured", "task_ids"):
         assert np.array_equal(getattr(back, field), getattr(dataset, field))
@@ -84,7 +84,7 @@ def _arrays(ds: dd.DrivingDataset) -> dict:
     return dict(
         states=ds.states[:4], commanded=ds.commanded[:4], measured=ds.measured[:4],
         task_ids=ds.task_ids[:4], tasks=np.array(ds.tasks), dt=np.float64(ds.dt), units=dd.UNITS,
-        format_version=np.int64(dd.FORMAT_VERSION), generator_version=np.str_("1"), seed=np.int64(0),
+        format_version=np.int64(dd.FORMAT_VERSION), generator_version=np.str_(dd.GENERATOR_VERSION), seed=np.int64(0),
     )
 
 

@@ -60,7 +60,7 @@ def test_auto_car_never_reverses_or_touches(task: str) -> None:
     for speed, gap in ((40.0, 10.0), (100.0, 10.0), (73.0, 17.0)):
         s = generate_trajectory(task, speed, gap).states
         assert np.all(np.diff(s[:, heading_axis]) >= -1e-12)
-        assert np.ptp(s[:, 1 - heading_axis]) < 1e-9  # stays in its lane
+        assert np.all(s[:, 1 - heading_axis] == s[0, 1 - heading_axis])  # exactly in its lane
         assert bumper_distance_m(s, task).min() >= gap * FT - 1e-3
 
 
