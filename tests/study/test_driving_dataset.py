@@ -138,6 +138,9 @@ def test_load_or_build_uses_the_cache(dataset, tmp_path: Path, monkeypatch) -> N
     path.write_bytes(b"corrupt")  # unreadable: rebuilt
     dd.load_or_build_driving_dataset(path, seed=5)
     assert built == [0, 5, 5]
+    dd.save_driving_dataset(dataclasses.replace(dataset, seed=5, generator_version="0"), path)
+    dd.load_or_build_driving_dataset(path, seed=5)  # made by an older scenario version: rebuilt
+    assert built == [0, 5, 5, 5] and dd.load_driving_dataset(path).generator_version == dd.GENERATOR_VERSION
     monkeypatch.chdir(tmp_path)
     dd.load_or_build_driving_dataset(seed=1)
     assert (tmp_path / "data" / "driving_dataset.npz").is_file()
