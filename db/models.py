@@ -49,23 +49,24 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
         self, value: Optional[dt.datetime], dialect: Any
     ) -> Optional[dt.datetime]:
         """Convert to UTC before storing."""
-        if value is None:
-            return None
-        if not isinstance(value, dt.datetime):
+        if value is not None and not isinstance(value, dt.datetime):
             raise TypeError(f"expected a datetime, got {type(value).__name__}")
-        if value.tzinfo is None:
-            return value.replace(tzinfo=dt.timezone.utc)
-        return value.astimezone(dt.timezone.utc)
+        return as_utc(value)
 
     def process_result_value(
         self, value: Optional[dt.datetime], dialect: Any
     ) -> Optional[dt.datetime]:
         """Read back as an aware UTC datetime."""
-        if value is None:
-            return None
-        if value.tzinfo is None:
-            return value.replace(tzinfo=dt.timezone.utc)
-        return value.astimezone(dt.timezone.utc)
+        return as_utc(value)
+
+
+def as_utc(value: Optional[dt.datetime]) -> Optional[dt.datetime]:
+    """`value` as an aware UTC datetime (naive values are taken to be UTC); None stays None."""
+    if value is None:
+        return None
+    if value.tzinfo is None:
+        return value.replace(tzinfo=dt.timezone.utc)
+    return value.astimezone(dt.timezone.utc)
 
 
 # Named constraints and indexes, so future migrations (SQLite batch mode) can address them.

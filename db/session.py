@@ -224,27 +224,29 @@ def init_db(url: str | URL) -> Engine:
 
     check_sqlite_location(url, create=True)
     engine = make_engine(url)
-    try:
+    with _unreachable_as_value_error(url, engine):
         command.upgrade(alembic_config(engine), "head")
-    except OperationalError as exc:
-        engine.dispose()
-        raise ValueError(
-            f"cannot open database {describe_url(url)}: {one_line(exc.orig)}"
-        ) from None
     return engine
 
 
-def open_existing(url: str | URL) -> Engine:
-    """An engine for a database that must already exist and be at the latest revision."""
-    check_sqlite_location(url, create=False)
-    engine = make_engine(url)
+@contextlib.contextmanager
+def _unreachable_as_value_error(url: str | URL, engine: Engine) -> Iterator[None]:
+    """Dispose of `engine` and raise a one-line ValueError when the database cannot be opened."""
     try:
-        rev = current_revision(engine)
+        yield
     except OperationalError as exc:
         engine.dispose()
         raise ValueError(
             f"cannot open database {describe_url(url)}: {one_line(exc.orig)}"
         ) from None
+
+
+def open_existing(url: str | URL) -> Engine:
+    """An engine for a database that must already exist with the study schema (any revision)."""
+    check_sqlite_location(url, create=False)
+    engine = make_engine(url)
+    with _unreachable_as_value_error(url, engine):
+        rev = current_revision(engine)
     if rev is None or "participants" not in inspect(engine).get_table_names():
         engine.dispose()
         raise ValueError(

@@ -5,11 +5,14 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 
 from study.cli.common import fail
+
+if TYPE_CHECKING:
+    from sqlalchemy import Engine
 
 UrlOption = Annotated[
     Optional[str],
@@ -44,6 +47,19 @@ def db_errors() -> Iterator[None]:
         fail(f"database error: {one_line(getattr(exc, 'orig', None) or exc)}")
 
 
+@contextlib.contextmanager
+def existing_engine(url: Optional[str]) -> Iterator[Engine]:
+    """An engine on an existing database (never creates one), disposed afterwards."""
+    from db.session import open_existing
+
+    with db_errors():
+        engine = open_existing(resolve_url(url))
+        try:
+            yield engine
+        finally:
+            engine.dispose()
+
+
 def init(url: UrlOption = None) -> None:
     """Create the database, or migrate it to the latest schema version."""
     from db.session import current_revision, describe_url, init_db
@@ -61,21 +77,16 @@ def info(url: UrlOption = None) -> None:
     from sqlalchemy import func, select
 
     from db.models import Base
-    from db.session import current_revision, describe_url, head_revision, open_existing
+    from db.session import current_revision, describe_url, head_revision
 
-    target = resolve_url(url)
-    with db_errors():
-        engine = open_existing(target)
-        try:
-            revision, head = current_revision(engine), head_revision()
-            with engine.connect() as conn:
-                counts = {
-                    t.name: conn.execute(select(func.count()).select_from(t)).scalar_one()
-                    for t in Base.metadata.sorted_tables
-                }
-        finally:
-            engine.dispose()
-    typer.echo(f"database: {describe_url(target)}")
+    with existing_engine(url) as engine:
+        revision, head = current_revision(engine), head_revision()
+        with engine.connect() as conn:
+            counts = {
+                t.name: conn.execute(select(func.count()).select_from(t)).scalar_one()
+                for t in Base.metadata.sorted_tables
+            }
+    typer.echo(f"database: {describe_url(resolve_url(url))}")
     note = "latest" if revision == head else f"latest is {head}: run `pecan-study db init`"
     typer.echo(f"schema version: {revision} ({note})")
     typer.echo("rows:")

@@ -6,7 +6,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from study.cli.db_cmd import UrlOption, db_errors, resolve_url
+from study.cli.db_cmd import UrlOption, db_errors, existing_engine, resolve_url
 
 
 def add(
@@ -43,14 +43,9 @@ def list_(
 ) -> None:
     """List enrolled participants with their condition order and status."""
     from db.repository import list_sessions
-    from db.session import open_existing
 
-    with db_errors():
-        engine = open_existing(resolve_url(url))
-        try:
-            sessions = list_sessions(engine, study)
-        finally:
-            engine.dispose()
+    with existing_engine(url) as engine:
+        sessions = list_sessions(engine, study)
     if not sessions:
         typer.echo("no participants" + (f" in study {study}" if study else ""))
         return
@@ -77,14 +72,9 @@ def withdraw(
 ) -> None:
     """Mark a participant withdrawn: rows are kept, later orders rebalance without them."""
     from db.repository import withdraw_participant
-    from db.session import open_existing
 
-    with db_errors():
-        engine = open_existing(resolve_url(url))
-        try:
-            withdraw_participant(engine, code)
-        finally:
-            engine.dispose()
+    with existing_engine(url) as engine:
+        withdraw_participant(engine, code)
     typer.echo(f"withdrew {code}")
 
 

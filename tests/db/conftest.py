@@ -33,11 +33,15 @@ BACKENDS = ["sqlite", pytest.param("postgresql", marks=PG_MARKS)]
 
 
 def find_pg_bin() -> Path | None:
-    """The folder holding initdb/pg_ctl (env PECAN_PG_BIN, PATH, or the newest Debian cluster)."""
-    candidates = [os.environ.get("PECAN_PG_BIN", "")]
-    which = shutil.which("initdb")
-    candidates.append(str(Path(which).parent) if which else "")
-    candidates += sorted(glob.glob("/usr/lib/postgresql/*/bin"), key=lambda p: int(p.split("/")[-2]))[::-1]
+    """The folder holding initdb/pg_ctl: env PECAN_PG_BIN if set (nothing else is then tried),
+    else PATH, else the newest `/usr/lib/postgresql/<version>/bin`."""
+    if os.environ.get("PECAN_PG_BIN"):
+        candidates = [os.environ["PECAN_PG_BIN"]]
+    else:
+        which = shutil.which("initdb")
+        debian = glob.glob("/usr/lib/postgresql/*/bin")
+        candidates = [str(Path(which).parent) if which else ""]
+        candidates += sorted(debian, key=lambda p: int(p.split("/")[-2]), reverse=True)
     for folder in candidates:
         if folder and (Path(folder) / "initdb").is_file() and (Path(folder) / "pg_ctl").is_file():
             return Path(folder)
