@@ -13,6 +13,7 @@ Progress callbacks get `(fraction in [0, 1], message)`.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import threading
@@ -53,7 +54,7 @@ def _sidecar(path: Path) -> Path:
 def task_index_from(model: Any, trajectories: np.ndarray, task_ids: np.ndarray, tasks: tuple[str, ...]) -> dict[str, int]:
     """Map each environment task to the latent task most of its demos encode to (majority vote).
 
-    ValueError when two tasks share a latent task (the model did not separate the tasks).
+    ValueError when two tasks share a latent task (the task encoder did not separate the tasks).
     """
     latent = np.asarray(model.encode_tasks(trajectories))
     out = {}
@@ -63,6 +64,20 @@ def task_index_from(model: Any, trajectories: np.ndarray, task_ids: np.ndarray, 
     if len(set(out.values())) != len(tasks):
         raise ValueError(f"the model maps several tasks to one latent task: {out}")
     return out
+
+
+def decoder_task_index(model: Any, trajectories: np.ndarray, task_ids: np.ndarray, tasks: tuple[str, ...]) -> tuple[dict[str, int], float]:
+    """The one-to-one map task -> latent task whose decoder best reconstructs that task's demos
+    from their own style codes, and its mean squared error (what a participant would see)."""
+    z = np.asarray(model.encode_styles(trajectories))
+    n = len(tasks)
+    cost = np.zeros((n, model.n_tasks))
+    for t in range(n):
+        idx = np.flatnonzero(np.asarray(task_ids) == t)
+        for k in range(model.n_tasks):
+            cost[t, k] = np.mean([np.mean((np.asarray(model.decode(z[i], task=k)) - trajectories[i]) ** 2) for i in idx])
+    best = min(itertools.permutations(range(model.n_tasks), n), key=lambda p: sum(cost[t, p[t]] for t in range(n)))
+    return {task: int(best[t]) for t, task in enumerate(tasks)}, float(np.mean([cost[t, best[t]] for t in range(n)]))
 
 
 def _report(progress: Optional[Progress], lo: float, hi: float, message: str) -> Callable[[int, int, float], None]:
@@ -134,8 +149,32 @@ def robot_models_ready(code: str) -> bool:
     return all((d / f"{m}.pt").is_file() for m in ROBOT_METHODS) and (d / "meta.json").is_file()
 
 
-def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0) -> dict[str, Path]:
-    """Train participant `code`'s PECAN and SeGMA on the shared demos + their Pour Coffee extremes."""
+def _train_separating(train: Callable[[int], Any], trajs: np.ndarray, task_ids: np.ndarray, tasks: tuple[str, ...],
+                      seed: int, tries: int) -> tuple[Any, dict[str, int], int, float]:
+    """Train with seeds seed, seed+1, … until the task encoder separates the tasks; if none does in
+    `tries` seeds, keep the model whose decoder-based task map reconstructs the demos best.
+
+    Returns (model, task map, seed used, reconstruction MSE of the map).
+    """
+    best = None
+    for s in range(seed, seed + tries):
+        model = train(s)
+        index, err = decoder_task_index(model, trajs, task_ids, tasks)
+        try:
+            task_index_from(model, trajs, task_ids, tasks)
+            return model, index, s, err
+        except ValueError:
+            if best is None or err < best[3]:
+                best = (model, index, s, err)
+    return best
+
+
+def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0, tries: int = 4) -> dict[str, Path]:
+    """Train participant `code`'s PECAN and SeGMA on the shared demos + their Pour Coffee extremes.
+
+    A model whose task encoder merges two tasks is retrained with the next seed (up to `tries`);
+    the latent task behind each environment task is the decoder-based one-to-one map.
+    """
     from pecan import PecanConfig, train_pecan
     from pecan.baselines.segma import SegmaConfig, train_segma
     from study.datasets.robot import build_robot_dataset
@@ -144,19 +183,24 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
         progress(0.0, "building the demonstrations")
     ds = build_robot_dataset(code)
     trajs = np.asarray(ds.trajectories)
+    ids = np.asarray(ds.task_ids)
     tasks = tuple(ds.tasks)
     n = len(tasks)
-    pecan = train_pecan(trajs, np.asarray(ds.labels), PecanConfig(n_tasks=n, style_dim=1), seed=seed,
-                        progress=_report(progress, 0.05, 0.5, "training PECAN"))
-    segma = train_segma(trajs, np.asarray(ds.task_ids), SegmaConfig(n_tasks=n, style_dim=1), seed=seed,
-                        progress=_report(progress, 0.5, 0.95, "training SeGMA"))
+    trainers = {
+        "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels), PecanConfig(n_tasks=n, style_dim=1), seed=s,
+                                        progress=_report(progress, 0.05, 0.5, f"training PECAN (seed {s})"))),
+        "segma": (lambda s: train_segma(trajs, ids, SegmaConfig(n_tasks=n, style_dim=1), seed=s,
+                                        progress=_report(progress, 0.5, 0.95, f"training SeGMA (seed {s})"))),
+    }
     d = robot_model_dir(code)
     d.mkdir(parents=True, exist_ok=True)
     meta: dict[str, Any] = {"tasks": list(tasks), "styles_cm": [float(x) for x in ds.styles_cm],
-                            "task_ids": [int(x) for x in ds.task_ids], "task_index": {}}
+                            "task_ids": [int(x) for x in ids], "task_index": {}, "seeds": {}}
     paths = {}
-    for name, model in (("pecan", pecan), ("segma", segma)):
-        meta["task_index"][name] = task_index_from(model, trajs, np.asarray(ds.task_ids), tasks)
+    for name, train in trainers.items():
+        model, index, used, err = _train_separating(train, trajs, ids, tasks, seed, tries)
+        meta["task_index"][name], meta["seeds"][name] = index, used
+        meta.setdefault("reconstruction_mse", {})[name] = err
         paths[name] = d / f"{name}.pt"
         model.save(paths[name])
     (d / "meta.json").write_text(json.dumps(meta, indent=1))

@@ -44,7 +44,10 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     if err:
         st.error(err)
     last = results.current(t.target_id)
-    if last is not None:
+    if last is not None and (last.details or {}).get("refused"):
+        st.warning(f"The robot could not perform this motion ({last.details['refused']}). "
+                   + ("It counts as an attempt." if last.is_real else "Try another position."))
+    elif last is not None:
         for task, path in last.trajectories.items():
             media.show(lambda p=path, k=task: media.robot_gif(eng.resources, p, k),
                        "Preview (simulation)" if not last.is_real else "Executed on the robot", eng)

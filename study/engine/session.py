@@ -336,7 +336,7 @@ class SessionEngine:
         outs = tuple(TaskOutcome(o.task, o.style, o.error, o.within, o.task_error) for o in a.outcomes)
         return AttemptResult(
             a.id, a.number, a.kind, a.is_real, a.latent, a.query, a.choice, outs, bool(a.success),
-            a.style_error, a.task_error, t, {}, duplicate=True,
+            a.style_error, a.task_error, t, {}, duplicate=True, details=a.details,
         )
 
     def _target_status(self, target_id: int) -> str:
@@ -389,7 +389,7 @@ class SessionEngine:
             repo.finish_target(self.engine, t.target_id, status)
         return AttemptResult(
             rec.id, rec.number, kind, is_real, latent, query, choice, tuple(outcomes), bool(success),
-            rec.style_error, rec.task_error, status, trajectories,
+            rec.style_error, rec.task_error, status, trajectories, details=details,
         )
 
     def _score_driving(self, step: Step, trajectories: dict[str, np.ndarray]) -> tuple[list[TaskOutcome], dict[str, str]]:
@@ -453,11 +453,17 @@ class SessionEngine:
             raise self._fail("preview_disabled", f"Preview is not available in task {task!r}; nothing was recorded.")
         res = self.resources
         path = self._model(step.method).decode_task(np.array([v]), task)
-        if preview:
-            style, task_err = float(res.measure(path, task)), None
-        else:
-            executed = res.backend.execute(path, task)
-            path, style, task_err = executed.executed_path, float(executed.style_cm), float(executed.task_error_cm)
+        try:
+            if preview:
+                style, task_err = float(res.measure(path, task)), None
+            else:
+                executed = res.backend.execute(path, task)
+                path, style, task_err = executed.executed_path, float(executed.style_cm), float(executed.task_error_cm)
+        except ValueError as exc:  # e.g. a decoded path outside the joint limits: refused, recorded
+            return self._record(
+                step, "preview" if preview else "slider", not preview, [], None if preview else False,
+                action_key, shown_at, {}, task=task, latent=(v, None), details={"refused": str(exc)},
+            )
         outcome = score_style(task, (style,), t.style, t.tolerance, task_err)
         return self._record(
             step, "preview" if preview else "slider", not preview, [outcome],

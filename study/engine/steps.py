@@ -89,6 +89,7 @@ class AttemptResult:
     target_status: str
     trajectories: dict[str, np.ndarray] = field(default_factory=dict)
     duplicate: bool = False
+    details: Optional[dict] = None  # e.g. {"refused": message} when the motion could not be performed
 
 
 @dataclass(frozen=True)

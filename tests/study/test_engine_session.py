@@ -40,7 +40,7 @@ def _errors(engine, reason: str) -> int:
 
 def _open(engine, code: str, study: str, res=None, **kw) -> SessionEngine:
     reg = repo.register_participant(engine, code, study)
-    res = res or (fake_robot_resources() if study == "robot" else fake_driving_resources())
+    res = res or (fake_robot_resources() if study == "robot" else fake_driving_resources(grid=(6, 5)))
     return SessionEngine.open(engine, reg.token, resources=res, **kw), reg.token
 
 
@@ -161,7 +161,7 @@ def test_resume_from_database_same_step_and_same_query(db) -> None:
     q2 = eng.next_query()
     before = eng.step()
     # a new process: only the database is shared
-    again = SessionEngine.open(db, token, resources=fake_driving_resources())
+    again = SessionEngine.open(db, token, resources=fake_driving_resources(grid=(6, 5)))
     after = again.step()
     assert after.id == before.id and after.target.history == before.target.history
     q2b = again.next_query()
@@ -235,7 +235,7 @@ def test_practice_timer_and_skip(db) -> None:
 
 def test_bad_input_is_refused_with_an_event_and_progress_untouched(db, monkeypatch) -> None:
     with pytest.raises(EngineError, match="not valid"):
-        SessionEngine.open(db, "not-a-token", resources=fake_driving_resources())
+        SessionEngine.open(db, "not-a-token", resources=fake_driving_resources(grid=(6, 5)))
     assert _errors(db, "bad_token") == 1
     eng, token = _open(db, "P07", "driving")
     with pytest.raises(EngineError, match="not available now"):
@@ -312,3 +312,18 @@ def test_targets_are_seeded_per_participant_and_away_from_demos(db) -> None:
         for sp, gap in rows:
             assert 46 <= sp <= 94 and 12 <= gap <= 28
     assert styles["S1"] != styles["S2"] and len(styles["S1"]) == 4
+
+
+def test_motion_the_robot_refuses_is_recorded_not_crashed(db) -> None:
+    res = fake_robot_resources()
+
+    def refuse(path, task):
+        raise ValueError("joint_path row 7: joint3 is outside its limits")
+
+    res.backend.execute = refuse
+    eng, _ = _open(db, "P10", "robot", res=res)
+    eng.accept_consent(); eng.finish_instructions()
+    t = eng.step().target
+    r = eng.slider(0.5, t.task, False, action_key="refused-1")
+    assert r.is_real and not r.success and r.outcomes == () and "outside its limits" in r.details["refused"]
+    assert eng.step().target.real_attempts == 1
