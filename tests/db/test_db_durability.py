@@ -96,3 +96,17 @@ def test_concurrent_writers_small(db_url: str, tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_eight_writers_two_hundred_attempts_each(db_url: str, tmp_path: Path) -> None:
     _concurrent_writers(db_url, tmp_path, n_proc=8, n_each=200)
+
+
+def test_concurrent_registrations_stay_balanced(engine) -> None:
+    """Stations enrolling at the same moment get distinct enrollment ranks and balanced orders."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"])
+    with ThreadPoolExecutor(max_workers=6) as pool:
+        regs = list(pool.map(lambda i: repo.register_participant(engine, f"S{i:02d}", "driving"),
+                             range(24)))
+    assert sorted(r.enrollment_index for r in regs) == list(range(24))
+    assert sum(r.order_index for r in regs) == 12
+    by_rank = sorted(regs, key=lambda r: r.enrollment_index)
+    assert [r.order_index for r in by_rank] == [0, 1] * 12

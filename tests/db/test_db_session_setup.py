@@ -87,3 +87,15 @@ def test_open_existing_refuses_an_uninitialised_database(tmp_path) -> None:
     make_engine(f"sqlite:///{path}").connect().close()
     with pytest.raises(ValueError, match="no study schema"):
         open_existing(f"sqlite:///{path}")
+
+
+def test_downgrade_to_base_and_upgrade_again(engine) -> None:
+    from alembic import command
+
+    from db.session import alembic_config
+
+    command.downgrade(alembic_config(engine), "base")
+    assert current_revision(engine) is None
+    assert "attempts" not in inspect(engine).get_table_names()
+    command.upgrade(alembic_config(engine), "head")
+    assert current_revision(engine) == head_revision()
