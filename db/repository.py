@@ -277,6 +277,23 @@ def get_session_by_token(engine: Engine, token: str) -> Optional[Session]:
         )
 
 
+def find_session(engine: Engine, code: str, study_id: str) -> Session:
+    """The session of participant `code` in `study_id` (participant and study loaded).
+
+    ValueError if the code or its enrollment in that study is unknown.
+    """
+    with session_scope(engine, read_only=True) as s:
+        participant = _participant(s, v.participant_code(code))
+        session = s.scalar(
+            select(Session)
+            .options(selectinload(Session.participant), selectinload(Session.study))
+            .where(Session.participant_id == participant.id, Session.study_id == study_id)
+        )
+    if session is None:
+        raise ValueError(f"participant {code!r} is not enrolled in study {study_id!r}")
+    return session
+
+
 def list_sessions(engine: Engine, study_id: Optional[str] = None) -> list[Session]:
     """Every session (optionally of one study) with participant and study loaded, by enrollment."""
     query = select(Session).options(selectinload(Session.participant), selectinload(Session.study))

@@ -107,6 +107,44 @@ def export(
     typer.echo(f"wrote {len(paths)} files to {out}: {', '.join(p.name for p in paths)}")
 
 
+def _floats(text: Optional[str], n_max: int, what: str) -> list[float]:
+    """'a' or 'a,b' -> numbers; ValueError naming `what` when malformed."""
+    if text is None:
+        return []
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ValueError(f"{what} must be numbers separated by a comma, got {text!r}") from None
+    if not 1 <= len(values) <= n_max:
+        raise ValueError(f"{what} takes 1 to {n_max} numbers, got {text!r}")
+    return values
+
+
+def add_attempt(
+    target_id: Annotated[int, typer.Argument(help="Target id (see the targets table).")],
+    kind: Annotated[str, typer.Option(help="click, slider, preview or query.")],
+    latent: Annotated[Optional[str], typer.Option(help="Latent point 'z1' or 'z1,z2'.")] = None,
+    query: Annotated[Optional[str], typer.Option(help="APReL query pair 'a,b' (pool indices).")] = None,
+    choice: Annotated[Optional[int], typer.Option(help="APReL: 0 first preferred, 1 second.")] = None,
+    real: Annotated[bool, typer.Option("--real/--preview", help="Real execution or preview.")] = True,
+    success: Annotated[Optional[bool], typer.Option("--success/--failure", show_default=False)] = None,
+    style_error: Annotated[Optional[float], typer.Option(help="Style error, task units.")] = None,
+    url: UrlOption = None,
+) -> None:
+    """Enter an attempt by hand (e.g. one made while the app was down), numbered after the others."""
+    from db.repository import record_attempt
+
+    with db_errors():
+        lat = _floats(latent, 2, "--latent") + [None, None]
+        pair = [int(x) for x in _floats(query, 2, "--query")] + [None, None]
+        with existing_engine(url) as engine:
+            rec = record_attempt(
+                engine, target_id, kind, real, latent=(lat[0], lat[1]), query=(pair[0], pair[1]),
+                choice=choice, success=success, style_error=style_error, details={"entered": "cli"},
+            )
+    typer.echo(f"recorded attempt {rec.number} on target {rec.target_id} (id {rec.attempt_id})")
+
+
 def register(app: typer.Typer) -> None:
     """Add the `db` command group to the main app."""
     group = typer.Typer(
@@ -115,4 +153,5 @@ def register(app: typer.Typer) -> None:
     group.command("init")(init)
     group.command("info")(info)
     group.command("export")(export)
+    group.command("add-attempt")(add_attempt)
     app.add_typer(group, name="db")

@@ -78,10 +78,58 @@ def withdraw(
     typer.echo(f"withdrew {code}")
 
 
+def _parse_answers(pairs: list[str]) -> dict[str, int]:
+    """ITEM=VALUE pairs -> {item: value}; ValueError naming a malformed pair or value."""
+    answers: dict[str, int] = {}
+    for pair in pairs:
+        item, sep, value = pair.partition("=")
+        if not sep or not item:
+            raise ValueError(f"answer {pair!r} is not ITEM=VALUE")
+        try:
+            answers[item] = int(value)
+        except ValueError:
+            raise ValueError(f"answer to {item!r} must be an integer 1-7, got {value!r}") from None
+    return answers
+
+
+def answers(
+    code: Annotated[str, typer.Argument(help="Participant code.")],
+    pairs: Annotated[list[str], typer.Argument(help="Answers as ITEM=VALUE (VALUE 1-7).")],
+    study: Annotated[str, typer.Option("--study", help="Study id the participant is in.")],
+    method: Annotated[str, typer.Option("--method", help="Method the items are about.")],
+    url: UrlOption = None,
+) -> None:
+    """Enter Likert answers by hand (e.g. from a paper questionnaire); all or nothing is stored."""
+    from db.repository import find_session, save_questionnaire
+    from surveys import load_instrument
+
+    with db_errors():
+        given = _parse_answers(pairs)
+        items = {item.id: item for item in load_instrument().items_for(study, method)}
+        unknown = sorted(set(given) - set(items))
+        if unknown:
+            raise ValueError(
+                f"item(s) not asked in study {study!r}: {', '.join(unknown)}; "
+                f"valid items: {', '.join(items)}"
+            )
+        with existing_engine(url) as engine:
+            session = find_session(engine, code, study)
+            if method not in session.condition_order:
+                raise ValueError(
+                    f"method {method!r} is not a condition of {code} "
+                    f"({', '.join(session.condition_order)})"
+                )
+            n = save_questionnaire(
+                engine, session.id, method, given, {i: items[i].scale for i in given}
+            )
+    typer.echo(f"saved {n} answer(s) of {code} about {method}")
+
+
 def register(app: typer.Typer) -> None:
     """Add the `participants` command group to the main app."""
     group = typer.Typer(help="Enroll and list pseudonymous participants.", no_args_is_help=True)
     group.command("add")(add)
     group.command("list")(list_)
     group.command("withdraw")(withdraw)
+    group.command("answers")(answers)
     app.add_typer(group, name="participants")

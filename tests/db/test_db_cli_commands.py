@@ -10,7 +10,8 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from db.export import load_csv_export
+from db import repository as repo
+from db.export import load_csv_export, read_tables
 from db.repository import list_sessions
 from db.session import init_db
 from study.cli import db_cmd, participants_cmd
@@ -131,3 +132,82 @@ def test_installed_entry_point_exit_status(tmp_path: Path) -> None:
     bad = subprocess.run([str(exe), "participants", "add", "P1", "--study", "followup", "--url", url],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 1 and bad.stderr == "error: participant code 'P1' already exists\n"
+
+
+def _enrolled(cli, url: str) -> None:
+    assert run(cli, "participants", "add", "P01", "--study", "driving", "--url", url)[0] == 0
+
+
+def test_answers_are_stored_with_scales(cli, db_url: str) -> None:
+    _enrolled(cli, db_url)
+    code, out, err = run(cli, "participants", "answers", "P01", "easy_pos_1=5", "easy_neg_1=2",
+                         "--study", "driving", "--method", "pecan", "--url", db_url)
+    assert code == 0 and "saved 2 answer(s)" in out, err
+    frame = read_tables(db_url)["questionnaire_answers"]
+    assert dict(zip(frame["item_id"], frame["value"])) == {"easy_pos_1": 5, "easy_neg_1": 2}
+    assert set(frame["scale"]) == {"easy"}
+
+
+@pytest.mark.parametrize(
+    ("pairs", "needle"),
+    [
+        (["easy_pos_1=5", "easy_neg_1=8"], "'easy_neg_1' is 8, outside the Likert range 1-7"),
+        (["easy_pos_1=0"], "outside the Likert range 1-7"),
+        (["easy_pos_1=five"], "must be an integer 1-7, got 'five'"),
+        (["easy_pos_1"], "is not ITEM=VALUE"),
+        (["not_an_item=3"], "not asked in study 'driving': not_an_item; valid items: easy_pos_1"),
+    ],
+)
+def test_bad_answers_write_nothing(cli, db_url: str, pairs: list[str], needle: str) -> None:
+    _enrolled(cli, db_url)
+    _one_line_error(*run(cli, "participants", "answers", "P01", *pairs, "--study", "driving",
+                         "--method", "pecan", "--url", db_url), needle)
+    assert read_tables(db_url)["questionnaire_answers"].empty
+
+
+def test_answers_for_unknown_participant_or_method(cli, db_url: str) -> None:
+    _enrolled(cli, db_url)
+    base = ["--study", "driving", "--url", db_url, "easy_pos_1=3"]
+    _one_line_error(*run(cli, "participants", "answers", "P99", "--method", "pecan", *base),
+                    "unknown participant code 'P99'")
+    _one_line_error(*run(cli, "participants", "answers", "P01", "--method", "segma", *base),
+                    "'segma' is not a condition of P01")
+
+
+def _target(url: str) -> int:
+    engine = init_db(url)
+    sid = list_sessions(engine)[0].id
+    block = repo.start_block(engine, sid, "pecan", 0, "test")
+    tid = repo.add_target(engine, block, 0, None, 70.0, 20.0, 15.0, 5.0, None, False)
+    engine.dispose()
+    return tid
+
+
+def test_add_attempt_numbers_after_the_others(cli, db_url: str) -> None:
+    _enrolled(cli, db_url)
+    tid = _target(db_url)
+    for expected in (1, 2):
+        code, out, err = run(cli, "db", "add-attempt", str(tid), "--kind", "click",
+                             "--latent", "0.25,-0.5", "--success", "--url", db_url)
+        assert code == 0 and f"recorded attempt {expected} on target {tid}" in out, err
+    code, out, err = run(cli, "db", "add-attempt", str(tid), "--kind", "query", "--query", "3,140",
+                         "--choice", "1", "--url", db_url)
+    assert code == 0, err
+    attempts = read_tables(db_url)["attempts"]
+    assert list(attempts["number"]) == [1, 2, 3] and attempts["latent_2"].iloc[0] == -0.5
+    assert (attempts["query_a"].iloc[2], attempts["query_b"].iloc[2]) == (3, 140)
+
+
+def test_attempt_on_finished_or_unknown_target_fails(cli, db_url: str) -> None:
+    _enrolled(cli, db_url)
+    tid = _target(db_url)
+    engine = init_db(db_url)
+    repo.finish_target(engine, tid, "succeeded")
+    engine.dispose()
+    args = ["--kind", "click", "--latent", "0.1,0.1", "--url", db_url]
+    _one_line_error(*run(cli, "db", "add-attempt", str(tid), *args),
+                    f"target {tid} is already finished (succeeded)")
+    _one_line_error(*run(cli, "db", "add-attempt", "4242", *args), "unknown target id 4242")
+    _one_line_error(*run(cli, "db", "add-attempt", str(tid), "--kind", "click", "--latent",
+                         "0.1,zz", "--url", db_url), "--latent must be numbers")
+    assert read_tables(db_url)["attempts"].empty
