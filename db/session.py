@@ -170,14 +170,17 @@ def run_write(engine: Engine, fn: Callable[[Session], T], tries: int = MAX_WRITE
     """Run `fn(session)` in its own committed write transaction, retrying transient failures.
 
     `fn` must be safe to re-run (it re-reads whatever it decides on). ValueError raised by `fn`
-    is never retried. After `tries` failed attempts the last database error propagates.
+    is never retried. Retries stop after `tries` attempts or once BUSY_TIMEOUT_S has passed
+    (a lock held that long is not contention); the last database error then propagates.
     """
+    deadline = time.monotonic() + BUSY_TIMEOUT_S
     for attempt in range(tries):
         try:
             with session_scope(engine) as session:
                 return fn(session)
         except DBAPIError as exc:
-            if attempt == tries - 1 or not _is_transient(exc):
+            last = attempt == tries - 1 or time.monotonic() > deadline
+            if last or not _is_transient(exc):
                 raise
             # deterministic back-off, staggered by process id so competing writers desynchronise
             time.sleep(_BACKOFF_S * (2**attempt) * (1 + (os.getpid() % 7) / 7))

@@ -99,3 +99,42 @@ def test_downgrade_to_base_and_upgrade_again(engine) -> None:
     assert "attempts" not in inspect(engine).get_table_names()
     command.upgrade(alembic_config(engine), "head")
     assert current_revision(engine) == head_revision()
+
+
+
+def test_run_write_never_retries_bad_input(engine) -> None:
+    from db.session import run_write
+
+    calls = []
+
+    def bad(s) -> None:
+        calls.append(1)
+        raise ValueError("bad input")
+
+    with pytest.raises(ValueError, match="bad input"):
+        run_write(engine, bad)
+    assert calls == [1]
+
+
+# only PostgreSQL: on SQLite the race cannot happen (BEGIN IMMEDIATE serialises writers)
+@pytest.mark.parametrize(
+    "db_url",
+    [pytest.param("postgresql", marks=[pytest.mark.postgres, pytest.mark.xdist_group("postgres")])],
+    indirect=True,
+)
+def test_run_write_retries_a_unique_race(engine) -> None:
+    """A write losing a unique race to a concurrent writer is re-run, and re-reads."""
+    from db.models import Study
+    from db.session import run_write
+
+    calls = []
+
+    def write(s) -> str:
+        calls.append(1)
+        if len(calls) == 1:  # a concurrent writer inserts the row first and commits
+            with session_scope(engine) as other:
+                other.add(Study(id="raced", title="theirs", conditions=["a", "b"]))
+            s.add(Study(id="raced", title="mine", conditions=["a", "b"]))
+        return s.get(Study, "raced").title
+
+    assert run_write(engine, write) == "theirs" and len(calls) == 2
