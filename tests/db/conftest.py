@@ -7,9 +7,9 @@ free localhost port with its unix socket in the temp dir, stopped at the end of 
 root the cluster runs as the `postgres` system user (initdb refuses root). Each test gets a fresh
 database. Without binaries the PostgreSQL variants are skipped, except when env `CI` is `true`:
 then they fail. Under pytest-xdist every worker that runs a PostgreSQL test starts its own cluster
-(own temp folder, own free port), so workers never share state. The variants also carry
-`xdist_group("postgres")`, meant to keep them on one worker with `--dist loadgroup`; pytest 9.2
-with xdist 3.8 ignores that mark (xdist renames `item._nodeid`, which pytest 9 no longer reads).
+(own temp folder, own free port), so workers never share state. (An `xdist_group` mark to keep
+them on one worker would not help: with pytest 9.2 and xdist 3.8 `--dist loadgroup` ignores it,
+since xdist renames `item._nodeid`, which pytest 9 no longer reads.)
 """
 
 from __future__ import annotations
@@ -28,8 +28,7 @@ import pytest
 
 from db.session import init_db
 
-PG_MARKS = [pytest.mark.postgres, pytest.mark.xdist_group("postgres")]
-BACKENDS = ["sqlite", pytest.param("postgresql", marks=PG_MARKS)]
+BACKENDS = ["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)]
 
 
 def find_pg_bin() -> Path | None:

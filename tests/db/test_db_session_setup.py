@@ -119,7 +119,7 @@ def test_run_write_never_retries_bad_input(engine) -> None:
 # only PostgreSQL: on SQLite the race cannot happen (BEGIN IMMEDIATE serialises writers)
 @pytest.mark.parametrize(
     "db_url",
-    [pytest.param("postgresql", marks=[pytest.mark.postgres, pytest.mark.xdist_group("postgres")])],
+    [pytest.param("postgresql", marks=pytest.mark.postgres)],
     indirect=True,
 )
 def test_run_write_retries_a_unique_race(engine) -> None:
