@@ -1,7 +1,8 @@
 """Run a pilot: register simulated participants and drive each through `study.engine.SessionEngine`.
 
-Seeds: one master `seed` → `SeedSequence(seed).spawn(n)`, one child per participant (in enrollment
-order). A child gives (a) the participant's database seed (`child.generate_state(1)[0] & 0x7FFFFFFF`,
+Seeds: the master `seed` and the protocol → `SeedSequence([seed, crc32(protocol id)]).spawn(n)`, one
+child per participant in enrollment order (so participant i is the same person in pilots of 5 or 20,
+and pilots of different protocols do not share noise). A child gives (a) the participant's database seed (`child.generate_state(1)[0] & 0x7FFFFFFF`,
 which the engine uses to sample that participant's targets and APReL beliefs) and (b) the
 participant model's random streams (`child.spawn(1)[0]`, see `study.simulated.participant`). The
 same seed, protocol, participant count and parameters give the same rows (timestamps aside).
@@ -14,6 +15,7 @@ database holding a real (non-simulated) participant unless `allow_live=True`.
 from __future__ import annotations
 
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -123,9 +125,12 @@ def _refuse_real(url_or_engine: Any, allow_live: bool) -> None:
 def default_resources(protocol: Any, code: str) -> Any:
     """The real resources, as the app loads them (`study.models_store`); robot models of `code` are
     trained first if missing (retrying with the next training seed when one fails)."""
+    import os
+
     from study import models_store
 
-    if protocol.domain == "robot" and not models_store.robot_models_ready(code):
+    fake = os.environ.get("PECAN_STUDY_FAKE_MODELS") == "1"  # models_store then serves its fakes
+    if protocol.domain == "robot" and not fake and not models_store.robot_models_ready(code):
         problems = []
         for s in ROBOT_TRAINING_SEEDS:
             try:
@@ -173,7 +178,7 @@ def run_pilot(
     result = PilotResult(protocol.id, url, seed, [], 0.0)
     t0 = time.perf_counter()
     try:
-        for i, child in enumerate(np.random.SeedSequence(seed).spawn(participants)):
+        for i, child in enumerate(np.random.SeedSequence([seed, zlib.crc32(protocol.id.encode())]).spawn(participants)):
             code = participant_code(protocol.id, seed, i)
             db_seed = int(child.generate_state(1)[0] & 0x7FFFFFFF)
             reg = repo.register_participant(engine, code, protocol.id, seed=db_seed, simulated=True)

@@ -1,0 +1,232 @@
+"""Pilots of simulated participants through the session engine: complete, consistent, deterministic rows.
+
+Default tests use the engine's own small fakes (`study.engine.fakes`) as resources, so they exercise
+the whole engine and database path in seconds; the slow test runs the real driving model and pools.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from db.export import read_tables
+from study.engine.fakes import fake_driving_resources, fake_robot_resources
+from study.protocols import load_protocol
+from study.simulated.pilot import PilotError, run_pilot
+from study.simulated.summary import summarize
+
+_FAKES = {"robot": fake_robot_resources, "driving": lambda: fake_driving_resources(grid=(6, 5)),
+          "followup": lambda: fake_driving_resources(grid=(6, 5))}
+
+
+def _fake(protocol: str):
+    res = _FAKES[protocol]()
+    return lambda _protocol, _code: res
+
+
+def _pilot(tmp: Path, protocol: str, n: int = 3, seed: int = 0, name: str = "p", **kw):
+    url = f"sqlite:///{tmp / f'{name}-{protocol}.sqlite'}"
+    return run_pilot(protocol, n, seed, url, resources=_fake(protocol), **kw)
+
+
+@pytest.fixture(scope="module")
+def pilots(tmp_path_factory) -> dict[str, tuple[object, dict[str, pd.DataFrame]]]:
+    tmp = tmp_path_factory.mktemp("pilots")
+    out = {}
+    for protocol in ("robot", "driving", "followup"):
+        result = _pilot(tmp, protocol)
+        out[protocol] = (result, read_tables(result.db_url))
+    return out
+
+
+def _test_targets(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    blocks = tables["blocks"][tables["blocks"]["kind"] == "test"]
+    return tables["targets"].merge(blocks[["id", "session_id", "method"]].rename(columns={"id": "block_id"}), on="block_id")
+
+
+@pytest.mark.parametrize("protocol", ["robot", "driving", "followup"])
+def test_pilot_completes_every_session_with_every_target_attempted(pilots, protocol: str) -> None:
+    result, tables = pilots[protocol]
+    p = load_protocol(protocol)
+    assert result.failures == {}
+    sessions = tables["sessions"]
+    assert len(sessions) == 3 and set(sessions["status"]) == {"completed"}
+    assert sessions["simulated"].astype(bool).all()
+    targets = _test_targets(tables)
+    assert len(targets) == 3 * len(p.conditions) * p.n_targets
+    assert set(targets["status"]) <= {"succeeded", "exhausted"}
+    attempts = tables["attempts"]
+    real = attempts[attempts["is_real"].astype(bool)].groupby("target_id").size()
+    assert targets["id"].isin(real.index).all(), "a test target without a real attempt"
+    assert (real.reindex(targets["id"]) <= p.attempt_limit).all()
+    exhausted = targets[targets["status"] == "exhausted"]["id"]
+    assert (real.reindex(exhausted) == p.attempt_limit).all(), "an exhausted target below the limit"
+    # questionnaires: every method, every item, 1..7; a final preference among the methods
+    q = tables["questionnaire_answers"]
+    assert set(q.groupby("session_id")["method"].nunique()) == {len(p.conditions)}
+    assert q["value"].between(1, 7).all() and q["value"].nunique() > 2
+    final = tables["open_answers"][tables["open_answers"]["method"] == "final"]
+    prefs = final[final["question_id"] == "preferred_method"]["text"]
+    assert len(prefs) == 3 and set(prefs) <= set(p.conditions)
+
+
+@pytest.mark.parametrize("protocol", ["robot", "driving", "followup"])
+def test_every_style_error_matches_its_recorded_styles(pilots, protocol: str) -> None:
+    _, tables = pilots[protocol]
+    t = tables["targets"].rename(columns={"id": "target_id"})
+    a = tables["attempts"].rename(columns={"id": "attempt_id"})
+    o = tables["attempt_outcomes"].merge(a[["attempt_id", "target_id"]], on="attempt_id").merge(t, on="target_id")
+    assert len(o) > 0
+    if protocol == "robot":
+        expected = (o["achieved_style_1"] - o["target_style_1"]).abs()
+        within = expected <= o["tolerance_1"] + 1e-9
+    else:
+        d1, d2 = o["achieved_style_1"] - o["target_style_1"], o["achieved_style_2"] - o["target_style_2"]
+        expected = np.hypot(d1, d2)
+        within = (d1.abs() <= o["tolerance_1"] + 1e-9) & (d2.abs() <= o["tolerance_2"] + 1e-9)
+    np.testing.assert_allclose(o["style_error"], expected, rtol=1e-9, atol=1e-9)
+    assert (o["within_tolerance"].astype(bool) == within).all()
+    # the attempt's style error is the mean over its tasks' outcomes
+    per_attempt = o.groupby("attempt_id")["style_error"].mean()
+    np.testing.assert_allclose(a.set_index("attempt_id").loc[per_attempt.index, "style_error"], per_attempt, rtol=1e-9)
+
+
+@pytest.mark.parametrize("protocol", ["robot", "driving", "followup"])
+def test_counterbalancing_is_balanced(pilots, protocol: str) -> None:
+    _, tables = pilots[protocol]
+    orders = Counter(tuple(o) for o in tables["sessions"]["condition_order"])
+    assert len(orders) == 2 and max(orders.values()) - min(orders.values()) <= 1
+
+
+def test_questionnaire_scales_are_reliable_but_not_perfect(tmp_path: Path) -> None:
+    """Answers from latent attitudes + item noise: Cronbach's alpha well above 0, below 1."""
+    from study.simulated.params import ParticipantParams
+    from study.simulated.questionnaire import SurveyAnswerer
+    from surveys import load_instrument
+
+    inst = load_instrument()
+    items = [(it.id, it.text, sc) for sc in inst.studies["followup"] for it in inst.scales[sc].items]
+    reverse = {i: it.reverse for i, it in inst.items.items()}
+    rows = []
+    for k in range(60):
+        s = SurveyAnswerer(ParticipantParams(), np.random.default_rng(k))
+        s.form_attitude("pecan", quality=np.random.default_rng(1000 + k).uniform())
+        rows.append(s.answers("pecan", items, reverse))
+    df = pd.DataFrame(rows)
+    for scale in inst.studies["followup"]:
+        cols = [it.id for it in inst.scales[scale].items]
+        x = df[cols].copy()
+        for c in cols:
+            if reverse[c]:
+                x[c] = 8 - x[c]
+        k = len(cols)
+        alpha = k / (k - 1) * (1 - x.var(ddof=1).sum() / x.sum(axis=1).var(ddof=1))
+        assert 0.6 < alpha < 0.97, (scale, alpha)
+    assert any(reverse.values())
+    neg = [c for c in df if reverse[c]]
+    pos = [c for c in df if not reverse[c]]
+    assert np.corrcoef(df[pos[0]], df[neg[0]])[0, 1] < 0, "reverse-worded items must run the other way"
+
+
+def test_same_seed_gives_identical_attempt_rows(pilots, tmp_path: Path) -> None:
+    """Participant i is the same person whatever the pilot size: rerun 2 of the 3 and compare."""
+    result, first = pilots["driving"]
+    again = read_tables(_pilot(tmp_path, "driving", n=2, name="again").db_url)
+    other = read_tables(_pilot(tmp_path, "driving", n=2, seed=5, name="other").db_url)
+    drop = ["shown_at", "acted_at", "decision_time_ms"]
+
+    def rows(tables: dict[str, pd.DataFrame], sessions: list[int]) -> pd.DataFrame:
+        targets = tables["targets"].merge(tables["blocks"][["id", "session_id"]].rename(columns={"id": "block_id"}), on="block_id")
+        keep = targets[targets["session_id"].isin(sessions)]["id"]
+        a = tables["attempts"]
+        return a[a["target_id"].isin(keep)].drop(columns=drop).reset_index(drop=True)
+
+    ids = sorted(first["sessions"]["id"])[:2]
+    pd.testing.assert_frame_equal(rows(first, ids), rows(again, sorted(again["sessions"]["id"])))
+    a, b = rows(first, ids), rows(other, sorted(other["sessions"]["id"]))
+    assert not (len(a) == len(b) and np.allclose(a["latent_1"].fillna(0), b["latent_1"].fillna(0))
+                and a["choice"].fillna(-1).tolist() == b["choice"].fillna(-1).tolist())
+
+
+def test_summary_has_mean_and_se_per_method(pilots) -> None:
+    result, _ = pilots["followup"]
+    s = summarize(result.db_url, "followup", ["pecan", "aprel"])
+    assert set(s) == {"pecan", "aprel"}
+    for method in s.values():
+        assert set(method) == {"attempts", "style_error", "success_rate"}
+        for v in method.values():
+            assert v["n"] == 3 and v["mean"] is not None and v["se"] is not None and v["se"] >= 0
+        assert 1 <= method["attempts"]["mean"] <= 10 and 0 <= method["success_rate"]["mean"] <= 1
+    json.dumps(s)
+
+
+# ------------------------------------------------------------------ bad input
+def test_unknown_protocol_and_bad_counts_are_refused(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'x.sqlite'}"
+    with pytest.raises(PilotError, match="unknown study 'nope'.*followup"):
+        run_pilot("nope", 3, 0, url)
+    with pytest.raises(PilotError, match="participants must be an integer >= 1"):
+        run_pilot("followup", 0, 0, url)
+    with pytest.raises(PilotError, match="seed must be an integer >= 0"):
+        run_pilot("followup", 1, -1, url)
+
+
+def test_live_database_is_refused_without_allow_live(tmp_path: Path, monkeypatch) -> None:
+    live = f"sqlite:///{tmp_path / 'live.sqlite'}"
+    monkeypatch.setenv("PECAN_STUDY_DB_URL", live)
+    with pytest.raises(PilotError, match="live study database.*--allow-live"):
+        run_pilot("robot", 1, 0, live, resources=_fake("robot"))
+    # the same file spelled differently is still the live one
+    with pytest.raises(PilotError, match="live study database"):
+        run_pilot("robot", 1, 0, f"sqlite:///{tmp_path}/./live.sqlite", resources=_fake("robot"))
+    assert not (tmp_path / "live.sqlite").exists()
+    result = run_pilot("robot", 1, 0, live, resources=_fake("robot"), allow_live=True)
+    assert result.failures == {} and len(result.codes) == 1
+
+
+def test_database_with_real_participants_or_earlier_pilot_is_refused(tmp_path: Path) -> None:
+    from db import repository as repo
+    from db.session import init_db
+
+    url = f"sqlite:///{tmp_path / 'real.sqlite'}"
+    p = load_protocol("robot")
+    engine = init_db(url)
+    repo.ensure_study(engine, p.id, p.title, list(p.conditions))
+    repo.register_participant(engine, "P01", "robot")
+    engine.dispose()
+    with pytest.raises(PilotError, match="1 real participant.*'P01'.*--allow-live"):
+        run_pilot("robot", 1, 0, url, resources=_fake("robot"))
+    with pytest.raises(PilotError, match="real participant"):
+        run_pilot("robot", 1, 0, url, resources=_fake("robot"), fresh=True)
+    assert (tmp_path / "real.sqlite").exists(), "--fresh must never delete a file with real participants"
+    pilot_url = f"sqlite:///{tmp_path / 'again.sqlite'}"
+    run_pilot("robot", 1, 0, pilot_url, resources=_fake("robot"))
+    with pytest.raises(PilotError, match="already holds 1 session.*--fresh"):
+        run_pilot("robot", 1, 0, pilot_url, resources=_fake("robot"))
+    assert run_pilot("robot", 1, 0, pilot_url, resources=_fake("robot"), fresh=True).failures == {}
+
+
+def test_a_failing_session_is_withdrawn_and_reported(tmp_path: Path) -> None:
+    def broken(_protocol, code):
+        raise RuntimeError("model file corrupt")
+
+    result = run_pilot("robot", 2, 0, f"sqlite:///{tmp_path / 'broken.sqlite'}", resources=broken)
+    assert set(result.failures) == set(result.codes)
+    assert all("model file corrupt" in v for v in result.failures.values())
+    tables = read_tables(result.db_url)
+    assert tables["participants"]["withdrawn"].astype(bool).all()
+
+
+@pytest.mark.slow
+def test_followup_pilot_with_the_real_models(tmp_path: Path) -> None:
+    """End to end with the real pieces: trained driving PECAN (cached by study.models_store), the
+    real driving measure, data set and APReL pools."""
+    result = run_pilot("followup", 2, 0, f"sqlite:///{tmp_path / 'real.sqlite'}")
+    assert result.failures == {}
+    s = summarize(result.db_url, "followup", ["pecan", "aprel"])
+    assert s["pecan"]["attempts"]["n"] == 2 and 1 <= s["aprel"]["attempts"]["mean"] <= 10
