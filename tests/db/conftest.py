@@ -139,6 +139,21 @@ def _ensure_postgres_user() -> None:
                         "postgres"], check=True, capture_output=True)
 
 
+def postgres_missing() -> None:
+    """Skip the calling test, or fail it when env CI is `true` (CI must run PostgreSQL tests)."""
+    reason = ("no PostgreSQL server binaries (initdb, pg_ctl) found; install Debian's "
+              "`postgresql` (scripts/sysdeps.sh) or set PECAN_TEST_PG_URL")
+    if os.environ.get("CI") == "true":
+        pytest.fail(reason + " (CI=true: PostgreSQL tests must run)")
+    pytest.skip(reason)
+
+
+@pytest.fixture
+def pg_missing_handler():  # noqa: ANN201
+    """`postgres_missing` and `find_pg_bin`, for the tests of this fixture's own behaviour."""
+    return postgres_missing, find_pg_bin
+
+
 @pytest.fixture(scope="session")
 def pg_server() -> Iterator[PgServer]:
     """The PostgreSQL server of this test session (external or a throwaway cluster)."""
@@ -148,11 +163,7 @@ def pg_server() -> Iterator[PgServer]:
         return
     bin_dir = find_pg_bin()
     if bin_dir is None:
-        reason = ("no PostgreSQL server binaries (initdb, pg_ctl) found; install Debian's "
-                  "`postgresql` (scripts/sysdeps.sh) or set PECAN_TEST_PG_URL")
-        if os.environ.get("CI") == "true":
-            pytest.fail(reason + " (CI=true: PostgreSQL tests must run)")
-        pytest.skip(reason)
+        postgres_missing()
     cluster = PgCluster(bin_dir)
     try:
         yield cluster

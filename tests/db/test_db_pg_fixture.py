@@ -7,11 +7,27 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 HERE = Path(__file__).resolve().parent
 TEST = f"{HERE / 'test_db_session_setup.py'}::test_migrations_match_the_models"
 
 
+def test_missing_postgres_handling(pg_missing_handler, monkeypatch, tmp_path: Path) -> None:
+    postgres_missing, find_pg_bin = pg_missing_handler
+    monkeypatch.setenv("PECAN_PG_BIN", str(tmp_path / "none"))
+    assert find_pg_bin() is None  # an explicit PECAN_PG_BIN is the only place looked at
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="no PostgreSQL server binaries"):
+        postgres_missing()
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="CI=true: PostgreSQL tests must run"):
+        postgres_missing()
+
+
+@pytest.mark.slow
 def test_missing_postgres_skips_locally_and_fails_in_ci(tmp_path: Path) -> None:
+    """End to end, in a nested pytest run."""
     base = {k: v for k, v in os.environ.items()
             if k not in ("PECAN_TEST_PG_URL", "CI", "PYTEST_XDIST_WORKER", "PYTEST_ADDOPTS")}
     base["PECAN_PG_BIN"] = str(tmp_path / "no-postgres-here")
