@@ -34,6 +34,7 @@ def pilot(
     no_report: bool = typer.Option(False, "--no-report", help="Skip the statistics report."),
     allow_live: bool = typer.Option(False, "--allow-live", help="Allow writing into the live study database."),
     fresh: bool = typer.Option(False, "--fresh", help="Delete an existing SQLite pilot file first."),
+    workers: int = typer.Option(1, "--workers", help="Run sessions in this many processes."),
     participant_model: str = typer.Option("typical", "--participant-model", help="typical, careful, sloppy or forgetful."),
     perception_noise: Optional[float] = typer.Option(None, help="Sd of perceived styles (normalised units)."),
     click_noise: Optional[float] = typer.Option(None, help="Sd of click / slider motor noise (canonical units)."),
@@ -67,7 +68,7 @@ def pilot(
         with Progress(*columns, transient=False) as bar:
             task = bar.add_task(protocol, total=participants, code="")
             result = run_pilot(
-                protocol, participants, seed, db, params, allow_live=allow_live, fresh=fresh,
+                protocol, participants, seed, db, params, allow_live=allow_live, fresh=fresh, workers=workers,
                 progress=lambda done, total, code: bar.update(task, completed=done, code=code),
             )
     except PilotError as exc:

@@ -143,6 +143,36 @@ def default_resources(protocol: Any, code: str) -> Any:
     return models_store.load_resources(protocol, code)
 
 
+def _session(db: Any, protocol_id: str, code: str, token: str, seed: np.random.SeedSequence,
+             params: ParticipantParams, load: Optional[ResourcesFor]) -> tuple[str, dict[str, Any], Optional[str]]:
+    """Run one registered participant's session to the end: (code, its summary, failure or None).
+    `db` is an engine or a URL (a worker process opens its own engine)."""
+    from study.engine import SessionEngine
+    from study.protocols import load_protocol
+    from study.simulated.participant import SimulatedParticipant
+
+    person = SimulatedParticipant(params, seed)
+    try:
+        protocol = load_protocol(protocol_id)
+        eng = SessionEngine.open(db, token, resources=(load or default_resources)(protocol, code))
+        person.run(eng)
+        return code, person.summary(), None
+    except Exception as exc:  # one broken session must not lose the others; the caller logs it
+        return code, person.summary(), f"{type(exc).__name__}: {exc}"
+
+
+def _session_job(args: tuple) -> tuple[str, dict[str, Any], Optional[str]]:
+    """`_session` in a worker process (its own database engine, default resources)."""
+    from db.session import make_engine
+
+    url, *rest = args
+    engine = make_engine(url)
+    try:
+        return _session(engine, *rest, None)
+    finally:
+        engine.dispose()
+
+
 def run_pilot(
     protocol_id: str,
     participants: int,
@@ -153,48 +183,71 @@ def run_pilot(
     resources: Optional[ResourcesFor] = None,
     allow_live: bool = False,
     fresh: bool = False,
+    workers: int = 1,
     progress: Optional[Progress] = None,
 ) -> PilotResult:
-    """Register `participants` simulated participants of `protocol_id` and run each session to the
-    end through the session engine. A participant whose session fails is withdrawn (kept, excluded
-    from analysis) with an error event, and listed in `PilotResult.failures`."""
+    """Register `participants` simulated participants of `protocol_id` (in order, so the database
+    layer counterbalances them), then run each session to the end through the session engine.
+
+    `workers` > 1 runs sessions in that many processes (spawned; default resources only, each
+    process loads the cached models). A participant whose session fails is withdrawn (kept,
+    excluded from analysis) with an error event, and listed in `PilotResult.failures`.
+    """
     from db import repository as repo
-    from study.engine import SessionEngine
     from study.protocols import load_protocol
-    from study.simulated.participant import SimulatedParticipant
 
     try:
         protocol = load_protocol(protocol_id)
     except ValueError as exc:
         raise PilotError(str(exc)) from None
-    if isinstance(participants, bool) or not isinstance(participants, int) or participants < 1:
-        raise PilotError(f"the number of participants must be an integer >= 1, got {participants!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise PilotError(f"the seed must be an integer >= 0, got {seed!r}")
+    for name, value, low in (("number of participants", participants, 1), ("seed", seed, 0), ("number of workers", workers, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise PilotError(f"the {name} must be an integer >= {low}, got {value!r}")
+    if workers > 1 and resources is not None:
+        raise PilotError("injected resources run in one process; use workers=1")
     params = params or ParticipantParams()
     url = db_url or pilot_db_url(protocol.id, seed)
     engine = _prepare_db(url, protocol, allow_live, fresh)
-    load = resources or default_resources
     result = PilotResult(protocol.id, url, seed, [], 0.0)
     t0 = time.perf_counter()
     try:
+        jobs = []
         for i, child in enumerate(np.random.SeedSequence([seed, zlib.crc32(protocol.id.encode())]).spawn(participants)):
             code = participant_code(protocol.id, seed, i)
             db_seed = int(child.generate_state(1)[0] & 0x7FFFFFFF)
             reg = repo.register_participant(engine, code, protocol.id, seed=db_seed, simulated=True)
             result.codes.append(code)
-            person = SimulatedParticipant(params, child.spawn(1)[0])
-            try:
-                eng = SessionEngine.open(engine, reg.token, resources=load(protocol, code))
-                person.run(eng)
-                result.participants[code] = {"condition_order": reg.condition_order, **person.summary()}
-            except Exception as exc:  # one broken session must not lose the others; it is logged
-                result.failures[code] = f"{type(exc).__name__}: {exc}"
-                repo.log_event(engine, "error", f"pilot: {exc}", session_id=reg.session_id, payload={"reason": "pilot"})
+            result.participants[code] = {"condition_order": list(reg.condition_order)}
+            jobs.append((reg, child.spawn(1)[0]))
+        for done, (code, summary, failure) in enumerate(_run_all(engine, url, protocol, jobs, params, resources, workers), 1):
+            result.participants[code].update(summary)
+            if failure is not None:
+                result.failures[code] = failure
+                sid = next(reg.session_id for reg, _ in jobs if reg.code == code)
+                repo.log_event(engine, "error", f"pilot: {failure}", session_id=sid, payload={"reason": "pilot"})
                 repo.withdraw_participant(engine, code)
             if progress is not None:
-                progress(i + 1, participants, code)
+                progress(done, participants, code)
     finally:
         result.seconds = time.perf_counter() - t0
         engine.dispose()
     return result
+
+
+def _run_all(engine: Any, url: str, protocol: Any, jobs: list, params: ParticipantParams,
+             resources: Optional[ResourcesFor], workers: int):
+    """Yield (code, summary, failure) per session: in order in this process, or as workers finish."""
+    if workers == 1:
+        for reg, seq in jobs:
+            yield _session(engine, protocol.id, reg.code, reg.token, seq, params, resources)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    if protocol.domain != "robot":
+        default_resources(protocol, jobs[0][0].code)  # train/cache the shared driving model once, first
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = [pool.submit(_session_job, (url, protocol.id, reg.code, reg.token, seq, params)) for reg, seq in jobs]
+        for f in as_completed(futures):
+            yield f.result()
