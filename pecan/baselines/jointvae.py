@@ -1,0 +1,232 @@
+"""Joint VAE (Dupont 2018, as used by Osa et al. 2020): continuous style latent + discrete task latent.
+
+Unsupervised. The encoder gives a Gaussian posterior N(μ, σ²) over the style z ∈ R^d and a
+categorical posterior q(c) over K tasks; training samples z by reparameterisation and c by a relaxed
+(soft) Gumbel-softmax with temperature `temperature`. Loss per full batch, with Dupont's capacities:
+
+    L = Σ_dims (x - dec(c, z))²  (mean over the batch, normalised states)
+      + gamma * |KL(N(μ, σ²) || N(0, I)) - C_cont(step)|
+      + gamma * |KL(q(c) || Uniform(K)) - C_disc(step)|
+
+where each capacity C grows linearly from 0 to its maximum over `capacity_steps` optimiser steps
+(the discrete one is capped at log K). Presets (see `jointvae_config`):
+  low  — gamma = 1, C_cont → 20 nats: a loose constraint, favouring reconstruction;
+  high — gamma = 30, C_cont → 5 nats (Dupont's MNIST setting): a tight, structured posterior,
+         favouring disentangled latents.
+
+Interface: `encode_tasks` = argmax q(c); `encode_styles` = the posterior mean μ (not bounded, not
+squashed); `decode(z, task=t)` decodes the one-hot of t with z. Seed: fixes the initialisation and
+all sampling noise (reparameterisation and Gumbel) of training.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from pecan.baselines._common import (
+    LoopSettings,
+    ProgressFn,
+    TrajectoryCodec,
+    check_positive,
+    load_checkpoint,
+    load_state,
+    mlp,
+    save_checkpoint,
+    seeded,
+    train_loop,
+)
+from pecan.baselines.segma import _style_tensor, _task_index
+
+MODEL_TYPE = "jointvae"
+PRESETS = ("low", "high")
+
+
+@dataclass(frozen=True)
+class JointVAEConfig:
+    """Joint VAE settings; widths mirror PECAN's (trunk in→64→16, heads →d/K; decoder (K+d)→16→64→in)."""
+
+    n_tasks: int
+    style_dim: int
+    preset: str = "custom"
+    n_steps: int = 30
+    hidden: tuple[int, ...] = (64, 16)
+    lr: float = 3e-3
+    max_steps: int = 3000
+    capacity_steps: int = 1000
+    gamma: float = 1.0
+    cont_capacity: float = 20.0
+    disc_capacity: float | None = None  # None: log K
+    temperature: float = 0.67
+
+    def validate(self) -> None:
+        check_positive("n_tasks", self.n_tasks)
+        check_positive("style_dim", self.style_dim)
+        check_positive("max_steps", self.max_steps)
+        check_positive("capacity_steps", self.capacity_steps)
+        if self.n_steps < 2:
+            raise ValueError(f"n_steps must be >= 2; got {self.n_steps}")
+        if self.lr <= 0 or self.gamma < 0 or self.temperature <= 0 or self.cont_capacity < 0:
+            raise ValueError("lr and temperature must be > 0; gamma and capacities >= 0")
+
+    @property
+    def disc_max(self) -> float:
+        cap = math.log(self.n_tasks) if self.disc_capacity is None else self.disc_capacity
+        return min(cap, math.log(self.n_tasks))
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "JointVAEConfig":
+        data = dict(data)
+        data["hidden"] = tuple(data["hidden"])
+        return cls(**data)
+
+
+def jointvae_config(n_tasks: int, style_dim: int, preset: str = "low", **overrides: object) -> JointVAEConfig:
+    """The `low` or `high` preset (module docstring), with optional field overrides."""
+    if preset == "low":
+        base = dict(gamma=1.0, cont_capacity=20.0)
+    elif preset == "high":
+        base = dict(gamma=30.0, cont_capacity=5.0)
+    else:
+        raise ValueError(f"unknown Joint VAE preset {preset!r}; valid presets: {', '.join(PRESETS)}")
+    base.update(overrides)
+    return JointVAEConfig(n_tasks=n_tasks, style_dim=style_dim, preset=preset, **base)
+
+
+class _JointVAENet(nn.Module):
+    def __init__(self, cfg: JointVAEConfig, flat_dim: int) -> None:
+        super().__init__()
+        self.trunk = mlp([flat_dim, *cfg.hidden])
+        self.act = nn.ReLU()
+        width = cfg.hidden[-1]
+        self.mu = nn.Linear(width, cfg.style_dim)
+        self.logvar = nn.Linear(width, cfg.style_dim)
+        self.task_logits = nn.Linear(width, cfg.n_tasks)
+        self.decoder = mlp([cfg.n_tasks + cfg.style_dim, *reversed(cfg.hidden), flat_dim])
+
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        h = self.act(self.trunk(x))
+        return self.mu(h), self.logvar(h), self.task_logits(h)
+
+    def decode(self, c: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        return self.decoder(torch.cat([c, z], dim=-1))
+
+
+class JointVAEModel:
+    """A trained Joint VAE with the `pecan.interface.StyleModel` methods."""
+
+    model_type = MODEL_TYPE
+
+    def __init__(self, cfg: JointVAEConfig, codec: TrajectoryCodec, net: _JointVAENet, info: dict | None = None):
+        self.config = cfg
+        self.codec = codec
+        self.net = net.eval()
+        self.n_tasks = cfg.n_tasks
+        self.style_dim = cfg.style_dim
+        self.info = dict(info or {})
+
+    @torch.no_grad()
+    def encode_tasks(self, trajectories: object) -> np.ndarray:
+        """(N, T, D) -> (N,) argmax of the categorical posterior."""
+        return self.net.encode(self.codec.encode(trajectories))[2].argmax(1).numpy()
+
+    @torch.no_grad()
+    def encode_styles(self, trajectories: object) -> np.ndarray:
+        """(N, T, D) -> (N, style_dim) posterior means (unbounded)."""
+        return self.net.encode(self.codec.encode(trajectories))[0].numpy().astype(np.float64)
+
+    @torch.no_grad()
+    def decode(self, z: np.ndarray, task: int | None = None) -> np.ndarray:
+        """Style (style_dim,) -> (n_tasks, T, D), or (T, D) for `task`."""
+        style = _style_tensor(z, self.style_dim)
+        tasks = list(range(self.n_tasks)) if task is None else [_task_index(task, self.n_tasks)]
+        onehot = F.one_hot(torch.as_tensor(tasks), self.n_tasks).float()
+        out = self.codec.decode(self.net.decode(onehot, style.expand(len(tasks), -1)))
+        return out if task is None else out[0]
+
+    @torch.no_grad()
+    def reconstruct(self, trajectories: object) -> np.ndarray:
+        """(N, T, D) -> (N, T, D): decode (argmax task, posterior mean) of each trajectory."""
+        mu, _, logits = self.net.encode(self.codec.encode(trajectories))
+        onehot = F.one_hot(logits.argmax(1), self.n_tasks).float()
+        return self.codec.decode(self.net.decode(onehot, mu))
+
+    def save(self, path: str | Path) -> None:
+        save_checkpoint(
+            path,
+            MODEL_TYPE,
+            {
+                "config": self.config.to_dict(),
+                "codec": self.codec.to_dict(),
+                "state_dict": self.net.state_dict(),
+                "info": self.info,
+            },
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> "JointVAEModel":
+        data = load_checkpoint(path, MODEL_TYPE)
+        cfg = JointVAEConfig.from_dict(data["config"])
+        codec = TrajectoryCodec.from_dict(data["codec"])
+        net = _JointVAENet(cfg, codec.flat_dim)
+        load_state(net, data["state_dict"], path)
+        return cls(cfg, codec, net, data.get("info"))
+
+
+def _kl_terms(mu: torch.Tensor, logvar: torch.Tensor, logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    kl_cont = 0.5 * (mu**2 + logvar.exp() - 1 - logvar).sum(1).mean()
+    q = logits.softmax(1)
+    kl_disc = (q * (logits.log_softmax(1) + math.log(logits.shape[1]))).sum(1).mean()
+    return kl_cont, kl_disc
+
+
+def train_jointvae(
+    trajectories: np.ndarray,
+    cfg: JointVAEConfig | None = None,
+    seed: int = 0,
+    preset: str | None = None,
+    progress: ProgressFn | None = None,
+    n_tasks: int | None = None,
+    style_dim: int | None = None,
+) -> JointVAEModel:
+    """Train a Joint VAE on (N, T, D) trajectories (no labels).
+
+    Give either a config, or a `preset` ("low"/"high") with `n_tasks` and `style_dim`.
+    """
+    if cfg is None:
+        if preset is None or n_tasks is None or style_dim is None:
+            raise ValueError("train_jointvae needs a cfg, or preset with n_tasks and style_dim")
+        cfg = jointvae_config(n_tasks, style_dim, preset)
+    elif preset is not None and preset != cfg.preset:
+        cfg = jointvae_config(cfg.n_tasks, cfg.style_dim, preset)
+    cfg.validate()
+    codec = TrajectoryCodec.fit(trajectories, cfg.n_steps)
+    x = codec.encode(trajectories)
+    settings = LoopSettings(lr=cfg.lr, max_steps=cfg.max_steps, min_steps=min(cfg.capacity_steps, cfg.max_steps))
+    with seeded(seed):
+        net = _JointVAENet(cfg, codec.flat_dim)
+
+        def step_loss(step: int) -> torch.Tensor:
+            mu, logvar, logits = net.encode(x)
+            z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()
+            c = F.gumbel_softmax(logits, tau=cfg.temperature, hard=False)
+            recon = ((net.decode(c, z) - x) ** 2).sum(1).mean()
+            kl_cont, kl_disc = _kl_terms(mu, logvar, logits)
+            ramp = min(1.0, step / cfg.capacity_steps)
+            cap = (kl_cont - ramp * cfg.cont_capacity).abs() + (kl_disc - ramp * cfg.disc_max).abs()
+            return recon + cfg.gamma * cap
+
+        steps, final = train_loop(list(net.parameters()), step_loss, settings, progress)
+    return JointVAEModel(cfg, codec, net, {"steps": steps, "final_loss": final, "seed": int(seed)})

@@ -1,0 +1,227 @@
+"""SeGMA: a semi-supervised Gaussian-mixture autoencoder (Śmieja et al. 2020), as the PECAN authors used it.
+
+One latent space R^d in which every task is a Gaussian component N(μ_t, I) with a learnable mean and
+uniform prior. Loss (full batch over the training demos):
+
+    L = MSE(x, dec(enc(x)))                         reconstruction of the normalised states
+      + cw_weight * log d²_CW(enc(X), mixture)      Cramér–Wold distance (see `cramer_wold`)
+      + ce_weight * CE(p(t | z), task label)         on task-labelled demos only (masked)
+
+with p(t | z) ∝ exp(-|z - μ_t|² / 2). The latent task of a trajectory is argmax_t p(t | z); its style
+is z - μ_t (unbounded, in latent units). Decoding style s in task t decodes s + μ_t, so a style moves
+from task a to task b by adding μ_b - μ_a.
+
+Seed: fixes the weight initialisation (torch CPU RNG); training is full-batch and
+deterministic given the seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from pecan.baselines._common import (
+    LoopSettings,
+    ProgressFn,
+    TrajectoryCodec,
+    check_labels,
+    check_positive,
+    load_checkpoint,
+    load_state,
+    mlp,
+    save_checkpoint,
+    seeded,
+    train_loop,
+)
+from pecan.baselines.cramer_wold import cramer_wold_sq
+
+MODEL_TYPE = "segma"
+
+
+@dataclass(frozen=True)
+class SegmaConfig:
+    """SeGMA settings; network widths mirror PECAN's (encoder in→64→16→d, decoder d→16→64→in)."""
+
+    n_tasks: int
+    style_dim: int
+    n_steps: int = 30  # trajectories are resampled to this many steps inside
+    hidden: tuple[int, ...] = (64, 16)
+    lr: float = 3e-3
+    max_steps: int = 4000
+    min_steps: int = 600
+    cw_weight: float = 1.0
+    ce_weight: float = 1.0
+    mean_init_radius: float = 3.0  # task means start evenly spaced at this radius (`initial_means`)
+    recon_sum: bool = True  # reconstruction: squared error summed over features (else averaged)
+
+    def validate(self) -> None:
+        check_positive("n_tasks", self.n_tasks)
+        check_positive("style_dim", self.style_dim)
+        check_positive("n_steps", self.n_steps)
+        check_positive("max_steps", self.max_steps)
+        if self.n_steps < 2:
+            raise ValueError(f"n_steps must be >= 2; got {self.n_steps}")
+        if self.lr <= 0 or self.cw_weight < 0 or self.ce_weight < 0:
+            raise ValueError("lr must be > 0 and the loss weights >= 0")
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SegmaConfig":
+        data = dict(data)
+        data["hidden"] = tuple(data["hidden"])
+        return cls(**data)
+
+
+def initial_means(n_tasks: int, dim: int, radius: float) -> torch.Tensor:
+    """Task means evenly spaced at `radius` around the origin: on a line for dim 1 (from -radius to
+    radius), else on a circle in the first two latent dimensions.
+
+    Well-separated starting means matter: the Cramér–Wold gradient vanishes for latents far from
+    every component, and unit-variance components closer than ~4 overlap, so the masked
+    cross-entropy alone separates them only slowly (measured on the driving set: randomly drawn
+    means left some runs at ~0.86 task accuracy).
+    """
+    means = torch.zeros(n_tasks, dim)
+    if n_tasks == 1:
+        return means
+    if dim == 1:
+        means[:, 0] = torch.linspace(-radius, radius, n_tasks)
+    else:
+        angle = torch.arange(n_tasks) * (2 * torch.pi / n_tasks)
+        means[:, 0], means[:, 1] = radius * torch.cos(angle), radius * torch.sin(angle)
+    return means
+
+
+class _SegmaNet(nn.Module):
+    def __init__(self, cfg: SegmaConfig, flat_dim: int) -> None:
+        super().__init__()
+        self.encoder = mlp([flat_dim, *cfg.hidden, cfg.style_dim])
+        self.decoder = mlp([cfg.style_dim, *reversed(cfg.hidden), flat_dim])
+        self.means = nn.Parameter(initial_means(cfg.n_tasks, cfg.style_dim, cfg.mean_init_radius))
+
+    def logits(self, z: torch.Tensor) -> torch.Tensor:
+        """Log posterior over components up to a constant (unit variances, uniform priors)."""
+        return -0.5 * ((z.unsqueeze(1) - self.means.unsqueeze(0)) ** 2).sum(-1)
+
+
+class SegmaModel:
+    """A trained SeGMA model with the `pecan.interface.StyleModel` methods."""
+
+    model_type = MODEL_TYPE
+
+    def __init__(self, cfg: SegmaConfig, codec: TrajectoryCodec, net: _SegmaNet, info: dict | None = None):
+        self.config = cfg
+        self.codec = codec
+        self.net = net.eval()
+        self.n_tasks = cfg.n_tasks
+        self.style_dim = cfg.style_dim
+        self.info = dict(info or {})
+
+    @torch.no_grad()
+    def _latents(self, trajectories: object) -> torch.Tensor:
+        return self.net.encoder(self.codec.encode(trajectories))
+
+    @torch.no_grad()
+    def encode_tasks(self, trajectories: object) -> np.ndarray:
+        """(N, T, D) -> (N,) the most probable mixture component of each latent."""
+        return self.net.logits(self._latents(trajectories)).argmax(1).numpy()
+
+    @torch.no_grad()
+    def encode_styles(self, trajectories: object) -> np.ndarray:
+        """(N, T, D) -> (N, style_dim): latent minus the mean of its component (not bounded)."""
+        z = self._latents(trajectories)
+        task = self.net.logits(z).argmax(1)
+        return (z - self.net.means[task]).numpy().astype(np.float64)
+
+    @torch.no_grad()
+    def decode(self, z: np.ndarray, task: int | None = None) -> np.ndarray:
+        """Style (style_dim,) -> (n_tasks, T, D), or (T, D) for `task`: decodes z + μ_task."""
+        style = _style_tensor(z, self.style_dim)
+        tasks = range(self.n_tasks) if task is None else [_task_index(task, self.n_tasks)]
+        out = self.codec.decode(self.net.decoder(style + self.net.means[list(tasks)]))
+        return out if task is None else out[0]
+
+    @torch.no_grad()
+    def reconstruct(self, trajectories: object) -> np.ndarray:
+        """(N, T, D) -> (N, T, D): each trajectory encoded and decoded in its latent task."""
+        return self.codec.decode(self.net.decoder(self._latents(trajectories)))
+
+    @property
+    def task_means(self) -> np.ndarray:
+        """(n_tasks, style_dim) component means μ_t."""
+        return self.net.means.detach().numpy().astype(np.float64)
+
+    def save(self, path: str | Path) -> None:
+        save_checkpoint(
+            path,
+            MODEL_TYPE,
+            {
+                "config": self.config.to_dict(),
+                "codec": self.codec.to_dict(),
+                "state_dict": self.net.state_dict(),
+                "info": self.info,
+            },
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> "SegmaModel":
+        data = load_checkpoint(path, MODEL_TYPE)
+        cfg = SegmaConfig.from_dict(data["config"])
+        codec = TrajectoryCodec.from_dict(data["codec"])
+        net = _SegmaNet(cfg, codec.flat_dim)
+        load_state(net, data["state_dict"], path)
+        return cls(cfg, codec, net, data.get("info"))
+
+
+def _style_tensor(z: np.ndarray, style_dim: int) -> torch.Tensor:
+    arr = np.asarray(z, dtype=np.float64).reshape(-1)
+    if arr.shape != (style_dim,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"z must be {style_dim} finite numbers; got {np.asarray(z).tolist()}")
+    return torch.as_tensor(arr, dtype=torch.float32)[None]
+
+
+def _task_index(task: int, n_tasks: int) -> int:
+    if isinstance(task, bool) or int(task) != task or not 0 <= task < n_tasks:
+        raise ValueError(f"task must be an integer in 0..{n_tasks - 1}; got {task!r}")
+    return int(task)
+
+
+def train_segma(
+    trajectories: np.ndarray,
+    task_labels: np.ndarray,
+    cfg: SegmaConfig,
+    seed: int = 0,
+    progress: ProgressFn | None = None,
+) -> SegmaModel:
+    """Train SeGMA on (N, T, D) trajectories with task labels (N,) (-1 = unlabeled)."""
+    cfg.validate()
+    codec = TrajectoryCodec.fit(trajectories, cfg.n_steps)
+    x = codec.encode(trajectories)
+    labels = torch.as_tensor(check_labels(task_labels, len(x), cfg.n_tasks, "task_labels"))
+    mask = labels >= 0
+    settings = LoopSettings(lr=cfg.lr, max_steps=cfg.max_steps, min_steps=cfg.min_steps)
+    with seeded(seed):
+        net = _SegmaNet(cfg, codec.flat_dim)
+
+        def step_loss(_: int) -> torch.Tensor:
+            z = net.encoder(x)
+            sq = (net.decoder(z) - x) ** 2
+            loss = sq.sum(1).mean() if cfg.recon_sum else sq.mean()
+            if cfg.cw_weight:
+                loss = loss + cfg.cw_weight * torch.log(cramer_wold_sq(z, net.means))
+            if cfg.ce_weight and mask.any():
+                loss = loss + cfg.ce_weight * F.cross_entropy(net.logits(z[mask]), labels[mask])
+            return loss
+
+        steps, final = train_loop(list(net.parameters()), step_loss, settings, progress)
+    return SegmaModel(cfg, codec, net, {"steps": steps, "final_loss": final, "seed": int(seed)})

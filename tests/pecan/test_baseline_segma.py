@@ -1,0 +1,111 @@
+"""SeGMA baseline and its Cramér–Wold distance: behaviour on a tiny synthetic two-task set."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy.special import hyp1f1
+
+from pecan.baselines.cramer_wold import cramer_wold_sq, phi, silverman_gamma
+from pecan.baselines.segma import SegmaConfig, SegmaModel, train_segma
+
+
+def toy_set(n_per_task: int = 6, length: int = 12, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two tasks with different shapes, a 2D style (a, b) in [0, 1]² per trajectory."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, length)
+    trajs, tasks, styles = [], [], []
+    for task in (0, 1):
+        for _ in range(n_per_task):
+            a, b = rng.uniform(0, 1, 2)
+            if task == 0:
+                cols = [(1 + a) * t, b * np.sin(np.pi * t), np.ones_like(t)]
+            else:
+                cols = [-(1 + b) * t, a * t**2, np.zeros_like(t)]
+            trajs.append(np.stack(cols, 1))
+            tasks.append(task)
+            styles.append((a, b))
+    return np.stack(trajs), np.asarray(tasks), np.asarray(styles)
+
+
+FAST = SegmaConfig(n_tasks=2, style_dim=2, max_steps=800, min_steps=200)
+
+
+@pytest.fixture(scope="module")
+def trained() -> tuple[SegmaModel, np.ndarray, np.ndarray]:
+    x, tasks, _ = toy_set()
+    return train_segma(x, tasks, FAST, seed=0), x, tasks
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3, 5])
+def test_phi_matches_the_confluent_hypergeometric_function(dim: int) -> None:
+    s = torch.tensor([0.0, 0.3, 2.0, 10.0, 60.0], dtype=torch.float64)
+    assert np.allclose(phi(s, dim).numpy(), hyp1f1(0.5, dim / 2, -s.numpy()), atol=1e-10)
+
+
+def test_cramer_wold_is_small_for_a_sample_of_the_mixture_and_grows_when_it_is_off() -> None:
+    gen = torch.Generator().manual_seed(0)
+    means = torch.tensor([[3.0, 0.0], [-3.0, 0.0]], dtype=torch.float64)
+    z = torch.cat([torch.randn(400, 2, generator=gen, dtype=torch.float64) + m for m in means])
+    on = float(cramer_wold_sq(z, means))
+    assert on < 3e-3
+    assert float(cramer_wold_sq(z + 2.0, means)) > 50 * on
+    assert float(cramer_wold_sq(z * 0.2, means)) > 50 * on
+    assert silverman_gamma(16) == pytest.approx((4 / 48) ** 0.4)
+
+
+def test_segma_with_task_labels_separates_the_tasks_perfectly(trained) -> None:
+    model, x, tasks = trained
+    assert (model.encode_tasks(x) == tasks).mean() == 1.0  # labels fix which component is which
+    assert model.encode_styles(x).shape == (len(x), 2)
+
+
+def test_segma_decode_moves_a_style_between_tasks_by_the_mean_difference(trained) -> None:
+    model, x, _ = trained
+    lat_task = model.encode_tasks(x[:1])[0]
+    style = model.encode_styles(x[:1])[0]
+    # decoding the style in its own task reproduces the reconstruction
+    assert np.allclose(model.decode(style, task=int(lat_task)), model.reconstruct(x[:1])[0], atol=1e-5)
+    both = model.decode(style)
+    assert both.shape == (2, *x.shape[1:])
+    assert np.allclose(both[1 - lat_task], model.decode(style, task=1 - int(lat_task)), atol=1e-5)
+    err = np.mean((model.reconstruct(x) - x) ** 2)
+    assert err < 0.05 * np.var(x)
+
+
+def test_segma_is_deterministic_and_round_trips_through_a_checkpoint(trained, tmp_path) -> None:
+    model, x, tasks = trained
+    again = train_segma(x, tasks, FAST, seed=0)
+    assert np.array_equal(again.encode_styles(x), model.encode_styles(x))
+    path = tmp_path / "segma.pt"
+    model.save(path)
+    loaded = SegmaModel.load(path)
+    assert np.array_equal(loaded.encode_styles(x), model.encode_styles(x))
+    assert np.array_equal(loaded.decode(np.zeros(2)), model.decode(np.zeros(2)))
+
+
+def test_segma_bad_input_is_named() -> None:
+    x, tasks, _ = toy_set(3)
+    with pytest.raises(ValueError, match="task_labels must lie in"):
+        train_segma(x, np.full(len(x), 5), FAST)
+    with pytest.raises(ValueError, match="shape"):
+        train_segma(x, tasks[:-1], FAST)
+    bad = x.copy()
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        train_segma(bad, tasks, FAST)
+
+
+def test_segma_checkpoint_errors_name_the_file(tmp_path, trained) -> None:
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="junk.pt"):
+        SegmaModel.load(junk)
+    model, x, _ = trained
+    with pytest.raises(ValueError, match="z must be 2"):
+        model.decode(np.zeros(3))
+    with pytest.raises(ValueError, match="task must be"):
+        model.decode(np.zeros(2), task=2)
+    with pytest.raises(ValueError, match="state dimensions"):
+        model.encode_tasks(x[:, :, :2])
