@@ -148,7 +148,8 @@ def add_attempt(
 def register(app: typer.Typer) -> None:
     """Add the `db` command group to the main app."""
     group = typer.Typer(
-        help="The study database: create or migrate, inspect, export.", no_args_is_help=True
+        help="The study database: create or migrate, inspect, export; enter a missed attempt.",
+        no_args_is_help=True,
     )
     group.command("init")(init)
     group.command("info")(info)

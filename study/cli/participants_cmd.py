@@ -127,7 +127,10 @@ def answers(
 
 def register(app: typer.Typer) -> None:
     """Add the `participants` command group to the main app."""
-    group = typer.Typer(help="Enroll and list pseudonymous participants.", no_args_is_help=True)
+    group = typer.Typer(
+        help="Enroll, list and withdraw pseudonymous participants; enter paper answers.",
+        no_args_is_help=True,
+    )
     group.command("add")(add)
     group.command("list")(list_)
     group.command("withdraw")(withdraw)

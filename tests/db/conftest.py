@@ -186,6 +186,12 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
 
 
 @pytest.fixture
+def sqlite_url(tmp_path: Path) -> str:
+    """URL of a fresh SQLite file, for checks that do not depend on the backend (CLI messages)."""
+    return f"sqlite:///{tmp_path / 'study.sqlite'}"
+
+
+@pytest.fixture
 def engine(db_url: str):  # noqa: ANN201 (sqlalchemy.Engine)
     """An engine on a freshly migrated database of each backend."""
     eng = init_db(db_url)

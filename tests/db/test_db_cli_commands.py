@@ -81,11 +81,11 @@ def test_default_sqlite_file_lives_under_data(cli, tmp_path: Path, monkeypatch) 
     assert (tmp_path / "data" / "study.sqlite").is_file()
 
 
-def test_duplicate_code_fails_without_writing(cli, db_url: str) -> None:
-    assert run(cli, "participants", "add", "P01", "--study", "robot", "--url", db_url)[0] == 0
-    _one_line_error(*run(cli, "participants", "add", "P01", "--study", "robot", "--url", db_url),
+def test_duplicate_code_fails_without_writing(cli, sqlite_url: str) -> None:
+    assert run(cli, "participants", "add", "P01", "--study", "robot", "--url", sqlite_url)[0] == 0
+    _one_line_error(*run(cli, "participants", "add", "P01", "--study", "robot", "--url", sqlite_url),
                     "participant code 'P01' already exists")
-    assert len(list_sessions(init_db(db_url))) == 1
+    assert len(list_sessions(init_db(sqlite_url))) == 1
 
 
 def test_unknown_study_lists_valid_ids_and_writes_nothing(cli, tmp_path: Path) -> None:
@@ -158,16 +158,16 @@ def test_answers_are_stored_with_scales(cli, db_url: str) -> None:
         (["not_an_item=3"], "not asked in study 'driving': not_an_item; valid items: easy_pos_1"),
     ],
 )
-def test_bad_answers_write_nothing(cli, db_url: str, pairs: list[str], needle: str) -> None:
-    _enrolled(cli, db_url)
+def test_bad_answers_write_nothing(cli, sqlite_url: str, pairs: list[str], needle: str) -> None:
+    _enrolled(cli, sqlite_url)
     _one_line_error(*run(cli, "participants", "answers", "P01", *pairs, "--study", "driving",
-                         "--method", "pecan", "--url", db_url), needle)
-    assert read_tables(db_url)["questionnaire_answers"].empty
+                         "--method", "pecan", "--url", sqlite_url), needle)
+    assert read_tables(sqlite_url)["questionnaire_answers"].empty
 
 
-def test_answers_for_unknown_participant_or_method(cli, db_url: str) -> None:
-    _enrolled(cli, db_url)
-    base = ["--study", "driving", "--url", db_url, "easy_pos_1=3"]
+def test_answers_for_unknown_participant_or_method(cli, sqlite_url: str) -> None:
+    _enrolled(cli, sqlite_url)
+    base = ["--study", "driving", "--url", sqlite_url, "easy_pos_1=3"]
     _one_line_error(*run(cli, "participants", "answers", "P99", "--method", "pecan", *base),
                     "unknown participant code 'P99'")
     _one_line_error(*run(cli, "participants", "answers", "P01", "--method", "segma", *base),
