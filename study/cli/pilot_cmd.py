@@ -96,6 +96,39 @@ def pilot(
         fail(f"{len(result.failures)} of {len(result.codes)} simulated sessions failed (see the warnings above)")
 
 
+def _floats(text: str, name: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        fail(f"{name} must be comma-separated numbers, got {text!r}")
+    if not values:
+        fail(f"{name} must list at least one number")
+    return values
+
+
+def pilot_sweep(
+    protocol: str = typer.Option("followup", "--protocol", help="Protocol id (driving studies: followup, driving)."),
+    participants: int = typer.Option(8, "--participants", help="Simulated participants per cell."),
+    seed: int = typer.Option(0, "--seed", help="Master seed (the same participants in every cell)."),
+    noises: str = typer.Option("0.02,0.05,0.1", "--perception-noise", help="Comma-separated perception noises."),
+    rationalities: str = typer.Option("3,10,30", "--rationality", help="Comma-separated APReL rationalities."),
+    out: Path = typer.Option(Path("results/pilot/sweep.csv"), "--out", help="CSV of the sweep."),
+    work_dir: Optional[Path] = typer.Option(None, "--work-dir", help="Where the cells' SQLite files go (default: a temp dir)."),
+    workers: int = typer.Option(1, "--workers", help="Processes per cell."),
+) -> None:
+    """Sweep perception noise × APReL rationality over pilots; one CSV row per (cell, method)."""
+    from study.simulated.pilot import PilotError
+    from study.simulated.sweep import run_sweep
+
+    try:
+        rows = run_sweep(protocol, _floats(noises, "--perception-noise"), _floats(rationalities, "--rationality"),
+                         participants, seed, out, work_dir=work_dir, workers=workers, progress=typer.echo)
+    except (PilotError, ValueError) as exc:
+        fail(str(exc))
+    typer.echo(f"wrote {out} ({len(rows)} rows)")
+
+
 def register(app: typer.Typer) -> None:
-    """Add the `pilot` command to the main app."""
+    """Add the `pilot` and `pilot-sweep` commands to the main app."""
     app.command("pilot")(pilot)
+    app.command("pilot-sweep")(pilot_sweep)
