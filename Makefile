@@ -38,10 +38,10 @@ app: $(STAMP)
 	@PORT=$(PORT) bash scripts/run_app.sh
 
 test: $(STAMP) sysdeps
-	$(PY) -m pytest -n 2 --dist loadgroup
+	$(PY) -m pytest -n 2
 
 test-all: $(STAMP) sysdeps
-	$(PY) -m pytest -n 2 --dist loadgroup -m ""
+	$(PY) -m pytest -n 2 -m ""
 
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
