@@ -1,9 +1,62 @@
-"""`pecan-study` commands of this group (filled in by the issue that owns it)."""
+"""`pecan-study benchmark`: the simulation benchmark of PECAN against its ablations and baselines."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Optional
+
 import typer
+
+from study.cli.common import fail
+
+DEFAULT_METHODS = "pecan,ours-l,ours-x,segma,jointvae-low,jointvae-high"
+
+
+def _int_list(text: Optional[str], name: str) -> tuple[int, ...] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        fail(f"{name} must be comma-separated integers; got {text!r}")
+    if not values:
+        fail(f"{name} is empty")
+    return values
+
+
+def benchmark(
+    env: str = typer.Option("driving", help="Environment (data set) to benchmark on."),
+    methods: str = typer.Option(DEFAULT_METHODS, help="Comma-separated method names."),
+    runs: int = typer.Option(20, min=1, help="Training runs per method; run r uses seed SEED + r."),
+    jobs: int = typer.Option(1, min=1, help="Parallel worker processes (one torch thread each)."),
+    out: Optional[Path] = typer.Option(None, help="Results CSV (default results/<env>.csv); sidecar <out>.json."),
+    seed: int = typer.Option(0, min=0, help="Base seed."),
+    force: bool = typer.Option(False, "--force", help="Delete an existing results file and start over."),
+    style_dims: Optional[str] = typer.Option(None, help="Sweep the canonical-space dimension, e.g. 1,2,3."),
+    n_demos: Optional[str] = typer.Option(None, help="Sweep the training-set size (8 extremes + random), e.g. 16,32,48,64."),
+    max_steps: Optional[int] = typer.Option(None, min=1, help="Cap optimiser steps per model (smoke tests only)."),
+    data: Optional[Path] = typer.Option(None, help="Data-set file (default: the environment's cached file)."),
+) -> None:
+    """Train every method RUNS times, score each on the full trajectory set, append to a CSV.
+
+    Rerunning the same command resumes (finished runs are kept); other arguments on an existing
+    file are refused unless --force.
+    """
+    from study.benchmark.cli_support import run_from_cli
+
+    method_names = tuple(m.strip() for m in methods.split(",") if m.strip())
+    try:
+        code = run_from_cli(
+            env=env, methods=method_names, runs=runs, jobs=jobs, out=out, seed=seed, force=force,
+            style_dims=_int_list(style_dims, "--style-dims"), n_demos=_int_list(n_demos, "--n-demos"),
+            max_steps=max_steps, data=data,
+        )
+    except ValueError as exc:
+        fail(str(exc))
+    if code:
+        raise typer.Exit(code)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this group's commands to the main app."""
+    """Add `benchmark` to the main app."""
+    app.command("benchmark")(benchmark)

@@ -1,0 +1,264 @@
+"""Run the simulation benchmark: methods x runs (x sweep settings), results appended as runs finish.
+
+Seeds: run r uses seed = base_seed + r for every method (a paired design). The seed picks the random
+unlabeled demos (and Ours-X's intermediate labelled ones) of the training set and initialises the
+model (weights, sampling noise). Jobs are independent, so `jobs` changes only the speed: the same
+arguments give the same numbers. A job that raises is reported with its seed; the others go on, and
+rerunning the same command redoes only the missing (method, run) rows.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+import traceback
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from study.benchmark import store
+from study.benchmark.envs import BenchmarkData, EnvProvider
+from study.benchmark.evaluate import METRICS, evaluate
+
+EXTREMES_PER_TASK = 4  # the 4 corners of the 2D driving style square
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """What identifies a benchmark: a rerun must match all of it to resume."""
+
+    env: str
+    methods: tuple[str, ...]
+    runs: int
+    base_seed: int = 0
+    style_dims: tuple[int, ...] | None = None  # canonical-space dimensionality sweep
+    n_demos: tuple[int, ...] | None = None  # training-set size sweep (8 extremes + random)
+    max_steps: int | None = None  # cap on optimiser steps (smoke tests); None = tuned defaults
+
+    def validate(self) -> None:
+        from pecan.methods import get_method
+
+        for name in self.methods:
+            get_method(name)
+        if not self.methods:
+            raise ValueError("no methods given")
+        if len(set(self.methods)) != len(self.methods):
+            raise ValueError(f"methods listed twice: {list(self.methods)}")
+        if self.runs < 1:
+            raise ValueError(f"runs must be >= 1; got {self.runs}")
+        if self.base_seed < 0:
+            raise ValueError(f"seed must be >= 0; got {self.base_seed}")
+        for d in self.style_dims or ():
+            if d < 1:
+                raise ValueError(f"style dims must be >= 1; got {d}")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1; got {self.max_steps}")
+
+    @property
+    def sweep_columns(self) -> list[str]:
+        return [c for c, v in (("style_dim", self.style_dims), ("n_demos", self.n_demos)) if v]
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+@dataclass(frozen=True)
+class Job:
+    """One trained model: a method, a run index and its seed, and the sweep settings."""
+
+    method: str
+    run: int
+    seed: int
+    style_dim: int | None = None  # None: the environment's true style dimension
+    n_demos: int | None = None  # None: the default 16
+
+    def key(self, sweep_columns: list[str]) -> tuple:
+        return (self.method, self.run, *(getattr(self, c) for c in sweep_columns))
+
+
+@dataclass
+class JobResult:
+    job: Job
+    metrics: dict[str, float] = field(default_factory=dict)
+    train_seconds: float = 0.0
+    eval_seconds: float = 0.0
+    error: str | None = None
+
+
+def n_random_per_task(n_demos: int | None, n_tasks: int) -> int:
+    """Random unlabeled demos per task for a training set of `n_demos` (None: the default 4)."""
+    if n_demos is None:
+        return 4
+    extremes = EXTREMES_PER_TASK * n_tasks
+    rest = n_demos - extremes
+    if rest < 0 or rest % n_tasks:
+        raise ValueError(
+            f"n_demos={n_demos} does not fit: it must be {extremes} extremes plus a multiple of "
+            f"{n_tasks} random demos (e.g. 16, 32, 48, 64)"
+        )
+    return rest // n_tasks
+
+
+def plan(cfg: BenchmarkConfig) -> list[Job]:
+    """Every job of the benchmark, in a fixed order (runs outermost so early results cover all methods)."""
+    jobs = []
+    for run in range(cfg.runs):
+        for dim in cfg.style_dims or (None,):
+            for n in cfg.n_demos or (None,):
+                for method in cfg.methods:
+                    jobs.append(Job(method, run, cfg.base_seed + run, dim, n))
+    return jobs
+
+
+_DATA: dict[EnvProvider, BenchmarkData] = {}
+
+
+def _data(provider: EnvProvider) -> BenchmarkData:
+    if provider not in _DATA:
+        _DATA[provider] = provider.load()
+    return _DATA[provider]
+
+
+def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None) -> JobResult:
+    """Select the training set, train, score on Ξ. Exceptions become `JobResult.error`."""
+    import numpy as np
+
+    from pecan.methods import get_method, training_labels
+
+    result = JobResult(job)
+    try:
+        data = _data(provider)
+        spec = get_method(job.method)
+        k = n_random_per_task(job.n_demos, data.n_tasks)
+        sel = provider.select(data, job.seed, k, spec.selection)
+        labels = training_labels(spec, sel.labels, data.task_ids[sel.indices])
+        dim = data.style_dim if job.style_dim is None else job.style_dim
+        started = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # e.g. PECAN's style_dim vs label-class warning in sweeps
+            model = spec(data.trajectories[sel.indices], labels, data.n_tasks, dim, job.seed, max_steps)
+        result.train_seconds = time.perf_counter() - started
+        started = time.perf_counter()
+        result.metrics = {k: float(v) for k, v in evaluate(model, data).items()}
+        result.eval_seconds = time.perf_counter() - started
+        if not all(np.isfinite(v) for v in result.metrics.values()):
+            raise FloatingPointError(f"non-finite metrics {result.metrics}")
+    except Exception as exc:  # report any failure with its seed; the benchmark goes on
+        result.error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
+    return result
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def finished_keys(out: Path, sweep_columns: list[str]) -> set[tuple]:
+    """Keys of the jobs whose every metric row is already in `out`."""
+    seen: dict[tuple, set[str]] = {}
+    for row in store.read_rows(out):
+        key = (row["method"], int(row["run"]), *(int(row[c]) for c in sweep_columns))
+        seen.setdefault(key, set()).add(row["metric"])
+    return {k for k, m in seen.items() if set(METRICS) <= m}
+
+
+def check_resumable(out: Path, cfg: BenchmarkConfig) -> None:
+    """Raise ValueError unless `out` was made by the same arguments (so it can be resumed)."""
+    side = store.read_sidecar(out)
+    if side is None:
+        raise ValueError(f"{out} exists without its sidecar {store.sidecar_path(out).name}; use --force to overwrite")
+    old = side.get("config", {})
+    new = cfg.to_dict()
+    diff = [f"{k}: {old.get(k)!r} -> {new[k]!r}" for k in new if old.get(k) != new[k]]
+    if diff:
+        raise ValueError(f"{out} was made with other arguments ({'; '.join(diff)}); use --force to start over")
+    if store.read_header(out) != store.columns(cfg.sweep_columns):
+        raise ValueError(f"{out} has unexpected columns {store.read_header(out)}; use --force to start over")
+
+
+@dataclass
+class BenchmarkOutcome:
+    """What a call did: results of the jobs run now, the jobs skipped (already done), wall time."""
+
+    results: list[JobResult]
+    skipped: int
+    wall_seconds: float
+
+    @property
+    def failures(self) -> list[JobResult]:
+        return [r for r in self.results if r.error]
+
+
+def _rows(env: str, res: JobResult, sweep_columns: list[str]) -> list[dict[str, Any]]:
+    job = res.job
+    base = {"env": env, "method": job.method, "run": job.run, "seed": job.seed}
+    base.update({c: getattr(job, c) for c in sweep_columns})
+    return [{**base, "metric": m, "value": repr(res.metrics[m])} for m in METRICS]
+
+
+def run_benchmark(
+    cfg: BenchmarkConfig,
+    provider: EnvProvider,
+    out: Path,
+    jobs: int = 1,
+    force: bool = False,
+    on_result: Callable[[JobResult, int, int], None] | None = None,
+) -> BenchmarkOutcome:
+    """Run (or resume) the benchmark into `out`; `on_result(result, done, total)` after each job."""
+    cfg.validate()
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1; got {jobs}")
+    out = Path(out)
+    cols = cfg.sweep_columns
+    if out.exists() and force:
+        out.unlink()
+        store.sidecar_path(out).unlink(missing_ok=True)
+    done: set[tuple] = set()
+    side: dict[str, Any] = {}
+    if out.exists():
+        check_resumable(out, cfg)
+        done = finished_keys(out, cols)
+        side = store.read_sidecar(out) or {}
+    data = _data(provider)  # builds a cached data set once, before any worker needs it
+    for n in cfg.n_demos or ():
+        n_random_per_task(n, data.n_tasks)
+    todo = [j for j in plan(cfg) if j.key(cols) not in done]
+    side.update({"config": cfg.to_dict(), "versions": store.versions(), "metrics": list(METRICS)})
+    side.setdefault("timings", [])
+    side["failures"] = []
+    header = store.columns(cols)
+    started = time.perf_counter()
+    results: list[JobResult] = []
+
+    def record(res: JobResult) -> None:
+        results.append(res)
+        if res.error is None:
+            store.append_rows(out, header, _rows(cfg.env, res, cols))
+            side["timings"].append({**asdict(res.job), "train_seconds": res.train_seconds,
+                                    "eval_seconds": res.eval_seconds})
+        else:
+            side["failures"].append({**asdict(res.job), "error": res.error})
+        if on_result is not None:
+            on_result(res, len(results), len(todo))
+
+    store.write_sidecar(out, side)
+    if jobs == 1 or len(todo) <= 1:
+        for job in todo:
+            record(run_job(provider, job, cfg.max_steps))
+    else:
+        ctx = multiprocessing.get_context("spawn")  # no fork of a process that imported torch
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker) as pool:
+            futures = {pool.submit(run_job, provider, job, cfg.max_steps): job for job in todo}
+            for fut in as_completed(futures):
+                try:
+                    record(fut.result())
+                except Exception as exc:  # a worker died (e.g. killed): report, keep the rest
+                    record(JobResult(futures[fut], error=f"{type(exc).__name__}: {exc}"))
+    wall = time.perf_counter() - started
+    side.setdefault("wall_seconds_per_call", []).append({"jobs": jobs, "n_trained": len(todo), "seconds": wall})
+    store.write_sidecar(out, side)
+    return BenchmarkOutcome(results, len(done), wall)

@@ -1,0 +1,97 @@
+"""The results file of a benchmark: a long-format CSV appended run by run, and its JSON sidecar.
+
+CSV columns: env, method, run, seed, [style_dim,] [n_demos,] metric, value — the sweep columns only
+when that sweep is on. One row per (run, metric); a run's rows are written together and flushed, so a
+crash loses at most the run in progress. The sidecar `<out>.json` holds the arguments that identify
+the benchmark (a rerun with other arguments is refused), library versions, per-run timings and
+failures.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, Iterable
+
+BASE_COLUMNS = ("env", "method", "run", "seed")
+TAIL_COLUMNS = ("metric", "value")
+
+
+def columns(sweep_columns: Iterable[str]) -> list[str]:
+    """Header of a results CSV with the given sweep columns."""
+    return [*BASE_COLUMNS, *sweep_columns, *TAIL_COLUMNS]
+
+
+def sidecar_path(out: Path) -> Path:
+    """`results/driving.csv` -> `results/driving.json`."""
+    return out.with_suffix(".json")
+
+
+def read_rows(out: Path) -> list[dict[str, str]]:
+    """Rows of an existing results CSV (as strings)."""
+    with out.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def read_header(out: Path) -> list[str]:
+    with out.open(newline="") as fh:
+        return next(csv.reader(fh), [])
+
+
+def append_rows(out: Path, header: list[str], rows: list[dict[str, Any]]) -> None:
+    """Append rows (writing the header first if the file is new) and flush them to disk."""
+    new = not out.exists() or out.stat().st_size == 0
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("a", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=header, lineterminator="\n")
+        if new:
+            writer.writeheader()
+        writer.writerows(rows)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def read_sidecar(out: Path) -> dict[str, Any] | None:
+    path = sidecar_path(out)
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"sidecar {path} is not valid JSON ({exc}); use --force to start over") from exc
+
+
+def write_sidecar(out: Path, data: dict[str, Any]) -> None:
+    """Write the sidecar atomically."""
+    path = sidecar_path(out)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def versions() -> dict[str, str]:
+    """Python, platform, key libraries and the git commit of the tree, for the sidecar."""
+    import numpy
+    import scipy
+    import torch
+
+    info = {
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+    }
+    try:
+        info["git_commit"] = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        info["git_commit"] = "unknown"
+    return info

@@ -1,0 +1,197 @@
+"""Summaries of a benchmark CSV: mean ± SE per method and metric, one-way ANOVA, Tukey HSD, and the
+paper's directions (SPEC §3) checked one by one.
+
+    python -m study.benchmark.summary results/driving.csv --command "pecan-study benchmark ..."
+
+prints the Markdown of `results/README.md`. Statistics come from `analysis.stats` (classic one-way
+ANOVA, Tukey HSD with statsmodels; diff = mean(group2) - mean(group1)).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from study.benchmark.evaluate import METRICS
+
+ALPHA = 0.05
+
+
+def load_results(path: str | Path) -> pd.DataFrame:
+    """The long-format results CSV as a DataFrame (value as float)."""
+    df = pd.read_csv(path)
+    missing = {"env", "method", "run", "seed", "metric", "value"} - set(df.columns)
+    if missing:
+        raise ValueError(f"{path} is not a benchmark results file (missing columns {sorted(missing)})")
+    df["value"] = df["value"].astype(float)
+    sweep = [c for c in ("style_dim", "n_demos") if c in df.columns]
+    if sweep:  # a sweep: each (method, setting) is its own group
+        df["method"] = df["method"] + df[sweep].apply(
+            lambda r: " (" + ", ".join(f"{c}={int(r[c])}" for c in sweep) + ")", axis=1
+        )
+    return df
+
+
+def method_order(df: pd.DataFrame) -> list[str]:
+    """Methods in the order they first appear (the order given on the command line)."""
+    return list(dict.fromkeys(df["method"]))
+
+
+def mean_se(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows (method, metric) with mean, SE (sd / sqrt(n), ddof 1) and n."""
+    g = df.groupby(["method", "metric"], sort=False)["value"]
+    out = g.agg(["mean", "std", "count"]).reset_index()
+    out["se"] = out["std"] / out["count"].pow(0.5)
+    return out.rename(columns={"count": "n"})[["method", "metric", "mean", "se", "n"]]
+
+
+def _fmt(x: float) -> str:
+    if not math.isfinite(x):
+        return "nan"
+    return f"{x:.3g}" if abs(x) >= 1000 or (x != 0 and abs(x) < 0.001) else f"{x:.3f}"
+
+
+def summary_markdown(df: pd.DataFrame) -> str:
+    """Markdown table: one row per method, one column per metric, 'mean ± SE'."""
+    stats = mean_se(df).set_index(["method", "metric"])
+    metrics = [m for m in METRICS if m in set(df["metric"])]
+    lines = ["| method | n | " + " | ".join(metrics) + " |", "|---|---|" + "---|" * len(metrics)]
+    for method in method_order(df):
+        n = int(stats.loc[(method, metrics[0]), "n"])
+        cells = [f"{_fmt(stats.loc[(method, m), 'mean'])} ± {_fmt(stats.loc[(method, m), 'se'])}" for m in metrics]
+        lines.append(f"| {method} | {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def anova_markdown(df: pd.DataFrame) -> str:
+    """One line per metric: F(df1, df2), p and eta²."""
+    from analysis.stats import one_way_anova
+
+    lines = ["| metric | F | p | η² |", "|---|---|---|---|"]
+    for metric in [m for m in METRICS if m in set(df["metric"])]:
+        a = one_way_anova(df[df["metric"] == metric], dv="value", between="method")
+        f = f"F({a.df_between}, {a.df_within}) = {_fmt(a.f)}" if a.ok else a.message
+        lines.append(f"| {metric} | {f} | {_p(a.p)} | {_fmt(a.eta_sq)} |")
+    return "\n".join(lines)
+
+
+def _p(p: float) -> str:
+    if not math.isfinite(p):
+        return "nan"
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
+
+
+def tukey(df: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Tukey HSD table of one metric (analysis.stats conventions)."""
+    from analysis.stats import tukey_hsd
+
+    return tukey_hsd(df[df["metric"] == metric], dv="value", between="method")
+
+
+def pair_p(table: pd.DataFrame, a: str, b: str) -> float:
+    """Adjusted p of the pair (a, b) in a Tukey table."""
+    row = table[((table.group1 == a) & (table.group2 == b)) | ((table.group1 == b) & (table.group2 == a))]
+    if row.empty:
+        raise ValueError(f"no Tukey pair {a} vs {b}")
+    return float(row["p_adj"].iloc[0])
+
+
+@dataclass(frozen=True)
+class Direction:
+    """One of the paper's findings: `metric` of `a` vs `b`; relation '>', '<' (significant) or '='."""
+
+    metric: str
+    a: str
+    relation: str
+    b: str
+
+    def text(self) -> str:
+        words = {">": "higher than", "<": "lower than", "=": "not significantly different from"}
+        return f"{self.metric}: {self.a} {words[self.relation]} {self.b}"
+
+
+PAPER_DIRECTIONS = (
+    Direction("task_accuracy", "pecan", "=", "segma"),
+    Direction("task_accuracy", "pecan", ">", "ours-l"),
+    Direction("inconsistency", "pecan", "<", "ours-l"),
+    Direction("inconsistency", "pecan", "<", "segma"),
+    Direction("monotonicity", "pecan", ">", "ours-x"),
+    Direction("monotonicity", "pecan", ">", "segma"),
+    Direction("task_accuracy", "pecan", ">", "jointvae-low"),
+    Direction("task_accuracy", "pecan", ">", "jointvae-high"),
+    Direction("monotonicity", "pecan", ">", "jointvae-low"),
+    Direction("monotonicity", "pecan", ">", "jointvae-high"),
+)
+
+
+def check_directions(df: pd.DataFrame) -> list[dict]:
+    """For each paper direction whose methods are present: the means, Tukey p_adj and a verdict."""
+    means = df.groupby(["method", "metric"])["value"].mean()
+    present = set(df["method"])
+    tables: dict[str, pd.DataFrame] = {}
+    out = []
+    for d in PAPER_DIRECTIONS:
+        if not {d.a, d.b} <= present:
+            continue
+        if d.metric not in tables:
+            tables[d.metric] = tukey(df, d.metric)
+        p = pair_p(tables[d.metric], d.a, d.b)
+        ma, mb = float(means[(d.a, d.metric)]), float(means[(d.b, d.metric)])
+        if d.relation == "=":
+            ok = p >= ALPHA
+        else:
+            ok = p < ALPHA and (ma > mb if d.relation == ">" else ma < mb)
+        out.append({"direction": d.text(), "mean_a": ma, "mean_b": mb, "p_adj": p, "reproduced": ok})
+    return out
+
+
+def directions_markdown(df: pd.DataFrame) -> str:
+    lines = ["| paper's finding | means (a vs b) | Tukey p_adj | reproduced |", "|---|---|---|---|"]
+    for c in check_directions(df):
+        lines.append(
+            f"| {c['direction']} | {_fmt(c['mean_a'])} vs {_fmt(c['mean_b'])} | {_p(c['p_adj'])} | "
+            f"{'yes' if c['reproduced'] else '**no**'} |"
+        )
+    return "\n".join(lines)
+
+
+def tukey_markdown(df: pd.DataFrame) -> str:
+    """Every significant Tukey pair per metric, as 'a > b (p)'."""
+    lines = []
+    for metric in [m for m in METRICS if m in set(df["metric"])]:
+        t = tukey(df, metric)
+        sig = t[t.p_adj < ALPHA]
+        pairs = [
+            f"{r.group2} {'>' if r.diff > 0 else '<'} {r.group1} ({_p(r.p_adj)})" for r in sig.itertuples()
+        ]
+        lines.append(f"- **{metric}**: " + ("; ".join(pairs) if pairs else "no significant pair"))
+    return "\n".join(lines)
+
+
+def report_markdown(df: pd.DataFrame, command: str | None = None) -> str:
+    """The whole summary: table, ANOVA, Tukey pairs and the paper's directions."""
+    parts = []
+    if command:
+        parts += ["Command:", "", "```bash", command, "```", ""]
+    n_runs = df.groupby("method")["run"].nunique().min()
+    parts += [f"Mean ± SE over {n_runs} runs per method (env {', '.join(sorted(set(df['env'])))}).", ""]
+    parts += [summary_markdown(df), "", "One-way ANOVA per metric:", "", anova_markdown(df), ""]
+    parts += ["Significant Tukey HSD pairs (adjusted p < 0.05):", "", tukey_markdown(df), ""]
+    parts += ["The paper's directions:", "", directions_markdown(df), ""]
+    return "\n".join(parts)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("csv")
+    parser.add_argument("--command", default=None, help="the command that produced the CSV")
+    args = parser.parse_args(argv)
+    print(report_markdown(load_results(args.csv), args.command))
+
+
+if __name__ == "__main__":
+    main()

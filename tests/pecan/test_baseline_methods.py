@@ -1,0 +1,58 @@
+"""The method registry: names, the labels each method is given, and loading any checkpoint."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pecan.interface import StyleModel
+from pecan.methods import METHODS, get_method, load_model, training_labels
+
+
+def _toy(n_per_task: int = 4, length: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t = np.linspace(0, 1, length)
+    trajs, tasks, labels = [], [], []
+    for task in (0, 1):
+        for i, (a, b) in enumerate([(0, 0), (0, 1), (1, 0), (1, 1)][:n_per_task]):
+            cols = [(1 + a) * t, b * t**2] if task == 0 else [-(1 + b) * t, a * np.sin(t)]
+            trajs.append(np.stack(cols, 1))
+            tasks.append(task)
+            labels.append(i)
+    return np.stack(trajs), np.asarray(tasks), np.asarray(labels)
+
+
+def test_registry_names_and_supervision() -> None:
+    assert list(METHODS) == ["pecan", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
+    kinds = {name: spec.labels for name, spec in METHODS.items()}
+    assert kinds == {"pecan": "extremes", "ours-l": "none", "ours-x": "intermediate", "segma": "tasks",
+                     "jointvae-low": "none", "jointvae-high": "none"}
+    assert [n for n, s in METHODS.items() if s.selection == "intermediate"] == ["ours-x"]
+    style, tasks = np.array([0, 1, -1, 3]), np.array([0, 0, 1, 1])
+    assert training_labels(METHODS["segma"], style, tasks).tolist() == [0, 0, 1, 1]
+    assert training_labels(METHODS["ours-l"], style, tasks).tolist() == [-1] * 4
+    assert training_labels(METHODS["pecan"], style, tasks).tolist() == [0, 1, -1, 3]
+    with pytest.raises(ValueError, match="unknown method 'segmaa'; valid methods: pecan, ours-l"):
+        get_method("segmaa")
+
+
+@pytest.mark.parametrize("name", list(METHODS))
+def test_every_method_trains_saves_and_loads_back_through_load_model(name: str, tmp_path) -> None:
+    x, tasks, style_labels = _toy()
+    spec = METHODS[name]
+    model = spec(x, training_labels(spec, style_labels, tasks), n_tasks=2, style_dim=2, seed=0, max_steps=40)
+    assert isinstance(model, StyleModel)
+    path = tmp_path / f"{name}.pt"
+    model.save(path)
+    loaded = load_model(path)
+    assert type(loaded) is type(model)
+    assert np.allclose(loaded.encode_styles(x), model.encode_styles(x))
+    assert loaded.decode(np.zeros(2)).shape == (2, *x.shape[1:])
+
+
+def test_load_model_names_a_bad_file(tmp_path) -> None:
+    with pytest.raises(ValueError, match="does not exist"):
+        load_model(tmp_path / "missing.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_text("garbage")
+    with pytest.raises(ValueError, match="bad.pt could not be read"):
+        load_model(bad)

@@ -1,0 +1,37 @@
+"""`pecan-study benchmark`: bad input gives one-line errors naming the valid choices."""
+
+from __future__ import annotations
+
+from typer.testing import CliRunner
+
+from study.cli import app
+
+
+def _run(*args: str):
+    return CliRunner().invoke(app, ["benchmark", *args])
+
+
+def test_unknown_env_lists_the_valid_ones(tmp_path) -> None:
+    res = _run("--env", "mars", "--out", str(tmp_path / "x.csv"))
+    assert res.exit_code == 1
+    assert "unknown env 'mars'; valid envs: driving" in res.output
+
+
+def test_unknown_method_lists_the_valid_ones(tmp_path) -> None:
+    res = _run("--methods", "pecan,foo", "--out", str(tmp_path / "x.csv"))
+    assert res.exit_code == 1
+    assert "unknown method 'foo'; valid methods: pecan, ours-l, ours-x, segma, jointvae-low, jointvae-high" in res.output
+
+
+def test_existing_file_from_other_arguments_is_refused_without_force(tmp_path) -> None:
+    out = tmp_path / "x.csv"
+    out.write_text("env,method,run,seed,metric,value\n")
+    res = _run("--out", str(out), "--runs", "2")
+    assert res.exit_code == 1
+    assert "without its sidecar" in res.output and "--force" in res.output
+    assert out.read_text() == "env,method,run,seed,metric,value\n"
+
+
+def test_bad_sweep_lists_are_named(tmp_path) -> None:
+    res = _run("--style-dims", "1,x", "--out", str(tmp_path / "x.csv"))
+    assert res.exit_code == 1 and "--style-dims must be comma-separated integers" in res.output
