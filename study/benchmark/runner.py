@@ -242,6 +242,7 @@ def run_benchmark(
                                     "eval_seconds": res.eval_seconds})
         else:
             side["failures"].append({**asdict(res.job), "error": res.error})
+        store.write_sidecar(out, side)  # timings and failures survive an interrupted call
         if on_result is not None:
             on_result(res, len(results), len(todo))
 
@@ -251,13 +252,20 @@ def run_benchmark(
             record(run_job(provider, job, cfg.max_steps))
     else:
         ctx = multiprocessing.get_context("spawn")  # no fork of a process that imported torch
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker) as pool:
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker)
+        try:
             futures = {pool.submit(run_job, provider, job, cfg.max_steps): job for job in todo}
             for fut in as_completed(futures):
                 try:
                     record(fut.result())
                 except Exception as exc:  # a worker died (e.g. killed): report, keep the rest
                     record(JobResult(futures[fut], error=f"{type(exc).__name__}: {exc}"))
+        except BaseException:  # Ctrl-C: stop the workers now; finished rows are already on disk
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     wall = time.perf_counter() - started
     side.setdefault("wall_seconds_per_call", []).append({"jobs": jobs, "n_trained": len(todo), "seconds": wall})
     store.write_sidecar(out, side)

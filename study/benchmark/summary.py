@@ -37,8 +37,16 @@ def load_results(path: str | Path) -> pd.DataFrame:
 
 
 def method_order(df: pd.DataFrame) -> list[str]:
-    """Methods in the order they first appear (the order given on the command line)."""
-    return list(dict.fromkeys(df["method"]))
+    """Methods in registry order (pecan, ours-l, ...), sweep settings after their method, others last."""
+    from pecan.methods import METHODS
+
+    names = list(METHODS)
+
+    def rank(label: str) -> tuple[int, str]:
+        base = label.split(" (")[0]
+        return (names.index(base) if base in names else len(names), label)
+
+    return sorted(dict.fromkeys(df["method"]), key=rank)
 
 
 def mean_se(df: pd.DataFrame) -> pd.DataFrame:
@@ -125,6 +133,9 @@ PAPER_DIRECTIONS = (
     Direction("task_accuracy", "pecan", ">", "jointvae-high"),
     Direction("monotonicity", "pecan", ">", "jointvae-low"),
     Direction("monotonicity", "pecan", ">", "jointvae-high"),
+    # not in the paper: the consistency claims again with the scale-free inconsistency
+    Direction("inconsistency_rel", "pecan", "<", "ours-l"),
+    Direction("inconsistency_rel", "pecan", "<", "segma"),
 )
 
 
