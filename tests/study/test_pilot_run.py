@@ -230,3 +230,13 @@ def test_followup_pilot_with_the_real_models(tmp_path: Path) -> None:
     assert result.failures == {}
     s = summarize(result.db_url, "followup", ["pecan", "aprel"])
     assert s["pecan"]["attempts"]["n"] == 2 and 1 <= s["aprel"]["attempts"]["mean"] <= 10
+
+
+@pytest.mark.slow
+def test_robot_pilot_with_the_real_models(tmp_path: Path) -> None:
+    """End to end with per-participant PECAN and SeGMA trained by study.models_store (about a
+    minute per participant when not cached), the pybullet measure and the simulated backend."""
+    result = run_pilot("robot", 1, 0, f"sqlite:///{tmp_path / 'robot.sqlite'}")
+    assert result.failures == {}
+    s = summarize(result.db_url, "robot", ["pecan", "segma"])
+    assert all(1 <= s[m]["attempts"]["mean"] <= 3 for m in ("pecan", "segma"))
