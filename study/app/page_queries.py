@@ -21,7 +21,6 @@ def _answer(eng: SessionEngine, target_id: int, choice: int, action_key: str, sh
 
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     t = step.target
-    results.flash(eng, t.target_id)
     q = eng.next_query()
     n = len(t.history)
     st.markdown(f"Which behaviour do you prefer? ({results.NICE.get(q.task, q.task)})")

@@ -26,7 +26,6 @@ def _act(eng: SessionEngine, target_id: int, task: str, preview: bool, action_ke
 
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     t = step.target
-    results.flash(eng, t.target_id)
     tasks = list(eng.protocol.tasks)
     st.selectbox("Task", tasks, index=tasks.index(t.task), format_func=lambda x: results.NICE.get(x, x),
                  disabled=True, key=f"task-{t.target_id}", help="Tasks come in a fixed order.")

@@ -7,7 +7,7 @@ import datetime as dt
 import streamlit as st
 
 from study.app import media, results
-from study.app.square import show_square
+from study.app.square import picked_point, show_square
 from study.engine import SessionEngine, Step
 
 CORNER_NAMES = {(-1.0, 1.0): "top left", (1.0, 1.0): "top right", (-1.0, -1.0): "bottom left", (1.0, -1.0): "bottom right"}
@@ -31,19 +31,24 @@ def corners(eng: SessionEngine, step: Step) -> None:
 
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     t = step.target
-    results.flash(eng, t.target_id)
     n = len(t.history)
     key = f"sq-{t.target_id}-{n}"
-    left, right = st.columns([1, 1.2])
-    with left:
-        st.markdown("Click anywhere in the square.")
-        z = show_square(key, [(a.latent[0], a.latent[1]) for a in t.history])
-        z = z or st.session_state.pop(f"{key}-inject", None)  # tests inject clicks here
+    # the click arrives as the chart's widget state: handle it before drawing, so the page shows
+    # the new dot and the result in this same run (one script run per click)
+    z = picked_point(st.session_state.get(key)) or st.session_state.pop(f"{key}-inject", None)  # tests inject
     if z is not None and not st.session_state.get(f"{key}-done"):
         st.session_state[f"{key}-done"] = True
         result = eng.click(z, action_key=click_key(eng, t.target_id, n), shown_at=shown_at)
         results.remember(t.target_id, result)
-        st.rerun()
+        if result.target_status != "open":
+            st.rerun()  # the ended page
+        t = eng.step().target
+        n = len(t.history)
+        key = f"sq-{t.target_id}-{n}"
+    left, right = st.columns([1, 1.2])
+    with left:
+        st.markdown("Click anywhere in the square.")
+        show_square(key, [(a.latent[0], a.latent[1]) for a in t.history])
     with right:
         last = results.current(t.target_id)
         if not t.history:
@@ -51,10 +56,9 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
             corners(eng, step)
         elif last is not None:
             results.show_driving(eng, last.trajectories, last.outcomes, f"Your click {last.number}")
-        elif t.history:
+        else:
             st.markdown(f"**Your click {t.history[-1].number}**")
             for o in t.history[-1].outcomes:
                 st.markdown(results.outcome_text(o))
-    if t.history:
-        with st.expander("What the corners of the square do"):
-            corners(eng, step)
+    if t.history and st.toggle("Show the corners' behaviours again", key=f"corners-{t.target_id}"):
+        corners(eng, step)  # only rendered on request: keeps each click's page light

@@ -6,7 +6,7 @@ from typing import Optional
 
 import streamlit as st
 
-from study.app import context, page_queries, page_slider, page_square, pages_fixed
+from study.app import context, page_queries, page_slider, page_square, pages_fixed, results
 from study.engine import EngineError, SessionEngine, Step
 
 
@@ -46,6 +46,8 @@ def render(token: str) -> None:
     if st.session_state.get("last_logged_step") != step.id:
         eng.log("page_shown", step.id)
         st.session_state["last_logged_step"] = step.id
+    if results.ended_page(eng):
+        return
     when = shown_at(step)
     pages = {
         "consent": pages_fixed.consent, "instructions": pages_fixed.instructions,
@@ -55,7 +57,7 @@ def render(token: str) -> None:
     try:
         if step.kind == "target":
             eng.resources  # load the models now: a failure shows here, not after an action
-            header(step)
+            header(eng, step)
             {"square": page_square.render, "slider": page_slider.render, "queries": page_queries.render}[
                 step.target.interface](eng, step, when)
         else:
@@ -64,12 +66,13 @@ def render(token: str) -> None:
         st.error(str(exc))
 
 
-def header(step: Step) -> None:
+def header(eng: SessionEngine, step: Step) -> None:
     """Title, target, attempts and (in practice) the remaining time."""
     t = step.target
     if t.block_kind == "practice":
         st.subheader(f"{step.label}: practice")
-        practice_timer(t.practice_remaining_s)
+        practice_timer(eng, step.id, eng.protocol.practice.seconds)
+        st.caption("Practise freely: targets here do not count. The experimenter can end the practice early.")
     else:
         st.subheader(f"{step.label}: target {t.index + 1} of {t.n_targets}")
     if len(t.style) == 2:
@@ -84,17 +87,15 @@ def header(step: Step) -> None:
         st.caption(f"Attempts used: {t.real_attempts} of {t.limit}" + (f" · previews: {t.previews}" if t.preview_allowed else ""))
 
 
-def practice_timer(remaining: Optional[float]) -> None:
-    """A countdown that refreshes every few seconds and moves on when the time is up."""
+def practice_timer(eng: SessionEngine, step_id: str, total_s: float) -> None:
+    """A countdown refreshed every 5 s from the database; moves the page on when the time is up."""
 
     @st.fragment(run_every=5)
     def _tick() -> None:
-        start = st.session_state.setdefault("practice_clock", (context.now(), remaining or 0.0))
-        if abs(start[1] - (remaining or 0.0)) > 10:  # a new practice block (or a resumed one)
-            start = st.session_state["practice_clock"] = (context.now(), remaining or 0.0)
-        left = start[1] - (context.now() - start[0]).total_seconds()
-        if left <= 0:
+        now = eng.step()
+        if now.id != step_id or now.target is None or now.target.practice_remaining_s is None:
             st.rerun(scope="app")
-        st.progress(max(0.0, min(1.0, left / 600.0)), text=f"Practice time left: {int(left // 60)}:{int(left % 60):02d}")
+        left = now.target.practice_remaining_s
+        st.progress(max(0.0, min(1.0, left / total_s)), text=f"Practice time left: {int(left // 60)}:{int(left % 60):02d}")
 
     _tick()

@@ -34,17 +34,31 @@ def show_driving(eng: SessionEngine, trajectories: dict[str, Any], outcomes: Seq
                 st.warning(f"{NICE.get(task, task)}: the style of this behaviour could not be measured.")
 
 
-def flash(eng: SessionEngine, target_id: int) -> None:
-    """After a target ended, say so once on the next page."""
-    last = st.session_state.get("last_result")
-    if not last or last[0] == target_id:
-        return
-    result: AttemptResult = last[1]
-    if result.target_status == "succeeded":
-        st.success("Target reached! Here is the next one.")
-    elif result.target_status == "exhausted":
-        st.info("No attempts left for that target. Here is the next one.")
-    st.session_state.pop("last_result", None)
+def ended_page(eng: SessionEngine) -> bool:
+    """After a target ended, show its last result and wait for Continue (True if shown).
+
+    Browser-session state only: the attempt is already in the database, so a refresh simply
+    skips this page.
+    """
+    result: AttemptResult | None = st.session_state.get("ended")
+    if result is None:
+        return False
+    st.title("Target reached!" if result.target_status == "succeeded" else "No attempts left for this target")
+    if (result.details or {}).get("refused"):
+        st.warning(f"The robot could not perform the last motion ({result.details['refused']}).")
+    elif result.outcomes and len(result.outcomes[0].style) == 2:
+        show_driving(eng, result.trajectories, result.outcomes,
+                     f"Your click {result.number}" if result.kind == "click" else "What the system learned from your answers")
+    else:
+        for task, path in result.trajectories.items():
+            media.show(lambda p=path, k=task: media.robot_gif(eng.resources, p, k), "Executed on the robot", eng)
+        for o in result.outcomes:
+            st.markdown(outcome_text(o))
+    if st.button("Continue", type="primary", key=f"ended_go_{result.attempt_id}"):
+        st.session_state.pop("ended", None)
+        st.session_state.pop("last_result", None)
+        st.rerun()
+    return True
 
 
 def current(target_id: int) -> AttemptResult | None:
@@ -54,4 +68,7 @@ def current(target_id: int) -> AttemptResult | None:
 
 
 def remember(target_id: int, result: AttemptResult) -> None:
+    """Keep the result to show; a result that ended its target gets the ended page first."""
     st.session_state["last_result"] = (target_id, result)
+    if result.target_status != "open":
+        st.session_state["ended"] = result

@@ -14,7 +14,7 @@ import altair as alt
 import pandas as pd
 import streamlit as st
 
-GRID = 101
+GRID = 51
 SELECTION = "z"
 
 
@@ -43,9 +43,12 @@ def square_chart(previous: Sequence[tuple[float, float]], size: int = 420) -> al
         dots = pd.DataFrame({"zx": [p[0] for p in previous], "zy": [p[1] for p in previous],
                              "n": [str(i + 1) for i in range(len(previous))]})
         base = alt.Chart(dots).encode(x=alt.X("zx:Q", scale=scale_x, axis=None), y=alt.Y("zy:Q", scale=scale_y, axis=None))
-        layers.append(base.mark_circle(size=90, color="#c0392b", opacity=0.85))
-        layers.append(base.mark_text(dy=-12, color="#7b241c", fontSize=11).encode(text="n:N"))
-    return alt.layer(*layers).properties(width=size, height=size).configure_view(strokeWidth=1, stroke="#8a9bb0")
+        layers.append(base.mark_circle(size=90, color="#c0392b", opacity=0.85, clip=True))
+        layers.append(base.mark_text(dy=-12, color="#7b241c", fontSize=11, clip=True).encode(text="n:N"))
+    # autosize "none": the plot is exactly size × size px whatever the dots' labels need, so the
+    # cells fill the square evenly (with "fit" the labels shrank the y range and the bottom rows)
+    return (alt.layer(*layers).properties(width=size, height=size, autosize=alt.AutoSizeParams(type="none"), padding=0)
+            .configure_view(strokeWidth=1, stroke="#8a9bb0"))
 
 
 def picked_point(event: Any) -> Optional[tuple[float, float]]:
@@ -65,5 +68,5 @@ def picked_point(event: Any) -> Optional[tuple[float, float]]:
 
 def show_square(key: str, previous: Sequence[tuple[float, float]]) -> Optional[tuple[float, float]]:
     """Draw the square; the point clicked in this run (None if no click)."""
-    event = st.altair_chart(square_chart(previous), on_select="rerun", key=key, width="content")
+    event = st.altair_chart(square_chart(previous), on_select="rerun", key=key, width="content", theme=None)
     return picked_point(event)

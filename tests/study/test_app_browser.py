@@ -119,7 +119,7 @@ def test_click_in_square_then_restart_resumes(setup) -> None:
         page.get_by_role("button", name="Start").click()
         box = _square(page)
         # upper right quarter of the square: z ≈ (0.5, 0.5)
-        page.mouse.click(box["x"] + 0.75 * box["width"], box["y"] + 0.25 * box["height"])
+        page.mouse.click(box["x"] + 0.75 * box["width"], box["y"] + 0.25 * box["width"])
         rows = _wait(lambda: _attempts(engine))
         assert len(rows) == 1 and rows[0][1] == pytest.approx(0.5, abs=0.05) and rows[0][2] == pytest.approx(0.5, abs=0.05)
         page.get_by_text("Your click 1").wait_for(timeout=20000)
@@ -131,7 +131,7 @@ def test_click_in_square_then_restart_resumes(setup) -> None:
         assert page.get_by_text("Your click 1").count() >= 1  # the recorded click is shown again
         assert len(_attempts(engine)) == 1  # nothing duplicated by the reload
         box = _square(page)
-        page.mouse.click(box["x"] + 0.2 * box["width"], box["y"] + 0.8 * box["height"])
+        page.mouse.click(box["x"] + 0.2 * box["width"], box["y"] + 0.8 * box["width"])
         rows = _wait(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
         assert [r[0] for r in rows] == [1, 2] and rows[1][1] < -0.4 and rows[1][2] < -0.4
         browser.close()

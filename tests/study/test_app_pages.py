@@ -67,6 +67,10 @@ def _drive(at: AppTest, obs: SessionEngine, max_runs: int = 300) -> list[str]:
     seen = []
     for _ in range(max_runs):
         assert not at.exception, at.exception
+        if "ended" in at.session_state:  # the result page after a target ended
+            assert "Target reached" in _texts(at) or "No attempts left" in _texts(at)
+            next(b for b in at.button if b.key and b.key.startswith("ended_go")).click().run()
+            continue
         step = obs.step()
         seen.append(step.id)
         if step.kind == "consent":
