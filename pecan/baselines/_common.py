@@ -27,19 +27,30 @@ ProgressFn = Callable[[int, int, float], None]
 
 @dataclass(frozen=True)
 class TrajectoryCodec:
-    """Maps (N, T_in, D) states to flat normalised network inputs (N, n_steps * D) and back."""
+    """Maps (N, T_in, D) states to flat normalised network inputs (N, n_steps * D) and back.
+
+    per_step=False: one mean/std per state dimension; per_step=True: every resampled step and
+    dimension standardised on its own (std floored at 1e-3 of the dimension's overall std, so steps
+    where all demos agree, such as a common start, are not blown up).
+    """
 
     n_steps: int
     input_length: int
     state_dim: int
     normalizer: Normalizer
+    per_step: bool = False
 
     @classmethod
-    def fit(cls, trajectories: np.ndarray, n_steps: int) -> "TrajectoryCodec":
+    def fit(cls, trajectories: np.ndarray, n_steps: int, per_step: bool = False) -> "TrajectoryCodec":
         """Fit the normaliser on the training trajectories resampled to `n_steps`."""
         arr = validate_trajectories(trajectories)
         res = resample(arr, n_steps)
-        return cls(n_steps, arr.shape[1], arr.shape[2], Normalizer.fit(res))
+        if per_step:
+            floor = np.tile(np.maximum(1e-3 * res.reshape(-1, arr.shape[2]).std(0), 1e-8), n_steps)
+            norm = Normalizer.fit(res.reshape(len(res), 1, -1), min_std=floor)
+        else:
+            norm = Normalizer.fit(res)
+        return cls(n_steps, arr.shape[1], arr.shape[2], norm, per_step)
 
     @property
     def flat_dim(self) -> int:
@@ -53,13 +64,21 @@ class TrajectoryCodec:
                 f"trajectories have {arr.shape[2]} state dimensions; the model was trained on "
                 f"{self.state_dim}"
             )
-        flat = self.normalizer.transform(resample(arr, self.n_steps)).reshape(len(arr), -1)
+        res = resample(arr, self.n_steps)
+        if self.per_step:
+            flat = self.normalizer.transform(res.reshape(len(arr), -1))
+        else:
+            flat = self.normalizer.transform(res).reshape(len(arr), -1)
         return torch.as_tensor(flat, dtype=torch.float32)
 
     def decode(self, flat: torch.Tensor) -> np.ndarray:
         """Network outputs (N, n_steps * D) -> (N, input_length, D) states in input units."""
-        arr = flat.detach().cpu().numpy().astype(np.float64).reshape(-1, self.n_steps, self.state_dim)
-        return resample(self.normalizer.inverse(arr), self.input_length)
+        arr = flat.detach().cpu().numpy().astype(np.float64).reshape(-1, self.flat_dim)
+        if self.per_step:
+            states = self.normalizer.inverse(arr).reshape(-1, self.n_steps, self.state_dim)
+        else:
+            states = self.normalizer.inverse(arr.reshape(-1, self.n_steps, self.state_dim))
+        return resample(states, self.input_length)
 
     def to_dict(self) -> dict:
         return {
@@ -67,6 +86,7 @@ class TrajectoryCodec:
             "input_length": self.input_length,
             "state_dim": self.state_dim,
             "normalizer": self.normalizer.to_dict(),
+            "per_step": self.per_step,
         }
 
     @classmethod
@@ -76,6 +96,7 @@ class TrajectoryCodec:
             int(data["input_length"]),
             int(data["state_dim"]),
             Normalizer.from_dict(data["normalizer"]),
+            bool(data.get("per_step", False)),
         )
 
 

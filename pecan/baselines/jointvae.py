@@ -57,6 +57,7 @@ class JointVAEConfig:
     style_dim: int
     preset: str = "custom"
     n_steps: int = 30
+    per_step_norm: bool = False  # standardise every step and dimension (else per dimension)
     hidden: tuple[int, ...] = (64, 16)
     lr: float = 3e-3
     max_steps: int = 3000
@@ -212,7 +213,7 @@ def train_jointvae(
     elif preset is not None and preset != cfg.preset:
         cfg = jointvae_config(cfg.n_tasks, cfg.style_dim, preset)
     cfg.validate()
-    codec = TrajectoryCodec.fit(trajectories, cfg.n_steps)
+    codec = TrajectoryCodec.fit(trajectories, cfg.n_steps, cfg.per_step_norm)
     x = codec.encode(trajectories)
     settings = LoopSettings(lr=cfg.lr, max_steps=cfg.max_steps, min_steps=min(cfg.capacity_steps, cfg.max_steps))
     with seeded(seed):

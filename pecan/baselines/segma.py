@@ -51,6 +51,7 @@ class SegmaConfig:
     n_tasks: int
     style_dim: int
     n_steps: int = 30  # trajectories are resampled to this many steps inside
+    per_step_norm: bool = False  # standardise every step and dimension (else per dimension)
     hidden: tuple[int, ...] = (64, 16)
     lr: float = 3e-3
     max_steps: int = 4000
@@ -205,7 +206,7 @@ def train_segma(
 ) -> SegmaModel:
     """Train SeGMA on (N, T, D) trajectories with task labels (N,) (-1 = unlabeled)."""
     cfg.validate()
-    codec = TrajectoryCodec.fit(trajectories, cfg.n_steps)
+    codec = TrajectoryCodec.fit(trajectories, cfg.n_steps, cfg.per_step_norm)
     x = codec.encode(trajectories)
     labels = torch.as_tensor(check_labels(task_labels, len(x), cfg.n_tasks, "task_labels"))
     mask = labels >= 0
