@@ -17,6 +17,7 @@ import pytest
 from db.export import read_tables
 from study.engine.fakes import fake_driving_resources, fake_robot_resources
 from study.protocols import load_protocol
+from study.simulated.params import ParticipantParams
 from study.simulated.pilot import PilotError, run_pilot
 from study.simulated.summary import summarize
 
@@ -39,7 +40,9 @@ def pilots(tmp_path_factory) -> dict[str, tuple[object, dict[str, pd.DataFrame]]
     tmp = tmp_path_factory.mktemp("pilots")
     out = {}
     for protocol in ("robot", "driving", "followup"):
-        result = _pilot(tmp, protocol)
+        # follow-up: one practice action per method before the experimenter skips the rest
+        params = ParticipantParams(practice_attempts=1) if protocol == "followup" else None
+        result = _pilot(tmp, protocol, params=params)
         out[protocol] = (result, read_tables(result.db_url))
     return out
 
@@ -73,6 +76,18 @@ def test_pilot_completes_every_session_with_every_target_attempted(pilots, proto
     final = tables["open_answers"][tables["open_answers"]["method"] == "final"]
     prefs = final[final["question_id"] == "preferred_method"]["text"]
     assert len(prefs) == 3 and set(prefs) <= set(p.conditions)
+
+
+def test_followup_practice_is_used_then_skipped(pilots) -> None:
+    _, tables = pilots["followup"]
+    practice = tables["blocks"][tables["blocks"]["kind"] == "practice"]
+    assert len(practice) == 3 * 2 and practice["skipped"].astype(bool).all()
+    targets = tables["targets"][tables["targets"]["block_id"].isin(practice["id"])]
+    attempts = tables["attempts"][tables["attempts"]["target_id"].isin(targets["id"])]
+    assert attempts.merge(targets, left_on="target_id", right_on="id").groupby("block_id").size().eq(1).all()
+    assert targets["attempt_limit"].isna().all()
+    skips = tables["events"][tables["events"]["kind"] == "practice_skipped"]
+    assert len(skips) == 6
 
 
 @pytest.mark.parametrize("protocol", ["robot", "driving", "followup"])
