@@ -8,8 +8,10 @@
 
 Uses the real driving PECAN model (trained once and cached by study.models_store), the real
 highway-env measure and renderer, and a temporary SQLite database. Prints medians over runs.
+`--browser` also measures, in headless Chromium against the real server, the time from a click in
+the square to the result text and images on screen.
 
-    .venv/bin/python benchmarks/bench_app.py [--runs 15]
+    .venv/bin/python benchmarks/bench_app.py [--runs 15] [--browser]
 """
 
 from __future__ import annotations
@@ -84,9 +86,69 @@ def bench_queries(eng: SessionEngine, runs: int, rng: np.random.Generator) -> di
     return times
 
 
+def bench_browser(runs: int) -> list[float]:
+    """Click → result on screen (server + Streamlit + Chromium), seconds per click."""
+    import socket
+    import subprocess
+    import sys
+    import urllib.request
+
+    from playwright.sync_api import sync_playwright
+
+    root = Path(__file__).resolve().parents[1]
+    times: list[float] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        url = f"sqlite:///{Path(tmp) / 'browser.sqlite'}"
+        engine = init_db(url)
+        p = load_protocol("followup")
+        repo.ensure_study(engine, p.id, p.title, p.conditions)
+        reg = repo.register_participant(engine, "BENCH-B", "followup")  # first: PECAN first
+        eng = SessionEngine.open(engine, reg.token)
+        eng.accept_consent(); eng.finish_instructions(); eng.skip_practice()
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            port = sock.getsockname()[1]
+        env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_ADMIN_PASSWORD="bench", PORT=str(port), PY=sys.executable)
+        proc = subprocess.Popen(["bash", str(root / "scripts" / "run_app.sh")], env=env, cwd=root,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        try:
+            for _ in range(200):
+                try:
+                    urllib.request.urlopen(f"http://127.0.0.1:{port}/_stcore/health", timeout=2)
+                    break
+                except OSError:
+                    time.sleep(0.3)
+            with sync_playwright() as pw:
+                browser = pw.chromium.launch(executable_path="/usr/bin/chromium", headless=True, args=[
+                    "--no-sandbox", "--disable-background-networking", "--disable-gpu",
+                    "--disable-component-update", "--disable-sync", "--no-first-run"])
+                page = browser.new_page(viewport={"width": 1400, "height": 1000})
+                page.goto(f"http://127.0.0.1:{port}/?token={reg.token}")
+                square = page.locator(".vega-embed svg.marks, .vega-embed canvas").first
+                square.wait_for(timeout=120000)
+                page.wait_for_timeout(3000)
+                for i in range(runs):
+                    box = square.bounding_box()
+                    t0 = time.perf_counter()
+                    # clicks along the left edge (slow, close gap): far from the targets
+                    page.mouse.click(box["x"] + 3 + i % 5, box["y"] + box["width"] * (0.5 + 0.02 * (i % 20)))
+                    page.get_by_text(f"Your click {i + 1}").wait_for(timeout=30000)
+                    page.wait_for_function("![...document.images].some(im => !im.complete)", timeout=30000)
+                    times.append(time.perf_counter() - t0)
+                    if page.get_by_text("Continue").count():
+                        break
+                    page.wait_for_timeout(500)
+                browser.close()
+        finally:
+            os.killpg(proc.pid, 9)
+            engine.dispose()
+    return times
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=15)
+    ap.add_argument("--browser", action="store_true", help="also time click → result in Chromium")
     args = ap.parse_args()
     t = time.perf_counter()
     models_store.ensure_driving_model()
@@ -100,6 +162,10 @@ def main() -> None:
     print(f"medians over {args.runs} runs (min–max); machine shared with other jobs, timings noisy")
     for name, values in {**click, **query}.items():
         print(f"  {name:34s} {statistics.median(values) * 1000:7.0f} ms   ({min(values) * 1000:.0f}–{max(values) * 1000:.0f})")
+    if args.browser:
+        shown = bench_browser(min(args.runs, 10))
+        print(f"  {'browser: click → result on screen':34s} {statistics.median(shown) * 1000:7.0f} ms   "
+              f"({min(shown) * 1000:.0f}–{max(shown) * 1000:.0f}, {len(shown)} clicks)")
     ok_click = statistics.median(click["total"]) <= 1.5
     ok_query = statistics.median(query["next query"]) <= 1.0
     print(f"click → result ≤ 1.5 s: {'yes' if ok_click else 'NO'};  next query ≤ 1 s: {'yes' if ok_query else 'NO'}")
