@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import torch
 
 from pecan.interface import StyleModel
 
@@ -138,14 +137,10 @@ def training_labels(spec: MethodSpec, selection_labels: np.ndarray, task_ids: np
 
 def load_model(path: str | Path) -> StyleModel:
     """Load a checkpoint of any method, dispatching on the model type stored in the file."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"checkpoint {path} does not exist")
-    try:
-        header = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for corrupt files
-        raise ValueError(f"checkpoint {path} could not be read ({type(exc).__name__}: {exc})") from exc
-    fmt = header.get("format") if isinstance(header, dict) else None
+    from pecan.baselines._common import read_torch_dict
+
+    header = read_torch_dict(path)
+    fmt = header.get("format")
     if fmt == "pecan-model":
         from pecan import PecanModel
 

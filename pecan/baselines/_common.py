@@ -7,11 +7,12 @@ number of steps, standardised per state dimension (statistics of the training se
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Any, Callable, ClassVar, Iterator
 
 import numpy as np
 import torch
@@ -191,6 +192,20 @@ def train_loop(
     return step, last
 
 
+def read_torch_dict(path: str | Path) -> dict:
+    """Load a torch checkpoint file as a dict (no pickled code); ValueError naming the file if not."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"checkpoint {path} does not exist")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for corrupt files
+        raise ValueError(f"checkpoint {path} could not be read ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"checkpoint {path} holds a {type(data).__name__}, not a checkpoint dict")
+    return data
+
+
 def save_checkpoint(path: str | Path, model_type: str, payload: dict) -> None:
     """Write a versioned checkpoint: format tag, version, model type and the model's payload."""
     data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model_type": model_type}
@@ -200,14 +215,8 @@ def save_checkpoint(path: str | Path, model_type: str, payload: dict) -> None:
 
 def read_checkpoint_header(path: str | Path) -> dict:
     """Load a baseline checkpoint file and check its format tag and version (ValueError if not)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"checkpoint {path} does not exist")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for corrupt files
-        raise ValueError(f"checkpoint {path} could not be read ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+    data = read_torch_dict(path)
+    if data.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a baseline checkpoint (no '{CHECKPOINT_FORMAT}' tag)")
     if data.get("version") != CHECKPOINT_VERSION:
         raise ValueError(
@@ -254,3 +263,68 @@ def seeded(seed: int, num_threads: int | None = 1) -> Iterator[None]:
             yield
     finally:
         torch.set_num_threads(old_threads)
+
+
+def style_tensor(z: np.ndarray, style_dim: int) -> torch.Tensor:
+    """One style (style_dim,) as a (1, style_dim) float tensor; ValueError if not finite or wrong size."""
+    arr = np.asarray(z, dtype=np.float64).reshape(-1)
+    if arr.shape != (style_dim,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"z must be {style_dim} finite numbers; got {np.asarray(z).tolist()}")
+    return torch.as_tensor(arr, dtype=torch.float32)[None]
+
+
+def task_index(task: int, n_tasks: int) -> int:
+    """`task` as an int in 0..n_tasks-1, or ValueError."""
+    if isinstance(task, bool) or int(task) != task or not 0 <= task < n_tasks:
+        raise ValueError(f"task must be an integer in 0..{n_tasks - 1}; got {task!r}")
+    return int(task)
+
+
+class ConfigDict:
+    """to_dict / from_dict for the baselines' frozen config dataclasses (a `hidden` width tuple)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)  # type: ignore[call-overload]
+        d["hidden"] = list(d["hidden"])
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Any:
+        data = dict(data)
+        data["hidden"] = tuple(data["hidden"])
+        return cls(**data)
+
+
+class BaselineModel:
+    """What the baseline models share: attributes, save and load (set the three class attributes)."""
+
+    model_type: ClassVar[str]
+    config_class: ClassVar[type]
+    net_class: ClassVar[type]
+
+    def __init__(self, cfg: Any, codec: TrajectoryCodec, net: nn.Module, info: dict | None = None) -> None:
+        self.config = cfg
+        self.codec = codec
+        self.net = net.eval()
+        self.n_tasks = cfg.n_tasks
+        self.style_dim = cfg.style_dim
+        self.info = dict(info or {})
+
+    def save(self, path: str | Path) -> None:
+        """Write a versioned checkpoint: config, normaliser, weights and training info."""
+        save_checkpoint(path, self.model_type, {
+            "config": self.config.to_dict(),
+            "codec": self.codec.to_dict(),
+            "state_dict": self.net.state_dict(),
+            "info": self.info,
+        })
+
+    @classmethod
+    def load(cls, path: str | Path) -> Any:
+        """Read a checkpoint written by `save`; ValueError naming the file on any mismatch."""
+        data = load_checkpoint(path, cls.model_type)
+        cfg = cls.config_class.from_dict(data["config"])
+        codec = TrajectoryCodec.from_dict(data["codec"])
+        net = cls.net_class(cfg, codec.flat_dim)
+        load_state(net, data["state_dict"], path)
+        return cls(cfg, codec, net, data.get("info"))

@@ -21,10 +21,8 @@ all sampling noise (reparameterisation and Gumbel) of training.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -32,25 +30,25 @@ from torch import nn
 from torch.nn import functional as F
 
 from pecan.baselines._common import (
+    BaselineModel,
+    ConfigDict,
     LoopSettings,
     ProgressFn,
     TrajectoryCodec,
     check_positive,
-    load_checkpoint,
-    load_state,
     mlp,
-    save_checkpoint,
     seeded,
+    style_tensor,
+    task_index,
     train_loop,
 )
-from pecan.baselines.segma import _style_tensor, _task_index
 
 MODEL_TYPE = "jointvae"
 PRESETS = ("low", "high")
 
 
 @dataclass(frozen=True)
-class JointVAEConfig:
+class JointVAEConfig(ConfigDict):
     """Joint VAE settings; widths mirror PECAN's (trunk in→64→16, heads →d/K; decoder (K+d)→16→64→in)."""
 
     n_tasks: int
@@ -81,17 +79,6 @@ class JointVAEConfig:
     def disc_max(self) -> float:
         cap = math.log(self.n_tasks) if self.disc_capacity is None else self.disc_capacity
         return min(cap, math.log(self.n_tasks))
-
-    def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "JointVAEConfig":
-        data = dict(data)
-        data["hidden"] = tuple(data["hidden"])
-        return cls(**data)
 
 
 def jointvae_config(n_tasks: int, style_dim: int, preset: str = "low", **overrides: object) -> JointVAEConfig:
@@ -125,18 +112,12 @@ class _JointVAENet(nn.Module):
         return self.decoder(torch.cat([c, z], dim=-1))
 
 
-class JointVAEModel:
+class JointVAEModel(BaselineModel):
     """A trained Joint VAE with the `pecan.interface.StyleModel` methods."""
 
     model_type = MODEL_TYPE
-
-    def __init__(self, cfg: JointVAEConfig, codec: TrajectoryCodec, net: _JointVAENet, info: dict | None = None):
-        self.config = cfg
-        self.codec = codec
-        self.net = net.eval()
-        self.n_tasks = cfg.n_tasks
-        self.style_dim = cfg.style_dim
-        self.info = dict(info or {})
+    config_class = JointVAEConfig
+    net_class = _JointVAENet
 
     @torch.no_grad()
     def encode_tasks(self, trajectories: object) -> np.ndarray:
@@ -151,8 +132,8 @@ class JointVAEModel:
     @torch.no_grad()
     def decode(self, z: np.ndarray, task: int | None = None) -> np.ndarray:
         """Style (style_dim,) -> (n_tasks, T, D), or (T, D) for `task`."""
-        style = _style_tensor(z, self.style_dim)
-        tasks = list(range(self.n_tasks)) if task is None else [_task_index(task, self.n_tasks)]
+        style = style_tensor(z, self.style_dim)
+        tasks = list(range(self.n_tasks)) if task is None else [task_index(task, self.n_tasks)]
         onehot = F.one_hot(torch.as_tensor(tasks), self.n_tasks).float()
         out = self.codec.decode(self.net.decode(onehot, style.expand(len(tasks), -1)))
         return out if task is None else out[0]
@@ -163,27 +144,6 @@ class JointVAEModel:
         mu, _, logits = self.net.encode(self.codec.encode(trajectories))
         onehot = F.one_hot(logits.argmax(1), self.n_tasks).float()
         return self.codec.decode(self.net.decode(onehot, mu))
-
-    def save(self, path: str | Path) -> None:
-        save_checkpoint(
-            path,
-            MODEL_TYPE,
-            {
-                "config": self.config.to_dict(),
-                "codec": self.codec.to_dict(),
-                "state_dict": self.net.state_dict(),
-                "info": self.info,
-            },
-        )
-
-    @classmethod
-    def load(cls, path: str | Path) -> "JointVAEModel":
-        data = load_checkpoint(path, MODEL_TYPE)
-        cfg = JointVAEConfig.from_dict(data["config"])
-        codec = TrajectoryCodec.from_dict(data["codec"])
-        net = _JointVAENet(cfg, codec.flat_dim)
-        load_state(net, data["state_dict"], path)
-        return cls(cfg, codec, net, data.get("info"))
 
 
 def _kl_terms(mu: torch.Tensor, logvar: torch.Tensor, logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

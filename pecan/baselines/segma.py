@@ -17,9 +17,7 @@ deterministic given the seed.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -27,16 +25,17 @@ from torch import nn
 from torch.nn import functional as F
 
 from pecan.baselines._common import (
+    BaselineModel,
+    ConfigDict,
     LoopSettings,
     ProgressFn,
     TrajectoryCodec,
     check_labels,
     check_positive,
-    load_checkpoint,
-    load_state,
     mlp,
-    save_checkpoint,
     seeded,
+    style_tensor,
+    task_index,
     train_loop,
 )
 from pecan.baselines.cramer_wold import cramer_wold_sq
@@ -45,7 +44,7 @@ MODEL_TYPE = "segma"
 
 
 @dataclass(frozen=True)
-class SegmaConfig:
+class SegmaConfig(ConfigDict):
     """SeGMA settings; network widths mirror PECAN's (encoder in→64→16→d, decoder d→16→64→in)."""
 
     n_tasks: int
@@ -70,17 +69,6 @@ class SegmaConfig:
             raise ValueError(f"n_steps must be >= 2; got {self.n_steps}")
         if self.lr <= 0 or self.cw_weight < 0 or self.ce_weight < 0:
             raise ValueError("lr must be > 0 and the loss weights >= 0")
-
-    def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "SegmaConfig":
-        data = dict(data)
-        data["hidden"] = tuple(data["hidden"])
-        return cls(**data)
 
 
 def initial_means(n_tasks: int, dim: int, radius: float) -> torch.Tensor:
@@ -115,18 +103,12 @@ class _SegmaNet(nn.Module):
         return -0.5 * ((z.unsqueeze(1) - self.means.unsqueeze(0)) ** 2).sum(-1)
 
 
-class SegmaModel:
+class SegmaModel(BaselineModel):
     """A trained SeGMA model with the `pecan.interface.StyleModel` methods."""
 
     model_type = MODEL_TYPE
-
-    def __init__(self, cfg: SegmaConfig, codec: TrajectoryCodec, net: _SegmaNet, info: dict | None = None):
-        self.config = cfg
-        self.codec = codec
-        self.net = net.eval()
-        self.n_tasks = cfg.n_tasks
-        self.style_dim = cfg.style_dim
-        self.info = dict(info or {})
+    config_class = SegmaConfig
+    net_class = _SegmaNet
 
     @torch.no_grad()
     def _latents(self, trajectories: object) -> torch.Tensor:
@@ -147,8 +129,8 @@ class SegmaModel:
     @torch.no_grad()
     def decode(self, z: np.ndarray, task: int | None = None) -> np.ndarray:
         """Style (style_dim,) -> (n_tasks, T, D), or (T, D) for `task`: decodes z + μ_task."""
-        style = _style_tensor(z, self.style_dim)
-        tasks = range(self.n_tasks) if task is None else [_task_index(task, self.n_tasks)]
+        style = style_tensor(z, self.style_dim)
+        tasks = range(self.n_tasks) if task is None else [task_index(task, self.n_tasks)]
         out = self.codec.decode(self.net.decoder(style + self.net.means[list(tasks)]))
         return out if task is None else out[0]
 
@@ -161,40 +143,6 @@ class SegmaModel:
     def task_means(self) -> np.ndarray:
         """(n_tasks, style_dim) component means μ_t."""
         return self.net.means.detach().numpy().astype(np.float64)
-
-    def save(self, path: str | Path) -> None:
-        save_checkpoint(
-            path,
-            MODEL_TYPE,
-            {
-                "config": self.config.to_dict(),
-                "codec": self.codec.to_dict(),
-                "state_dict": self.net.state_dict(),
-                "info": self.info,
-            },
-        )
-
-    @classmethod
-    def load(cls, path: str | Path) -> "SegmaModel":
-        data = load_checkpoint(path, MODEL_TYPE)
-        cfg = SegmaConfig.from_dict(data["config"])
-        codec = TrajectoryCodec.from_dict(data["codec"])
-        net = _SegmaNet(cfg, codec.flat_dim)
-        load_state(net, data["state_dict"], path)
-        return cls(cfg, codec, net, data.get("info"))
-
-
-def _style_tensor(z: np.ndarray, style_dim: int) -> torch.Tensor:
-    arr = np.asarray(z, dtype=np.float64).reshape(-1)
-    if arr.shape != (style_dim,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"z must be {style_dim} finite numbers; got {np.asarray(z).tolist()}")
-    return torch.as_tensor(arr, dtype=torch.float32)[None]
-
-
-def _task_index(task: int, n_tasks: int) -> int:
-    if isinstance(task, bool) or int(task) != task or not 0 <= task < n_tasks:
-        raise ValueError(f"task must be an integer in 0..{n_tasks - 1}; got {task!r}")
-    return int(task)
 
 
 def train_segma(
