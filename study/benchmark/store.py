@@ -86,6 +86,7 @@ def versions() -> dict[str, str]:
         "torch": torch.__version__,
         "numpy": numpy.__version__,
         "scipy": scipy.__version__,
+        "code_path": str(Path(__file__).resolve().parents[2]),  # the tree the code was imported from
     }
     try:
         info["git_commit"] = subprocess.run(

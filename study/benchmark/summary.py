@@ -146,12 +146,15 @@ def check_directions(df: pd.DataFrame) -> list[dict]:
     tables: dict[str, pd.DataFrame] = {}
     out = []
     for d in PAPER_DIRECTIONS:
-        if not {d.a, d.b} <= present:
+        if not {d.a, d.b} <= present or d.metric not in set(df["metric"]):
             continue
-        if d.metric not in tables:
-            tables[d.metric] = tukey(df, d.metric)
-        p = pair_p(tables[d.metric], d.a, d.b)
         ma, mb = float(means[(d.a, d.metric)]), float(means[(d.b, d.metric)])
+        try:
+            if d.metric not in tables:
+                tables[d.metric] = tukey(df, d.metric)
+            p = pair_p(tables[d.metric], d.a, d.b)
+        except ValueError:  # no variance within any group (e.g. every run at accuracy 1.0)
+            p = 0.0 if ma != mb else 1.0
         if d.relation == "=":
             ok = p >= ALPHA
         else:
@@ -171,13 +174,18 @@ def directions_markdown(df: pd.DataFrame) -> str:
 
 
 def tukey_markdown(df: pd.DataFrame) -> str:
-    """Every significant Tukey pair per metric, as 'a > b (p)'."""
+    """Every significant Tukey pair per metric, as 'a > b (p_adj)' with the larger mean first."""
     lines = []
     for metric in [m for m in METRICS if m in set(df["metric"])]:
-        t = tukey(df, metric)
+        try:
+            t = tukey(df, metric)
+        except ValueError as exc:
+            lines.append(f"- **{metric}**: {exc}")
+            continue
         sig = t[t.p_adj < ALPHA]
-        pairs = [
-            f"{r.group2} {'>' if r.diff > 0 else '<'} {r.group1} ({_p(r.p_adj)})" for r in sig.itertuples()
+        pairs = [  # larger mean first
+            f"{r.group2} > {r.group1} ({_p(r.p_adj)})" if r.diff > 0 else f"{r.group1} > {r.group2} ({_p(r.p_adj)})"
+            for r in sig.itertuples()
         ]
         lines.append(f"- **{metric}**: " + ("; ".join(pairs) if pairs else "no significant pair"))
     return "\n".join(lines)
