@@ -12,14 +12,15 @@ _CACHE_MAX = 256
 _cache: dict[str, bytes] = {}
 
 
-def _key(kind: str, states: np.ndarray, task: str) -> str:
+def _key(kind: str, states: np.ndarray, task: str, render: object) -> str:
+    """Cache key: the clip's states, task and the renderer that draws it."""
     arr = np.ascontiguousarray(np.asarray(states, dtype=np.float64))
-    return f"{kind}:{task}:{hashlib.sha1(arr.tobytes()).hexdigest()}"
+    return f"{kind}:{task}:{id(render)}:{hashlib.sha1(arr.tobytes()).hexdigest()}"
 
 
 def driving_gif(res: Any, states: np.ndarray, task: str) -> bytes:
     """GIF of a driving trajectory (ValueError from the renderer propagates)."""
-    key = _key("drive", states, task)
+    key = _key("drive", states, task, res.render)
     if key not in _cache:
         render: Callable = res.render
         if render is None:
@@ -35,7 +36,7 @@ def driving_gif(res: Any, states: np.ndarray, task: str) -> bytes:
 
 def robot_gif(res: Any, path: np.ndarray, task: str) -> bytes:
     """GIF of a robot joint path."""
-    key = _key("robot", path, task)
+    key = _key("robot", path, task, res.render)
     if key not in _cache:
         if res.render is None:
             from study.envs.robot import render_path

@@ -48,7 +48,9 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     left, right = st.columns([1, 1.2])
     with left:
         st.markdown("Click anywhere in the square.")
-        show_square(key, [(a.latent[0], a.latent[1]) for a in t.history])
+        show_square(key, [(a.latent[0], a.latent[1]) for a in t.history], [(a.latent[0], a.latent[1]) for a in t.earlier])
+        if t.earlier:
+            st.caption("Grey dots: your clicks for the earlier targets.")
     with right:
         last = results.current(t.target_id)
         if not t.history:

@@ -18,8 +18,11 @@ GRID = 51
 SELECTION = "z"
 
 
-def square_chart(previous: Sequence[tuple[float, float]], size: int = 420) -> alt.LayerChart:
-    """The square with its click selection and the previous clicks as dots."""
+def square_chart(
+    previous: Sequence[tuple[float, float]], size: int = 420, earlier: Sequence[tuple[float, float]] = ()
+) -> alt.LayerChart:
+    """The square with its click selection, the current target's clicks as numbered dots and the
+    block's earlier targets' clicks as grey dots."""
     half = 1.0 / (GRID - 1)
     scale_x = alt.Scale(domain=[-1 - half, 1 + half], nice=False, zero=False)
     scale_y = alt.Scale(domain=[-1 - half, 1 + half], nice=False, zero=False)
@@ -39,6 +42,10 @@ def square_chart(previous: Sequence[tuple[float, float]], size: int = 420) -> al
         .add_params(alt.selection_point(name=SELECTION, fields=["zx", "zy"], on="click", clear=False, toggle=False))
     )
     layers: list[Any] = [grid]
+    if earlier:
+        old = pd.DataFrame({"zx": [p[0] for p in earlier], "zy": [p[1] for p in earlier]})
+        layers.append(alt.Chart(old).mark_circle(size=50, color="#7f8c8d", opacity=0.6, clip=True).encode(
+            x=alt.X("zx:Q", scale=scale_x, axis=None), y=alt.Y("zy:Q", scale=scale_y, axis=None)))
     if previous:
         dots = pd.DataFrame({"zx": [p[0] for p in previous], "zy": [p[1] for p in previous],
                              "n": [str(i + 1) for i in range(len(previous))]})
@@ -66,7 +73,9 @@ def picked_point(event: Any) -> Optional[tuple[float, float]]:
         return None
 
 
-def show_square(key: str, previous: Sequence[tuple[float, float]]) -> Optional[tuple[float, float]]:
+def show_square(
+    key: str, previous: Sequence[tuple[float, float]], earlier: Sequence[tuple[float, float]] = ()
+) -> Optional[tuple[float, float]]:
     """Draw the square; the point clicked in this run (None if no click)."""
-    event = st.altair_chart(square_chart(previous), on_select="rerun", key=key, width="content", theme=None)
+    event = st.altair_chart(square_chart(previous, earlier=earlier), on_select="rerun", key=key, width="content", theme=None)
     return picked_point(event)

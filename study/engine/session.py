@@ -257,20 +257,25 @@ class SessionEngine:
         )
 
     def _target_step(self, pos: int, method: str, block: st.BlockState, t: st.TargetState, remaining: Optional[float]) -> Step:
-        history = tuple(
-            AttemptView(
-                a.number, a.kind, a.is_real, a.latent, a.query, a.choice,
-                tuple(TaskOutcome(o.task, o.style, o.error, o.within, o.task_error) for o in a.outcomes),
-                a.success, a.task,
+        def views(attempts: Sequence[st.AttemptState]) -> tuple[AttemptView, ...]:
+            return tuple(
+                AttemptView(
+                    a.number, a.kind, a.is_real, a.latent, a.query, a.choice,
+                    tuple(TaskOutcome(o.task, o.style, o.error, o.within, o.task_error) for o in a.outcomes),
+                    a.success, a.task,
+                )
+                for a in attempts
             )
-            for a in t.attempts
-        )
+
+        history = views(t.attempts)
+        earlier = views([a for o in block.targets if o.index < t.index for a in o.attempts])
         view = TargetView(
             target_id=t.id, block_id=block.id, block_kind=block.kind, index=t.index,
             n_targets=self.protocol.n_targets if block.kind == "test" else None,
             interface=self.protocol.interfaces[method], task=t.task, style=t.style,
             tolerance=t.tolerance, limit=t.limit, real_attempts=t.real_attempts, previews=t.previews,
             preview_allowed=t.preview_allowed, practice_remaining_s=remaining, history=history,
+            earlier=earlier,
         )
         return Step("target", f"{method}/{block.kind}/{t.index}", method, pos, self.label(method), view)
 

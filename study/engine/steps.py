@@ -53,6 +53,8 @@ class TargetView:
     preview_allowed: bool
     practice_remaining_s: Optional[float]
     history: tuple[AttemptView, ...]
+    # attempts on the block's earlier targets (previous clicks stay visible across targets)
+    earlier: tuple[AttemptView, ...] = ()
 
 
 @dataclass(frozen=True)

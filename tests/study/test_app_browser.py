@@ -128,7 +128,7 @@ def test_click_in_square_then_restart_resumes(setup) -> None:
         server.start()
         page.goto(f"http://127.0.0.1:{server.port}/?token={reg.token}")
         page.get_by_text("target 1 of 1").wait_for(timeout=30000)
-        assert page.get_by_text("Your click 1").count() >= 1  # the recorded click is shown again
+        page.get_by_text("Your click 1").wait_for(timeout=20000)  # the recorded click is shown again
         assert len(_attempts(engine)) == 1  # nothing duplicated by the reload
         box = _square(page)
         page.mouse.click(box["x"] + 0.2 * box["width"], box["y"] + 0.8 * box["width"])

@@ -223,3 +223,28 @@ def test_console_password_register_withdraw_delete(app_env) -> None:
     assert _count(app_env, m.Participant, m.Participant.code == "C01") == 0
     at.button(key="export").click().run()
     assert not at.exception and "export_zip" in at.session_state
+
+
+def test_withdrawn_participant_sees_ended_page(app_env) -> None:
+    reg = repo.register_participant(app_env, "A07", "driving")
+    at = _app(reg.token)
+    repo.withdraw_participant(app_env, "A07")
+    at.run()
+    assert "Session ended" in _texts(at) and not at.button
+
+
+def test_rendering_failure_is_shown_and_logged(app_env) -> None:
+    reg = repo.register_participant(app_env, "A08", "driving")
+    obs = _observer(app_env, reg.token, "driving")
+    obs.accept_consent(); obs.finish_instructions()
+    res = models_store.load_resources(load_protocol("driving"), "A08")  # the app's (fake) resources
+
+    def broken(states, task, dt):
+        raise ValueError("a step faster than 200 km/h")
+
+    res.render = broken
+    at = _app(reg.token)
+    assert any("could not be shown" in w.value and "200 km/h" in w.value for w in at.warning)
+    with session_scope(app_env, read_only=True) as s:
+        kinds = [(e.payload or {}).get("reason") for e in s.scalars(select(m.Event).where(m.Event.kind == "error"))]
+    assert "render" in kinds and obs.step().id.endswith("/test/0")
