@@ -29,17 +29,25 @@ class CheckpointError(ValueError):
     """A checkpoint file is unreadable, of another format or version, or does not fit its config."""
 
 
-def build_net(config: PecanConfig, n_features: int, n_label_classes: int) -> PecanNet:
-    """The (uninitialised) network a config and a data shape call for."""
-    return PecanNet(
-        n_features=n_features,
-        n_tasks=config.n_tasks,
-        style_dim=config.style_dim,
-        n_classes=n_label_classes,
-        encoder_hidden=config.encoder_hidden,
-        decoder_hidden=config.decoder_hidden,
-        activation=config.activation,
-    )
+def build_net(
+    config: PecanConfig, n_features: int, n_label_classes: int, n_encoder_inputs: int | None = None
+) -> PecanNet:
+    """The (uninitialised) network a config and a data shape call for.
+
+    torch's layer constructors draw from the global RNG; it is restored afterwards (weights are
+    set from an explicit generator by the trainer, or loaded from a checkpoint).
+    """
+    with torch.random.fork_rng(devices=[]):
+        return PecanNet(
+            n_features=n_features,
+            n_tasks=config.n_tasks,
+            style_dim=config.style_dim,
+            n_classes=n_label_classes,
+            encoder_hidden=config.encoder_hidden,
+            decoder_hidden=config.decoder_hidden,
+            activation=config.activation,
+            n_encoder_inputs=n_encoder_inputs,
+        )
 
 
 def save_checkpoint(model: PecanModel, path: str | Path) -> None:
@@ -52,6 +60,7 @@ def save_checkpoint(model: PecanModel, path: str | Path) -> None:
         "config": model.config.to_dict(),
         "codec": model.codec.to_dict(),
         "n_label_classes": model.n_label_classes,
+        "n_encoder_inputs": None if model.net.input_projection is None else model.net.input_projection.shape[1],
         "info": model.info.to_dict(),
         "state_dict": {k: v.detach().clone() for k, v in model.net.state_dict().items()},
     }
@@ -96,9 +105,11 @@ def load_checkpoint(path: str | Path) -> PecanModel:
         config = PecanConfig.from_dict(dict(payload["config"]))
         codec = TrajectoryCodec.from_dict(payload["codec"])
         n_classes = int(payload["n_label_classes"])
+        n_in = payload.get("n_encoder_inputs")
+        n_in = None if n_in is None else int(n_in)
     except (ValueError, KeyError, TypeError) as exc:
         raise CheckpointError(f"{path}: invalid config or normaliser ({exc})") from exc
-    net = build_net(config, codec.n_features, n_classes)
+    net = build_net(config, codec.n_features, n_classes, n_in)
     expected = {k: tuple(v.shape) for k, v in net.state_dict().items()}
     stored = payload["state_dict"]
     if not isinstance(stored, dict):

@@ -18,12 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from .config import REPRESENTATIONS
+from .config import NORMALIZATIONS, REPRESENTATIONS
 from .preprocessing import Normalizer, interpolation_matrix, validate_trajectories
 
-# A row group whose spread is below this fraction of the state dimension's overall spread is
-# treated as (nearly) constant: its std is floored, so tiny differences are not blown up.
+# A normalisation group's std is floored at this fraction of its dimension's overall spread, so
+# (nearly) constant features are not blown up: per dimension ("dim") and per step ("step").
 _REL_STD_FLOOR = 1e-3
+_STEP_STD_FLOOR = 0.01
+
 
 
 def as_resampled(trajectories: object, length: int, name: str = "trajectories") -> tuple[np.ndarray, list[int]]:
@@ -60,6 +62,7 @@ class TrajectoryCodec:
     state_dim: int
     mean: np.ndarray  # (seq_len, state_dim)
     std: np.ndarray  # (seq_len, state_dim)
+    normalization: str = "dim"
     _w_out: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -80,8 +83,17 @@ class TrajectoryCodec:
         return self.seq_len * self.state_dim
 
     @classmethod
-    def fit(cls, trajectories: object, seq_len: int | None, representation: str) -> "TrajectoryCodec":
-        """Fit the normalisation on training trajectories (array (N, T, D) or list of (T_i, D))."""
+    def fit(
+        cls, trajectories: object, seq_len: int | None, representation: str, normalization: str = "step"
+    ) -> "TrajectoryCodec":
+        """Fit the normalisation on training trajectories (array (N, T, D) or list of (T_i, D)).
+
+        normalization "dim": one mean/std per state dimension (over all steps; for deltas, one for
+        the first state and one for the differences). "step": one mean/std per resampled step and
+        dimension, so differences between demonstrations weigh the same at every step; a step's
+        std is floored at 1% of the largest per-step std of its dimension (near-constant steps,
+        such as a shared start state, are not blown up).
+        """
         if isinstance(trajectories, np.ndarray) or not isinstance(trajectories, Sequence):
             first_len = validate_trajectories(trajectories).shape[1]
         else:
@@ -92,20 +104,30 @@ class TrajectoryCodec:
         resampled, lengths = as_resampled(trajectories, length)
         out_len = lengths[0] if len(set(lengths)) == 1 else length
         d = resampled.shape[2]
-        floor = np.maximum(_REL_STD_FLOOR * resampled.reshape(-1, d).std(axis=0), 1e-8)
-        if representation == "states":
-            norm = Normalizer.fit(resampled, min_std=floor)
-            mean = np.broadcast_to(norm.mean, (length, d))
-            std = np.broadcast_to(norm.std, (length, d))
-        elif representation == "deltas":
-            rep = _to_deltas(resampled)
-            first = Normalizer.fit(rep[:, :1], min_std=floor)
-            rest = Normalizer.fit(rep[:, 1:], min_std=floor)
-            mean = np.vstack([first.mean, np.broadcast_to(rest.mean, (length - 1, d))])
-            std = np.vstack([first.std, np.broadcast_to(rest.std, (length - 1, d))])
-        else:
+        if representation not in REPRESENTATIONS:
             raise ValueError(f"representation must be one of {REPRESENTATIONS}; got {representation!r}")
-        return cls(representation, int(length), int(out_len), int(d), mean, std)
+        rep = _to_deltas(resampled) if representation == "deltas" else resampled
+        if normalization == "step":
+            groups = [slice(i, i + 1) for i in range(length)]
+        elif normalization == "dim":
+            groups = [slice(0, 1), slice(1, length)] if representation == "deltas" else [slice(0, length)]
+        else:
+            raise ValueError(f"normalization must be one of {NORMALIZATIONS}; got {normalization!r}")
+        if normalization == "dim":  # floor: a fraction of the dimension's spread over everything
+            state_floor = _REL_STD_FLOOR * resampled.reshape(-1, d).std(axis=0)
+            delta_floor = _REL_STD_FLOOR * rep[:, 1:].reshape(-1, d).std(axis=0)
+        else:  # floor: a fraction of the dimension's largest between-demonstration spread at a step
+            state_floor = _STEP_STD_FLOOR * rep[:, :1].std(axis=0).max(axis=0)
+            delta_floor = _STEP_STD_FLOOR * rep[:, 1:].std(axis=0).max(axis=0) if length > 1 else state_floor
+            if representation == "states":
+                state_floor = delta_floor = _STEP_STD_FLOOR * rep.std(axis=0).max(axis=0)
+        state_floor, delta_floor = np.maximum(state_floor, 1e-8), np.maximum(delta_floor, 1e-8)
+        mean, std = np.empty((length, d)), np.empty((length, d))
+        for g in groups:
+            is_delta = representation == "deltas" and g.start > 0
+            norm = Normalizer.fit(rep[:, g], min_std=delta_floor if is_delta else state_floor)
+            mean[g], std[g] = norm.mean, norm.std
+        return cls(representation, int(length), int(out_len), int(d), mean, std, normalization)
 
     def features(self, trajectories: object, name: str = "trajectories") -> np.ndarray:
         """States -> (N, seq_len * state_dim) float32 features."""
@@ -136,6 +158,7 @@ class TrajectoryCodec:
             "state_dim": self.state_dim,
             "mean": self.mean.tolist(),
             "std": self.std.tolist(),
+            "normalization": self.normalization,
         }
 
     @classmethod
@@ -147,6 +170,7 @@ class TrajectoryCodec:
             state_dim=int(data["state_dim"]),
             mean=np.asarray(data["mean"], dtype=np.float64),
             std=np.asarray(data["std"], dtype=np.float64),
+            normalization=str(data.get("normalization", "dim")),
         )
 
 

@@ -16,6 +16,8 @@ from typing import Any
 ACTIVATIONS = ("tanh", "relu", "elu")
 CLASSIFIER_INITS = ("corners", "zero", "random")
 REPRESENTATIONS = ("states", "deltas")
+NORMALIZATIONS = ("step", "dim")
+ENCODER_INPUTS = ("whitened", "features")
 
 
 @dataclass(frozen=True)
@@ -29,6 +31,14 @@ class PecanConfig:
         training length). Decoded trajectories are resampled back to the training length.
       representation: "states" (normalised absolute states) or "deltas" (first state followed by
         per-step differences, as the reference encodes them); decoding always returns states.
+      normalization: "step" standardises every resampled step and dimension on its own (so the
+        differences between demonstrations weigh the same at every step), "dim" one mean/std per
+        state dimension.
+      encoder_input: "whitened" feeds the encoders the features after regularised PCA whitening
+        fitted on the training set (`preprocessing.whitening_projection`, with `whitening_eps`),
+        so a style that changes few states by little (the highway gap) is as visible to the
+        encoders as the task or the speed; "features" feeds them the normalised features. The
+        decoder always reconstructs the normalised features.
       encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
       activation: hidden activation, one of "tanh", "relu", "elu".
       classifier_init: "corners" starts class c's classifier weights at the c-th corner of
@@ -57,10 +67,14 @@ class PecanConfig:
     style_dim: int
     seq_len: int | None = 30
     representation: str = "states"
+    normalization: str = "step"
+    encoder_input: str = "features"
+    whitening_eps: float = 1e-2
     encoder_hidden: tuple[int, ...] = (64, 16)
     decoder_hidden: tuple[int, ...] = (16, 64)
     activation: str = "tanh"
     classifier_init: str = "corners"
+    classifier_scale: float = 5.0
     gumbel_temperature: float = 1.0
     recon_weight: float = 1.0
     ce_weight: float = 1.0
@@ -68,7 +82,7 @@ class PecanConfig:
     n_label_classes: int | None = None
     lr: float = 3e-3
     batch_size: int | None = None
-    max_steps: int = 3000
+    max_steps: int = 400
     patience: int = 100
     tolerance: float = 1e-3
     lr_decay: float = 0.3
@@ -87,6 +101,10 @@ class PecanConfig:
             raise ValueError(
                 f"representation must be one of {REPRESENTATIONS}; got {self.representation!r}"
             )
+        if self.normalization not in NORMALIZATIONS:
+            raise ValueError(f"normalization must be one of {NORMALIZATIONS}; got {self.normalization!r}")
+        if self.encoder_input not in ENCODER_INPUTS:
+            raise ValueError(f"encoder_input must be one of {ENCODER_INPUTS}; got {self.encoder_input!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}; got {self.activation!r}")
         if self.classifier_init not in CLASSIFIER_INITS:
@@ -96,7 +114,7 @@ class PecanConfig:
         for name in ("encoder_hidden", "decoder_hidden"):
             if any(h < 1 for h in getattr(self, name)):
                 raise ValueError(f"{name} widths must be >= 1; got {getattr(self, name)}")
-        for name in ("gumbel_temperature", "lr", "lr_decay"):
+        for name in ("gumbel_temperature", "lr", "lr_decay", "whitening_eps", "classifier_scale"):
             if not float(getattr(self, name)) > 0:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
         if not self.lr_decay < 1:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,24 @@ class TrainingInfo:
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
+
+
+@contextlib.contextmanager
+def one_thread() -> Iterator[None]:
+    """Run torch on one intra-op thread, then restore the caller's setting.
+
+    These networks are tiny: extra threads only add synchronisation, and on a loaded machine a
+    2-thread decode took ~15 ms instead of ~0.4 ms (measured; see docs/pecan.md).
+    """
+    old = torch.get_num_threads()
+    if old != 1:
+        torch.set_num_threads(1)
+    try:
+        with torch.no_grad():
+            yield
+    finally:
+        if old != 1:
+            torch.set_num_threads(old)
 
 
 class PecanModel:
@@ -61,18 +81,18 @@ class PecanModel:
 
     def encode_tasks(self, trajectories: object) -> np.ndarray:
         """(N, T, D) states (or a list of (T_i, D)) -> (N,) int latent task ids (argmax, no noise)."""
-        with torch.no_grad():
+        with one_thread():
             return self.net.task_logits(self._features(trajectories)).argmax(dim=-1).numpy()
 
     def encode_styles(self, trajectories: object) -> np.ndarray:
         """(N, T, D) states -> (N, style_dim) float64 latent styles in [-1, 1]."""
-        with torch.no_grad():
+        with one_thread():
             return self.net.style(self._features(trajectories)).double().numpy()
 
     def classify_styles(self, z: np.ndarray) -> np.ndarray:
         """(N, style_dim) styles -> (N, n_label_classes) label-class probabilities."""
         zt = self._style_tensor(z).reshape(-1, self.style_dim)
-        with torch.no_grad():
+        with one_thread():
             return torch.softmax(self.net.classifier(zt), dim=-1).double().numpy()
 
     # ---- decoding -------------------------------------------------------------------------
@@ -108,7 +128,7 @@ class PecanModel:
         m, k = zt.shape[0], len(tasks)
         onehot = torch.zeros(m, k, self.n_tasks)
         onehot[:, range(k), tasks] = 1.0
-        with torch.no_grad():
+        with one_thread():
             feats = self.net.decode(onehot, zt[:, None, :].expand(m, k, self.style_dim))
         states = self.codec.states(feats.numpy())  # (M, k, T, D)
         if task is not None:
@@ -118,7 +138,7 @@ class PecanModel:
     def reconstruct(self, trajectories: object) -> np.ndarray:
         """Encode then decode each trajectory in its own latent task: (N, T, D) in input units."""
         feats = self._features(trajectories)
-        with torch.no_grad():
+        with one_thread():
             out = self.net.decode(self.net.task_onehot(feats), self.net.style(feats))
         return self.codec.states(out.numpy())
 

@@ -41,9 +41,12 @@ def init_linear_layers(module: nn.Module, generator: torch.Generator) -> None:
                 layer.bias.zero_()
 
 
-def init_classifier(classifier: nn.Linear, mode: str, generator: torch.Generator) -> None:
+def init_classifier(
+    classifier: nn.Linear, mode: str, generator: torch.Generator, scale: float = 1.0
+) -> None:
     """Initialise the label classifier: "corners" (class c -> c-th corner of {-1, 1}^d in
-    itertools.product order; falls back to "zero" unless there are 2^d classes), "zero", "random"."""
+    itertools.product order; falls back to "zero" unless there are 2^d classes), "zero", "random";
+    the weights are then multiplied by `scale`."""
     n_classes, d = classifier.weight.shape
     with torch.no_grad():
         classifier.bias.zero_()
@@ -57,6 +60,7 @@ def init_classifier(classifier: nn.Linear, mode: str, generator: torch.Generator
             classifier.weight.uniform_(-bound, bound, generator=generator)
         else:
             raise ValueError(f"unknown classifier init {mode!r}")
+        classifier.weight.mul_(scale)
 
 
 def gumbel_straight_through(
@@ -81,19 +85,29 @@ class PecanNet(nn.Module):
         encoder_hidden: tuple[int, ...],
         decoder_hidden: tuple[int, ...],
         activation: str,
+        n_encoder_inputs: int | None = None,
     ) -> None:
         super().__init__()
         self.n_tasks = n_tasks
-        self.task_encoder = mlp([n_features, *encoder_hidden, n_tasks], activation)
-        self.style_encoder = mlp([n_features, *encoder_hidden, style_dim], activation)
+        n_in = n_features if n_encoder_inputs is None else n_encoder_inputs
+        # Fixed (not trained) projection of the features the encoders see; identity if absent.
+        if n_encoder_inputs is not None:
+            self.register_buffer("input_projection", torch.zeros(n_features, n_in))
+        else:
+            self.input_projection = None
+        self.task_encoder = mlp([n_in, *encoder_hidden, n_tasks], activation)
+        self.style_encoder = mlp([n_in, *encoder_hidden, style_dim], activation)
         self.decoder = mlp([n_tasks + style_dim, *decoder_hidden, n_features], activation)
         self.classifier = nn.Linear(style_dim, n_classes)
 
+    def encoder_input(self, x: torch.Tensor) -> torch.Tensor:
+        return x if self.input_projection is None else x @ self.input_projection
+
     def task_logits(self, x: torch.Tensor) -> torch.Tensor:
-        return self.task_encoder(x)
+        return self.task_encoder(self.encoder_input(x))
 
     def style(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.style_encoder(x))
+        return torch.tanh(self.style_encoder(self.encoder_input(x)))
 
     def task_onehot(self, x: torch.Tensor) -> torch.Tensor:
         """Deterministic hard one-hot of the most likely task (inference)."""

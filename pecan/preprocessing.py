@@ -93,3 +93,22 @@ def interpolation_matrix(src_len: int, dst_len: int) -> np.ndarray:
     w[rows, lo] = 1.0 - frac
     w[rows, lo + 1] += frac
     return w
+
+
+def whitening_projection(features: np.ndarray, rel_eps: float = 1e-2, rel_rank_tol: float = 1e-6) -> np.ndarray:
+    """(F, k) matrix P such that (features - their mean) @ P has ~unit variance along each of the
+    k principal directions of `features` (N, F): regularised PCA whitening.
+
+    Direction i is scaled by 1 / sqrt(var_i + rel_eps * var_max), so directions of tiny variance
+    are not blown up; directions with singular value below rel_rank_tol * the largest are dropped
+    (k <= min(N - 1, F)). Small but systematic differences between demonstrations (a style that
+    moves a few states by little) then weigh as much as large ones (the task, the speed).
+    """
+    x = np.asarray(features, dtype=np.float64)
+    if x.ndim != 2 or len(x) < 2:
+        raise ValueError(f"whitening needs (N >= 2, F) features; got shape {x.shape}")
+    x = x - x.mean(axis=0)
+    _, s, vt = np.linalg.svd(x, full_matrices=False)
+    keep = s > rel_rank_tol * max(s[0], 1e-300)
+    var = s[keep] ** 2 / len(x)
+    return (vt[keep].T / np.sqrt(var + rel_eps * var[0])).astype(np.float64)

@@ -24,6 +24,7 @@ from .checkpoint import build_net
 from .codec import TrajectoryCodec
 from .config import PecanConfig
 from .model import PecanModel, TrainingInfo
+from .preprocessing import whitening_projection
 from .network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers
 
 ProgressFn = Callable[[int, int, float], None]
@@ -172,7 +173,7 @@ def train_pecan(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative int; got {seed!r}")
     started = time.perf_counter()
-    codec = TrajectoryCodec.fit(trajectories, cfg.seq_len, cfg.representation)
+    codec = TrajectoryCodec.fit(trajectories, cfg.seq_len, cfg.representation, cfg.normalization)
     x = torch.from_numpy(codec.features(trajectories))
     n = x.shape[0]
     if n < cfg.n_tasks:
@@ -180,6 +181,7 @@ def train_pecan(
     y_np, n_classes = check_labels(labels, n, cfg)
     y = torch.from_numpy(y_np)
 
+    proj = whitening_projection(x.numpy(), cfg.whitening_eps) if cfg.encoder_input == "whitened" and n > 1 else None
     total_steps = cfg.n_restarts * cfg.max_steps
     every = max(1, total_steps // _PROGRESS_CALLS)
     seeds = np.random.SeedSequence(int(seed)).generate_state(cfg.n_restarts, dtype=np.uint64)
@@ -191,9 +193,11 @@ def train_pecan(
     try:
         for r in range(cfg.n_restarts):
             gen = torch.Generator().manual_seed(int(seeds[r]) & 0x7FFF_FFFF_FFFF_FFFF)
-            net = build_net(cfg, codec.n_features, n_classes)
+            net = build_net(cfg, codec.n_features, n_classes, None if proj is None else proj.shape[1])
             init_linear_layers(net, gen)
-            init_classifier(net.classifier, cfg.classifier_init, gen)
+            if proj is not None:
+                net.input_projection.copy_(torch.from_numpy(proj).float())
+            init_classifier(net.classifier, cfg.classifier_init, gen, cfg.classifier_scale)
             counter = {"step": r * cfg.max_steps}
 
             def report(loss: float) -> None:

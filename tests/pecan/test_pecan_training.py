@@ -10,7 +10,7 @@ from pecan.interface import StyleModel
 from pecan.metrics import monotonicity, task_accuracy
 from pecan.synthetic import make_toy_dataset, select_toy_training_set
 
-FAST = dict(n_tasks=2, style_dim=2, max_steps=800, n_restarts=1)
+FAST = dict(n_tasks=2, style_dim=2, n_restarts=1)
 
 
 @pytest.fixture(scope="module")
@@ -27,8 +27,8 @@ def trained(toy):
 def test_end_to_end_separates_tasks_and_orders_styles(toy, trained) -> None:
     assert isinstance(trained, StyleModel)
     assert task_accuracy(trained.encode_tasks(toy.states), toy.task_ids) == 1.0
-    # measured on the toy set over seeds: 0.76-0.80 with this schedule
-    assert monotonicity(trained.encode_styles(toy.states), toy.styles) > 0.6
+    # measured on the 6x6 toy grid over seeds 0-7 with the default schedule: 0.87-0.92
+    assert monotonicity(trained.encode_styles(toy.states), toy.styles) > 0.8
 
 
 def test_shapes_and_units_of_encode_and_decode(toy, trained) -> None:
@@ -62,3 +62,35 @@ def test_same_seed_same_weights_other_seed_differs(toy) -> None:
     for k, v in a.net.state_dict().items():
         assert np.array_equal(v.numpy(), b.net.state_dict()[k].numpy()), k
     assert any(not np.array_equal(v.numpy(), c.net.state_dict()[k].numpy()) for k, v in a.net.state_dict().items())
+
+
+def test_decode_all_tasks_matches_each_task_and_batches(trained) -> None:
+    z = np.array([[0.2, -0.7], [-1.0, 1.0]])
+    every = trained.decode(z)
+    for k in range(2):
+        np.testing.assert_allclose(every[:, k], trained.decode(z, task=k), atol=1e-5)
+        np.testing.assert_allclose(every[1, k], trained.decode(z[1], task=k), atol=1e-5)
+
+
+def test_progress_is_reported_and_ends_at_total(toy) -> None:
+    idx, labels = select_toy_training_set(toy, seed=0)
+    calls: list[tuple[int, int, float]] = []
+    cfg = PecanConfig(**{**FAST, "max_steps": 50, "n_restarts": 2})
+    model = train_pecan(toy.states[idx], labels, cfg, seed=0, progress=lambda *a: calls.append(a))
+    assert calls[-1][0] == calls[-1][1] == 100
+    assert all(np.isfinite(loss) for _, _, loss in calls)
+    assert [c[0] for c in calls] == sorted(c[0] for c in calls)
+    assert len(model.info.restart_losses) == 2 and model.info.final_loss == min(model.info.restart_losses)
+
+
+def test_training_leaves_global_rng_and_threads_alone(toy) -> None:
+    import torch
+
+    idx, labels = select_toy_training_set(toy, seed=0)
+    threads = torch.get_num_threads()
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    train_pecan(toy.states[idx], labels, PecanConfig(**{**FAST, "max_steps": 5}), seed=0)
+    assert torch.equal(torch.rand(3), expected)
+    assert torch.get_num_threads() == threads
