@@ -53,7 +53,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
         if last.is_real:
             o = last.outcomes[0]
             st.markdown(f"Measured distance from you: **{o.style[0]:.1f} cm** (target {t.style[0]:.1f} cm) — "
-                        + ("✅ within tolerance" if o.within else "❌ not within tolerance"))
+                        + results.within_text(o.within))
     executed = [a for a in t.history if a.is_real]
     if executed:
         st.caption("Previous executions: " + ", ".join(f"{a.outcomes[0].style[0]:.1f} cm" for a in executed if a.outcomes))

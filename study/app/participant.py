@@ -33,8 +33,12 @@ def shown_at(step: Step) -> object:
     return st.session_state[key]
 
 
+HIDE_CHART_TOOLBAR = "<style>[data-testid='stElementToolbar']{display:none}</style>"
+
+
 def render(token: str) -> None:
-    """Show the participant's current step."""
+    """Show the participant's current step (chart toolbars hidden: no data tables of the square)."""
+    st.markdown(HIDE_CHART_TOOLBAR, unsafe_allow_html=True)
     eng = get_engine(token)
     if eng is None:
         return
@@ -57,9 +61,12 @@ def render(token: str) -> None:
     try:
         if step.kind == "target":
             eng.resources  # load the models now: a failure shows here, not after an action
-            header(eng, step)
+            top = st.container()
             {"square": page_square.render, "slider": page_slider.render, "queries": page_queries.render}[
                 step.target.interface](eng, step, when)
+            now = eng.step()  # the header after the page: a click handled in this run is counted
+            with top:
+                header(eng, now if now.kind == "target" else step)
         else:
             pages[step.kind](eng, step)
     except EngineError as exc:  # already logged by the engine; progress untouched

@@ -13,8 +13,13 @@ NICE = {"highway": "Highway", "intersection": "Intersection", "handover_plate": 
         "place_cup": "Place cup", "pour_coffee": "Pour coffee"}
 
 
+def within_text(within: bool) -> str:
+    """The tolerance check as coloured words (no emoji: not every browser has the font)."""
+    return ":green[**within tolerance**]" if within else ":red[**not within tolerance**]"
+
+
 def outcome_text(o: TaskOutcome) -> str:
-    mark = "✅ within tolerance" if o.within else "❌ not within tolerance"
+    mark = within_text(o.within)
     if len(o.style) == 2:
         return f"{NICE.get(o.task, o.task)}: speed **{o.style[0]:.0f} km/h**, distance **{o.style[1]:.0f} ft** — {mark}"
     return f"{NICE.get(o.task, o.task)}: distance kept **{o.style[0]:.1f} cm** — {mark}"

@@ -248,3 +248,19 @@ def test_rendering_failure_is_shown_and_logged(app_env) -> None:
     with session_scope(app_env, read_only=True) as s:
         kinds = [(e.payload or {}).get("reason") for e in s.scalars(select(m.Event).where(m.Event.kind == "error"))]
     assert "render" in kinds and obs.step().id.endswith("/test/0")
+
+
+def test_click_result_and_counter_in_the_same_run(app_env) -> None:
+    reg = repo.register_participant(app_env, "A09", "driving")  # first enrollment: PECAN first
+    obs = _observer(app_env, reg.token, "driving")
+    obs.accept_consent(); obs.finish_instructions()
+    at = _app(reg.token)
+    assert "What the corners of the square do" in _texts(at)
+    t = obs.step().target
+    at.session_state[f"sq-{t.target_id}-0-inject"] = (-1.0, -1.0)
+    at.run()
+    text = _texts(at)
+    assert "Attempts used: 1 of 30" in text and "Your click 1" in text and "tolerance" in text
+    assert _count(app_env, m.Attempt) == 1
+    at.run()  # a rerun (e.g. the browser reconnecting) does not record the click again
+    assert _count(app_env, m.Attempt) == 1
