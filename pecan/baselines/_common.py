@@ -206,6 +206,30 @@ def read_torch_dict(path: str | Path) -> dict:
     return data
 
 
+def restart_seeds(seed: int, n_restarts: int) -> list[int]:
+    """Seeds of the restarts: `seed` itself first (so one restart is just `seed`), then derived ones."""
+    extra = np.random.SeedSequence(int(seed)).generate_state(max(n_restarts - 1, 0), dtype=np.uint32)
+    return [int(seed), *(int(s) for s in extra)]
+
+
+def best_restart(fit: Callable[[int], tuple[nn.Module, int, float]], seed: int, n_restarts: int) -> tuple[nn.Module, dict]:
+    """Run `fit(restart_seed) -> (net, steps, final_loss)` per restart; keep the lowest final loss.
+
+    Selection uses the training loss only (no labels beyond the method's own, no evaluation data),
+    as PECAN's restarts do.
+    """
+    check_positive("n_restarts", n_restarts)
+    best: tuple[nn.Module, int, float] | None = None
+    losses = []
+    for s in restart_seeds(seed, n_restarts):
+        net, steps, final = fit(s)
+        losses.append(final)
+        if best is None or final < best[2]:
+            best = (net, steps, final)
+    net, steps, final = best
+    return net, {"steps": steps, "final_loss": final, "seed": int(seed), "restart_losses": losses}
+
+
 def save_checkpoint(path: str | Path, model_type: str, payload: dict) -> None:
     """Write a versioned checkpoint: format tag, version, model type and the model's payload."""
     data = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model_type": model_type}

@@ -31,6 +31,7 @@ from torch.nn import functional as F
 
 from pecan.baselines._common import (
     BaselineModel,
+    best_restart,
     ConfigDict,
     LoopSettings,
     ProgressFn,
@@ -64,6 +65,7 @@ class JointVAEConfig(ConfigDict):
     cont_capacity: float = 20.0
     disc_capacity: float | None = None  # None: log K
     temperature: float = 0.67
+    n_restarts: int = 2  # initialisations trained; the lowest final training loss is kept (as PECAN)
 
     def validate(self) -> None:
         check_positive("n_tasks", self.n_tasks)
@@ -176,18 +178,21 @@ def train_jointvae(
     codec = TrajectoryCodec.fit(trajectories, cfg.n_steps, cfg.per_step_norm)
     x = codec.encode(trajectories)
     settings = LoopSettings(lr=cfg.lr, max_steps=cfg.max_steps, min_steps=min(cfg.capacity_steps, cfg.max_steps))
-    with seeded(seed):
-        net = _JointVAENet(cfg, codec.flat_dim)
+    def fit(restart_seed: int) -> tuple[_JointVAENet, int, float]:
+        with seeded(restart_seed):
+            net = _JointVAENet(cfg, codec.flat_dim)
 
-        def step_loss(step: int) -> torch.Tensor:
-            mu, logvar, logits = net.encode(x)
-            z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()
-            c = F.gumbel_softmax(logits, tau=cfg.temperature, hard=False)
-            recon = ((net.decode(c, z) - x) ** 2).sum(1).mean()
-            kl_cont, kl_disc = _kl_terms(mu, logvar, logits)
-            ramp = min(1.0, step / cfg.capacity_steps)
-            cap = (kl_cont - ramp * cfg.cont_capacity).abs() + (kl_disc - ramp * cfg.disc_max).abs()
-            return recon + cfg.gamma * cap
+            def step_loss(step: int) -> torch.Tensor:
+                mu, logvar, logits = net.encode(x)
+                z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()
+                c = F.gumbel_softmax(logits, tau=cfg.temperature, hard=False)
+                recon = ((net.decode(c, z) - x) ** 2).sum(1).mean()
+                kl_cont, kl_disc = _kl_terms(mu, logvar, logits)
+                ramp = min(1.0, step / cfg.capacity_steps)
+                cap = (kl_cont - ramp * cfg.cont_capacity).abs() + (kl_disc - ramp * cfg.disc_max).abs()
+                return recon + cfg.gamma * cap
 
-        steps, final = train_loop(list(net.parameters()), step_loss, settings, progress)
-    return JointVAEModel(cfg, codec, net, {"steps": steps, "final_loss": final, "seed": int(seed)})
+            return (net, *train_loop(list(net.parameters()), step_loss, settings, progress))
+
+    net, info = best_restart(fit, seed, cfg.n_restarts)
+    return JointVAEModel(cfg, codec, net, info)

@@ -26,6 +26,7 @@ from torch.nn import functional as F
 
 from pecan.baselines._common import (
     BaselineModel,
+    best_restart,
     ConfigDict,
     LoopSettings,
     ProgressFn,
@@ -59,6 +60,7 @@ class SegmaConfig(ConfigDict):
     ce_weight: float = 1.0
     mean_init_radius: float = 3.0  # task means start evenly spaced at this radius (`initial_means`)
     recon_sum: bool = True  # reconstruction: squared error summed over features (else averaged)
+    n_restarts: int = 2  # initialisations trained; the lowest final training loss is kept (as PECAN)
 
     def validate(self) -> None:
         check_positive("n_tasks", self.n_tasks)
@@ -159,18 +161,21 @@ def train_segma(
     labels = torch.as_tensor(check_labels(task_labels, len(x), cfg.n_tasks, "task_labels"))
     mask = labels >= 0
     settings = LoopSettings(lr=cfg.lr, max_steps=cfg.max_steps, min_steps=cfg.min_steps)
-    with seeded(seed):
-        net = _SegmaNet(cfg, codec.flat_dim)
+    def fit(restart_seed: int) -> tuple[_SegmaNet, int, float]:
+        with seeded(restart_seed):
+            net = _SegmaNet(cfg, codec.flat_dim)
 
-        def step_loss(_: int) -> torch.Tensor:
-            z = net.encoder(x)
-            sq = (net.decoder(z) - x) ** 2
-            loss = sq.sum(1).mean() if cfg.recon_sum else sq.mean()
-            if cfg.cw_weight:
-                loss = loss + cfg.cw_weight * torch.log(cramer_wold_sq(z, net.means))
-            if cfg.ce_weight and mask.any():
-                loss = loss + cfg.ce_weight * F.cross_entropy(net.logits(z[mask]), labels[mask])
-            return loss
+            def step_loss(_: int) -> torch.Tensor:
+                z = net.encoder(x)
+                sq = (net.decoder(z) - x) ** 2
+                loss = sq.sum(1).mean() if cfg.recon_sum else sq.mean()
+                if cfg.cw_weight:
+                    loss = loss + cfg.cw_weight * torch.log(cramer_wold_sq(z, net.means))
+                if cfg.ce_weight and mask.any():
+                    loss = loss + cfg.ce_weight * F.cross_entropy(net.logits(z[mask]), labels[mask])
+                return loss
 
-        steps, final = train_loop(list(net.parameters()), step_loss, settings, progress)
-    return SegmaModel(cfg, codec, net, {"steps": steps, "final_loss": final, "seed": int(seed)})
+            return (net, *train_loop(list(net.parameters()), step_loss, settings, progress))
+
+    net, info = best_restart(fit, seed, cfg.n_restarts)
+    return SegmaModel(cfg, codec, net, info)

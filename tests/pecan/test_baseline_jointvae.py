@@ -23,7 +23,7 @@ def data() -> tuple[np.ndarray, np.ndarray]:
 
 
 def _cfg(preset: str):
-    return jointvae_config(2, 2, preset, max_steps=900, capacity_steps=400)
+    return jointvae_config(2, 2, preset, max_steps=900, capacity_steps=400, n_restarts=1)
 
 
 def test_low_preset_reconstructs_the_training_set_within_a_bound(data) -> None:

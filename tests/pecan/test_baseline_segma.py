@@ -29,7 +29,7 @@ def toy_set(n_per_task: int = 6, length: int = 12, seed: int = 0) -> tuple[np.nd
     return np.stack(trajs), np.asarray(tasks), np.asarray(styles)
 
 
-FAST = SegmaConfig(n_tasks=2, style_dim=2, max_steps=800, min_steps=200)
+FAST = SegmaConfig(n_tasks=2, style_dim=2, max_steps=800, min_steps=200, n_restarts=1)
 
 
 @pytest.fixture(scope="module")
@@ -109,3 +109,17 @@ def test_segma_checkpoint_errors_name_the_file(tmp_path, trained) -> None:
         model.decode(np.zeros(2), task=2)
     with pytest.raises(ValueError, match="state dimensions"):
         model.encode_tasks(x[:, :, :2])
+
+
+def test_restarts_keep_the_lowest_training_loss_and_the_first_uses_the_seed() -> None:
+    from pecan.baselines._common import restart_seeds
+
+    x, tasks, _ = toy_set(3)
+    cfg = SegmaConfig(2, 2, max_steps=100, min_steps=100, n_restarts=2)
+    model = train_segma(x, tasks, cfg, seed=4)
+    losses = model.info["restart_losses"]
+    assert len(losses) == 2 and model.info["final_loss"] == min(losses)
+    seeds = restart_seeds(4, 3)
+    assert seeds[0] == 4 and len(set(seeds)) == 3 and seeds == restart_seeds(4, 3)
+    one = train_segma(x, tasks, SegmaConfig(2, 2, max_steps=100, min_steps=100, n_restarts=1), seed=4)
+    assert one.info["restart_losses"] == losses[:1]
