@@ -264,3 +264,21 @@ def test_click_result_and_counter_in_the_same_run(app_env) -> None:
     assert _count(app_env, m.Attempt) == 1
     at.run()  # a rerun (e.g. the browser reconnecting) does not record the click again
     assert _count(app_env, m.Attempt) == 1
+
+
+def test_console_skips_practice_and_builds_report(app_env) -> None:
+    reg = repo.register_participant(app_env, "C02", "followup")
+    obs = _observer(app_env, reg.token, "followup")
+    obs.accept_consent(); obs.finish_instructions()
+    assert obs.step().target.block_kind == "practice"
+    at = _app()
+    at.text_input(key="admin_pw").input("secret-pw")
+    _button(at, "Log in").click().run()
+    at.selectbox(key="study").set_value("followup").run()
+    at.selectbox(key="pick").set_value("C02").run()
+    at.button(key="skip-C02").click().run()
+    assert any("Practice skipped" in s.value for s in at.success)
+    assert obs.step().target.block_kind == "test"
+    at.button(key="report").click().run()
+    assert not at.exception
+    assert "report_html" in at.session_state and b"<html" in at.session_state["report_html"].lower()

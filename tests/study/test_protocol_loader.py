@@ -68,3 +68,14 @@ def test_id_must_match_file(tmp_path: Path) -> None:
     data = _raw("robot")
     with pytest.raises(ValueError, match="field 'id'"):
         parse_protocol(tmp_path / "other.yaml", data)
+
+
+def test_questionnaire_scales_exist_in_the_instrument() -> None:
+    import surveys
+
+    inst = surveys.load_instrument()
+    for study in available_protocols():
+        p = load_protocol(study)
+        for method, scales in p.questionnaire.items():
+            assert set(scales) == set(inst.studies[study]), (study, method)
+            assert all(s in inst.scales for s in scales)
