@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import threading
 from typing import Any, Callable, Optional
 
 import numpy as np
@@ -10,6 +11,9 @@ import streamlit as st
 
 _CACHE_MAX = 256
 _cache: dict[str, bytes] = {}
+# pybullet's client is not thread-safe and Streamlit runs each browser session in its own thread:
+# robot rendering and robot execution take this lock
+PYBULLET_LOCK = threading.Lock()
 
 
 def _key(kind: str, states: np.ndarray, task: str, render: object) -> str:
@@ -18,35 +22,40 @@ def _key(kind: str, states: np.ndarray, task: str, render: object) -> str:
     return f"{kind}:{task}:{id(render)}:{hashlib.sha1(arr.tobytes()).hexdigest()}"
 
 
-def driving_gif(res: Any, states: np.ndarray, task: str) -> bytes:
-    """GIF of a driving trajectory (ValueError from the renderer propagates)."""
-    key = _key("drive", states, task, res.render)
+def _cached(key: str, make: Callable[[], bytes]) -> bytes:
+    """The clip under `key`, made on first use (oldest clips are dropped beyond _CACHE_MAX)."""
     if key not in _cache:
-        render: Callable = res.render
-        if render is None:
-            from study.envs.driving import render_trajectory
-
-            _cache[key] = render_trajectory(states, task, res.dt, fmt="gif")
-        else:
-            _cache[key] = render(states, task, res.dt)
+        _cache[key] = make()
         if len(_cache) > _CACHE_MAX:
             _cache.pop(next(iter(_cache)))
     return _cache[key]
+
+
+def driving_gif(res: Any, states: np.ndarray, task: str) -> bytes:
+    """GIF of a driving trajectory (ValueError from the renderer propagates)."""
+
+    def make() -> bytes:
+        if res.render is None:
+            from study.envs.driving import render_trajectory
+
+            return render_trajectory(states, task, res.dt, fmt="gif")
+        return res.render(states, task, res.dt)
+
+    return _cached(_key("drive", states, task, res.render), make)
 
 
 def robot_gif(res: Any, path: np.ndarray, task: str) -> bytes:
-    """GIF of a robot joint path."""
-    key = _key("robot", path, task, res.render)
-    if key not in _cache:
-        if res.render is None:
-            from study.envs.robot import render_path
+    """GIF of a robot joint path (rendered under PYBULLET_LOCK)."""
 
-            _cache[key] = render_path(path, task, fmt="gif")
-        else:
-            _cache[key] = res.render(path, task)
-        if len(_cache) > _CACHE_MAX:
-            _cache.pop(next(iter(_cache)))
-    return _cache[key]
+    def make() -> bytes:
+        with PYBULLET_LOCK:
+            if res.render is None:
+                from study.envs.robot import render_path
+
+                return render_path(path, task, fmt="gif")
+            return res.render(path, task)
+
+    return _cached(_key("robot", path, task, res.render), make)
 
 
 def show(make: Callable[[], bytes], caption: str, eng: Optional[Any] = None, width: Optional[int] = None) -> None:

@@ -17,7 +17,8 @@ from study.engine import SessionEngine, Step
 def _act(eng: SessionEngine, target_id: int, task: str, preview: bool, action_key: str, shown_at: dt.datetime, slider_key: str) -> None:
     value = float(st.session_state.get(slider_key, 0.0))
     try:
-        result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at)
+        with media.PYBULLET_LOCK:  # the simulated robot backend runs pybullet
+            result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at)
     except Exception as exc:  # EngineError: logged by the engine; shown on the page
         st.session_state["slider_error"] = str(exc)
         return
