@@ -46,7 +46,7 @@ class ParticipantParams:
     practice_attempts: int = 0
     rationality: float = 10.0
     attitude_sd: float = 0.8
-    item_noise: float = 0.7
+    item_noise: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("perception_noise", "click_noise", "transfer_noise", "attitude_sd", "item_noise"):

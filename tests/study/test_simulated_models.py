@@ -123,3 +123,18 @@ def test_parameters_are_checked_by_name() -> None:
     with pytest.raises(ValueError, match="unknown participant model 'x'; valid models: typical, careful"):
         preset("x")
     assert set(PRESETS) >= {"typical", "careful", "sloppy", "forgetful"}
+
+
+def test_reachability_ceiling_on_the_engine_fake() -> None:
+    """The fake space is linear (intersection 3 km/h faster): every target is reachable; with a
+    tolerance tighter than that offset none is."""
+    import dataclasses
+
+    from study.engine.fakes import fake_driving_resources
+    from study.protocols import load_protocol
+    from study.simulated.reachability import reachable_fraction
+
+    res, proto = fake_driving_resources(with_pools=False), load_protocol("followup")
+    assert reachable_fraction(res, proto, grid=21, n_targets=50) == 1.0
+    tight = dataclasses.replace(proto, tolerance=(1.0, 5.0))
+    assert reachable_fraction(res, tight, grid=21, n_targets=50) == 0.0
