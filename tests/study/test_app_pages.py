@@ -282,3 +282,26 @@ def test_console_skips_practice_and_builds_report(app_env) -> None:
     at.button(key="report").click().run()
     assert not at.exception
     assert "report_html" in at.session_state and b"<html" in at.session_state["report_html"].lower()
+
+
+def test_console_prepares_robot_models_with_progress(app_env, monkeypatch, tmp_path) -> None:
+    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path / "models"))
+    calls = []
+
+    def fake_prepare(code, progress=None, **kw):
+        for frac in (0.0, 0.5, 1.0):
+            progress(frac, f"training {frac:.0%}")
+        calls.append(code)
+        return {}
+
+    monkeypatch.setattr(models_store, "prepare_robot_models", fake_prepare)
+    repo.register_participant(app_env, "C03", "robot")
+    at = _app()
+    at.text_input(key="admin_pw").input("secret-pw")
+    _button(at, "Log in").click().run()
+    at.selectbox(key="study").set_value("robot").run()
+    at.selectbox(key="pick").set_value("C03").run()
+    assert "Models: **not prepared**" in _texts(at)
+    at.button(key="prep-C03").click().run()
+    assert calls == ["C03"] and any("Models ready" in s.value for s in at.success)
+    assert _count(app_env, m.Event, m.Event.kind == "models_prepared") == 1
