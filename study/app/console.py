@@ -91,6 +91,9 @@ def prepare_models(study_id: str, code: str) -> None:
     protocol = load_protocol(study_id)
     ready = models_store.robot_models_ready(code) if protocol.domain == "robot" else models_store.driving_model_path().is_file()
     st.markdown(f"Models: **{'ready' if ready else 'not prepared'}**")
+    if not ready and protocol.domain == "robot":
+        st.warning("Prepare this participant's models before they reach the first target "
+                   "(after their Pour Coffee demonstrations).")
     if st.button("Prepare models" if not ready else "Retrain models", key=f"prep-{code}"):
         bar = st.progress(0.0, text="starting")
 
