@@ -128,8 +128,14 @@ def load_driving_resources() -> DrivingResources:
     from study.preference import driving_pool, learned_behaviour
 
     path = ensure_driving_model()
-    meta = json.loads(_sidecar(path).read_text())
-    model = load_model(path)
+    try:
+        meta = json.loads(_sidecar(path).read_text())
+        model = load_model(path)
+    except (ValueError, OSError, KeyError) as exc:  # a stale or damaged cache: train it again, once
+        print(f"retraining the cached driving model ({exc})")
+        path = ensure_driving_model(force=True)
+        meta = json.loads(_sidecar(path).read_text())
+        model = load_model(path)
     ds = load_or_build_driving_dataset()
     tasks = tuple(ds.tasks)
     return DrivingResources(

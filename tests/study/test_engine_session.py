@@ -327,3 +327,16 @@ def test_motion_the_robot_refuses_is_recorded_not_crashed(db) -> None:
     r = eng.slider(0.5, t.task, False, action_key="refused-1")
     assert r.is_real and not r.success and r.outcomes == () and "outside its limits" in r.details["refused"]
     assert eng.step().target.real_attempts == 1
+
+
+def test_stale_driving_model_cache_is_retrained(tmp_path, monkeypatch) -> None:
+    import study.models_store as ms
+
+    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path))
+    ms.driving_model_path().write_bytes(b"not a checkpoint")
+    ms.driving_model_path().with_suffix(".json").write_text("{}")
+    trained = []
+    monkeypatch.setattr(ms, "ensure_driving_model", lambda progress=None, force=False: trained.append(force) or ms.driving_model_path())
+    with pytest.raises(ValueError):  # the retrained file is still this fake one: the error surfaces
+        ms.load_driving_resources()
+    assert trained == [False, True]
