@@ -74,7 +74,7 @@ class PecanConfig:
     decoder_hidden: tuple[int, ...] = (16, 64)
     activation: str = "tanh"
     classifier_init: str = "corners"
-    classifier_scale: float = 5.0
+    classifier_scale: float = 8.0
     gumbel_temperature: float = 1.0
     recon_weight: float = 1.0
     ce_weight: float = 1.0

@@ -27,7 +27,7 @@ def trained(toy):
 def test_end_to_end_separates_tasks_and_orders_styles(toy, trained) -> None:
     assert isinstance(trained, StyleModel)
     assert task_accuracy(trained.encode_tasks(toy.states), toy.task_ids) == 1.0
-    # measured on the 6x6 toy grid over seeds 0-7 with the default schedule: 0.87-0.92
+    # measured on this 5x5 toy grid with the defaults: 0.78-0.89 over seeds 0-5, 0.86 for seed 0
     assert monotonicity(trained.encode_styles(toy.states), toy.styles) > 0.8
 
 
