@@ -94,3 +94,13 @@ def test_training_leaves_global_rng_and_threads_alone(toy) -> None:
     train_pecan(toy.states[idx], labels, PecanConfig(**{**FAST, "max_steps": 5}), seed=0)
     assert torch.equal(torch.rand(3), expected)
     assert torch.get_num_threads() == threads
+
+
+def test_minibatch_training_is_deterministic_and_learns(toy) -> None:
+    idx, labels = select_toy_training_set(toy, seed=2)
+    cfg = PecanConfig(**{**FAST, "batch_size": 4, "max_steps": 40})
+    a = train_pecan(toy.states[idx], labels, cfg, seed=1)
+    b = train_pecan(toy.states[idx], labels, cfg, seed=1)
+    np.testing.assert_array_equal(a.encode_styles(toy.states), b.encode_styles(toy.states))
+    untrained = train_pecan(toy.states[idx], labels, cfg.replace(max_steps=1), seed=1)
+    assert a.info.final_loss < 0.5 * untrained.info.final_loss
