@@ -120,8 +120,9 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     return path
 
 
-def load_driving_resources() -> DrivingResources:
-    """The cached driving model (trained on first use), the measure and the APReL pools."""
+def load_driving_resources(features: str = "linear") -> DrivingResources:
+    """The cached driving model (trained on first use), the measure and the APReL pools built with
+    the feature map `features` (see `study.preference`)."""
     from pecan.methods import load_model
     from study.datasets.driving import load_or_build_driving_dataset
     from study.envs.driving import measure_style
@@ -142,7 +143,7 @@ def load_driving_resources() -> DrivingResources:
         models={"pecan": LoadedModel(model, {t: int(i) for t, i in meta["task_index"].items()})},
         measure=measure_style, dt=float(ds.dt),
         demo_styles=np.asarray(ds.commanded, dtype=np.float64)[meta["training_indices"]],
-        pools={t: driving_pool(ds, t) for t in tasks},
+        pools={t: driving_pool(ds, t, features=features) for t in tasks},
         dataset_states=np.asarray(ds.states), dataset_styles=np.asarray(ds.measured, dtype=np.float64),
         learned_behaviour=learned_behaviour,
     )
@@ -240,7 +241,8 @@ def load_robot_resources(code: str) -> RobotResources:
 def load_resources(protocol: Any, code: str) -> DrivingResources | RobotResources:
     """The engine's resources for `protocol` (a study.protocols.Protocol) and participant `code`,
     cached per process (driving: shared by every participant)."""
-    key = ("robot", code) if protocol.domain == "robot" else ("driving", "")
+    features = protocol.aprel.features if getattr(protocol, "aprel", None) else "linear"
+    key = ("robot", code) if protocol.domain == "robot" else ("driving", features)
     with _LOCK:
         if key not in _CACHE:
             if os.environ.get("PECAN_STUDY_FAKE_MODELS") == "1":
@@ -248,7 +250,7 @@ def load_resources(protocol: Any, code: str) -> DrivingResources | RobotResource
             elif protocol.domain == "robot":
                 _CACHE[key] = load_robot_resources(code)
             else:
-                _CACHE[key] = load_driving_resources()
+                _CACHE[key] = load_driving_resources(features)
         return _CACHE[key]
 
 

@@ -22,6 +22,11 @@ practice:
 aprel:
   query_task: highway
   acquisition: mutual_information
+  # Reward features. "linear" (SPEC §5: w·(speed, gap)) can only ever show a corner of the style
+  # grid as the learned behaviour, so interior targets would be unreachable by construction;
+  # "quadratic" (w·(u, v, -u², -v²)) keeps a linear reward over known features whose optimum can
+  # lie inside the grid. See study/preference.py.
+  features: quadratic
 questionnaire:
   pecan: [easy, intuitive, accurate, easy_without_visuals, prefer, learn]
   aprel: [easy, intuitive, accurate, easy_without_visuals, prefer, learn]

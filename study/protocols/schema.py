@@ -48,10 +48,12 @@ class Practice:
 
 @dataclass(frozen=True)
 class AprelSettings:
-    """APReL: the task whose trajectories a query shows, and the acquisition function."""
+    """APReL: the task whose trajectories a query shows, the acquisition function and the feature
+    map of the reward ("linear" per SPEC §5, or "quadratic": see `study.preference`)."""
 
     query_task: str
     acquisition: str
+    features: str = "linear"
 
 
 @dataclass(frozen=True)
@@ -183,7 +185,12 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
         acq = r.get("aprel.acquisition", str, raw_a)
         if acq not in ACQUISITIONS:
             raise r.fail("aprel.acquisition", f"must be one of {list(ACQUISITIONS)}, got {acq!r}")
-        aprel = AprelSettings(qt, acq)
+        from study.preference import FEATURE_MAPS
+
+        feats = r.get("aprel.features", str, raw_a, optional=True) or "linear"
+        if feats not in FEATURE_MAPS:
+            raise r.fail("aprel.features", f"must be one of {list(FEATURE_MAPS)}, got {feats!r}")
+        aprel = AprelSettings(qt, acq, feats)
     raw_q = r.get("questionnaire", dict)
     questionnaire = {}
     for m in conditions:

@@ -25,6 +25,7 @@ def test_shipped_protocols_match_the_studies() -> None:
     assert follow.n_targets == 4 and follow.attempt_limit == 10
     assert follow.practice is not None and follow.practice.seconds == 600 and follow.practice.skippable
     assert follow.aprel is not None and follow.aprel.query_task == "highway"
+    assert follow.aprel.features == "quadratic"  # interior targets reachable (study.preference)
 
 
 def test_unknown_protocol_lists_valid_ids() -> None:
@@ -44,6 +45,7 @@ def _raw(study: str) -> dict:
         ("robot", lambda d: d["targets"][2].update(task="fly"), r"targets\[2\].task"),
         ("robot", lambda d: d["targets"][0].pop("count"), r"targets\[0\].count"),
         ("driving", lambda d: d["aprel"].update(acquisition="guess"), "aprel.acquisition"),
+        ("driving", lambda d: d["aprel"].update(features="cubic"), "aprel.features"),
         ("driving", lambda d: d.pop("aprel"), "aprel"),
         ("followup", lambda d: d["practice"].update(minutes="ten"), "practice.minutes"),
         ("followup", lambda d: d.update(domain="boat"), "domain"),
