@@ -10,6 +10,7 @@ ANOVA, Tukey HSD with statsmodels; diff = mean(group2) - mean(group1)).
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -191,6 +192,21 @@ def tukey_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def timing_markdown(sidecar: dict) -> str:
+    """Median training / evaluation seconds per method and the wall time of each call, from the sidecar."""
+    t = pd.DataFrame(sidecar.get("timings", []))
+    if t.empty:
+        return "No timings recorded."
+    med = t.groupby("method", sort=False)[["train_seconds", "eval_seconds"]].median()
+    lines = ["| method | median train s | median eval s |", "|---|---|---|"]
+    for method in [m for m in method_order(t) if m in med.index]:
+        lines.append(f"| {method} | {med.loc[method, 'train_seconds']:.2f} | {med.loc[method, 'eval_seconds']:.2f} |")
+    for call in sidecar.get("wall_seconds_per_call", []):
+        lines.append("")
+        lines.append(f"Wall time: {call['n_trained']} models with --jobs {call['jobs']} in {call['seconds'] / 60:.1f} min.")
+    return "\n".join(lines)
+
+
 def report_markdown(df: pd.DataFrame, command: str | None = None) -> str:
     """The whole summary: table, ANOVA, Tukey pairs and the paper's directions."""
     parts = []
@@ -210,6 +226,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--command", default=None, help="the command that produced the CSV")
     args = parser.parse_args(argv)
     print(report_markdown(load_results(args.csv), args.command))
+    side = Path(args.csv).with_suffix(".json")
+    if side.exists():
+        print("Timings (one torch thread per worker):", "", timing_markdown(json.loads(side.read_text())), "", sep="\n")
 
 
 if __name__ == "__main__":
