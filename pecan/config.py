@@ -72,7 +72,7 @@ class PecanConfig:
     whitening_eps: float = 1e-2
     encoder_hidden: tuple[int, ...] = (64, 16)
     decoder_hidden: tuple[int, ...] = (16, 64)
-    activation: str = "tanh"
+    activation: str = "relu"
     classifier_init: str = "corners"
     classifier_scale: float = 8.0
     gumbel_temperature: float = 1.0
