@@ -305,7 +305,16 @@ def task_index(task: int, n_tasks: int) -> int:
 
 
 class ConfigDict:
-    """to_dict / from_dict for the baselines' frozen config dataclasses (a `hidden` width tuple)."""
+    """Checks and to_dict / from_dict shared by the baselines' frozen config dataclasses."""
+
+    def validate_common(self) -> None:
+        """The fields every baseline config has: sizes >= 1, n_steps >= 2, lr > 0."""
+        for name in ("n_tasks", "style_dim", "max_steps", "n_restarts"):
+            check_positive(name, getattr(self, name))
+        if self.n_steps < 2:  # type: ignore[attr-defined]
+            raise ValueError(f"n_steps must be >= 2; got {self.n_steps}")  # type: ignore[attr-defined]
+        if not self.lr > 0:  # type: ignore[attr-defined]
+            raise ValueError(f"lr must be > 0; got {self.lr}")  # type: ignore[attr-defined]
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)  # type: ignore[call-overload]

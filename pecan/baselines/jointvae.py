@@ -68,14 +68,10 @@ class JointVAEConfig(ConfigDict):
     n_restarts: int = 2  # initialisations trained; the lowest final training loss is kept (as PECAN)
 
     def validate(self) -> None:
-        check_positive("n_tasks", self.n_tasks)
-        check_positive("style_dim", self.style_dim)
-        check_positive("max_steps", self.max_steps)
+        self.validate_common()
         check_positive("capacity_steps", self.capacity_steps)
-        if self.n_steps < 2:
-            raise ValueError(f"n_steps must be >= 2; got {self.n_steps}")
-        if self.lr <= 0 or self.gamma < 0 or self.temperature <= 0 or self.cont_capacity < 0:
-            raise ValueError("lr and temperature must be > 0; gamma and capacities >= 0")
+        if self.gamma < 0 or self.temperature <= 0 or self.cont_capacity < 0:
+            raise ValueError("temperature must be > 0; gamma and capacities >= 0")
 
     @property
     def disc_max(self) -> float:

@@ -32,7 +32,6 @@ from pecan.baselines._common import (
     ProgressFn,
     TrajectoryCodec,
     check_labels,
-    check_positive,
     mlp,
     seeded,
     style_tensor,
@@ -63,14 +62,9 @@ class SegmaConfig(ConfigDict):
     n_restarts: int = 2  # initialisations trained; the lowest final training loss is kept (as PECAN)
 
     def validate(self) -> None:
-        check_positive("n_tasks", self.n_tasks)
-        check_positive("style_dim", self.style_dim)
-        check_positive("n_steps", self.n_steps)
-        check_positive("max_steps", self.max_steps)
-        if self.n_steps < 2:
-            raise ValueError(f"n_steps must be >= 2; got {self.n_steps}")
-        if self.lr <= 0 or self.cw_weight < 0 or self.ce_weight < 0:
-            raise ValueError("lr must be > 0 and the loss weights >= 0")
+        self.validate_common()
+        if self.cw_weight < 0 or self.ce_weight < 0:
+            raise ValueError("the loss weights must be >= 0")
 
 
 def initial_means(n_tasks: int, dim: int, radius: float) -> torch.Tensor:

@@ -69,3 +69,14 @@ def test_jointvae_bad_input_is_named(data, tmp_path) -> None:
     train_segma(x, np.zeros(len(x), int), SegmaConfig(2, 2, max_steps=50, min_steps=50)).save(path)
     with pytest.raises(ValueError, match="holds a 'segma' model"):
         JointVAEModel.load(path)
+
+
+def test_configs_name_a_bad_field() -> None:
+    from pecan.baselines.segma import SegmaConfig
+
+    with pytest.raises(ValueError, match="n_restarts must be an integer >= 1"):
+        jointvae_config(2, 2, "low", n_restarts=0).validate()
+    with pytest.raises(ValueError, match="n_steps must be >= 2"):
+        SegmaConfig(2, 2, n_steps=1).validate()
+    with pytest.raises(ValueError, match="lr must be > 0"):
+        SegmaConfig(2, 2, lr=0.0).validate()
