@@ -160,8 +160,8 @@ class SimulatedParticipant:
     def summary(self) -> dict[str, Any]:
         """Per method: targets, successes, mean real attempts (test blocks), and the attitude."""
         return {
-            m: {"targets": len(l.attempts), "successes": int(sum(l.successes)),
-                "mean_attempts": float(np.mean(l.attempts)) if l.attempts else None,
+            m: {"targets": len(log.attempts), "successes": int(sum(log.successes)),
+                "mean_attempts": float(np.mean(log.attempts)) if log.attempts else None,
                 "attitude": self.survey.attitudes.get(m)}
-            for m, l in self.logs.items()
+            for m, log in self.logs.items()
         }
