@@ -216,7 +216,8 @@ def report_markdown(df: pd.DataFrame, command: str | None = None) -> str:
     parts += [f"Mean ± SE over {n_runs} runs per method (env {', '.join(sorted(set(df['env'])))}).", ""]
     parts += [summary_markdown(df), "", "One-way ANOVA per metric:", "", anova_markdown(df), ""]
     parts += ["Significant Tukey HSD pairs (adjusted p < 0.05):", "", tukey_markdown(df), ""]
-    parts += ["The paper's directions:", "", directions_markdown(df), ""]
+    if check_directions(df):  # sweeps label methods "pecan (style_dim=3)": no paper pairs there
+        parts += ["The paper's directions:", "", directions_markdown(df), ""]
     return "\n".join(parts)
 
 
