@@ -39,8 +39,7 @@ def benchmark(
 ) -> None:
     """Train every method RUNS times, score each on the full trajectory set, append to a CSV.
 
-    Rerunning the same command resumes (finished runs are kept); other arguments on an existing
-    file are refused unless --force.
+    The same command again resumes; other arguments on an existing file need --force.
     """
     from study.benchmark.cli_support import run_from_cli
 
