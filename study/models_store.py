@@ -91,6 +91,19 @@ def _report(progress: Optional[Progress], lo: float, hi: float, message: str) ->
 
 
 # ---------------------------------------------------------------------------- driving
+def latent_box(model: Any, trajectories: np.ndarray, labels: np.ndarray) -> tuple[list[float], list[float]]:
+    """Per latent dimension, (min, max) of the style codes of the labelled demos (labels >= 0):
+    the box the interface's [-1, 1]^d is mapped onto (see `LoadedModel`)."""
+    labelled = np.asarray(labels) >= 0
+    if not labelled.any():
+        raise ValueError("no labelled demos to span the canonical space")
+    codes = np.asarray(model.encode_styles(np.asarray(trajectories)[labelled]), dtype=np.float64)
+    low, high = codes.min(axis=0), codes.max(axis=0)
+    flat = high - low < 1e-6  # a degenerate dimension: keep a small box around it
+    low, high = np.where(flat, low - 0.5, low), np.where(flat, high + 0.5, high)
+    return [float(x) for x in low], [float(x) for x in high]
+
+
 def ensure_driving_model(progress: Optional[Progress] = None, force: bool = False) -> Path:
     """Train and cache the driving PECAN model unless a valid cached one exists; returns its path."""
     from pecan import PecanConfig, train_pecan
@@ -139,8 +152,10 @@ def load_driving_resources(features: str = "linear") -> DrivingResources:
         model = load_model(path)
     ds = load_or_build_driving_dataset()
     tasks = tuple(ds.tasks)
+    low, high = latent_box(model, np.asarray(ds.states)[meta["training_indices"]], np.asarray(meta["labels"]))
     return DrivingResources(
-        models={"pecan": LoadedModel(model, {t: int(i) for t, i in meta["task_index"].items()})},
+        models={"pecan": LoadedModel(model, {t: int(i) for t, i in meta["task_index"].items()},
+                                     np.asarray(low), np.asarray(high))},
         measure=measure_style, dt=float(ds.dt),
         demo_styles=np.asarray(ds.commanded, dtype=np.float64)[meta["training_indices"]],
         pools={t: driving_pool(ds, t, features=features) for t in tasks},
@@ -208,6 +223,7 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
         model, index, used, err = _train_separating(train, trajs, ids, tasks, seed, tries)
         meta["task_index"][name], meta["seeds"][name] = index, used
         meta.setdefault("reconstruction_mse", {})[name] = err
+        meta.setdefault("latent_box", {})[name] = latent_box(model, trajs, np.asarray(ds.labels))
         paths[name] = d / f"{name}.pt"
         model.save(paths[name])
     (d / "meta.json").write_text(json.dumps(meta, indent=1))
@@ -218,9 +234,18 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
     return paths
 
 
+def _robot_model(d: Path, meta: dict[str, Any], method: str) -> LoadedModel:
+    """One cached robot model with its task map and latent box (models cached before the box was
+    recorded in meta.json decode the slider value as it is)."""
+    from pecan.methods import load_model
+
+    box = meta.get("latent_box", {}).get(method)
+    low, high = (np.asarray(box[0]), np.asarray(box[1])) if box else (None, None)
+    return LoadedModel(load_model(d / f"{method}.pt"), meta["task_index"][method], low, high)
+
+
 def load_robot_resources(code: str) -> RobotResources:
     """Participant `code`'s robot models (ValueError if not prepared), measure and backend."""
-    from pecan.methods import load_model
     from study.envs.robot import measure_style, style_range
     from study.envs.robot_backend import SimulatedRobotBackend
 
@@ -231,7 +256,7 @@ def load_robot_resources(code: str) -> RobotResources:
     styles = np.asarray(meta["styles_cm"], dtype=np.float64)
     ids = np.asarray(meta["task_ids"])
     return RobotResources(
-        models={m: LoadedModel(load_model(d / f"{m}.pt"), meta["task_index"][m]) for m in ROBOT_METHODS},
+        models={m: _robot_model(d, meta, m) for m in ROBOT_METHODS},
         measure=measure_style, backend=SimulatedRobotBackend(), style_range=style_range,
         demo_styles={t: styles[ids == k] for k, t in enumerate(meta["tasks"])},
     )

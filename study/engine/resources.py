@@ -14,19 +14,37 @@ import numpy as np
 
 @dataclass
 class LoadedModel:
-    """A trained style model plus the map from environment task name to its latent task id."""
+    """A trained style model plus the map from environment task name to its latent task id.
+
+    The participant's interface coordinate z (the square's or the slider's [-1, 1]^d) is mapped
+    linearly onto the box [latent_low, latent_high] of the model's latent style space before
+    decoding: the box spanned by the encoded *labelled extremes* of the training demos. Without
+    it a corner of the square decodes a point the model never saw (tanh codes of the extremes sit
+    well inside ±1, and SeGMA's latent is unbounded), which gave styles such as 174 km/h with a
+    212 ft gap. With no box (None) z is used as it is.
+    """
 
     model: Any  # pecan.interface.StyleModel: decode(z, task=None)
     task_index: dict[str, int]
+    latent_low: Optional[np.ndarray] = None  # (style_dim,)
+    latent_high: Optional[np.ndarray] = None  # (style_dim,)
+
+    def to_latent(self, z: np.ndarray) -> np.ndarray:
+        """Interface coordinate z in [-1, 1]^d -> the model's latent style."""
+        z = np.asarray(z, dtype=np.float64)
+        if self.latent_low is None or self.latent_high is None:
+            return z
+        low, high = np.asarray(self.latent_low, float), np.asarray(self.latent_high, float)
+        return low + (z + 1.0) * 0.5 * (high - low)
 
     def decode_all(self, z: np.ndarray, tasks: tuple[str, ...]) -> dict[str, np.ndarray]:
         """Decode style `z` once for every latent task; return {environment task: states}."""
-        decoded = np.asarray(self.model.decode(np.asarray(z, dtype=np.float64)))
+        decoded = np.asarray(self.model.decode(self.to_latent(z)))
         return {t: decoded[self.task_index[t]] for t in tasks}
 
     def decode_task(self, z: np.ndarray, task: str) -> np.ndarray:
         """Decode style `z` in one environment task."""
-        return np.asarray(self.model.decode(np.asarray(z, dtype=np.float64), task=self.task_index[task]))
+        return np.asarray(self.model.decode(self.to_latent(z), task=self.task_index[task]))
 
 
 @dataclass

@@ -340,3 +340,32 @@ def test_stale_driving_model_cache_is_retrained(tmp_path, monkeypatch) -> None:
     with pytest.raises(ValueError):  # the retrained file is still this fake one: the error surfaces
         ms.load_driving_resources()
     assert trained == [False, True]
+
+
+def test_interface_coordinate_maps_onto_the_latent_box_of_the_extremes() -> None:
+    """The square's corners decode the box spanned by the labelled extremes' codes, not ±1."""
+    import numpy as np
+
+    from study.engine.resources import LoadedModel
+    from study.models_store import latent_box
+
+    class _Model:
+        def encode_styles(self, trajs):
+            return np.asarray(trajs)[:, 0, :2]
+
+        def decode(self, z, task=None):
+            z = np.asarray(z, dtype=float)
+            out = np.stack([np.tile(z, (3, 1)), np.tile(z + 10.0, (3, 1))])
+            return out if task is None else out[task]
+
+    demos = np.array([[[-0.5, -0.4]], [[0.6, 0.7]], [[0.9, 0.9]], [[-0.2, 0.1]]]).repeat(3, axis=1)
+    low, high = latent_box(_Model(), demos, np.array([0, 3, -1, 1]))  # the unlabelled 0.9 is ignored
+    assert low == [-0.5, -0.4] and high == [0.6, 0.7]
+    loaded = LoadedModel(_Model(), {"a": 0, "b": 1}, np.array(low), np.array(high))
+    np.testing.assert_allclose(loaded.to_latent(np.array([-1.0, 1.0])), [-0.5, 0.7])
+    np.testing.assert_allclose(loaded.to_latent(np.array([0.0, 0.0])), [0.05, 0.15])
+    np.testing.assert_allclose(loaded.decode_task(np.array([1.0, -1.0]), "b")[0], [10.6, 9.6])
+    # no box: the coordinate is the latent itself
+    np.testing.assert_allclose(LoadedModel(_Model(), {"a": 0}).to_latent(np.array([1.0, -1.0])), [1.0, -1.0])
+    with pytest.raises(ValueError, match="no labelled demos"):
+        latent_box(_Model(), demos, np.array([-1, -1, -1, -1]))
