@@ -27,6 +27,13 @@ from study.engine.resources import DrivingResources, LoadedModel, RobotResources
 ROOT = Path(__file__).resolve().parents[1]
 DRIVING_SEED = 0  # seed of the driving training-set selection and of the PECAN training
 N_RANDOM_PER_TASK = 8  # user study: 8 extremes + 16 random demos (SPEC §4)
+# PecanConfig overrides of the driving study model. The library defaults (ReLU, 400 full-batch
+# steps) are tuned for the simulation benchmark's metrics on 16 demos; for the participants'
+# square, longer training with tanh gives a space simulated users navigate far better: follow-up
+# pilot, 8 simulated participants, seed 0 — defaults 8.97 attempts/target and 16 % success;
+# max_steps 3000: 4.50 and 81 %; tanh: 6.72 and 62 %; tanh + 3000 steps: 2.56 and 97 %
+# (paper: 2.1). Same method, losses and labels; training takes ~6 s, once (the model is cached).
+DRIVING_STUDY_CONFIG: dict[str, Any] = {"activation": "tanh", "max_steps": 3000}
 ROBOT_METHODS = ("pecan", "segma")
 Progress = Callable[[float, str], None]
 
@@ -104,20 +111,33 @@ def latent_box(model: Any, trajectories: np.ndarray, labels: np.ndarray) -> tupl
     return [float(x) for x in low], [float(x) for x in high]
 
 
+def cached_driving_model_is_current(path: Path) -> bool:
+    """Whether `path` and its sidecar exist and were trained with today's DRIVING_STUDY_CONFIG
+    (a model cached under other settings is retrained rather than silently reused)."""
+    if not (path.is_file() and _sidecar(path).is_file()):
+        return False
+    try:
+        meta = json.loads(_sidecar(path).read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(meta, dict) and meta.get("config_overrides") == DRIVING_STUDY_CONFIG
+
+
 def ensure_driving_model(progress: Optional[Progress] = None, force: bool = False) -> Path:
     """Train and cache the driving PECAN model unless a valid cached one exists; returns its path."""
     from pecan import PecanConfig, train_pecan
     from study.datasets.driving import load_or_build_driving_dataset, select_training_set
 
     path = driving_model_path()
-    if path.is_file() and _sidecar(path).is_file() and not force:
+    if not force and cached_driving_model_is_current(path):
         return path
     if progress:
         progress(0.0, "loading the driving data set")
     ds = load_or_build_driving_dataset()
     sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
     trajs = np.asarray(ds.states)[sel.indices]
-    model = train_pecan(trajs, sel.labels, PecanConfig(n_tasks=len(ds.tasks), style_dim=2), seed=DRIVING_SEED,
+    cfg = PecanConfig(n_tasks=len(ds.tasks), style_dim=2, **DRIVING_STUDY_CONFIG)
+    model = train_pecan(trajs, sel.labels, cfg, seed=DRIVING_SEED,
                         progress=_report(progress, 0.05, 0.95, "training PECAN on 24 driving demos"))
     task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -126,7 +146,7 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     os.replace(tmp, path)
     _sidecar(path).write_text(json.dumps({
         "training_indices": [int(i) for i in sel.indices], "labels": [int(x) for x in sel.labels],
-        "task_index": task_index, "seed": DRIVING_SEED,
+        "task_index": task_index, "seed": DRIVING_SEED, "config_overrides": DRIVING_STUDY_CONFIG,
     }, indent=1))
     if progress:
         progress(1.0, "driving model ready")

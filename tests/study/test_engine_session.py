@@ -369,3 +369,23 @@ def test_interface_coordinate_maps_onto_the_latent_box_of_the_extremes() -> None
     np.testing.assert_allclose(LoadedModel(_Model(), {"a": 0}).to_latent(np.array([1.0, -1.0])), [1.0, -1.0])
     with pytest.raises(ValueError, match="no labelled demos"):
         latent_box(_Model(), demos, np.array([-1, -1, -1, -1]))
+
+
+def test_cached_driving_model_is_retrained_when_its_settings_changed(tmp_path: Path) -> None:
+    """A driving model cached under other PecanConfig overrides (or none recorded) is not reused."""
+    import json
+
+    from study import models_store as ms
+
+    path = tmp_path / "driving_pecan.pt"
+    assert not ms.cached_driving_model_is_current(path)
+    path.write_bytes(b"weights")
+    sidecar = ms._sidecar(path)
+    sidecar.write_text(json.dumps({"task_index": {}}))  # cached before settings were recorded
+    assert not ms.cached_driving_model_is_current(path)
+    sidecar.write_text(json.dumps({"config_overrides": {"activation": "relu"}}))
+    assert not ms.cached_driving_model_is_current(path)
+    sidecar.write_text(json.dumps({"config_overrides": ms.DRIVING_STUDY_CONFIG}))
+    assert ms.cached_driving_model_is_current(path)
+    sidecar.write_text("{not json")
+    assert not ms.cached_driving_model_is_current(path)
