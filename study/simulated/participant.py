@@ -97,7 +97,8 @@ class SimulatedParticipant:
         shown = self._think("preview" if preview else "execute")
         key = f"{eng.participant_code}:{step.id}:{'p' if preview else 'x'}{t.previews if preview else t.real_attempts}"
         res = eng.slider(v, t.task, preview, action_key=key, shown_at=shown)
-        user.observe(t.target_id, t.task, v, res.outcomes[0].style[0], preview)
+        if res.outcomes:  # a refused motion (e.g. outside the joint limits) has no outcome to learn from
+            user.observe(t.target_id, t.task, v, res.outcomes[0].style[0], preview)
         self._ended(step, res.target_status, t.real_attempts + (0 if preview else 1))
 
     def _query(self, eng: SessionEngine, step: Step) -> None:

@@ -255,3 +255,32 @@ def test_robot_pilot_with_the_real_models(tmp_path: Path) -> None:
     assert result.failures == {}
     s = summarize(result.db_url, "robot", ["pecan", "segma"])
     assert all(1 <= s[m]["attempts"]["mean"] <= 3 for m in ("pecan", "segma"))
+
+
+def test_a_refused_robot_motion_does_not_stop_the_simulated_participant(tmp_path: Path) -> None:
+    """A backend that refuses some executions (as for a decoded path outside the joint limits):
+    the pilot still runs to the end, and the refused attempts are recorded with no outcome."""
+    res = fake_robot_resources()
+    real_backend = res.backend
+
+    class _RefusingBackend:
+        calls = 0
+
+        def execute(self, path, task):
+            type(self).calls += 1
+            if type(self).calls % 2 == 1:
+                raise ValueError("joint 3 outside its limits")
+            return real_backend.execute(path, task)
+
+    res.backend = _RefusingBackend()
+    url = f"sqlite:///{tmp_path / 'refused.sqlite'}"
+    result = run_pilot("robot", 1, 0, url, resources=lambda _p, _c: res)
+    assert not result.failures
+    from db.export import read_tables
+
+    tables = read_tables(url)
+    attempts, outcomes = tables["attempts"], tables["attempt_outcomes"]
+    refused = attempts[attempts["details"].astype(str).str.contains("refused")]
+    assert len(refused) >= 1
+    assert not set(refused["id"]) & set(outcomes["attempt_id"])
+    assert (tables["sessions"]["status"] == "completed").all()
