@@ -53,7 +53,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
                        "Preview (simulation)" if not last.is_real else "Executed on the robot", eng)
         if last.is_real:
             o = last.outcomes[0]
-            st.markdown(f"Measured distance from you: **{o.style[0]:.1f} cm** (target {t.style[0]:.1f} cm) — "
+            st.markdown(f"Closest the robot came to you: **{o.style[0]:.1f} cm** (target {t.style[0]:.1f} cm) — "
                         + results.within_text(o.within))
     executed = [a for a in t.history if a.is_real]
     if executed:

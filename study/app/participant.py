@@ -89,7 +89,7 @@ def header(eng: SessionEngine, step: Step) -> None:
             f"minimum distance to the other car **{t.style[1]:.0f} ft** (±{t.tolerance[1]:.0f})."
         )
     else:
-        st.markdown(f"**Target** in *{t.task.replace('_', ' ')}*: keep **{t.style[0]:.1f} cm** from you (±{t.tolerance[0]:.0f} cm).")
+        st.markdown(f"**Target** in *{t.task.replace('_', ' ')}*: the closest the robot comes to you should be **{t.style[0]:.1f} cm** (±{t.tolerance[0]:.0f} cm).")
     if t.limit is not None:
         st.caption(f"Attempts used: {t.real_attempts} of {t.limit}" + (f" · previews: {t.previews}" if t.preview_allowed else ""))
 

@@ -167,7 +167,7 @@ def test_double_click_on_execute_records_one_attempt(app_env) -> None:
     eng = at.session_state["engine"]
     eng.slider(0.0, t.task, False, action_key=f"s{eng.session_id}:t{t.target_id}:n0:execute")
     assert _count(app_env, m.Attempt) == 1
-    assert "Measured distance from you" in _texts(at)
+    assert "Closest the robot came to you" in _texts(at)
 
 
 def test_pour_coffee_preview_disabled(app_env) -> None:
