@@ -8,6 +8,7 @@ from typing import Any, Optional
 
 from sqlalchemy import select
 from sqlalchemy.engine import Engine
+from sqlalchemy.orm import selectinload
 
 from db import models as m
 from db.session import session_scope
@@ -131,7 +132,9 @@ def load_state(engine: Engine, session_id: int) -> SessionState:
             raise LookupError(f"session {session_id} no longer exists")
         events = s.scalars(select(m.Event.kind).where(m.Event.session_id == session_id)).all()
         blocks: dict[tuple[str, str], BlockState] = {}
-        for b in s.scalars(select(m.Block).where(m.Block.session_id == session_id)):
+        # one query per level (blocks, targets, attempts, outcomes) instead of one per row
+        eager = selectinload(m.Block.targets).selectinload(m.Target.attempts).selectinload(m.Attempt.outcomes)
+        for b in s.scalars(select(m.Block).where(m.Block.session_id == session_id).options(eager)):
             targets = tuple(
                 TargetState(
                     t.id, t.index, t.task, _styles(t.target_style_1, t.target_style_2),
