@@ -3,7 +3,10 @@
 Layout (a dict, loaded with `torch.load(weights_only=True)`, so no pickled code is executed):
   format: "pecan-model", format_version: int, method: str, config: PecanConfig.to_dict(),
   codec: TrajectoryCodec.to_dict() (normalisation, internal and original length, state dim),
-  n_label_classes: int, info: TrainingInfo.to_dict(), state_dict: the network's tensors.
+  n_label_classes: int, info: TrainingInfo.to_dict(), state_dict: the network's tensors,
+  standardizer: ClusterStandardizer.to_dict() or None (format version 2; version 1 files, written
+  before the style encoder's cluster standardisation existed, load with
+  style_normalization="pooled").
 Every way a file can fail to fit raises `CheckpointError` (a ValueError) naming the file.
 """
 
@@ -16,13 +19,15 @@ from typing import Any
 
 import torch
 
+from .clusters import ClusterStandardizer
 from .codec import TrajectoryCodec
 from .config import PecanConfig
 from .model import PecanModel, TrainingInfo
 from .network import PecanNet
 
 FORMAT = "pecan-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 
 
 class CheckpointError(ValueError):
@@ -62,6 +67,7 @@ def save_checkpoint(model: PecanModel, path: str | Path) -> None:
         "n_label_classes": model.n_label_classes,
         "n_encoder_inputs": None if model.net.input_projection is None else model.net.input_projection.shape[1],
         "info": model.info.to_dict(),
+        "standardizer": None if model.standardizer is None else model.standardizer.to_dict(),
         "state_dict": {k: v.detach().clone() for k, v in model.net.state_dict().items()},
     }
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -88,9 +94,10 @@ def read_payload(path: str | Path) -> dict[str, Any]:
         found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
         raise CheckpointError(f"{path}: not a PECAN checkpoint (format {found!r}, expected {FORMAT!r})")
     version = payload.get("format_version")
-    if version != FORMAT_VERSION:
+    if version not in READABLE_VERSIONS:
         raise CheckpointError(
-            f"{path}: checkpoint format version {version!r}; this code reads version {FORMAT_VERSION}"
+            f"{path}: checkpoint format version {version!r}; this code reads versions "
+            f"{', '.join(map(str, READABLE_VERSIONS))}"
         )
     missing = [k for k in ("config", "codec", "n_label_classes", "state_dict") if k not in payload]
     if missing:
@@ -102,8 +109,23 @@ def load_checkpoint(path: str | Path) -> PecanModel:
     """Rebuild a `PecanModel` from `path`; shape mismatches are listed in the error."""
     payload = read_payload(path)
     try:
-        config = PecanConfig.from_dict(dict(payload["config"]))
+        config_data = dict(payload["config"])
+        if payload["format_version"] == 1:  # written before cluster standardisation existed
+            config_data.setdefault("style_normalization", "pooled")
+        config = PecanConfig.from_dict(config_data)
         codec = TrajectoryCodec.from_dict(payload["codec"])
+        stored_std = payload.get("standardizer")
+        standardizer = None if stored_std is None else ClusterStandardizer.from_dict(stored_std)
+        if (standardizer is None) != (config.style_normalization == "pooled"):
+            raise ValueError(
+                f"style_normalization={config.style_normalization!r} but the cluster "
+                f"statistics are {'missing' if standardizer is None else 'present'}"
+            )
+        if standardizer is not None and standardizer.centroids.shape[1] != codec.n_features:
+            raise ValueError(
+                f"cluster statistics have {standardizer.centroids.shape[1]} features; the "
+                f"normaliser has {codec.n_features}"
+            )
         n_classes = int(payload["n_label_classes"])
         n_in = payload.get("n_encoder_inputs")
         n_in = None if n_in is None else int(n_in)
@@ -127,4 +149,7 @@ def load_checkpoint(path: str | Path) -> PecanModel:
     net.load_state_dict(stored)
     info_data = payload.get("info") or {}
     info = TrainingInfo(**{k: v for k, v in info_data.items() if k in TrainingInfo.__dataclass_fields__})
-    return PecanModel(net, config, codec, n_classes, method=str(payload.get("method", "pecan")), info=info)
+    return PecanModel(
+        net, config, codec, n_classes, method=str(payload.get("method", "pecan")), info=info,
+        standardizer=standardizer,
+    )

@@ -3,8 +3,8 @@
 Defaults follow the reference (SPEC §2: 30 resampled steps, encoders in->64->16->out, decoder
 (|T|+d)->16->64->out, Gumbel temperature 1, equal loss weights) except where measurement showed a
 cheaper or more robust choice (full-batch Adam with a plateau LR schedule and early stopping instead
-of 6000 epochs at batch 8; per-dimension input normalisation; restarts picking the lowest training
-loss). See docs/pecan.md for the measurements behind the defaults.
+of 6000 epochs at batch 8; per-step input normalisation; the style encoder's input standardised
+within unsupervised task clusters; restarts picking the lowest training loss). See docs/pecan.md for the measurements behind the defaults.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ CLASSIFIER_INITS = ("corners", "zero", "random")
 REPRESENTATIONS = ("states", "deltas")
 NORMALIZATIONS = ("step", "dim")
 ENCODER_INPUTS = ("whitened", "features")
+STYLE_NORMALIZATIONS = ("cluster", "pooled")
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,12 @@ class PecanConfig:
         so a style that changes few states by little (the highway gap) is as visible to the
         encoders as the task or the speed; "features" feeds them the normalised features. The
         decoder always reconstructs the normalised features.
+      style_normalization: what the style encoder sees. "cluster" (default): each trajectory's
+        features standardised again with the per-step statistics of its k-means group (k =
+        n_tasks, fitted on the training set without task labels; `pecan.clusters`), so the
+        variation within a task is on a unit scale however far apart the tasks lie; "pooled":
+        the same features as the task encoder (the codec's statistics pooled over all tasks).
+        The task encoder and the decoder always use the pooled features.
       encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
       activation: hidden activation, one of "tanh", "relu", "elu".
       classifier_init: "corners" starts class c's classifier weights at the c-th corner of
@@ -70,6 +77,7 @@ class PecanConfig:
     normalization: str = "step"
     encoder_input: str = "features"
     whitening_eps: float = 1e-2
+    style_normalization: str = "cluster"
     encoder_hidden: tuple[int, ...] = (64, 16)
     decoder_hidden: tuple[int, ...] = (16, 64)
     activation: str = "relu"
@@ -82,7 +90,7 @@ class PecanConfig:
     n_label_classes: int | None = None
     lr: float = 3e-3
     batch_size: int | None = None
-    max_steps: int = 400
+    max_steps: int = 1500
     patience: int = 100
     tolerance: float = 1e-3
     lr_decay: float = 0.3
@@ -105,6 +113,12 @@ class PecanConfig:
             raise ValueError(f"normalization must be one of {NORMALIZATIONS}; got {self.normalization!r}")
         if self.encoder_input not in ENCODER_INPUTS:
             raise ValueError(f"encoder_input must be one of {ENCODER_INPUTS}; got {self.encoder_input!r}")
+        if self.style_normalization not in STYLE_NORMALIZATIONS:
+            raise ValueError(
+                f"style_normalization must be one of {STYLE_NORMALIZATIONS}; got {self.style_normalization!r}"
+            )
+        if self.encoder_input == "whitened" and self.style_normalization != "pooled":
+            raise ValueError('encoder_input="whitened" needs style_normalization="pooled"')
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}; got {self.activation!r}")
         if self.classifier_init not in CLASSIFIER_INITS:

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .clusters import ClusterStandardizer
 from .codec import TrajectoryCodec
 from .config import PecanConfig
 from .network import PecanNet
@@ -54,7 +55,9 @@ class PecanModel:
     """Task encoder, style encoder and decoder of a trained PECAN model (see docs/pecan.md).
 
     Attributes: `n_tasks`, `style_dim`, `n_label_classes`, `config`, `codec`, `method` (a name for
-    checkpoints and reports: "pecan", "ours-l", ...), `info` (a `TrainingInfo`).
+    checkpoints and reports: "pecan", "ours-l", ...), `info` (a `TrainingInfo`), `standardizer`
+    (the style encoder's per-cluster standardisation, a `ClusterStandardizer`; None when the
+    style encoder sees the pooled features).
     """
 
     def __init__(
@@ -65,6 +68,7 @@ class PecanModel:
         n_label_classes: int,
         method: str = "pecan",
         info: TrainingInfo | None = None,
+        standardizer: ClusterStandardizer | None = None,
     ) -> None:
         self.net = net.eval()
         self.config = config
@@ -72,12 +76,19 @@ class PecanModel:
         self.n_label_classes = int(n_label_classes)
         self.method = method
         self.info = info or TrainingInfo()
+        self.standardizer = standardizer
         self.n_tasks = config.n_tasks
         self.style_dim = config.style_dim
 
     # ---- encoding -------------------------------------------------------------------------
     def _features(self, trajectories: object) -> torch.Tensor:
         return torch.from_numpy(self.codec.features(trajectories))
+
+    def _style_input(self, feats: torch.Tensor) -> torch.Tensor:
+        """The style encoder's input for codec features (per-cluster standardised if fitted)."""
+        if self.standardizer is None:
+            return feats
+        return torch.from_numpy(self.standardizer.transform(feats.numpy()))
 
     def encode_tasks(self, trajectories: object) -> np.ndarray:
         """(N, T, D) states (or a list of (T_i, D)) -> (N,) int latent task ids (argmax, no noise)."""
@@ -87,7 +98,7 @@ class PecanModel:
     def encode_styles(self, trajectories: object) -> np.ndarray:
         """(N, T, D) states -> (N, style_dim) float64 latent styles in [-1, 1]."""
         with one_thread():
-            return self.net.style(self._features(trajectories)).double().numpy()
+            return self.net.style(self._style_input(self._features(trajectories))).double().numpy()
 
     def classify_styles(self, z: np.ndarray) -> np.ndarray:
         """(N, style_dim) styles -> (N, n_label_classes) label-class probabilities."""
@@ -139,7 +150,7 @@ class PecanModel:
         """Encode then decode each trajectory in its own latent task: (N, T, D) in input units."""
         feats = self._features(trajectories)
         with one_thread():
-            out = self.net.decode(self.net.task_onehot(feats), self.net.style(feats))
+            out = self.net.decode(self.net.task_onehot(feats), self.net.style(self._style_input(feats)))
         return self.codec.states(out.numpy())
 
     # ---- checkpoints ----------------------------------------------------------------------

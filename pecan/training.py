@@ -7,7 +7,8 @@ final training loss (measured deterministically, argmax task latent) is returned
 
 What the seed controls: one integer `seed` determines, through a `numpy.random.SeedSequence`, one
 `torch.Generator` per restart, which draws that restart's weight initialisation, every Gumbel noise
-sample and the minibatch order. Torch's and numpy's global RNGs are neither used nor changed. Same
+sample and the minibatch order; the seed itself also draws the k-means++ initialisations of the
+style encoder's cluster standardisation (`pecan.clusters`). Torch's and numpy's global RNGs are neither used nor changed. Same
 data, config and seed give identical weights on the same CPU build.
 """
 
@@ -21,6 +22,7 @@ import numpy as np
 import torch
 
 from .checkpoint import build_net
+from .clusters import ClusterStandardizer
 from .codec import TrajectoryCodec
 from .config import PecanConfig
 from .model import PecanModel, TrainingInfo
@@ -84,13 +86,15 @@ def check_labels(labels: object, n: int, cfg: PecanConfig) -> tuple[np.ndarray, 
 def _loss_terms(
     net: PecanNet,
     x: torch.Tensor,
+    x_style: torch.Tensor,
     lab_idx: torch.Tensor,
     lab_y: torch.Tensor,
     cfg: PecanConfig,
     generator: torch.Generator | None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(reconstruction MSE, label CE) on features x; Gumbel sample if a generator is given."""
-    z_style = net.style(x)
+    """(reconstruction MSE, label CE) on features x (style encoder input x_style); Gumbel sample
+    if a generator is given."""
+    z_style = net.style(x_style)
     if generator is None:
         z_task = net.task_onehot(x)
     else:
@@ -106,6 +110,7 @@ def _loss_terms(
 def _fit_restart(
     net: PecanNet,
     x: torch.Tensor,
+    x_style: torch.Tensor,
     labels: torch.Tensor,
     cfg: PecanConfig,
     generator: torch.Generator,
@@ -127,10 +132,10 @@ def _fit_restart(
         total = 0.0
         for rows in batches:
             if len(batches) == 1:  # full batch: one forward pass gives both terms
-                recon, ce = _loss_terms(net, x, all_idx, labels[all_idx], cfg, generator)
+                recon, ce = _loss_terms(net, x, x_style, all_idx, labels[all_idx], cfg, generator)
             else:  # minibatch: the CE term sees every labeled trajectory (as the reference does)
-                recon, _ = _loss_terms(net, x[rows], all_idx[:0], labels[:0], cfg, generator)
-                _, ce = _loss_terms(net, x[all_idx], lab_rows, labels[all_idx], cfg, None)
+                recon, _ = _loss_terms(net, x[rows], x_style[rows], all_idx[:0], labels[:0], cfg, generator)
+                _, ce = _loss_terms(net, x[all_idx], x_style[all_idx], lab_rows, labels[all_idx], cfg, None)
             loss = cfg.recon_weight * recon + cfg.ce_weight * ce
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -174,12 +179,18 @@ def train_pecan(
         raise ValueError(f"seed must be a non-negative int; got {seed!r}")
     started = time.perf_counter()
     codec = TrajectoryCodec.fit(trajectories, cfg.seq_len, cfg.representation, cfg.normalization)
-    x = torch.from_numpy(codec.features(trajectories))
+    feats = codec.features(trajectories)
+    x = torch.from_numpy(feats)
     n = x.shape[0]
     if n < cfg.n_tasks:
         warnings.warn(f"{n} trajectories for n_tasks={cfg.n_tasks}: some tasks cannot be seen", stacklevel=2)
     y_np, n_classes = check_labels(labels, n, cfg)
     y = torch.from_numpy(y_np)
+
+    standardizer = None
+    if cfg.style_normalization == "cluster":
+        standardizer = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
+    x_style = x if standardizer is None else torch.from_numpy(standardizer.transform(feats))
 
     proj = whitening_projection(x.numpy(), cfg.whitening_eps) if cfg.encoder_input == "whitened" and n > 1 else None
     total_steps = cfg.n_restarts * cfg.max_steps
@@ -205,9 +216,9 @@ def train_pecan(
                 if progress is not None and counter["step"] % every == 0:
                     progress(counter["step"], total_steps, loss)
 
-            steps = _fit_restart(net, x, y, cfg, gen, report)
+            steps = _fit_restart(net, x, x_style, y, cfg, gen, report)
             with torch.no_grad():
-                recon, ce = _loss_terms(net, x, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None)
+                recon, ce = _loss_terms(net, x, x_style, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None)
             loss = float(cfg.recon_weight * recon + cfg.ce_weight * ce)
             restart_losses.append(loss)
             if not np.isfinite(loss):
@@ -229,4 +240,4 @@ def train_pecan(
         restart_losses=restart_losses,
         seconds=time.perf_counter() - started,
     )
-    return PecanModel(best_net, cfg, codec, n_classes, method=method, info=info)
+    return PecanModel(best_net, cfg, codec, n_classes, method=method, info=info, standardizer=standardizer)

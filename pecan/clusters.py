@@ -1,0 +1,164 @@
+"""`ClusterStandardizer`: the style encoder's view of a trajectory, standardised within its cluster.
+
+Why: tasks can differ by far more than styles do. In the driving data the highway gap moves a
+few late positions by at most 6 m, while the per-step spread pooled over both tasks is ~225 m
+(one task drives along x, the other along y). Standardised with pooled statistics the highway
+gap is ~0.03 standard deviations: the style encoder cannot tell it from the speed's nonlinear
+traces, and intermediate highway gaps land anywhere between the labelled corners.
+
+What: k-means (k = the number of tasks, no task labels) on the training set's codec features
+groups the demonstrations. The style encoder sees a trajectory minus the mean trajectory of its
+nearest group, divided per state dimension by that group's root-mean-square deviation from its
+mean trajectory (over the group's trajectories and steps). Whatever a task's offset, the
+variation *within* it (the style) is then on a unit scale. One scale per dimension rather than
+per step keeps steps where a task's demonstrations barely differ (the shared start) from being
+blown up to the same weight as the steps where the style shows. A dimension a group never moves
+(the highway's y) gets a floor of 1 % of that dimension's pooled RMS deviation and stays ~0.
+
+The task encoder and the decoder keep the codec's pooled features, so the losses and the decoded
+trajectories are PECAN's own; only the style encoder's input changes
+(`PecanConfig.style_normalization`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.cluster.vq import kmeans2
+
+_FLOOR_FRACTION = 0.01
+_N_INIT = 10
+_MIN_MEMBERS = 2
+
+
+@dataclass(frozen=True)
+class ClusterStandardizer:
+    """Nearest-centroid groups in feature space, each with its own mean trajectory and scale.
+
+    centroids (the groups' mean trajectories) and scale (the divisors): (k, F) arrays in the
+    codec's feature space (F = seq_len * state_dim).
+    """
+
+    centroids: np.ndarray
+    scale: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("centroids", "scale"):
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            if arr.ndim != 2 or arr.shape != np.shape(self.centroids):
+                raise ValueError(f"cluster {name} has shape {arr.shape}, expected {np.shape(self.centroids)}")
+            object.__setattr__(self, name, arr)
+        if not (np.all(np.isfinite(self.centroids)) and np.all(self.scale > 0)):
+            raise ValueError("cluster statistics must be finite with scale > 0")
+
+    @property
+    def n_clusters(self) -> int:
+        return int(self.centroids.shape[0])
+
+    @classmethod
+    def fit(
+        cls, features: np.ndarray, n_clusters: int, feature_scale: np.ndarray, seed: int
+    ) -> "ClusterStandardizer":
+        """Cluster (N, F) training features into `n_clusters` groups and fit each group's statistics.
+
+        feature_scale: the codec's (L, D) std, which turns features back into state units (the
+        scales are per state dimension, see the module docstring). seed: draws the k-means++
+        initialisations (10 of them; the one with the lowest within-cluster sum of squares is
+        kept). When a group would hold fewer than 2 trajectories, or there are fewer than
+        2 * n_clusters trajectories, one group (pooled statistics) is used and a warning says so.
+        """
+        feats = np.asarray(features, dtype=np.float64)
+        k = int(n_clusters)
+        labels = np.zeros(len(feats), dtype=int)
+        if k > 1 and len(feats) >= _MIN_MEMBERS * k:
+            found = _best_kmeans(feats, k, np.random.default_rng(seed))
+            if found is None:
+                warnings.warn(
+                    f"k-means found no {k} groups of >= {_MIN_MEMBERS} trajectories; the style "
+                    "encoder's input is standardised with pooled statistics",
+                    stacklevel=3,
+                )
+            else:
+                labels = found
+        elif k > 1 and len(feats) >= k:  # fewer than k: the trainer already warns
+            warnings.warn(
+                f"{len(feats)} trajectories are too few to find {k} task groups; the style "
+                "encoder's input is standardised with pooled statistics",
+                stacklevel=3,
+            )
+        groups = range(labels.max() + 1)
+        centroids = np.stack([feats[labels == g].mean(axis=0) for g in groups])
+        scale = _group_scales(feats, labels, centroids, feature_scale)
+        return cls(centroids=centroids, scale=scale)
+
+    def assign(self, features: np.ndarray) -> np.ndarray:
+        """(N, F) features -> (N,) index of the nearest centroid (Euclidean)."""
+        feats = np.asarray(features, dtype=np.float64)
+        d2 = ((feats[:, None, :] - self.centroids[None, :, :]) ** 2).sum(axis=2)
+        return d2.argmin(axis=1)
+
+    def transform(self, features: np.ndarray) -> np.ndarray:
+        """(N, F) features -> (N, F) float32: each row minus its cluster's mean, divided by its scale."""
+        feats = np.asarray(features, dtype=np.float64)
+        if feats.ndim != 2 or feats.shape[1] != self.centroids.shape[1]:
+            raise ValueError(f"features must have shape (N, {self.centroids.shape[1]}); got {feats.shape}")
+        group = self.assign(feats)
+        return ((feats - self.centroids[group]) / self.scale[group]).astype(np.float32)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"centroids": self.centroids.tolist(), "scale": self.scale.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "ClusterStandardizer":
+        return cls(
+            centroids=np.asarray(data["centroids"], dtype=np.float64),
+            scale=np.asarray(data["scale"], dtype=np.float64),
+        )
+
+
+def _best_kmeans(feats: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray | None:
+    """Labels of the k-means++ run (of `_N_INIT`) with the lowest inertia whose groups all hold at
+    least `_MIN_MEMBERS` trajectories; None when no run qualifies."""
+    best, best_inertia = None, np.inf
+    for _ in range(_N_INIT):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # scipy warns about empty clusters; they are rejected below
+            centroids, labels = kmeans2(feats, k, iter=50, minit="++", rng=rng)
+        counts = np.bincount(labels, minlength=k)
+        if counts.min() < _MIN_MEMBERS:
+            continue
+        inertia = float(((feats - centroids[labels]) ** 2).sum())
+        if inertia < best_inertia - 1e-9:
+            best, best_inertia = labels, inertia
+    if best is None:
+        return None
+    # Number the groups by their first member so the labelling does not depend on the init.
+    order = np.unique(best, return_index=True)[1]
+    relabel = np.empty(k, dtype=int)
+    relabel[best[np.sort(order)]] = np.arange(k)
+    return relabel[best]
+
+
+def _group_scales(
+    feats: np.ndarray, labels: np.ndarray, centroids: np.ndarray, feature_scale: np.ndarray
+) -> np.ndarray:
+    """(k, F) divisor per group and feature: the group's RMS deviation from its mean trajectory
+    per state dimension (in state units, floored), expressed in feature units."""
+    codec_scale = np.asarray(feature_scale, dtype=np.float64)
+    if codec_scale.size != feats.shape[1]:
+        raise ValueError(f"feature_scale has {codec_scale.size} entries; the features have {feats.shape[1]}")
+    steps, dims = codec_scale.shape
+
+    def rms_per_dim(deviations: np.ndarray) -> np.ndarray:
+        in_state_units = deviations.reshape(-1, steps, dims) * codec_scale
+        return np.sqrt(np.mean(in_state_units**2, axis=(0, 1)))
+
+    floor = np.maximum(_FLOOR_FRACTION * rms_per_dim(feats - feats.mean(axis=0)), 1e-8)
+    rows = []
+    for g, centroid in enumerate(centroids):
+        rms = np.maximum(rms_per_dim(feats[labels == g] - centroid), floor)
+        rows.append((rms[None, :] / codec_scale).reshape(-1))
+    return np.stack(rows)
