@@ -12,8 +12,10 @@ nearest group, divided per state dimension by that group's root-mean-square devi
 mean trajectory (over the group's trajectories and steps). Whatever a task's offset, the
 variation *within* it (the style) is then on a unit scale. One scale per dimension rather than
 per step keeps steps where a task's demonstrations barely differ (the shared start) from being
-blown up to the same weight as the steps where the style shows. A dimension a group never moves
-(the highway's y) gets a floor of 1 % of that dimension's pooled RMS deviation and stays ~0.
+blown up to the same weight as the steps where the style shows. A group's scale is floored at
+1 % of its dimension's RMS deviation within all groups (and at 1e-4 of the dimension's RMS
+deviation over everything), so a dimension a group never moves (the highway's y) stays ~0
+instead of turning noise into signal.
 
 The task encoder and the decoder keep the codec's pooled features, so the losses and the decoded
 trajectories are PECAN's own; only the style encoder's input changes
@@ -30,6 +32,7 @@ import numpy as np
 from scipy.cluster.vq import kmeans2
 
 _FLOOR_FRACTION = 0.01
+_ABS_FLOOR_FRACTION = 1e-4
 _N_INIT = 10
 _MIN_MEMBERS = 2
 
@@ -146,7 +149,7 @@ def _group_scales(
     feats: np.ndarray, labels: np.ndarray, centroids: np.ndarray, feature_scale: np.ndarray
 ) -> np.ndarray:
     """(k, F) divisor per group and feature: the group's RMS deviation from its mean trajectory
-    per state dimension (in state units, floored), expressed in feature units."""
+    per state dimension (in state units, floored as the module docstring says), in feature units."""
     codec_scale = np.asarray(feature_scale, dtype=np.float64)
     if codec_scale.size != feats.shape[1]:
         raise ValueError(f"feature_scale has {codec_scale.size} entries; the features have {feats.shape[1]}")
@@ -156,7 +159,12 @@ def _group_scales(
         in_state_units = deviations.reshape(-1, steps, dims) * codec_scale
         return np.sqrt(np.mean(in_state_units**2, axis=(0, 1)))
 
-    floor = np.maximum(_FLOOR_FRACTION * rms_per_dim(feats - feats.mean(axis=0)), 1e-8)
+    within = np.concatenate([feats[labels == g] - centroid for g, centroid in enumerate(centroids)])
+    floor = np.maximum.reduce([
+        _FLOOR_FRACTION * rms_per_dim(within),
+        _ABS_FLOOR_FRACTION * rms_per_dim(feats - feats.mean(axis=0)),
+        np.full(dims, 1e-8),
+    ])
     rows = []
     for g, centroid in enumerate(centroids):
         rms = np.maximum(rms_per_dim(feats[labels == g] - centroid), floor)

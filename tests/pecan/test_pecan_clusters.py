@@ -1,0 +1,169 @@
+"""The style encoder's per-cluster standardisation (`pecan.clusters`) and its place in the model."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from pecan import CheckpointError, PecanConfig, PecanModel, train_pecan
+from pecan.clusters import ClusterStandardizer
+from pecan.codec import TrajectoryCodec
+from pecan.synthetic import make_toy_dataset, select_toy_training_set
+
+QUICK = PecanConfig(n_tasks=2, style_dim=2, max_steps=5, n_restarts=1)
+
+
+def two_offset_tasks(rng: np.random.Generator, n_per_task: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3, 1) trajectories: task 0 near 0 m, task 1 near 1000 m; within each task a style
+    adds 0..1 m * step. Returns (trajectories, task ids)."""
+    styles = rng.uniform(0.0, 1.0, size=2 * n_per_task)
+    tasks = np.repeat([0, 1], n_per_task)
+    steps = np.arange(3.0)
+    trajs = 1000.0 * tasks[:, None] + styles[:, None] * steps[None, :]
+    return trajs[:, :, None], tasks
+
+
+def fit_on(trajs: np.ndarray, k: int, seed: int = 0) -> tuple[TrajectoryCodec, ClusterStandardizer]:
+    codec = TrajectoryCodec.fit(trajs, None, "states", "step")
+    return codec, ClusterStandardizer.fit(codec.features(trajs), k, codec.std, seed)
+
+
+def test_groups_are_the_tasks_and_each_is_centred_and_unit_scaled() -> None:
+    trajs, tasks = two_offset_tasks(np.random.default_rng(1))
+    codec, std = fit_on(trajs, 2)
+    groups = std.assign(codec.features(trajs))
+    assert std.n_clusters == 2
+    # one group per task (numbered by first member: task 0's trajectories come first)
+    np.testing.assert_array_equal(groups, tasks)
+    out = std.transform(codec.features(trajs)).astype(np.float64)
+    for g in (0, 1):
+        member = out[groups == g]
+        np.testing.assert_allclose(member.mean(axis=0), 0.0, atol=1e-5)
+        # one scale per state dimension: RMS over the group's trajectories and steps is 1
+        np.testing.assert_allclose(np.sqrt(np.mean(member**2)), 1.0, rtol=1e-5)
+    # pooled features: the within-task style is tiny next to the 1000 m task offset
+    pooled = codec.features(trajs)
+    assert np.abs(pooled[tasks == 0] - pooled[tasks == 0].mean(axis=0)).max() < 0.01
+    assert np.abs(out[tasks == 0]).max() > 0.5
+
+
+def test_hand_computed_scale_and_new_trajectories_go_to_the_nearest_group() -> None:
+    # task 0: styles 0 and 2 (deviations -1, +1 per step, times the step index); task 1 offset 100
+    base = np.array([[0.0, 0.0, 0.0], [0.0, 2.0, 4.0], [100.0, 100.0, 100.0], [100.0, 102.0, 104.0]])
+    trajs = base[:, :, None]
+    codec, std = fit_on(trajs, 2)
+    # group 0's mean trajectory is (0, 1, 2); deviations (0, -1, -2) and (0, 1, 2):
+    # RMS over 2 trajectories x 3 steps = sqrt((0 + 1 + 4) * 2 / 6) = sqrt(5/3) m
+    rms = np.sqrt(5.0 / 3.0)
+    new = np.array([[[0.0], [1.5], [3.0]], [[100.0], [101.0], [102.0]]])
+    out = std.transform(codec.features(new)).astype(np.float64).reshape(2, 3)
+    np.testing.assert_allclose(out[0], np.array([0.0, 0.5, 1.0]) / rms, atol=1e-5)
+    np.testing.assert_allclose(out[1], 0.0, atol=1e-5)
+
+
+def test_a_dimension_a_group_never_moves_stays_zero() -> None:
+    rng = np.random.default_rng(2)
+    trajs, tasks = two_offset_tasks(rng)
+    # second state dimension: constant 0 in task 0, varying in task 1
+    second = np.where(tasks[:, None] == 1, rng.normal(0, 5, size=(len(tasks), 3)), 0.0)
+    trajs = np.concatenate([trajs, second[:, :, None]], axis=2)
+    codec, std = fit_on(trajs, 2)
+    out = std.transform(codec.features(trajs)).reshape(len(trajs), 3, 2)
+    assert np.all(np.isfinite(out))
+    np.testing.assert_allclose(out[tasks == 0, :, 1], 0.0, atol=1e-4)
+
+
+def test_same_seed_same_groups_and_json_round_trip() -> None:
+    trajs, _ = two_offset_tasks(np.random.default_rng(3))
+    _, a = fit_on(trajs, 2, seed=5)
+    _, b = fit_on(trajs, 2, seed=5)
+    np.testing.assert_array_equal(a.centroids, b.centroids)
+    np.testing.assert_array_equal(a.scale, b.scale)
+    again = ClusterStandardizer.from_dict(a.to_dict())
+    np.testing.assert_array_equal(again.centroids, a.centroids)
+    np.testing.assert_array_equal(again.scale, a.scale)
+
+
+def test_too_few_trajectories_fall_back_to_one_group_with_a_warning() -> None:
+    trajs, _ = two_offset_tasks(np.random.default_rng(4), n_per_task=1)
+    with pytest.warns(UserWarning, match="too few to find 2 task groups"):
+        _, std = fit_on(trajs, 2)
+    assert std.n_clusters == 1
+    # one requested group: no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert fit_on(trajs, 1)[1].n_clusters == 1
+
+
+def test_bad_statistics_and_feature_width_are_refused() -> None:
+    with pytest.raises(ValueError, match="scale > 0"):
+        ClusterStandardizer(centroids=np.zeros((2, 3)), scale=np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="cluster scale has shape"):
+        ClusterStandardizer(centroids=np.zeros((2, 3)), scale=np.ones((2, 4)))
+    std = ClusterStandardizer(centroids=np.zeros((1, 3)), scale=np.ones((1, 3)))
+    with pytest.raises(ValueError, match=r"features must have shape \(N, 3\)"):
+        std.transform(np.zeros((2, 4)))
+
+
+def test_config_names_bad_style_normalization() -> None:
+    with pytest.raises(ValueError, match="style_normalization must be one of"):
+        PecanConfig(n_tasks=2, style_dim=2, style_normalization="task")
+    with pytest.raises(ValueError, match='encoder_input="whitened" needs style_normalization="pooled"'):
+        PecanConfig(n_tasks=2, style_dim=2, encoder_input="whitened")
+
+
+@pytest.fixture(scope="module")
+def toy_data():
+    ds = make_toy_dataset(n_per_axis=3, length=12)
+    idx, labels = select_toy_training_set(ds, seed=0, n_random_per_task=2)
+    return ds.states[idx], labels
+
+
+def test_model_encodes_styles_through_the_standardizer(toy_data) -> None:
+    trajs, labels = toy_data
+    clustered = train_pecan(trajs, labels, QUICK, seed=0)
+    pooled = train_pecan(trajs, labels, QUICK.replace(style_normalization="pooled"), seed=0)
+    assert clustered.standardizer is not None and clustered.standardizer.n_clusters == 2
+    assert pooled.standardizer is None
+    feats = torch.from_numpy(clustered.codec.features(trajs))
+    expected = clustered.net.style(torch.from_numpy(clustered.standardizer.transform(feats.numpy())))
+    np.testing.assert_allclose(clustered.encode_styles(trajs), expected.detach().double().numpy(), atol=1e-6)
+    # the same weights fed pooled features would give other codes: the standardiser is used
+    assert not np.allclose(clustered.encode_styles(trajs), clustered.net.style(feats).detach().numpy(), atol=1e-3)
+
+
+def test_checkpoint_keeps_the_standardizer_and_reads_format_1(tmp_path, toy_data) -> None:
+    trajs, labels = toy_data
+    model = train_pecan(trajs, labels, QUICK, seed=0)
+    path = tmp_path / "model.pt"
+    model.save(path)
+    loaded = PecanModel.load(path)
+    np.testing.assert_array_equal(loaded.encode_styles(trajs), model.encode_styles(trajs))
+    np.testing.assert_array_equal(loaded.standardizer.scale, model.standardizer.scale)
+
+    payload = torch.load(path, weights_only=True)
+    missing = tmp_path / "missing.pt"
+    torch.save({**payload, "standardizer": None}, missing)
+    with pytest.raises(CheckpointError, match="missing.pt: .*cluster statistics are missing"):
+        PecanModel.load(missing)
+    wide = tmp_path / "wide.pt"
+    stats = model.standardizer.to_dict()
+    stats = {key: [row + [1.0] for row in rows] for key, rows in stats.items()}
+    torch.save({**payload, "standardizer": stats}, wide)
+    with pytest.raises(CheckpointError, match="wide.pt: .*cluster statistics have 61 features; the normaliser has 60"):
+        PecanModel.load(wide)
+
+    # a format-1 file (written before the standardiser existed) loads as a pooled model
+    old_model = train_pecan(trajs, labels, QUICK.replace(style_normalization="pooled"), seed=0)
+    old_model.save(path)
+    payload = torch.load(path, weights_only=True)
+    config = {k: v for k, v in payload["config"].items() if k != "style_normalization"}
+    v1 = {k: v for k, v in payload.items() if k != "standardizer"}
+    old = tmp_path / "old.pt"
+    torch.save({**v1, "format_version": 1, "config": config}, old)
+    reread = PecanModel.load(old)
+    assert reread.config.style_normalization == "pooled" and reread.standardizer is None
+    np.testing.assert_array_equal(reread.encode_styles(trajs), old_model.encode_styles(trajs))
