@@ -27,13 +27,15 @@ from study.engine.resources import DrivingResources, LoadedModel, RobotResources
 ROOT = Path(__file__).resolve().parents[1]
 DRIVING_SEED = 0  # seed of the driving training-set selection and of the PECAN training
 N_RANDOM_PER_TASK = 8  # user study: 8 extremes + 16 random demos (SPEC §4)
-# PecanConfig overrides of the driving study model. The library defaults (ReLU, 400 full-batch
-# steps) are tuned for the simulation benchmark's metrics on 16 demos; for the participants'
-# square, longer training with tanh gives a space simulated users navigate far better: follow-up
-# pilot, 8 simulated participants, seed 0 — defaults 8.97 attempts/target and 16 % success;
-# max_steps 3000: 4.50 and 81 %; tanh: 6.72 and 62 %; tanh + 3000 steps: 2.56 and 97 %
-# (paper: 2.1). Same method, losses and labels; training takes ~6 s, once (the model is cached).
-DRIVING_STUDY_CONFIG: dict[str, Any] = {"activation": "tanh", "max_steps": 3000}
+# PecanConfig overrides of the driving study model. The library defaults are tuned for the
+# simulation benchmark's metrics on 16 demos; for the participants' square, tanh, 3000 steps and
+# the pooled style input give a space simulated users navigate far better. Follow-up pilot, 20
+# simulated participants, seed 0, attempts per target and success rate: library defaults
+# (ReLU, 1500 steps, cluster-standardised style input) 4.90 and 64 %; + 3000 steps 4.96 and 68 %;
+# + tanh 4.33 and 75 %; + tanh, 3000 steps 3.99 and 70 %; + tanh, 3000 steps, pooled style
+# input 3.09 and 93 % (paper: 2.1). Same method, losses and labels; training takes ~6 s, once
+# (the model is cached and retrained whenever this full config changes).
+DRIVING_STUDY_CONFIG: dict[str, Any] = {"activation": "tanh", "max_steps": 3000, "style_normalization": "pooled"}
 ROBOT_METHODS = ("pecan", "segma")
 Progress = Callable[[float, str], None]
 
@@ -111,21 +113,30 @@ def latent_box(model: Any, trajectories: np.ndarray, labels: np.ndarray) -> tupl
     return [float(x) for x in low], [float(x) for x in high]
 
 
+def driving_study_config(n_tasks: int) -> Any:
+    """The full PecanConfig of the driving study model: the library defaults + DRIVING_STUDY_CONFIG."""
+    from pecan import PecanConfig
+
+    return PecanConfig(n_tasks=n_tasks, style_dim=2, **DRIVING_STUDY_CONFIG)
+
+
 def cached_driving_model_is_current(path: Path) -> bool:
-    """Whether `path` and its sidecar exist and were trained with today's DRIVING_STUDY_CONFIG
-    (a model cached under other settings is retrained rather than silently reused)."""
+    """Whether `path` and its sidecar exist and were trained with today's full driving study config
+    (DRIVING_STUDY_CONFIG over today's library defaults): a model cached under other settings, or
+    before a library default changed, is retrained rather than silently reused."""
     if not (path.is_file() and _sidecar(path).is_file()):
         return False
     try:
         meta = json.loads(_sidecar(path).read_text())
-    except (OSError, ValueError):
+        stored = meta["config"]
+        return stored == driving_study_config(int(stored["n_tasks"])).to_dict()
+    except (OSError, ValueError, KeyError, TypeError):
         return False
-    return isinstance(meta, dict) and meta.get("config_overrides") == DRIVING_STUDY_CONFIG
 
 
 def ensure_driving_model(progress: Optional[Progress] = None, force: bool = False) -> Path:
     """Train and cache the driving PECAN model unless a valid cached one exists; returns its path."""
-    from pecan import PecanConfig, train_pecan
+    from pecan import train_pecan
     from study.datasets.driving import load_or_build_driving_dataset, select_training_set
 
     path = driving_model_path()
@@ -136,7 +147,7 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     ds = load_or_build_driving_dataset()
     sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
     trajs = np.asarray(ds.states)[sel.indices]
-    cfg = PecanConfig(n_tasks=len(ds.tasks), style_dim=2, **DRIVING_STUDY_CONFIG)
+    cfg = driving_study_config(len(ds.tasks))
     model = train_pecan(trajs, sel.labels, cfg, seed=DRIVING_SEED,
                         progress=_report(progress, 0.05, 0.95, "training PECAN on 24 driving demos"))
     task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
@@ -147,6 +158,7 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     _sidecar(path).write_text(json.dumps({
         "training_indices": [int(i) for i in sel.indices], "labels": [int(x) for x in sel.labels],
         "task_index": task_index, "seed": DRIVING_SEED, "config_overrides": DRIVING_STUDY_CONFIG,
+        "config": cfg.to_dict(),
     }, indent=1))
     if progress:
         progress(1.0, "driving model ready")

@@ -372,7 +372,8 @@ def test_interface_coordinate_maps_onto_the_latent_box_of_the_extremes() -> None
 
 
 def test_cached_driving_model_is_retrained_when_its_settings_changed(tmp_path: Path) -> None:
-    """A driving model cached under other PecanConfig overrides (or none recorded) is not reused."""
+    """A driving model cached under other settings (other overrides, another library default, or
+    none recorded) is not reused."""
     import json
 
     from study import models_store as ms
@@ -383,9 +384,14 @@ def test_cached_driving_model_is_retrained_when_its_settings_changed(tmp_path: P
     sidecar = ms._sidecar(path)
     sidecar.write_text(json.dumps({"task_index": {}}))  # cached before settings were recorded
     assert not ms.cached_driving_model_is_current(path)
-    sidecar.write_text(json.dumps({"config_overrides": {"activation": "relu"}}))
+    sidecar.write_text(json.dumps({"config_overrides": ms.DRIVING_STUDY_CONFIG}))  # no full config
     assert not ms.cached_driving_model_is_current(path)
-    sidecar.write_text(json.dumps({"config_overrides": ms.DRIVING_STUDY_CONFIG}))
+    current = ms.driving_study_config(2).to_dict()
+    sidecar.write_text(json.dumps({"config": {**current, "activation": "relu"}}))
+    assert not ms.cached_driving_model_is_current(path)
+    sidecar.write_text(json.dumps({"config": {**current, "style_normalization": "pooled"}}))  # old default
+    assert not ms.cached_driving_model_is_current(path)
+    sidecar.write_text(json.dumps({"config": current}))
     assert ms.cached_driving_model_is_current(path)
     sidecar.write_text("{not json")
     assert not ms.cached_driving_model_is_current(path)
