@@ -389,7 +389,7 @@ def test_cached_driving_model_is_retrained_when_its_settings_changed(tmp_path: P
     current = ms.driving_study_config(2).to_dict()
     sidecar.write_text(json.dumps({"config": {**current, "activation": "relu"}}))
     assert not ms.cached_driving_model_is_current(path)
-    sidecar.write_text(json.dumps({"config": {**current, "style_normalization": "pooled"}}))  # old default
+    sidecar.write_text(json.dumps({"config": {**current, "seq_len": 15}}))  # another library default
     assert not ms.cached_driving_model_is_current(path)
     sidecar.write_text(json.dumps({"config": current}))
     assert ms.cached_driving_model_is_current(path)
