@@ -27,8 +27,9 @@ def trained(toy):
 def test_end_to_end_separates_tasks_and_orders_styles(toy, trained) -> None:
     assert isinstance(trained, StyleModel)
     assert task_accuracy(trained.encode_tasks(toy.states), toy.task_ids) == 1.0
-    # measured on this 5x5 toy grid with the defaults: 0.61-0.86 over seeds 0-5, 0.86 for seed 0
-    assert monotonicity(trained.encode_styles(toy.states), toy.styles) > 0.7
+    # measured on this 5x5 toy grid with the defaults (1 restart): 0.81-0.89 over seeds 0-7,
+    # 0.85 for seed 0; with the pooled style input 0.62-0.92 (mean 0.81)
+    assert monotonicity(trained.encode_styles(toy.states), toy.styles) > 0.75
 
 
 def test_shapes_and_units_of_encode_and_decode(toy, trained) -> None:
