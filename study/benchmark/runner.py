@@ -167,7 +167,8 @@ def finished_keys(out: Path, sweep_columns: list[str]) -> set[tuple]:
 
 
 def check_resumable(out: Path, cfg: BenchmarkConfig) -> None:
-    """Raise ValueError unless `out` was made by the same arguments (so it can be resumed)."""
+    """Raise ValueError unless `out` was made by the same arguments and the same method, data and
+    benchmark code (`store.code_fingerprint`), so it can be resumed."""
     side = store.read_sidecar(out)
     if side is None:
         raise ValueError(f"{out} exists without its sidecar {store.sidecar_path(out).name}; use --force to overwrite")
@@ -178,6 +179,13 @@ def check_resumable(out: Path, cfg: BenchmarkConfig) -> None:
         raise ValueError(f"{out} was made with other arguments ({'; '.join(diff)}); use --force to start over")
     if store.read_header(out) != store.columns(cfg.sweep_columns):
         raise ValueError(f"{out} has unexpected columns {store.read_header(out)}; use --force to start over")
+    made_by = (side.get("versions") or {}).get("code_fingerprint")
+    if made_by != store.code_fingerprint():
+        why = "records no code fingerprint" if made_by is None else "was made by other code"
+        raise ValueError(
+            f"{out} {why} (the sources of {', '.join(store.FINGERPRINT_PACKAGES)} changed since, so "
+            "its rows would not match new ones); use --force to start over or another --out"
+        )
 
 
 @dataclass

@@ -74,6 +74,27 @@ def write_sidecar(out: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+# The sources whose change can change a benchmark number: the methods, the data sets and
+# environments they are trained on, and the benchmark itself.
+FINGERPRINT_PACKAGES = ("pecan", "study/benchmark", "study/datasets", "study/envs")
+
+
+def code_fingerprint(root: Path | None = None) -> str:
+    """SHA-256 over the Python sources of FINGERPRINT_PACKAGES (paths and contents, sorted), so a
+    results file is never resumed by code that would compute other numbers. Documentation,
+    the app and the tests do not enter it."""
+    import hashlib
+
+    root = root or Path(__file__).resolve().parents[2]
+    digest = hashlib.sha256()
+    for package in FINGERPRINT_PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            digest.update(str(path.relative_to(root)).encode())
+            digest.update(b"\0")
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def versions() -> dict[str, str]:
     """Python, platform, key libraries and the git commit of the tree, for the sidecar."""
     import numpy
@@ -87,6 +108,7 @@ def versions() -> dict[str, str]:
         "numpy": numpy.__version__,
         "scipy": scipy.__version__,
         "code_path": str(Path(__file__).resolve().parents[2]),  # the tree the code was imported from
+        "code_fingerprint": code_fingerprint(),
     }
     try:
         info["git_commit"] = subprocess.run(

@@ -98,6 +98,34 @@ def test_other_arguments_on_an_existing_file_are_refused_unless_forced(tmp_path)
     assert len(redone.results) == 4 and len(rows(out)) == 4 * len(METRICS)
 
 
+def test_a_file_made_by_other_code_is_not_resumed(tmp_path, monkeypatch) -> None:
+    from study.benchmark import store
+
+    out = tmp_path / "r.csv"
+    run_benchmark(cfg(runs=1), TINY, out)
+    assert run_benchmark(cfg(runs=1), TINY, out).skipped == 2  # same code: resumed
+    monkeypatch.setattr(store, "code_fingerprint", lambda root=None: "changed")
+    with pytest.raises(ValueError, match=r"r.csv was made by other code .*pecan.*--force"):
+        run_benchmark(cfg(runs=1), TINY, out)
+    side = json.loads(out.with_suffix(".json").read_text())
+    del side["versions"]["code_fingerprint"]
+    out.with_suffix(".json").write_text(json.dumps(side))
+    with pytest.raises(ValueError, match="records no code fingerprint"):
+        run_benchmark(cfg(runs=1), TINY, out)
+
+
+def test_code_fingerprint_follows_the_method_sources(tmp_path) -> None:
+    from study.benchmark.store import code_fingerprint
+
+    (tmp_path / "pecan").mkdir()
+    (tmp_path / "pecan" / "a.py").write_text("x = 1\n")
+    first = code_fingerprint(tmp_path)
+    (tmp_path / "docs.md").write_text("not code")
+    assert code_fingerprint(tmp_path) == first
+    (tmp_path / "pecan" / "a.py").write_text("x = 2\n")
+    assert code_fingerprint(tmp_path) != first
+
+
 def test_sweeps_add_their_columns_and_validate_sizes(tmp_path) -> None:
     out = tmp_path / "sweep.csv"
     run_benchmark(cfg(methods=("segma",), runs=1, style_dims=(1, 3), n_demos=(10,)), TINY, out)
