@@ -36,6 +36,11 @@ N_RANDOM_PER_TASK = 8  # user study: 8 extremes + 16 random demos (SPEC §4)
 # input 3.09 and 93 % (paper: 2.1). Same method, losses and labels; training takes ~6 s, once
 # (the model is cached and retrained whenever this full config changes).
 DRIVING_STUDY_CONFIG: dict[str, Any] = {"activation": "tanh", "max_steps": 3000, "style_normalization": "pooled"}
+# PecanConfig overrides of the participants' robot PECAN models (1-D style, 3 tasks). Robot pilot,
+# 3 simulated participants, seed 0, real attempts per target and success rate: library defaults
+# (1500 steps) 1.33 and 83 %; 400 steps 1.08 and 100 % (the same as the earlier defaults, pooled
+# style input and 400 steps). The longer schedule helps the driving benchmark, not these users.
+ROBOT_STUDY_CONFIG: dict[str, Any] = {"max_steps": 400}
 ROBOT_METHODS = ("pecan", "segma")
 Progress = Callable[[float, str], None]
 
@@ -241,7 +246,8 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
     tasks = tuple(ds.tasks)
     n = len(tasks)
     trainers = {
-        "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels), PecanConfig(n_tasks=n, style_dim=1), seed=s,
+        "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels),
+                                        PecanConfig(n_tasks=n, style_dim=1, **ROBOT_STUDY_CONFIG), seed=s,
                                         progress=_report(progress, 0.05, 0.5, f"training PECAN (seed {s})"))),
         "segma": (lambda s: train_segma(trajs, ids, SegmaConfig(n_tasks=n, style_dim=1), seed=s,
                                         progress=_report(progress, 0.5, 0.95, f"training SeGMA (seed {s})"))),
