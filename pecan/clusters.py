@@ -71,7 +71,7 @@ class ClusterStandardizer:
         scales are per state dimension, see the module docstring). seed: draws the k-means++
         initialisations (10 of them; the one with the lowest within-cluster sum of squares is
         kept). When a group would hold fewer than 2 trajectories, or there are fewer than
-        2 * n_clusters trajectories, one group (pooled statistics) is used and a warning says so.
+        2 * n_clusters trajectories, all trajectories form one group and a warning says so.
         """
         feats = np.asarray(features, dtype=np.float64)
         k = int(n_clusters)
@@ -81,7 +81,7 @@ class ClusterStandardizer:
             if found is None:
                 warnings.warn(
                     f"k-means found no {k} groups of >= {_MIN_MEMBERS} trajectories; the style "
-                    "encoder's input is standardised with pooled statistics",
+                    "encoder's input is standardised as one group",
                     stacklevel=3,
                 )
             else:
@@ -89,7 +89,7 @@ class ClusterStandardizer:
         elif k > 1 and len(feats) >= k:  # fewer than k: the trainer already warns
             warnings.warn(
                 f"{len(feats)} trajectories are too few to find {k} task groups; the style "
-                "encoder's input is standardised with pooled statistics",
+                "encoder's input is standardised as one group",
                 stacklevel=3,
             )
         groups = range(labels.max() + 1)

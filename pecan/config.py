@@ -4,7 +4,8 @@ Defaults follow the reference (SPEC §2: 30 resampled steps, encoders in->64->16
 (|T|+d)->16->64->out, Gumbel temperature 1, equal loss weights) except where measurement showed a
 cheaper or more robust choice (full-batch Adam with a plateau LR schedule and early stopping instead
 of 6000 epochs at batch 8; per-step input normalisation; the style encoder's input standardised
-within unsupervised task clusters; restarts picking the lowest training loss). See docs/pecan.md for the measurements behind the defaults.
+within unsupervised task clusters; restarts picking the lowest training loss). See docs/pecan.md
+for the measurements behind the defaults.
 """
 
 from __future__ import annotations
@@ -41,11 +42,12 @@ class PecanConfig:
         encoders as the task or the speed; "features" feeds them the normalised features. The
         decoder always reconstructs the normalised features.
       style_normalization: what the style encoder sees. "cluster" (default): each trajectory's
-        features standardised again with the per-step statistics of its k-means group (k =
-        n_tasks, fitted on the training set without task labels; `pecan.clusters`), so the
-        variation within a task is on a unit scale however far apart the tasks lie; "pooled":
-        the same features as the task encoder (the codec's statistics pooled over all tasks).
-        The task encoder and the decoder always use the pooled features.
+        features minus the mean trajectory of its k-means group (k = n_tasks, fitted on the
+        training set without task labels; `pecan.clusters`), divided per state dimension by the
+        group's RMS deviation, so the variation within a task is on a unit scale however far
+        apart the tasks lie; "pooled": the same features as the task encoder (the codec's
+        statistics pooled over all tasks). The task encoder and the decoder always use the
+        pooled features.
       encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
       activation: hidden activation, one of "tanh", "relu", "elu".
       classifier_init: "corners" starts class c's classifier weights at the c-th corner of
