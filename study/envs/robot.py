@@ -26,6 +26,7 @@ from study.envs.robot_scene import (
 )
 
 TASKS = ("handover_plate", "place_cup", "pour_coffee")
+TASK_OBJECTS = {name: spec.obj for name, spec in geo.TASK_SPECS.items()}  # the carried object
 N_STEPS = 20  # waypoints per generated demo (the reference arm data used 20 steps x 6 joints)
 SUBSTEPS = 4  # joint-space interpolation points per waypoint interval when measuring the style
 IK_POSITION_TOL_M = 0.01  # a waypoint the IK misses by more than this is unreachable
@@ -33,6 +34,17 @@ IK_ORIENTATION_TOL_RAD = 0.1
 STYLE_TOL_CM = 1.0  # realized style of a generated demo is within this of the commanded one
 MAX_JOINT_STEP_RAD = 0.8  # larger jumps between consecutive waypoints are refused (not smooth)
 CLEARANCE_M = 0.01  # generated paths keep at least this from the table and the user
+SELF_CLEARANCE_M = 0.01  # non-adjacent arm links keep at least this from each other
+# The carried object's proxy must not touch the table (margin 0: place_cup sets the cup down, its
+# base 0.5 cm above the table top at the goal).
+OBJECT_TABLE_CLEARANCE_M = 0.0
+# The carried object against the user is checked (margin 0) and reported by `path_collisions` and
+# the backend, but NOT enforced by the demonstrator: the existing demos at the closest styles carry
+# the kettle (pour_coffee, 20-21 cm: up to 1.8 cm deep) and the plate (handover_plate, 20 cm, some
+# seeds: touching) into the user's torso, every participant's closest Pour Coffee demo included.
+# Enforcing it needs a task-design decision (style range or object geometry); see docs/robot.md.
+OBJECT_USER_CLEARANCE_M = 0.0
+ENFORCE_OBJECT_USER_CLEARANCE = False
 _LIMIT_SLACK = 1e-6
 
 
@@ -180,8 +192,53 @@ def _ik_path(task: str, points: np.ndarray, quat) -> np.ndarray:
     return np.array(q)
 
 
+def _arm_message(task: str, h, k: float) -> str:
+    return (f"task {task!r}: the arm (link {h.link}) comes within {h.distance * 100:.1f} cm of the "
+            f"{h.obstacle} at waypoint {k:.1f}")
+
+
+def _collisions_at(task: str, obj: str, k: float, qk: np.ndarray, enforced: bool) -> list[str]:
+    """Messages for the self-collision and carried-object problems at path point `k` (the
+    arm-vs-table/user check is separate). `enforced`: only what the demonstrator refuses."""
+    scene = get_scene()
+    found = [
+        f"task {task!r}: the arm's {c.names} come within {c.distance * 100:.1f} cm of each other "
+        f"(self-collision, margin {SELF_CLEARANCE_M * 100:g} cm) at waypoint {k:.1f}"
+        for c in scene.self_contacts(qk, SELF_CLEARANCE_M)
+    ]
+    margin = max(OBJECT_TABLE_CLEARANCE_M, OBJECT_USER_CLEARANCE_M)
+    for c in scene.object_contacts(obj, qk, margin):
+        limit = OBJECT_TABLE_CLEARANCE_M if c.obstacle == "table" else OBJECT_USER_CLEARANCE_M
+        if c.distance > limit or (enforced and c.obstacle == "user"
+                                  and not ENFORCE_OBJECT_USER_CLEARANCE):
+            continue
+        found.append(
+            f"task {task!r}: the carried {obj} comes within {c.distance * 100:.1f} cm of the "
+            f"{c.obstacle} (margin {limit * 100:g} cm) at waypoint {k:.1f}"
+        )
+    return found
+
+
+def path_collisions(joint_path, task: str) -> list[str]:
+    """Every collision problem of a joint path in `task`, one message per (problem, path point):
+    arm links vs the table/user (CLEARANCE_M), non-adjacent arm links vs each other
+    (SELF_CLEARANCE_M), the carried object's proxy vs the table and the user (margin 0). Checked at
+    the waypoints and halfway between them ("waypoint 3.5"). Empty: the path is clear."""
+    spec = _spec(task)
+    q = as_joint_path(joint_path)
+    out: list[str] = []
+    with SCENE_LOCK:
+        scene = get_scene()
+        for k, qk in enumerate(densify(q, 2)):
+            out += [_arm_message(task, h, k / 2) for h in scene.contacts(qk, CLEARANCE_M)]
+            out += _collisions_at(task, spec.obj, k / 2, qk, enforced=False)
+    return out
+
+
 def _check_feasible(task: str, q: np.ndarray) -> None:
-    """Refuse jumpy paths and paths that come within CLEARANCE_M of the table or the user."""
+    """Refuse jumpy paths, paths that come within CLEARANCE_M of the table or the user, paths
+    whose non-adjacent links come within SELF_CLEARANCE_M of each other and paths that put the
+    carried object into the table (or into the user, when ENFORCE_OBJECT_USER_CLEARANCE)."""
     step = np.abs(np.diff(q, axis=0)).max(axis=1)
     if step.max() > MAX_JOINT_STEP_RAD:
         k = int(step.argmax())
@@ -189,14 +246,14 @@ def _check_feasible(task: str, q: np.ndarray) -> None:
             f"task {task!r}: joints jump {step[k]:.2f} rad between waypoints {k} and {k + 1}"
         )
     scene = get_scene()
+    obj = _spec(task).obj
     for k, qk in enumerate(densify(q, 2)):
         hits = scene.contacts(qk, CLEARANCE_M)
         if hits:
-            h = hits[0]
-            raise ValueError(
-                f"task {task!r}: the arm (link {h.link}) comes within {h.distance * 100:.1f} cm "
-                f"of the {h.obstacle} at path point {k / 2:.1f}"
-            )
+            raise ValueError(_arm_message(task, hits[0], k / 2))
+        problems = _collisions_at(task, obj, k / 2, qk, enforced=True)
+        if problems:
+            raise ValueError(problems[0])
 
 
 @lru_cache(maxsize=512)

@@ -26,7 +26,10 @@ class ExecutionResult:
     """What an execution did: joints (T, 6) rad at the waypoint times, style and task error (cm).
 
     `max_tracking_error_rad` is the largest |executed − commanded| joint difference at the sampled
-    times; `contacts` names the obstacles ("table", "user") the arm touched, if any.
+    times; `contacts` names what touched, if anything: "table" / "user" (an arm link touched it),
+    "self" (two non-adjacent arm links touched), "<object>-table" / "<object>-user" (the carried
+    object's proxy touched it). `contact_details` says, for each link / link pair / object and
+    obstacle, where it first happened, e.g. "link2-link5 (self-collision) at waypoint 7.3".
     """
 
     executed_path: np.ndarray
@@ -34,6 +37,7 @@ class ExecutionResult:
     task_error_cm: float
     max_tracking_error_rad: float = float("nan")
     contacts: tuple[str, ...] = field(default=())
+    contact_details: tuple[str, ...] = field(default=())
 
 
 @runtime_checkable
@@ -81,6 +85,9 @@ class SimulatedRobotBackend:
         settle_steps = round(self.settle_s * self.sim_hz)
         deadline = time.monotonic() + self.timeout_s
         touched: set[str] = set()
+        details: dict[tuple, str] = {}  # first occurrence of each (what, obstacle)
+        obj = robot.TASK_OBJECTS[task]
+        last = len(plan) - 1
         with SCENE_LOCK:
             scene = get_scene()
             p, cid = scene.p, scene.client
@@ -93,10 +100,20 @@ class SimulatedRobotBackend:
                 self._command(scene, target)
                 p.stepSimulation(physicsClientId=cid)
                 if k % 8 == 0:
+                    at = f"at waypoint {min((k + 1) / per_interval, last):.1f}"
                     for body, name in obstacles.items():
                         hits = p.getContactPoints(scene.arm, body, physicsClientId=cid)
-                        if any(h[3] >= 1 for h in hits):  # link1 and up (the base stands there)
-                            touched.add(name)
+                        for link in sorted({h[3] for h in hits if h[3] >= 1}):  # link1 and up
+                            touched.add(name)  # (the base stands on the table)
+                            details.setdefault((link, name),
+                                               f"link{link} touched the {name} {at}")
+                    for c in scene.self_contacts(None, 0.0):  # no self-collision in the physics
+                        touched.add("self")
+                        details.setdefault((c.names, "self"), f"{c.names} (self-collision) {at}")
+                    for c in scene.object_contacts(obj, None, 0.0):  # the object is visual-only
+                        touched.add(f"{obj}-{c.obstacle}")
+                        details.setdefault((obj, c.obstacle),
+                                           f"the carried {obj} touched the {c.obstacle} {at}")
                     if time.monotonic() > deadline:
                         raise TimeoutError(
                             f"simulated execution of {task!r} exceeded {self.timeout_s:g} s"
@@ -122,4 +139,5 @@ class SimulatedRobotBackend:
             task_error_cm=robot.task_error(done, task),
             max_tracking_error_rad=float(np.abs(done - plan).max()),
             contacts=tuple(sorted(touched)),
+            contact_details=tuple(details.values()),
         )

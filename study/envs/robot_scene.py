@@ -30,6 +30,20 @@ HOME_Q = np.array([0.0, -0.3, -1.0, 0.0, 1.3, 0.0])
 # Links checked against the table (the base and link1 stand on it) and against the user (all).
 TABLE_CHECK_LINKS = (2, 3, 4, 5, 6)
 USER_CHECK_LINKS = (-1, 1, 2, 3, 4, 5, 6)
+# pybullet link index -> URDF link name (-1, the URDF's "world" root, has no collision shape;
+# link 0 is link_base, fixed to it). Every link 0..6 has a convex-decomposed (VHACD) mesh.
+LINK_NAMES = {-1: "world", 0: "link_base", 1: "link1", 2: "link2", 3: "link3", 4: "link4",
+              5: "link5", 6: "link6"}
+# Arm self-collision: every pair of links that are not adjacent in the (serial) chain. Adjacent
+# pairs (a joint's parent and child) are skipped: their collision meshes overlap by 0.3-0.9 cm at
+# every pose (measured at HOME_Q and the task start poses). The 15 other pairs keep >= 3.8 cm at
+# HOME_Q and every start pose (the closest: link4-link6 3.9 cm, link_base-link2 6.6 cm), so no
+# other pair is excluded.
+SELF_CHECK_PAIRS = tuple((a, b) for a in range(7) for b in range(a + 2, 7))
+# Collision proxies of the carried objects: the drawn shapes (see Scene._object), as collision-only
+# bodies that collide with nothing in the simulation (filter mask 0) and are parked far out of the
+# camera's view except while a query runs (TinyRenderer would draw a collision-only body).
+PROXY_PARK = (0.0, 0.0, -50.0)
 
 SCENE_LOCK = threading.RLock()
 
@@ -39,6 +53,28 @@ class Contact:
     """An arm link closer than the margin to an obstacle; distance in m (negative: penetration)."""
 
     link: int
+    obstacle: str
+    distance: float
+
+
+@dataclass(frozen=True)
+class SelfContact:
+    """Two non-adjacent arm links closer than the margin; distance in m (negative: penetration)."""
+
+    link_a: int
+    link_b: int
+    distance: float
+
+    @property
+    def names(self) -> str:
+        return f"{LINK_NAMES[self.link_a]}-{LINK_NAMES[self.link_b]}"
+
+
+@dataclass(frozen=True)
+class ObjectContact:
+    """The carried object's proxy closer than the margin to an obstacle; distance in m."""
+
+    obj: str
     obstacle: str
     distance: float
 
@@ -72,6 +108,7 @@ class Scene:
         self.user = self._user()
         self.objects = {name: self._object(name) for name in ("plate", "cup", "kettle")}
         self.hide_objects()
+        self.proxies = {name: self._proxy(name) for name in self.objects}
 
     # --- building ------------------------------------------------------------------------------
     def _box(self, half, pos, rgba, collide: bool = True) -> int:
@@ -136,6 +173,28 @@ class Scene:
             )
         return p.createMultiBody(0, -1, vis, basePosition=(0, 0, -5), physicsClientId=cid)
 
+    def _proxy(self, name: str) -> int:
+        """Collision-only twin of `_object(name)` (same shapes and offsets), parked out of view."""
+        p, cid = self.p, self.client
+        if name == "plate":
+            col = p.createCollisionShape(p.GEOM_CYLINDER, radius=0.08, height=0.012,
+                                         collisionFramePosition=(0, 0, 0.05), physicsClientId=cid)
+        elif name == "cup":
+            col = p.createCollisionShape(p.GEOM_CYLINDER, radius=0.035, height=0.09,
+                                         collisionFramePosition=(0, 0, 0.07), physicsClientId=cid)
+        else:
+            col = p.createCollisionShapeArray(
+                shapeTypes=[p.GEOM_CYLINDER, p.GEOM_BOX],
+                radii=[0.06, 0.0],
+                lengths=[0.14, 0.0],
+                halfExtents=[[0, 0, 0], [0.06, 0.012, 0.012]],
+                collisionFramePositions=[[0, 0, 0.1], [0.09, 0, 0.08]],
+                physicsClientId=cid,
+            )
+        body = p.createMultiBody(0, col, -1, basePosition=PROXY_PARK, physicsClientId=cid)
+        p.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=cid)
+        return body
+
     def hide_objects(self) -> None:
         """Move every carried object out of view."""
         for body in self.objects.values():
@@ -188,6 +247,38 @@ class Scene:
                                               physicsClientId=self.client)
                 if pts:
                     found.append(Contact(link, name, min(pt[8] for pt in pts)))
+        return found
+
+    def self_contacts(self, q: np.ndarray | None = None, margin: float = 0.0) -> list[SelfContact]:
+        """Non-adjacent arm link pairs (SELF_CHECK_PAIRS) within `margin` m of each other at joint
+        positions `q` (None: the current state, e.g. during a simulation)."""
+        if q is not None:
+            self.set_q(q)
+        found: list[SelfContact] = []
+        for a, b in SELF_CHECK_PAIRS:
+            pts = self.p.getClosestPoints(self.arm, self.arm, margin, linkIndexA=a, linkIndexB=b,
+                                          physicsClientId=self.client)
+            if pts:
+                found.append(SelfContact(a, b, min(pt[8] for pt in pts)))
+        return found
+
+    def object_contacts(self, obj: str, q: np.ndarray | None = None,
+                        margin: float = 0.0) -> list[ObjectContact]:
+        """The carried `obj`'s proxy within `margin` m of the table or the user, drawn where the
+        object is drawn (at the flange pose) for joint positions `q` (None: the current state)."""
+        if q is not None:
+            self.set_q(q)
+        pos, quat = self.ee_pose()
+        p, cid, proxy = self.p, self.client, self.proxies[obj]
+        found: list[ObjectContact] = []
+        p.resetBasePositionAndOrientation(proxy, list(pos), list(quat), physicsClientId=cid)
+        try:
+            for body, name in ((self.table, "table"), (self.user, "user")):
+                pts = p.getClosestPoints(proxy, body, margin, physicsClientId=cid)
+                if pts:
+                    found.append(ObjectContact(obj, name, min(pt[8] for pt in pts)))
+        finally:
+            p.resetBasePositionAndOrientation(proxy, PROXY_PARK, (0, 0, 0, 1), physicsClientId=cid)
         return found
 
 
