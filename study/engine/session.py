@@ -324,10 +324,13 @@ class SessionEngine(StepFlow):
                 action_key, shown_at, {}, task=task, latent=(v, None), details={"refused": str(exc)},
             )
         outcome = score_style(task, (style,), t.style, t.tolerance, task_err)
+        # What the executed motion touched (the backend reports it; a real arm's driver may stop):
+        # kept with the attempt so an experimenter can audit every contact with the participant.
+        touched = [] if preview else list(getattr(executed, "contact_details", ()) or getattr(executed, "contacts", ()))
         return self._record(
             step, "preview" if preview else "slider", not preview, [outcome],
             None if preview else outcome.within, action_key, shown_at, {task: np.asarray(path)},
-            task=task, latent=(v, None),
+            task=task, latent=(v, None), details={"contacts": touched} if touched else None,
         )
 
     # ---------------------------------------------------------------- APReL

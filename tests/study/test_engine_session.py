@@ -329,6 +329,31 @@ def test_motion_the_robot_refuses_is_recorded_not_crashed(db) -> None:
     assert eng.step().target.real_attempts == 1
 
 
+def test_contacts_of_an_executed_motion_are_kept_with_the_attempt(db) -> None:
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class Touching:
+        executed_path: np.ndarray
+        style_cm: float
+        task_error_cm: float
+        contacts: tuple = ("plate-user",)
+        contact_details: tuple = ("the carried plate touched the user at waypoint 9.0",)
+
+    res = fake_robot_resources()
+    eng, _ = _open(db, "P11", "robot", res=res)
+    eng.accept_consent(); eng.finish_instructions()
+    t = eng.step().target
+    plain = eng.slider(0.9, t.task, False, action_key="plain-1")  # the fake backend touches nothing
+    assert plain.details is None and not plain.success
+    res.backend.execute = lambda path, task: Touching(np.asarray(path), float(path[0, 0]) + 0.5, 1.0)
+    r = eng.slider(0.5, t.task, False, action_key="touch-1")
+    assert r.is_real and r.outcomes and r.details == {"contacts": ["the carried plate touched the user at waypoint 9.0"]}
+    with session_scope(db, read_only=True) as s:
+        stored = s.execute(select(m.Attempt.details).where(m.Attempt.action_key == "touch-1")).scalar_one()
+    assert stored == {"contacts": ["the carried plate touched the user at waypoint 9.0"]}
+
+
 def test_stale_driving_model_cache_is_retrained(tmp_path, monkeypatch) -> None:
     import study.models_store as ms
 
