@@ -8,8 +8,8 @@ final training loss (measured deterministically, argmax task latent) is returned
 What the seed controls: one integer `seed` determines, through a `numpy.random.SeedSequence`, one
 `torch.Generator` per restart, which draws that restart's weight initialisation, every Gumbel noise
 sample and the minibatch order; the seed itself also draws the k-means++ initialisations of the
-style encoder's cluster standardisation (`pecan.clusters`). Torch's and numpy's global RNGs are neither used nor changed. Same
-data, config and seed give identical weights on the same CPU build.
+style encoder's cluster standardisation (`pecan.clusters`). Torch's and numpy's global RNGs are
+neither used nor changed. Same data, config and seed give identical weights on the same CPU build.
 """
 
 from __future__ import annotations
