@@ -40,10 +40,36 @@ LINK_NAMES = {-1: "world", 0: "link_base", 1: "link1", 2: "link2", 3: "link3", 4
 # HOME_Q and every start pose (the closest: link4-link6 3.9 cm, link_base-link2 6.6 cm), so no
 # other pair is excluded.
 SELF_CHECK_PAIRS = tuple((a, b) for a in range(7) for b in range(a + 2, 7))
-# Collision proxies of the carried objects: the drawn shapes (see Scene._object), as collision-only
+# Collision proxies of the carried objects: the drawn shapes (OBJECT_PARTS), as collision-only
 # bodies that collide with nothing in the simulation (filter mask 0) and are parked far out of the
 # camera's view except while a query runs (TinyRenderer would draw a collision-only body).
 PROXY_PARK = (0.0, 0.0, -50.0)
+
+
+
+@dataclass(frozen=True)
+class ObjectPart:
+    """One primitive of a carried object, in the flange frame: a cylinder (radius, length m) or a
+    box (half extents m), centred `offset` m from the flange."""
+
+    kind: str
+    offset: tuple[float, float, float]
+    rgba: tuple[float, float, float, float]
+    radius: float = 0.0
+    length: float = 0.0
+    half_extents: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+_KETTLE_RGBA = (0.2, 0.2, 0.22, 1.0)
+# The carried objects, drawn (Scene._object) and collision-checked (Scene._proxy) from one table.
+OBJECT_PARTS: dict[str, tuple[ObjectPart, ...]] = {
+    "plate": (ObjectPart("cylinder", (0, 0, 0.05), (0.95, 0.95, 0.92, 1), radius=0.08, length=0.012),),
+    "cup": (ObjectPart("cylinder", (0, 0, 0.07), (0.95, 0.65, 0.15, 1), radius=0.035, length=0.09),),
+    "kettle": (
+        ObjectPart("cylinder", (0, 0, 0.1), _KETTLE_RGBA, radius=0.06, length=0.14),
+        ObjectPart("box", (0.09, 0, 0.08), _KETTLE_RGBA, half_extents=(0.06, 0.012, 0.012)),  # spout
+    ),
+}
 
 SCENE_LOCK = threading.RLock()
 
@@ -148,49 +174,36 @@ class Scene:
             0, col, vis, basePosition=(*geo.USER_XY, torso_z), physicsClientId=cid
         )
 
+    def _object_shape_args(self, name: str) -> dict:
+        """OBJECT_PARTS[name] as the keyword arguments pybullet's shape-array builders share."""
+        p, parts = self.p, OBJECT_PARTS[name]
+        kinds = {"cylinder": p.GEOM_CYLINDER, "box": p.GEOM_BOX}
+        return {
+            "shapeTypes": [kinds[part.kind] for part in parts],
+            "radii": [part.radius for part in parts],
+            "lengths": [part.length for part in parts],
+            "halfExtents": [list(part.half_extents) for part in parts],
+        }
+
     def _object(self, name: str) -> int:
         """A visual-only object drawn below the flange (no collision shape: it is carried)."""
         p, cid = self.p, self.client
-        if name == "plate":
-            vis = p.createVisualShape(
-                p.GEOM_CYLINDER, radius=0.08, length=0.012, rgbaColor=(0.95, 0.95, 0.92, 1),
-                visualFramePosition=(0, 0, 0.05), physicsClientId=cid,
-            )
-        elif name == "cup":
-            vis = p.createVisualShape(
-                p.GEOM_CYLINDER, radius=0.035, length=0.09, rgbaColor=(0.95, 0.65, 0.15, 1),
-                visualFramePosition=(0, 0, 0.07), physicsClientId=cid,
-            )
-        else:
-            vis = p.createVisualShapeArray(
-                shapeTypes=[p.GEOM_CYLINDER, p.GEOM_BOX],
-                radii=[0.06, 0.0],
-                lengths=[0.14, 0.0],
-                halfExtents=[[0, 0, 0], [0.06, 0.012, 0.012]],
-                visualFramePositions=[[0, 0, 0.1], [0.09, 0, 0.08]],
-                rgbaColors=[(0.2, 0.2, 0.22, 1), (0.2, 0.2, 0.22, 1)],
-                physicsClientId=cid,
-            )
+        vis = p.createVisualShapeArray(
+            **self._object_shape_args(name),
+            visualFramePositions=[list(part.offset) for part in OBJECT_PARTS[name]],
+            rgbaColors=[part.rgba for part in OBJECT_PARTS[name]],
+            physicsClientId=cid,
+        )
         return p.createMultiBody(0, -1, vis, basePosition=(0, 0, -5), physicsClientId=cid)
 
     def _proxy(self, name: str) -> int:
-        """Collision-only twin of `_object(name)` (same shapes and offsets), parked out of view."""
+        """Collision-only twin of `_object(name)` (the same OBJECT_PARTS), parked out of view."""
         p, cid = self.p, self.client
-        if name == "plate":
-            col = p.createCollisionShape(p.GEOM_CYLINDER, radius=0.08, height=0.012,
-                                         collisionFramePosition=(0, 0, 0.05), physicsClientId=cid)
-        elif name == "cup":
-            col = p.createCollisionShape(p.GEOM_CYLINDER, radius=0.035, height=0.09,
-                                         collisionFramePosition=(0, 0, 0.07), physicsClientId=cid)
-        else:
-            col = p.createCollisionShapeArray(
-                shapeTypes=[p.GEOM_CYLINDER, p.GEOM_BOX],
-                radii=[0.06, 0.0],
-                lengths=[0.14, 0.0],
-                halfExtents=[[0, 0, 0], [0.06, 0.012, 0.012]],
-                collisionFramePositions=[[0, 0, 0.1], [0.09, 0, 0.08]],
-                physicsClientId=cid,
-            )
+        col = p.createCollisionShapeArray(
+            **self._object_shape_args(name),
+            collisionFramePositions=[list(part.offset) for part in OBJECT_PARTS[name]],
+            physicsClientId=cid,
+        )
         body = p.createMultiBody(0, col, -1, basePosition=PROXY_PARK, physicsClientId=cid)
         p.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=cid)
         return body
