@@ -32,5 +32,7 @@ def train_ours_x(
     seed: int = 0,
     progress: ProgressFn | None = None,
 ) -> PecanModel:
-    """PECAN trained with labels on intermediate styles (the caller chooses them)."""
+    """PECAN trained with labels on intermediate styles (the caller chooses them). Intermediate
+    classes sit at no corner of the cube, so no corners are declared: the classifier starts at
+    random, as in the paper."""
     return train_pecan(trajectories, intermediate_labels, cfg, seed, progress, method="ours-x")

@@ -20,6 +20,7 @@ REPRESENTATIONS = ("states", "deltas")
 NORMALIZATIONS = ("step", "dim")
 ENCODER_INPUTS = ("whitened", "features")
 STYLE_NORMALIZATIONS = ("cluster", "pooled")
+RECON_SCALES = ("pooled", "cluster")
 
 
 @dataclass(frozen=True)
@@ -50,14 +51,22 @@ class PecanConfig:
         pooled features.
       encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
       activation: hidden activation, one of "tanh", "relu", "elu".
-      classifier_init: "corners" starts class c's classifier weights at the c-th corner of
-        {-1, 1}^d in itertools.product order (the label convention of the data sets: extremes
-        numbered (lo, lo), (lo, hi), (hi, lo), (hi, hi)), so the cross-entropy pulls each label
-        towards its own corner and the label square is not twisted; used only when there are
-        2^d classes, else "zero". "zero": zero weights. "random": Xavier-uniform.
+      classifier_init: "corners" starts class c's classifier weights at the corner of {-1, 1}^d
+        the data declares for it (`train_pecan(..., label_corners=...)`, `pecan.corners`), so the
+        cross-entropy pulls each label towards its own corner and the label square is not
+        twisted; without declared corners it is "random", as in the paper. "zero": zero
+        weights. "random": Xavier-uniform.
       gumbel_temperature: temperature of the straight-through Gumbel-softmax task latent.
     Loss
       recon_weight, ce_weight: weights of the reconstruction MSE and of the label cross-entropy.
+      recon_scale: what the reconstruction error is measured in. "pooled" (the paper): the
+        codec's features; "cluster": each demo's error per step and state dimension divided by its
+        k-means task group's spread there (floored at `recon_floor` × the group's largest spread
+        of that dimension), so within-task differences (the highway gap) must be reproduced
+        however far apart the tasks lie (`pecan.objectives`).
+      cycle_weight, cycle_samples: weight and batch size of the latent-cycle term: points drawn
+        uniformly in the box of the labelled demos' codes are decoded in every task and encoded
+        again, and their squared distance to the drawn point is penalised (0 = off, the paper).
       use_labels: False trains without the classifier loss (the Ours-L ablation).
       n_label_classes: number of label classes m (None: 1 + the largest label given).
     Optimisation
@@ -88,6 +97,10 @@ class PecanConfig:
     gumbel_temperature: float = 1.0
     recon_weight: float = 1.0
     ce_weight: float = 1.0
+    recon_scale: str = "pooled"
+    recon_floor: float = 0.1
+    cycle_weight: float = 0.0
+    cycle_samples: int = 64
     use_labels: bool = True
     n_label_classes: int | None = None
     lr: float = 3e-3
@@ -121,6 +134,8 @@ class PecanConfig:
             )
         if self.encoder_input == "whitened" and self.style_normalization != "pooled":
             raise ValueError('encoder_input="whitened" needs style_normalization="pooled"')
+        if self.recon_scale not in RECON_SCALES:
+            raise ValueError(f"recon_scale must be one of {RECON_SCALES}; got {self.recon_scale!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}; got {self.activation!r}")
         if self.classifier_init not in CLASSIFIER_INITS:
@@ -135,7 +150,7 @@ class PecanConfig:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
         if not self.lr_decay < 1:
             raise ValueError(f"lr_decay must be < 1; got {self.lr_decay}")
-        for name in ("recon_weight", "ce_weight", "tolerance"):
+        for name in ("recon_weight", "ce_weight", "tolerance", "cycle_weight", "recon_floor"):
             if not float(getattr(self, name)) >= 0:
                 raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
         if self.n_label_classes is not None:
@@ -143,6 +158,7 @@ class PecanConfig:
         if self.batch_size is not None:
             _check_int(self.batch_size, "batch_size", 1)
         _check_int(self.max_steps, "max_steps", 1)
+        _check_int(self.cycle_samples, "cycle_samples", 1)
         _check_int(self.patience, "patience", 1)
         _check_int(self.max_lr_drops, "max_lr_drops", 0)
         _check_int(self.n_restarts, "n_restarts", 1)

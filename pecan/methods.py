@@ -51,13 +51,16 @@ class MethodSpec:
         style_dim: int,
         seed: int = 0,
         max_steps: int | None = None,
+        label_corners: np.ndarray | None = None,
     ) -> StyleModel:
-        return self.train(trajectories, labels, n_tasks, style_dim, int(seed), max_steps)
+        """Train on `trajectories` with `labels`; `label_corners` (m, d) ±1 declares each extreme
+        class's corner of the style cube (used by PECAN when the classes are the extremes)."""
+        return self.train(trajectories, labels, n_tasks, style_dim, int(seed), max_steps, label_corners)
 
 
 def _pecan(method: str) -> Trainer:
     def train(trajs: np.ndarray, labels: np.ndarray | None, n_tasks: int, style_dim: int, seed: int,
-              max_steps: int | None) -> StyleModel:
+              max_steps: int | None, label_corners: np.ndarray | None = None) -> StyleModel:
         from pecan import PecanConfig
         from pecan.ablations import train_ours_l, train_ours_x
         from pecan.training import train_pecan
@@ -69,13 +72,16 @@ def _pecan(method: str) -> Trainer:
             return train_ours_l(trajs, None, cfg, seed)
         if method == "ours-x":
             return train_ours_x(trajs, _labels(labels, len(trajs)), cfg, seed)
-        return train_pecan(trajs, _labels(labels, len(trajs)), cfg, seed)
+        corners = label_corners
+        if corners is not None and np.shape(corners)[1:] != (style_dim,):
+            corners = None  # a style-dimension sweep: the declared corners are of another cube
+        return train_pecan(trajs, _labels(labels, len(trajs)), cfg, seed, label_corners=corners)
 
     return train
 
 
 def _segma(trajs: np.ndarray, labels: np.ndarray | None, n_tasks: int, style_dim: int, seed: int,
-           max_steps: int | None) -> StyleModel:
+           max_steps: int | None, label_corners: np.ndarray | None = None) -> StyleModel:
     from pecan.baselines.segma import SegmaConfig, train_segma
 
     cfg = SegmaConfig(n_tasks=n_tasks, style_dim=style_dim)
@@ -86,7 +92,7 @@ def _segma(trajs: np.ndarray, labels: np.ndarray | None, n_tasks: int, style_dim
 
 def _jointvae(preset: str) -> Trainer:
     def train(trajs: np.ndarray, labels: np.ndarray | None, n_tasks: int, style_dim: int, seed: int,
-              max_steps: int | None) -> StyleModel:
+              max_steps: int | None, label_corners: np.ndarray | None = None) -> StyleModel:
         from pecan.baselines.jointvae import jointvae_config, train_jointvae
 
         over = {}

@@ -1,4 +1,5 @@
-"""The five simulation-benchmark metrics of SPEC §3, as functions of arrays.
+"""The five simulation-benchmark metrics of SPEC §3, as functions of arrays (the decoder-side
+metrics, of what a participant meets, are in `pecan.decoded` and re-exported here).
 
 Call them on the full trajectory set Ξ (not only the training set). Matching of latent tasks to
 true tasks and alignment of latent dimensions to style dimensions are done inside.
@@ -111,6 +112,19 @@ def monotonicity(latent_styles: object, true_styles: object) -> float:
     return float(abs(spearmanr(d_true, d_lat).statistic))
 
 
+def monotonicity_raw(latent_styles: object, true_styles: object) -> float:
+    """As `monotonicity`, but with the raw ‖Δθ‖ in the styles' own units, as the paper defines it
+    (no per-dimension scaling: a dimension with a larger numeric range weighs more)."""
+    z = _matrix(latent_styles, "latent_styles")
+    theta = _matrix(true_styles, "true_styles", len(z))
+    if len(z) < 3:
+        raise ValueError(f"monotonicity needs at least 3 trajectories; got {len(z)}")
+    d_true, d_lat = pdist(theta), pdist(z)
+    if np.ptp(d_true) == 0 or np.ptp(d_lat) == 0:
+        return 0.0
+    return float(abs(spearmanr(d_true, d_lat).statistic))
+
+
 def disentanglement(latent_styles: object, true_styles: object) -> float:
     """Max over one-to-one alignments of latent dimensions with style dimensions of the mean
     |Pearson r| of the aligned pairs. With different numbers of dimensions, min(d_latent, d_style)
@@ -126,3 +140,18 @@ def disentanglement(latent_styles: object, true_styles: object) -> float:
     r = np.abs(np.nan_to_num(np.where(np.outer(zn, tn) > 0, r, 0.0)))
     rows, cols = linear_sum_assignment(r, maximize=True)
     return float(r[rows, cols].mean())
+
+
+from pecan.decoded import (  # noqa: E402  (the decoder-side metrics, SPEC §3)
+    DecodedMetrics,
+    decoded_metrics,
+    decoded_metrics_from_styles,
+    latent_grid,
+    reference_styles,
+)
+
+__all__ = [
+    "task_accuracy", "trajectory_error", "inconsistency", "monotonicity", "monotonicity_raw",
+    "disentanglement", "DecodedMetrics", "decoded_metrics", "decoded_metrics_from_styles",
+    "latent_grid", "reference_styles",
+]

@@ -11,8 +11,9 @@ Weights are initialised from an explicit `torch.Generator` (never torch's global
 
 from __future__ import annotations
 
-import itertools
 import math
+
+import numpy as np
 
 import torch
 from torch import nn
@@ -42,18 +43,20 @@ def init_linear_layers(module: nn.Module, generator: torch.Generator) -> None:
 
 
 def init_classifier(
-    classifier: nn.Linear, mode: str, generator: torch.Generator, scale: float = 1.0
+    classifier: nn.Linear, mode: str, generator: torch.Generator, scale: float = 1.0,
+    corners: np.ndarray | None = None,
 ) -> None:
-    """Initialise the label classifier: "corners" (class c -> c-th corner of {-1, 1}^d in
-    itertools.product order; falls back to "zero" unless there are 2^d classes), "zero", "random";
-    the weights are then multiplied by `scale`."""
+    """Initialise the label classifier: "corners" (class c's weights = its declared corner
+    `corners[c]`, (n_classes, d) entries ±1; without declared corners, "random" as in the paper),
+    "zero", "random" (Xavier-uniform); the weights are then multiplied by `scale`."""
     n_classes, d = classifier.weight.shape
+    if mode == "corners" and corners is None:
+        mode = "random"
     with torch.no_grad():
         classifier.bias.zero_()
-        if mode == "corners" and n_classes == 2**d:
-            corners = torch.tensor(list(itertools.product([-1.0, 1.0], repeat=d)))
-            classifier.weight.copy_(corners)
-        elif mode in ("corners", "zero"):
+        if mode == "corners":
+            classifier.weight.copy_(torch.as_tensor(np.asarray(corners), dtype=classifier.weight.dtype))
+        elif mode == "zero":
             classifier.weight.zero_()
         elif mode == "random":
             bound = math.sqrt(6.0 / (n_classes + d))

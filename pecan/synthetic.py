@@ -61,6 +61,12 @@ def make_toy_dataset(
     return ToyDataset(np.array(states), np.array(styles), np.array(tasks))
 
 
+def toy_label_corners(style_dim: int) -> np.ndarray:
+    """(2^d, d) ±1: the corner of the canonical cube each "extremes" label class of
+    `select_toy_training_set` stands for (class c = the c-th corner in product order; style 0 = -1)."""
+    return np.array(list(itertools.product([-1.0, 1.0], repeat=style_dim)))
+
+
 def select_toy_training_set(
     ds: ToyDataset, seed: int, n_random_per_task: int = 4, label_mode: str = "extremes"
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -23,9 +23,11 @@ import torch
 
 from .checkpoint import build_net
 from .clusters import ClusterStandardizer
+from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
 from .config import PecanConfig
 from .model import PecanModel, TrainingInfo
+from .objectives import TorchStandardizer, reconstruction_weights, sample_box
 from .preprocessing import whitening_projection
 from .network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers
 
@@ -91,20 +93,42 @@ def _loss_terms(
     lab_y: torch.Tensor,
     cfg: PecanConfig,
     generator: torch.Generator | None,
+    weights: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(reconstruction MSE, label CE) on features x (style encoder input x_style); Gumbel sample
-    if a generator is given."""
+    if a generator is given; `weights` (same shape as x) weigh the squared errors."""
     z_style = net.style(x_style)
     if generator is None:
         z_task = net.task_onehot(x)
     else:
         z_task = gumbel_straight_through(net.task_logits(x), cfg.gumbel_temperature, generator)
-    recon = torch.mean((net.decode(z_task, z_style) - x) ** 2)
+    err = (net.decode(z_task, z_style) - x) ** 2
+    recon = torch.mean(err if weights is None else err * weights)
     if len(lab_idx) and cfg.use_labels and cfg.ce_weight > 0:
         ce = torch.nn.functional.cross_entropy(net.classifier(z_style[lab_idx]), lab_y)
     else:
         ce = torch.zeros(())
     return recon, ce
+
+
+def _cycle_term(
+    net: PecanNet, style_input: TorchStandardizer, z_lab: torch.Tensor, cfg: PecanConfig,
+    generator: torch.Generator,
+) -> torch.Tensor:
+    """Latent-cycle loss: points uniform in the box of the labelled codes (`z_lab`, detached),
+    decoded in every task and encoded again; mean squared distance to the drawn points."""
+    low, high = z_lab.detach().min(dim=0).values, z_lab.detach().max(dim=0).values
+    z = sample_box(low, high, cfg.cycle_samples, generator)
+    eye = torch.eye(cfg.n_tasks)
+    onehot = eye.repeat_interleave(len(z), dim=0)
+    zz = z.repeat(cfg.n_tasks, 1)
+    # The encoder is read with detached weights: the term teaches the decoder to produce what the
+    # encoder (fitted to the demonstrations) recognises, never the encoder to accept what the
+    # decoder makes (trained jointly, the two agree on trajectories no measure can score).
+    frozen = {name: p.detach() for name, p in net.style_encoder.named_parameters()}
+    inp = net.encoder_input(style_input(net.decode(onehot, zz)))
+    back = torch.tanh(torch.func.functional_call(net.style_encoder, frozen, (inp,)))
+    return torch.mean(torch.sum((back - zz) ** 2, dim=-1))
 
 
 def _fit_restart(
@@ -115,6 +139,8 @@ def _fit_restart(
     cfg: PecanConfig,
     generator: torch.Generator,
     report: Callable[[float], None],
+    weights: torch.Tensor | None = None,
+    style_input: TorchStandardizer | None = None,
 ) -> int:
     """Optimise one initialisation in place; returns the number of steps taken."""
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
@@ -131,12 +157,16 @@ def _fit_restart(
             batches = list(torch.split(perm, cfg.batch_size))
         total = 0.0
         for rows in batches:
+            w = None if weights is None else weights[rows]
             if len(batches) == 1:  # full batch: one forward pass gives both terms
-                recon, ce = _loss_terms(net, x, x_style, all_idx, labels[all_idx], cfg, generator)
+                recon, ce = _loss_terms(net, x, x_style, all_idx, labels[all_idx], cfg, generator, weights)
             else:  # minibatch: the CE term sees every labeled trajectory (as the reference does)
-                recon, _ = _loss_terms(net, x[rows], x_style[rows], all_idx[:0], labels[:0], cfg, generator)
+                recon, _ = _loss_terms(net, x[rows], x_style[rows], all_idx[:0], labels[:0], cfg, generator, w)
                 _, ce = _loss_terms(net, x[all_idx], x_style[all_idx], lab_rows, labels[all_idx], cfg, None)
             loss = cfg.recon_weight * recon + cfg.ce_weight * ce
+            if cfg.cycle_weight > 0 and len(all_idx) >= 2 and style_input is not None:
+                z_lab = net.style(x_style[all_idx])
+                loss = loss + cfg.cycle_weight * _cycle_term(net, style_input, z_lab, cfg, generator)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -164,6 +194,7 @@ def train_pecan(
     seed: int = 0,
     progress: ProgressFn | None = None,
     method: str = "pecan",
+    label_corners: object | None = None,
 ) -> PecanModel:
     """Train PECAN on demonstrations and return the fitted `PecanModel`.
 
@@ -172,6 +203,10 @@ def train_pecan(
       `cfg.use_labels` is False). seed: see the module docstring. progress(step, total, loss): called
       up to ~200 times per run and once at the end with step == total; `total` is
       n_restarts * max_steps (early stopping jumps ahead). method: the name stored in the model.
+    label_corners: optional (m, style_dim) array of ±1, the corner of the style cube each label
+      class stands for (`pecan.corners`); with `classifier_init="corners"` the classifier starts
+      there, and the result does not depend on how the classes are numbered. Without it training
+      follows the paper (a random classifier start).
     """
     if not isinstance(cfg, PecanConfig):
         raise ValueError(f"cfg must be a PecanConfig; got {type(cfg).__name__}")
@@ -185,12 +220,27 @@ def train_pecan(
     if n < cfg.n_tasks:
         warnings.warn(f"{n} trajectories for n_tasks={cfg.n_tasks}: some tasks cannot be seen", stacklevel=2)
     y_np, n_classes = check_labels(labels, n, cfg)
+    corners = order = None
+    if label_corners is not None:
+        corners = check_label_corners(label_corners, n_classes, cfg.style_dim)
+        order = canonical_order(corners)  # train class j = the caller's class order[j]
+        to_canonical = np.empty(n_classes, dtype=np.int64)
+        to_canonical[order] = np.arange(n_classes)
+        y_np = np.where(y_np >= 0, to_canonical[np.maximum(y_np, 0)], -1)
+        corners = corners[order]
     y = torch.from_numpy(y_np)
 
-    standardizer = None
-    if cfg.style_normalization == "cluster":
-        standardizer = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
+    standardizer = groups = None
+    if cfg.style_normalization == "cluster" or cfg.recon_scale == "cluster":
+        fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
+        groups = fitted.assign(feats)
+        standardizer = fitted if cfg.style_normalization == "cluster" else None
     x_style = x if standardizer is None else torch.from_numpy(standardizer.transform(feats))
+    weights = None
+    if cfg.recon_scale == "cluster":
+        w = reconstruction_weights(feats, groups, codec.state_dim, cfg.recon_floor)
+        weights = torch.from_numpy(w.astype(np.float32))
+    style_input = TorchStandardizer(standardizer)
 
     proj = whitening_projection(x.numpy(), cfg.whitening_eps) if cfg.encoder_input == "whitened" and n > 1 else None
     total_steps = cfg.n_restarts * cfg.max_steps
@@ -208,7 +258,7 @@ def train_pecan(
             init_linear_layers(net, gen)
             if proj is not None:
                 net.input_projection.copy_(torch.from_numpy(proj).float())
-            init_classifier(net.classifier, cfg.classifier_init, gen, cfg.classifier_scale)
+            init_classifier(net.classifier, cfg.classifier_init, gen, cfg.classifier_scale, corners)
             counter = {"step": r * cfg.max_steps}
 
             def report(loss: float) -> None:
@@ -216,9 +266,9 @@ def train_pecan(
                 if progress is not None and counter["step"] % every == 0:
                     progress(counter["step"], total_steps, loss)
 
-            steps = _fit_restart(net, x, x_style, y, cfg, gen, report)
+            steps = _fit_restart(net, x, x_style, y, cfg, gen, report, weights, style_input)
             with torch.no_grad():
-                recon, ce = _loss_terms(net, x, x_style, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None)
+                recon, ce = _loss_terms(net, x, x_style, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None, weights)
             loss = float(cfg.recon_weight * recon + cfg.ce_weight * ce)
             restart_losses.append(loss)
             if not np.isfinite(loss):
@@ -231,6 +281,11 @@ def train_pecan(
         raise RuntimeError(f"training diverged in every restart (losses {restart_losses}); lower cfg.lr")
     if progress is not None:
         progress(total_steps, total_steps, best_loss)
+    if order is not None:  # the classifier's rows back in the caller's class numbering
+        with torch.no_grad():
+            back = torch.as_tensor(np.argsort(order))
+            best_net.classifier.weight.copy_(best_net.classifier.weight[back].clone())
+            best_net.classifier.bias.copy_(best_net.classifier.bias[back].clone())
     info = TrainingInfo(
         steps=best_steps,
         final_loss=best_loss,

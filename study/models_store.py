@@ -142,7 +142,7 @@ def cached_driving_model_is_current(path: Path) -> bool:
 def ensure_driving_model(progress: Optional[Progress] = None, force: bool = False) -> Path:
     """Train and cache the driving PECAN model unless a valid cached one exists; returns its path."""
     from pecan import train_pecan
-    from study.datasets.driving import load_or_build_driving_dataset, select_training_set
+    from study.datasets.driving import LABEL_CORNERS, load_or_build_driving_dataset, select_training_set
 
     path = driving_model_path()
     if not force and cached_driving_model_is_current(path):
@@ -153,7 +153,7 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
     trajs = np.asarray(ds.states)[sel.indices]
     cfg = driving_study_config(len(ds.tasks))
-    model = train_pecan(trajs, sel.labels, cfg, seed=DRIVING_SEED,
+    model = train_pecan(trajs, sel.labels, cfg, seed=DRIVING_SEED, label_corners=LABEL_CORNERS,
                         progress=_report(progress, 0.05, 0.95, "training PECAN on 24 driving demos"))
     task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -236,7 +236,7 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
     """
     from pecan import PecanConfig, train_pecan
     from pecan.baselines.segma import SegmaConfig, train_segma
-    from study.datasets.robot import build_robot_dataset
+    from study.datasets.robot import LABEL_CORNERS, build_robot_dataset
 
     if progress:
         progress(0.0, "building the demonstrations")
@@ -248,6 +248,7 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
     trainers = {
         "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels),
                                         PecanConfig(n_tasks=n, style_dim=1, **ROBOT_STUDY_CONFIG), seed=s,
+                                        label_corners=LABEL_CORNERS,
                                         progress=_report(progress, 0.05, 0.5, f"training PECAN (seed {s})"))),
         "segma": (lambda s: train_segma(trajs, ids, SegmaConfig(n_tasks=n, style_dim=1), seed=s,
                                         progress=_report(progress, 0.5, 0.95, f"training SeGMA (seed {s})"))),

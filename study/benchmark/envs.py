@@ -9,11 +9,36 @@ classes) because `--jobs N` rebuilds them in worker processes.
 from __future__ import annotations
 
 import importlib.util
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class StyleSpace:
+    """An environment's style dimensions: names, units, the demonstrated range and the study's
+    "same style" tolerance per dimension (in the units)."""
+
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    tolerance: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        n = len(self.names)
+        for field_name in ("units", "low", "high", "tolerance"):
+            if len(getattr(self, field_name)) != n:
+                raise ValueError(f"StyleSpace.{field_name} needs {n} entries (one per style dimension)")
+        if any(h <= lo for lo, h in zip(self.low, self.high)):
+            raise ValueError(f"StyleSpace: high must exceed low; got {self.low} .. {self.high}")
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
 
 
 @dataclass(frozen=True)
@@ -33,6 +58,7 @@ class BenchmarkData:
     n_tasks: int
     style_dim: int
     raw: Any = None
+    label_corners: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -45,12 +71,17 @@ class Selection:
 
 class EnvProvider(Protocol):
     name: str
+    style_space: StyleSpace
 
     def load(self) -> BenchmarkData:
         """The full data set Ξ (deterministic)."""
 
     def select(self, data: BenchmarkData, seed: int, n_random_per_task: int, label_mode: str) -> Selection:
         """Seeded training set: corners (label_mode="extremes") or intermediate styles labelled."""
+
+    def measure(self, data: BenchmarkData, states: np.ndarray, task: int) -> np.ndarray:
+        """(N, T, D) states decoded in true task `task` -> (N, S) styles in the style's units,
+        measured as the environment measures demonstrations; NaN rows where unmeasurable."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +90,10 @@ class DrivingProvider:
 
     path: str | None = None
     name: str = "driving"
+    style_space: StyleSpace = StyleSpace(
+        names=("max speed", "min gap"), units=("km/h", "ft"), low=(40.0, 10.0), high=(100.0, 30.0),
+        tolerance=(15.0, 5.0),  # Study 2's success tolerance (SPEC §6)
+    )
 
     def load(self) -> BenchmarkData:
         from study.datasets.driving import load_or_build_driving_dataset
@@ -73,6 +108,7 @@ class DrivingProvider:
             n_tasks=len(ds.tasks),
             style_dim=2,
             raw=ds,
+            label_corners=np.array(list(itertools.product([-1.0, 1.0], repeat=2))),  # CORNERS' order
         )
 
     def select(self, data: BenchmarkData, seed: int, n_random_per_task: int, label_mode: str) -> Selection:
@@ -80,6 +116,13 @@ class DrivingProvider:
 
         sel = select_training_set(data.raw, seed, n_random_per_task=n_random_per_task, label_mode=label_mode)
         return Selection(np.asarray(sel.indices, dtype=np.int64), np.asarray(sel.labels, dtype=np.int64))
+
+    def measure(self, data: BenchmarkData, states: np.ndarray, task: int) -> np.ndarray:
+        from pecan.decoded import per_point_measure
+        from study.envs.driving import measure_style
+
+        tasks, dt = data.raw.tasks, float(data.raw.dt)
+        return per_point_measure(lambda traj, k: measure_style(traj, tasks[k], dt), 2)(states, task)
 
 
 def available_envs() -> dict[str, EnvProvider]:

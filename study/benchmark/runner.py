@@ -9,6 +9,7 @@ rerunning the same command redoes only the missing (method, run) rows.
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import time
 import traceback
@@ -20,7 +21,7 @@ from typing import Any, Callable
 
 from study.benchmark import store
 from study.benchmark.envs import BenchmarkData, EnvProvider
-from study.benchmark.evaluate import METRICS, evaluate
+from study.benchmark.evaluate import ENCODER_METRICS, METRICS, evaluate
 
 EXTREMES_PER_TASK = 4  # the 4 corners of the 2D driving style square
 
@@ -139,12 +140,14 @@ def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None) -> Jo
         started = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # e.g. PECAN's style_dim vs label-class warning in sweeps
-            model = spec(data.trajectories[sel.indices], labels, data.n_tasks, dim, job.seed, max_steps)
+            corners = data.label_corners if spec.labels == "extremes" else None
+            model = spec(data.trajectories[sel.indices], labels, data.n_tasks, dim, job.seed, max_steps, corners)
         result.train_seconds = time.perf_counter() - started
         started = time.perf_counter()
-        result.metrics = {k: float(v) for k, v in evaluate(model, data).items()}
+        result.metrics = {k: float(v) for k, v in evaluate(model, data, provider, sel).items()}
         result.eval_seconds = time.perf_counter() - started
-        if not all(np.isfinite(v) for v in result.metrics.values()):
+        # decoded metrics are NaN where they do not apply (a sweep's other style dimension)
+        if not all(np.isfinite(result.metrics[m]) for m in ENCODER_METRICS):
             raise FloatingPointError(f"non-finite metrics {result.metrics}")
     except Exception as exc:  # report any failure with its seed; the benchmark goes on
         result.error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
@@ -163,7 +166,7 @@ def finished_keys(out: Path, sweep_columns: list[str]) -> set[tuple]:
     for row in store.read_rows(out):
         key = (row["method"], int(row["run"]), *(int(row[c]) for c in sweep_columns))
         seen.setdefault(key, set()).add(row["metric"])
-    return {k for k, m in seen.items() if set(METRICS) <= m}
+    return {k for k, m in seen.items() if set(ENCODER_METRICS) <= m}
 
 
 def check_resumable(out: Path, cfg: BenchmarkConfig) -> None:
@@ -205,7 +208,10 @@ def _rows(env: str, res: JobResult, sweep_columns: list[str]) -> list[dict[str, 
     job = res.job
     base = {"env": env, "method": job.method, "run": job.run, "seed": job.seed}
     base.update({c: getattr(job, c) for c in sweep_columns})
-    return [{**base, "metric": m, "value": repr(res.metrics[m])} for m in METRICS]
+    # a metric that does not apply to a job (decoded metrics in a style-dimension sweep) is NaN
+    # and gets no row
+    return [{**base, "metric": m, "value": repr(res.metrics[m])} for m in METRICS
+            if math.isfinite(res.metrics.get(m, float("nan")))]
 
 
 def run_benchmark(

@@ -14,7 +14,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from study.benchmark.envs import BenchmarkData, Selection
+from study.benchmark.envs import BenchmarkData, Selection, StyleSpace
+
+
+def measure_synthetic(states: np.ndarray, task: int) -> np.ndarray:
+    """(N, T, 4) states of `task` -> (N, 2) styles (a, b), read back from the curves by least
+    squares on their known shapes (exact on generated trajectories)."""
+    x = np.asarray(states, dtype=np.float64)
+    t = np.linspace(0.0, 1.0, x.shape[1])
+
+    def slope(y: np.ndarray, basis: np.ndarray) -> np.ndarray:
+        return y @ basis / float(basis @ basis)
+
+    if task == 0:
+        a = (slope(x[:, :, 0], t) - 1.0) / 2.0
+        b = slope(x[:, :, 1], 0.6 * np.sin(np.pi * t))
+    else:
+        b = (slope(x[:, :, 0], t) - 0.5) / 1.5
+        a = -slope(x[:, :, 1], t**2) - 0.5
+    return np.stack([a, b], axis=1)
 
 
 def synthetic_trajectory(task: int, a: float, b: float, length: int) -> np.ndarray:
@@ -35,6 +53,12 @@ class SyntheticProvider:
     n_b: int = 5
     length: int = 20
     name: str = "synthetic"
+    style_space: StyleSpace = StyleSpace(
+        names=("a", "b"), units=("1", "1"), low=(0.0, 0.0), high=(1.0, 1.0), tolerance=(0.1, 0.1)
+    )
+
+    def measure(self, data: BenchmarkData, states: np.ndarray, task: int) -> np.ndarray:
+        return measure_synthetic(states, task)
 
     def load(self) -> BenchmarkData:
         styles = np.array([(a, b) for a in np.linspace(0, 1, self.n_a) for b in np.linspace(0, 1, self.n_b)])
@@ -45,7 +69,9 @@ class SyntheticProvider:
                 tasks.append(task)
                 st.append((a, b))
         st_arr = np.asarray(st)
-        return BenchmarkData(self.name, np.stack(trajs), np.asarray(tasks), st_arr, st_arr.copy(), 2, 2)
+        corners = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]])  # labels 0..3 below
+        return BenchmarkData(self.name, np.stack(trajs), np.asarray(tasks), st_arr, st_arr.copy(), 2, 2,
+                             label_corners=corners)
 
     def select(self, data: BenchmarkData, seed: int, n_random_per_task: int, label_mode: str) -> Selection:
         if label_mode not in ("extremes", "intermediate"):

@@ -29,6 +29,9 @@ SPEED_GRID_KMH = np.linspace(40.0, 100.0, 16)
 GAP_GRID_FT = np.linspace(10.0, 30.0, 11)
 CORNERS: tuple[tuple[float, float], ...] = ((40.0, 10.0), (40.0, 30.0), (100.0, 10.0), (100.0, 30.0))
 N_LABEL_CLASSES = len(CORNERS)
+# The corner of the canonical square each label class stands for (class c <-> CORNERS[c]):
+# -1 = the low end (40 km/h, 10 ft), +1 = the high end, per style dimension.
+LABEL_CORNERS = np.array([[-1.0 if v == lo else 1.0 for v, lo in zip(c, (40.0, 10.0))] for c in CORNERS])
 LABEL_MODES = ("extremes", "intermediate")
 DEFAULT_PATH = Path("data") / "driving_dataset.npz"
 UNITS = np.array(["states=m", "commanded=km/h,ft", "measured=km/h,ft", "dt=s"])

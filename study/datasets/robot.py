@@ -23,6 +23,7 @@ FORMAT_VERSION = 1
 SHARED_TASKS = ("handover_plate", "place_cup")
 PARTICIPANT_TASK = "pour_coffee"
 CLOSEST, FARTHEST, UNLABELED = 0, 1, -1
+LABEL_CORNERS = np.array([[-1.0], [1.0]])  # class CLOSEST at the slider's low end, FARTHEST at the high end
 EXTREME_JITTER_CM = 1.5  # participant extremes are commanded up to this far inside the range
 MIN_EXTREME_GAP_CM = 5.0  # imported extremes closer than this cannot be told apart
 MAX_IMPORT_TASK_ERROR_CM = 5.0  # an imported Pour Coffee demo must end this close to the goal

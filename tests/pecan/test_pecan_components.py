@@ -119,12 +119,13 @@ def test_network_shapes_bounds_and_deterministic_init() -> None:
     assert a.decode(onehot, z).shape == (7, 12)
 
 
-def test_classifier_corner_init_points_each_class_at_its_corner() -> None:
+def test_classifier_corner_init_points_each_class_at_its_declared_corner() -> None:
     net = _net()
-    init_classifier(net.classifier, "corners", torch.Generator(), scale=2.0)
-    expected = torch.tensor([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]]) * 2.0
-    assert torch.equal(net.classifier.weight.data, expected)
-    # with 3 classes for a 2-D style the corners are undefined: zero weights instead
-    three = torch.nn.Linear(2, 3)
-    init_classifier(three, "corners", torch.Generator())
-    assert torch.count_nonzero(three.weight) == 0
+    declared = np.array([[1.0, 1.0], [-1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]])
+    init_classifier(net.classifier, "corners", torch.Generator(), scale=2.0, corners=declared)
+    assert torch.equal(net.classifier.weight.data, torch.tensor(declared, dtype=torch.float32) * 2.0)
+    # without declared corners the start is random, as in the paper (not read from the numbering)
+    a, b = torch.nn.Linear(2, 4), torch.nn.Linear(2, 4)
+    init_classifier(a, "corners", torch.Generator().manual_seed(3))
+    init_classifier(b, "random", torch.Generator().manual_seed(3))
+    assert torch.equal(a.weight, b.weight) and torch.count_nonzero(a.weight) == 8

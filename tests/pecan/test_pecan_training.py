@@ -8,7 +8,7 @@ import pytest
 from pecan import PecanConfig, PecanModel, train_pecan
 from pecan.interface import StyleModel
 from pecan.metrics import monotonicity, task_accuracy
-from pecan.synthetic import make_toy_dataset, select_toy_training_set
+from pecan.synthetic import make_toy_dataset, select_toy_training_set, toy_label_corners
 
 FAST = dict(n_tasks=2, style_dim=2, n_restarts=1)
 
@@ -21,7 +21,7 @@ def toy():
 @pytest.fixture(scope="module")
 def trained(toy):
     idx, labels = select_toy_training_set(toy, seed=0)
-    return train_pecan(toy.states[idx], labels, PecanConfig(**FAST), seed=0)
+    return train_pecan(toy.states[idx], labels, PecanConfig(**FAST), seed=0, label_corners=toy_label_corners(2))
 
 
 def test_end_to_end_separates_tasks_and_orders_styles(toy, trained) -> None:

@@ -1,0 +1,67 @@
+"""Training terms beyond the paper's two losses, aimed at the decoded space a participant clicks.
+
+- **Within-task reconstruction scale** (`PecanConfig.recon_scale="cluster"`): the reconstruction
+  error of a demonstration is measured, per resampled step and state dimension, in units of its
+  own task group's spread at that step (k-means groups without task labels, `pecan.clusters`),
+  floored at `recon_floor` times the group's largest per-step spread of that dimension. With the
+  pooled scale a 2 m error in the last highway position is 0.01 standard deviations (the
+  dimension's spread there is dominated by the ~225 m task offset), so the decoder need not get
+  the gap right; measured in the task's own spread (1.9 m there) it must.
+- **Latent cycle** (`cycle_weight > 0`): points sampled uniformly in the box of the labelled
+  demonstrations' current codes are decoded in *every* task and encoded again; the squared
+  distance to the sampled point is penalised. A click decodes only trajectories that the style
+  encoder, trained on the demonstrations, reads back as that click's style, in every task:
+  consistency and range where there are no demonstrations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .clusters import ClusterStandardizer
+
+
+def reconstruction_weights(
+    features: np.ndarray, groups: np.ndarray, state_dim: int, floor_fraction: float
+) -> np.ndarray:
+    """(N, F) weights 1 / scale² for the reconstruction error of each demo's features (codec order:
+    step-major, `state_dim` per step). scale = the feature's standard deviation within the demo's
+    group, floored at `floor_fraction` × the group's largest per-step std of the same state
+    dimension (of all dimensions when the group never moves this one, e.g. the highway's y), so
+    a constant feature gets a bounded weight. Normalised to a mean weight of 1."""
+    feats = np.asarray(features, dtype=np.float64)
+    n, f = feats.shape
+    steps = f // state_dim
+    g = np.asarray(groups)
+    weights = np.empty_like(feats)
+    for k in np.unique(g):
+        rows = g == k
+        std = (feats[rows].std(axis=0) if rows.sum() > 1 else np.ones(f)).reshape(steps, state_dim)
+        overall = max(float(std.max()), 1e-6)
+        per_dim = std.max(axis=0)
+        floor = floor_fraction * np.where(per_dim > 1e-3 * overall, per_dim, overall)
+        weights[rows] = (1.0 / np.maximum(std, np.maximum(floor, 1e-6)) ** 2).reshape(-1)
+    return weights / weights.mean()
+
+
+class TorchStandardizer:
+    """`ClusterStandardizer.transform` in torch, differentiable in the features (the group
+    assignment itself is a hard nearest-centroid choice)."""
+
+    def __init__(self, standardizer: ClusterStandardizer | None) -> None:
+        self.centroids = None if standardizer is None else torch.from_numpy(standardizer.centroids).float()
+        self.scale = None if standardizer is None else torch.from_numpy(standardizer.scale).float()
+
+    def __call__(self, feats: torch.Tensor) -> torch.Tensor:
+        if self.centroids is None:
+            return feats
+        with torch.no_grad():
+            group = torch.cdist(feats.detach(), self.centroids).argmin(dim=-1)
+        return (feats - self.centroids[group]) / self.scale[group]
+
+
+def sample_box(low: torch.Tensor, high: torch.Tensor, n: int, generator: torch.Generator) -> torch.Tensor:
+    """(n, d) points uniform in the box [low, high] (drawn from `generator`)."""
+    u = torch.rand((n, low.shape[0]), generator=generator)
+    return low + u * (high - low)
