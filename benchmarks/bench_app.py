@@ -108,7 +108,7 @@ def bench_browser(runs: int) -> list[float]:
         with socket.socket() as sock:
             sock.bind(("127.0.0.1", 0))
             port = sock.getsockname()[1]
-        env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_ADMIN_PASSWORD="bench", PORT=str(port), PY=sys.executable)
+        env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_ADMIN_PASSWORD="bench-password", PORT=str(port), PY=sys.executable)
         proc = subprocess.Popen(["bash", str(root / "scripts" / "run_app.sh")], env=env, cwd=root,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         try:

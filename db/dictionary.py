@@ -11,6 +11,9 @@ from __future__ import annotations
 NOT_EXPORTED = {("sessions", "token")}
 
 _ID = "row id (primary key)"
+# how db.export writes free text that a spreadsheet would run as a formula
+_ESCAPED = ("; in the CSV a text starting with = + - @ tab, CR or ' has one ' prefixed "
+            "(spreadsheet formulas neutralised; load_csv_export removes it)")
 _STYLE_1 = "driving: maximum speed, km/h; robot: distance kept from the user, cm"
 _STYLE_2 = "driving: minimum bumper-to-bumper distance, ft; robot: empty"
 
@@ -28,7 +31,7 @@ DESCRIPTIONS: dict[str, dict[str, str]] = {
         "created_at": "when the participant was registered (UTC)",
         "withdrawn": "true if the participant withdrew (rows kept, excluded from analysis)",
         "withdrawn_at": "when the participant withdrew (UTC); empty if not withdrawn",
-        "notes": "experimenter notes",
+        "notes": "experimenter notes" + _ESCAPED,
     },
     "sessions": {
         "id": _ID,
@@ -116,14 +119,14 @@ DESCRIPTIONS: dict[str, dict[str, str]] = {
         "session_id": "sessions.id",
         "method": "method asked about, or final",
         "question_id": "open question id",
-        "text": "the participant's answer",
+        "text": "the participant's answer" + _ESCAPED,
         "answered_at": "when the answer was saved (UTC)",
     },
     "events": {
         "id": _ID,
         "session_id": "sessions.id, empty for events outside a session",
         "kind": "event kind, e.g. page_shown, error, withdraw",
-        "message": "event message",
+        "message": "event message" + _ESCAPED,
         "payload": "JSON with event details",
         "created_at": "when the event happened (UTC)",
     },

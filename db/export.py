@@ -6,6 +6,12 @@ booleans `boolean`, text `string`, timestamps `datetime64[us, UTC]`, JSON column
 In the CSV files an empty cell is a missing value, booleans are `true`/`false`, timestamps ISO 8601
 with offset, JSON columns JSON text. `load_csv_export` reads such a folder back to the same frames.
 Session tokens (secrets) are never exported (`db.dictionary.NOT_EXPORTED`).
+
+Spreadsheet formulas are neutralised: a text cell that begins with `=`, `+`, `-`, `@`, a tab or a
+carriage return (what Excel, LibreOffice and Google Sheets read as the start of a formula) is
+written with one extra leading `'`, and so is a text cell that already begins with `'` (so the
+escape can be undone exactly). `load_csv_export` removes that one `'` again. JSON columns are not
+touched (a JSON value starts with `{`, `[`, `"`, a digit or `-` followed by a digit).
 """
 
 from __future__ import annotations
@@ -26,6 +32,9 @@ from db.models import Base, UTCDateTime
 from db.session import open_existing
 
 DICTIONARY_FILE = "data_dictionary.csv"
+# first characters a spreadsheet takes as the start of a formula (OWASP "CSV injection")
+FORMULA_PREFIXES = ("=", "+", "-", "@", "\t", "\r")
+TEXT_ESCAPE = "'"
 DICTIONARY_COLUMNS = ["table", "column", "type", "nullable", "description"]
 _TIME_DTYPE = "datetime64[us, UTC]"
 
@@ -84,6 +93,19 @@ def read_tables(url_or_engine: str | URL | Engine) -> dict[str, pd.DataFrame]:
     return frames
 
 
+def neutralise_formula(text: str) -> str:
+    """`text` as a CSV text cell: one `'` prepended when it starts like a formula (`=`, `+`, `-`,
+    `@`, tab, CR) or with `'` itself; any other text unchanged. Inverse: `restore_text`."""
+    if text.startswith(FORMULA_PREFIXES + (TEXT_ESCAPE,)):
+        return TEXT_ESCAPE + text
+    return text
+
+
+def restore_text(cell: str) -> str:
+    """The text a cell written by `neutralise_formula` came from (one leading `'` removed)."""
+    return cell[1:] if cell.startswith(TEXT_ESCAPE) else cell
+
+
 def _formatter(kind: str) -> Callable[[Any], str]:
     def fmt(x: Any) -> str:
         if x is None or x is pd.NA or (not isinstance(x, (list, dict)) and pd.isna(x)):
@@ -96,7 +118,7 @@ def _formatter(kind: str) -> Callable[[Any], str]:
             return x.isoformat()
         if kind == "json":
             return json.dumps(x, sort_keys=True)
-        return str(x)
+        return neutralise_formula(str(x))
 
     return fmt
 
@@ -151,7 +173,7 @@ def _parse(value: str, kind: str) -> Any:
         return pd.Timestamp(value)
     if kind == "json":
         return json.loads(value)
-    return value
+    return restore_text(value)
 
 
 def load_csv_export(out_dir: str | Path) -> dict[str, pd.DataFrame]:

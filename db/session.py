@@ -10,6 +10,13 @@
 - `run_write(engine, fn)` — `fn(session)` in its own write transaction with a bounded retry on lock
   contention, serialization failures and unique-constraint races.
 - `init_db(url)` — Alembic upgrade to the latest revision; returns an engine.
+- `check_revision_known(engine, url)` — ValueError when the database was made by a newer version
+  of this software (its Alembic revision is not one this code ships); `init_db` and
+  `open_existing` call it, so every command refuses such a database before touching it.
+
+A SQLite file is created with mode 0600 (owner read/write only, whatever the umask); SQLite
+gives its `-wal` and `-shm` files the mode of the database file. `init_db` also tightens an
+existing file (and its `-wal`/`-shm`) that group or others could read.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from sqlalchemy.orm import Session
 from sqlalchemy.pool import StaticPool
 
 ENV_URL = "PECAN_STUDY_DB_URL"
+DB_FILE_MODE = 0o600  # study data: readable and writable by the owner only
 DEFAULT_URL = "sqlite:///data/study.sqlite"
 BUSY_TIMEOUT_S = 30.0
 MAX_WRITE_TRIES = 8
@@ -78,6 +86,21 @@ def check_sqlite_location(url: str | URL, create: bool) -> None:
     path = sqlite_path(url)
     if path is None:
         return
+    try:
+        _check_sqlite_location(path, create)
+    except OSError as exc:  # e.g. a path longer than the file system allows
+        raise ValueError(
+            f"cannot use the database path {_short(path)}: {exc.strerror or exc}"
+        ) from None
+
+
+def _short(path: Path, limit: int = 120) -> str:
+    """`path` for a message, its middle elided when it is very long."""
+    text = str(path)
+    return text if len(text) <= limit else f"{text[:60]}...{text[-40:]} ({len(text)} characters)"
+
+
+def _check_sqlite_location(path: Path, create: bool) -> None:
     if not create:
         if not path.is_file():
             raise ValueError(
@@ -111,7 +134,39 @@ def make_engine(url: str | URL) -> Engine:
         kwargs["poolclass"] = StaticPool
     engine = create_engine(parsed, **kwargs)
     _configure_sqlite(engine, wal=not in_memory)
+    if not in_memory:
+        path = sqlite_path(parsed)
+
+        @event.listens_for(engine, "do_connect")
+        def _create_private(*_args) -> None:  # noqa: ANN002
+            create_private_file(path)
+
     return engine
+
+
+def create_private_file(path: Path) -> None:
+    """Create `path` empty with mode 0600 if it does not exist (an empty file is a valid, empty
+    SQLite database); an existing file is left as it is. SQLite then creates the `-wal` and
+    `-shm` files with the same mode."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, DB_FILE_MODE)
+    except FileExistsError:
+        return
+    except OSError:
+        return  # SQLite's own open then reports the problem
+    os.close(fd)
+
+
+def restrict_permissions(path: Path) -> None:
+    """Remove group and other permissions from the database file and its -wal/-shm files that
+    this user owns (files of another owner are left alone)."""
+    for p in (path, Path(f"{path}-wal"), Path(f"{path}-shm")):
+        try:
+            st = p.stat()
+            if st.st_mode & 0o077 and st.st_uid == os.getuid():
+                os.chmod(p, st.st_mode & 0o700)
+        except OSError:
+            continue
 
 
 def _configure_sqlite(engine: Engine, wal: bool) -> None:
@@ -226,10 +281,40 @@ def init_db(url: str | URL) -> Engine:
     from alembic import command
 
     check_sqlite_location(url, create=True)
+    path = sqlite_path(url)
+    if path is not None and path.is_file():
+        restrict_permissions(path)
     engine = make_engine(url)
     with _unreachable_as_value_error(url, engine):
+        check_revision_known(engine, url)
         command.upgrade(alembic_config(engine), "head")
     return engine
+
+
+def known_revisions() -> set[str]:
+    """Every migration revision id shipped with the code."""
+    from alembic.script import ScriptDirectory
+
+    return {rev.revision for rev in ScriptDirectory.from_config(alembic_config()).walk_revisions()}
+
+
+class NewerSchemaError(ValueError):
+    """The database was made by a newer version of this software (an unknown Alembic revision)."""
+
+
+def check_revision_known(engine: Engine, url: str | URL | None = None) -> str | None:
+    """The database's revision; NewerSchemaError when this code does not know it (a newer
+    version of the software migrated it), so nothing reads or migrates it by mistake."""
+    rev = current_revision(engine)
+    if rev is not None and rev not in known_revisions():
+        engine.dispose()
+        where = f" ({describe_url(url)})" if url is not None else ""
+        raise NewerSchemaError(
+            f"this database was made by a newer version (revision {rev}){where}; this version "
+            f"of pecan-study knows schema versions up to {head_revision()}; install the newer "
+            "pecan-study to use it (nothing was read or changed)"
+        )
+    return rev
 
 
 @contextlib.contextmanager
@@ -249,7 +334,7 @@ def open_existing(url: str | URL) -> Engine:
     check_sqlite_location(url, create=False)
     engine = make_engine(url)
     with _unreachable_as_value_error(url, engine):
-        rev = current_revision(engine)
+        rev = check_revision_known(engine, url)
     if rev is None or "participants" not in inspect(engine).get_table_names():
         engine.dispose()
         raise ValueError(

@@ -9,14 +9,17 @@ from numbers import Integral, Real
 from typing import Any
 
 LIKERT_MIN, LIKERT_MAX = 1, 7
-# pseudonymous codes only: letters, digits, '.', '_' and '-' (no spaces, no '@')
-_CODE_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
-_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,63}$")
+# the largest value of an integer column (PostgreSQL `integer` is 32-bit; SQLite refuses > 2**63-1)
+MAX_INTEGER = 2**31 - 1
+# pseudonymous codes only: letters, digits, '.', '_' and '-' (no spaces, no '@'). Matched with
+# fullmatch: `$` would also accept a trailing newline ("P02\n"), a code no one could type again.
+_CODE_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+_ID_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._:-]{0,63}")
 
 
 def participant_code(code: Any) -> str:
     """A valid pseudonymous participant code (1–64 of letters, digits, '.', '_', '-')."""
-    if not isinstance(code, str) or not _CODE_RE.match(code):
+    if not isinstance(code, str) or not _CODE_RE.fullmatch(code):
         raise ValueError(
             f"invalid participant code {code!r}: use 1-64 letters, digits, '.', '_' or '-' "
             "(a pseudonym, not a name or e-mail address)"
@@ -26,7 +29,7 @@ def participant_code(code: Any) -> str:
 
 def identifier(value: Any, what: str) -> str:
     """A short id (study, method, item, task): 1–64 of letters, digits, '.', '_', ':', '-'."""
-    if not isinstance(value, str) or not _ID_RE.match(value):
+    if not isinstance(value, str) or not _ID_RE.fullmatch(value):
         raise ValueError(f"invalid {what} {value!r}: use 1-64 letters, digits, '.', '_', ':' or '-'")
     return value
 
@@ -39,14 +42,25 @@ def one_of(value: Any, allowed: Iterable[str], what: str) -> str:
     return value
 
 
-def integer(value: Any, what: str, minimum: int | None = None, optional: bool = False) -> int | None:
-    """An integer (not a bool), at least `minimum` if given; None allowed when `optional`."""
+def integer(
+    value: Any, what: str, minimum: int | None = None, optional: bool = False,
+    maximum: int = MAX_INTEGER,
+) -> int | None:
+    """An integer (not a bool) in [`minimum`, `maximum`]; None allowed when `optional`.
+
+    `maximum` defaults to MAX_INTEGER, the largest value every database column can hold, so an
+    out-of-range id is refused here with a message instead of overflowing in the driver.
+    """
     if value is None and optional:
         return None
     if isinstance(value, bool) or not isinstance(value, Integral):
         raise ValueError(f"{what} must be an integer, got {value!r}")
     if minimum is not None and value < minimum:
         raise ValueError(f"{what} must be >= {minimum}, got {value}")
+    if value > maximum or value < -MAX_INTEGER - 1:
+        if value < 0:
+            raise ValueError(f"{what} must be >= {-MAX_INTEGER - 1}, got {value}")
+        raise ValueError(f"{what} must be <= {maximum}, got {value}")
     return int(value)
 
 

@@ -1,19 +1,42 @@
-"""The experimenter password: from `PECAN_STUDY_ADMIN_PASSWORD` or Streamlit secrets
-(`admin_password`); if neither is set, generated at first start, printed once on the terminal,
-and only its bcrypt hash kept (default `data/admin_password.hash`, override with
-`PECAN_STUDY_ADMIN_HASH_FILE`)."""
+"""The experimenter password and the app's two doors (console login, participant links).
+
+Password: from `PECAN_STUDY_ADMIN_PASSWORD` or Streamlit secrets (`admin_password`), at least
+MIN_PASSWORD_LENGTH (12) characters (a shorter one keeps the console locked and stops
+`python -m study.app.auth`, which `scripts/run_app.sh` runs before starting the server); if
+neither is set, generated at first start, printed once on the terminal, and only its bcrypt hash
+kept (default `data/admin_password.hash`, override with `PECAN_STUDY_ADMIN_HASH_FILE`).
+
+Console login (`console_login`): per client (browser IP address) the first 3 wrong passwords are
+free, then each costs a growing wait (1, 2, 4, ... s, at most 60 s) before the next try is even
+checked, and the 10th wrong password in a row locks the client out for 15 minutes with a
+`console_lockout` event. Participant links (`participant_link_ok`): a token that opens no session
+is refused with a message; such visits are counted, not logged one row each: one
+`bad_token_visits` event (visits, distinct clients, refused) at most once a minute, and a client
+with more than 10 bad links in a minute is refused before any database lookup. See
+`study.app.ratelimit`; the limits live in this process (a restart clears them).
+"""
 
 from __future__ import annotations
 
 import hmac
+import math
 import os
 import secrets
+import sys
 from pathlib import Path
-from typing import Optional
+from typing import Any, Callable, Optional
 
 import bcrypt
 
+from study.app.ratelimit import Throttle, VisitCounter
+
 ROOT = Path(__file__).resolve().parents[2]
+MIN_PASSWORD_LENGTH = 12
+ENV_PASSWORD = "PECAN_STUDY_ADMIN_PASSWORD"
+LOCAL_CLIENT = "local"  # Streamlit gives no IP address for some connections (e.g. tests)
+
+LOGIN_THROTTLE = Throttle(free=3, base_s=1.0, max_delay_s=60.0, lockout_after=10, lockout_s=900.0)
+BAD_TOKENS = VisitCounter(per_window=10, window_s=60.0, flush_s=60.0)
 
 
 def hash_path() -> Path:
@@ -22,7 +45,7 @@ def hash_path() -> Path:
 
 def configured_password() -> Optional[str]:
     """The password set by the environment or Streamlit secrets, if any."""
-    env = os.environ.get("PECAN_STUDY_ADMIN_PASSWORD")
+    env = os.environ.get(ENV_PASSWORD)
     if env:
         return env
     try:
@@ -32,6 +55,17 @@ def configured_password() -> Optional[str]:
         return str(value) if value else None
     except Exception:
         return None
+
+
+def password_problem() -> Optional[str]:
+    """Why the configured password must not be used (too short), or None."""
+    configured = configured_password()
+    if configured is not None and len(configured) < MIN_PASSWORD_LENGTH:
+        return (
+            f"the experimenter password ({ENV_PASSWORD} or admin_password in the Streamlit "
+            f"secrets) is {len(configured)} characters long; use at least {MIN_PASSWORD_LENGTH}"
+        )
+    return None
 
 
 def ensure_password(echo=print) -> Optional[str]:
@@ -49,11 +83,13 @@ def ensure_password(echo=print) -> Optional[str]:
 
 
 def check_password(candidate: str) -> bool:
-    """Whether `candidate` is the experimenter password."""
+    """Whether `candidate` is the experimenter password (never true for a too-short configured one)."""
     if not candidate:
         return False
     configured = configured_password()
     if configured:
+        if password_problem():
+            return False
         return hmac.compare_digest(candidate.encode(), configured.encode())
     path = hash_path()
     if not path.is_file():
@@ -61,5 +97,127 @@ def check_password(candidate: str) -> bool:
     return bcrypt.checkpw(candidate.encode(), path.read_bytes().strip())
 
 
-if __name__ == "__main__":  # scripts/run_app.sh calls this before starting the server
+# ------------------------------------------------------------------- the doors (Streamlit side)
+def client_id() -> str:
+    """The key the rate limits count under: the browser's IP address as Streamlit sees it.
+
+    Behind a reverse proxy every client has the proxy's address and shares one limit.
+    """
+    try:
+        import streamlit as st
+
+        return str(st.context.ip_address or LOCAL_CLIENT)
+    except Exception:
+        return LOCAL_CLIENT
+
+
+def _log(kind: str, message: Optional[str], payload: dict[str, Any]) -> None:
+    """An event in the app's database (a logging failure never opens or closes a door)."""
+    try:
+        from db import repository as repo
+        from study.app import context
+
+        repo.log_event(context.db_engine(), kind, message, payload=payload)
+    except Exception as exc:  # noqa: BLE001
+        print(f"could not log {kind}: {exc}", file=sys.stderr)
+
+
+def login_attempt(candidate: str, client: str, log: Callable[[str, Optional[str], dict], None] = _log
+                  ) -> tuple[bool, Optional[str]]:
+    """(logged in, message to show instead of checking) for one console login try by `client`.
+
+    The password is not even checked while the client has to wait or is locked out.
+    """
+    problem = password_problem()
+    if problem:
+        return False, f"The console is locked: {problem}. Set a longer one and restart the app."
+    wait = LOGIN_THROTTLE.wait_s(client)
+    if wait > 0:
+        if LOGIN_THROTTLE.locked(client):
+            return False, (f"Too many wrong passwords from this computer: the console is locked "
+                           f"for {math.ceil(wait / 60)} more minute(s).")
+        return False, f"Too many wrong passwords: wait {math.ceil(wait)} s before trying again."
+    if check_password(candidate):
+        LOGIN_THROTTLE.success(client)
+        return True, None
+    if LOGIN_THROTTLE.failure(client):
+        log("console_lockout", "console login locked out after repeated wrong passwords",
+            {"client": client, "failures": LOGIN_THROTTLE.failures(client),
+             "seconds": LOGIN_THROTTLE.lockout_s})
+    return False, None
+
+
+def console_login(candidate: str) -> bool:
+    """The console's login check (`study.app.console.login`): True if `candidate` is right.
+
+    While the client must wait or is locked out, shows why and stops the page run without
+    checking the password.
+    """
+    import streamlit as st
+
+    ok, message = login_attempt(candidate, client_id())
+    if message:
+        st.error(message)
+        st.stop()
+    return ok
+
+
+def token_check(token: Any, client: str, exists: Callable[[str], bool],
+                log: Callable[[str, Optional[str], dict], None] = _log) -> Optional[str]:
+    """None if `token` may be opened; else the message for the visitor.
+
+    A visit with a token that opens no session is counted (not logged on its own); the counts go
+    to one `bad_token_visits` event per BAD_TOKENS.flush_s. A client over its limit is refused
+    without a database lookup.
+    """
+    refused = not BAD_TOKENS.allowed(client)
+    if not refused and isinstance(token, str) and token.strip() and exists(token):
+        return None
+    BAD_TOKENS.visit(client, refused=refused)
+    summary = BAD_TOKENS.take_summary()
+    if summary is not None:
+        log("bad_token_visits", f"{summary.visits} visit(s) with an invalid participant link",
+            {"visits": summary.visits, "clients": summary.clients, "refused": summary.refused,
+             "seconds": round(summary.seconds, 1)})
+    if refused:
+        return "Too many invalid participant links from this computer. Please wait a minute and ask the experimenter."
+    return "This participant link is not valid (unknown or expired token). Please ask the experimenter for a new link."
+
+
+def participant_link_ok(token: Any) -> bool:
+    """The participant page's door (`study.app.participant.get_engine`): True if `token` opens
+    a session; otherwise shows the message and returns False."""
+    import streamlit as st
+
+    from db import repository as repo
+    from study.app import context
+
+    message = token_check(token, client_id(),
+                          lambda t: repo.get_session_by_token(context.db_engine(), t) is not None)
+    if message:
+        st.error(message)
+        return False
+    return True
+
+
+def startup_problems() -> list[str]:
+    """What must be fixed before the app may start: a too-short password, a bad protocol file."""
+    from study.protocols import check_all_protocols
+
+    problems = [p for p in [password_problem()] if p]
+    return problems + check_all_protocols()
+
+
+def main() -> int:
+    """`python -m study.app.auth` (scripts/run_app.sh): check the set-up, create a password."""
+    problems = startup_problems()
+    for p in problems:
+        print(f"error: {p}", file=sys.stderr)
+    if problems:
+        return 1
     ensure_password()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -30,7 +30,7 @@ def login() -> bool:
         pw = st.text_input("Password", type="password", key="admin_pw")
         ok = st.form_submit_button("Log in")
     if ok:
-        if auth.check_password(pw):
+        if auth.console_login(pw):  # rate-limited, locks out (study.app.auth)
             st.session_state["admin"] = True
             repo.log_event(context.db_engine(), "console_login")
             st.rerun()

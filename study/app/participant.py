@@ -6,7 +6,7 @@ from typing import Optional
 
 import streamlit as st
 
-from study.app import context, page_queries, page_slider, page_square, pages_fixed, results
+from study.app import auth, context, page_queries, page_slider, page_square, pages_fixed, results
 from study.engine import EngineError, SessionEngine, Step
 
 
@@ -15,6 +15,8 @@ def get_engine(token: str) -> Optional[SessionEngine]:
     cached = st.session_state.get("engine")
     if cached is not None and st.session_state.get("engine_token") == token:
         return cached
+    if not auth.participant_link_ok(token):  # bad links: rate-limited, logged in aggregate
+        return None
     try:
         eng = SessionEngine.open(context.db_engine(), token)
     except EngineError as exc:

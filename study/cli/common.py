@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import NoReturn
 
 import typer
@@ -9,5 +11,21 @@ import typer
 
 def fail(message: str, code: int = 1) -> NoReturn:
     """Print a one-line error naming the problem to stderr and exit with a non-zero status."""
-    typer.echo(f"error: {message}", err=True)
+    typer.echo(f"error: {' '.join(message.split())}", err=True)
     raise typer.Exit(code)
+
+
+def short_path(path: object, limit: int = 120) -> str:
+    """A path for a message; a very long one keeps its start and end and says how long it is."""
+    text = str(path)
+    return text if len(text) <= limit else f"{text[:60]}...{text[-40:]} ({len(text)} characters)"
+
+
+@contextlib.contextmanager
+def file_errors() -> Iterator[None]:
+    """Turn an OSError about a file (too long a name, no permission, disk full) into `error: ...`."""
+    try:
+        yield
+    except OSError as exc:
+        where = f"{short_path(exc.filename)}: " if getattr(exc, "filename", None) else ""
+        fail(f"{where}{exc.strerror or exc}")

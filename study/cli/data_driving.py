@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from study.cli.common import fail
+from study.cli.common import fail, file_errors
 
 
 def driving(
@@ -15,6 +15,11 @@ def driving(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
 ) -> None:
     """Generate the driving data set (176 styles x 2 tasks), measure every style and save it."""
+    with file_errors():
+        _driving(out, seed, force)
+
+
+def _driving(out: Path, seed: int, force: bool) -> None:
     if out.exists() and not force:
         fail(f"{out} exists; pass --force to overwrite it")
     if out.exists() and out.is_dir():

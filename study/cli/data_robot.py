@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from study.cli.common import fail
+from study.cli.common import fail, file_errors
 
 
 def robot(
@@ -21,7 +21,24 @@ def robot(
     ),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing file."),
 ) -> None:
-    """6 shared demos (handover_plate, place_cup) + the participant's 2 Pour Coffee extremes."""
+    """6 shared demos (handover_plate, place_cup) + the participant's 2 Pour Coffee extremes.
+
+    Each --import-pour file is at most 16 MB and 100,000 samples (study.envs.robot_import).
+    """
+    from db import validation as v
+
+    try:
+        v.participant_code(participant)
+    except ValueError as exc:
+        fail(str(exc))
+    if seed is not None and not 0 <= seed < 2**32:
+        fail(f"--seed must be in 0..{2**32 - 1}, got {seed}")
+    with file_errors():
+        _robot(participant, out, seed, import_pour, force)
+
+
+def _robot(participant: str, out: Path, seed: Optional[int], import_pour: Optional[list[Path]],
+           force: bool) -> None:
     if out.exists() and out.is_dir():
         fail(f"{out} is a directory; give a file path such as {out / 'robot_dataset.npz'}")
     if out.exists() and not force:

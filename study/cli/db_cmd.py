@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 
-from study.cli.common import fail
+from study.cli.common import fail, short_path
 
 if TYPE_CHECKING:
     from sqlalchemy import Engine
@@ -45,6 +45,9 @@ def db_errors() -> Iterator[None]:
         fail(one_line(exc))
     except SQLAlchemyError as exc:
         fail(f"database error: {one_line(getattr(exc, 'orig', None) or exc)}")
+    except OSError as exc:  # a file the command reads or writes (the database itself is checked)
+        where = f"{short_path(exc.filename)}: " if getattr(exc, "filename", None) else ""
+        fail(f"{where}{exc.strerror or one_line(exc)}")
 
 
 @contextlib.contextmanager
@@ -108,7 +111,9 @@ def export(
 
 
 def _floats(text: Optional[str], n_max: int, what: str) -> list[float]:
-    """'a' or 'a,b' -> numbers; ValueError naming `what` when malformed."""
+    """'a' or 'a,b' -> finite numbers; ValueError naming `what` when malformed."""
+    import math
+
     if text is None:
         return []
     try:
@@ -117,7 +122,25 @@ def _floats(text: Optional[str], n_max: int, what: str) -> list[float]:
         raise ValueError(f"{what} must be numbers separated by a comma, got {text!r}") from None
     if not 1 <= len(values) <= n_max:
         raise ValueError(f"{what} takes 1 to {n_max} numbers, got {text!r}")
+    if not all(math.isfinite(x) for x in values):
+        raise ValueError(f"{what} must be finite numbers, got {text!r}")
     return values
+
+
+def _ints(text: Optional[str], n: int, what: str) -> list[int]:
+    """'a,b' -> exactly `n` integers >= 0 that fit a database column; ValueError naming `what`."""
+    from db import validation as v
+
+    if text is None:
+        return []
+    parts = text.split(",")
+    try:
+        values = [int(x) for x in parts]
+    except ValueError:
+        raise ValueError(f"{what} must be {n} integers separated by a comma, got {text!r}") from None
+    if len(values) != n:
+        raise ValueError(f"{what} takes {n} integers, got {text!r}")
+    return [v.integer(x, what, minimum=0) for x in values]
 
 
 def add_attempt(
@@ -132,11 +155,15 @@ def add_attempt(
     url: UrlOption = None,
 ) -> None:
     """Enter an attempt by hand (e.g. one made while the app was down), numbered after the others."""
+    from db import validation as v
     from db.repository import record_attempt
 
-    with db_errors():
+    with db_errors():  # every number is checked before the database is opened
+        v.integer(target_id, "target id", minimum=1)
+        v.integer(choice, "--choice", minimum=0, maximum=1, optional=True)
         lat = _floats(latent, 2, "--latent") + [None, None]
-        pair = [int(x) for x in _floats(query, 2, "--query")] + [None, None]
+        pair = _ints(query, 2, "--query") + [None, None]
+        v.number(style_error, "--style-error")
         with existing_engine(url) as engine:
             rec = record_attempt(
                 engine, target_id, kind, real, latent=(lat[0], lat[1]), query=(pair[0], pair[1]),

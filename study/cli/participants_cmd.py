@@ -1,7 +1,8 @@
-"""`pecan-study participants add|list|withdraw`: enroll pseudonymous participants."""
+"""`pecan-study participants add|list|withdraw|delete|answers`: enroll pseudonymous participants."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
@@ -23,7 +24,11 @@ def add(
     from db.session import init_db
     from study.protocols import load_protocol_data
 
+    from db import validation as v
+
     with db_errors():
+        v.participant_code(code)  # checked before the database is created or opened
+        v.integer(seed, "--seed", minimum=0, optional=True)
         protocol = load_protocol_data(study)  # unknown study: lists the valid ids
         engine = init_db(resolve_url(url))
         try:
@@ -78,6 +83,47 @@ def withdraw(
     typer.echo(f"withdrew {code}")
 
 
+def delete(
+    code: Annotated[str, typer.Argument(help="Participant code.")],
+    yes: Annotated[bool, typer.Option("--yes", help="Confirm: this cannot be undone.")] = False,
+    also: Annotated[
+        Optional[list[Path]],
+        typer.Option("--also", help="Another file or folder of this participant to remove "
+                     "(their robot data set, recordings); repeatable."),
+    ] = None,
+    url: UrlOption = None,
+) -> None:
+    """Delete a participant: their database rows, trained models and the files given with --also.
+
+    Unlike `withdraw` nothing is kept. Models live in $PECAN_STUDY_MODELS_DIR (default data/models).
+    """
+    from db import validation as v
+    from db.repository import delete_participant
+    from study.cli.common import fail, file_errors
+    from study.models_store import models_dir
+    from study.privacy import erase_participant_files
+
+    with db_errors():
+        v.participant_code(code)
+    if not yes:
+        fail(f"deleting {code} cannot be undone; pass --yes to confirm")
+    from sqlalchemy import select
+
+    from db.models import Participant
+    from db.session import session_scope
+
+    with existing_engine(url) as engine:
+        with session_scope(engine, read_only=True) as s:
+            in_db = s.scalar(select(Participant.id).where(Participant.code == code)) is not None
+        if in_db:
+            delete_participant(engine, code)
+    with db_errors(), file_errors():  # files too when the rows were deleted earlier (the console)
+        erased = erase_participant_files(code, models_dir(), also or ())
+    rows = "database rows" if in_db else "no database rows (none left)"
+    typer.echo(f"deleted {code}: {rows} and {len(erased.paths)} file(s)/folder(s)"
+               + "".join(f"\n  removed {p}" for p in erased.paths))
+
+
 def _parse_answers(pairs: list[str]) -> dict[str, int]:
     """ITEM=VALUE pairs -> {item: value}; ValueError naming a malformed pair or value."""
     answers: dict[str, int] = {}
@@ -128,11 +174,12 @@ def answers(
 def register(app: typer.Typer) -> None:
     """Add the `participants` command group to the main app."""
     group = typer.Typer(
-        help="Enroll, list and withdraw pseudonymous participants; enter paper answers.",
+        help="Enroll, list, withdraw and delete pseudonymous participants; enter paper answers.",
         no_args_is_help=True,
     )
     group.command("add")(add)
     group.command("list")(list_)
     group.command("withdraw")(withdraw)
+    group.command("delete")(delete)
     group.command("answers")(answers)
     app.add_typer(group, name="participants")

@@ -71,7 +71,7 @@ def pilot(
                 protocol, participants, seed, db, params, allow_live=allow_live, fresh=fresh, workers=workers,
                 progress=lambda done, total, code: bar.update(task, completed=done, code=code),
             )
-    except PilotError as exc:
+    except (PilotError, ValueError) as exc:  # ValueError: e.g. an unusable --db location
         fail(str(exc))
     typer.echo(f"{len(result.codes)} simulated participants of {result.protocol} in {result.seconds:.1f} s -> {result.db_url}")
     for code, problem in result.failures.items():

@@ -7,11 +7,17 @@ NPZ: arrays `t` (n,) in s and `q` (n, 6) in rad; rows in messages are array indi
 Checks: column names and joint count, at least 2 samples, finite numbers, strictly increasing
 time, xArm6 joint limits. The path is then resampled to N_STEPS rows, equally spaced in time,
 by linear interpolation per joint.
+
+Size caps (checked before parsing): a file of at most MAX_IMPORT_BYTES (16 MB; for an NPZ also
+the uncompressed size of its arrays) and at most MAX_SAMPLES (100,000) samples, e.g. 100 s at
+1 kHz or 16 min at 100 Hz. Every problem (a file that is not UTF-8 text, a damaged or truncated
+NPZ, pickled arrays, ...) raises ValueError naming the file and the reason.
 """
 
 from __future__ import annotations
 
 import csv
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +32,8 @@ JOINT_NAME_SETS = (
     tuple(f"joint{i}" for i in range(1, N_JOINTS + 1)),
 )
 LIMIT_SLACK_RAD = 1e-3  # recorded encoders may sit a hair past the URDF limit
+MAX_IMPORT_BYTES = 16 * 1024 * 1024  # file size (NPZ: also the uncompressed arrays)
+MAX_SAMPLES = 100_000
 
 
 @dataclass(frozen=True)
@@ -40,8 +48,19 @@ class RecordedDemo:
 
 def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
     """(t, q, first data row number) from a CSV file; ValueError naming file, row and column."""
-    with path.open(newline="", encoding="utf-8-sig") as fh:
-        rows = list(csv.reader(fh))
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            rows = []
+            for row in csv.reader(fh):
+                rows.append(row)
+                if len(rows) > MAX_SAMPLES + 1:
+                    raise ValueError(
+                        f"{path}: more than {MAX_SAMPLES} samples; the import limit is {MAX_SAMPLES}"
+                    )
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a UTF-8 text CSV file (undecodable byte at offset {exc.start})") from None
+    except csv.Error as exc:
+        raise ValueError(f"{path}: not a readable CSV file ({exc})") from None
     if not rows:
         raise ValueError(f"{path}: the file is empty")
     header = [h.strip().lower() for h in rows[0]]
@@ -76,12 +95,40 @@ def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
     return data[:, 0], data[:, 1:], lines
 
 
+def _check_npz_members(path: Path) -> None:
+    """ValueError unless `path` is a readable zip whose members fit MAX_IMPORT_BYTES uncompressed."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            total = sum(info.file_size for info in zf.infolist())
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise ValueError(f"{path}: not a readable .npz file (damaged or truncated: {exc})") from None
+    if total > MAX_IMPORT_BYTES:
+        raise ValueError(
+            f"{path}: the arrays are {total} bytes uncompressed; the import limit is {MAX_IMPORT_BYTES}"
+        )
+
+
 def _read_npz(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    with np.load(path, allow_pickle=False) as z:
-        missing = [k for k in ("t", "q") if k not in z.files]
-        if missing:
-            raise ValueError(f"{path}: missing array(s) {', '.join(missing)}; has {', '.join(z.files)}")
-        t, q = np.asarray(z["t"], dtype=float), np.asarray(z["q"], dtype=float)
+    _check_npz_members(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in ("t", "q") if k not in z.files]
+            if missing:
+                raise ValueError(
+                    f"{path}: missing array(s) {', '.join(missing)}; has {', '.join(z.files) or 'none'}"
+                )
+            t, q = np.asarray(z["t"], dtype=float), np.asarray(z["q"], dtype=float)
+    except ValueError as exc:
+        if str(exc).startswith(str(path)):
+            raise
+        # pickled (object) arrays, a malformed array header, values that are not numbers
+        raise ValueError(f"{path}: not a readable .npz file ({' '.join(str(exc).split())})") from None
+    except Exception as exc:  # noqa: BLE001 (numpy raises BadZipFile, EOFError, TokenError, ...)
+        raise ValueError(
+            f"{path}: not a readable .npz file (damaged array data: {type(exc).__name__}: {exc})"
+        ) from None
+    if len(t) > MAX_SAMPLES:
+        raise ValueError(f"{path}: {len(t)} samples; the import limit is {MAX_SAMPLES}")
     if t.ndim != 1 or q.ndim != 2 or len(t) != len(q):
         raise ValueError(f"{path}: expected t (n,) and q (n, {N_JOINTS}); got {t.shape} and {q.shape}")
     if q.shape[1] != N_JOINTS:
@@ -90,27 +137,36 @@ def _read_npz(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def validate_recording(t: np.ndarray, q: np.ndarray, rows: np.ndarray, source: str) -> None:
-    """Raise ValueError naming `source` and the row for NaN, non-monotone time or joint limits."""
+    """Raise ValueError naming `source` and the row for NaN, non-monotone time or joint limits.
+
+    The first offending row is reported (checks in the order: time finite, joints finite, time
+    increasing, joint limits).
+    """
     if len(t) < 2:
         raise ValueError(f"{source}: {len(t)} sample(s); a demonstration needs at least 2")
-    for k in range(len(t)):
-        row = f"{source} row {rows[k]}"
-        if not np.isfinite(t[k]):
-            raise ValueError(f"{row}: time is not a finite number")
-        bad = np.flatnonzero(~np.isfinite(q[k]))
-        if bad.size:
-            raise ValueError(f"{row}: q{bad[0] + 1} is not a finite number")
-        if k and t[k] <= t[k - 1]:
-            raise ValueError(
-                f"{row}: time {t[k]:g} s is not after the previous sample's {t[k - 1]:g} s"
-            )
-        out = np.flatnonzero((q[k] < JOINT_LOWER - LIMIT_SLACK_RAD) | (q[k] > JOINT_UPPER + LIMIT_SLACK_RAD))
-        if out.size:
-            j = out[0]
-            raise ValueError(
-                f"{row}: q{j + 1} = {q[k, j]:.4f} rad is outside the joint limits "
-                f"[{JOINT_LOWER[j]:.4f}, {JOINT_UPPER[j]:.4f}]"
-            )
+    with np.errstate(invalid="ignore"):
+        bad_t = ~np.isfinite(t)
+        bad_q = ~np.isfinite(q).all(axis=1)
+        back = np.zeros(len(t), dtype=bool)
+        back[1:] = ~(t[1:] > t[:-1]) & ~bad_t[1:] & ~bad_t[:-1]
+        out = (q < JOINT_LOWER - LIMIT_SLACK_RAD) | (q > JOINT_UPPER + LIMIT_SLACK_RAD)
+    problem = bad_t | bad_q | back | out.any(axis=1)
+    if not problem.any():
+        return
+    k = int(np.argmax(problem))
+    row = f"{source} row {rows[k]}"
+    if bad_t[k]:
+        raise ValueError(f"{row}: time is not a finite number")
+    if bad_q[k]:
+        j = int(np.flatnonzero(~np.isfinite(q[k]))[0])
+        raise ValueError(f"{row}: q{j + 1} is not a finite number")
+    if back[k]:
+        raise ValueError(f"{row}: time {t[k]:g} s is not after the previous sample's {t[k - 1]:g} s")
+    j = int(np.flatnonzero(out[k])[0])
+    raise ValueError(
+        f"{row}: q{j + 1} = {q[k, j]:.4f} rad is outside the joint limits "
+        f"[{JOINT_LOWER[j]:.4f}, {JOINT_UPPER[j]:.4f}]"
+    )
 
 
 def resample(t: np.ndarray, q: np.ndarray, n_steps: int = N_STEPS) -> np.ndarray:
@@ -123,8 +179,14 @@ def resample(t: np.ndarray, q: np.ndarray, n_steps: int = N_STEPS) -> np.ndarray
 def load_recorded_demo(path: str | Path, n_steps: int = N_STEPS) -> RecordedDemo:
     """Read, validate and resample a recorded demonstration (.csv or .npz)."""
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
+    try:
+        if not path.is_file():
+            raise ValueError(f"{path}: no such file")
+        size = path.stat().st_size
+    except OSError as exc:  # e.g. a name longer than the file system allows
+        raise ValueError(f"{path}: {exc.strerror or exc}") from None
+    if size > MAX_IMPORT_BYTES:
+        raise ValueError(f"{path}: the file is {size} bytes; the import limit is {MAX_IMPORT_BYTES}")
     suffix = path.suffix.lower()
     if suffix == ".csv":
         t, q, rows = _read_csv(path)

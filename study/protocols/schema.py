@@ -6,6 +6,8 @@ with a message naming the file and the field, never in the middle of a session.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
@@ -122,9 +124,26 @@ class _Reader:
         return value
 
 
+def _non_finite(value: Any, field: str) -> Iterator[tuple[str, float]]:
+    """(field, value) of every NaN or infinite number anywhere in `value` (YAML `.nan`, `.inf`)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        yield field, value
+    elif isinstance(value, dict):
+        for k, x in value.items():
+            yield from _non_finite(x, f"{field}.{k}" if field else str(k))
+    elif isinstance(value, list):
+        for i, x in enumerate(value):
+            yield from _non_finite(x, f"{field}[{i}]")
+
+
 def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
-    """Validate the raw mapping of `path` into a Protocol (ValueError naming file and field)."""
+    """Validate the raw mapping of `path` into a Protocol (ValueError naming file and field).
+
+    Every number anywhere in the file must be finite (no `.nan`, `.inf`).
+    """
     r = _Reader(path, data)
+    for field, value in _non_finite(data, ""):
+        raise r.fail(field, f"must be a finite number, got {value!r}")
     pid = r.get("id", str)
     if pid != path.stem:
         raise r.fail("id", f"must equal the file name {path.stem!r}, got {pid!r}")
@@ -162,7 +181,10 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
     min_dist = float(r.get("sampling.min_distance_from_demos", (int, float), s))
     if min_dist < 0:
         raise r.fail("sampling.min_distance_from_demos", f"must be >= 0, got {min_dist}")
-    tol = tuple(float(x) for x in r.get("tolerance", list))
+    raw_tol = r.get("tolerance", list)
+    if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in raw_tol):
+        raise r.fail("tolerance", f"must list numbers, got {raw_tol!r}")
+    tol = tuple(float(x) for x in raw_tol)
     want = 1 if domain == "robot" else 2
     if len(tol) != want or any(x <= 0 for x in tol):
         raise r.fail("tolerance", f"must list {want} positive number(s) for the {domain} domain, got {list(tol)}")

@@ -71,7 +71,7 @@ def setup(tmp_path: Path):
     repo.ensure_study(engine, p.id, p.title, p.conditions)
     reg = repo.register_participant(engine, "B01", "driving")  # first enrollment: PECAN first
     env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_FAKE_MODELS="1",
-               PECAN_STUDY_ADMIN_PASSWORD="pw", PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"))
+               PECAN_STUDY_ADMIN_PASSWORD="browser-test-pw", PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"))
     server = Server(env)
     yield engine, reg, server
     server.kill()

@@ -28,7 +28,7 @@ def app_env(tmp_path: Path, monkeypatch):
     url = f"sqlite:///{tmp_path / 'app.sqlite'}"
     monkeypatch.setenv("PECAN_STUDY_DB_URL", url)
     monkeypatch.setenv("PECAN_STUDY_FAKE_MODELS", "1")
-    monkeypatch.setenv("PECAN_STUDY_ADMIN_PASSWORD", "secret-pw")
+    monkeypatch.setenv("PECAN_STUDY_ADMIN_PASSWORD", "secret-pw-0123")
     monkeypatch.setenv("PECAN_STUDY_ADMIN_HASH_FILE", str(tmp_path / "admin.hash"))
     models_store.clear_cache()
     engine = init_db(url)
@@ -207,7 +207,7 @@ def test_console_password_register_withdraw_delete(app_env) -> None:
     at.text_input(key="admin_pw").input("wrong")
     _button(at, "Log in").click().run()
     assert any("Wrong password" in e.value for e in at.error)
-    at.text_input(key="admin_pw").input("secret-pw")
+    at.text_input(key="admin_pw").input("secret-pw-0123")
     _button(at, "Log in").click().run()
     assert len(at.tabs) == 3
     at.selectbox(key="study").set_value("robot").run()
@@ -272,7 +272,7 @@ def test_console_skips_practice_and_builds_report(app_env) -> None:
     obs.accept_consent(); obs.finish_instructions()
     assert obs.step().target.block_kind == "practice"
     at = _app()
-    at.text_input(key="admin_pw").input("secret-pw")
+    at.text_input(key="admin_pw").input("secret-pw-0123")
     _button(at, "Log in").click().run()
     at.selectbox(key="study").set_value("followup").run()
     at.selectbox(key="pick").set_value("C02").run()
@@ -297,7 +297,7 @@ def test_console_prepares_robot_models_with_progress(app_env, monkeypatch, tmp_p
     monkeypatch.setattr(models_store, "prepare_robot_models", fake_prepare)
     repo.register_participant(app_env, "C03", "robot")
     at = _app()
-    at.text_input(key="admin_pw").input("secret-pw")
+    at.text_input(key="admin_pw").input("secret-pw-0123")
     _button(at, "Log in").click().run()
     at.selectbox(key="study").set_value("robot").run()
     at.selectbox(key="pick").set_value("C03").run()
