@@ -106,9 +106,10 @@ def client_id() -> str:
     try:
         import streamlit as st
 
-        return str(st.context.ip_address or LOCAL_CLIENT)
+        ip = st.context.ip_address
     except Exception:
         return LOCAL_CLIENT
+    return ip if isinstance(ip, str) and ip else LOCAL_CLIENT  # None for some connections
 
 
 def _log(kind: str, message: Optional[str], payload: dict[str, Any]) -> None:

@@ -2,7 +2,7 @@
 
 - `Throttle`: failures per client with a growing delay and a lockout, for the console login.
   The first `free` failures cost nothing (a typo must not lock the experimenter out); after that
-  the client must wait `base_s * 2**(n - free)` seconds (at most `max_delay_s`) before the next
+  the client must wait `base_s * 2**(n - free - 1)` seconds (at most `max_delay_s`) before the next
   try, and the `lockout_after`-th failure locks it out for `lockout_s`. A success clears it.
 - `VisitCounter`: bad-token visits per client in a sliding window, counted for one aggregate log
   row per `flush_s` instead of one row per visit; a client over `per_window` visits in `window_s`
@@ -50,9 +50,9 @@ class Throttle:
         """Seconds a client must wait after its `failures`-th consecutive failure."""
         if failures >= self.lockout_after:
             return self.lockout_s
-        if failures < self.free:
+        if failures <= self.free:
             return 0.0
-        return min(self.max_delay_s, self.base_s * 2.0 ** (failures - self.free))
+        return min(self.max_delay_s, self.base_s * 2.0 ** (failures - self.free - 1))
 
     def wait_s(self, client: str) -> float:
         """Seconds before `client` may try again (0: now)."""

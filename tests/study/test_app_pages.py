@@ -184,10 +184,14 @@ def test_pour_coffee_preview_disabled(app_env) -> None:
 
 
 def test_bad_token_shows_message_and_logs(app_env) -> None:
+    from study.app import auth
+
+    auth.BAD_TOKENS.reset()
     at = _app("nonsense-token")
     assert not at.exception
     assert any("not valid" in e.value for e in at.error)
-    assert _count(app_env, m.Event, m.Event.kind == "error") == 1
+    # counted, not one row per visit: logged in aggregate (tests/reliability/test_reliability_console.py)
+    assert _count(app_env, m.Event, m.Event.kind == "error") == 0
 
 
 def test_model_failure_shows_message(app_env, monkeypatch) -> None:
