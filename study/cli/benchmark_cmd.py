@@ -10,6 +10,8 @@ import typer
 from study.cli.common import fail
 
 DEFAULT_METHODS = "pecan,ours-l,ours-x,segma,jointvae-low,jointvae-high"
+MAX_RUNS = 10_000  # training runs per method (the paper: 20); a typo must not start years of work
+MAX_JOBS = 256
 
 
 def _int_list(text: Optional[str], name: str) -> tuple[int, ...] | None:
@@ -43,6 +45,10 @@ def benchmark(
     """
     from study.benchmark.cli_support import run_from_cli
 
+    if runs > MAX_RUNS:
+        fail(f"--runs must be <= {MAX_RUNS}, got {runs}")
+    if jobs > MAX_JOBS:
+        fail(f"--jobs must be <= {MAX_JOBS}, got {jobs}")
     method_names = tuple(m.strip() for m in methods.split(",") if m.strip())
     try:
         code = run_from_cli(

@@ -57,6 +57,8 @@ BAD_INPUTS = [
                          "--style-error", "inf", "--url", "{url}"], "--style-error must be a finite number"),
     ("data-robot-seed", ["data", "robot", "--participant", "P01", "--out", "{tmp}/r.npz", "--seed", "-3"],
      "--seed must be in 0..4294967295"),
+    ("benchmark-runs-huge", ["benchmark", "--runs", "99999999999999999999", "--out", "{tmp}/b.csv"],
+     "--runs must be <= 10000"),
     # paths the file system refuses (D9)
     ("db-init-long-path", ["db", "init", "--url", "sqlite:///{tmp}/{long}/x.sqlite"],
      "cannot use the database path"),
