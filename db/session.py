@@ -35,8 +35,8 @@ from sqlalchemy.orm import Session
 from sqlalchemy.pool import StaticPool
 
 ENV_URL = "PECAN_STUDY_DB_URL"
-DB_FILE_MODE = 0o600  # study data: readable and writable by the owner only
 DEFAULT_URL = "sqlite:///data/study.sqlite"
+DB_FILE_MODE = 0o600  # study data: readable and writable by the owner only
 BUSY_TIMEOUT_S = 30.0
 MAX_WRITE_TRIES = 8
 _BACKOFF_S = 0.02

@@ -211,3 +211,28 @@ def test_attempt_on_finished_or_unknown_target_fails(cli, db_url: str) -> None:
     _one_line_error(*run(cli, "db", "add-attempt", str(tid), "--kind", "click", "--latent",
                          "0.1,zz", "--url", db_url), "--latent must be numbers")
     assert read_tables(db_url)["attempts"].empty
+
+
+def test_newer_schema_version_is_refused_on_both_backends(cli, db_url: str) -> None:
+    """Issue 19 D8 (every command: tests/reliability/test_reliability_schema.py)."""
+    from sqlalchemy import text
+
+    _enrolled(cli, db_url)
+    engine = init_db(db_url)
+    with engine.begin() as conn:
+        conn.execute(text("UPDATE alembic_version SET version_num = '0999_newer'"))
+    engine.dispose()
+    for command in (["db", "info"], ["db", "init"], ["participants", "list"]):
+        _one_line_error(*run(cli, *command, "--url", db_url),
+                        "this database was made by a newer version (revision 0999_newer)")
+
+
+def test_delete_removes_rows_and_models(cli, db_url: str, tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path / "models"))
+    _enrolled(cli, db_url)
+    (tmp_path / "models" / "robot" / "P01").mkdir(parents=True)
+    (tmp_path / "models" / "robot" / "P01" / "pecan.pt").write_bytes(b"x")
+    code, out, err = run(cli, "participants", "delete", "P01", "--yes", "--url", db_url)
+    assert code == 0 and "deleted P01: database rows and 1 file(s)/folder(s)" in out, err
+    assert not (tmp_path / "models" / "robot" / "P01").exists()
+    assert read_tables(db_url)["participants"].empty
