@@ -65,10 +65,16 @@ def _forget_in_memory(code: str) -> int:
     n = 0
     store = sys.modules.get("study.models_store")
     if store is not None:
-        # models_store keeps loaded resources under ("robot", code); it has no public
-        # per-participant removal yet, so its lock and cache are used directly
-        with store._LOCK:
-            n += store._CACHE.pop(("robot", code), None) is not None
+        # models_store keeps loaded resources under ("robot", code). It has no public
+        # per-participant removal yet: its lock and cache are used directly, and if they are
+        # ever renamed the whole cache is cleared (public API) rather than anything kept.
+        cache, lock = getattr(store, "_CACHE", None), getattr(store, "_LOCK", None)
+        if isinstance(cache, dict) and lock is not None:
+            with lock:
+                n += cache.pop(("robot", code), None) is not None
+        else:
+            store.clear_cache()
+            n += 1
     media = sys.modules.get("study.app.media")
     if media is not None:
         n += len(media._cache)
