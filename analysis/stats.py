@@ -10,8 +10,17 @@ Conventions (validated against R in tests/analysis/test_analysis_stats_vs_r.py):
   (R's `TukeyHSD` sign; pingouin's `pairwise_tukey` has the opposite sign), 95 % family-wise CI,
   `p_adj` from the studentized range distribution.
 - `cronbach_alpha(items_df)`: rows = respondents, columns = items already reverse-scored; rows with
-  a missing item dropped (listwise); 95 % CI by Feldt's method (pingouin, rounded to 3 decimals)
-  with n = the complete respondents (pingouin alone would count the dropped rows too).
+  a missing item dropped (listwise); alpha from pingouin; 95 % CI by Feldt's method computed here,
+  unrounded, as psych's `alpha.ci` (pingouin rounds its CI to 3 decimals), with n = the complete
+  respondents.
+- `wilcoxon_signed_rank(x, y)`: R's `wilcox.test(x, y, paired = TRUE)`: V = sum of the ranks of the
+  positive differences x - y; zero differences dropped; exact p when fewer than 50 non-zero
+  differences and no ties and no zeros, otherwise the normal approximation with tie correction and
+  continuity correction.
+- `shapiro_wilk(d)`: R's `shapiro.test` (3 to 5000 values, not all equal).
+- `holm(pvalues)`: R's `p.adjust(p, "holm")`; missing p-values stay missing and do not count.
+- `cohen_dz_ci(d)`: d_z = mean(d) / sd(d) with the 95 % CI from the noncentral t distribution
+  (the CI of the noncentrality parameter of t = d_z sqrt(n), divided by sqrt(n)).
 
 Degenerate input (fewer than 2 observations, constant differences, unequal pairs, no variance)
 never produces a bare NaN: result objects carry `ok == False` and a `message` saying why (their
@@ -222,7 +231,172 @@ def cronbach_alpha(items_df: pd.DataFrame) -> CronbachAlpha:
         return bad(f"fewer than 2 complete respondents (n = {n})")
     if float(data.sum(axis=1).var(ddof=1)) == 0.0:
         return bad("the total scores have no variance: alpha is undefined")
-    alpha, ci = pg.cronbach_alpha(data=data, nan_policy="listwise")
+    if float(data.var(axis=0, ddof=1).min()) == 0.0:
+        constant = [str(c) for c in data.columns if float(data[c].var(ddof=1)) == 0.0]
+        return bad(f"constant item(s) {', '.join(constant)}: every respondent gave the same answer")
+    alpha, _rounded_ci = pg.cronbach_alpha(data=data, nan_policy="listwise")
     if not math.isfinite(float(alpha)):
         return bad("alpha is not finite for these data")
-    return CronbachAlpha(float(alpha), float(ci[0]), float(ci[1]), n, k)
+    low, high = feldt_ci(float(alpha), n, k)
+    return CronbachAlpha(float(alpha), low, high, n, k)
+
+
+def feldt_ci(alpha: float, n: int, k: int, level: float = 0.95) -> tuple[float, float]:
+    """Feldt's CI of Cronbach's alpha for n respondents and k items, as psych's `alpha.ci`:
+    1 - (1 - alpha) F quantiles with (n - 1, (n - 1)(k - 1)) degrees of freedom, unrounded."""
+    from scipy import stats
+
+    df1, df2 = n - 1, (n - 1) * (k - 1)
+    tail = (1.0 - level) / 2.0
+    low = 1.0 - (1.0 - alpha) * float(stats.f.ppf(1.0 - tail, df1, df2))
+    high = 1.0 - (1.0 - alpha) * float(stats.f.ppf(tail, df1, df2))
+    return low, high
+
+
+@dataclass(frozen=True)
+class WilcoxonTest(Checked):
+    """R's paired Wilcoxon signed-rank test of x against y (differences x - y).
+
+    `statistic` is V, the sum of the ranks of the positive differences; `n` the complete pairs,
+    `n_nonzero` the pairs left after dropping zero differences; `exact` says which p R reports.
+    """
+
+    statistic: float
+    p: float
+    n: int
+    n_nonzero: int
+    exact: bool
+    ties: bool
+    zeros: int
+    message: str | None = None
+
+
+def _complete_pairs(x: Sequence[float], y: Sequence[float]) -> tuple[np.ndarray, np.ndarray, str | None]:
+    a, b = _as_float_array(x, "x"), _as_float_array(y, "y")
+    if a.size != b.size:
+        return a, b, f"unequal pairs: x has {a.size} values, y has {b.size}"
+    keep = np.isfinite(a) & np.isfinite(b)
+    return a[keep], b[keep], None
+
+
+def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float]) -> WilcoxonTest:
+    """Two-sided paired Wilcoxon signed-rank test of `x` vs `y`, as R's `wilcox.test(paired=TRUE)`."""
+    from scipy import stats
+
+    a, b, problem = _complete_pairs(x, y)
+    n = int(min(a.size, b.size))
+
+    def bad(message: str, nonzero: int = 0, zeros: int = 0) -> WilcoxonTest:
+        return WilcoxonTest(NAN, NAN, n, nonzero, False, False, zeros, message)
+
+    if problem:
+        return bad(problem)
+    if n < 2:
+        return bad(f"fewer than 2 complete pairs (n = {n})")
+    d = a - b
+    zeros = int(np.sum(d == 0))
+    d = d[d != 0]
+    m = int(d.size)
+    if m == 0:
+        return bad(f"all {n} differences are zero: no signed ranks", 0, zeros)
+    ranks = stats.rankdata(np.abs(d))
+    v = float(ranks[d > 0].sum())
+    ties = bool(np.unique(np.abs(d)).size < m)
+    exact = m < 50 and not ties and zeros == 0
+    if exact:
+        # scipy's exact null distribution of the signed-rank statistic (R's psignrank)
+        res = stats.wilcoxon(d, zero_method="wilcox", method="exact", alternative="two-sided")
+        p = float(res.pvalue)
+    else:
+        # R: z = (V - n(n+1)/4 - 0.5 sign) / sigma with the tie-corrected variance
+        _, counts = np.unique(ranks, return_counts=True)
+        sigma = math.sqrt(m * (m + 1) * (2 * m + 1) / 24 - float(np.sum(counts**3 - counts)) / 48)
+        z = v - m * (m + 1) / 4
+        z = (z - math.copysign(0.5, z) if z != 0 else 0.0) / sigma
+        p = float(2 * min(stats.norm.cdf(z), stats.norm.sf(z)))
+    return WilcoxonTest(v, min(1.0, p), n, m, exact, ties, zeros)
+
+
+@dataclass(frozen=True)
+class ShapiroWilk(Checked):
+    """Shapiro-Wilk test of normality (R's `shapiro.test`)."""
+
+    w: float
+    p: float
+    n: int
+    message: str | None = None
+
+
+def shapiro_wilk(d: Sequence[float]) -> ShapiroWilk:
+    """Shapiro-Wilk W and p of the finite values of `d` (3 to 5000 values, not all equal)."""
+    from scipy import stats
+
+    v = _as_float_array(d, "d")
+    v = v[np.isfinite(v)]
+    n = int(v.size)
+    if n < 3:
+        return ShapiroWilk(NAN, NAN, n, f"fewer than 3 values (n = {n}): normality not testable")
+    if n > 5000:
+        return ShapiroWilk(NAN, NAN, n, f"more than 5000 values (n = {n}), as R's shapiro.test")
+    if np.ptp(v) == 0:
+        return ShapiroWilk(NAN, NAN, n, f"all values are equal ({v[0]:g}): normality not testable")
+    res = stats.shapiro(v)
+    return ShapiroWilk(float(res.statistic), float(res.pvalue), n)
+
+
+def holm(pvalues: Sequence[float]) -> np.ndarray:
+    """Holm-adjusted p-values, as R's `p.adjust(p, "holm")`; NaN in, NaN out (not counted)."""
+    from statsmodels.stats.multitest import multipletests
+
+    p = _as_float_array(pvalues, "pvalues")
+    if np.any((p[np.isfinite(p)] < 0) | (p[np.isfinite(p)] > 1)):
+        raise ValueError("p-values must lie in [0, 1]")
+    out = np.full(p.shape, NAN)
+    finite = np.isfinite(p)
+    if finite.any():
+        out[finite] = multipletests(p[finite], alpha=0.05, method="holm")[1]
+    return out
+
+
+@dataclass(frozen=True)
+class EffectSizeCI(Checked):
+    """Cohen's d_z = mean(d) / sd(d) with a noncentral-t confidence interval."""
+
+    dz: float
+    ci_low: float
+    ci_high: float
+    n: int
+    level: float = 0.95
+    message: str | None = None
+
+
+def cohen_dz_ci(d: Sequence[float], level: float = 0.95) -> EffectSizeCI:
+    """d_z of the paired differences `d` (missing values dropped) and its noncentral-t CI."""
+    from scipy import optimize, stats
+
+    v = _as_float_array(d, "d")
+    v = v[np.isfinite(v)]
+    n = int(v.size)
+    if n < 2:
+        return EffectSizeCI(NAN, NAN, NAN, n, level, f"fewer than 2 complete pairs (n = {n})")
+    sd = float(v.std(ddof=1))
+    if sd == 0.0:
+        return EffectSizeCI(NAN, NAN, NAN, n, level,
+                            f"the differences are constant (all {v[0]:g}): d_z is undefined")
+    dz = float(v.mean()) / sd
+    t, df = dz * math.sqrt(n), n - 1
+    tail = (1.0 - level) / 2.0
+
+    def root(target: float) -> float:
+        f = lambda ncp: float(stats.nct.cdf(t, df, ncp)) - target  # noqa: E731
+        lo, hi = t - 10.0, t + 10.0
+        while f(lo) < 0:
+            lo -= 10.0
+        while f(hi) > 0:
+            hi += 10.0
+        return float(optimize.brentq(f, lo, hi, xtol=1e-12))
+
+    with warnings.catch_warnings():  # scipy's nct may warn about precision far in the tails
+        warnings.simplefilter("ignore", RuntimeWarning)
+        low, high = root(1.0 - tail), root(tail)
+    return EffectSizeCI(dz, low / math.sqrt(n), high / math.sqrt(n), n, level)
