@@ -1,0 +1,183 @@
+"""Models of the two-period crossover: a linear mixed model and a Poisson GEE of attempt counts.
+
+Both use effect coding so that each main effect is averaged over the other factor:
+`method_c` = +0.5 for the first method of the comparison, -0.5 for the second (the method effect is
+first − second); `period_c` = -0.5 in period 1, +0.5 in period 2 (the period effect is
+period 2 − period 1). Their product is the method × period interaction (in a two-sequence crossover
+it is the sequence / carry-over contrast, estimated between participants).
+
+- `crossover_mixed_model`: statsmodels `MixedLM`, REML, a random intercept per participant;
+  validated against R's `lme4::lmer(value ~ method_c * period_c + (1 | participant))`.
+- `attempts_gee`: statsmodels `GEE`, Poisson family with log link, exchangeable working correlation
+  within participant, robust (sandwich) standard errors, on per-target attempt counts; validated
+  against R's `geepack::geeglm(attempts ~ method_c + period_c, id = participant,
+  family = poisson, corstr = "exchangeable")`. Counts at the attempt cap are right-censored: the
+  model treats them as observed counts, so the number of targets at the cap is reported with it.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from analysis.stats import NAN, Checked
+
+
+@dataclass(frozen=True)
+class Effect:
+    """One fixed effect: estimate, standard error, Wald z, two-sided p and 95 % Wald CI."""
+
+    name: str
+    estimate: float
+    se: float
+    z: float
+    p: float
+    ci_low: float
+    ci_high: float
+
+
+@dataclass(frozen=True)
+class MixedModelResult(Checked):
+    """Method, period and method × period effects of the crossover mixed model."""
+
+    method: Effect | None
+    period: Effect | None
+    interaction: Effect | None
+    n_participants: int
+    n_obs: int
+    message: str | None = None
+
+
+@dataclass(frozen=True)
+class CountModelResult(Checked):
+    """Poisson GEE of attempts per target: effects on the log scale (exp = rate ratio)."""
+
+    method: Effect | None
+    period: Effect | None
+    n_participants: int
+    n_targets: int
+    at_cap: int
+    cap: str
+    message: str | None = None
+
+
+def _effect(name: str, est: float, se: float) -> Effect:
+    from scipy import stats
+
+    z = est / se if se > 0 else NAN
+    p = float(2 * stats.norm.sf(abs(z))) if math.isfinite(z) else NAN
+    q = float(stats.norm.ppf(0.975))
+    return Effect(name, float(est), float(se), float(z), p, float(est - q * se), float(est + q * se))
+
+
+def effect_coded(data: pd.DataFrame, first: str, second: str) -> pd.DataFrame:
+    """Rows of `first` and `second` with `method_c` (+.5 / -.5) and `period_c` (-.5 / +.5).
+
+    `data` needs columns participant, method and period (1 or 2).
+    """
+    rows = data[data["method"].isin([first, second])].copy()
+    rows["method_c"] = np.where(rows["method"] == first, 0.5, -0.5)
+    periods = sorted(pd.unique(rows["period"]))
+    rows["period_c"] = np.where(rows["period"] == (periods[0] if periods else 1), -0.5, 0.5)
+    return rows
+
+
+def _period_problem(rows: pd.DataFrame) -> str | None:
+    if rows["period"].nunique() != 2:
+        return f"the data have {rows['period'].nunique()} period(s); a crossover needs 2"
+    if rows.groupby("method")["period"].nunique().min() < 2:
+        return "every participant used the methods in the same order: method and period confounded"
+    return None
+
+
+def crossover_mixed_model(
+    data: pd.DataFrame, first: str, second: str, value: str = "value"
+) -> MixedModelResult:
+    """`value ~ method_c * period_c + (1 | participant)` by REML on participants with both methods."""
+    import statsmodels.formula.api as smf
+
+    rows = effect_coded(data, first, second)
+    rows = rows[np.isfinite(pd.to_numeric(rows[value], errors="coerce").astype(float))]
+    both = rows.groupby("participant")["method"].nunique()
+    rows = rows[rows["participant"].isin(both[both == 2].index)].rename(columns={value: "y"})
+    rows["y"] = rows["y"].astype(float)
+    n_p, n = int(rows["participant"].nunique()), len(rows)
+
+    def bad(message: str) -> MixedModelResult:
+        return MixedModelResult(None, None, None, n_p, n, message)
+
+    if n_p < 4:
+        return bad(f"fewer than 4 participants with both methods (n = {n_p})")
+    problem = _period_problem(rows)
+    if problem:
+        return bad(problem)
+    if float(rows["y"].std(ddof=1)) == 0.0:
+        return bad("the values are constant: no variance to model")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # convergence/boundary warnings are checked below
+            fit = smf.mixedlm("y ~ method_c * period_c", rows, groups=rows["participant"]).fit(
+                reml=True, method=["lbfgs", "powell"]
+            )
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return bad(f"the mixed model could not be fitted: {exc}")
+    params, bse = fit.fe_params, fit.bse_fe
+    if not np.all(np.isfinite(bse.to_numpy(dtype=float))):
+        return bad("the mixed model's standard errors are not finite (singular fit)")
+    return MixedModelResult(
+        _effect("method", params["method_c"], bse["method_c"]),
+        _effect("period", params["period_c"], bse["period_c"]),
+        _effect("method × period", params["method_c:period_c"], bse["method_c:period_c"]),
+        n_p, n,
+    )
+
+
+def attempts_gee(
+    targets: pd.DataFrame, first: str, second: str, cap: str = "no cap"
+) -> CountModelResult:
+    """Poisson GEE of per-target `attempts` on method_c + period_c, clustered by participant.
+
+    `targets` has participant, method, period, attempts and `at_cap` (bool: the target ended at its
+    attempt limit without success, i.e. a right-censored count).
+    """
+    import statsmodels.api as sm
+    import statsmodels.formula.api as smf
+
+    rows = effect_coded(targets, first, second)
+    rows = rows[np.isfinite(rows["attempts"].astype(float))].copy()
+    rows["attempts"] = rows["attempts"].astype(float)
+    rows = rows.sort_values(["participant", "period"], kind="stable").reset_index(drop=True)
+    n_p, n = int(rows["participant"].nunique()), len(rows)
+    at_cap = int(rows["at_cap"].fillna(False).astype(bool).sum()) if "at_cap" in rows else 0
+
+    def bad(message: str) -> CountModelResult:
+        return CountModelResult(None, None, n_p, n, at_cap, cap, message)
+
+    if n_p < 4:
+        return bad(f"fewer than 4 participants (n = {n_p})")
+    problem = _period_problem(rows)
+    if problem:
+        return bad(problem)
+    if float(rows["attempts"].std(ddof=1)) == 0.0:
+        return bad("the attempt counts are constant: no variance to model")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fit = smf.gee(
+                "attempts ~ method_c + period_c", "participant", rows,
+                family=sm.families.Poisson(), cov_struct=sm.cov_struct.Exchangeable(),
+            ).fit()
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return bad(f"the GEE could not be fitted: {exc}")
+    params, bse = fit.params, fit.bse
+    if not np.all(np.isfinite(bse.to_numpy(dtype=float))):
+        return bad("the GEE's standard errors are not finite")
+    return CountModelResult(
+        _effect("method", params["method_c"], bse["method_c"]),
+        _effect("period", params["period_c"], bse["period_c"]),
+        n_p, n, at_cap, cap,
+    )
