@@ -50,6 +50,9 @@ class MixedModelResult(Checked):
     n_participants: int
     n_obs: int
     message: str | None = None
+    participant_variance: float = NAN
+    residual_variance: float = NAN
+    singular: bool = False  # participant variance estimated at 0 (lme4: "boundary (singular) fit")
 
 
 @dataclass(frozen=True)
@@ -117,22 +120,33 @@ def crossover_mixed_model(
         return bad(problem)
     if float(rows["y"].std(ddof=1)) == 0.0:
         return bad("the values are constant: no variance to model")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # convergence/boundary warnings are checked below
-            fit = smf.mixedlm("y ~ method_c * period_c", rows, groups=rows["participant"]).fit(
-                reml=True, method=["lbfgs", "powell"]
-            )
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        return bad(f"the mixed model could not be fitted: {exc}")
+    fit, errors = None, []
+    for optimizer in ("lbfgs", "nm", "powell"):  # nm/powell cope with a variance on the boundary
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # convergence/boundary warnings: checked below
+                model = smf.mixedlm("y ~ method_c * period_c", rows, groups=rows["participant"])
+                candidate = model.fit(reml=True, method=optimizer, maxiter=5000)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            errors.append(f"{optimizer}: {exc}")
+            continue
+        if candidate.converged:
+            fit = candidate
+            break
+        errors.append(f"{optimizer}: did not converge")
+    if fit is None:
+        return bad(f"the mixed model could not be fitted ({'; '.join(errors)})")
     params, bse = fit.fe_params, fit.bse_fe
     if not np.all(np.isfinite(bse.to_numpy(dtype=float))):
         return bad("the mixed model's standard errors are not finite (singular fit)")
+    variance = float(np.asarray(fit.cov_re)[0, 0])
+    singular = variance < 1e-6 * float(fit.scale)
     return MixedModelResult(
         _effect("method", params["method_c"], bse["method_c"]),
         _effect("period", params["period_c"], bse["period_c"]),
         _effect("method × period", params["method_c:period_c"], bse["method_c:period_c"]),
-        n_p, n,
+        n_p, n, participant_variance=variance, residual_variance=float(fit.scale),
+        singular=singular,
     )
 
 

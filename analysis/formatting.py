@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 DASH = "—"
+NOT_COMPUTABLE = "not computable"
 
 
 def num(x: float | None, digits: int = 2) -> str:

@@ -101,10 +101,14 @@ def build_report(
     doc.add(Paragraph(f"Inputs: {'; '.join(inputs)}. Questionnaire: {instrument.path.name} "
                       f"(version {instrument.version}). Software: {_versions()}."))
     doc.add(Paragraph(
-        "Paired comparisons: two-tailed paired t-tests; d_z = mean(difference) / sd(difference); "
-        "'n for 80 % power' = participants a two-tailed paired t-test at alpha = .05 needs for "
-        "80 % power at the observed d_z (statsmodels TTestPower). Benchmark: one-way ANOVA and "
-        "Tukey HSD with diff = mean(group2) − mean(group1), as R's TukeyHSD."
+        "User studies: per measure, both a two-tailed paired t-test and a Wilcoxon signed-rank "
+        "test (R's wilcox.test conventions); the primary test is chosen by Shapiro-Wilk on the "
+        "paired differences; primary p-values are Holm-adjusted within each study. d_z = "
+        "mean(difference) / sd(difference) with a noncentral-t 95 % CI; 'n for 80 % power' at the "
+        "observed d_z and at the CI bound nearer 0 (statsmodels TTestPower). A linear mixed model "
+        "(random intercept per participant) gives the method and the period (order) effects; "
+        "attempts are also modelled as counts (Poisson GEE) with the attempt cap stated. "
+        "Benchmark: one family per result file (comparison); see its section for the tests."
     ))
     if db_url is not None:
         _studies_part(doc, db_url, instrument)

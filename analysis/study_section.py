@@ -1,134 +1,298 @@
-"""The report section of one user study: DVs, survey scales, preferences, with figures."""
+"""The report section of one user study: DVs, survey scales, models, preferences, with figures.
+
+The family of tests for Holm's correction is every paired comparison of the study's task measures
+and questionnaire scales (one family per study); the primary test of each comparison is chosen by
+`analysis.paired.TEST_RULE`.
+"""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import pandas as pd
 
+from analysis.crossover import Effect, attempts_gee, crossover_mixed_model
 from analysis.document import Document, Figure, Heading, Notice, Paragraph, Table
-from analysis.dvs import DVS, participant_dvs
-from analysis.figures import Panel, bar_figure
-from analysis.formatting import DASH, mean_se, num, pval
-from analysis.paired import Comparison, Descriptive, compare_methods
+from analysis.dvs import DVS, ParticipantDVs, participant_dvs
+from analysis.figures import PairedPanel, paired_figure
+from analysis.formatting import DASH, NOT_COMPUTABLE, mean_se, num, pval
+from analysis.paired import (
+    TEST_RULE,
+    Comparison,
+    Descriptive,
+    adjust_family,
+    compare_methods,
+    wide_values,
+)
 from analysis.questionnaire import comment_counts, preference_counts, scale_data
 from analysis.stats import cronbach_alpha
 from surveys import Instrument
 
 STYLE_UNITS = {"robot": "cm", "driving": "km/h & ft, Euclidean", "followup": "km/h & ft, Euclidean"}
 TASK_UNITS = {"robot": "cm"}
-STARS = "* p < .05, ** p < .01, *** p < .001 (two-tailed paired t-test)"
-COMPARISON_COLUMNS = (
-    "Measure", "Difference", "n pairs", "Mean diff [95 % CI]", "t(df)", "p", "d_z",
-    "n for 80 % power", "Note",
+# per-dimension style error: label and unit per study with two style dimensions
+DIMENSION_NAMES = {
+    "driving": (("speed", "km/h"), ("distance", "ft")),
+    "followup": (("speed", "km/h"), ("distance", "ft")),
+}
+STARS = "* p < .05, ** p < .01, *** p < .001 (primary paired test, Holm-adjusted)"
+TEST_COLUMNS = (
+    "Measure", "Difference", "n pairs", "Mean diff [95 % CI]", "t(df)", "p (t)", "Wilcoxon V",
+    "p (Wilcoxon)", "Shapiro-Wilk W (p)", "Primary test", "p Holm", "Note",
+)
+EFFECT_COLUMNS = (
+    "Measure", "Difference", "d_z [95 % CI]", "n for 80 % power at d_z",
+    "n for 80 % power at the CI bound nearer 0",
+)
+MODEL_COLUMNS = (
+    "Measure", "Method effect [95 % CI]", "p", "Period effect (2 − 1) [95 % CI]", "p",
+    "Method × period [95 % CI]", "p", "Participants", "Note",
 )
 
 
-def _comparison_row(label: str, c: Comparison) -> tuple[str, ...]:
-    t = c.test
-    head = (label, f"{c.method_a} − {c.method_b}", str(c.n_pairs))
-    if not t.ok:
-        return (*head, DASH, DASH, DASH, DASH, DASH, f"not computed: {t.message}")
-    notes = [] if c.power.ok else [f"power: {c.power.message}"]
-    if c.n_unpaired:
-        notes.append(f"{c.n_unpaired} participant(s) without both methods left out")
-    return (
-        *head,
-        f"{num(t.mean_diff)} [{num(t.ci_low)}, {num(t.ci_high)}]",
-        f"t({t.dof}) = {num(t.t)}",
-        pval(t.p),
-        num(t.cohen_dz),
-        str(c.power.n_required) if c.power.ok else DASH,
-        "; ".join(notes),
-    )
+def _why(message: str | None) -> str:
+    return f"{NOT_COMPUTABLE}: {message}"
+
+
+@dataclass
+class _Measure:
+    """One measure: its label, axis label, descriptives, comparisons and per-participant values."""
+
+    label: str
+    axis: str
+    desc: list[Descriptive]
+    comps: list[Comparison]
+    wide: pd.DataFrame
+    long: pd.DataFrame
+    likert: bool = False
+    extra: tuple[str, ...] = ()
 
 
 @dataclass
 class _Measures:
-    """Rows of the descriptive and comparison tables and the figure panels of a set of measures."""
+    """A set of measures of one part of the section (task performance or scales)."""
 
     methods: list[str]
-    rows: list[tuple[str, ...]] = field(default_factory=list)
-    comparisons: list[tuple[str, ...]] = field(default_factory=list)
-    panels: list[Panel] = field(default_factory=list)
+    items: list[_Measure] = field(default_factory=list)
 
-    def add(self, label: str, long: pd.DataFrame, extra: tuple[str, ...] = ()) -> None:
-        """Describe and compare one measure (`long`: session_id, method, value)."""
+    def add(self, label: str, long: pd.DataFrame, axis: str, likert: bool = False,
+            extra: tuple[str, ...] = ()) -> None:
+        """Describe and compare one measure (`long`: session_id, method, value[, period])."""
         desc, comps = compare_methods(long, self.methods)
-        by = {d.method: d for d in desc}
-        cells = [mean_se(by[m].mean, by[m].se) if m in by else DASH for m in self.methods]
-        counts = ", ".join(str(by[m].n) if m in by else "0" for m in self.methods)
-        self.rows.append((label, *cells, counts, *extra))
-        self.comparisons += [_comparison_row(label, c) for c in comps]
-        self.panels.append(_panel(label, desc, comps))
-
-    def emit(self, doc: Document, first: str, extra_columns: tuple[str, ...], caption: str,
-             name: str, figure_caption: str) -> None:
-        """Append the two tables and the figure."""
-        columns = (first, *[f"{m} M (SE)" for m in self.methods], "n per method", *extra_columns)
-        doc.add(
-            Table(columns, tuple(self.rows), caption),
-            Table(COMPARISON_COLUMNS, tuple(self.comparisons),
-                  "Two-tailed paired t-tests (difference = first − second)"),
-            Figure(name, bar_figure(self.panels, name), f"{figure_caption}; {STARS}."),
-        )
+        self.items.append(_Measure(label, axis, desc, comps, wide_values(long), long, likert, extra))
 
 
-def _panel(title: str, desc: list[Descriptive], comps: list[Comparison]) -> Panel:
-    index = {d.method: k for k, d in enumerate(desc)}
-    pairs = [(index[c.method_a], index[c.method_b], c.test.p)
-             for c in comps if c.test.ok and c.test.p < 0.05]
-    means, ses = [d.mean for d in desc], [d.se for d in desc]
-    return Panel(title, [d.method for d in desc], means, ses, pairs)
+def _test_row(label: str, c: Comparison) -> tuple[str, ...]:
+    t, w, s = c.test, c.wilcoxon, c.normality
+    head = (label, f"{c.method_a} − {c.method_b}", str(c.n_pairs))
+    notes = []
+    if c.n_unpaired:
+        notes.append(f"{c.n_unpaired} participant(s) without both methods left out")
+    if not t.ok and (w is None or not w.ok):
+        return (*head, DASH, DASH, DASH, DASH, DASH, DASH, DASH, DASH,
+                "; ".join([_why(t.message)] + notes))
+    if w is not None and w.ok and not w.exact:
+        extras = ", ".join(x for x in (
+            f"{w.zeros} zero difference(s) dropped" if w.zeros else "", "ties" if w.ties else ""
+        ) if x)
+        notes.append("Wilcoxon: normal approximation" + (f" ({extras})" if extras else ""))
+    if not t.ok:
+        notes.append(f"t-test {_why(t.message)}")
+    if w is not None and not w.ok:
+        notes.append(f"Wilcoxon {_why(w.message)}")
+    normality = (f"{num(s.w, 3)} ({pval(s.p)})" if s is not None and s.ok
+                 else f"not testable: {s.message}" if s is not None else DASH)
+    primary = "paired t" if c.primary == "t" else "Wilcoxon"
+    return (
+        *head,
+        f"{num(t.mean_diff)} [{num(t.ci_low)}, {num(t.ci_high)}]" if t.ok else DASH,
+        f"t({t.dof}) = {num(t.t)}" if t.ok else DASH,
+        pval(t.p) if t.ok else DASH,
+        num(w.statistic, 1) if w is not None and w.ok else DASH,
+        pval(w.p) if w is not None and w.ok else DASH,
+        normality,
+        primary,
+        pval(c.p_holm) if math.isfinite(c.p_holm) else DASH,
+        "; ".join(notes),
+    )
 
 
-def _dv_part(doc: Document, study_id: str, tables: dict, sessions: list[int],
-             methods: list[str]) -> None:
-    dvs = participant_dvs(tables, sessions)
-    doc.add(Heading(3, "Task performance"))
-    if dvs.open_targets:
-        doc.add(Notice(f"{dvs.open_targets} target(s) still open in completed sessions were left out."))
-    if dvs.values.empty:
-        doc.add(Notice("No finished test targets: no task-performance statistics."))
-        return
+def _effect_row(label: str, c: Comparison) -> tuple[str, ...]:
+    dz = c.dz
+    cell = f"{num(dz.dz)} [{num(dz.ci_low)}, {num(dz.ci_high)}]" if dz is not None and dz.ok else (
+        _why(dz.message if dz is not None else c.test.message))
+    at_est = str(c.power.n_required) if c.power.ok else _why(c.power.message)
+    b = c.power_bound
+    at_bound = (f"{b.n_required} (d_z = {num(b.cohen_dz)})" if b is not None and b.ok
+                else _why(b.message) if b is not None else DASH)
+    return (label, f"{c.method_a} − {c.method_b}", cell, at_est, at_bound)
+
+
+def _effect_text(e: Effect | None, ratio: bool = False) -> tuple[str, str]:
+    if e is None:
+        return (DASH, DASH)
+    if ratio:
+        return (f"{num(math.exp(e.estimate))} [{num(math.exp(e.ci_low))}, {num(math.exp(e.ci_high))}]",
+                pval(e.p))
+    return (f"{num(e.estimate)} [{num(e.ci_low)}, {num(e.ci_high)}]", pval(e.p))
+
+
+def _participant_periods(long: pd.DataFrame, periods: pd.DataFrame) -> pd.DataFrame:
+    data = long.merge(periods, on=["session_id", "method"], how="left", suffixes=("_x", ""))
+    return data.rename(columns={"session_id": "participant"})
+
+
+def _model_rows(measures: list[_Measure], methods: list[str],
+                periods: pd.DataFrame) -> list[tuple[str, ...]]:
+    rows = []
+    if len(methods) != 2:
+        return rows
+    for m in measures:
+        data = _participant_periods(m.long[["session_id", "method", "value"]], periods)
+        r = crossover_mixed_model(data, methods[0], methods[1])
+        if not r.ok:
+            rows.append((m.label, _why(r.message), DASH, DASH, DASH, DASH, DASH,
+                         str(r.n_participants), ""))
+            continue
+        note = ("singular fit: participant variance estimated at 0 (as lme4 reports); the "
+                "estimates equal ordinary least squares") if r.singular else ""
+        rows.append((m.label, *_effect_text(r.method), *_effect_text(r.period),
+                     *_effect_text(r.interaction), str(r.n_participants), note))
+    return rows
+
+
+def _figure_panels(measures: list[_Measure], adjusted: dict[int, Comparison]) -> list[PairedPanel]:
+    panels = []
+    for m in measures:
+        index = {d.method: k for k, d in enumerate(m.desc)}
+        pairs = []
+        for c in m.comps:
+            c = adjusted[id(c)]
+            if math.isfinite(c.p_holm) and c.p_holm < 0.05:
+                pairs.append((index[c.method_a], index[c.method_b], c.p_holm))
+        methods = [d.method for d in m.desc]
+        panels.append(PairedPanel(
+            title=m.label, ylabel=m.axis, labels=methods,
+            values=[m.wide[k].tolist() if k in m.wide else [] for k in methods],
+            participants=[str(i) for i in m.wide.index],
+            means=[d.mean for d in m.desc], ci=[d.ci95 for d in m.desc],
+            pairs=pairs, likert=m.likert,
+        ))
+    return panels
+
+
+def _dv_measures(study_id: str, dvs: ParticipantDVs, methods: list[str]) -> _Measures:
     measures = _Measures(methods)
     units = {"style_error": STYLE_UNITS, "task_error": TASK_UNITS}
+    dims = DIMENSION_NAMES.get(study_id)
     for column, label in DVS:
         values = dvs.values[["session_id", "method", column]].rename(columns={column: "value"})
         if values["value"].notna().sum() == 0:
             continue  # not measured in this study (e.g. task error in driving)
         if column == "sim_attempts" and not dvs.any_previews:
             continue
-        unit = units.get(column, {}).get(study_id)
-        measures.add(f"{label} ({unit})" if unit else label, values)
-    measures.emit(doc, "Measure", (), "Per-participant means over targets, then mean (SE) "
-                  "across participants", f"{study_id}_performance",
-                  f"{study_id}: task performance per method, mean ± SE")
+        if column.startswith("style_error_"):
+            if dvs.values["style_error_2"].notna().sum() == 0 or dims is None:
+                continue  # one style dimension: the combined error already is in its unit
+            name, unit = dims[int(column[-1]) - 1]
+            label, axis = f"Style error, {name} (last attempt) ({unit})", f"|{name} error| ({unit})"
+        elif column in units:
+            unit = units[column].get(study_id)
+            label = f"{label} ({unit})" if unit else label
+            axis = f"error ({unit})" if unit else "error"
+        elif column == "success":
+            axis = "targets reached (fraction)"
+        else:
+            axis = "real attempts per target" if column == "attempts" else "previews per target"
+        measures.add(label, values, axis)
+    return measures
 
 
-def _survey_part(doc: Document, study_id: str, tables: dict, sessions: list[int],
-                 methods: list[str], instrument: Instrument) -> None:
-    doc.add(Heading(3, "Questionnaire scales"))
+def _alpha_cell(items: pd.DataFrame, method: str) -> str:
+    rows = items[items.index.get_level_values("method") == method] if len(items) else items
+    a = cronbach_alpha(rows)
+    if not a.ok:
+        return _why(a.message)
+    return f"{num(a.alpha)} [{num(a.ci_low, 3)}, {num(a.ci_high, 3)}] (n = {a.n})"
+
+
+def _scale_measures(doc: Document, study_id: str, tables: dict, sessions: list[int],
+                    methods: list[str], instrument: Instrument) -> _Measures | None:
     data = scale_data(tables["questionnaire_answers"], instrument, study_id, sessions)
     doc.add(*[Notice(note) for note in data.notes])
     if data.scores.empty:
         doc.add(Notice("No complete questionnaire scales among the included sessions."))
-        return
+        return None
     measures = _Measures(methods)
     for scale in data.scales:
         scores = data.scores[data.scores["scale"] == scale.id]
         if scores.empty:
             continue
-        a = cronbach_alpha(data.items[scale.id])
-        alpha = (f"{num(a.alpha)} [{num(a.ci_low)}, {num(a.ci_high)}] (n = {a.n})" if a.ok
-                 else f"not computed: {a.message}")
-        measures.add(scale.label, scores, (str(len(scale.items)), alpha))
-    measures.emit(
-        doc, "Scale", ("items", "Cronbach's alpha [95 % CI]"),
-        "Scale score = mean of its items on 1-7 (negative items as 8 − x); alpha over all "
-        "questionnaires of the study (participant × method), Feldt CI",
-        f"{study_id}_scales", f"{study_id}: questionnaire scales per method (1-7), mean ± SE",
+        alphas = tuple(_alpha_cell(data.items[scale.id], m) for m in methods)
+        measures.add(scale.label, scores, "score (1 = strongly disagree, 7 = strongly agree)",
+                     likert=True, extra=(str(len(scale.items)), *alphas))
+    return measures
+
+
+def _emit(doc: Document, measures: _Measures, adjusted: dict[int, Comparison], first: str,
+          extra_columns: tuple[str, ...], caption: str, name: str, figure_caption: str,
+          periods: pd.DataFrame) -> None:
+    methods = measures.methods
+    rows = []
+    for m in measures.items:
+        by = {d.method: d for d in m.desc}
+        cells = [mean_se(by[x].mean, by[x].se) if x in by else DASH for x in methods]
+        counts = ", ".join(str(by[x].n) if x in by else "0" for x in methods)
+        rows.append((m.label, *cells, counts, *m.extra))
+    columns = (first, *[f"{x} M (SE)" for x in methods], "n per method", *extra_columns)
+    comps = [(m.label, adjusted[id(c)]) for m in measures.items for c in m.comps]
+    doc.add(
+        Table(columns, tuple(rows), caption),
+        Table(TEST_COLUMNS, tuple(_test_row(label, c) for label, c in comps),
+              "Paired tests (difference = first − second); primary test by the rule above; "
+              "p Holm = Holm-adjusted over the study's family"),
+        Table(EFFECT_COLUMNS, tuple(_effect_row(label, c) for label, c in comps),
+              "Effect size d_z = mean(d) / sd(d) with its noncentral-t 95 % CI; participants a "
+              "two-tailed paired t-test at alpha = .05 needs for 80 % power"),
     )
+    model_rows = _model_rows(measures.items, methods, periods)
+    if model_rows:
+        doc.add(Table(MODEL_COLUMNS, tuple(model_rows),
+                      f"Linear mixed model value ~ method × period + (1 | participant), REML "
+                      f"(statsmodels MixedLM); method effect = {methods[0]} − {methods[1]} "
+                      "averaged over periods, period effect = period 2 − period 1 averaged over "
+                      "methods; Wald 95 % CI and p"))
+    panels = _figure_panels(measures.items, adjusted)
+    doc.add(Figure(name, paired_figure(panels, name), f"{figure_caption}; {STARS}."))
+
+
+def _count_model(doc: Document, dvs: ParticipantDVs, methods: list[str]) -> None:
+    if len(methods) != 2 or dvs.targets.empty:
+        return
+    t = dvs.targets.rename(columns={"session_id": "participant"})
+    limits = sorted({int(x) for x in pd.to_numeric(t["attempt_limit"], errors="coerce").dropna()})
+    cap = (f"at most {', '.join(map(str, limits))} real attempts per target" if limits
+           else "no attempt limit")
+    r = attempts_gee(t, methods[0], methods[1], cap)
+    head = (f"Attempts per target as counts (Poisson GEE, log link, exchangeable correlation "
+            f"within participant, robust SE; {cap}; {r.at_cap} of {r.n_targets} targets ended at "
+            "the cap without success: right-censored counts entered as observed, so the rate "
+            "ratio is conservative toward 1 when one method hits the cap more often).")
+    if not r.ok:
+        doc.add(Paragraph(head), Notice(f"Attempts count model {_why(r.message)}"))
+        return
+    caps = t.groupby("method")["at_cap"].agg(lambda v: int(v.fillna(False).astype(bool).sum()))
+    n_t = t.groupby("method").size()
+    rows = (
+        (f"method ({methods[0]} / {methods[1]})", *_effect_text(r.method, ratio=True)),
+        ("period (2 / 1)", *_effect_text(r.period, ratio=True)),
+    )
+    doc.add(Paragraph(head), Table(
+        ("Effect", "Rate ratio [95 % CI]", "p"), rows,
+        "Attempts per target, rate ratio from the GEE; targets at the cap per method: "
+        + ", ".join(f"{m} {int(caps.get(m, 0))} of {int(n_t.get(m, 0))}" for m in methods),
+    ))
 
 
 def _preference_part(doc: Document, tables: dict, sessions: list[int], methods: list[str],
@@ -149,6 +313,14 @@ def _preference_part(doc: Document, tables: dict, sessions: list[int], methods: 
         doc.add(Paragraph(f"Free-text answers (read them in the CSV export): {listed}."))
 
 
+def _periods(tables: dict, sessions: list[int]) -> pd.DataFrame:
+    blocks = tables["blocks"]
+    blocks = blocks[(blocks["kind"] == "test") & blocks["session_id"].isin(sessions)]
+    out = blocks[["session_id", "method", "position"]].drop_duplicates(["session_id", "method"])
+    out = out.assign(period=pd.to_numeric(out["position"], errors="coerce").astype(float) + 1)
+    return out[["session_id", "method", "period"]]
+
+
 def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, tables: dict,
                   instrument: Instrument) -> None:
     """Append the section of one study (`study`: a row of the studies table, conditions a list)."""
@@ -165,6 +337,37 @@ def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, table
     if not ids:
         doc.add(Notice("No included sessions: nothing to analyse for this study."))
         return
-    _dv_part(doc, study_id, tables, ids, methods)
-    _survey_part(doc, study_id, tables, ids, methods, instrument)
+    periods = _periods(tables, ids)
+    dvs = participant_dvs(tables, ids)
+    perf = None if dvs.values.empty else _dv_measures(study_id, dvs, methods)
+    scale_doc = Document("")
+    scales = _scale_measures(scale_doc, study_id, tables, ids, methods, instrument)
+    parts = [p for p in (perf, scales) if p is not None]
+    family = [c for p in parts for m in p.items for c in m.comps]
+    adjusted = {id(c): a for c, a in zip(family, adjust_family(family))}
+    n_family = sum(1 for c in adjusted.values() if math.isfinite(c.p_holm))
+    doc.add(Paragraph(
+        f"Tests: {TEST_RULE} Family for Holm's correction: all {len(family)} paired comparisons "
+        f"of this study's task measures and questionnaire scales ({n_family} computable)."
+    ))
+    doc.add(Heading(3, "Task performance"))
+    if dvs.open_targets:
+        doc.add(Notice(f"{dvs.open_targets} target(s) still open in completed sessions were left out."))
+    if perf is None:
+        doc.add(Notice("No finished test targets: no task-performance statistics."))
+    else:
+        _emit(doc, perf, adjusted, "Measure", (), "Per-participant means over targets, then "
+              "mean (SE) across participants", f"{study_id}_performance",
+              f"{study_id}: task performance per method: each line one participant, points and "
+              "bars the mean and its 95 % CI", periods)
+        _count_model(doc, dvs, methods)
+    doc.add(Heading(3, "Questionnaire scales"))
+    doc.add(*scale_doc.blocks)
+    if scales is not None:
+        _emit(doc, scales, adjusted, "Scale",
+              ("items", *[f"Cronbach's alpha {m} [95 % CI]" for m in methods]),
+              "Scale score = mean of its items on 1-7 (negative items as 8 − x); Cronbach's alpha "
+              "per method (one questionnaire per participant), Feldt 95 % CI",
+              f"{study_id}_scales", f"{study_id}: questionnaire scales per method (1-7): each "
+              "line one participant, points and bars the mean and its 95 % CI", periods)
     _preference_part(doc, tables, ids, methods, instrument)

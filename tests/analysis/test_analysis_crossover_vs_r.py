@@ -61,3 +61,21 @@ def test_models_refuse_degenerate_designs() -> None:
     assert "constant" in crossover_mixed_model(flat, "pecan", "aprel").message
     t = pd.read_csv(HERE / "crossover_attempts_fixture.csv").assign(attempts=2)
     assert "constant" in attempts_gee(t, "pecan", "aprel").message
+
+
+def test_mixed_model_on_the_boundary_matches_lmer_singular_fit() -> None:
+    # pilot-like attempts (10 participants): lme4 reports "boundary (singular) fit", participant SD 0
+    # R: summary(lmer(y ~ method_c * period_c + (1 | participant), d))$coefficients
+    #    method_c -2.1250 0.4261015; period_c -1.0250 0.4261015; method_c:period_c 1.2500 0.8522030
+    y = [4.0, 2.75, 4.75, 2.5, 4.0, 2.25, 5.0, 2.5, 2.25, 4.75,
+         7.25, 2.25, 4.0, 1.5, 4.75, 2.0, 5.0, 2.5, 5.75, 2.5]  # fmt: skip
+    participant = [k // 2 for k in range(20)]
+    method = ["aprel", "pecan"] * 10
+    period = [2, 1, 1, 2] * 5
+    d = pd.DataFrame({"participant": participant, "method": method, "period": period, "value": y})
+    r = crossover_mixed_model(d, "pecan", "aprel")
+    assert r.ok and r.singular
+    assert r.method.estimate == pytest.approx(-2.125, abs=1e-6)
+    assert r.method.se == pytest.approx(0.4261015, abs=2e-4)
+    assert r.period.estimate == pytest.approx(-1.025, abs=1e-6)
+    assert r.interaction.se == pytest.approx(0.8522030, abs=4e-4)
