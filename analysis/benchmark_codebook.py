@@ -24,7 +24,7 @@ COLUMNS: tuple[tuple[str, str, str, str], ...] = (
 )
 
 METRICS: tuple[tuple[str, str, str, str], ...] = (
-    ("task_accuracy", "fraction (0-1)", "higher is better",
+    ("task_accuracy", "fraction, 0-1", "higher is better",
      "share of the 352 trajectories whose latent task matches the true task under the best "
      "one-to-one matching of latent ids to tasks"),
     ("trajectory_error", "m²", "lower is better",
@@ -32,12 +32,12 @@ METRICS: tuple[tuple[str, str, str, str], ...] = (
     ("inconsistency", "latent units", "lower is better",
      "mean latent distance between trajectories of the same commanded style in different tasks "
      "(PECAN's space is [-1, 1]^d; baselines' latents are unbounded)"),
-    ("monotonicity", "|Spearman rho| (0-1)", "higher is better",
+    ("monotonicity", "|Spearman rho|, 0-1", "higher is better",
      "|Spearman| between pairwise measured-style distances (km/h, ft; min-max normalised) and "
      "pairwise latent distances"),
-    ("disentanglement", "mean |Pearson r| (0-1)", "higher is better",
+    ("disentanglement", "mean |Pearson r|, 0-1", "higher is better",
      "mean |Pearson r| of latent with style dimensions under the best one-to-one alignment"),
-    ("inconsistency_rel", "ratio (1 = chance)", "lower is better",
+    ("inconsistency_rel", "ratio, 1 = chance", "lower is better",
      "inconsistency / mean latent distance over all pairs: scale-free consistency"),
 )
 

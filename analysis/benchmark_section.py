@@ -1,67 +1,118 @@
-"""The report section of the simulation benchmark: ANOVA and Tukey HSD per env and metric."""
+"""The report section of the simulation benchmark: one family per comparison (result file).
+
+Per comparison and env: a table of M (SE) with methods as rows (in method order), a table of the
+tests per metric (Levene, the primary between-groups test, the classic ANOVA for reference, and
+Friedman on the seeds), the significant pairs summarised, and one dot-plot figure per metric.
+The full pairwise tables go to `benchmark_pairwise.csv` beside the report (`PAIRWISE_FILE`).
+"""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
-from analysis.benchmark import Benchmark, MetricResult, analyse_benchmark
-from analysis.document import Document, Figure, Heading, Notice, Paragraph, Table
-from analysis.figures import Panel, bar_figure
-from analysis.formatting import DASH, mean_se, num, pval
+from analysis.benchmark import TEST_RULE, Benchmark, MetricResult, analyse_benchmark, axis_label
+from analysis.document import BulletList, Document, Figure, Heading, Notice, Paragraph, Table
+from analysis.figures import DotPanel, dot_figure, stars
+from analysis.formatting import DASH, NOT_COMPUTABLE, mean_se, num, pval
+
+PAIRWISE_FILE = "benchmark_pairwise.csv"
+PRIMARY_NAMES = {"anova": "ANOVA + Tukey HSD", "welch": "Welch ANOVA + Games-Howell",
+                 "kruskal": "Kruskal-Wallis + Dunn (Holm)"}
 
 
-def _anova_text(r: MetricResult) -> tuple[str, str, str]:
-    a = r.anova
-    if not a.ok:
-        return (f"not computed: {a.message}", DASH, DASH)
-    return (f"F({a.df_between}, {a.df_within}) = {num(a.f)}", pval(a.p), num(a.eta_sq, 3))
+def _test_cell(t) -> str:  # noqa: ANN001 (GroupTest or Anova)
+    if not t.ok:
+        return f"{NOT_COMPUTABLE}: {t.message}"
+    if hasattr(t, "f"):  # classic Anova
+        return f"F({t.df_between}, {t.df_within}) = {num(t.f)}, p {_p(t.p)}, η² = {num(t.eta_sq, 3)}"
+    if t.name == "Welch ANOVA":
+        return f"F({num(t.df1, 0)}, {num(t.df2, 1)}) = {num(t.statistic)}, p {_p(t.p)}"
+    if t.name.startswith("Levene"):
+        return f"F({num(t.df1, 0)}, {num(t.df2, 0)}) = {num(t.statistic)}, p {_p(t.p)}"
+    extra = f", {t.n} seeds" if t.name == "Friedman" else ""
+    return f"χ²({num(t.df1, 0)}) = {num(t.statistic)}, p {_p(t.p)}{extra}"
 
 
-def _reference_pairs(r: MetricResult) -> list[tuple[int, int, float]]:
-    """Significant Tukey pairs that involve the first (reference) method, as bar indices."""
-    if r.tukey is None or not r.descriptives:
+def _p(p: float) -> str:
+    text = pval(p)
+    return text if text.startswith("<") else f"= {text}"
+
+
+def _pairs_summary(r: MetricResult) -> str:
+    if r.pairwise is None or r.pairwise.empty:
+        return f"{r.metric}: no pairs"
+    sig = r.pairwise[r.pairwise["primary_p_adj"] < 0.05]
+    test = r.pairwise["primary_test"].iloc[0]
+    if sig.empty:
+        head = f"{r.metric} ({test}): no significant pair"
+    else:
+        parts = []
+        for row in sig.itertuples(index=False):
+            sign = "<" if row.mean1 < row.mean2 else ">"
+            seed = (f"by seed {pval(row.wilcoxon_p_holm)}" if math.isfinite(row.wilcoxon_p_holm)
+                    else "by seed n/a")
+            parts.append(f"{row.group1} {sign} {row.group2} ({pval(row.primary_p_adj)}; {seed})")
+        head = f"{r.metric} ({test}, {len(sig)} of {len(r.pairwise)} pairs): " + "; ".join(parts)
+    disagree = r.pairwise[(r.pairwise["primary_p_adj"] < 0.05) != (r.pairwise["wilcoxon_p_holm"] < 0.05)]
+    if len(disagree):
+        head += (f". Seed-paired Wilcoxon (Holm) disagrees on {len(disagree)} pair(s): "
+                 + ", ".join(f"{x.group1}–{x.group2}" for x in disagree.itertuples(index=False)))
+    return head
+
+
+def _marks(r: MetricResult) -> list[str]:
+    """Asterisks per method for its primary pairwise p against the first (reference) method."""
+    if r.pairwise is None or not r.descriptives:
         return []
-    index = {d.method: k for k, d in enumerate(r.descriptives)}
     ref = r.descriptives[0].method
-    pairs = []
-    for row in r.tukey.itertuples(index=False):
-        if ref in (row.group1, row.group2) and row.p_adj < 0.05:
-            pairs.append((index[row.group1], index[row.group2], float(row.p_adj)))
-    return sorted(pairs, key=lambda p: abs(p[1] - p[0]))
+    marks = [""]
+    for d in r.descriptives[1:]:
+        row = r.pairwise[(r.pairwise["group1"] == ref) & (r.pairwise["group2"] == d.method)]
+        p = float(row["primary_p_adj"].iloc[0]) if len(row) else math.nan
+        marks.append(stars(p))
+    return marks
 
 
-def _env_part(doc: Document, env: str, results: list[MetricResult]) -> None:
-    doc.add(Heading(3, f"Environment: {env}"))
+def _env_part(doc: Document, comparison: str, env: str, results: list[MetricResult]) -> None:
+    doc.add(Heading(4, f"{comparison} / {env}"))
+    methods = [d.method for d in results[0].descriptives]
     rows = []
-    for r in results:
-        n = ", ".join(f"{d.method}: {d.n}" for d in r.descriptives)
-        cells = "; ".join(f"{d.method} {mean_se(d.mean, d.se, 3)}" for d in r.descriptives)
-        rows.append((r.metric, cells, n, *_anova_text(r)))
-    doc.add(Table(("Metric", "M (SE) per method", "runs", "ANOVA", "p", "eta²"), tuple(rows),
-                  f"{env}: one-way ANOVA across methods per metric"))
-    for r in results:
-        if r.tukey is None:
-            doc.add(Notice(f"{env} / {r.metric}: {r.tukey_message}"))
-            continue
-        doc.add(Table(
-            ("group1", "group2", "diff (group2 − group1)", "95 % CI", "p adj"),
-            tuple(
-                (row.group1, row.group2, num(row.diff, 4),
-                 f"[{num(row.ci_low, 4)}, {num(row.ci_high, 4)}]", pval(row.p_adj))
-                for row in r.tukey.itertuples(index=False)
-            ),
-            f"{env} / {r.metric}: Tukey HSD (family-wise 95 %)",
-        ))
-    panels = [
-        Panel(r.metric, [d.method for d in r.descriptives], [d.mean for d in r.descriptives],
-              [d.se for d in r.descriptives], _reference_pairs(r))
+    for m in methods:
+        cells, runs = [], set()
+        for r in results:
+            d = next((x for x in r.descriptives if x.method == m), None)
+            cells.append(mean_se(d.mean, d.se, 3) if d else DASH)
+            if d:
+                runs.add(d.n)
+        rows.append((m, ", ".join(map(str, sorted(runs))) or "0", *cells))
+    doc.add(Table(("Method", "runs", *[axis_label(r.metric) for r in results]), tuple(rows),
+                  f"{comparison} / {env}: mean (SE) over runs, methods in the comparison's order"))
+    test_rows = tuple(
+        (r.metric, str(r.k), _test_cell(r.levene), PRIMARY_NAMES[r.primary], _test_cell(r.omnibus),
+         _test_cell(r.anova), _test_cell(r.friedman))
         for r in results
-    ]
-    ref = results[0].descriptives[0].method if results and results[0].descriptives else DASH
-    name = f"benchmark_{env}"
-    doc.add(Figure(name, bar_figure(panels, name),
-                   f"{env}: mean ± SE over runs; asterisks mark Tukey-significant differences from "
-                   f"{ref} (* p < .05, ** p < .01, *** p < .001)."))
+    )
+    doc.add(Table(("Metric", "groups", "Levene", "Primary test", "Primary omnibus",
+                   "Classic ANOVA (reference)", "Friedman (blocked by seed)"), test_rows,
+                  f"{comparison} / {env}: tests per metric (family: this comparison only)"))
+    doc.add(Paragraph("Significant pairs (adjusted p < .05 by the primary pairwise test; 'by seed' "
+                      "= the seed-paired Wilcoxon signed-rank test, Holm over the metric's pairs):"),
+            BulletList(tuple(_pairs_summary(r) for r in results)))
+    for r in results:
+        ref = r.descriptives[0].method if r.descriptives else DASH
+        panel = DotPanel(
+            title=f"{comparison} / {env}: {r.metric}", xlabel=axis_label(r.metric),
+            labels=[d.method for d in r.descriptives],
+            values=[r.values.get(d.method, []) for d in r.descriptives],
+            means=[d.mean for d in r.descriptives], ci=[d.ci95 for d in r.descriptives],
+            marks=_marks(r),
+        )
+        name = f"benchmark_{comparison}_{env}_{r.metric}"
+        doc.add(Figure(name, dot_figure(panel, name),
+                       f"{comparison} / {env} / {r.metric}: each dot one run, diamond and bar the "
+                       f"mean and its 95 % CI; asterisks after a label: {PRIMARY_NAMES[r.primary]} "
+                       f"pairwise difference from {ref} (* p < .05, ** p < .01, *** p < .001)."))
 
 
 def benchmark_section(doc: Document, directory: Path) -> Benchmark:
@@ -69,14 +120,20 @@ def benchmark_section(doc: Document, directory: Path) -> Benchmark:
     bench = analyse_benchmark(directory)
     doc.add(Heading(2, "Simulation benchmark"))
     doc.add(Paragraph(
-        f"Long-format results (env, method, run, seed, metric, value) read from {directory}: "
-        + (", ".join(bench.files) if bench.files else "no usable CSV file") + "."
+        f"Long-format results (env, method, run, seed, metric, value; codebook: "
+        f"benchmark_codebook.csv) read from {directory}: "
+        + (", ".join(bench.files) if bench.files else "no usable CSV file")
+        + ". Each file is its own comparison and family of tests (never pooled). "
+        + TEST_RULE + f" Full pairwise tables (every test, every pair): {PAIRWISE_FILE}."
     ))
     for note in bench.notes:
         doc.add(Notice(note))
     if not bench.results:
         doc.add(Notice("No benchmark results to analyse."))
         return bench
-    for env in sorted({r.env for r in bench.results}):
-        _env_part(doc, env, [r for r in bench.results if r.env == env])
+    for comparison in sorted({r.comparison for r in bench.results}):
+        doc.add(Heading(3, f"Comparison: {comparison}"))
+        part = [r for r in bench.results if r.comparison == comparison]
+        for env in sorted({r.env for r in part}):
+            _env_part(doc, comparison, env, [r for r in part if r.env == env])
     return bench

@@ -11,7 +11,8 @@ import json
 from importlib import metadata
 from pathlib import Path
 
-from analysis.benchmark_section import benchmark_section
+from analysis.benchmark_codebook import codebook
+from analysis.benchmark_section import PAIRWISE_FILE, benchmark_section
 from analysis.document import (
     BulletList,
     Document,
@@ -29,6 +30,7 @@ from surveys import Instrument, load_instrument
 
 STUDY_ORDER = ("robot", "driving", "followup")
 HTML_NAME, MD_NAME, FIGURE_DIR = "report.html", "report.md", "figures"
+CODEBOOK_NAME = "benchmark_codebook.csv"
 
 
 def _versions() -> str:
@@ -85,7 +87,8 @@ def build_report(
     out_dir: str | Path = "reports",
     instrument_path: str | Path | None = None,
 ) -> Path:
-    """Write report.html (self-contained), report.md and figures/*.svg to `out_dir`.
+    """Write report.html (self-contained), report.md and figures/*.svg to `out_dir` (with a
+    benchmark: also benchmark_pairwise.csv, the full pairwise tables, and benchmark_codebook.csv).
 
     Returns the HTML path. ValueError (one line) when nothing is given or an input is unusable.
     """
@@ -112,9 +115,13 @@ def build_report(
     ))
     if db_url is not None:
         _studies_part(doc, db_url, instrument)
-    if benchmark_dir is not None:
-        benchmark_section(doc, Path(benchmark_dir))
-    return write_report(doc, Path(out_dir))
+    bench = benchmark_section(doc, Path(benchmark_dir)) if benchmark_dir is not None else None
+    html = write_report(doc, Path(out_dir))
+    if bench is not None:
+        bench.pairwise_table().to_csv(Path(out_dir) / PAIRWISE_FILE, index=False,
+                                      float_format="%.10g", lineterminator="\n")
+        codebook().to_csv(Path(out_dir) / CODEBOOK_NAME, index=False, lineterminator="\n")
+    return html
 
 
 def write_report(doc: Document, out_dir: Path) -> Path:

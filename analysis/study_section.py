@@ -230,7 +230,7 @@ def _scale_measures(doc: Document, study_id: str, tables: dict, sessions: list[i
         if scores.empty:
             continue
         alphas = tuple(_alpha_cell(data.items[scale.id], m) for m in methods)
-        measures.add(scale.label, scores, "score (1 = strongly disagree, 7 = strongly agree)",
+        measures.add(scale.label, scores, "score (1-7, 7 = strongly agree)",
                      likert=True, extra=(str(len(scale.items)), *alphas))
     return measures
 

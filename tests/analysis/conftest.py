@@ -22,6 +22,7 @@ class Att:
     style_error: float | None = None
     task_error: float | None = None
     success: bool = False
+    outcomes: tuple[tuple[str, float, float], ...] = ()  # (task, achieved_style_1, achieved_style_2)
 
 
 @dataclass
@@ -44,6 +45,7 @@ class Person:
     withdrawn: bool = False
     simulated: bool = False
     practice: bool = True
+    order: list[str] | None = None  # the participant's condition order (default: the study's)
 
 
 def build_db(path: Path, study_id: str, conditions: list[str], people: list[Person]) -> str:
@@ -56,12 +58,13 @@ def build_db(path: Path, study_id: str, conditions: list[str], people: list[Pers
             s.add(models.Study(id=study_id, title=f"Test {study_id}", conditions=conditions))
         for k, person in enumerate(people):
             p = models.Participant(code=person.code, withdrawn=person.withdrawn)
+            order = person.order or conditions
             sess = models.Session(
                 participant=p, study_id=study_id, enrollment_index=k, order_index=k % 2,
-                condition_order=conditions, status=person.status, simulated=person.simulated,
+                condition_order=order, status=person.status, simulated=person.simulated,
             )
             s.add_all([p, sess])
-            for pos, method in enumerate(conditions):
+            for pos, method in enumerate(order):
                 blocks = [("test", person.targets.get(method, []))]
                 if person.practice:  # practice attempts must never count
                     blocks.append(("practice", [Tgt([Att(style_error=99.0)] * 9)]))
@@ -75,11 +78,19 @@ def build_db(path: Path, study_id: str, conditions: list[str], people: list[Pers
                         )
                         s.add(target)
                         for n, a in enumerate(tgt.attempts, start=1):
-                            s.add(models.Attempt(
+                            attempt = models.Attempt(
                                 target=target, number=n, kind="click" if a.real else "preview",
                                 is_real=a.real, style_error=a.style_error,
                                 task_error=a.task_error, success=a.success,
-                            ))
+                            )
+                            s.add(attempt)
+                            for task, s1, s2 in a.outcomes:
+                                d1, d2 = s1 - target.target_style_1, s2 - target.target_style_2
+                                s.add(models.AttemptOutcome(
+                                    attempt=attempt, task=task, achieved_style_1=s1,
+                                    achieved_style_2=s2, style_error=(d1**2 + d2**2) ** 0.5,
+                                    within_tolerance=abs(d1) <= 15.0 and abs(d2) <= 5.0,
+                                ))
             s.flush()
             for method, items in person.answers.items():
                 for item_id, value in items.items():

@@ -66,7 +66,7 @@ def test_report_contains_the_paired_statistics(driving_db, tmp_path) -> None:
     assert f"t(3) = {ref.statistic:.2f}" in md  # -3.87
     assert f"| {ref.pvalue:.3f} |" in md
     d = a - b
-    assert f"| {d.mean() / d.std(ddof=1):.2f} |" in md  # d_z
+    assert f"| {d.mean() / d.std(ddof=1):.2f} [" in md  # d_z [95 % CI]
 
     # style error of the LAST real attempt (the earlier 50+ errors must not leak in)
     s = stats.ttest_rel(PECAN_STYLE, APREL_STYLE)
@@ -91,7 +91,8 @@ def test_report_scales_alpha_and_power(driving_db, tmp_path) -> None:
     ref = stats.ttest_rel(pecan, aprel)
     assert f"| Prefer | {pecan.mean():.2f} ({pecan.std(ddof=1) / 2:.2f})" in md
     assert f"t(3) = {ref.statistic:.2f}" in md
-    assert "1.00 [1.00, 1.00] (n = 8)" in md  # items agree perfectly: alpha = 1 over 8 forms
+    # items agree perfectly: alpha = 1 per method (4 questionnaires each), Feldt CI [1, 1]
+    assert "| 1.00 [1.000, 1.000] (n = 4) | 1.00 [1.000, 1.000] (n = 4) |" in md
     assert "| Learn |" in md  # driving asks Learn
     from analysis.power import paired_sample_size
 
@@ -120,7 +121,7 @@ def test_degenerate_study_gives_messages_not_crashes(make_db, kit, tmp_path) -> 
                          answers={"pecan": {"easy_pos_1": 5}})]
     url = make_db("robot", ["pecan", "segma"], people)
     md = _report_md(tmp_path / "out", db_url=url)
-    assert "not computed: fewer than 2 complete pairs (n = 1)" in md
+    assert "not computable: fewer than 2 complete pairs (n = 1)" in md
     assert "missing items left out" in md
     assert "No answers to the final question" in md
     assert "nan" not in md.lower()
@@ -139,10 +140,20 @@ def test_benchmark_anova_and_tukey_in_report(tmp_path) -> None:
                   "metric": "weight", "value": weights}).to_csv(bench / "toy.csv", index=False)
     (bench / "broken.csv").write_text("a,b\n1,2\n", encoding="utf-8")
     md = _report_md(tmp_path / "out", benchmark_dir=bench)
-    assert "F(2, 27) = 4.85" in md and "| 0.016 |" in md
-    assert "| trt1 | trt2 | 0.8650 | [0.1738, 1.5562] | 0.012 |" in md
-    assert "| ctrl | trt1 | -0.3710 |" in md
+    assert "F(2, 27) = 4.85, p = 0.016, η² = 0.264" in md
+    # Levene passes (car::leveneTest p = 0.34123) -> ANOVA + Tukey is the primary test
+    assert "| weight | 3 | F(2, 27) = 1.12, p = 0.341 | ANOVA + Tukey HSD |" in md
+    assert "trt1 < trt2 (0.012; by seed" in md  # the one significant Tukey pair, summarised
+    pairs = pd.read_csv(tmp_path / "out" / "benchmark_pairwise.csv")
+    row = pairs[(pairs["group1"] == "trt1") & (pairs["group2"] == "trt2")].iloc[0]
+    assert row["diff"] == pytest.approx(0.865) and row["tukey_p_adj"] == pytest.approx(0.0120064, abs=1e-6)
+    # Games-Howell beside it (R by hand with ptukey: 0.02370345474)
+    assert row["games_howell_p_adj"] == pytest.approx(0.02370345474, abs=1e-7)
+    assert row["primary_test"] == "Tukey HSD" and row["primary_p_adj"] == row["tukey_p_adj"]
+    ctrl = pairs[(pairs["group1"] == "ctrl") & (pairs["group2"] == "trt1")].iloc[0]
+    assert ctrl["diff"] == pytest.approx(-0.371)
     assert "broken.csv: missing column(s)" in md
+    assert (tmp_path / "out" / "benchmark_codebook.csv").is_file()
 
 
 def test_nothing_given_is_a_clear_error(tmp_path) -> None:
@@ -205,5 +216,8 @@ def test_benchmark_sweep_columns_make_their_own_groups(tmp_path) -> None:
                          "style_dim": dim, "metric": "monotonicity", "value": shift + 0.1 * run})
     pd.DataFrame(rows).to_csv(bench / "sweep.csv", index=False)
     md = _report_md(tmp_path / "out", benchmark_dir=bench)
-    assert "| pecan (style_dim=1) | pecan (style_dim=2) | 1.0000 |" in md
+    pairs = pd.read_csv(tmp_path / "out" / "benchmark_pairwise.csv")
+    first = pairs.iloc[0]
+    assert (first["group1"], first["group2"]) == ("pecan (style_dim=1)", "pecan (style_dim=2)")
+    assert first["diff"] == pytest.approx(1.0)
     assert "F(2, 9) = " in md and "duplicate" not in md
