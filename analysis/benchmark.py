@@ -9,6 +9,8 @@ Per (comparison, env, metric), with the rule `TEST_RULE`:
 - Levene (Brown-Forsythe) for equal variances; the between-groups test is the classic ANOVA with
   Tukey HSD when it passes, Welch's ANOVA with Games-Howell when it fails, and Kruskal-Wallis with
   Dunn (Holm) when some group has no variance at all (Welch is then undefined);
+- only the primary pairwise test is computed besides Dunn's (Tukey's and Games-Howell's p come from
+  scipy's numerically integrated studentized range, which is slow); the others stay empty;
 - the runs share their seeds across methods (a blocked design), so Friedman's test on the complete
   seeds and pairwise Wilcoxon signed-rank tests paired by seed (Holm over the metric's pairs) are
   reported beside it.
@@ -189,12 +191,10 @@ def _seed_pairs(rows: pd.DataFrame, a: str, b: str) -> tuple[int, float, float]:
 def _pairwise(comparison: str, env: str, metric: str, rows: pd.DataFrame, methods: list[str],
               tukey: pd.DataFrame | None, primary: str) -> pd.DataFrame:
     means = rows.groupby("method")["value"].mean()
-    lookup = {}
-    try:
+    lookup = {"gh": {}}
+    if primary == "welch":  # scipy's studentized range integrates numerically: only when used
         gh = games_howell(rows, dv="value", between="method")
         lookup["gh"] = {(r.group1, r.group2): r.p_adj for r in gh.itertuples()}
-    except ValueError:
-        lookup["gh"] = {}
     try:
         dunn = dunn_test(rows, dv="value", between="method")
         lookup["dunn"] = {(r.group1, r.group2): r.p_adj for r in dunn.itertuples()}
@@ -226,10 +226,6 @@ def analyse_metric(comparison: str, env: str, metric: str, rows: pd.DataFrame) -
     methods = ordered(set(rows["method"]), METHOD_ORDER)
     desc = [describe(rows.loc[rows["method"] == m, "value"], m) for m in methods]
     anova = one_way_anova(rows, dv="value", between="method")
-    try:
-        tukey, message = tukey_hsd(rows, dv="value", between="method"), None
-    except ValueError as exc:
-        tukey, message = None, str(exc)
     levene = levene_test(rows, dv="value", between="method")
     welch = welch_anova(rows, dv="value", between="method")
     kruskal = kruskal_wallis(rows, dv="value", between="method")
@@ -241,6 +237,12 @@ def analyse_metric(comparison: str, env: str, metric: str, rows: pd.DataFrame) -
         primary = "welch"
     else:
         primary = "anova"
+    tukey, message = None, "Tukey HSD not computed: not the primary test (see TEST_RULE)"
+    if primary == "anova":
+        try:
+            tukey, message = tukey_hsd(rows, dv="value", between="method"), None
+        except ValueError as exc:
+            tukey, message = None, str(exc)
     pairwise = _pairwise(comparison, env, metric, rows, methods, tukey, primary) if len(methods) > 1 else None
     return MetricResult(
         env, metric, desc, anova, tukey, message, comparison, levene, welch, kruskal, friedman,

@@ -147,8 +147,8 @@ def test_benchmark_anova_and_tukey_in_report(tmp_path) -> None:
     pairs = pd.read_csv(tmp_path / "out" / "benchmark_pairwise.csv")
     row = pairs[(pairs["group1"] == "trt1") & (pairs["group2"] == "trt2")].iloc[0]
     assert row["diff"] == pytest.approx(0.865) and row["tukey_p_adj"] == pytest.approx(0.0120064, abs=1e-6)
-    # Games-Howell beside it (R by hand with ptukey: 0.02370345474)
-    assert row["games_howell_p_adj"] == pytest.approx(0.02370345474, abs=1e-7)
+    # only the primary pairwise test is computed (and Dunn's, cheap): Games-Howell stays empty
+    assert np.isnan(row["games_howell_p_adj"]) and row["dunn_p_adj"] == pytest.approx(0.01500087111)
     assert row["primary_test"] == "Tukey HSD" and row["primary_p_adj"] == row["tukey_p_adj"]
     ctrl = pairs[(pairs["group1"] == "ctrl") & (pairs["group2"] == "trt1")].iloc[0]
     assert ctrl["diff"] == pytest.approx(-0.371)
