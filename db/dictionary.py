@@ -107,16 +107,20 @@ DESCRIPTIONS: dict[str, dict[str, str]] = {
         "session_id": "sessions.id",
         "method": "method the item is about, or final for end-of-session questions",
         "item_id": "questionnaire item id",
-        "scale": "scale the item belongs to (Easy, Intuitive, Accurate, ...)",
-        "value": "answer on the 7-point Likert scale, 1-7, as given (not reverse-scored)",
+        "scale": "id of the scale the item belongs to (easy, intuitive, accurate, "
+        "easy_without_visuals, prefer, learn; labels and reverse flags in instrument.csv)",
+        "value": "answer on the 7-point Likert scale, 1-7, as given (not reverse-scored; items "
+        "with reverse = true in instrument.csv are scored 8 - value)",
         "answered_at": "when the answer was saved (UTC)",
     },
     "open_answers": {
         "id": _ID,
         "session_id": "sessions.id",
-        "method": "method asked about, or final",
-        "question_id": "open question id",
-        "text": "the participant's answer",
+        "method": "method asked about, or final (asked once at the end of the session)",
+        "question_id": "question id (instrument.csv): liked / disliked after each method; with "
+        "method = final, preferred_method is THE PREFERENCE QUESTION (text = the chosen method id) "
+        "and comments is the closing free-text question",
+        "text": "the participant's answer (for preferred_method: a method id)",
         "answered_at": "when the answer was saved (UTC)",
     },
     "events": {
@@ -136,3 +140,57 @@ def describe(table: str, column: str) -> str:
         return DESCRIPTIONS[table][column]
     except KeyError:
         raise KeyError(f"no data-dictionary description for {table}.{column}") from None
+
+
+# The dependent variables the report uses (`analysis.dvs`), with their filters; written as
+# dv_definitions.csv by `pecan-study db export`. FILTER applies to every DV.
+DV_FILTER = (
+    "sessions with status completed whose participant is not withdrawn; test blocks only "
+    "(practice ignored); targets whose status is not open"
+)
+DV_COLUMNS = ["name", "label", "unit", "level", "definition", "filter", "source"]
+DV_DEFINITIONS: tuple[tuple[str, str, str, str, str, str], ...] = (
+    ("attempts", "Attempts per target", "real attempts", "target, then mean per participant x method",
+     "number of real attempts (is_real = true: clicks, slider executions, APReL query answers) on "
+     "the target; previews do not count; capped by targets.attempt_limit (targets ending "
+     "exhausted are right-censored at the cap)", "attempts.is_real, attempts.target_id"),
+    ("sim_attempts", "Sim attempts per target", "previews", "target, then mean per participant x method",
+     "number of simulation previews (is_real = false) on the target", "attempts.is_real"),
+    ("style_error", "Style error (last attempt)", "driving: Euclidean in (km/h, ft); robot: cm",
+     "target, then mean per participant x method",
+     "attempts.style_error of the target's last real attempt (highest number among is_real); "
+     "driving: mean over the tasks of the Euclidean distance of (speed, distance) to the target",
+     "attempts.style_error"),
+    ("style_error_1", "Style error, dimension 1 (last attempt)", "driving: km/h (speed); robot: cm",
+     "target, then mean per participant x method",
+     "|achieved_style_1 - target_style_1| of the last real attempt, mean over its tasks",
+     "attempt_outcomes.achieved_style_1, targets.target_style_1"),
+    ("style_error_2", "Style error, dimension 2 (last attempt)", "driving: ft (distance)",
+     "target, then mean per participant x method",
+     "|achieved_style_2 - target_style_2| of the last real attempt, mean over its tasks; "
+     "driving only", "attempt_outcomes.achieved_style_2, targets.target_style_2"),
+    ("task_error", "Task error (last attempt)", "cm", "target, then mean per participant x method",
+     "attempts.task_error of the last real attempt (robot: final position error)",
+     "attempts.task_error"),
+    ("success", "Success rate", "fraction of targets", "target (0/1), then mean per participant x method",
+     "1 if the target ended succeeded (reached within tolerance before the attempt limit), else 0",
+     "targets.status"),
+    ("at_cap", "Target at the attempt cap", "0/1", "target",
+     "1 if the target ended exhausted: attempt limit reached without success (censored count)",
+     "targets.status, targets.attempt_limit"),
+    ("period", "Period", "1, 2, ...", "participant x method",
+     "1-based position of the method in the participant's order (blocks.position + 1)",
+     "blocks.position"),
+    ("scale score", "Questionnaire scale", "1-7", "participant x method",
+     "mean of the scale's items after reverse scoring (8 - value where reverse = true); "
+     "questionnaires missing an item of the scale are left out of that scale",
+     "questionnaire_answers, instrument.csv"),
+    ("preference", "Stated preference", "method id", "participant",
+     "open_answers.text where method = final and question_id = preferred_method",
+     "open_answers"),
+)
+
+
+def dv_definitions() -> list[dict[str, str]]:
+    """The DV definitions as rows (columns `DV_COLUMNS`)."""
+    return [dict(zip(DV_COLUMNS, (*row[:5], DV_FILTER, row[5]))) for row in DV_DEFINITIONS]

@@ -15,7 +15,8 @@ import yaml
 DEFAULT_PATH = Path(__file__).resolve().parent / "instrument.yaml"
 LIKERT_POINTS = tuple(range(1, 8))
 
-_TOP_KEYS = {"version", "anchors", "scales", "studies", "open_questions", "final_question"}
+_TOP_KEYS = {"version", "anchors", "scales", "studies", "open_questions", "final_question",
+             "final_open_questions"}
 _REQUIRED_TOP = {"anchors", "scales", "studies", "final_question"}
 _SCALE_KEYS = {"label", "items"}
 _ITEM_KEYS = {"id", "text", "reverse"}
@@ -66,6 +67,36 @@ class Instrument:
     studies: dict[str, tuple[str, ...]]
     open_questions: tuple[Question, ...]
     final_question: Question
+    final_open_questions: tuple[Question, ...] = ()  # free text asked once at the end
+
+    def rows(self) -> list[dict[str, object]]:
+        """The whole instrument as flat rows for export: every Likert item (with its scale,
+        reverse flag and 1-7 range), every open question, the final preference question."""
+        studies_of = {
+            scale: " ".join(s for s, listed in self.studies.items() if scale in listed)
+            for scale in self.scales
+        }
+        out: list[dict[str, object]] = []
+        for scale in self.scales.values():
+            for item in scale.items:
+                out.append({
+                    "kind": "likert", "id": item.id, "asked": "after each method",
+                    "scale": scale.id, "scale_label": scale.label, "text": item.text,
+                    "reverse": item.reverse, "min": LIKERT_POINTS[0], "max": LIKERT_POINTS[-1],
+                    "scoring": "8 - value" if item.reverse else "value",
+                    "studies": studies_of[scale.id], "preference": False,
+                })
+        for q in self.open_questions:
+            out.append({"kind": "open", "id": q.id, "asked": "after each method", "text": q.text,
+                        "studies": " ".join(self.studies), "preference": False})
+        out.append({"kind": "choice", "id": self.final_question.id, "asked": "once, at the end",
+                    "text": self.final_question.text, "studies": " ".join(self.studies),
+                    "scoring": "the chosen method id (the study's conditions)",
+                    "preference": True})
+        for q in self.final_open_questions:
+            out.append({"kind": "open", "id": q.id, "asked": "once, at the end", "text": q.text,
+                        "studies": " ".join(self.studies), "preference": False})
+        return out
 
     @property
     def items(self) -> dict[str, Item]:
@@ -148,12 +179,13 @@ def _parse(file: Path, data: Any) -> Instrument:
     studies = _parse_studies(file, data["studies"], scales)
     questions = _parse_questions(file, "open_questions", data.get("open_questions") or [])
     final = _parse_questions(file, "final_question", [data["final_question"]])[0]
+    closing = _parse_questions(file, "final_open_questions", data.get("final_open_questions") or [])
     taken = set()
-    for q in (*questions, final):
+    for q in (*questions, final, *closing):
         if q.id in taken:
             raise _fail(file, f"duplicate question id {q.id!r}")
         taken.add(q.id)
-    return Instrument(file, version, anchors, scales, studies, questions, final)
+    return Instrument(file, version, anchors, scales, studies, questions, final, closing)
 
 
 def _parse_anchors(file: Path, raw: Any) -> dict[int, str]:

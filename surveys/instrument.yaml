@@ -112,7 +112,14 @@ open_questions:
   - id: disliked
     text: What did you dislike about this interface, or what would you change?
 
-# Asked once at the end of the session; the choices are the study's methods.
+# Asked once at the end of the session; the choices are the study's methods. Stored in
+# open_answers with method = final, question_id = preferred_method, text = the chosen method id.
 final_question:
   id: preferred_method
   text: Overall, which interface did you prefer?
+
+# Free text asked once at the end (method = final in open_answers). The app asks it on the final
+# page (study/app/pages_fixed.py, stored by SessionEngine.submit_final under this id).
+final_open_questions:
+  - id: comments
+    text: Any other comments?

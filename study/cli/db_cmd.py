@@ -99,11 +99,15 @@ def export(
     out: Annotated[Path, typer.Option("--out", help="Folder to write the CSV files into.")],
     url: UrlOption = None,
 ) -> None:
-    """Write one long-format CSV per table plus data_dictionary.csv describing every column."""
-    from db.export import export_csv
+    """Write one long-format CSV per table plus data_dictionary.csv describing every column,
+    and the analysis files: trials.csv (one row per attempt, no joins needed) with
+    trials_dictionary.csv, dv_definitions.csv and instrument.csv."""
+    from db.export import export_csv, read_tables
+    from db.export_trials import export_analysis_files
 
     with db_errors():
         paths = export_csv(resolve_url(url), out)
+        paths += export_analysis_files(read_tables(resolve_url(url)), out)
     typer.echo(f"wrote {len(paths)} files to {out}: {', '.join(p.name for p in paths)}")
 
 
