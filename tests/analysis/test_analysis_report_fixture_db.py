@@ -221,3 +221,22 @@ def test_benchmark_sweep_columns_make_their_own_groups(tmp_path) -> None:
     assert (first["group1"], first["group2"]) == ("pecan (style_dim=1)", "pecan (style_dim=2)")
     assert first["diff"] == pytest.approx(1.0)
     assert "F(2, 9) = " in md and "duplicate" not in md
+
+
+def test_constant_item_and_alpha_per_method(make_db, kit, tmp_path) -> None:
+    # every pecan questionnaire answers prefer_pos_1 with 4: that item is constant for pecan, so
+    # pecan's Prefer alpha is not computable (named), aprel's is; alpha is per method, n = 4 each
+    people = []
+    for k in range(4):
+        pecan = kit.answers_for("driving", 3 + k)
+        pecan["prefer_pos_1"] = 4
+        people.append(kit.Person(
+            code=f"C{k}", targets={"pecan": [_target(kit, 2 + k, 1.0 + k)],
+                                   "aprel": [_target(kit, 4 + k % 2, 2.0)]},
+            answers={"pecan": pecan, "aprel": kit.answers_for("driving", 2 + (k * 3) % 5)},
+        ))
+    md = _report_md(tmp_path / "out", db_url=make_db("driving", ["pecan", "aprel"], people))
+    row = next(line for line in md.splitlines() if line.startswith("| Prefer |"))
+    assert "not computable: constant item(s) prefer_pos_1" in row
+    assert "1.00 [1.000, 1.000] (n = 4)" in row  # aprel: items agree, alpha 1
+    assert "nan" not in md.lower()
