@@ -175,13 +175,11 @@ INSTRUMENT_COLUMNS = ["kind", "id", "asked", "scale", "scale_label", "text", "re
                       "max", "scoring", "studies", "preference"]
 
 
-def write_instrument(out: Path, instrument_path: str | Path | None = None) -> Path:
-    """Write instrument.csv: every item (id, text, scale, reverse flag, 1-7 range) and question."""
-    from surveys import load_instrument
-
-    instrument = load_instrument(instrument_path)
+def write_instrument(out: Path, instrument_rows: list[dict[str, object]]) -> Path:
+    """Write instrument.csv from `surveys.Instrument.rows()` (db does not import surveys): every
+    item (id, text, scale, reverse flag, 1-7 range) and question."""
     rows = []
-    for row in instrument.rows():
+    for row in instrument_rows:
         cells = []
         for c in INSTRUMENT_COLUMNS:
             v = row.get(c)
@@ -191,8 +189,9 @@ def write_instrument(out: Path, instrument_path: str | Path | None = None) -> Pa
 
 
 def export_analysis_files(tables: dict[str, pd.DataFrame], out_dir: str | Path,
-                          instrument_path: str | Path | None = None) -> list[Path]:
-    """trials.csv, trials_dictionary.csv, dv_definitions.csv and instrument.csv in `out_dir`."""
+                          instrument_rows: list[dict[str, object]]) -> list[Path]:
+    """trials.csv, trials_dictionary.csv, dv_definitions.csv and instrument.csv in `out_dir`
+    (`instrument_rows`: `surveys.load_instrument().rows()`, passed in by the caller)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return [*write_trials(tables, out), write_dv_definitions(out), write_instrument(out, instrument_path)]
+    return [*write_trials(tables, out), write_dv_definitions(out), write_instrument(out, instrument_rows)]

@@ -104,10 +104,11 @@ def export(
     trials_dictionary.csv, dv_definitions.csv and instrument.csv."""
     from db.export import export_csv, read_tables
     from db.export_trials import export_analysis_files
+    from surveys import load_instrument
 
     with db_errors():
         paths = export_csv(resolve_url(url), out)
-        paths += export_analysis_files(read_tables(resolve_url(url)), out)
+        paths += export_analysis_files(read_tables(resolve_url(url)), out, load_instrument().rows())
     typer.echo(f"wrote {len(paths)} files to {out}: {', '.join(p.name for p in paths)}")
 
 

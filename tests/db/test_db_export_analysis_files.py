@@ -73,7 +73,7 @@ def test_trial_table_one_row_per_attempt_with_everything(engine) -> None:
 
 def test_analysis_files_load_without_joins(engine, tmp_path) -> None:
     _fill(engine)
-    paths = export_analysis_files(read_tables(engine), tmp_path)
+    paths = export_analysis_files(read_tables(engine), tmp_path, load_instrument().rows())
     assert sorted(p.name for p in paths) == [
         "dv_definitions.csv", "instrument.csv", "trials.csv", "trials_dictionary.csv"]
     trials = pd.read_csv(tmp_path / "trials.csv")  # R: read.csv("trials.csv") (checked by hand)
@@ -84,7 +84,7 @@ def test_analysis_files_load_without_joins(engine, tmp_path) -> None:
 
 
 def test_instrument_export_has_every_item_reverse_flag_range_and_the_preference(tmp_path) -> None:
-    export_analysis_files(_empty_tables(), tmp_path)
+    export_analysis_files(_empty_tables(), tmp_path, load_instrument().rows())
     inst = load_instrument()
     table = pd.read_csv(tmp_path / "instrument.csv", keep_default_na=False, dtype=str)
     likert = table[table["kind"] == "likert"].set_index("id")
@@ -112,7 +112,7 @@ def test_dv_definitions_cover_every_report_dv_and_dictionary_fixes(tmp_path) -> 
 
     defined = {row[0] for row in DV_DEFINITIONS}
     assert {c for c, _ in DVS} <= defined and {"period", "at_cap", "preference"} <= defined
-    export_analysis_files(_empty_tables(), tmp_path)
+    export_analysis_files(_empty_tables(), tmp_path, load_instrument().rows())
     dvs = pd.read_csv(tmp_path / "dv_definitions.csv")
     assert dvs["filter"].str.contains("test blocks only").all()
     assert "id of the scale" in DESCRIPTIONS["questionnaire_answers"]["scale"]
