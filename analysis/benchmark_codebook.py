@@ -39,17 +39,55 @@ METRICS: tuple[tuple[str, str, str, str], ...] = (
      "mean |Pearson r| of latent with style dimensions under the best one-to-one alignment"),
     ("inconsistency_rel", "ratio, 1 = chance", "lower is better",
      "inconsistency / mean latent distance over all pairs: scale-free consistency"),
+    # written by the benchmark runner from main's commit f5de189 on (pecan.metrics, pecan.decoded)
+    ("monotonicity_raw", "|Spearman rho|, 0-1", "higher is better",
+     "as monotonicity, with raw style distances in the styles' own units (the paper's definition)"),
+    ("decoded_agreement", "fraction, 0-1", "higher is better",
+     "share of latent grid points whose decoded styles agree across tasks within the study's "
+     "tolerance on every style dimension"),
+    ("decoded_monotonicity", "|Spearman rho|, 0-1", "higher is better",
+     "minimum over tasks of |Spearman| between latent and decoded-style distances on the grid"),
+    ("decoded_line_monotone", "fraction, 0-1", "higher is better",
+     "minimum over tasks of the share of axis-aligned grid lines along which the aligned style "
+     "changes monotonically"),
+    ("decoded_coverage", "fraction, 0-1", "higher is better",
+     "mean over tasks of the share of cells of the demonstrated style box reached by a decoded point"),
+    ("decoded_out_of_range", "fraction, 0-1", "lower is better",
+     "share of decoded styles outside the demonstrated range by more than the tolerance"),
+    ("decoded_missing", "count", "lower is better",
+     "decoded (point, task) pairs that could not be measured (counted as misses)"),
 )
+
+# per style dimension k (0-based): decoded_spread_median_<k>, decoded_spread_p90_<k>
+PATTERNS: tuple[tuple[str, str, str, str], ...] = (
+    ("decoded_spread_median_<k>", "style units of dimension k (driving: km/h, ft)", "lower is better",
+     "median over grid points of the cross-task spread (max - min over tasks) of style dimension k"),
+    ("decoded_spread_p90_<k>", "style units of dimension k (driving: km/h, ft)", "lower is better",
+     "90th percentile over grid points of the cross-task spread of style dimension k"),
+)
+
+
+def _pattern(metric: str) -> str | None:
+    for name, *_ in PATTERNS:
+        if metric.startswith(name[: -len("<k>")]) and metric[len(name) - 3:].isdigit():
+            return name
+    return None
 
 
 def metric_unit(metric: str) -> str:
     """The unit of `metric` ('' when the codebook does not know it)."""
-    return {m: unit for m, unit, _, _ in METRICS}.get(metric, "")
+    units = {m: unit for m, unit, _, _ in (*METRICS, *PATTERNS)}
+    return units.get(metric) or units.get(_pattern(metric) or "", "")
+
+
+def described(metric: str) -> bool:
+    """True when the codebook describes `metric` (by name or by a per-dimension pattern)."""
+    return metric in {m for m, *_ in METRICS} or _pattern(metric) is not None
 
 
 def codebook() -> pd.DataFrame:
     """One row per CSV column and per metric: kind, name, type, unit, direction, description."""
     rows = [("column", name, kind, unit, "", text) for name, kind, unit, text in COLUMNS]
     rows += [("metric", name, "float", unit, direction, text)
-             for name, unit, direction, text in METRICS]
+             for name, unit, direction, text in (*METRICS, *PATTERNS)]
     return pd.DataFrame(rows, columns=CODEBOOK_COLUMNS)

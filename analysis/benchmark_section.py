@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 
 from analysis.benchmark import TEST_RULE, Benchmark, MetricResult, analyse_benchmark, axis_label
+from analysis.benchmark_codebook import described
 from analysis.document import BulletList, Document, Figure, Heading, Notice, Paragraph, Table
 from analysis.figures import DotPanel, dot_figure, stars
 from analysis.formatting import DASH, NOT_COMPUTABLE, mean_se, num, pval
@@ -128,6 +129,10 @@ def benchmark_section(doc: Document, directory: Path) -> Benchmark:
     ))
     for note in bench.notes:
         doc.add(Notice(note))
+    unknown = sorted({r.metric for r in bench.results if not described(r.metric)})
+    if unknown:
+        doc.add(Notice(f"metric(s) not in the codebook (analysis/benchmark_codebook.py): "
+                       f"{', '.join(unknown)}; analysed without a unit"))
     if not bench.results:
         doc.add(Notice("No benchmark results to analyse."))
         return bench

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from analysis.benchmark import analyse_benchmark, ordered, read_results
-from analysis.benchmark_codebook import codebook
+from analysis.benchmark_codebook import codebook, described, metric_unit
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
 
@@ -66,5 +66,7 @@ def test_codebook_covers_every_column_and_metric_and_is_committed() -> None:
         columns |= set(pd.read_csv(RESULTS / name, nrows=1).columns)
     assert columns <= set(book.loc[book["kind"] == "column", "name"])
     assert set(data["metric"]) <= set(book.loc[book["kind"] == "metric", "name"])
+    assert described("decoded_spread_p90_1") and metric_unit("decoded_spread_median_0").startswith("style")
+    assert not described("decoded_spread_p90_x") and not described("made_up")
     committed = pd.read_csv(RESULTS / "codebook.csv", keep_default_na=False)
     pd.testing.assert_frame_equal(committed, book.fillna(""), check_dtype=False)

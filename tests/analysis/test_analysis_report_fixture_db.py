@@ -154,6 +154,7 @@ def test_benchmark_anova_and_tukey_in_report(tmp_path) -> None:
     assert ctrl["diff"] == pytest.approx(-0.371)
     assert "broken.csv: missing column(s)" in md
     assert (tmp_path / "out" / "benchmark_codebook.csv").is_file()
+    assert "metric(s) not in the codebook (analysis/benchmark_codebook.py): weight" in md
 
 
 def test_nothing_given_is_a_clear_error(tmp_path) -> None:
