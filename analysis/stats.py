@@ -1,4 +1,4 @@
-"""The four statistics of the report, on top of scipy / pingouin / statsmodels, with pinned conventions.
+"""The paired and reliability statistics of the report, on scipy / pingouin / statsmodels, with pinned conventions.
 
 Conventions (validated against R in tests/analysis/test_analysis_stats_vs_r.py):
 
