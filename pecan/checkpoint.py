@@ -21,7 +21,7 @@ import torch
 
 from .clusters import ClusterStandardizer
 from .codec import TrajectoryCodec
-from .config import PecanConfig
+from .config import PAPER_LOSSES, PecanConfig
 from .model import PecanModel, TrainingInfo
 from .network import PecanNet
 
@@ -112,6 +112,10 @@ def load_checkpoint(path: str | Path) -> PecanModel:
         config_data = dict(payload["config"])
         if payload["format_version"] == 1:  # written before cluster standardisation existed
             config_data.setdefault("style_normalization", "pooled")
+        # Files written before the decoder-side training terms existed were trained with the
+        # paper's losses: say so in their config rather than fill in today's defaults.
+        for key, value in PAPER_LOSSES.items():
+            config_data.setdefault(key, value)
         config = PecanConfig.from_dict(config_data)
         codec = TrajectoryCodec.from_dict(payload["codec"])
         stored_std = payload.get("standardizer")

@@ -59,14 +59,18 @@ class PecanConfig:
       gumbel_temperature: temperature of the straight-through Gumbel-softmax task latent.
     Loss
       recon_weight, ce_weight: weights of the reconstruction MSE and of the label cross-entropy.
-      recon_scale: what the reconstruction error is measured in. "pooled" (the paper): the
+      recon_scale: what the reconstruction error is measured in. "pooled" (the paper's loss): the
         codec's features; "cluster": each demo's error per step and state dimension divided by its
         k-means task group's spread there (floored at `recon_floor` × the group's largest spread
         of that dimension), so within-task differences (the highway gap) must be reproduced
         however far apart the tasks lie (`pecan.objectives`).
-      cycle_weight, cycle_samples: weight and batch size of the latent-cycle term: points drawn
-        uniformly in the box of the labelled demos' codes are decoded in every task and encoded
-        again, and their squared distance to the drawn point is penalised (0 = off, the paper).
+      interp_weight, interp_samples: weight and batch size of the latent-interpolation term: pairs
+        of demos of one task group, their codes mixed with a uniform weight λ, decoded in the
+        pair's latent task and compared with the same mix of the two demos' features, so the
+        decoder interpolates between demonstrations instead of extrapolating (0 = off, the paper).
+        recon_scale="cluster" and interp_weight=1 are the defaults because they make the decoded
+        space, what a participant clicks, agree across tasks (docs/pecan.md, "Where users click");
+        `PAPER_LOSSES` restores the paper's two losses (the `pecan-paper` method).
       use_labels: False trains without the classifier loss (the Ours-L ablation).
       n_label_classes: number of label classes m (None: 1 + the largest label given).
     Optimisation
@@ -97,10 +101,10 @@ class PecanConfig:
     gumbel_temperature: float = 1.0
     recon_weight: float = 1.0
     ce_weight: float = 1.0
-    recon_scale: str = "pooled"
+    recon_scale: str = "cluster"
     recon_floor: float = 0.1
-    cycle_weight: float = 0.0
-    cycle_samples: int = 64
+    interp_weight: float = 1.0
+    interp_samples: int = 64
     use_labels: bool = True
     n_label_classes: int | None = None
     lr: float = 3e-3
@@ -150,7 +154,7 @@ class PecanConfig:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
         if not self.lr_decay < 1:
             raise ValueError(f"lr_decay must be < 1; got {self.lr_decay}")
-        for name in ("recon_weight", "ce_weight", "tolerance", "cycle_weight", "recon_floor"):
+        for name in ("recon_weight", "ce_weight", "tolerance", "recon_floor", "interp_weight"):
             if not float(getattr(self, name)) >= 0:
                 raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
         if self.n_label_classes is not None:
@@ -158,7 +162,7 @@ class PecanConfig:
         if self.batch_size is not None:
             _check_int(self.batch_size, "batch_size", 1)
         _check_int(self.max_steps, "max_steps", 1)
-        _check_int(self.cycle_samples, "cycle_samples", 1)
+        _check_int(self.interp_samples, "interp_samples", 1)
         _check_int(self.patience, "patience", 1)
         _check_int(self.max_lr_drops, "max_lr_drops", 0)
         _check_int(self.n_restarts, "n_restarts", 1)
@@ -184,6 +188,11 @@ class PecanConfig:
         if unknown:
             raise ValueError(f"unknown PecanConfig fields: {unknown}")
         return cls(**data)
+
+
+# The paper's losses and supervision (SPEC §2): plain reconstruction MSE + label cross-entropy,
+# no decoder-side terms. PecanConfig(..., **PAPER_LOSSES) is the `pecan-paper` benchmark method.
+PAPER_LOSSES: dict[str, Any] = {"recon_scale": "pooled", "interp_weight": 0.0}
 
 
 def _check_int(value: object, name: str, minimum: int) -> None:

@@ -5,7 +5,8 @@
     model = spec(trajectories, labels, n_tasks=2, style_dim=2, seed=0)
 
 `labels` is what `spec.labels` names, on the same demos for every method:
-  pecan         "extremes"     style labels on the extreme corners (SPEC §2)
+  pecan         "extremes"     style labels on the extreme corners (SPEC §2), library defaults
+  pecan-paper   "extremes"     the same with the paper's two losses only (`PAPER_LOSSES`)
   ours-l        "none"         PECAN without labels (labels ignored)
   ours-x        "intermediate" PECAN with labels on intermediate styles (another demo selection)
   segma         "tasks"        the true task of every demo (task labels, not style labels)
@@ -63,9 +64,12 @@ def _pecan(method: str) -> Trainer:
               max_steps: int | None, label_corners: np.ndarray | None = None) -> StyleModel:
         from pecan import PecanConfig
         from pecan.ablations import train_ours_l, train_ours_x
+        from pecan.config import PAPER_LOSSES
         from pecan.training import train_pecan
 
         cfg = PecanConfig(n_tasks=n_tasks, style_dim=style_dim)
+        if method == "pecan-paper":
+            cfg = cfg.replace(**PAPER_LOSSES)
         if max_steps is not None:
             cfg = cfg.replace(max_steps=int(max_steps))
         if method == "ours-l":
@@ -75,7 +79,7 @@ def _pecan(method: str) -> Trainer:
         corners = label_corners
         if corners is not None and np.shape(corners)[1:] != (style_dim,):
             corners = None  # a style-dimension sweep: the declared corners are of another cube
-        return train_pecan(trajs, _labels(labels, len(trajs)), cfg, seed, label_corners=corners)
+        return train_pecan(trajs, _labels(labels, len(trajs)), cfg, seed, label_corners=corners, method=method)
 
     return train
 
@@ -116,6 +120,7 @@ METHODS: dict[str, MethodSpec] = {
     spec.name: spec
     for spec in (
         MethodSpec("pecan", "extremes", "PECAN with style labels on the extremes", _pecan("pecan")),
+        MethodSpec("pecan-paper", "extremes", "PECAN with the paper's two losses only", _pecan("pecan-paper")),
         MethodSpec("ours-l", "none", "PECAN without labels (reconstruction only)", _pecan("ours-l")),
         MethodSpec("ours-x", "intermediate", "PECAN with labels on intermediate styles", _pecan("ours-x")),
         MethodSpec("segma", "tasks", "SeGMA, Gaussian mixture autoencoder with task labels", _segma),

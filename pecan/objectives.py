@@ -7,19 +7,16 @@
   pooled scale a 2 m error in the last highway position is 0.01 standard deviations (the
   dimension's spread there is dominated by the ~225 m task offset), so the decoder need not get
   the gap right; measured in the task's own spread (1.9 m there) it must.
-- **Latent cycle** (`cycle_weight > 0`): points sampled uniformly in the box of the labelled
-  demonstrations' current codes are decoded in *every* task and encoded again; the squared
-  distance to the sampled point is penalised. A click decodes only trajectories that the style
-  encoder, trained on the demonstrations, reads back as that click's style, in every task:
-  consistency and range where there are no demonstrations.
+- **Latent interpolation** (`interp_weight > 0`, in `pecan.training`): for pairs of demos of
+  one task group, the decoder at a mix (1 − λ) z_i + λ z_j of their codes must give the same mix
+  of their trajectories. Between demonstrations the decoder then blends what it was shown
+  instead of extrapolating freely (the paper's decoder, trained only at the demos' codes, sent
+  clicks between them to collisions and to 123 km/h).
 """
 
 from __future__ import annotations
 
 import numpy as np
-import torch
-
-from .clusters import ClusterStandardizer
 
 
 def reconstruction_weights(
@@ -43,25 +40,3 @@ def reconstruction_weights(
         floor = floor_fraction * np.where(per_dim > 1e-3 * overall, per_dim, overall)
         weights[rows] = (1.0 / np.maximum(std, np.maximum(floor, 1e-6)) ** 2).reshape(-1)
     return weights / weights.mean()
-
-
-class TorchStandardizer:
-    """`ClusterStandardizer.transform` in torch, differentiable in the features (the group
-    assignment itself is a hard nearest-centroid choice)."""
-
-    def __init__(self, standardizer: ClusterStandardizer | None) -> None:
-        self.centroids = None if standardizer is None else torch.from_numpy(standardizer.centroids).float()
-        self.scale = None if standardizer is None else torch.from_numpy(standardizer.scale).float()
-
-    def __call__(self, feats: torch.Tensor) -> torch.Tensor:
-        if self.centroids is None:
-            return feats
-        with torch.no_grad():
-            group = torch.cdist(feats.detach(), self.centroids).argmin(dim=-1)
-        return (feats - self.centroids[group]) / self.scale[group]
-
-
-def sample_box(low: torch.Tensor, high: torch.Tensor, n: int, generator: torch.Generator) -> torch.Tensor:
-    """(n, d) points uniform in the box [low, high] (drawn from `generator`)."""
-    u = torch.rand((n, low.shape[0]), generator=generator)
-    return low + u * (high - low)

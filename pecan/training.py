@@ -27,7 +27,7 @@ from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
 from .config import PecanConfig
 from .model import PecanModel, TrainingInfo
-from .objectives import TorchStandardizer, reconstruction_weights, sample_box
+from .objectives import reconstruction_weights
 from .preprocessing import whitening_projection
 from .network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers
 
@@ -102,8 +102,8 @@ def _loss_terms(
         z_task = net.task_onehot(x)
     else:
         z_task = gumbel_straight_through(net.task_logits(x), cfg.gumbel_temperature, generator)
-    err = (net.decode(z_task, z_style) - x) ** 2
-    recon = torch.mean(err if weights is None else err * weights)
+    diff = net.decode(z_task, z_style) - x
+    recon = torch.mean(diff**2 if weights is None else diff**2 * weights)
     if len(lab_idx) and cfg.use_labels and cfg.ce_weight > 0:
         ce = torch.nn.functional.cross_entropy(net.classifier(z_style[lab_idx]), lab_y)
     else:
@@ -111,24 +111,31 @@ def _loss_terms(
     return recon, ce
 
 
-def _cycle_term(
-    net: PecanNet, style_input: TorchStandardizer, z_lab: torch.Tensor, cfg: PecanConfig,
-    generator: torch.Generator,
+def _interp_term(
+    net: PecanNet, x: torch.Tensor, x_style: torch.Tensor, pairs: tuple[torch.Tensor, torch.Tensor],
+    cfg: PecanConfig, generator: torch.Generator, weights: torch.Tensor | None,
 ) -> torch.Tensor:
-    """Latent-cycle loss: points uniform in the box of the labelled codes (`z_lab`, detached),
-    decoded in every task and encoded again; mean squared distance to the drawn points."""
-    low, high = z_lab.detach().min(dim=0).values, z_lab.detach().max(dim=0).values
-    z = sample_box(low, high, cfg.cycle_samples, generator)
-    eye = torch.eye(cfg.n_tasks)
-    onehot = eye.repeat_interleave(len(z), dim=0)
-    zz = z.repeat(cfg.n_tasks, 1)
-    # The encoder is read with detached weights: the term teaches the decoder to produce what the
-    # encoder (fitted to the demonstrations) recognises, never the encoder to accept what the
-    # decoder makes (trained jointly, the two agree on trajectories no measure can score).
-    frozen = {name: p.detach() for name, p in net.style_encoder.named_parameters()}
-    inp = net.encoder_input(style_input(net.decode(onehot, zz)))
-    back = torch.tanh(torch.func.functional_call(net.style_encoder, frozen, (inp,)))
-    return torch.mean(torch.sum((back - zz) ** 2, dim=-1))
+    """Latent-interpolation loss: for sampled pairs (i, j) of demos of one task group, decode
+    (1 - λ) z_i + λ z_j in i's latent task and compare with (1 - λ) x_i + λ x_j (codes and task
+    detached: the term shapes the decoder between the demonstrations, not the encoders)."""
+    first, second = pairs
+    pick = torch.randint(len(first), (cfg.interp_samples,), generator=generator)
+    i, j = first[pick], second[pick]
+    lam = torch.rand((len(i), 1), generator=generator)
+    with torch.no_grad():
+        z = net.style(x_style)
+        onehot = net.task_onehot(x[i])
+    zmix = (1 - lam) * z[i] + lam * z[j]
+    target = (1 - lam) * x[i] + lam * x[j]
+    diff = net.decode(onehot, zmix) - target
+    return torch.mean(diff**2 if weights is None else diff**2 * weights[i])
+
+
+def _group_pairs(groups: np.ndarray | None, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Every ordered pair (i, j), i != j, of training demos in one group (all demos if no groups)."""
+    g = np.zeros(n, dtype=int) if groups is None else np.asarray(groups)
+    i, j = np.nonzero((g[:, None] == g[None, :]) & ~np.eye(n, dtype=bool))
+    return torch.from_numpy(i), torch.from_numpy(j)
 
 
 def _fit_restart(
@@ -140,7 +147,7 @@ def _fit_restart(
     generator: torch.Generator,
     report: Callable[[float], None],
     weights: torch.Tensor | None = None,
-    style_input: TorchStandardizer | None = None,
+    pairs: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> int:
     """Optimise one initialisation in place; returns the number of steps taken."""
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
@@ -164,9 +171,8 @@ def _fit_restart(
                 recon, _ = _loss_terms(net, x[rows], x_style[rows], all_idx[:0], labels[:0], cfg, generator, w)
                 _, ce = _loss_terms(net, x[all_idx], x_style[all_idx], lab_rows, labels[all_idx], cfg, None)
             loss = cfg.recon_weight * recon + cfg.ce_weight * ce
-            if cfg.cycle_weight > 0 and len(all_idx) >= 2 and style_input is not None:
-                z_lab = net.style(x_style[all_idx])
-                loss = loss + cfg.cycle_weight * _cycle_term(net, style_input, z_lab, cfg, generator)
+            if cfg.interp_weight > 0 and pairs is not None and len(pairs[0]):
+                loss = loss + cfg.interp_weight * _interp_term(net, x, x_style, pairs, cfg, generator, weights)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -231,7 +237,7 @@ def train_pecan(
     y = torch.from_numpy(y_np)
 
     standardizer = groups = None
-    if cfg.style_normalization == "cluster" or cfg.recon_scale == "cluster":
+    if cfg.style_normalization == "cluster" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0:
         fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
         groups = fitted.assign(feats)
         standardizer = fitted if cfg.style_normalization == "cluster" else None
@@ -240,7 +246,7 @@ def train_pecan(
     if cfg.recon_scale == "cluster":
         w = reconstruction_weights(feats, groups, codec.state_dim, cfg.recon_floor)
         weights = torch.from_numpy(w.astype(np.float32))
-    style_input = TorchStandardizer(standardizer)
+    pairs = _group_pairs(groups, n) if cfg.interp_weight > 0 else None
 
     proj = whitening_projection(x.numpy(), cfg.whitening_eps) if cfg.encoder_input == "whitened" and n > 1 else None
     total_steps = cfg.n_restarts * cfg.max_steps
@@ -266,7 +272,7 @@ def train_pecan(
                 if progress is not None and counter["step"] % every == 0:
                     progress(counter["step"], total_steps, loss)
 
-            steps = _fit_restart(net, x, x_style, y, cfg, gen, report, weights, style_input)
+            steps = _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs)
             with torch.no_grad():
                 recon, ce = _loss_terms(net, x, x_style, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None, weights)
             loss = float(cfg.recon_weight * recon + cfg.ce_weight * ce)

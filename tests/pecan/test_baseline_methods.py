@@ -22,16 +22,16 @@ def _toy(n_per_task: int = 4, length: int = 10) -> tuple[np.ndarray, np.ndarray,
 
 
 def test_registry_names_and_supervision() -> None:
-    assert list(METHODS) == ["pecan", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
+    assert list(METHODS) == ["pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
     kinds = {name: spec.labels for name, spec in METHODS.items()}
-    assert kinds == {"pecan": "extremes", "ours-l": "none", "ours-x": "intermediate", "segma": "tasks",
+    assert kinds == {"pecan": "extremes", "pecan-paper": "extremes", "ours-l": "none", "ours-x": "intermediate", "segma": "tasks",
                      "jointvae-low": "none", "jointvae-high": "none"}
     assert [n for n, s in METHODS.items() if s.selection == "intermediate"] == ["ours-x"]
     style, tasks = np.array([0, 1, -1, 3]), np.array([0, 0, 1, 1])
     assert training_labels(METHODS["segma"], style, tasks).tolist() == [0, 0, 1, 1]
     assert training_labels(METHODS["ours-l"], style, tasks).tolist() == [-1] * 4
     assert training_labels(METHODS["pecan"], style, tasks).tolist() == [0, 1, -1, 3]
-    with pytest.raises(ValueError, match="unknown method 'segmaa'; valid methods: pecan, ours-l"):
+    with pytest.raises(ValueError, match="unknown method 'segmaa'; valid methods: pecan, pecan-paper, ours-l"):
         get_method("segmaa")
 
 

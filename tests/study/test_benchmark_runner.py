@@ -139,7 +139,7 @@ def test_sweeps_add_their_columns_and_validate_sizes(tmp_path) -> None:
 
 
 def test_unknown_methods_list_the_valid_ones() -> None:
-    with pytest.raises(ValueError, match="unknown method 'pecan2'; valid methods: pecan, ours-l, ours-x, segma"):
+    with pytest.raises(ValueError, match="unknown method 'pecan2'; valid methods: pecan, pecan-paper, ours-l, ours-x, segma"):
         cfg(methods=("pecan2",)).validate()
 
 

@@ -1,0 +1,42 @@
+"""End to end: the benchmark's decoded metrics on the tiny synthetic env, PECAN's default against
+the paper's losses, and the driving env's measure of its own data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from study.benchmark.runner import Job, run_job
+from study.benchmark.synthetic import SyntheticProvider
+
+TINY = SyntheticProvider(n_a=5, n_b=5, length=16)
+
+
+def test_a_tiny_two_task_set_reaches_decoded_agreement_and_stays_in_range() -> None:
+    # measured (seed 2, 500 steps): PECAN agreement 0.54, out of range 0.10; the paper's losses
+    # 0.02 and 0.24 (same seed and data)
+    ours = run_job(TINY, Job("pecan", 2, 2), 500)
+    paper = run_job(TINY, Job("pecan-paper", 2, 2), 500)
+    assert ours.error is None and paper.error is None
+    assert ours.metrics["decoded_agreement"] >= 0.4
+    assert ours.metrics["decoded_out_of_range"] <= 0.15
+    assert paper.metrics["decoded_agreement"] < ours.metrics["decoded_agreement"]
+    assert ours.metrics["decoded_missing"] == 0.0
+
+
+def test_the_measure_recovers_each_demo_style_of_the_synthetic_env() -> None:
+    data = TINY.load()
+    for k in (0, 1):
+        got = TINY.measure(data, data.trajectories[data.task_ids == k], k)
+        assert np.allclose(got, data.measured[data.task_ids == k], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_the_driving_measure_recovers_the_data_sets_own_styles() -> None:
+    from study.benchmark.envs import get_env
+
+    env = get_env("driving")
+    data = env.load()
+    for k in (0, 1):
+        got = env.measure(data, data.trajectories[data.task_ids == k], k)
+        assert np.allclose(got, data.measured[data.task_ids == k], atol=1e-9)
