@@ -64,15 +64,28 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}" if abs(x) >= 1000 or (x != 0 and abs(x) < 0.001) else f"{x:.3f}"
 
 
-def summary_markdown(df: pd.DataFrame) -> str:
-    """Markdown table: one row per method, one column per metric, 'mean ± SE'."""
+def summary_markdown(df: pd.DataFrame, metrics: tuple[str, ...] = METRICS,
+                     references: pd.DataFrame | None = None) -> str:
+    """Markdown table: one row per method, one column per metric, 'mean ± SE'; the reference rows
+    (`study.benchmark.references`: floors and ceiling) below the methods, in italics."""
     stats = mean_se(df).set_index(["method", "metric"])
-    metrics = [m for m in METRICS if m in set(df["metric"])]
+    metrics = tuple(m for m in metrics if m in set(df["metric"]))
     lines = ["| method | n | " + " | ".join(metrics) + " |", "|---|---|" + "---|" * len(metrics)]
+
+    def cell(table: pd.DataFrame, method: str, metric: str) -> str:
+        if (method, metric) not in table.index:
+            return "—"
+        mean, se = table.loc[(method, metric), "mean"], table.loc[(method, metric), "se"]
+        return _fmt(mean) if not math.isfinite(se) or se == 0 else f"{_fmt(mean)} ± {_fmt(se)}"
+
     for method in method_order(df):
-        n = int(stats.loc[(method, metrics[0]), "n"])
-        cells = [f"{_fmt(stats.loc[(method, m), 'mean'])} ± {_fmt(stats.loc[(method, m), 'se'])}" for m in metrics]
-        lines.append(f"| {method} | {n} | " + " | ".join(cells) + " |")
+        n = int(stats.loc[[k for k in stats.index if k[0] == method][0], "n"])
+        lines.append(f"| {method} | {n} | " + " | ".join(cell(stats, method, m) for m in metrics) + " |")
+    if references is not None and not references.empty:
+        ref = mean_se(references).set_index(["method", "metric"])
+        for method in dict.fromkeys(references["method"]):
+            n = int(references[references["method"] == method]["run"].nunique())
+            lines.append(f"| *{method}* | {n} | " + " | ".join(cell(ref, method, m) for m in metrics) + " |")
     return "\n".join(lines)
 
 
@@ -207,26 +220,48 @@ def timing_markdown(sidecar: dict) -> str:
     return "\n".join(lines)
 
 
-def report_markdown(df: pd.DataFrame, command: str | None = None) -> str:
-    """The whole summary: table, ANOVA, Tukey pairs and the paper's directions."""
+def report_markdown(df: pd.DataFrame, command: str | None = None, references: pd.DataFrame | None = None) -> str:
+    """The whole summary: the encoder and the decoded tables with their reference rows, ANOVA,
+    Tukey pairs and the paper's directions."""
+    from study.benchmark.evaluate import DECODED_METRICS, ENCODER_METRICS
+
     parts = []
     if command:
         parts += ["Command:", "", "```bash", command, "```", ""]
     n_runs = df.groupby("method")["run"].nunique().min()
     parts += [f"Mean ± SE over {n_runs} runs per method (env {', '.join(sorted(set(df['env'])))}).", ""]
-    parts += [summary_markdown(df), "", "One-way ANOVA per metric:", "", anova_markdown(df), ""]
+    parts += ["Encoder metrics (SPEC §3, on the full trajectory set); reference rows in italics:", ""]
+    parts += [summary_markdown(df, ENCODER_METRICS, references), ""]
+    if set(DECODED_METRICS) & set(df["metric"]):
+        parts += ["Decoded metrics (what a participant meets: the 9 × 9 interface grid decoded in every "
+                  "task and measured; agreement within the study's tolerance):", ""]
+        parts += [summary_markdown(df, DECODED_METRICS, references), ""]
+    parts += ["One-way ANOVA per metric:", "", anova_markdown(df), ""]
     parts += ["Significant Tukey HSD pairs (adjusted p < 0.05):", "", tukey_markdown(df), ""]
     if check_directions(df):  # sweeps label methods "pecan (style_dim=3)": no paper pairs there
         parts += ["The paper's directions:", "", directions_markdown(df), ""]
     return "\n".join(parts)
 
 
+def references_for(df: pd.DataFrame) -> pd.DataFrame | None:
+    """The reference rows for the env of a results frame (None for an env with no provider)."""
+    from study.benchmark.envs import available_envs
+    from study.benchmark.references import reference_rows
+
+    envs = sorted(set(df["env"]))
+    if len(envs) != 1 or envs[0] not in available_envs():
+        return None
+    return reference_rows(available_envs()[envs[0]], int(df["run"].nunique()), int(df["seed"].min()))
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("csv")
     parser.add_argument("--command", default=None, help="the command that produced the CSV")
+    parser.add_argument("--no-references", action="store_true", help="leave out the floor/ceiling rows")
     args = parser.parse_args(argv)
-    print(report_markdown(load_results(args.csv), args.command))
+    df = load_results(args.csv)
+    print(report_markdown(df, args.command, None if args.no_references else references_for(df)))
     side = Path(args.csv).with_suffix(".json")
     if side.exists():
         print("Timings (one torch thread per worker):", "", timing_markdown(json.loads(side.read_text())), "", sep="\n")
