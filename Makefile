@@ -8,6 +8,9 @@ PORT   ?= 8501
 # torch is pinned to the CPU build that lies on these machines' disk; a looser requirement would
 # pull a multi-GB CUDA build.
 TORCH  := torch==2.13.0
+# robosuite for the `platforms` benchmark env, without its dependencies (see pyproject.toml:
+# its mink==0.0.5 pin needs numpy<2); the ones it imports are listed in pyproject.toml.
+ROBOSUITE := robosuite==1.5.2
 export SDL_VIDEODRIVER ?= offscreen
 export PYTHONDONTWRITEBYTECODE := 1
 
@@ -25,6 +28,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q $(TORCH)
 	$(PY) -m pip install -q -e ".[dev]"
+	$(PY) -m pip install -q --no-deps $(ROBOSUITE)
 	@touch $(STAMP)
 
 install: $(STAMP)
