@@ -126,8 +126,19 @@ class DrivingProvider:
 
 
 def available_envs() -> dict[str, EnvProvider]:
-    """Environment name -> provider, for the environments whose data code exists in this tree."""
+    """Environment name -> provider, for the environments whose data code exists in this tree
+    (`platforms` needs robosuite and mujoco installed)."""
+    from study.benchmark.env_polynomial import PolynomialProvider
+    from study.benchmark.env_robot_arm import RobotArmProvider
+
     envs: dict[str, EnvProvider] = {"driving": DrivingProvider()}
+    if has_module("robosuite") and has_module("mujoco"):
+        from study.benchmark.env_platforms import PlatformsProvider
+
+        envs["platforms"] = PlatformsProvider()
+    for d in (4, 5, 6):
+        envs[f"polynomial-{d}"] = PolynomialProvider(dim=d, name=f"polynomial-{d}")
+    envs["robot-arm"] = RobotArmProvider()
     return envs
 
 

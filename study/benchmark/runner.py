@@ -89,11 +89,13 @@ class JobResult:
     error: str | None = None
 
 
-def n_random_per_task(n_demos: int | None, n_tasks: int) -> int:
-    """Random unlabeled demos per task for a training set of `n_demos` (None: the default 4)."""
+def n_random_per_task(n_demos: int | None, n_tasks: int, extremes_per_task: int = EXTREMES_PER_TASK,
+                      default: int = 4) -> int:
+    """Random unlabeled demos per task for a training set of `n_demos` (None: `default`), with
+    `extremes_per_task` labelled extremes per task (an env's `n_extremes_per_task`)."""
     if n_demos is None:
-        return 4
-    extremes = EXTREMES_PER_TASK * n_tasks
+        return default
+    extremes = extremes_per_task * n_tasks
     rest = n_demos - extremes
     if rest < 0 or rest % n_tasks:
         raise ValueError(
@@ -101,6 +103,12 @@ def n_random_per_task(n_demos: int | None, n_tasks: int) -> int:
             f"{n_tasks} random demos (e.g. 16, 32, 48, 64)"
         )
     return rest // n_tasks
+
+
+def _selection_sizes(provider: EnvProvider) -> tuple[int, int]:
+    """(extremes per task, default random per task) an env declares; driving's 4 and 4 otherwise."""
+    return (int(getattr(provider, "n_extremes_per_task", EXTREMES_PER_TASK)),
+            int(getattr(provider, "default_n_random_per_task", 4)))
 
 
 def plan(cfg: BenchmarkConfig) -> list[Job]:
@@ -133,7 +141,7 @@ def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None) -> Jo
     try:
         data = _data(provider)
         spec = get_method(job.method)
-        k = n_random_per_task(job.n_demos, data.n_tasks)
+        k = n_random_per_task(job.n_demos, data.n_tasks, *_selection_sizes(provider))
         sel = provider.select(data, job.seed, k, spec.selection)
         labels = training_labels(spec, sel.labels, data.task_ids[sel.indices])
         dim = data.style_dim if job.style_dim is None else job.style_dim
@@ -239,7 +247,7 @@ def run_benchmark(
         side = store.read_sidecar(out) or {}
     data = _data(provider)  # builds a cached data set once, before any worker needs it
     for n in cfg.n_demos or ():
-        n_random_per_task(n, data.n_tasks)
+        n_random_per_task(n, data.n_tasks, *_selection_sizes(provider))
     todo = [j for j in plan(cfg) if j.key(cols) not in done]
     side.update({"config": cfg.to_dict(), "versions": store.versions(), "metrics": list(METRICS)})
     side.setdefault("timings", [])
