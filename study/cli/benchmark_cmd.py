@@ -25,7 +25,9 @@ def _int_list(text: Optional[str], name: str) -> tuple[int, ...] | None:
 
 
 def benchmark(
-    env: str = typer.Option("driving", help="Environment (data set) to benchmark on."),
+    env: str = typer.Option(
+        "driving", help="Environment: driving, platforms, polynomial-4, polynomial-5, polynomial-6 or robot-arm."
+    ),
     methods: str = typer.Option(DEFAULT_METHODS, help="Comma-separated method names."),
     runs: int = typer.Option(20, min=1, help="Training runs per method; run r uses seed SEED + r."),
     jobs: int = typer.Option(1, min=1, help="Parallel worker processes (one torch thread each)."),

@@ -2,19 +2,21 @@
 
 The three tasks are three robots of robosuite 1.5.2 (MuJoCo 3.3.x, headless): ``kuka`` (IIWA,
 7 arm joints + Robotiq 140 gripper, 6 joints), ``panda`` (7 + 2) and ``ur5`` (UR5e, 6 + Robotiq
-85 gripper, 6). Each runs robosuite's ``PickPlaceCereal`` with a scripted operational-space
-demonstrator (approach, grasp, lift, transfer, release, retreat) at 20 Hz.
+85 gripper, 6). Each runs robosuite's ``PickPlaceCereal`` with a scripted demonstrator
+(approach, grasp, lift, carry, lower while turning, release, retreat) at 20 Hz: Panda and UR5
+through robosuite's OSC_POSE controller, the Kuka in joint space (see ``JOINT_CONTROLLED``).
+docs/platforms.md has the numbers behind the ranges and controller choices.
 
 Style θ = (θ1, θ2, θ3): θ1 the box's yaw at release (deg, relative to the grasp), θ2 the x
 position (m, world frame) and θ3 the height (m, world frame) at which the gripper releases the
-box above the target bin (bin2). A state is the arm's joint positions (rad) followed by the
+box above the cereal compartment of the target bin (bin2). A state is the arm's joint positions (rad) followed by the
 gripper's joint positions, zero-padded to ``STATE_WIDTH`` = 13; a trajectory has ``N_STEPS``
 states (every ``RECORD_EVERY``-th control step).
 
 `measure_style` recovers θ from the states alone: the release step is the last step at which the
 gripper is still closed on the box (its first joint past half-way between open and holding), and
 θ is the end effector's yaw, x and z there by forward kinematics (MuJoCo, the robot's own model).
-A generated demo is verified before it is kept: the box ends inside bin2, it was released with
+A generated demo is verified before it is kept: the box ends inside that compartment, it was released with
 its yaw within ``YAW_TOL_DEG`` of θ1 (the box's own pose in the simulator), and the style measured
 from the recorded states is within ``STYLE_TOL`` of the commanded one; otherwise
 `DemoFailure` is raised (the data-set builder retries it with a new seed).
@@ -72,7 +74,6 @@ PHASES = (("approach", 40), ("descend", 24), ("close", 16), ("lift", 20), ("carr
 N_CONTROL = sum(n for _, n in PHASES)
 N_STEPS = N_CONTROL // RECORD_EVERY
 _LOCK = threading.RLock()
-log = logging.getLogger(__name__)
 
 
 class DemoFailure(RuntimeError):

@@ -49,3 +49,31 @@ def test_pecan_and_segma_train_and_score_on_the_env(env, tmp_path) -> None:
         for metric in ENCODER_METRICS + DECODED_METRICS:  # decoded: the env's measure ran
             assert np.isfinite(got[(method, metric)]), (method, metric)
         assert 1.0 / provider.load().n_tasks - 1e-9 <= got[(method, "task_accuracy")] <= 1.0
+
+
+def test_the_cli_lists_every_env_and_refuses_a_data_file_for_a_computed_one(tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from study.cli import app
+
+    res = CliRunner().invoke(app, ["benchmark", "--env", "mars", "--out", str(tmp_path / "x.csv")])
+    assert res.exit_code == 1
+    assert "valid envs: driving, platforms, polynomial-4, polynomial-5, polynomial-6, robot-arm" in res.output
+    data = tmp_path / "d.npz"
+    data.write_bytes(b"")
+    res = CliRunner().invoke(app, ["benchmark", "--env", "polynomial-4", "--data", str(data), "--runs", "1",
+                                   "--methods", "pecan", "--out", str(tmp_path / "p.csv")])
+    assert res.exit_code == 1 and "polynomial-4 has no data-set file" in res.output
+
+
+def test_training_set_sizes_follow_each_envs_extremes() -> None:
+    from study.benchmark.runner import _selection_sizes, n_random_per_task
+
+    assert _selection_sizes(get_env("driving")) == (4, 4)
+    assert _selection_sizes(get_env("platforms")) == (8, 1)
+    assert _selection_sizes(get_env("robot-arm")) == (2, 1)
+    assert _selection_sizes(get_env("polynomial-4")) == (16, 25)
+    assert n_random_per_task(None, 3, 8, 1) == 1
+    assert n_random_per_task(30, 3, 8, 1) == 2  # 24 corners + 2 random per robot
+    with pytest.raises(ValueError, match="24 extremes plus a multiple of 3"):
+        n_random_per_task(16, 3, 8, 1)
