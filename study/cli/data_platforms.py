@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from study.cli.common import fail
+from study.cli.common import fail, file_errors
 
 
 def platforms(
@@ -20,6 +20,11 @@ def platforms(
     OUT is reused when it was made with the same seed by the current generator version; otherwise
     (or with --force) it is rebuilt. Failed demos are retried with a new seed and listed.
     """
+    with file_errors():
+        _platforms(out, seed, force)
+
+
+def _platforms(out: Path, seed: int, force: bool) -> None:
     if out.exists() and out.is_dir():
         fail(f"{out} is a directory; give a file path such as {out / 'platforms_dataset.npz'}")
     from tqdm import tqdm
