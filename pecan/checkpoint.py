@@ -52,6 +52,7 @@ def build_net(
             decoder_hidden=config.decoder_hidden,
             activation=config.activation,
             n_encoder_inputs=n_encoder_inputs,
+            n_style_inputs=2 * n_features if config.style_normalization == "both" else None,
         )
 
 

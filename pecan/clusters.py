@@ -170,3 +170,20 @@ def _group_scales(
         rms = np.maximum(rms_per_dim(feats[labels == g] - centroid), floor)
         rows.append((rms[None, :] / codec_scale).reshape(-1))
     return np.stack(rows)
+
+
+def separation_ratio(features: np.ndarray, groups: np.ndarray) -> float:
+    """How far apart the groups lie for their spread: the smallest distance between two group
+    mean trajectories divided by the RMS distance of a trajectory from its group's mean (feature
+    units). 0 with a single group. Driving's two tasks: ~7.5, the platforms' robots ~8, the
+    polynomial tasks ~3-4, the robot-arm tasks ~2 (training sets of the benchmark)."""
+    feats = np.asarray(features, dtype=np.float64)
+    g = np.asarray(groups)
+    ids = np.unique(g)
+    if len(ids) < 2:
+        return 0.0
+    centroids = np.stack([feats[g == k].mean(axis=0) for k in ids])
+    within = np.sqrt(np.mean(np.concatenate([((feats[g == k] - centroids[i]) ** 2).sum(axis=1)
+                                             for i, k in enumerate(ids)])))
+    between = min(float(np.linalg.norm(a - b)) for i, a in enumerate(centroids) for b in centroids[i + 1:])
+    return float(between / within) if within > 0 else float("inf")

@@ -19,7 +19,10 @@ CLASSIFIER_INITS = ("corners", "zero", "random")
 REPRESENTATIONS = ("states", "deltas")
 NORMALIZATIONS = ("step", "dim")
 ENCODER_INPUTS = ("whitened", "features")
-STYLE_NORMALIZATIONS = ("cluster", "pooled")
+STYLE_NORMALIZATIONS = ("auto", "cluster", "pooled", "both")
+# style_normalization="auto" standardises within the k-means groups alone ("cluster") when the
+# groups lie at least this many within-group RMS distances apart, else "both" (pecan.clusters).
+AUTO_SEPARATION = 5.0
 RECON_SCALES = ("pooled", "cluster")
 
 
@@ -42,12 +45,19 @@ class PecanConfig:
         so a style that changes few states by little (the highway gap) is as visible to the
         encoders as the task or the speed; "features" feeds them the normalised features. The
         decoder always reconstructs the normalised features.
-      style_normalization: what the style encoder sees. "cluster" (default): each trajectory's
+      style_normalization: what the style encoder sees. "auto" (default): "cluster" when the
+        k-means task groups of the training set lie at least `AUTO_SEPARATION` (5) within-group
+        RMS distances apart (`pecan.clusters.separation_ratio`; driving ~7.5), else "both"
+        (polynomial tasks ~3-4, where "cluster" collapsed monotonicity to 0.02); the trained
+        model's config holds the resolved choice. "cluster": each trajectory's
         features minus the mean trajectory of its k-means group (k = n_tasks, fitted on the
         training set without task labels; `pecan.clusters`), divided per state dimension by the
         group's RMS deviation, so the variation within a task is on a unit scale however far
         apart the tasks lie; "pooled": the same features as the task encoder (the codec's
-        statistics pooled over all tasks). The task encoder and the decoder always use the
+        statistics pooled over all tasks); "both": the two side by side, so the encoder sees
+        the within-task variation on a unit scale and still knows the task (standardising
+        within a group removes the task's offset but not a task that mirrors or turns the
+        style: in the polynomial tasks y = p(x)·b the same style deviates by +d and -d). The task encoder and the decoder always use the
         pooled features.
       encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
       activation: hidden activation, one of "tanh", "relu", "elu".
@@ -92,7 +102,7 @@ class PecanConfig:
     normalization: str = "step"
     encoder_input: str = "features"
     whitening_eps: float = 1e-2
-    style_normalization: str = "cluster"
+    style_normalization: str = "auto"
     encoder_hidden: tuple[int, ...] = (64, 16)
     decoder_hidden: tuple[int, ...] = (16, 64)
     activation: str = "relu"

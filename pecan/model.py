@@ -28,6 +28,7 @@ class TrainingInfo:
     restart: int = 0
     restart_losses: list[float] = field(default_factory=list)
     seconds: float = 0.0
+    separation: float = float("nan")  # k-means groups' separation ratio (pecan.clusters), if fitted
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -88,7 +89,8 @@ class PecanModel:
         """The style encoder's input for codec features (per-cluster standardised if fitted)."""
         if self.standardizer is None:
             return feats
-        return torch.from_numpy(self.standardizer.transform(feats.numpy()))
+        within = torch.from_numpy(self.standardizer.transform(feats.numpy()))
+        return torch.cat([feats, within], dim=-1) if self.config.style_normalization == "both" else within
 
     def encode_tasks(self, trajectories: object) -> np.ndarray:
         """(N, T, D) states (or a list of (T_i, D)) -> (N,) int latent task ids (argmax, no noise)."""

@@ -89,6 +89,7 @@ class PecanNet(nn.Module):
         decoder_hidden: tuple[int, ...],
         activation: str,
         n_encoder_inputs: int | None = None,
+        n_style_inputs: int | None = None,
     ) -> None:
         super().__init__()
         self.n_tasks = n_tasks
@@ -99,7 +100,10 @@ class PecanNet(nn.Module):
         else:
             self.input_projection = None
         self.task_encoder = mlp([n_in, *encoder_hidden, n_tasks], activation)
-        self.style_encoder = mlp([n_in, *encoder_hidden, style_dim], activation)
+        # the style encoder may see a wider input (pooled and cluster-standardised features)
+        self.style_encoder = mlp([n_in if n_style_inputs is None else n_style_inputs, *encoder_hidden, style_dim],
+                                 activation)
+        self.style_input_width = n_style_inputs
         self.decoder = mlp([n_tasks + style_dim, *decoder_hidden, n_features], activation)
         self.classifier = nn.Linear(style_dim, n_classes)
 
@@ -110,6 +114,8 @@ class PecanNet(nn.Module):
         return self.task_encoder(self.encoder_input(x))
 
     def style(self, x: torch.Tensor) -> torch.Tensor:
+        if self.style_input_width is not None:  # already the style encoder's own input
+            return torch.tanh(self.style_encoder(x))
         return torch.tanh(self.style_encoder(self.encoder_input(x)))
 
     def task_onehot(self, x: torch.Tensor) -> torch.Tensor:

@@ -22,10 +22,10 @@ import numpy as np
 import torch
 
 from .checkpoint import build_net
-from .clusters import ClusterStandardizer
+from .clusters import ClusterStandardizer, separation_ratio
 from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
-from .config import PecanConfig
+from .config import AUTO_SEPARATION, PecanConfig
 from .model import PecanModel, TrainingInfo
 from .objectives import reconstruction_weights
 from .preprocessing import whitening_projection
@@ -237,11 +237,17 @@ def train_pecan(
     y = torch.from_numpy(y_np)
 
     standardizer = groups = None
-    if cfg.style_normalization == "cluster" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0:
+    separation = float("nan")
+    if cfg.style_normalization != "pooled" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0:
         fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
         groups = fitted.assign(feats)
-        standardizer = fitted if cfg.style_normalization == "cluster" else None
+        separation = separation_ratio(feats, groups)
+        if cfg.style_normalization == "auto":  # the model records the resolved choice
+            cfg = cfg.replace(style_normalization="cluster" if separation >= AUTO_SEPARATION else "both")
+        standardizer = fitted if cfg.style_normalization in ("cluster", "both") else None
     x_style = x if standardizer is None else torch.from_numpy(standardizer.transform(feats))
+    if cfg.style_normalization == "both":
+        x_style = torch.cat([x, x_style], dim=-1)
     weights = None
     if cfg.recon_scale == "cluster":
         w = reconstruction_weights(feats, groups, codec.state_dim, cfg.recon_floor)
@@ -300,5 +306,6 @@ def train_pecan(
         restart=best_r,
         restart_losses=restart_losses,
         seconds=time.perf_counter() - started,
+        separation=float(separation),
     )
     return PecanModel(best_net, cfg, codec, n_classes, method=method, info=info, standardizer=standardizer)

@@ -124,7 +124,7 @@ def toy_data():
 
 def test_model_encodes_styles_through_the_standardizer(toy_data) -> None:
     trajs, labels = toy_data
-    clustered = train_pecan(trajs, labels, QUICK, seed=0)
+    clustered = train_pecan(trajs, labels, QUICK.replace(style_normalization="cluster"), seed=0)
     pooled = train_pecan(trajs, labels, QUICK.replace(style_normalization="pooled"), seed=0)
     assert clustered.standardizer is not None and clustered.standardizer.n_clusters == 2
     assert pooled.standardizer is None
@@ -167,3 +167,27 @@ def test_checkpoint_keeps_the_standardizer_and_reads_format_1(tmp_path, toy_data
     reread = PecanModel.load(old)
     assert reread.config.style_normalization == "pooled" and reread.standardizer is None
     np.testing.assert_array_equal(reread.encode_styles(trajs), old_model.encode_styles(trajs))
+
+
+def test_auto_picks_cluster_for_far_apart_tasks_and_both_for_mirrored_ones() -> None:
+    from pecan.clusters import separation_ratio
+
+    t = np.linspace(0.0, 1.0, 12)
+    rng = np.random.default_rng(0)
+    styles = rng.uniform(0.5, 1.5, size=8)
+    # far apart: task 1 is task 0 shifted by 50 units; mirrored: task 1 is task 0 times -1
+    far = [np.stack([t, s * t + 50.0 * k], axis=1) for k in (0, 1) for s in styles]
+    wide = rng.uniform(0.0, 2.0, size=8)  # styles spread as widely as the tasks lie apart
+    mirrored = [np.stack([t, (1 if k == 0 else -1) * s * t], axis=1) for k in (0, 1) for s in wide]
+    labels = np.array(([0, 1] + [-1] * 6) * 2)
+    cfg = QUICK.replace(style_dim=1)
+    a = train_pecan(np.stack(far), labels, cfg, seed=0)
+    b = train_pecan(np.stack(mirrored), labels, cfg, seed=0)
+    assert a.config.style_normalization == "cluster" and a.info.separation >= 5.0
+    assert b.config.style_normalization == "both" and b.info.separation < 5.0
+    # "both" feeds the style encoder the pooled and the standardised features side by side
+    assert b.net.style_encoder[0].in_features == 2 * b.codec.n_features
+    feats = b.codec.features(np.stack(mirrored))
+    groups = b.standardizer.assign(feats)
+    assert separation_ratio(feats, groups) == pytest.approx(b.info.separation)
+    assert separation_ratio(feats, np.zeros(len(feats), dtype=int)) == 0.0
