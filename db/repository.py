@@ -13,7 +13,7 @@ import hashlib
 import json
 import secrets
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Optional
 
 from sqlalchemy import Engine, delete, func, select
@@ -22,8 +22,8 @@ from sqlalchemy.orm import selectinload
 
 from db import validation as v
 from db.counterbalance import assign_order_index, condition_orders
+from db.models import Attempt as AttemptRow
 from db.models import (
-    Attempt,
     AttemptOutcome,
     Block,
     Event,
@@ -33,9 +33,22 @@ from db.models import (
     Session,
     Study,
     Target,
-    utcnow,
+    as_utc,
 )
 from db.session import run_write, session_scope
+from db.values import (
+    Attempt,
+    BlockState,
+    NewTarget,
+    Outcome,
+    Recorded,
+    SessionProgress,
+    SessionState,
+    TargetState,
+    style_columns,
+    style_tuple,
+    target_end_status,
+)
 
 SESSION_STATUSES = ("registered", "in_progress", "completed", "withdrawn")
 BLOCK_KINDS = ("practice", "test")
@@ -59,34 +72,6 @@ class RegisteredSession:
     enrollment_index: int = 0
 
 
-@dataclass(frozen=True)
-class OutcomeIn:
-    """The achieved style of an attempt in one task (units of `db.models`: km/h & ft, or cm)."""
-
-    task: str
-    style_1: float
-    style_2: Optional[float]
-    style_error: float
-    task_error: Optional[float]
-    within_tolerance: bool
-
-
-@dataclass(frozen=True)
-class AttemptRecord:
-    """A recorded attempt. `duplicate` is True when `action_key` had been recorded before."""
-
-    attempt_id: int
-    target_id: int
-    number: int
-    kind: str
-    is_real: bool
-    real_attempts: int  # real attempts on the target so far, this one included
-    success: Optional[bool]
-    acted_at: dt.datetime
-    duplicate: bool = False
-    outcomes: list[OutcomeIn] = field(default_factory=list)
-
-
 def derive_seed(study_id: str, code: str) -> int:
     """The default session seed: a stable hash of (study, code) in 0..2**31-1.
 
@@ -97,10 +82,19 @@ def derive_seed(study_id: str, code: str) -> int:
     return int.from_bytes(digest[:4], "big") & _MAX_SEED
 
 
+def _now(now: Any) -> dt.datetime:
+    """The `now` every write is stamped with: an aware datetime (naive is taken as UTC)."""
+    if not isinstance(now, dt.datetime):
+        raise ValueError(f"now must be a datetime (UTC), got {now!r}")
+    return as_utc(now)
+
+
 # --------------------------------------------------------------------------- studies, people
 
 
-def ensure_study(engine: Engine, study_id: str, title: str, conditions: Sequence[str]) -> str:
+def ensure_study(
+    engine: Engine, study_id: str, title: str, conditions: Sequence[str], *, now: dt.datetime
+) -> str:
     """Create the study if missing (or update its title); returns the id.
 
     Changing the conditions of a study that already has sessions is refused: it would break
@@ -111,11 +105,12 @@ def ensure_study(engine: Engine, study_id: str, title: str, conditions: Sequence
     condition_orders(conds)  # validates
     if not isinstance(title, str) or not title.strip():
         raise ValueError("study title must be a non-empty string")
+    now = _now(now)
 
     def write(s: OrmSession) -> str:
         study = s.get(Study, study_id, with_for_update=True)
         if study is None:
-            s.add(Study(id=study_id, title=title, conditions=conds))
+            s.add(Study(id=study_id, title=title, conditions=conds, created_at=now))
             return study_id
         if list(study.conditions) != conds:
             enrolled = s.scalar(select(func.count()).where(Session.study_id == study_id))
@@ -138,6 +133,8 @@ def register_participant(
     conditions: Optional[Sequence[str]] = None,
     seed: Optional[int] = None,
     simulated: bool = False,
+    *,
+    now: dt.datetime,
 ) -> RegisteredSession:
     """Enroll a new pseudonymous participant in a study and assign a counterbalanced order.
 
@@ -154,6 +151,7 @@ def register_participant(
     if seed > _MAX_SEED:
         raise ValueError(f"seed must be <= {_MAX_SEED}, got {seed}")
     v.flag(simulated, "simulated")
+    now = _now(now)
 
     def write(s: OrmSession) -> RegisteredSession:
         # the study row lock serialises concurrent enrollments (PostgreSQL; SQLite locks the file)
@@ -165,7 +163,7 @@ def register_participant(
                     f"unknown study {study_id!r}; studies in the database: "
                     f"{', '.join(known) or '(none)'}"
                 )
-            study = Study(id=study_id, title=study_id, conditions=conds)
+            study = Study(id=study_id, title=study_id, conditions=conds, created_at=now)
             s.add(study)
             s.flush()
         elif conds is not None and list(study.conditions) != conds:
@@ -187,7 +185,7 @@ def register_participant(
         ).all()
         order_index = assign_order_index(list(active), len(orders))
         last = s.scalar(select(func.max(Session.enrollment_index)).where(Session.study_id == study_id))
-        participant = Participant(code=code)
+        participant = Participant(code=code, created_at=now)
         session = Session(
             participant=participant,
             study_id=study_id,
@@ -197,6 +195,7 @@ def register_participant(
             token=secrets.token_urlsafe(24),
             seed=seed,
             simulated=bool(simulated),
+            created_at=now,
         )
         s.add_all([participant, session])
         s.flush()
@@ -222,13 +221,13 @@ def _participant(s: OrmSession, code: str) -> Participant:
     return participant
 
 
-def withdraw_participant(engine: Engine, code: str) -> None:
+def withdraw_participant(engine: Engine, code: str, *, now: dt.datetime) -> None:
     """Mark a participant withdrawn (rows kept for the audit trail; excluded from balancing)."""
     v.participant_code(code)
+    now = _now(now)
 
     def write(s: OrmSession) -> None:
         participant = _participant(s, code)
-        now = utcnow()
         if not participant.withdrawn:
             participant.withdrawn = True
             participant.withdrawn_at = now
@@ -236,21 +235,23 @@ def withdraw_participant(engine: Engine, code: str) -> None:
             if session.status != "withdrawn":
                 session.status = "withdrawn"
                 session.ended_at = session.ended_at or now
-                s.add(Event(session_id=session.id, kind="withdraw", message=code))
+                s.add(Event(session_id=session.id, kind="withdraw", message=code, created_at=now))
 
     run_write(engine, write)
 
 
-def delete_participant(engine: Engine, code: str) -> None:
+def delete_participant(engine: Engine, code: str, *, now: dt.datetime) -> None:
     """Delete a participant and everything recorded for them (sessions cascade)."""
     v.participant_code(code)
+    now = _now(now)
 
     def write(s: OrmSession) -> None:
         participant = _participant(s, code)
         n_sessions = len(participant.sessions)
         s.expunge(participant)
         s.execute(delete(Participant).where(Participant.id == participant.id))
-        s.add(Event(kind="participant_deleted", payload={"code": code, "sessions": n_sessions}))
+        s.add(Event(kind="participant_deleted", payload={"code": code, "sessions": n_sessions},
+                    created_at=now))
 
     run_write(engine, write)
 
@@ -303,14 +304,14 @@ def list_sessions(engine: Engine, study_id: Optional[str] = None) -> list[Sessio
         return list(s.scalars(query.order_by(Session.study_id, Session.enrollment_index)))
 
 
-def set_session_status(engine: Engine, session_id: int, status: str) -> None:
+def set_session_status(engine: Engine, session_id: int, status: str, *, now: dt.datetime) -> None:
     """Set a session's status; stamps `started_at` (in_progress) and `ended_at` (completed/withdrawn)."""
     v.one_of(status, SESSION_STATUSES, "session status")
+    now = _now(now)
 
     def write(s: OrmSession) -> None:
         session = _session(s, session_id)
         session.status = status
-        now = utcnow()
         if status == "in_progress" and session.started_at is None:
             session.started_at = now
         if status in ("completed", "withdrawn") and session.ended_at is None:
@@ -333,11 +334,15 @@ def set_current_step(engine: Engine, session_id: int, step: str) -> None:
 # --------------------------------------------------------------------------- blocks, targets
 
 
-def start_block(engine: Engine, session_id: int, method: str, position: int, kind: str) -> int:
-    """The block of (session, method, kind), created if new; returns its id (idempotent)."""
+def start_block(
+    engine: Engine, session_id: int, method: str, position: int, kind: str, *, now: dt.datetime
+) -> int:
+    """The block of (session, method, kind), created if new and started at `now`; returns its id
+    (idempotent: an existing block keeps its start)."""
     v.one_of(kind, BLOCK_KINDS, "block kind")
     v.integer(position, "position", minimum=0)
     v.identifier(method, "method")
+    now = _now(now)
 
     def write(s: OrmSession) -> int:
         session = _session(s, session_id)
@@ -353,7 +358,8 @@ def start_block(engine: Engine, session_id: int, method: str, position: int, kin
         )
         if block_id is not None:
             return block_id
-        block = Block(session_id=session_id, method=method, position=int(position), kind=kind)
+        block = Block(session_id=session_id, method=method, position=int(position), kind=kind,
+                      started_at=now)
         s.add(block)
         s.flush()
         return block.id
@@ -361,77 +367,119 @@ def start_block(engine: Engine, session_id: int, method: str, position: int, kin
     return run_write(engine, write)
 
 
-def finish_block(engine: Engine, block_id: int, skipped: bool = False) -> None:
-    """Stamp a block's end (kept if already set); `skipped` marks practice skipped by the experimenter."""
+def finish_block(engine: Engine, block_id: int, skipped: bool = False, *, now: dt.datetime) -> None:
+    """Stamp a block's end at `now` (kept if already set); `skipped` marks practice skipped by the
+    experimenter."""
     v.flag(skipped, "skipped")
+    now = _now(now)
 
     def write(s: OrmSession) -> None:
         block = s.get(Block, v.integer(block_id, "block_id"))
         if block is None:
             raise ValueError(f"unknown block id {block_id}")
-        block.ended_at = block.ended_at or utcnow()
+        block.ended_at = block.ended_at or now
         block.skipped = bool(skipped) or block.skipped
 
     run_write(engine, write)
 
 
-def add_target(
-    engine: Engine,
-    block_id: int,
-    index: int,
-    task: Optional[str],
-    style_1: float,
-    style_2: Optional[float],
-    tol_1: float,
-    tol_2: Optional[float],
-    attempt_limit: Optional[int],
-    preview_allowed: bool,
-) -> int:
-    """The target `index` of a block, created if new; returns its id (idempotent on (block, index)).
-
-    Styles and tolerances are in the task's units (driving km/h & ft, robot cm);
-    `attempt_limit` counts real attempts (None: no limit).
-    """
-    v.integer(index, "target index", minimum=0)
-    if task is not None:
-        v.identifier(task, "task")
-    values = dict(
-        task=task,
-        target_style_1=v.number(style_1, "style_1", optional=False),
-        target_style_2=v.number(style_2, "style_2"),
-        tolerance_1=v.number(tol_1, "tol_1", optional=False, positive=True),
-        tolerance_2=v.number(tol_2, "tol_2", positive=True),
-        attempt_limit=v.integer(attempt_limit, "attempt_limit", minimum=1, optional=True),
-        preview_allowed=v.flag(preview_allowed, "preview_allowed"),
+def _target_values(t: NewTarget) -> dict[str, Any]:
+    """A NewTarget checked and laid out as the target row's columns (ValueError on bad input)."""
+    if not isinstance(t, NewTarget):
+        raise ValueError(f"targets must be NewTarget values, got {type(t).__name__}")
+    v.integer(t.index, "target index", minimum=0)
+    if t.task is not None:
+        v.identifier(t.task, "task")
+    style_1, style_2 = style_columns(t.style)
+    tol_1, tol_2 = style_columns(t.tolerance)
+    if len(t.style) != len(t.tolerance):
+        raise ValueError(f"style {t.style!r} and tolerance {t.tolerance!r} differ in length")
+    return dict(
+        index=int(t.index),
+        task=t.task,
+        target_style_1=v.number(style_1, "style[0]", optional=False),
+        target_style_2=v.number(style_2, "style[1]"),
+        tolerance_1=v.number(tol_1, "tolerance[0]", optional=False, positive=True),
+        tolerance_2=v.number(tol_2, "tolerance[1]", positive=True),
+        attempt_limit=v.integer(t.limit, "attempt_limit", minimum=1, optional=True),
+        preview_allowed=v.flag(t.preview_allowed, "preview_allowed"),
     )
 
-    def write(s: OrmSession) -> int:
+
+def add_targets(
+    engine: Engine, block_id: int, targets: Sequence[NewTarget], *, now: dt.datetime
+) -> list[int]:
+    """Create a block's targets (one transaction); returns their ids in the order given.
+
+    Idempotent on (block, index): a target that exists is kept as it is. Styles and tolerances are
+    in the task's units (driving km/h & ft, robot cm); `limit` counts real attempts.
+    """
+    rows = [_target_values(t) for t in targets]
+    indices = [r["index"] for r in rows]
+    if len(set(indices)) != len(indices):
+        raise ValueError(f"target indices repeat: {indices}")
+    now = _now(now)
+
+    def write(s: OrmSession) -> list[int]:
         if s.get(Block, v.integer(block_id, "block_id")) is None:
             raise ValueError(f"unknown block id {block_id}")
-        target_id = s.scalar(
-            select(Target.id).where(Target.block_id == block_id, Target.index == index)
-        )
-        if target_id is not None:
-            return target_id
-        target = Target(block_id=block_id, index=int(index), **values)
-        s.add(target)
+        existing = dict(s.execute(
+            select(Target.index, Target.id).where(Target.block_id == block_id, Target.index.in_(indices))
+        ).all())
+        new = [Target(block_id=block_id, created_at=now, **r) for r in rows if r["index"] not in existing]
+        s.add_all(new)
         s.flush()
-        return target.id
+        existing.update({t.index: t.id for t in new})
+        return [existing[i] for i in indices]
 
     return run_write(engine, write)
 
 
-def finish_target(engine: Engine, target_id: int, status: str) -> None:
-    """Close a target as "succeeded" or "exhausted" (repeating the same status is a no-op)."""
+def add_target(engine: Engine, block_id: int, target: NewTarget, *, now: dt.datetime) -> int:
+    """One target of a block (see `add_targets`); returns its id."""
+    return add_targets(engine, block_id, [target], now=now)[0]
+
+
+def finish_target(engine: Engine, target_id: int, status: str, *, now: dt.datetime) -> None:
+    """Close a target as "succeeded" or "exhausted" at `now` (repeating the same status is a no-op).
+
+    The engine does not decide this: `record_attempt` closes a target by the target-ending rule in
+    the attempt's own transaction, and `settle_target` heals one whose end was not recorded.
+    """
     v.one_of(status, TARGET_END_STATUSES, "target status")
+    now = _now(now)
 
     def write(s: OrmSession) -> None:
         target = _open_target(s, target_id, allow_status=status)
         if target.status != status:
             target.status = status
-            target.finished_at = utcnow()
+            target.finished_at = now
 
     run_write(engine, write)
+
+
+def settle_target(engine: Engine, target_id: int, *, now: dt.datetime) -> str:
+    """Apply the target-ending rule (`db.values.target_end_status`) to an open target's recorded
+    attempts, closing it if its end condition is met; returns its status after the write."""
+    now = _now(now)
+
+    def write(s: OrmSession) -> str:
+        target = s.get(Target, v.integer(target_id, "target_id"), with_for_update=True)
+        if target is None:
+            raise ValueError(f"unknown target id {target_id}")
+        if target.status != "open":
+            return target.status
+        any_success, real = s.execute(
+            select(func.count().filter(AttemptRow.success.is_(True)),
+                   func.count().filter(AttemptRow.is_real.is_(True)))
+            .where(AttemptRow.target_id == target.id)
+        ).one()
+        status = target_end_status(None, real, target.attempt_limit, any_success=bool(any_success))
+        if status != "open":
+            target.status, target.finished_at = status, now
+        return status
+
+    return run_write(engine, write)
 
 
 def _open_target(s: OrmSession, target_id: int, allow_status: str = "open") -> Target:
@@ -464,39 +512,142 @@ def list_targets(engine: Engine, block_id: int) -> list[Target]:
         )
 
 
-def list_attempts(engine: Engine, target_id: int) -> list[Attempt]:
-    """A target's attempts by number, with their outcomes loaded."""
+def list_attempts(engine: Engine, target_id: int) -> list[AttemptRow]:
+    """A target's attempt rows by number, with their outcomes loaded."""
     with session_scope(engine, read_only=True) as s:
         return list(
             s.scalars(
-                select(Attempt)
-                .options(selectinload(Attempt.outcomes))
-                .where(Attempt.target_id == target_id)
-                .order_by(Attempt.number)
+                select(AttemptRow)
+                .options(selectinload(AttemptRow.outcomes))
+                .where(AttemptRow.target_id == target_id)
+                .order_by(AttemptRow.number)
             )
         )
+
+
+# --------------------------------------------------------------------------- session state
+
+
+def _attempt_value(row: AttemptRow) -> Attempt:
+    """An attempt row (outcomes loaded) as the `Attempt` value."""
+    outcomes = tuple(
+        Outcome(task=o.task, style=style_tuple(o.achieved_style_1, o.achieved_style_2),
+                error=o.style_error, within=bool(o.within_tolerance), task_error=o.task_error)
+        for o in sorted(row.outcomes, key=lambda o: o.id)
+    )
+    return Attempt(
+        id=row.id, target_id=row.target_id, number=row.number, kind=row.kind,
+        is_real=bool(row.is_real), task=row.task, latent=(row.latent_1, row.latent_2),
+        query=(row.query_a, row.query_b), choice=row.choice, outcomes=outcomes,
+        success=row.success, style_error=row.style_error, task_error=row.task_error,
+        shown_at=row.shown_at, acted_at=row.acted_at, decision_time_ms=row.decision_time_ms,
+        action_key=row.action_key, details=row.details,
+    )
+
+
+def _target_value(t: Target) -> TargetState:
+    return TargetState(
+        id=t.id, block_id=t.block_id, index=t.index, task=t.task,
+        style=style_tuple(t.target_style_1, t.target_style_2),
+        tolerance=style_tuple(t.tolerance_1, t.tolerance_2), limit=t.attempt_limit,
+        preview_allowed=bool(t.preview_allowed), status=t.status,
+        attempts=tuple(_attempt_value(a) for a in sorted(t.attempts, key=lambda a: a.number)),
+    )
+
+
+def session_id_for_token(engine: Engine, token: str) -> Optional[int]:
+    """The id of the session behind a participant link's token, or None."""
+    if not isinstance(token, str) or not token.strip():
+        return None
+    with session_scope(engine, read_only=True) as s:
+        return s.scalar(select(Session.id).where(Session.token == token))
+
+
+def load_session_state(engine: Engine, session_id: int) -> SessionState:
+    """Everything recorded about one session, read in one transaction (LookupError if it is gone).
+
+    One query per level (blocks, targets, attempts, outcomes) instead of one per row.
+    """
+    with session_scope(engine, read_only=True) as s:
+        row = s.get(Session, session_id, options=[selectinload(Session.participant)])
+        if row is None:
+            raise LookupError(f"session {session_id} no longer exists")
+        events = s.scalars(select(Event.kind).where(Event.session_id == session_id)).all()
+        eager = (selectinload(Block.targets).selectinload(Target.attempts)
+                 .selectinload(AttemptRow.outcomes))
+        blocks = tuple(
+            BlockState(
+                id=b.id, method=b.method, position=b.position, kind=b.kind,
+                started_at=b.started_at, ended_at=b.ended_at, skipped=bool(b.skipped),
+                targets=tuple(_target_value(t) for t in sorted(b.targets, key=lambda t: t.index)),
+            )
+            for b in s.scalars(
+                select(Block).where(Block.session_id == session_id).options(eager).order_by(Block.id)
+            )
+        )
+        questionnaires = s.scalars(
+            select(QuestionnaireAnswer.method).where(QuestionnaireAnswer.session_id == session_id)
+        ).all()
+        opens = s.execute(
+            select(OpenAnswer.method, OpenAnswer.question_id).where(OpenAnswer.session_id == session_id)
+        ).all()
+        return SessionState(
+            id=row.id, study_id=row.study_id, code=row.participant.code, status=row.status,
+            condition_order=tuple(row.condition_order), seed=int(row.seed or 0),
+            current_step=row.current_step, withdrawn=bool(row.participant.withdrawn),
+            events=frozenset(events), blocks=blocks, questionnaires=frozenset(questionnaires),
+            open_answers=frozenset((a, b) for a, b in opens),
+        )
+
+
+def session_progress(engine: Engine, study_id: Optional[str] = None) -> list[SessionProgress]:
+    """Per session (optionally of one study), by enrollment: status, step, real attempts and
+    finished test targets (what the experimenter console lists)."""
+    with session_scope(engine, read_only=True) as s:
+        real = dict(s.execute(
+            select(Block.session_id, func.count(AttemptRow.id))
+            .join(Target, Target.block_id == Block.id).join(AttemptRow, AttemptRow.target_id == Target.id)
+            .where(AttemptRow.is_real.is_(True)).group_by(Block.session_id)
+        ).all())
+        done = dict(s.execute(
+            select(Block.session_id, func.count(Target.id)).join(Target, Target.block_id == Block.id)
+            .where(Target.status != "open", Block.kind == "test").group_by(Block.session_id)
+        ).all())
+    return [
+        SessionProgress(
+            session_id=x.id, code=x.participant.code, condition_order=tuple(x.condition_order),
+            status=x.status, withdrawn=bool(x.participant.withdrawn), current_step=x.current_step,
+            real_attempts=int(real.get(x.id, 0)), targets_done=int(done.get(x.id, 0)),
+            simulated=bool(x.simulated), token=x.token,
+        )
+        for x in list_sessions(engine, study_id)
+    ]
 
 
 # --------------------------------------------------------------------------- attempts
 
 
-def _outcome(item: OutcomeIn | Mapping[str, Any]) -> OutcomeIn:
-    if isinstance(item, Mapping):
-        try:
-            item = OutcomeIn(**item)
-        except TypeError as exc:
-            raise ValueError(f"bad outcome {dict(item)!r}: {exc}") from None
-    if not isinstance(item, OutcomeIn):
-        raise ValueError(f"outcomes must be OutcomeIn or mappings, got {type(item).__name__}")
+def _outcome(item: Outcome) -> Outcome:
+    if not isinstance(item, Outcome):
+        raise ValueError(f"outcomes must be db.values.Outcome values, got {type(item).__name__}")
     v.identifier(item.task, "outcome task")
-    return OutcomeIn(
+    style = tuple(item.style)
+    style_columns(style)  # 1 or 2 values
+    return Outcome(
         task=item.task,
-        style_1=v.number(item.style_1, "outcome style_1", optional=False),
-        style_2=v.number(item.style_2, "outcome style_2"),
-        style_error=v.number(item.style_error, "outcome style_error", optional=False),
+        style=tuple(v.number(x, f"outcome style[{i}]", optional=False) for i, x in enumerate(style)),
+        error=v.number(item.error, "outcome error", optional=False),
+        within=v.flag(item.within, "outcome within"),
         task_error=v.number(item.task_error, "outcome task_error"),
-        within_tolerance=v.flag(item.within_tolerance, "outcome within_tolerance"),
     )
+
+
+def _latent(value: Any) -> tuple[Optional[float], Optional[float]]:
+    values = tuple(value) if isinstance(value, (tuple, list)) else None
+    if values is None or len(values) > 2:
+        raise ValueError(f"latent must be a tuple of at most two numbers, got {value!r}")
+    values = values + (None,) * (2 - len(values))
+    return v.number(values[0], "latent[0]"), v.number(values[1], "latent[1]")
 
 
 def _pair(value: Any, what: str) -> tuple[Any, Any]:
@@ -505,124 +656,126 @@ def _pair(value: Any, what: str) -> tuple[Any, Any]:
     return value[0], value[1]
 
 
-def _record(row: Attempt, real_attempts: int, duplicate: bool) -> AttemptRecord:
-    return AttemptRecord(
-        attempt_id=row.id,
-        target_id=row.target_id,
-        number=row.number,
-        kind=row.kind,
-        is_real=row.is_real,
-        real_attempts=real_attempts,
-        success=row.success,
-        acted_at=row.acted_at,
-        duplicate=duplicate,
+def _checked_attempt(a: Attempt, now: dt.datetime) -> dict[str, Any]:
+    """An Attempt checked and laid out as the attempt row's columns (ValueError on bad input).
+
+    Decision time: given, else `now` − `shown_at` in ms (never negative).
+    """
+    if not isinstance(a, Attempt):
+        raise ValueError(f"attempt must be a db.values.Attempt, got {type(a).__name__}")
+    v.one_of(a.kind, ATTEMPT_KINDS, "attempt kind")
+    v.flag(a.is_real, "is_real")
+    if a.task is not None:
+        v.identifier(a.task, "task")
+    lat_1, lat_2 = _latent(a.latent)
+    q_a, q_b = _pair(a.query, "query")
+    q_a = v.integer(q_a, "query[0]", minimum=0, optional=True)
+    q_b = v.integer(q_b, "query[1]", minimum=0, optional=True)
+    choice = v.integer(a.choice, "choice", minimum=0, optional=True)
+    if choice is not None and choice > 1:
+        raise ValueError(f"choice must be 0 (first preferred) or 1 (second), got {choice}")
+    if a.kind == "query" and (q_a is None or q_b is None or choice is None):
+        raise ValueError("a query attempt needs both query indices and the choice")
+    if a.kind != "query" and lat_1 is None:
+        raise ValueError(f"a {a.kind} attempt needs the latent point (latent[0] at least)")
+    outs = [_outcome(o) for o in a.outcomes]
+    tasks = [o.task for o in outs]
+    if len(set(tasks)) != len(tasks):
+        raise ValueError(f"outcomes repeat a task: {tasks}")
+    if a.shown_at is not None and not isinstance(a.shown_at, dt.datetime):
+        raise ValueError(f"shown_at must be a datetime (UTC), got {a.shown_at!r}")
+    key = a.action_key
+    if key is not None and (not isinstance(key, str) or not 0 < len(key) <= 128):
+        raise ValueError("action_key must be a string of 1-128 characters")
+    if a.details is not None:
+        _check_json(a.details, "details")
+    decision = v.number(a.decision_time_ms, "decision_time_ms")
+    shown = as_utc(a.shown_at)
+    if decision is None and shown is not None:
+        decision = max(0.0, (now - shown).total_seconds() * 1000.0)
+    return dict(
+        kind=a.kind, is_real=bool(a.is_real), task=a.task, latent_1=lat_1, latent_2=lat_2,
+        query_a=q_a, query_b=q_b, choice=choice,
+        style_error=v.number(a.style_error, "style_error"),
+        task_error=v.number(a.task_error, "task_error"),
+        success=v.flag(a.success, "success", optional=True),
+        shown_at=shown, acted_at=now, decision_time_ms=decision, action_key=key, details=a.details,
         outcomes=[
-            OutcomeIn(o.task, o.achieved_style_1, o.achieved_style_2, o.style_error,
-                      o.task_error, o.within_tolerance)
-            for o in row.outcomes
+            AttemptOutcome(task=o.task, achieved_style_1=style_columns(o.style)[0],
+                           achieved_style_2=style_columns(o.style)[1], style_error=o.error,
+                           task_error=o.task_error, within_tolerance=o.within)
+            for o in outs
         ],
     )
 
 
-def _real_count(s: OrmSession, target_id: int) -> int:
-    return s.scalar(
-        select(func.count()).where(Attempt.target_id == target_id, Attempt.is_real.is_(True))
+def _recorded_by_key(s: OrmSession, action_key: str) -> Optional[Recorded]:
+    """The duplicate rule: the attempt recorded with `action_key` (with its target's status and
+    real-attempt count), or None."""
+    earlier = s.scalar(
+        select(AttemptRow).options(selectinload(AttemptRow.outcomes))
+        .where(AttemptRow.action_key == action_key)
     )
+    if earlier is None:
+        return None
+    status, real = s.execute(
+        select(Target.status, func.count(AttemptRow.id).filter(AttemptRow.is_real.is_(True)))
+        .outerjoin(AttemptRow, AttemptRow.target_id == Target.id)
+        .where(Target.id == earlier.target_id).group_by(Target.id)
+    ).one()
+    return Recorded(attempt=_attempt_value(earlier), duplicate=True, target_status=status,
+                    real_attempts=int(real))
 
 
-def record_attempt(
-    engine: Engine,
-    target_id: int,
-    kind: str,
-    is_real: bool,
-    *,
-    task: Optional[str] = None,
-    latent: Sequence[Optional[float]] = (None, None),
-    query: Sequence[Optional[int]] = (None, None),
-    choice: Optional[int] = None,
-    outcomes: Sequence[OutcomeIn | Mapping[str, Any]] = (),
-    style_error: Optional[float] = None,
-    task_error: Optional[float] = None,
-    success: Optional[bool] = None,
-    shown_at: Optional[dt.datetime] = None,
-    decision_time_ms: Optional[float] = None,
-    action_key: Optional[str] = None,
-    details: Optional[dict[str, Any]] = None,
-) -> AttemptRecord:
-    """Record one attempt on an open target, numbered 1, 2, ... within the target.
+def find_attempt(engine: Engine, action_key: str) -> Optional[Recorded]:
+    """The attempt already recorded with `action_key` (`duplicate=True`), or None: callers check
+    this before acting so that a repeated action key does not act twice."""
+    if not isinstance(action_key, str) or not action_key:
+        return None
+    with session_scope(engine, read_only=True) as s:
+        return _recorded_by_key(s, action_key)
+
+
+def record_attempt(engine: Engine, target_id: int, attempt: Attempt, *, now: dt.datetime) -> Recorded:
+    """Record one attempt on an open target at `now`, numbered 1, 2, ... within the target, and
+    close the target in the same transaction when the target-ending rule says so.
 
     `kind` is click | slider | preview (need `latent[0]`) or query (needs both `query` indices
-    and `choice` 0/1). Real attempts beyond the target's `attempt_limit` are refused. With an
-    `action_key` recorded before, the earlier row is returned unchanged (`duplicate=True`).
+    and `choice` 0/1). Real attempts beyond the target's `attempt_limit` are refused. The
+    duplicate rule: with an `action_key` recorded before, the earlier attempt is returned
+    unchanged (`duplicate=True`; the key must belong to the same target).
     """
-    v.one_of(kind, ATTEMPT_KINDS, "attempt kind")
-    v.flag(is_real, "is_real")
-    if task is not None:
-        v.identifier(task, "task")
-    lat_1, lat_2 = _pair(latent, "latent")
-    lat_1, lat_2 = v.number(lat_1, "latent[0]"), v.number(lat_2, "latent[1]")
-    q_a, q_b = _pair(query, "query")
-    q_a = v.integer(q_a, "query[0]", minimum=0, optional=True)
-    q_b = v.integer(q_b, "query[1]", minimum=0, optional=True)
-    choice = v.integer(choice, "choice", minimum=0, optional=True)
-    if choice is not None and choice > 1:
-        raise ValueError(f"choice must be 0 (first preferred) or 1 (second), got {choice}")
-    if kind == "query" and (q_a is None or q_b is None or choice is None):
-        raise ValueError("a query attempt needs both query indices and the choice")
-    if kind != "query" and lat_1 is None:
-        raise ValueError(f"a {kind} attempt needs the latent point (latent[0] at least)")
-    outs = [_outcome(o) for o in outcomes]
-    tasks = [o.task for o in outs]
-    if len(set(tasks)) != len(tasks):
-        raise ValueError(f"outcomes repeat a task: {tasks}")
-    if shown_at is not None and not isinstance(shown_at, dt.datetime):
-        raise ValueError(f"shown_at must be a datetime (UTC), got {shown_at!r}")
-    if action_key is not None and (not isinstance(action_key, str) or not 0 < len(action_key) <= 128):
-        raise ValueError("action_key must be a string of 1-128 characters")
-    if details is not None:
-        _check_json(details, "details")
-    values = dict(
-        kind=kind, is_real=bool(is_real), task=task, latent_1=lat_1, latent_2=lat_2,
-        query_a=q_a, query_b=q_b, choice=choice,
-        style_error=v.number(style_error, "style_error"),
-        task_error=v.number(task_error, "task_error"),
-        success=v.flag(success, "success", optional=True),
-        shown_at=shown_at,
-        decision_time_ms=v.number(decision_time_ms, "decision_time_ms"),
-        action_key=action_key, details=details,
-    )
+    now = _now(now)
+    values = _checked_attempt(attempt, now)
+    action_key = values["action_key"]
 
-    def write(s: OrmSession) -> AttemptRecord:
+    def write(s: OrmSession) -> Recorded:
         if action_key is not None:
-            earlier = s.scalar(
-                select(Attempt).options(selectinload(Attempt.outcomes))
-                .where(Attempt.action_key == action_key)
-            )
+            earlier = _recorded_by_key(s, action_key)
             if earlier is not None:
-                if earlier.target_id != target_id:
+                if earlier.attempt.target_id != target_id:
                     raise ValueError(
-                        f"action_key {action_key!r} was already used on target {earlier.target_id}"
+                        f"action_key {action_key!r} was already used on target {earlier.attempt.target_id}"
                     )
-                return _record(earlier, _real_count(s, earlier.target_id), duplicate=True)
+                return earlier
         target = _open_target(s, target_id)
         last, real = s.execute(
-            select(func.max(Attempt.number), func.count().filter(Attempt.is_real.is_(True)))
-            .where(Attempt.target_id == target.id)
+            select(func.max(AttemptRow.number), func.count().filter(AttemptRow.is_real.is_(True)))
+            .where(AttemptRow.target_id == target.id)
         ).one()
-        if is_real and target.attempt_limit is not None and real >= target.attempt_limit:
+        if values["is_real"] and target.attempt_limit is not None and real >= target.attempt_limit:
             raise ValueError(
                 f"target {target_id} has used all {target.attempt_limit} real attempts"
             )
-        row = Attempt(target_id=target.id, number=(last or 0) + 1, **values)
-        row.outcomes = [
-            AttemptOutcome(task=o.task, achieved_style_1=o.style_1, achieved_style_2=o.style_2,
-                           style_error=o.style_error, task_error=o.task_error,
-                           within_tolerance=o.within_tolerance)
-            for o in outs
-        ]
+        row = AttemptRow(target_id=target.id, number=(last or 0) + 1, **values)
         s.add(row)
         s.flush()
-        return _record(row, real + int(bool(is_real)), duplicate=False)
+        real += int(values["is_real"])
+        status = target_end_status(values["success"], real, target.attempt_limit)
+        if status != "open":
+            target.status, target.finished_at = status, now
+        return Recorded(attempt=_attempt_value(row), duplicate=False, target_status=status,
+                        real_attempts=real)
 
     return run_write(engine, write)
 
@@ -643,6 +796,8 @@ def save_questionnaire(
     method: str,
     answers: Mapping[str, int],
     scales: Mapping[str, Optional[str]],
+    *,
+    now: dt.datetime,
 ) -> int:
     """Store Likert answers (1–7, as given) for one method; re-submitting overwrites. Returns the count.
 
@@ -655,6 +810,7 @@ def save_questionnaire(
     for item, scale in scales.items():
         if scale is not None:
             v.identifier(scale, f"scale of {item!r}")
+    now = _now(now)
 
     def write(s: OrmSession) -> int:
         _session(s, session_id)
@@ -668,7 +824,6 @@ def save_questionnaire(
                 )
             )
         }
-        now = utcnow()
         for item, value in clean.items():
             row = existing.get(item)
             if row is None:
@@ -681,13 +836,14 @@ def save_questionnaire(
 
 
 def save_open_answer(
-    engine: Engine, session_id: int, method: str, question_id: str, text: str
+    engine: Engine, session_id: int, method: str, question_id: str, text: str, *, now: dt.datetime
 ) -> None:
     """Store an open-ended answer (free text, or a choice such as the preferred method)."""
     v.identifier(method, "method")
     v.identifier(question_id, "question id")
     if not isinstance(text, str):
         raise ValueError(f"answer text must be a string, got {type(text).__name__}")
+    now = _now(now)
 
     def write(s: OrmSession) -> None:
         _session(s, session_id)
@@ -701,7 +857,7 @@ def save_open_answer(
         if row is None:
             row = OpenAnswer(session_id=session_id, method=method, question_id=question_id)
             s.add(row)
-        row.text, row.answered_at = text, utcnow()
+        row.text, row.answered_at = text, now
 
     run_write(engine, write)
 
@@ -712,18 +868,21 @@ def log_event(
     message: Optional[str] = None,
     session_id: Optional[int] = None,
     payload: Optional[dict[str, Any]] = None,
+    *,
+    now: dt.datetime,
 ) -> int:
-    """Append to the event log (page shown, error, experimenter action); returns the event id."""
+    """Append to the event log at `now` (page shown, error, experimenter action); returns its id."""
     v.identifier(kind, "event kind")
     if message is not None and not isinstance(message, str):
         raise ValueError(f"event message must be a string, got {type(message).__name__}")
     if payload is not None:
         _check_json(payload, "payload")
+    now = _now(now)
 
     def write(s: OrmSession) -> int:
         if session_id is not None:
             _session(s, session_id)
-        event = Event(kind=kind, message=message, session_id=session_id, payload=payload)
+        event = Event(kind=kind, message=message, session_id=session_id, payload=payload, created_at=now)
         s.add(event)
         s.flush()
         return event.id

@@ -10,12 +10,10 @@ from typing import Optional
 
 import pandas as pd
 import streamlit as st
-from sqlalchemy import func, select
 
-from db import models as m
 from db import repository as repo
-from db.session import session_scope
-from study import models_store
+from db.export import export_csv
+from study import models
 from study.app import auth, context
 from study.engine import EngineError, SessionEngine
 from study.protocols import available_protocols, load_protocol
@@ -32,32 +30,22 @@ def login() -> bool:
     if ok:
         if auth.check_password(pw):
             st.session_state["admin"] = True
-            repo.log_event(context.db_engine(), "console_login")
+            repo.log_event(context.db_engine(), "console_login", now=context.now())
             st.rerun()
         st.error("Wrong password.")
-        repo.log_event(context.db_engine(), "error", "console login refused", payload={"reason": "bad_password"})
+        repo.log_event(context.db_engine(), "error", "console login refused", payload={"reason": "bad_password"},
+                       now=context.now())
     return False
 
 
 def progress_table(study_id: str) -> pd.DataFrame:
     """One row per session: code, order, status, current step, real attempts, targets done."""
-    eng = context.db_engine()
-    with session_scope(eng, read_only=True) as s:
-        attempts = dict(s.execute(
-            select(m.Block.session_id, func.count(m.Attempt.id)).join(m.Target, m.Target.block_id == m.Block.id)
-            .join(m.Attempt, m.Attempt.target_id == m.Target.id).where(m.Attempt.is_real.is_(True)).group_by(m.Block.session_id)
-        ).all())
-        done = dict(s.execute(
-            select(m.Block.session_id, func.count(m.Target.id)).join(m.Target, m.Target.block_id == m.Block.id)
-            .where(m.Target.status != "open", m.Block.kind == "test").group_by(m.Block.session_id)
-        ).all())
-    rows = []
-    for sess in repo.list_sessions(eng, study_id):
-        rows.append({
-            "code": sess.participant.code, "order": " → ".join(sess.condition_order), "status": sess.status,
-            "withdrawn": sess.participant.withdrawn, "step": sess.current_step or "", "real attempts": attempts.get(sess.id, 0),
-            "targets done": done.get(sess.id, 0), "simulated": sess.simulated,
-        })
+    rows = [
+        {"code": p.code, "order": " → ".join(p.condition_order), "status": p.status, "withdrawn": p.withdrawn,
+         "step": p.current_step or "", "real attempts": p.real_attempts, "targets done": p.targets_done,
+         "simulated": p.simulated}
+        for p in repo.session_progress(context.db_engine(), study_id)
+    ]
     return pd.DataFrame(rows)
 
 
@@ -77,10 +65,10 @@ def register(study_id: str) -> None:
         ok = st.form_submit_button("Register")
     if ok:
         try:
-            reg = repo.register_participant(context.db_engine(), code.strip(), study_id)
+            reg = repo.register_participant(context.db_engine(), code.strip(), study_id, now=context.now())
         except ValueError as exc:
             st.error(str(exc))
-            repo.log_event(context.db_engine(), "error", str(exc), payload={"reason": "register"})
+            repo.log_event(context.db_engine(), "error", str(exc), payload={"reason": "register"}, now=context.now())
             return
         st.session_state["pick"] = reg.code  # show the new participant's panel
         st.success(f"Registered {reg.code}: order {' → '.join(reg.condition_order)}")
@@ -89,7 +77,7 @@ def register(study_id: str) -> None:
 def prepare_models(study_id: str, code: str) -> None:
     """Train (robot: per participant) or check (driving: cached once) the models, with a progress bar."""
     protocol = load_protocol(study_id)
-    ready = models_store.robot_models_ready(code) if protocol.domain == "robot" else models_store.driving_model_path().is_file()
+    ready = models.robot_models_ready(code) if protocol.domain == "robot" else models.driving_model_path().is_file()
     st.markdown(f"Models: **{'ready' if ready else 'not prepared'}**")
     if not ready and protocol.domain == "robot":
         st.warning("Prepare this participant's models before they reach the first target "
@@ -102,21 +90,22 @@ def prepare_models(study_id: str, code: str) -> None:
 
         try:
             if protocol.domain == "robot":
-                models_store.prepare_robot_models(code, progress)
+                models.prepare_robot_models(code, progress)
             else:
-                models_store.ensure_driving_model(progress, force=ready)
-                models_store.clear_cache()
+                models.ensure_driving_model(progress, force=ready)
+                models.clear_cache()
         except Exception as exc:
             st.error(f"Model preparation failed: {exc}")
-            repo.log_event(context.db_engine(), "error", f"model preparation failed: {exc}", payload={"reason": "models", "code": code})
+            repo.log_event(context.db_engine(), "error", f"model preparation failed: {exc}",
+                           payload={"reason": "models", "code": code}, now=context.now())
             return
-        repo.log_event(context.db_engine(), "models_prepared", code)
+        repo.log_event(context.db_engine(), "models_prepared", code, now=context.now())
         st.success("Models ready.")
 
 
 def participant_panel(study_id: str, code: str) -> None:
     eng = context.db_engine()
-    sess = next((s for s in repo.list_sessions(eng, study_id) if s.participant.code == code), None)
+    sess = next((s for s in repo.session_progress(eng, study_id) if s.code == code), None)
     if sess is None:
         st.warning(f"{code} is not registered in this study.")
         return
@@ -129,18 +118,18 @@ def participant_panel(study_id: str, code: str) -> None:
     c1, c2, c3 = st.columns(3)
     if c1.button("Skip practice", key=f"skip-{code}"):
         try:
-            SessionEngine.open(eng, sess.token).skip_practice()
+            SessionEngine.open(eng, sess.token, resources=context.resources_for, clock=context.now).skip_practice()
             st.success("Practice skipped.")
         except EngineError as exc:
             st.error(str(exc))
     if c2.button("Mark withdrawn", key=f"wd-{code}"):
-        repo.withdraw_participant(eng, code)
-        repo.log_event(eng, "withdraw", code, session_id=sess.id)
+        repo.withdraw_participant(eng, code, now=context.now())
+        repo.log_event(eng, "withdraw", code, session_id=sess.session_id, now=context.now())
         st.success(f"{code} withdrawn (kept, excluded from analysis).")
     confirm = c3.checkbox(f"Yes, delete all data of {code}", key=f"delc-{code}")
     if c3.button("Delete data", disabled=not confirm, key=f"del-{code}"):
-        repo.delete_participant(eng, code)
-        repo.log_event(eng, "delete", code)
+        repo.delete_participant(eng, code, now=context.now())
+        repo.log_event(eng, "delete", code, now=context.now())
         st.success(f"All data of {code} deleted.")
 
 
@@ -148,8 +137,6 @@ def data_tools() -> None:
     url = context.db_url()
     c1, c2 = st.columns(2)
     if c1.button("Export CSV", key="export"):
-        from db.export import export_csv
-
         with tempfile.TemporaryDirectory() as tmp:
             paths = export_csv(url, tmp)
             buf = io.BytesIO()
@@ -157,20 +144,21 @@ def data_tools() -> None:
                 for p in paths:
                     z.write(p, Path(p).name)
         st.session_state["export_zip"] = buf.getvalue()
-        repo.log_event(context.db_engine(), "export", f"{len(paths)} files")
+        repo.log_event(context.db_engine(), "export", f"{len(paths)} files", now=context.now())
     if "export_zip" in st.session_state:
         c1.download_button("Download export (zip)", st.session_state["export_zip"], "pecan_study_export.zip", key="export_dl")
     if c2.button("Build report", key="report"):
         try:
-            from analysis.report import build_report
+            from analysis.report import build_report  # heavy (statistics, figures): only when asked
 
             out = Path(tempfile.mkdtemp(prefix="pecan_report_"))
             html = build_report(db_url=url, out_dir=out)
             st.session_state["report_html"] = Path(html).read_bytes()
-            repo.log_event(context.db_engine(), "report", str(html))
+            repo.log_event(context.db_engine(), "report", str(html), now=context.now())
         except Exception as exc:
             st.error(f"The report could not be built: {exc}")
-            repo.log_event(context.db_engine(), "error", f"report failed: {exc}", payload={"reason": "report"})
+            repo.log_event(context.db_engine(), "error", f"report failed: {exc}", payload={"reason": "report"},
+                           now=context.now())
     if "report_html" in st.session_state:
         c2.download_button("Download report (HTML)", st.session_state["report_html"], "report.html", key="report_dl")
 
@@ -182,7 +170,7 @@ def render() -> None:
     study_id = st.selectbox("Study", available_protocols(), key="study")
     protocol = load_protocol(study_id)
     if st.session_state.get("ensured") != study_id:
-        repo.ensure_study(context.db_engine(), protocol.id, protocol.title, protocol.conditions)
+        repo.ensure_study(context.db_engine(), protocol.id, protocol.title, protocol.conditions, now=context.now())
         st.session_state["ensured"] = study_id
     st.caption(protocol.title)
     tab_p, tab_live, tab_data = st.tabs(["Participants", "Live progress", "Data"])

@@ -1,4 +1,4 @@
-"""Process-wide handles of the app: the database engine, cached renders, the session engines."""
+"""Process-wide handles of the app: the database engine, the clock, the session resources."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import streamlit as st
 from sqlalchemy.engine import Engine
 
 from db.session import default_url, init_db
+from study.app import dev
 
 
 def db_url() -> str:
@@ -27,4 +28,9 @@ def db_engine() -> Engine:
 
 
 def now() -> dt.datetime:
+    """The app's clock (aware UTC): stamps every write the console makes and every page's display."""
     return dt.datetime.now(dt.timezone.utc)
+
+
+# the session engines' resources: (protocol, participant code) -> models, measures (see study.app.dev)
+resources_for = dev.resources_for

@@ -23,7 +23,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     t = step.target
     q = eng.next_query()
     n = len(t.history)
-    st.markdown(f"Which behaviour do you prefer? ({results.NICE.get(q.task, q.task)})")
+    st.markdown(f"Which behaviour do you prefer? ({eng.domain.task_name(q.task)})")
     ca, cb = st.columns(2)
     base = f"s{eng.session_id}:t{t.target_id}:n{n}:query"
     for col, name, states, choice in ((ca, "A", q.states_a, 0), (cb, "B", q.states_b, 1)):
@@ -40,7 +40,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     elif t.history:
         st.markdown("**What the system learned from your answers**")
         for o in t.history[-1].outcomes:
-            st.markdown(results.outcome_text(o))
+            st.markdown(results.outcome_text(eng.domain, o))
     if t.history:
         st.markdown("**Your previous answers**")
         for a in t.history:

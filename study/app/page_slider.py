@@ -28,7 +28,7 @@ def _act(eng: SessionEngine, target_id: int, task: str, preview: bool, action_ke
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     t = step.target
     tasks = list(eng.protocol.tasks)
-    st.selectbox("Task", tasks, index=tasks.index(t.task), format_func=lambda x: results.NICE.get(x, x),
+    st.selectbox("Task", tasks, index=tasks.index(t.task), format_func=eng.domain.task_name,
                  disabled=True, key=f"task-{t.target_id}", help="Tasks come in a fixed order.")
     slider_key = f"slider-{t.target_id}"
     st.slider("Robot behaviour", -1.0, 1.0, 0.0, 0.01, key=slider_key, label_visibility="collapsed")
@@ -52,9 +52,10 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
             media.show(lambda p=path, k=task: media.robot_gif(eng.resources, p, k),
                        "Preview (simulation)" if not last.is_real else "Executed on the robot", eng)
         if last.is_real:
-            o = last.outcomes[0]
-            st.markdown(f"Closest the robot came to you: **{o.style[0]:.1f} cm** (target {t.style[0]:.1f} cm) — "
+            o, dim = last.outcomes[0], eng.domain.dims[0]
+            st.markdown(f"{dim.name.capitalize()}: **{dim.format(o.style[0])}** (target {dim.format(t.style[0])}) — "
                         + results.within_text(o.within))
     executed = [a for a in t.history if a.is_real]
     if executed:
-        st.caption("Previous executions: " + ", ".join(f"{a.outcomes[0].style[0]:.1f} cm" for a in executed if a.outcomes))
+        dim = eng.domain.dims[0]
+        st.caption("Previous executions: " + ", ".join(dim.format(a.outcomes[0].style[0]) for a in executed if a.outcomes))

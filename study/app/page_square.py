@@ -26,7 +26,7 @@ def corners(eng: SessionEngine, step: Step) -> None:
         cols = st.columns(len(data[z]))
         for col, (task, (states, _style)) in zip(cols, data[z].items()):
             with col:
-                media.show(lambda s=states, t=task: media.driving_gif(eng.resources, s, t), results.NICE.get(task, task), eng)
+                media.show(lambda s=states, t=task: media.driving_gif(eng.resources, s, t), eng.domain.task_name(task), eng)
 
 
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
@@ -61,6 +61,6 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
         else:
             st.markdown(f"**Your click {t.history[-1].number}**")
             for o in t.history[-1].outcomes:
-                st.markdown(results.outcome_text(o))
+                st.markdown(results.outcome_text(eng.domain, o))
     if t.history and st.toggle("Show the corners' behaviours again", key=f"corners-{t.target_id}"):
         corners(eng, step)  # only rendered on request: keeps each click's page light

@@ -7,6 +7,7 @@ from typing import Optional
 import streamlit as st
 
 from study.app import context, page_queries, page_slider, page_square, pages_fixed, results
+from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
 
 
@@ -16,7 +17,7 @@ def get_engine(token: str) -> Optional[SessionEngine]:
     if cached is not None and st.session_state.get("engine_token") == token:
         return cached
     try:
-        eng = SessionEngine.open(context.db_engine(), token)
+        eng = SessionEngine.open(context.db_engine(), token, resources=context.resources_for, clock=context.now)
     except EngineError as exc:
         st.error(str(exc))
         return None
@@ -82,16 +83,16 @@ def header(eng: SessionEngine, step: Step) -> None:
         st.caption("Practise freely: targets here do not count. The experimenter can end the practice early.")
     else:
         st.subheader(f"{step.label}: target {t.index + 1} of {t.n_targets}")
-    if len(t.style) == 2:
-        where = "in both tasks" if t.task is None else f"in {t.task}"
-        st.markdown(
-            f"**Target** {where}: maximum speed **{t.style[0]:.0f} km/h** (±{t.tolerance[0]:.0f}) and "
-            f"minimum distance to the other car **{t.style[1]:.0f} ft** (±{t.tolerance[1]:.0f})."
-        )
-    else:
-        st.markdown(f"**Target** in *{t.task.replace('_', ' ')}*: the closest the robot comes to you should be **{t.style[0]:.1f} cm** (±{t.tolerance[0]:.0f} cm).")
+    st.markdown(target_text(eng.domain, t.task, t.style, t.tolerance))
     if t.limit is not None:
         st.caption(f"Attempts used: {t.real_attempts} of {t.limit}" + (f" · previews: {t.previews}" if t.preview_allowed else ""))
+
+
+def target_text(domain: StudyDomain, task: Optional[str], style: tuple[float, ...], tolerance: tuple[float, ...]) -> str:
+    """The target sentence, from the study domain's dimension names and units."""
+    where = "in both tasks" if task is None else f"in *{domain.task_name(task)}*"
+    parts = [f"{d.name} **{d.format(v)}** (±{tol:.0f} {d.unit})" for d, v, tol in zip(domain.dims, style, tolerance)]
+    return f"**Target** {where}: " + " and ".join(parts) + "."
 
 
 def practice_timer(eng: SessionEngine, step_id: str, total_s: float) -> None:

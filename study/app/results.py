@@ -7,10 +7,8 @@ from typing import Any, Sequence
 import streamlit as st
 
 from study.app import media
-from study.engine import AttemptResult, SessionEngine, TaskOutcome
-
-NICE = {"highway": "Highway", "intersection": "Intersection", "handover_plate": "Handover plate",
-        "place_cup": "Place cup", "pour_coffee": "Pour coffee"}
+from study.domain import StudyDomain
+from study.engine import AttemptResult, Outcome, SessionEngine
 
 
 def within_text(within: bool) -> str:
@@ -18,25 +16,24 @@ def within_text(within: bool) -> str:
     return ":green[**within tolerance**]" if within else ":red[**not within tolerance**]"
 
 
-def outcome_text(o: TaskOutcome) -> str:
-    mark = within_text(o.within)
-    if len(o.style) == 2:
-        return f"{NICE.get(o.task, o.task)}: speed **{o.style[0]:.0f} km/h**, distance **{o.style[1]:.0f} ft** — {mark}"
-    return f"{NICE.get(o.task, o.task)}: distance kept **{o.style[0]:.1f} cm** — {mark}"
+def outcome_text(domain: StudyDomain, o: Outcome) -> str:
+    """An outcome as "<task>: <dimension> **value unit**, … — within tolerance" (the domain's words)."""
+    parts = ", ".join(f"{d.short} **{d.format(v)}**" for d, v in zip(domain.dims, o.style))
+    return f"{domain.task_name(o.task)}: {parts} — {within_text(o.within)}"
 
 
-def show_driving(eng: SessionEngine, trajectories: dict[str, Any], outcomes: Sequence[TaskOutcome], title: str) -> None:
+def show_driving(eng: SessionEngine, trajectories: dict[str, Any], outcomes: Sequence[Outcome], title: str) -> None:
     """Both tasks side by side with their achieved style."""
     st.markdown(f"**{title}**")
     by_task = {o.task: o for o in outcomes}
     cols = st.columns(max(1, len(trajectories)))
     for col, (task, states) in zip(cols, trajectories.items()):
         with col:
-            media.show(lambda s=states, t=task: media.driving_gif(eng.resources, s, t), NICE.get(task, task), eng)
+            media.show(lambda s=states, t=task: media.driving_gif(eng.resources, s, t), eng.domain.task_name(task), eng)
             if task in by_task:
-                st.markdown(outcome_text(by_task[task]))
+                st.markdown(outcome_text(eng.domain, by_task[task]))
             else:
-                st.warning(f"{NICE.get(task, task)}: the style of this behaviour could not be measured.")
+                st.warning(f"{eng.domain.task_name(task)}: the style of this behaviour could not be measured.")
 
 
 def ended_page(eng: SessionEngine) -> bool:
@@ -51,14 +48,14 @@ def ended_page(eng: SessionEngine) -> bool:
     st.title("Target reached!" if result.target_status == "succeeded" else "No attempts left for this target")
     if (result.details or {}).get("refused"):
         st.warning(f"The robot could not perform the last motion ({result.details['refused']}).")
-    elif result.outcomes and len(result.outcomes[0].style) == 2:
+    elif eng.domain.id == "driving":
         show_driving(eng, result.trajectories, result.outcomes,
                      f"Your click {result.number}" if result.kind == "click" else "What the system learned from your answers")
     else:
         for task, path in result.trajectories.items():
             media.show(lambda p=path, k=task: media.robot_gif(eng.resources, p, k), "Executed on the robot", eng)
         for o in result.outcomes:
-            st.markdown(outcome_text(o))
+            st.markdown(outcome_text(eng.domain, o))
     if st.button("Continue", type="primary", key=f"ended_go_{result.attempt_id}"):
         st.session_state.pop("ended", None)
         st.session_state.pop("last_result", None)

@@ -132,17 +132,19 @@ def add_attempt(
     url: UrlOption = None,
 ) -> None:
     """Enter an attempt by hand (e.g. one made while the app was down), numbered after the others."""
+    from db.models import utcnow
     from db.repository import record_attempt
+    from db.values import Attempt
 
     with db_errors():
         lat = _floats(latent, 2, "--latent") + [None, None]
         pair = [int(x) for x in _floats(query, 2, "--query")] + [None, None]
         with existing_engine(url) as engine:
-            rec = record_attempt(
-                engine, target_id, kind, real, latent=(lat[0], lat[1]), query=(pair[0], pair[1]),
+            rec = record_attempt(engine, target_id, Attempt(
+                kind=kind, is_real=real, latent=(lat[0], lat[1]), query=(pair[0], pair[1]),
                 choice=choice, success=success, style_error=style_error, details={"entered": "cli"},
-            )
-    typer.echo(f"recorded attempt {rec.number} on target {rec.target_id} (id {rec.attempt_id})")
+            ), now=utcnow()).attempt
+    typer.echo(f"recorded attempt {rec.number} on target {rec.target_id} (id {rec.id})")
 
 
 def register(app: typer.Typer) -> None:

@@ -19,6 +19,7 @@ def add(
     ] = None,
 ) -> None:
     """Register a participant in a study and print the counterbalanced condition order."""
+    from db.models import utcnow
     from db.repository import ensure_study, register_participant
     from db.session import init_db
     from study.protocols import load_protocol_data
@@ -27,8 +28,9 @@ def add(
         protocol = load_protocol_data(study)  # unknown study: lists the valid ids
         engine = init_db(resolve_url(url))
         try:
-            ensure_study(engine, study, str(protocol.get("title") or study), protocol["conditions"])
-            reg = register_participant(engine, code, study, seed=seed)
+            now = utcnow()
+            ensure_study(engine, study, str(protocol.get("title") or study), protocol["conditions"], now=now)
+            reg = register_participant(engine, code, study, seed=seed, now=now)
         finally:
             engine.dispose()
     order = " -> ".join(reg.condition_order)
@@ -71,10 +73,11 @@ def withdraw(
     url: UrlOption = None,
 ) -> None:
     """Mark a participant withdrawn: rows are kept, later orders rebalance without them."""
+    from db.models import utcnow
     from db.repository import withdraw_participant
 
     with existing_engine(url) as engine:
-        withdraw_participant(engine, code)
+        withdraw_participant(engine, code, now=utcnow())
     typer.echo(f"withdrew {code}")
 
 
@@ -100,6 +103,7 @@ def answers(
     url: UrlOption = None,
 ) -> None:
     """Enter Likert answers by hand (e.g. from a paper questionnaire); all or nothing is stored."""
+    from db.models import utcnow
     from db.repository import find_session, save_questionnaire
     from surveys import load_instrument
 
@@ -120,7 +124,7 @@ def answers(
                     f"({', '.join(session.condition_order)})"
                 )
             n = save_questionnaire(
-                engine, session.id, method, given, {i: items[i].scale for i in given}
+                engine, session.id, method, given, {i: items[i].scale for i in given}, now=utcnow()
             )
     typer.echo(f"saved {n} answer(s) of {code} about {method}")
 

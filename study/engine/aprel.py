@@ -13,16 +13,16 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from aprel_baseline import SamplingBelief, select_query
+from db.values import Attempt
 from study.engine.resources import DrivingResources
-from study.engine.steps import AttemptView, Query
+from study.engine.steps import Query
 
 
 class AprelState:
     """Cached beliefs and pending queries of one session's APReL targets."""
 
     def __init__(self, res: DrivingResources, settings: Any, seed: int) -> None:
-        from aprel_baseline import SamplingBelief, select_query
-
         self._belief_cls, self._select = SamplingBelief, select_query
         self.res, self.settings, self.seed = res, settings, int(seed)
         self.pool = res.pools[settings.query_task]
@@ -34,7 +34,7 @@ class AprelState:
         method, kind, index = key
         return np.random.SeedSequence([self.seed & 0xFFFFFFFF, zlib.crc32(method.encode()), {"test": 0, "practice": 1}[kind], index, extra])
 
-    def belief(self, target_id: int, key: tuple[str, str, int], answers: Sequence[AttemptView]) -> Any:
+    def belief(self, target_id: int, key: tuple[str, str, int], answers: Sequence[Attempt]) -> Any:
         """The belief after `answers` (cached; rebuilt by replay when the count differs)."""
         cached = self._beliefs.get(target_id)
         if cached is not None and cached[0] == len(answers):
@@ -45,7 +45,7 @@ class AprelState:
         self._beliefs[target_id] = (len(answers), belief)
         return belief
 
-    def query(self, target_id: int, key: tuple[str, str, int], answers: Sequence[AttemptView]) -> Query:
+    def query(self, target_id: int, key: tuple[str, str, int], answers: Sequence[Attempt]) -> Query:
         """The next pair (pool indices) of the current target and the trajectories to show."""
         n = len(answers)
         pair = self._queries.get((target_id, n))
@@ -64,7 +64,7 @@ class AprelState:
         )
 
     def learned_after(
-        self, target_id: int, key: tuple[str, str, int], answers: Sequence[AttemptView], pair: tuple[int, int], choice: int
+        self, target_id: int, key: tuple[str, str, int], answers: Sequence[Attempt], pair: tuple[int, int], choice: int
     ) -> dict[str, int]:
         """Update the belief with one more answer; the learned behaviour per task (data set index)."""
         belief = self.belief(target_id, key, answers)

@@ -1,13 +1,13 @@
-"""What the engine needs besides the database: models and measuring functions (injectable).
+"""What the engine needs besides the database: models and measuring functions, injected.
 
-`study.models_store` builds the real ones; tests and simulations may pass small fakes with the
-same attributes.
+The app and the pilot pass them in (`study.models.load_resources` builds the real ones); tests pass
+small fakes with the same attributes (`tests/study/fakes.py`). The engine never loads models itself.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Union
 
 import numpy as np
 
@@ -70,6 +70,14 @@ class DrivingResources:
     # render(states, task, dt) -> GIF bytes; None: study.envs.driving.render_trajectory
     render: Optional[Callable[[np.ndarray, str, float], bytes]] = None
 
+    def style_ranges(self, task: Optional[str] = None) -> list[tuple[float, float]]:
+        """(low, high) per style dimension, the same in every task: [(km/h), (ft)]."""
+        return [tuple(self.speed_range), tuple(self.gap_range)]
+
+    def demos_for(self, task: Optional[str] = None) -> np.ndarray:
+        """The training demos' styles (n, 2) that targets keep away from."""
+        return self.demo_styles
+
 
 @dataclass
 class RobotResources:
@@ -87,3 +95,17 @@ class RobotResources:
     demo_styles: dict[str, np.ndarray] = field(default_factory=dict)
     # render(joint_path, task) -> GIF bytes; None: study.envs.robot.render_path
     render: Optional[Callable[[np.ndarray, str], bytes]] = None
+
+    def style_ranges(self, task: Optional[str]) -> list[tuple[float, float]]:
+        """[(min_cm, max_cm)] of `task`."""
+        if task is None:
+            raise ValueError("robot style ranges are per task")
+        return [tuple(self.style_range(task))]
+
+    def demos_for(self, task: Optional[str]) -> np.ndarray:
+        """The training demos' styles (cm) in `task`, which targets keep away from."""
+        return np.asarray(self.demo_styles.get(task, np.empty(0)), dtype=np.float64)
+
+
+Resources = Union[DrivingResources, RobotResources]
+ResourcesFor = Callable[[Any, str], Resources]  # (protocol, participant code) -> resources

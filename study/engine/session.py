@@ -1,10 +1,15 @@
 """`SessionEngine`: one participant's session, driven by the app or a simulated participant.
 
-The actions live here; the step computation is `study.engine.flow.StepFlow`.
+State lives in the database only (see docs/engine.md). `step()` reads the session's
+`db.values.SessionState`, asks the planner (`study.engine.planner.plan`) where the participant is,
+applies the writes the planner asks for first (start a block, create targets, close a finished
+block or target) and returns the `Step`. The actions check the step, compute what the action
+achieved with the injected resources, and record it with `db.repository.record_attempt`, which
+applies the duplicate rule and the target-ending rule in the same transaction.
 
-State lives in the database only (see docs/engine.md): `step()` recomputes where the participant is
-from the rows, creating blocks and targets when first reached and closing targets/blocks whose end
-condition is already met (so a crash between two writes heals on the next `step()`).
+Time: every action reads the injected `clock` once; that `now` stamps every row the action writes
+and is the end of the decision time (`now - shown_at`). A fake clock therefore gives exact
+timestamps and decision times end to end.
 """
 
 from __future__ import annotations
@@ -12,32 +17,42 @@ from __future__ import annotations
 import datetime as dt
 import math
 import uuid
-from typing import Any, Callable, Optional, Sequence
+from dataclasses import replace
+from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
 from sqlalchemy.engine import Engine
 
+import surveys
 from db import repository as repo
 from db.session import make_engine
-from study.engine import state as st
+from db.values import CONSENT_EVENT, INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
+from study.domain import StudyDomain
+from study.engine import planner
 from study.engine.aprel import AprelState
 from study.engine.errors import EngineError
-from study.engine.flow import StepFlow, aware
-from study.engine.resources import DrivingResources, RobotResources
-from study.engine.scoring import score_style, summary_error
-from study.engine.steps import AttemptResult, Query, Step, TaskOutcome
+from study.engine.resources import DrivingResources, Resources, ResourcesFor, RobotResources
+from study.engine.scoring import score_style, summary_error, summary_task_error
+from study.engine.steps import AttemptResult, Query, Step
+from study.engine.targets import sample_style
 from study.protocols import Protocol, load_protocol
 
 CORNERS = ((-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0))
+Clock = Callable[[], dt.datetime]
 
 
 def utcnow() -> dt.datetime:
-    """Current time, timezone-aware UTC."""
+    """Current time, timezone-aware UTC (the default clock)."""
     return dt.datetime.now(dt.timezone.utc)
 
 
-class SessionEngine(StepFlow):
-    """Headless, database-backed session of one participant (see docs/engine.md)."""
+class SessionEngine:
+    """Headless, database-backed session of one participant (see docs/engine.md).
+
+    `resources`: the models and measures (`DrivingResources` / `RobotResources`), or a loader
+    `(protocol, participant code) -> resources` called on first use; the engine never loads models
+    itself. `clock`: returns an aware UTC datetime; it stamps every write.
+    """
 
     def __init__(
         self,
@@ -45,19 +60,25 @@ class SessionEngine(StepFlow):
         session_id: int,
         protocol: Protocol,
         *,
-        resources: DrivingResources | RobotResources | None = None,
-        clock: Callable[[], dt.datetime] = utcnow,
+        resources: Union[Resources, ResourcesFor, None] = None,
+        clock: Clock = utcnow,
         instrument: Any = None,
     ) -> None:
         self.engine = engine
         self.session_id = session_id
         self.protocol = protocol
+        self.domain: StudyDomain = protocol.study_domain
         self.clock = clock
-        self._resources = resources
+        self._loader: Optional[ResourcesFor] = None
+        self._resources: Optional[Resources] = None
+        if isinstance(resources, (DrivingResources, RobotResources)):
+            self._resources = resources
+        elif resources is not None:
+            self._loader = resources
         self._instrument = instrument
         self._aprel: Optional[AprelState] = None
         self._corners: dict[str, dict] = {}
-        self._state = st.load_state(engine, session_id)
+        self._state = repo.load_session_state(engine, session_id)
 
     # ---------------------------------------------------------------- opening
     @classmethod
@@ -66,24 +87,24 @@ class SessionEngine(StepFlow):
         db: str | Engine,
         token: str,
         *,
-        resources: DrivingResources | RobotResources | None = None,
-        clock: Callable[[], dt.datetime] = utcnow,
+        resources: Union[Resources, ResourcesFor, None] = None,
+        clock: Clock = utcnow,
         instrument: Any = None,
     ) -> "SessionEngine":
         """The session of participant `token`; EngineError (and an event) if the token is unusable."""
         engine = db if isinstance(db, Engine) else make_engine(db)
-        sid = st.find_session_id(engine, token) if isinstance(token, str) and token.strip() else None
+        sid = repo.session_id_for_token(engine, token)
         if sid is None:
             shown = token[:6] + "…" if isinstance(token, str) and token else repr(token)
             msg = "This participant link is not valid (unknown or expired token). Please ask the experimenter for a new link."
-            repo.log_event(engine, "error", msg, payload={"reason": "bad_token", "token_prefix": shown})
+            repo.log_event(engine, "error", msg, payload={"reason": "bad_token", "token_prefix": shown}, now=clock())
             raise EngineError(msg, "bad_token")
-        state = st.load_state(engine, sid)
+        state = repo.load_session_state(engine, sid)
         try:
             protocol = load_protocol(state.study_id)
         except ValueError as exc:
             msg = f"The protocol of this session cannot be used: {exc}"
-            repo.log_event(engine, "error", msg, session_id=sid, payload={"reason": "protocol"})
+            repo.log_event(engine, "error", msg, session_id=sid, payload={"reason": "protocol"}, now=clock())
             raise EngineError(msg, "protocol") from exc
         return cls(engine, sid, protocol, resources=resources, clock=clock, instrument=instrument)
 
@@ -92,16 +113,17 @@ class SessionEngine(StepFlow):
         """Log an error event for this session and return the EngineError to raise."""
         repo.log_event(
             self.engine, "error", message, session_id=self.session_id,
-            payload={"reason": reason, "step": self._state.current_step, **payload},
+            payload={"reason": reason, "step": self._state.current_step, **payload}, now=self.clock(),
         )
         return EngineError(message, reason)
 
     def log(self, kind: str, message: Optional[str] = None, **payload: Any) -> None:
-        """Write an event of this session (e.g. page_shown)."""
-        repo.log_event(self.engine, kind, message, session_id=self.session_id, payload=payload or None)
+        """Write an event of this session (e.g. page_shown) at the clock's now."""
+        repo.log_event(self.engine, kind, message, session_id=self.session_id, payload=payload or None,
+                       now=self.clock())
 
     @property
-    def state(self) -> st.SessionState:
+    def state(self) -> SessionState:
         """The last state read from the database."""
         return self._state
 
@@ -110,13 +132,14 @@ class SessionEngine(StepFlow):
         return self._state.code
 
     @property
-    def resources(self) -> DrivingResources | RobotResources:
-        """Models and measures, loaded on first use (EngineError + event if they fail to load)."""
+    def resources(self) -> Resources:
+        """Models and measures: injected, or loaded on first use by the injected loader
+        (EngineError + event if there is none or it fails)."""
         if self._resources is None:
-            from study import models_store
-
+            if self._loader is None:
+                raise self._fail("models", "No models were given to this session (the app or the pilot injects them).")
             try:
-                self._resources = models_store.load_resources(self.protocol, self._state.code)
+                self._resources = self._loader(self.protocol, self._state.code)
             except Exception as exc:  # a corrupt or missing model file must not crash the page
                 raise self._fail("models", f"The models for this session could not be loaded: {exc}") from exc
         return self._resources
@@ -124,31 +147,61 @@ class SessionEngine(StepFlow):
     @property
     def instrument(self) -> Any:
         if self._instrument is None:
-            import surveys
-
             self._instrument = surveys.load_instrument()
         return self._instrument
 
-    def _reload(self) -> st.SessionState:
-        self._state = st.load_state(self.engine, self.session_id)
+    def _reload(self) -> SessionState:
+        self._state = repo.load_session_state(self.engine, self.session_id)
         return self._state
 
     def label(self, method: str) -> str:
         """What the participant sees instead of the method id: "Interface 1", "Interface 2", …"""
-        return f"Interface {self._state.condition_order.index(method) + 1}"
+        return planner.label(self._state, method)
 
     # ---------------------------------------------------------------- where are we
+    def _sample(self, rng: np.random.Generator, task: Optional[str]) -> tuple[float, ...]:
+        """A target style for `task` (planner callback): uniform in the resources' style ranges,
+        away from the training demos (`study.engine.targets.sample_style`)."""
+        res = self.resources
+        sp = self.protocol.sampling
+        if isinstance(res, RobotResources) and task is None:
+            raise self._fail("protocol", "robot targets must name a task in the protocol")
+        return sample_style(rng, res.style_ranges(task), sp.margin, res.demos_for(task), sp.min_distance_from_demos)
+
+    def _apply(self, write: planner.Write, now: dt.datetime) -> None:
+        if isinstance(write, planner.StartBlock):
+            repo.start_block(self.engine, self.session_id, write.method, write.position, write.kind, now=now)
+        elif isinstance(write, planner.AddTargets):
+            repo.add_targets(self.engine, write.block_id, write.targets, now=now)
+        elif isinstance(write, planner.FinishBlock):
+            repo.finish_block(self.engine, write.block_id, now=now)
+        elif isinstance(write, planner.SettleTarget):
+            repo.settle_target(self.engine, write.target_id, now=now)
+        else:  # pragma: no cover - the planner returns nothing else
+            raise TypeError(f"unknown write {write!r}")
+
+    def _step(self, now: dt.datetime) -> Step:
+        state = self._reload()
+        while True:
+            try:
+                out = planner.plan(state, self.protocol, now, sample=self._sample, instrument=self.instrument)
+            except planner.ProtocolMismatch as exc:
+                raise self._fail("protocol", str(exc)) from exc
+            if isinstance(out, Step):
+                break
+            self._apply(out, now)
+            state = self._reload()
+        if state.current_step != out.id:
+            repo.set_current_step(self.engine, self.session_id, out.id)
+            self._state = replace(state, current_step=out.id)
+        return out
+
     def step(self) -> Step:
         """Where the participant is, computed from the database (creating blocks/targets on entry)."""
-        state = self._reload()
-        step = self._compute(state)
-        if self._state.current_step != step.id:
-            repo.set_current_step(self.engine, self.session_id, step.id)
-            self._reload()
-        return step
+        return self._step(self.clock())
 
-    def _require_target(self, interface: str) -> Step:
-        step = self.step()
+    def _require_target(self, interface: str, now: dt.datetime) -> Step:
+        step = self._step(now)
         if step.kind != "target" or step.target is None or step.target.interface != interface:
             raise self._fail("wrong_step", f"This action is not available now (the current step is {step.id!r}).", interface=interface)
         return step
@@ -156,102 +209,59 @@ class SessionEngine(StepFlow):
     # ---------------------------------------------------------------- fixed pages
     def accept_consent(self) -> Step:
         """The participant agreed to take part; starts the session."""
-        step = self.step()
+        now = self.clock()
+        step = self._step(now)
         if step.kind == "consent":
-            self.log(st.CONSENT_EVENT)
-            repo.set_session_status(self.engine, self.session_id, "in_progress")
+            repo.log_event(self.engine, CONSENT_EVENT, session_id=self.session_id, now=now)
+            repo.set_session_status(self.engine, self.session_id, "in_progress", now=now)
         elif step.kind == "withdrawn":
             raise self._fail("withdrawn", "This session has ended; nothing was recorded.")
-        return self.step()
+        return self._step(now)
 
     def finish_instructions(self) -> Step:
         """The participant read the instructions."""
-        step = self.step()
+        now = self.clock()
+        step = self._step(now)
         if step.kind == "instructions":
-            self.log(st.INSTRUCTIONS_EVENT)
+            repo.log_event(self.engine, INSTRUCTIONS_EVENT, session_id=self.session_id, now=now)
         elif step.kind in ("consent", "withdrawn"):
             raise self._fail("wrong_step", f"The instructions are not shown now (the current step is {step.id!r}).")
-        return self.step()
+        return self._step(now)
 
     def skip_practice(self) -> Step:
         """Experimenter: end the current practice block now (marked skipped)."""
-        step = self.step()
+        now = self.clock()
+        step = self._step(now)
         if step.kind != "target" or step.target is None or step.target.block_kind != "practice":
             raise self._fail("wrong_step", f"There is no practice to skip (the current step is {step.id!r}).")
         if self.protocol.practice is not None and not self.protocol.practice.skippable:
             raise self._fail("protocol", "This protocol does not allow skipping the practice.")
-        repo.finish_block(self.engine, step.target.block_id, skipped=True)
-        self.log("practice_skipped", method=step.method)
-        return self.step()
+        repo.finish_block(self.engine, step.target.block_id, skipped=True, now=now)
+        repo.log_event(self.engine, "practice_skipped", session_id=self.session_id,
+                       payload={"method": step.method}, now=now)
+        return self._step(now)
 
     # ---------------------------------------------------------------- attempts
     def _duplicate(self, action_key: Optional[str]) -> Optional[AttemptResult]:
+        """The recorded result of `action_key` (the duplicate rule of `db`), or None."""
         if not action_key:
             return None
-        a = st.find_attempt(self.engine, action_key)
-        if a is None:
+        rec = repo.find_attempt(self.engine, action_key)
+        if rec is None:
             return None
-        t = self._target_status(a.target_id)
-        outs = tuple(TaskOutcome(o.task, o.style, o.error, o.within, o.task_error) for o in a.outcomes)
-        return AttemptResult(
-            a.id, a.number, a.kind, a.is_real, a.latent, a.query, a.choice, outs, bool(a.success),
-            a.style_error, a.task_error, t, {}, duplicate=True, details=a.details,
-        )
+        return AttemptResult(rec.attempt, rec.target_status, {}, duplicate=True)
 
-    def _target_status(self, target_id: int) -> str:
-        for block in self._reload().blocks.values():
-            for t in block.targets:
-                if t.id == target_id:
-                    return t.status
-        return "unknown"
-
-    def _record(
-        self,
-        step: Step,
-        kind: str,
-        is_real: bool,
-        outcomes: Sequence[TaskOutcome],
-        success: Optional[bool],
-        action_key: Optional[str],
-        shown_at: Optional[dt.datetime],
-        trajectories: dict[str, np.ndarray],
-        *,
-        task: Optional[str] = None,
-        latent: tuple[Optional[float], Optional[float]] = (None, None),
-        query: tuple[Optional[int], Optional[int]] = (None, None),
-        choice: Optional[int] = None,
-        details: Optional[dict[str, Any]] = None,
-    ) -> AttemptResult:
-        """Commit one attempt with its outcomes, close the target if it ended, return the result."""
-        t = step.target
-        key = action_key or uuid.uuid4().hex
-        acted = self.clock()
-        decision_ms = max(0.0, (acted - aware(shown_at)).total_seconds() * 1000.0) if shown_at else None
-        task_errors = [o.task_error for o in outcomes if o.task_error is not None]
-        repo.record_attempt(
-            self.engine, t.target_id, kind, is_real, task=task, latent=latent, query=query, choice=choice,
-            outcomes=[
-                repo.OutcomeIn(o.task, o.style[0], o.style[1] if len(o.style) > 1 else None, o.error, o.task_error, o.within)
-                for o in outcomes
-            ],
-            style_error=summary_error(outcomes), task_error=float(np.mean(task_errors)) if task_errors else None,
-            success=success, shown_at=shown_at, decision_time_ms=decision_ms, action_key=key, details=details,
+    def _record(self, step: Step, attempt: Attempt, trajectories: dict[str, np.ndarray], now: dt.datetime) -> AttemptResult:
+        """Commit one attempt on the current target at `now`; `db` closes the target if it ended."""
+        attempt = replace(
+            attempt, action_key=attempt.action_key or uuid.uuid4().hex,
+            style_error=summary_error(attempt.outcomes), task_error=summary_task_error(attempt.outcomes),
         )
-        rec = st.find_attempt(self.engine, key)
-        real = t.real_attempts + (1 if is_real else 0)
-        status = "open"
-        if success:
-            status = "succeeded"
-        elif is_real and t.limit is not None and real >= t.limit:
-            status = "exhausted"
-        if status != "open":
-            repo.finish_target(self.engine, t.target_id, status)
-        return AttemptResult(
-            rec.id, rec.number, kind, is_real, latent, query, choice, tuple(outcomes), bool(success),
-            rec.style_error, rec.task_error, status, trajectories, details=details,
-        )
+        rec = repo.record_attempt(self.engine, step.target.target_id, attempt, now=now)
+        return AttemptResult(rec.attempt, rec.target_status, {} if rec.duplicate else trajectories,
+                             duplicate=rec.duplicate)
 
-    def _score_driving(self, step: Step, trajectories: dict[str, np.ndarray]) -> tuple[list[TaskOutcome], dict[str, str]]:
+    def _score_driving(self, step: Step, trajectories: dict[str, np.ndarray]) -> tuple[list[Outcome], dict[str, str]]:
         res = self.resources
         t = step.target
         outcomes, problems = [], {}
@@ -269,7 +279,8 @@ class SessionEngine(StepFlow):
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
-        step = self._require_target("square")
+        now = self.clock()
+        step = self._require_target("square", now)
         try:
             zz = np.asarray(z, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
@@ -280,10 +291,12 @@ class SessionEngine(StepFlow):
         trajectories = model.decode_all(zz, self.protocol.tasks)
         outcomes, problems = self._score_driving(step, trajectories)
         success = len(outcomes) == len(self.protocol.tasks) and all(o.within for o in outcomes)
-        return self._record(
-            step, "click", True, outcomes, success, action_key, shown_at, trajectories,
-            latent=(float(zz[0]), float(zz[1])), details={"measure_errors": problems} if problems else None,
+        attempt = Attempt(
+            kind="click", is_real=True, latent=(float(zz[0]), float(zz[1])), outcomes=tuple(outcomes),
+            success=success, shown_at=shown_at, action_key=action_key,
+            details={"measure_errors": problems} if problems else None,
         )
+        return self._record(step, attempt, trajectories, now)
 
     def _model(self, method: str):
         try:
@@ -298,7 +311,8 @@ class SessionEngine(StepFlow):
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
-        step = self._require_target("slider")
+        now = self.clock()
+        step = self._require_target("slider", now)
         t = step.target
         try:
             v = float(value)
@@ -312,6 +326,9 @@ class SessionEngine(StepFlow):
             raise self._fail("preview_disabled", f"Preview is not available in task {task!r}; nothing was recorded.")
         res = self.resources
         path = self._model(step.method).decode_task(np.array([v]), task)
+        kind = "preview" if preview else "slider"
+        base = Attempt(kind=kind, is_real=not preview, task=task, latent=(v, None), shown_at=shown_at,
+                       action_key=action_key)
         try:
             if preview:
                 style, task_err = float(res.measure(path, task)), None
@@ -319,19 +336,15 @@ class SessionEngine(StepFlow):
                 executed = res.backend.execute(path, task)
                 path, style, task_err = executed.executed_path, float(executed.style_cm), float(executed.task_error_cm)
         except ValueError as exc:  # e.g. a decoded path outside the joint limits: refused, recorded
-            return self._record(
-                step, "preview" if preview else "slider", not preview, [], None if preview else False,
-                action_key, shown_at, {}, task=task, latent=(v, None), details={"refused": str(exc)},
-            )
+            refused = replace(base, success=None if preview else False, details={"refused": str(exc)})
+            return self._record(step, refused, {}, now)
         outcome = score_style(task, (style,), t.style, t.tolerance, task_err)
         # What the executed motion touched (the backend reports it; a real arm's driver may stop):
         # kept with the attempt so an experimenter can audit every contact with the participant.
         touched = [] if preview else list(getattr(executed, "contact_details", ()) or getattr(executed, "contacts", ()))
-        return self._record(
-            step, "preview" if preview else "slider", not preview, [outcome],
-            None if preview else outcome.within, action_key, shown_at, {task: np.asarray(path)},
-            task=task, latent=(v, None), details={"contacts": touched} if touched else None,
-        )
+        attempt = replace(base, outcomes=(outcome,), success=None if preview else outcome.within,
+                          details={"contacts": touched} if touched else None)
+        return self._record(step, attempt, {task: np.asarray(path)}, now)
 
     # ---------------------------------------------------------------- APReL
     def _aprel_state(self) -> AprelState:
@@ -342,14 +355,15 @@ class SessionEngine(StepFlow):
             self._aprel = AprelState(res, self.protocol.aprel, self._state.seed)
         return self._aprel
 
-    def _query_context(self, step: Step) -> tuple[list[st.AttemptState], tuple[str, str, int]]:
+    @staticmethod
+    def _query_context(step: Step) -> tuple[list[Attempt], tuple[str, str, int]]:
         answers = [a for a in step.target.history if a.kind == "query"]
         key = (step.method, step.target.block_kind, step.target.index)
         return answers, key
 
     def next_query(self) -> Query:
         """The pair to show now (deterministic from the recorded answers of the current target)."""
-        step = self._require_target("queries")
+        step = self._require_target("queries", self.clock())
         answers, key = self._query_context(step)
         return self._aprel_state().query(step.target.target_id, key, answers)
 
@@ -358,7 +372,8 @@ class SessionEngine(StepFlow):
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
-        step = self._require_target("queries")
+        now = self.clock()
+        step = self._require_target("queries", now)
         if choice not in (0, 1) or isinstance(choice, bool):
             raise self._fail("bad_choice", f"The answer {choice!r} is not A (0) or B (1); nothing was recorded.")
         answers, key = self._query_context(step)
@@ -366,13 +381,15 @@ class SessionEngine(StepFlow):
         q = aprel.query(step.target.target_id, key, answers)
         learned = aprel.learned_after(step.target.target_id, key, answers, (q.a, q.b), choice)
         res = self.resources
-        outcomes = [score_style(task, tuple(res.dataset_styles[i]), step.target.style, step.target.tolerance) for task, i in learned.items()]
-        success = all(o.within for o in outcomes)
-        trajectories = {task: res.dataset_states[i] for task, i in learned.items()}
-        return self._record(
-            step, "query", True, outcomes, success, action_key, shown_at, trajectories,
-            query=(q.a, q.b), choice=int(choice), details={"learned": {k: int(v) for k, v in learned.items()}},
+        outcomes = tuple(score_style(task, tuple(res.dataset_styles[i]), step.target.style, step.target.tolerance)
+                         for task, i in learned.items())
+        attempt = Attempt(
+            kind="query", is_real=True, query=(q.a, q.b), choice=int(choice), outcomes=outcomes,
+            success=all(o.within for o in outcomes), shown_at=shown_at, action_key=action_key,
+            details={"learned": {k: int(v) for k, v in learned.items()}},
         )
+        trajectories = {task: res.dataset_states[i] for task, i in learned.items()}
+        return self._record(step, attempt, trajectories, now)
 
     # ---------------------------------------------------------------- square helpers
     def corners(self, method: Optional[str] = None) -> dict[tuple[float, float], dict[str, tuple[np.ndarray, tuple[float, ...]]]]:
@@ -397,13 +414,12 @@ class SessionEngine(StepFlow):
     # ---------------------------------------------------------------- questionnaires
     def submit_questionnaire(self, method: str, answers: dict[str, int], open_answers: Optional[dict[str, str]] = None) -> Step:
         """Validate and save the method's questionnaire (a double submit is ignored)."""
-        step = self.step()
+        now = self.clock()
+        step = self._step(now)
         if method in self._state.questionnaires:
             return step
         if step.kind != "questionnaire" or step.method != method:
             raise self._fail("wrong_step", f"The questionnaire about {self.label(method) if method in self._state.condition_order else method!r} is not shown now (the current step is {step.id!r}).")
-        import surveys
-
         clean = {k: v for k, v in answers.items()}
         try:
             surveys.validate_answers(self.instrument, self.protocol.id, clean)
@@ -412,13 +428,14 @@ class SessionEngine(StepFlow):
         scales = {item: scale for item, _, scale in step.items}
         for qid, text in (open_answers or {}).items():
             if text and text.strip() and (method, qid) not in self._state.open_answers:
-                repo.save_open_answer(self.engine, self.session_id, method, qid, text.strip())
-        repo.save_questionnaire(self.engine, self.session_id, method, {k: int(v) for k, v in clean.items()}, scales)
-        return self.step()
+                repo.save_open_answer(self.engine, self.session_id, method, qid, text.strip(), now=now)
+        repo.save_questionnaire(self.engine, self.session_id, method, {k: int(v) for k, v in clean.items()}, scales, now=now)
+        return self._step(now)
 
     def submit_final(self, preferred: Optional[str], comments: str = "") -> Step:
         """Save the preferred method and the final comments; completes the session."""
-        step = self.step()
+        now = self.clock()
+        step = self._step(now)
         if step.kind == "done":
             return step
         if step.kind != "final":
@@ -427,8 +444,8 @@ class SessionEngine(StepFlow):
             raise self._fail("bad_answers", "Please choose the interface you preferred.")
         qid = self.instrument.final_question.id
         if comments and comments.strip() and ("final", "comments") not in self._state.open_answers:
-            repo.save_open_answer(self.engine, self.session_id, "final", "comments", comments.strip())
+            repo.save_open_answer(self.engine, self.session_id, "final", "comments", comments.strip(), now=now)
         if preferred is not None and ("final", qid) not in self._state.open_answers:
-            repo.save_open_answer(self.engine, self.session_id, "final", qid, preferred)
-        repo.set_session_status(self.engine, self.session_id, "completed")
-        return self.step()
+            repo.save_open_answer(self.engine, self.session_id, "final", qid, preferred, now=now)
+        repo.set_session_status(self.engine, self.session_id, "completed", now=now)
+        return self._step(now)

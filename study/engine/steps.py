@@ -1,37 +1,17 @@
-"""Typed values the engine returns: where the participant is (Step) and what an action did."""
+"""Typed values the engine returns: where the participant is (Step) and what an action did.
+
+An attempt is the one `db.values.Attempt` value (with its `db.values.Outcome`s): a target's
+history lists them, an `AttemptResult` wraps the one just recorded.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class TaskOutcome:
-    """Achieved style in one task, its error against the target (style units) and the tolerance check."""
-
-    task: str
-    style: tuple[float, ...]
-    error: float
-    within: bool
-    task_error: Optional[float] = None  # robot: final position error, cm
-
-
-@dataclass(frozen=True)
-class AttemptView:
-    """A previous action on the current target, as the page lists it."""
-
-    number: int
-    kind: str
-    is_real: bool
-    latent: tuple[Optional[float], ...]
-    query: tuple[Optional[int], Optional[int]]
-    choice: Optional[int]
-    outcomes: tuple[TaskOutcome, ...]
-    success: Optional[bool]
-    task: Optional[str] = None
+from db.values import Attempt, Outcome
 
 
 @dataclass(frozen=True)
@@ -52,9 +32,9 @@ class TargetView:
     previews: int
     preview_allowed: bool
     practice_remaining_s: Optional[float]
-    history: tuple[AttemptView, ...]
+    history: tuple[Attempt, ...]
     # attempts on the block's earlier targets (previous clicks stay visible across targets)
-    earlier: tuple[AttemptView, ...] = ()
+    earlier: tuple[Attempt, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -75,23 +55,63 @@ class Step:
 
 @dataclass(frozen=True)
 class AttemptResult:
-    """What one recorded action achieved (already committed when returned)."""
+    """What one recorded action achieved (already committed when returned): the stored `attempt`,
+    the target's status after it, the decoded/executed trajectories per task (empty for a
+    duplicate) and whether the action key had been recorded before (nothing new written)."""
 
-    attempt_id: int
-    number: int
-    kind: str
-    is_real: bool
-    latent: tuple[Optional[float], ...]
-    query: tuple[Optional[int], Optional[int]]
-    choice: Optional[int]
-    outcomes: tuple[TaskOutcome, ...]
-    success: bool
-    style_error: Optional[float]
-    task_error: Optional[float]
+    attempt: Attempt
     target_status: str
     trajectories: dict[str, np.ndarray] = field(default_factory=dict)
     duplicate: bool = False
-    details: Optional[dict] = None  # e.g. {"refused": message} when the motion could not be performed
+
+    @property
+    def attempt_id(self) -> int:
+        return int(self.attempt.id)
+
+    @property
+    def number(self) -> int:
+        return int(self.attempt.number)
+
+    @property
+    def kind(self) -> str:
+        return self.attempt.kind
+
+    @property
+    def is_real(self) -> bool:
+        return self.attempt.is_real
+
+    @property
+    def latent(self) -> tuple[Optional[float], ...]:
+        return self.attempt.latent
+
+    @property
+    def query(self) -> tuple[Optional[int], Optional[int]]:
+        return self.attempt.query
+
+    @property
+    def choice(self) -> Optional[int]:
+        return self.attempt.choice
+
+    @property
+    def outcomes(self) -> tuple[Outcome, ...]:
+        return self.attempt.outcomes
+
+    @property
+    def success(self) -> bool:
+        return bool(self.attempt.success)
+
+    @property
+    def style_error(self) -> Optional[float]:
+        return self.attempt.style_error
+
+    @property
+    def task_error(self) -> Optional[float]:
+        return self.attempt.task_error
+
+    @property
+    def details(self) -> Optional[dict[str, Any]]:
+        """e.g. {"refused": message} when the motion could not be performed."""
+        return self.attempt.details
 
 
 @dataclass(frozen=True)

@@ -48,7 +48,8 @@ ENFORCE_OBJECT_USER_CLEARANCE = False
 _LIMIT_SLACK = 1e-6
 
 
-def _spec(task: str) -> geo.TaskSpec:
+def task_spec(task: str) -> geo.TaskSpec:
+    """The geometry of robot task `task` (ValueError naming the known tasks)."""
     if task not in geo.TASK_SPECS:
         raise ValueError(f"unknown robot task {task!r}; expected one of {', '.join(TASKS)}")
     return geo.TASK_SPECS[task]
@@ -56,13 +57,13 @@ def _spec(task: str) -> geo.TaskSpec:
 
 def style_range(task: str) -> tuple[float, float]:
     """(min_cm, max_cm) of the styles `generate_demo` supports in `task` (the same in every task)."""
-    _spec(task)
+    task_spec(task)
     return geo.STYLE_RANGE_CM
 
 
 def goal_position_cm(task: str) -> np.ndarray:
     """The task goal (flange position) in cm, world frame (origin at the arm's base)."""
-    return np.asarray(_spec(task).goal) * 100.0
+    return np.asarray(task_spec(task).goal) * 100.0
 
 
 def as_joint_path(joint_path, name: str = "joint_path") -> np.ndarray:
@@ -110,7 +111,7 @@ def _style_m(q: np.ndarray) -> float:
 
 def measure_style(joint_path, task: str) -> float:
     """Smallest distance (cm) between the user's axis and the densified flange path."""
-    _spec(task)
+    task_spec(task)
     q = as_joint_path(joint_path)
     with SCENE_LOCK:
         return _style_m(q) * 100.0
@@ -118,7 +119,7 @@ def measure_style(joint_path, task: str) -> float:
 
 def task_error(joint_path, task: str) -> float:
     """Distance (cm) of the final flange position from the task goal."""
-    spec = _spec(task)
+    spec = task_spec(task)
     q = as_joint_path(joint_path)
     with SCENE_LOCK:
         end = get_scene().fk(q[-1:])[0]
@@ -173,7 +174,7 @@ def _solve_waypoint(task: str, k: int, point, quat, seed_q: np.ndarray) -> np.nd
 @lru_cache(maxsize=None)
 def _start_q(task: str) -> tuple[float, ...]:
     """The fixed start pose (after the grasp) of a task: IK of its start from HOME_Q."""
-    spec = _spec(task)
+    spec = task_spec(task)
     with SCENE_LOCK:
         quat = quat_from_rpy(spec.tool_rpy)
         return tuple(_solve_waypoint(task, 0, np.asarray(spec.start), quat, HOME_Q))
@@ -224,7 +225,7 @@ def path_collisions(joint_path, task: str) -> list[str]:
     arm links vs the table/user (CLEARANCE_M), non-adjacent arm links vs each other
     (SELF_CLEARANCE_M), the carried object's proxy vs the table and the user (margin 0). Checked at
     the waypoints and halfway between them ("waypoint 3.5"). Empty: the path is clear."""
-    spec = _spec(task)
+    spec = task_spec(task)
     q = as_joint_path(joint_path)
     out: list[str] = []
     with SCENE_LOCK:
@@ -246,7 +247,7 @@ def _check_feasible(task: str, q: np.ndarray) -> None:
             f"task {task!r}: joints jump {step[k]:.2f} rad between waypoints {k} and {k + 1}"
         )
     scene = get_scene()
-    obj = _spec(task).obj
+    obj = task_spec(task).obj
     for k, qk in enumerate(densify(q, 2)):
         hits = scene.contacts(qk, CLEARANCE_M)
         if hits:
@@ -258,7 +259,7 @@ def _check_feasible(task: str, q: np.ndarray) -> None:
 
 @lru_cache(maxsize=512)
 def _demo(task: str, style_cm: float, seed: int) -> np.ndarray:
-    spec = _spec(task)
+    spec = task_spec(task)
     shape = shape_for_seed(seed)
     s = geo.progress(N_STEPS, shape)
     target = style_cm / 100.0
@@ -290,7 +291,7 @@ def generate_demo(task: str, style_cm: float, seed: int = 0) -> np.ndarray:
     array. Raises ValueError for an unknown task, a style outside `style_range(task)` or a path
     that cannot be realized.
     """
-    spec = _spec(task)
+    spec = task_spec(task)
     lo, hi = style_range(task)
     style = float(style_cm)
     if not np.isfinite(style) or not lo - 1e-9 <= style <= hi + 1e-9:

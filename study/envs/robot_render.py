@@ -11,7 +11,7 @@ import io
 import numpy as np
 
 from study.envs import robot_geometry as geo
-from study.envs.robot import as_joint_path, densify, _spec
+from study.envs.robot import as_joint_path, densify, task_spec
 from study.envs.robot_scene import SCENE_LOCK, Scene, get_scene
 
 WIDTH, HEIGHT = 320, 240  # px
@@ -88,7 +88,7 @@ def render_path(joint_path, task: str, fmt: str = "gif", width: int = WIDTH,
     """Animate the arm along `joint_path` (T, 6) rad in `task`; GIF bytes (or the final frame as
     PNG with fmt="png"). The whole flange path, its point closest to the user and the goal are
     drawn as spheres; the task's object rides in the gripper."""
-    spec = _spec(task)
+    spec = task_spec(task)
     if fmt not in FORMATS:
         raise ValueError(f"unknown preview format {fmt!r}; expected one of {', '.join(FORMATS)}")
     if not (16 <= width <= 1280 and 16 <= height <= 960 and 1 <= n_frames <= 120):

@@ -10,7 +10,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
-DOMAINS = {"robot": ("handover_plate", "place_cup", "pour_coffee"), "driving": ("highway", "intersection")}
+from study.domain import DOMAINS as _DOMAINS
+from study.domain import StudyDomain, study_domain
+
+DOMAINS = {d.id: d.task_ids for d in _DOMAINS.values()}  # domain -> its task ids
 INTERFACES = ("slider", "square", "queries")
 ACQUISITIONS = ("mutual_information", "volume_removal", "random")
 
@@ -91,6 +94,11 @@ class Protocol:
         return len(self.tolerance)
 
     @property
+    def study_domain(self) -> StudyDomain:
+        """This protocol's tasks and style dimensions (names, units, ranges, tolerances)."""
+        return study_domain(self)
+
+    @property
     def n_targets(self) -> int:
         """Targets per test block."""
         return sum(t.count for t in self.targets)
@@ -163,7 +171,7 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
     if min_dist < 0:
         raise r.fail("sampling.min_distance_from_demos", f"must be >= 0, got {min_dist}")
     tol = tuple(float(x) for x in r.get("tolerance", list))
-    want = 1 if domain == "robot" else 2
+    want = _DOMAINS[domain].style_dim
     if len(tol) != want or any(x <= 0 for x in tol):
         raise r.fail("tolerance", f"must list {want} positive number(s) for the {domain} domain, got {list(tol)}")
     limit = r.get("attempt_limit", int, optional=True)

@@ -3,9 +3,9 @@
 Every action goes through the engine exactly as the app's pages call it (so it is recorded, scored
 and limited by the same code). The participant's randomness comes from one `SeedSequence`, split
 into independent streams: 0 clicker (perception + motor noise), 1 slider user, 2 APReL responder,
-3 questionnaire, 4 think times. Each action is sent with `shown_at` = now − a log-normal think time,
-so the recorded decision time is the simulated think time plus the engine's own compute time, and
-every timestamp stays in real time (shown_at < acted_at).
+3 questionnaire, 4 think times. Each action is sent with `shown_at` = the engine's clock − a log-normal think time, so
+the recorded decision time is the simulated think time (plus, with the real clock, the time between
+the two clock readings), and every timestamp stays on the engine's clock (shown_at < acted_at).
 """
 
 from __future__ import annotations
@@ -52,20 +52,19 @@ class SimulatedParticipant:
         self._responder: Optional[AprelResponder] = None
 
     # ------------------------------------------------------------------ helpers
-    def _think(self, kind: str) -> dt.datetime:
-        """When the page was shown: a simulated think time (s) before now (aware UTC)."""
+    def _think(self, kind: str, eng: SessionEngine) -> dt.datetime:
+        """When the page was shown: a simulated think time (s) before the engine clock's now."""
         seconds = THINK_S[kind] * float(np.exp(self._rng_time.normal(0.0, 0.4)))
-        return dt.datetime.now(dt.timezone.utc) - dt.timedelta(seconds=seconds)
+        return eng.clock() - dt.timedelta(seconds=seconds)
 
     @staticmethod
     def _driving_axes(eng: SessionEngine) -> StyleAxes:
-        res = eng.resources
-        return StyleAxes.from_ranges([tuple(res.speed_range), tuple(res.gap_range)])
+        return StyleAxes.from_ranges(eng.resources.style_ranges(None))
 
     @staticmethod
     def _robot_axes(eng: SessionEngine):
         res = eng.resources
-        return lambda task: StyleAxes.from_ranges([tuple(res.style_range(task))])
+        return lambda task: StyleAxes.from_ranges(res.style_ranges(task))
 
     def _ended(self, step: Step, status: str, real_attempts: int) -> None:
         if step.target.block_kind == "test" and status != "open":
@@ -83,7 +82,7 @@ class SimulatedParticipant:
         if not clicker.ready:
             clicker.see_corners(eng.corners(step.method))
         z = clicker.choose(t.target_id, t.style, t.tolerance)
-        shown = self._think("click")
+        shown = self._think("click", eng)
         res = eng.click(z, action_key=f"{eng.participant_code}:{step.id}:c{t.real_attempts}", shown_at=shown)
         clicker.observe(z, res.outcomes)
         self._ended(step, res.target_status, t.real_attempts + 1)
@@ -94,7 +93,7 @@ class SimulatedParticipant:
         if user is None:
             user = self._sliders[step.method] = SliderUser(self.params, self._rng_slider, self._robot_axes(eng))
         preview, v = user.act(t.target_id, t.task, t.style[0], t.tolerance[0], t.preview_allowed, t.previews)
-        shown = self._think("preview" if preview else "execute")
+        shown = self._think("preview" if preview else "execute", eng)
         key = f"{eng.participant_code}:{step.id}:{'p' if preview else 'x'}{t.previews if preview else t.real_attempts}"
         res = eng.slider(v, t.task, preview, action_key=key, shown_at=shown)
         if res.outcomes:  # a refused motion (e.g. outside the joint limits) has no outcome to learn from
@@ -107,7 +106,7 @@ class SimulatedParticipant:
             self._responder = AprelResponder(self.params.rationality, self._rng_query, self._driving_axes(eng))
         q = eng.next_query()
         choice = self._responder.answer(q.style_a, q.style_b, t.style)
-        shown = self._think("query")
+        shown = self._think("query", eng)
         res = eng.answer_query(choice, action_key=f"{eng.participant_code}:{step.id}:q{t.real_attempts}", shown_at=shown)
         self._ended(step, res.target_status, t.real_attempts + 1)
 
@@ -119,7 +118,7 @@ class SimulatedParticipant:
         reverse = {i: it.reverse for i, it in eng.instrument.items.items()}
         answers = self.survey.answers(step.method, step.items, reverse)
         opens = {qid: f"(simulated) reached {sum(log.successes)} of {len(log.successes)} targets" for qid, _ in step.open_questions[:1]}
-        self._think("questionnaire")
+        self._think("questionnaire", eng)
         eng.submit_questionnaire(step.method, answers, opens)
 
     # ------------------------------------------------------------------ the session
@@ -136,10 +135,10 @@ class SimulatedParticipant:
 
     def _act(self, eng: SessionEngine, step: Step) -> None:
         if step.kind == "consent":
-            self._think("page")
+            self._think("page", eng)
             eng.accept_consent()
         elif step.kind == "instructions":
-            self._think("page")
+            self._think("page", eng)
             eng.finish_instructions()
         elif step.kind == "target":
             if step.target.block_kind == "practice":
@@ -152,7 +151,7 @@ class SimulatedParticipant:
         elif step.kind == "questionnaire":
             self._questionnaire(eng, step)
         elif step.kind == "final":
-            self._think("page")
+            self._think("page", eng)
             choice = self.survey.preferred(step.choices) if eng.protocol.final.preferred else None
             eng.submit_final(choice, comments="(simulated participant)")
         else:

@@ -14,17 +14,26 @@ database holding a real (non-simulated) participant unless `allow_live=True`.
 
 from __future__ import annotations
 
+import datetime as dt
+import multiprocessing
 import time
 import zlib
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Optional
 
 import numpy as np
 
+from db import repository as repo
+from db.session import default_url, init_db, make_engine, parse_url
+from study import models
+from study.engine import ResourcesFor, SessionEngine
+from study.protocols import load_protocol
 from study.simulated.params import ParticipantParams
+from study.simulated.participant import SimulatedParticipant
 
-ResourcesFor = Callable[[Any, str], Any]  # (protocol, participant code) -> engine resources
+Clock = Callable[[], dt.datetime]
 Progress = Callable[[int, int, str], None]  # (participants done, total, message)
 ROBOT_TRAINING_SEEDS = (0, 1, 2)  # robot models are retrained with the next seed if one fails
 
@@ -58,8 +67,6 @@ def participant_code(protocol: str, seed: int, i: int) -> str:
 
 def _identity(url: str) -> str:
     """A comparable form of a database URL (SQLite: the resolved file path)."""
-    from db.session import parse_url
-
     u = parse_url(url)
     if u.drivername.startswith("sqlite"):
         return "sqlite:" + (str(Path(u.database).resolve()) if u.database and u.database != ":memory:" else ":memory:")
@@ -68,8 +75,6 @@ def _identity(url: str) -> str:
 
 def check_not_live(url: str, allow_live: bool) -> None:
     """PilotError if `url` is the live study database (env PECAN_STUDY_DB_URL or the default)."""
-    from db.session import default_url
-
     try:
         same = _identity(url) == _identity(default_url())
     except ValueError as exc:
@@ -81,11 +86,8 @@ def check_not_live(url: str, allow_live: bool) -> None:
         )
 
 
-def _prepare_db(url: str, protocol: Any, allow_live: bool, fresh: bool) -> Any:
+def _prepare_db(url: str, protocol: Any, allow_live: bool, fresh: bool, now: dt.datetime) -> Any:
     """Create/upgrade the database; refuse one with real participants or this study's sessions."""
-    from db import repository as repo
-    from db.session import init_db, parse_url
-
     check_not_live(url, allow_live)
     u = parse_url(url)
     if u.drivername.startswith("sqlite") and u.database and u.database != ":memory:":
@@ -105,14 +107,11 @@ def _prepare_db(url: str, protocol: Any, allow_live: bool, fresh: bool) -> Any:
             f"{url} already holds {n} session(s) of study {protocol.id!r}; use --fresh to start the "
             "pilot file over, or another --db"
         )
-    repo.ensure_study(engine, protocol.id, protocol.title, list(protocol.conditions))
+    repo.ensure_study(engine, protocol.id, protocol.title, list(protocol.conditions), now=now)
     return engine
 
 
 def _refuse_real(url_or_engine: Any, allow_live: bool) -> None:
-    from db import repository as repo
-    from db.session import init_db
-
     engine = init_db(url_or_engine) if isinstance(url_or_engine, str) else url_or_engine
     real = [s.participant.code for s in repo.list_sessions(engine) if not s.simulated]
     if real and not allow_live:
@@ -123,38 +122,31 @@ def _refuse_real(url_or_engine: Any, allow_live: bool) -> None:
 
 
 def default_resources(protocol: Any, code: str) -> Any:
-    """The real resources, as the app loads them (`study.models_store`); robot models of `code` are
-    trained first if missing (retrying with the next training seed when one fails)."""
-    import os
-
-    from study import models_store
-
-    fake = os.environ.get("PECAN_STUDY_FAKE_MODELS") == "1"  # models_store then serves its fakes
-    if protocol.domain == "robot" and not fake and not models_store.robot_models_ready(code):
+    """The real resources, as the app loads them (`study.models.load_resources`); robot models of
+    `code` are trained first if missing (retrying with the next training seed when one fails)."""
+    if protocol.domain == "robot" and not models.robot_models_ready(code):
         problems = []
         for s in ROBOT_TRAINING_SEEDS:
             try:
-                models_store.prepare_robot_models(code, seed=s)
+                models.prepare_robot_models(code, seed=s)
                 break
             except ValueError as exc:
                 problems.append(f"seed {s}: {exc}")
         else:
             raise RuntimeError(f"robot models of {code} could not be trained: {'; '.join(problems)}")
-    return models_store.load_resources(protocol, code)
+    return models.load_resources(protocol, code)
 
 
 def _session(db: Any, protocol_id: str, code: str, token: str, seed: np.random.SeedSequence,
-             params: ParticipantParams, load: Optional[ResourcesFor]) -> tuple[str, dict[str, Any], Optional[str]]:
+             params: ParticipantParams, load: Optional[ResourcesFor],
+             clock: Optional[Clock] = None) -> tuple[str, dict[str, Any], Optional[str]]:
     """Run one registered participant's session to the end: (code, its summary, failure or None).
     `db` is an engine or a URL (a worker process opens its own engine)."""
-    from study.engine import SessionEngine
-    from study.protocols import load_protocol
-    from study.simulated.participant import SimulatedParticipant
-
     person = SimulatedParticipant(params, seed)
     try:
         protocol = load_protocol(protocol_id)
-        eng = SessionEngine.open(db, token, resources=(load or default_resources)(protocol, code))
+        kw = {} if clock is None else {"clock": clock}
+        eng = SessionEngine.open(db, token, resources=(load or default_resources)(protocol, code), **kw)
         person.run(eng)
         return code, person.summary(), None
     except Exception as exc:  # one broken session must not lose the others; the caller logs it
@@ -163,8 +155,6 @@ def _session(db: Any, protocol_id: str, code: str, token: str, seed: np.random.S
 
 def _session_job(args: tuple) -> tuple[str, dict[str, Any], Optional[str]]:
     """`_session` in a worker process (its own database engine, default resources)."""
-    from db.session import make_engine
-
     url, *rest = args
     engine = make_engine(url)
     try:
@@ -185,6 +175,7 @@ def run_pilot(
     fresh: bool = False,
     workers: int = 1,
     progress: Optional[Progress] = None,
+    clock: Optional[Clock] = None,
 ) -> PilotResult:
     """Register `participants` simulated participants of `protocol_id` (in order, so the database
     layer counterbalances them), then run each session to the end through the session engine.
@@ -192,10 +183,9 @@ def run_pilot(
     `workers` > 1 runs sessions in that many processes (spawned; default resources only, each
     process loads the cached models). A participant whose session fails is withdrawn (kept,
     excluded from analysis) with an error event, and listed in `PilotResult.failures`.
+    `clock` (one process only): the sessions' clock, e.g. a fake one for exact timestamps; default
+    the real UTC time. Registration and the pilot's own events are stamped with it too.
     """
-    from db import repository as repo
-    from study.protocols import load_protocol
-
     try:
         protocol = load_protocol(protocol_id)
     except ValueError as exc:
@@ -203,11 +193,12 @@ def run_pilot(
     for name, value, low in (("number of participants", participants, 1), ("seed", seed, 0), ("number of workers", workers, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise PilotError(f"the {name} must be an integer >= {low}, got {value!r}")
-    if workers > 1 and resources is not None:
-        raise PilotError("injected resources run in one process; use workers=1")
+    if workers > 1 and (resources is not None or clock is not None):
+        raise PilotError("injected resources or clocks run in one process; use workers=1")
     params = params or ParticipantParams()
     url = db_url or pilot_db_url(protocol.id, seed)
-    engine = _prepare_db(url, protocol, allow_live, fresh)
+    now = clock or (lambda: dt.datetime.now(dt.timezone.utc))
+    engine = _prepare_db(url, protocol, allow_live, fresh, now())
     result = PilotResult(protocol.id, url, seed, [], 0.0)
     t0 = time.perf_counter()
     try:
@@ -215,17 +206,17 @@ def run_pilot(
         for i, child in enumerate(np.random.SeedSequence([seed, zlib.crc32(protocol.id.encode())]).spawn(participants)):
             code = participant_code(protocol.id, seed, i)
             db_seed = int(child.generate_state(1)[0] & 0x7FFFFFFF)
-            reg = repo.register_participant(engine, code, protocol.id, seed=db_seed, simulated=True)
+            reg = repo.register_participant(engine, code, protocol.id, seed=db_seed, simulated=True, now=now())
             result.codes.append(code)
             result.participants[code] = {"condition_order": list(reg.condition_order)}
             jobs.append((reg, child.spawn(1)[0]))
-        for done, (code, summary, failure) in enumerate(_run_all(engine, url, protocol, jobs, params, resources, workers), 1):
+        for done, (code, summary, failure) in enumerate(_run_all(engine, url, protocol, jobs, params, resources, workers, clock), 1):
             result.participants[code].update(summary)
             if failure is not None:
                 result.failures[code] = failure
                 sid = next(reg.session_id for reg, _ in jobs if reg.code == code)
-                repo.log_event(engine, "error", f"pilot: {failure}", session_id=sid, payload={"reason": "pilot"})
-                repo.withdraw_participant(engine, code)
+                repo.log_event(engine, "error", f"pilot: {failure}", session_id=sid, payload={"reason": "pilot"}, now=now())
+                repo.withdraw_participant(engine, code, now=now())
             if progress is not None:
                 progress(done, participants, code)
     finally:
@@ -235,15 +226,12 @@ def run_pilot(
 
 
 def _run_all(engine: Any, url: str, protocol: Any, jobs: list, params: ParticipantParams,
-             resources: Optional[ResourcesFor], workers: int):
+             resources: Optional[ResourcesFor], workers: int, clock: Optional[Clock] = None):
     """Yield (code, summary, failure) per session: in order in this process, or as workers finish."""
     if workers == 1:
         for reg, seq in jobs:
-            yield _session(engine, protocol.id, reg.code, reg.token, seq, params, resources)
+            yield _session(engine, protocol.id, reg.code, reg.token, seq, params, resources, clock)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
     if protocol.domain != "robot":
         default_resources(protocol, jobs[0][0].code)  # train/cache the shared driving model once, first
     ctx = multiprocessing.get_context("spawn")

@@ -32,7 +32,7 @@ def reachable_fraction(resources, protocol, grid: int = 33, n_targets: int = 400
             styles.append(row)
     s = np.asarray(styles, dtype=np.float64)  # (clicks, tasks, 2)
     rng = np.random.default_rng(seed)
-    ranges = [tuple(resources.speed_range), tuple(resources.gap_range)]
+    ranges = resources.style_ranges(None)
     sp = protocol.sampling
     targets = np.array([sample_style(rng, ranges, sp.margin, resources.demo_styles, sp.min_distance_from_demos)
                         for _ in range(n_targets)])
@@ -43,11 +43,11 @@ def reachable_fraction(resources, protocol, grid: int = 33, n_targets: int = 400
 
 
 if __name__ == "__main__":
-    from study import models_store
+    from study import models
     from study.protocols import load_protocol
 
     proto = load_protocol(sys.argv[1] if len(sys.argv) > 1 else "followup")
     g = int(sys.argv[2]) if len(sys.argv) > 2 else 33
     n = int(sys.argv[3]) if len(sys.argv) > 3 else 400
-    frac = reachable_fraction(models_store.load_resources(proto, "reachability"), proto, g, n)
+    frac = reachable_fraction(models.load_resources(proto, "reachability"), proto, g, n)
     print(f"{proto.id}: {frac:.1%} of {n} sampled targets are reachable in every task on a {g}x{g} grid")

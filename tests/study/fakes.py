@@ -1,4 +1,8 @@
-"""Small, fast stand-ins for the trained models and simulators (tests, demos, dry runs).
+"""Small, fast stand-ins for the trained models and simulators (tests and app dry runs only).
+
+Tests import this module as `study_fakes` (registered by tests/study/conftest.py). The app loads
+it for a dry run through its resources switch:
+`PECAN_STUDY_RESOURCES=tests/study/fakes.py:app_resources` (see `study.app.dev`).
 
 The fake driving model decodes z linearly into a style — speed = 70 + 30·z₁ km/h, gap =
 20 + 10·z₂ ft (intersection: +3 km/h, a slightly inconsistent task) — written into the first state
@@ -13,10 +17,11 @@ from typing import Optional
 
 import numpy as np
 
+from study.domain import DOMAINS
 from study.engine.resources import DrivingResources, LoadedModel, RobotResources
 
-DRIVING_TASKS = ("highway", "intersection")
-ROBOT_TASKS = ("handover_plate", "place_cup", "pour_coffee")
+DRIVING_TASKS = DOMAINS["driving"].task_ids
+ROBOT_TASKS = DOMAINS["robot"].task_ids
 T_STEPS = 6
 
 
@@ -140,3 +145,9 @@ def fake_robot_resources() -> RobotResources:
         demo_styles={t: np.array([5.0, 35.0]) for t in ROBOT_TASKS},
         render=fake_gif,
     )
+
+
+def app_resources(protocol, code: str):
+    """The app's dry-run loader (`PECAN_STUDY_RESOURCES=tests/study/fakes.py:app_resources`):
+    robot fakes, or driving fakes on an 8 × 6 grid (fast query selection)."""
+    return fake_robot_resources() if protocol.domain == "robot" else fake_driving_resources(grid=(8, 6))

@@ -1,0 +1,39 @@
+"""The per-process cache of loaded resources: one copy of each model set, shared by sessions.
+
+Keys: ("robot", participant code) or ("driving", APReL feature map); every driving and follow-up
+participant shares the driving model. Guarded by a lock (Streamlit serves sessions in threads).
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+from study.engine.resources import Resources
+from study.models.loading import load_driving_resources, load_robot_resources
+
+_CACHE: dict[tuple[str, str], Resources] = {}
+_LOCK = threading.Lock()
+
+
+def load_resources(protocol: Any, code: str) -> Resources:
+    """The engine's resources for `protocol` (a study.protocols.Protocol) and participant `code`,
+    cached per process (driving: shared by every participant). A `study.engine.ResourcesFor`."""
+    features = protocol.aprel.features if getattr(protocol, "aprel", None) else "linear"
+    key = ("robot", code) if protocol.domain == "robot" else ("driving", features)
+    with _LOCK:
+        if key not in _CACHE:
+            _CACHE[key] = load_robot_resources(code) if protocol.domain == "robot" else load_driving_resources(features)
+        return _CACHE[key]
+
+
+def forget_robot(code: str) -> None:
+    """Drop participant `code`'s robot resources (after their models were retrained)."""
+    with _LOCK:
+        _CACHE.pop(("robot", code), None)
+
+
+def clear_cache() -> None:
+    """Forget loaded resources (after retraining, or in tests)."""
+    with _LOCK:
+        _CACHE.clear()

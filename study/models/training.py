@@ -1,0 +1,145 @@
+"""Train and cache the study's models.
+
+- Driving (studies `driving` and `followup`): one PECAN model, trained once on the user-study
+  training set (24 demos: `select_training_set(ds, seed=0, n_random_per_task=8)`) and cached in
+  `<models dir>/driving_pecan.pt` with a JSON sidecar (training indices, labels, latent-task map,
+  full config).
+- Robot (study `robot`): per participant, PECAN and SeGMA trained on `build_robot_dataset(code)`
+  (3 tasks, style_dim 1), cached in `<models dir>/robot/<code>/` with `meta.json`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+from pecan import train_pecan
+from pecan.baselines.segma import SegmaConfig, train_segma
+from study.datasets.driving import load_or_build_driving_dataset, select_training_set
+from study.datasets.robot import build_robot_dataset
+from study.models.config import (
+    DRIVING_SEED,
+    DRIVING_STUDY_CONFIG,
+    N_RANDOM_PER_TASK,
+    driving_study_config,
+    robot_study_config,
+)
+from study.models.latent_box import latent_box
+from study.models.paths import driving_model_path, robot_model_dir, sidecar
+from study.models.task_map import decoder_task_index, task_index_from
+
+Progress = Callable[[float, str], None]
+
+
+def _report(progress: Optional[Progress], lo: float, hi: float, message: str) -> Callable[[int, int, float], None]:
+    """Adapt a trainer's progress(step, total, loss) to progress(fraction, message) in [lo, hi]."""
+
+    def cb(step: int, total: int, loss: float) -> None:
+        if progress is not None:
+            progress(lo + (hi - lo) * min(1.0, step / max(total, 1)), f"{message} (loss {loss:.4f})")
+
+    return cb
+
+
+def cached_driving_model_is_current(path: Path) -> bool:
+    """Whether `path` and its sidecar exist and were trained with today's full driving study config
+    (DRIVING_STUDY_CONFIG over today's library defaults): a model cached under other settings, or
+    before a library default changed, is retrained rather than silently reused."""
+    if not (path.is_file() and sidecar(path).is_file()):
+        return False
+    try:
+        meta = json.loads(sidecar(path).read_text())
+        stored = meta["config"]
+        return stored == driving_study_config(int(stored["n_tasks"])).to_dict()
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
+def ensure_driving_model(progress: Optional[Progress] = None, force: bool = False) -> Path:
+    """Train and cache the driving PECAN model unless a valid cached one exists; returns its path."""
+    path = driving_model_path()
+    if not force and cached_driving_model_is_current(path):
+        return path
+    if progress:
+        progress(0.0, "loading the driving data set")
+    ds = load_or_build_driving_dataset()
+    sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
+    trajs = np.asarray(ds.states)[sel.indices]
+    cfg = driving_study_config(len(ds.tasks))
+    model = train_pecan(trajs, sel.labels, cfg, seed=DRIVING_SEED,
+                        progress=_report(progress, 0.05, 0.95, "training PECAN on 24 driving demos"))
+    task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.pt")
+    model.save(tmp)
+    os.replace(tmp, path)
+    sidecar(path).write_text(json.dumps({
+        "training_indices": [int(i) for i in sel.indices], "labels": [int(x) for x in sel.labels],
+        "task_index": task_index, "seed": DRIVING_SEED, "config_overrides": DRIVING_STUDY_CONFIG,
+        "config": cfg.to_dict(),
+    }, indent=1))
+    if progress:
+        progress(1.0, "driving model ready")
+    return path
+
+
+def _train_separating(train: Callable[[int], Any], trajs: np.ndarray, task_ids: np.ndarray, tasks: tuple[str, ...],
+                      seed: int, tries: int) -> tuple[Any, dict[str, int], int, float]:
+    """Train with seeds seed, seed+1, … until the task encoder separates the tasks; if none does in
+    `tries` seeds, keep the model whose decoder-based task map reconstructs the demos best.
+
+    Returns (model, task map, seed used, reconstruction MSE of the map).
+    """
+    best = None
+    for s in range(seed, seed + tries):
+        model = train(s)
+        index, err = decoder_task_index(model, trajs, task_ids, tasks)
+        try:
+            task_index_from(model, trajs, task_ids, tasks)
+            return model, index, s, err
+        except ValueError:
+            if best is None or err < best[3]:
+                best = (model, index, s, err)
+    return best
+
+
+def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0, tries: int = 4) -> dict[str, Path]:
+    """Train participant `code`'s PECAN and SeGMA on the shared demos + their Pour Coffee extremes.
+
+    A model whose task encoder merges two tasks is retrained with the next seed (up to `tries`);
+    the latent task behind each environment task is the decoder-based one-to-one map. (Use
+    `study.models.prepare_robot_models`, which also drops the stale copy from the process cache.)
+    """
+    if progress:
+        progress(0.0, "building the demonstrations")
+    ds = build_robot_dataset(code)
+    trajs = np.asarray(ds.trajectories)
+    ids = np.asarray(ds.task_ids)
+    tasks = tuple(ds.tasks)
+    n = len(tasks)
+    trainers = {
+        "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels), robot_study_config(n), seed=s,
+                                        progress=_report(progress, 0.05, 0.5, f"training PECAN (seed {s})"))),
+        "segma": (lambda s: train_segma(trajs, ids, SegmaConfig(n_tasks=n, style_dim=1), seed=s,
+                                        progress=_report(progress, 0.5, 0.95, f"training SeGMA (seed {s})"))),
+    }
+    d = robot_model_dir(code)
+    d.mkdir(parents=True, exist_ok=True)
+    meta: dict[str, Any] = {"tasks": list(tasks), "styles_cm": [float(x) for x in ds.styles_cm],
+                            "task_ids": [int(x) for x in ids], "task_index": {}, "seeds": {}}
+    paths = {}
+    for name, train in trainers.items():
+        model, index, used, err = _train_separating(train, trajs, ids, tasks, seed, tries)
+        meta["task_index"][name], meta["seeds"][name] = index, used
+        meta.setdefault("reconstruction_mse", {})[name] = err
+        meta.setdefault("latent_box", {})[name] = latent_box(model, trajs, np.asarray(ds.labels))
+        paths[name] = d / f"{name}.pt"
+        model.save(paths[name])
+    (d / "meta.json").write_text(json.dumps(meta, indent=1))
+    if progress:
+        progress(1.0, "models ready")
+    return paths

@@ -1,0 +1,26 @@
+"""Shared test helpers of the study suite: the fakes module, importable as `study_fakes`.
+
+The tests are not a package (pytest runs with --import-mode=importlib), so tests/study/fakes.py is
+loaded by path here, before any test module of this folder is imported.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+FAKES_PATH = Path(__file__).with_name("fakes.py")
+
+
+def _load_fakes():
+    if "study_fakes" in sys.modules:
+        return sys.modules["study_fakes"]
+    spec = importlib.util.spec_from_file_location("study_fakes", FAKES_PATH)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["study_fakes"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+_load_fakes()
