@@ -266,3 +266,9 @@ def one_line(error: object) -> str:
 def describe_url(url: str | URL) -> str:
     """The URL with any password hidden, for messages."""
     return parse_url(url).render_as_string(hide_password=True)
+
+
+def as_engine(url_or_engine: str | URL | Engine) -> Engine:
+    """`url_or_engine` itself if it is an Engine, else `make_engine(url)` (callers outside `db`
+    need not import SQLAlchemy to accept both)."""
+    return url_or_engine if isinstance(url_or_engine, Engine) else make_engine(url_or_engine)

@@ -40,6 +40,54 @@ def test_imports_point_one_way(package: str) -> None:
     assert not offenders, "\n".join(offenders)
 
 
+def _imported_modules(path: Path) -> set[str]:
+    """Every module name a file imports (absolute imports, at any depth of the file)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+# the session engine plans from db values; storage, model loading and the app stay outside it
+ENGINE_FORBIDDEN = ("sqlalchemy", "db.models", "study.models", "study.app", "streamlit")
+
+
+def test_the_engine_runs_no_queries_and_loads_no_models() -> None:
+    offenders = []
+    for path in sorted((ROOT / "study" / "engine").rglob("*.py")):
+        bad = sorted(n for n in _imported_modules(path) if any(n == f or n.startswith(f + ".") for f in ENGINE_FORBIDDEN))
+        if bad:
+            offenders.append(f"{path.relative_to(ROOT)} imports {bad}")
+    assert not offenders, "\n".join(offenders)
+
+
+def test_the_layout_check_sees_a_forbidden_import(tmp_path: Path) -> None:
+    """The check above is not vacuous: it sees an import inside a function."""
+    probe = tmp_path / "probe.py"
+    probe.write_text("def f():\n    from sqlalchemy.orm import Session\n    import study.models.cache\n")
+    names = _imported_modules(probe)
+    assert "sqlalchemy.orm" in names and "study.models.cache" in names
+
+
+def test_private_names_are_not_imported_across_modules() -> None:
+    """A module's `_private` helpers stay inside it (e.g. robot_render used robot._spec)."""
+    offenders = []
+    for package in ("study", "db", "pecan", "aprel_baseline", "surveys", "analysis"):
+        for path in (ROOT / package).rglob("*.py"):
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+            for node in ast.walk(tree):
+                if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and node.module.startswith(package):
+                    private = [a.name for a in node.names if a.name.startswith("_") and not a.name.startswith("__")]
+                    if private:
+                        offenders.append(f"{path.relative_to(ROOT)}: from {node.module} import {private}")
+    assert not offenders, "\n".join(offenders)
+
+
 def test_cli_help_lists_commands() -> None:
     from typer.testing import CliRunner
 

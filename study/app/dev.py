@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import os
+import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,7 @@ def _import(spec: str) -> ResourcesFor:
         if mod_spec is None or not path.is_file():
             raise ValueError(f"{ENV}: no such file {path}")
         module = importlib.util.module_from_spec(mod_spec)
+        sys.modules[mod_spec.name] = module  # dataclasses look their module up while it loads
         mod_spec.loader.exec_module(module)
     else:
         module = importlib.import_module(where)

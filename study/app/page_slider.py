@@ -53,7 +53,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
                        "Preview (simulation)" if not last.is_real else "Executed on the robot", eng)
         if last.is_real:
             o, dim = last.outcomes[0], eng.domain.dims[0]
-            st.markdown(f"{dim.name.capitalize()}: **{dim.format(o.style[0])}** (target {dim.format(t.style[0])}) — "
+            st.markdown(f"Closest the robot came to you: **{dim.format(o.style[0])}** (target {dim.format(t.style[0])}) — "
                         + results.within_text(o.within))
     executed = [a for a in t.history if a.is_real]
     if executed:

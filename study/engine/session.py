@@ -21,11 +21,10 @@ from dataclasses import replace
 from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
-from sqlalchemy.engine import Engine
 
 import surveys
 from db import repository as repo
-from db.session import make_engine
+from db.session import as_engine
 from db.values import CONSENT_EVENT, INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
 from study.domain import StudyDomain
 from study.engine import planner
@@ -56,7 +55,7 @@ class SessionEngine:
 
     def __init__(
         self,
-        engine: Engine,
+        engine: Any,
         session_id: int,
         protocol: Protocol,
         *,
@@ -84,15 +83,16 @@ class SessionEngine:
     @classmethod
     def open(
         cls,
-        db: str | Engine,
+        db: Any,
         token: str,
         *,
         resources: Union[Resources, ResourcesFor, None] = None,
         clock: Clock = utcnow,
         instrument: Any = None,
     ) -> "SessionEngine":
-        """The session of participant `token`; EngineError (and an event) if the token is unusable."""
-        engine = db if isinstance(db, Engine) else make_engine(db)
+        """The session of participant `token` in `db` (a database URL or a SQLAlchemy Engine);
+        EngineError (and an event) if the token is unusable."""
+        engine = as_engine(db)
         sid = repo.session_id_for_token(engine, token)
         if sid is None:
             shown = token[:6] + "…" if isinstance(token, str) and token else repr(token)

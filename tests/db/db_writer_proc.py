@@ -12,7 +12,9 @@ import sys
 import time
 from pathlib import Path
 
-from db.repository import OutcomeIn, record_attempt
+from db.models import utcnow
+from db.repository import record_attempt
+from db.values import Attempt, Outcome
 from db.session import make_engine
 
 
@@ -24,12 +26,12 @@ def main() -> None:
         time.sleep(0.005)
     counter = itertools.count() if n == 0 else range(n)
     for i in counter:
-        rec = record_attempt(
-            engine, target_id, "click", True, latent=(i / 1000.0, -0.5),
-            outcomes=[OutcomeIn("highway", 70.0, 20.0, 1.0, None, True)],
+        rec = record_attempt(engine, target_id, Attempt(
+            kind="click", is_real=True, latent=(i / 1000.0, -0.5),
+            outcomes=(Outcome(task="highway", style=(70.0, 20.0), error=1.0, within=True),),
             action_key=f"{worker}-{i}", decision_time_ms=float(i),
-        )
-        print(rec.attempt_id, flush=True)
+        ), now=utcnow())
+        print(rec.attempt.id, flush=True)
 
 
 if __name__ == "__main__":

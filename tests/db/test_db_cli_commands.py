@@ -11,6 +11,8 @@ import typer
 from typer.testing import CliRunner
 
 from db import repository as repo
+from db.models import utcnow
+from db.values import NewTarget
 from db.export import load_csv_export, read_tables
 from db.repository import list_sessions
 from db.session import init_db
@@ -177,8 +179,9 @@ def test_answers_for_unknown_participant_or_method(cli, sqlite_url: str) -> None
 def _target(url: str) -> int:
     engine = init_db(url)
     sid = list_sessions(engine)[0].id
-    block = repo.start_block(engine, sid, "pecan", 0, "test")
-    tid = repo.add_target(engine, block, 0, None, 70.0, 20.0, 15.0, 5.0, None, False)
+    block = repo.start_block(engine, sid, "pecan", 0, "test", now=utcnow())
+    tid = repo.add_target(engine, block, NewTarget(index=0, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0),
+                                                   limit=None, preview_allowed=False), now=utcnow())
     engine.dispose()
     return tid
 
@@ -186,23 +189,28 @@ def _target(url: str) -> int:
 def test_add_attempt_numbers_after_the_others(cli, db_url: str) -> None:
     _enrolled(cli, db_url)
     tid = _target(db_url)
-    for expected in (1, 2):
-        code, out, err = run(cli, "db", "add-attempt", str(tid), "--kind", "click",
-                             "--latent", "0.25,-0.5", "--success", "--url", db_url)
-        assert code == 0 and f"recorded attempt {expected} on target {tid}" in out, err
+    code, out, err = run(cli, "db", "add-attempt", str(tid), "--kind", "click",
+                         "--latent", "0.25,-0.5", "--failure", "--url", db_url)
+    assert code == 0 and f"recorded attempt 1 on target {tid}" in out, err
     code, out, err = run(cli, "db", "add-attempt", str(tid), "--kind", "query", "--query", "3,140",
                          "--choice", "1", "--url", db_url)
-    assert code == 0, err
-    attempts = read_tables(db_url)["attempts"]
+    assert code == 0 and f"recorded attempt 2 on target {tid}" in out, err
+    # a successful attempt ends its target (the target-ending rule of db applies to hand entries too)
+    code, out, err = run(cli, "db", "add-attempt", str(tid), "--kind", "click",
+                         "--latent", "0.5,0.5", "--success", "--url", db_url)
+    assert code == 0 and f"recorded attempt 3 on target {tid}" in out, err
+    tables = read_tables(db_url)
+    attempts = tables["attempts"]
     assert list(attempts["number"]) == [1, 2, 3] and attempts["latent_2"].iloc[0] == -0.5
-    assert (attempts["query_a"].iloc[2], attempts["query_b"].iloc[2]) == (3, 140)
+    assert (attempts["query_a"].iloc[1], attempts["query_b"].iloc[1]) == (3, 140)
+    assert tables["targets"]["status"].iloc[0] == "succeeded"
 
 
 def test_attempt_on_finished_or_unknown_target_fails(cli, db_url: str) -> None:
     _enrolled(cli, db_url)
     tid = _target(db_url)
     engine = init_db(db_url)
-    repo.finish_target(engine, tid, "succeeded")
+    repo.finish_target(engine, tid, "succeeded", now=utcnow())
     engine.dispose()
     args = ["--kind", "click", "--latent", "0.1,0.1", "--url", db_url]
     _one_line_error(*run(cli, "db", "add-attempt", str(tid), *args),

@@ -14,17 +14,20 @@ import pytest
 from sqlalchemy import select
 
 from db import repository as repo
-from db.models import Attempt, AttemptOutcome
+from db.models import Attempt as AttemptRow
+from db.models import AttemptOutcome, utcnow
+from db.values import Attempt, NewTarget
 from db.session import init_db, session_scope
 
 WRITER = Path(__file__).with_name("db_writer_proc.py")
 
 
 def _target(engine) -> int:
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"])
-    sid = repo.register_participant(engine, "C01", "driving").session_id
-    block = repo.start_block(engine, sid, "pecan", 0, "test")
-    return repo.add_target(engine, block, 0, None, 70.0, 20.0, 15.0, 5.0, None, False)
+    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
+    sid = repo.register_participant(engine, "C01", "driving", now=utcnow()).session_id
+    block = repo.start_block(engine, sid, "pecan", 0, "test", now=utcnow())
+    return repo.add_target(engine, block, NewTarget(index=0, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0),
+                                                    limit=None, preview_allowed=False), now=utcnow())
 
 
 def _spawn(url: str, target_id: int, n: int, worker: str, go: Path | None = None) -> subprocess.Popen:
@@ -53,9 +56,9 @@ def test_rows_acknowledged_before_sigkill_survive(db_url: str) -> None:
     engine.dispose()
     engine = init_db(db_url)  # a fresh connection, as after a restart
     with session_scope(engine, read_only=True) as s:
-        stored = set(s.scalars(select(Attempt.id)))
+        stored = set(s.scalars(select(AttemptRow.id)))
         outcome_ids = set(s.scalars(select(AttemptOutcome.attempt_id)))
-        numbers = sorted(s.scalars(select(Attempt.number)))
+        numbers = sorted(s.scalars(select(AttemptRow.number)))
         if engine.dialect.name == "sqlite":
             assert s.execute(select(1).where(False)).all() == []
             assert s.connection().exec_driver_sql("PRAGMA integrity_check").scalar() == "ok"
@@ -63,7 +66,8 @@ def test_rows_acknowledged_before_sigkill_survive(db_url: str) -> None:
     assert set(acknowledged) <= outcome_ids  # an attempt and its outcomes commit together
     assert numbers == list(range(1, len(numbers) + 1))
     # the target is still usable after the crash
-    assert repo.record_attempt(engine, target_id, "click", True, latent=(0.0, 0.0)).number == len(numbers) + 1
+    click = Attempt(kind="click", is_real=True, latent=(0.0, 0.0))
+    assert repo.record_attempt(engine, target_id, click, now=utcnow()).attempt.number == len(numbers) + 1
     engine.dispose()
 
 
@@ -79,7 +83,7 @@ def _concurrent_writers(url: str, tmp_path: Path, n_proc: int, n_each: int) -> N
         assert err == "", err  # no error (and no warning) surfaced
         assert len(out.split()) == n_each
     with session_scope(engine, read_only=True) as s:
-        rows = s.execute(select(Attempt.number, Attempt.action_key)).all()
+        rows = s.execute(select(AttemptRow.number, AttemptRow.action_key)).all()
         n_outcomes = len(s.scalars(select(AttemptOutcome.id)).all())
     engine.dispose()
     total = n_proc * n_each
@@ -102,9 +106,9 @@ def test_concurrent_registrations_stay_balanced(engine) -> None:
     """Stations enrolling at the same moment get distinct enrollment ranks and balanced orders."""
     from concurrent.futures import ThreadPoolExecutor
 
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"])
+    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
     with ThreadPoolExecutor(max_workers=6) as pool:
-        regs = list(pool.map(lambda i: repo.register_participant(engine, f"S{i:02d}", "driving"),
+        regs = list(pool.map(lambda i: repo.register_participant(engine, f"S{i:02d}", "driving", now=utcnow()),
                              range(24)))
     assert sorted(r.enrollment_index for r in regs) == list(range(24))
     assert sum(r.order_index for r in regs) == 12

@@ -12,33 +12,36 @@ from db import repository as repo
 from db.dictionary import DESCRIPTIONS, NOT_EXPORTED
 from db.export import DICTIONARY_FILE, data_dictionary, export_csv, load_csv_export, read_tables
 from db.models import Base
-from db.repository import OutcomeIn
+from db.values import Attempt, NewTarget, Outcome
+
+NOW = dt.datetime(2026, 3, 1, 9, 30, tzinfo=dt.timezone.utc)
 
 
 def _fill(engine) -> None:
     """A small study with every kind of row, including NULLs, JSON, unicode and commas."""
-    repo.ensure_study(engine, "driving", "Study 2: driving, PECAN vs APReL", ["pecan", "aprel"])
-    reg = repo.register_participant(engine, "P01", "driving")
-    repo.register_participant(engine, "P02", "driving", simulated=True)
-    repo.withdraw_participant(engine, "P02")
-    block = repo.start_block(engine, reg.session_id, "pecan", 0, "test")
-    tid = repo.add_target(engine, block, 0, None, 72.5, 18.25, 15.0, 5.0, None, False)
+    repo.ensure_study(engine, "driving", "Study 2: driving, PECAN vs APReL", ["pecan", "aprel"], now=NOW)
+    reg = repo.register_participant(engine, "P01", "driving", now=NOW)
+    repo.register_participant(engine, "P02", "driving", simulated=True, now=NOW)
+    repo.withdraw_participant(engine, "P02", now=NOW)
+    block = repo.start_block(engine, reg.session_id, "pecan", 0, "test", now=NOW)
+    tid = repo.add_target(engine, block, NewTarget(index=0, task=None, style=(72.5, 18.25), tolerance=(15.0, 5.0),
+                                                   limit=None, preview_allowed=False), now=NOW)
     shown = dt.datetime(2026, 3, 1, 9, 30, 15, 123456, tzinfo=dt.timezone.utc)
-    repo.record_attempt(
-        engine, tid, "click", True, latent=(0.123456789, -0.987654321),
-        outcomes=[OutcomeIn("highway", 70.1, 19.9, 2.64, None, True),
-                  OutcomeIn("intersection", 68.0, 21.0, 5.2, None, False)],
+    repo.record_attempt(engine, tid, Attempt(
+        kind="click", is_real=True, latent=(0.123456789, -0.987654321),
+        outcomes=(Outcome(task="highway", style=(70.1, 19.9), error=2.64, within=True),
+                  Outcome(task="intersection", style=(68.0, 21.0), error=5.2, within=False)),
         style_error=3.92, success=False, shown_at=shown, decision_time_ms=1532.25,
         action_key="a-1", details={"note": "first, \"quoted\"", "values": [1, 2.5]},
-    )
-    repo.record_attempt(engine, tid, "click", True, latent=(0.5, 0.5), success=True)
-    repo.finish_target(engine, tid, "succeeded")
-    repo.finish_block(engine, block)
+    ), now=dt.datetime(2026, 3, 1, 9, 30, 16, 655706, tzinfo=dt.timezone.utc))
+    repo.record_attempt(engine, tid, Attempt(kind="click", is_real=True, latent=(0.5, 0.5), success=True), now=NOW)
+    repo.finish_target(engine, tid, "succeeded", now=NOW)
+    repo.finish_block(engine, block, now=NOW)
     repo.save_questionnaire(engine, reg.session_id, "pecan", {"easy_1": 6, "easy_2": 2},
-                            {"easy_1": "easy", "easy_2": None})
+                            {"easy_1": "easy", "easy_2": None}, now=NOW)
     repo.save_open_answer(engine, reg.session_id, "pecan", "comments",
-                          "Smooth, but the corner at (1, -1) felt odd — très bien\nline two")
-    repo.log_event(engine, "page_shown", "consent", reg.session_id, {"page": "consent"})
+                          "Smooth, but the corner at (1, -1) felt odd — très bien\nline two", now=NOW)
+    repo.log_event(engine, "page_shown", "consent", reg.session_id, {"page": "consent"}, now=NOW)
 
 
 def test_export_round_trip(engine, tmp_path) -> None:

@@ -1,4 +1,4 @@
-"""Repository behaviour on SQLite and PostgreSQL: registration, blocks, attempts, answers."""
+"""Repository behaviour on SQLite and PostgreSQL: registration, blocks, attempts, answers, state."""
 
 from __future__ import annotations
 
@@ -8,21 +8,41 @@ import pytest
 from sqlalchemy import func, select
 
 from db import repository as repo
-from db.models import Attempt, Participant, QuestionnaireAnswer, Session
-from db.repository import OutcomeIn
+from db.models import Attempt as AttemptRow
+from db.models import Participant, QuestionnaireAnswer, Session
 from db.session import session_scope
+from db.values import Attempt, NewTarget, Outcome, target_end_status
+
+T0 = dt.datetime(2026, 3, 1, 9, 0, tzinfo=dt.timezone.utc)
+
+
+def at(seconds: float) -> dt.datetime:
+    """A fixed instant `seconds` after T0 (every write gets an explicit now)."""
+    return T0 + dt.timedelta(seconds=seconds)
+
+
+def cup(limit=3, preview=True, index=0) -> NewTarget:
+    return NewTarget(index=index, task="place_cup", style=(30.0,), tolerance=(3.0,), limit=limit, preview_allowed=preview)
+
+
+def drive(index=0, limit=10) -> NewTarget:
+    return NewTarget(index=index, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0), limit=limit, preview_allowed=False)
+
+
+def slider(v: float, **kw) -> Attempt:
+    return Attempt(kind="slider", is_real=True, latent=(v, None), **kw)
 
 
 @pytest.fixture
 def session_id(engine) -> int:
-    repo.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"])
-    return repo.register_participant(engine, "R01", "robot").session_id
+    repo.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"], now=T0)
+    return repo.register_participant(engine, "R01", "robot", now=T0).session_id
 
 
 @pytest.fixture
 def target_id(engine, session_id: int) -> int:
-    block = repo.start_block(engine, session_id, "pecan", 0, "test")
-    return repo.add_target(engine, block, 0, "place_cup", 30.0, None, 3.0, None, 3, True)
+    block = repo.start_block(engine, session_id, "pecan", 0, "test", now=at(1))
+    return repo.add_target(engine, block, cup(), now=at(1))
 
 
 def _count(engine, model) -> int:
@@ -31,117 +51,192 @@ def _count(engine, model) -> int:
 
 
 def test_register_assigns_alternating_orders_and_tokens(engine) -> None:
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"])
-    regs = [repo.register_participant(engine, f"D{i:02d}", "driving") for i in range(4)]
+    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=T0)
+    regs = [repo.register_participant(engine, f"D{i:02d}", "driving", now=at(i)) for i in range(4)]
     assert [r.condition_order for r in regs] == [["pecan", "aprel"], ["aprel", "pecan"]] * 2
     assert [r.enrollment_index for r in regs] == [0, 1, 2, 3]
     assert len({r.token for r in regs}) == 4
     found = repo.get_session_by_token(engine, regs[2].token)
     assert found.participant.code == "D02" and found.study_id == "driving"
-    assert found.created_at.tzinfo is not None  # timestamps come back aware (UTC)
+    assert found.created_at == at(2)  # stamped with the caller's now, read back aware (UTC)
     assert repo.get_session_by_token(engine, "no-such-token") is None
+    assert repo.session_id_for_token(engine, regs[1].token) == regs[1].session_id
+    assert repo.session_id_for_token(engine, "") is None
+
+
+def test_every_write_needs_an_explicit_now(engine) -> None:
+    with pytest.raises(TypeError, match="now"):
+        repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"])
+    with pytest.raises(ValueError, match="now must be a datetime"):
+        repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now="09:00")
+    # a naive now is taken as UTC
+    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=dt.datetime(2026, 3, 1, 9))
+    reg = repo.register_participant(engine, "N01", "driving", now=at(5))
+    assert repo.get_session_by_token(engine, reg.token).created_at == at(5)
 
 
 def test_seed_is_derived_from_code_unless_given(engine) -> None:
-    a = repo.register_participant(engine, "S01", "driving", conditions=["pecan", "aprel"])
-    b = repo.register_participant(engine, "S02", "driving", seed=42)
+    a = repo.register_participant(engine, "S01", "driving", conditions=["pecan", "aprel"], now=T0)
+    b = repo.register_participant(engine, "S02", "driving", seed=42, now=T0)
     assert a.seed == repo.derive_seed("driving", "S01") and b.seed == 42
 
 
 def test_withdrawal_rebalances_next_enrollment(engine) -> None:
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"])
+    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=T0)
     for code in ("W1", "W2", "W3", "W4"):
-        repo.register_participant(engine, code, "driving")
-    repo.withdraw_participant(engine, "W1")
-    repo.withdraw_participant(engine, "W3")  # both on order 0
-    assert repo.register_participant(engine, "W5", "driving").order_index == 0
-    assert repo.register_participant(engine, "W6", "driving").order_index == 0
-    statuses = {s.participant.code: s.status for s in repo.list_sessions(engine, "driving")}
-    assert statuses["W1"] == "withdrawn" and statuses["W2"] == "registered"
+        repo.register_participant(engine, code, "driving", now=T0)
+    repo.withdraw_participant(engine, "W1", now=at(60))
+    repo.withdraw_participant(engine, "W3", now=at(60))  # both on order 0
+    assert repo.register_participant(engine, "W5", "driving", now=T0).order_index == 0
+    assert repo.register_participant(engine, "W6", "driving", now=T0).order_index == 0
+    sessions = {s.participant.code: s for s in repo.list_sessions(engine, "driving")}
+    assert sessions["W1"].status == "withdrawn" and sessions["W2"].status == "registered"
+    assert sessions["W1"].ended_at == at(60) and sessions["W1"].participant.withdrawn_at == at(60)
 
 
 def test_three_conditions_use_williams_rows(engine) -> None:
-    repo.ensure_study(engine, "three", "Three methods", ["a", "b", "c"])
-    orders = [repo.register_participant(engine, f"T{i}", "three").condition_order for i in range(6)]
+    repo.ensure_study(engine, "three", "Three methods", ["a", "b", "c"], now=T0)
+    orders = [repo.register_participant(engine, f"T{i}", "three", now=T0).condition_order for i in range(6)]
     assert len({tuple(o) for o in orders}) == 6  # 2n rows for odd n, each used once
 
 
 def test_duplicate_code_and_unknown_study_write_nothing(engine, session_id: int) -> None:
     with pytest.raises(ValueError, match="'R01' already exists"):
-        repo.register_participant(engine, "R01", "robot")
+        repo.register_participant(engine, "R01", "robot", now=T0)
     with pytest.raises(ValueError, match="unknown study 'nope'.*robot"):
-        repo.register_participant(engine, "R02", "nope")
+        repo.register_participant(engine, "R02", "nope", now=T0)
     with pytest.raises(ValueError, match="invalid participant code"):
-        repo.register_participant(engine, "jane doe@example.org", "robot")
+        repo.register_participant(engine, "jane doe@example.org", "robot", now=T0)
     assert _count(engine, Participant) == 1 and _count(engine, Session) == 1
 
 
 def test_changing_conditions_of_a_running_study_is_refused(engine, session_id: int) -> None:
     with pytest.raises(ValueError, match="refusing to change"):
-        repo.ensure_study(engine, "robot", "Study 1", ["segma", "pecan", "x"])
-    repo.ensure_study(engine, "robot", "Study 1 (renamed)", ["pecan", "segma"])
+        repo.ensure_study(engine, "robot", "Study 1", ["segma", "pecan", "x"], now=T0)
+    repo.ensure_study(engine, "robot", "Study 1 (renamed)", ["pecan", "segma"], now=T0)
 
 
 def test_blocks_and_targets_are_idempotent(engine, session_id: int) -> None:
-    b1 = repo.start_block(engine, session_id, "pecan", 0, "practice")
-    assert repo.start_block(engine, session_id, "pecan", 0, "practice") == b1
-    t1 = repo.add_target(engine, b1, 0, None, 70.0, 20.0, 15.0, 5.0, 10, False)
-    assert repo.add_target(engine, b1, 0, None, 70.0, 20.0, 15.0, 5.0, 10, False) == t1
-    assert [t.id for t in repo.list_targets(engine, b1)] == [t1]
+    b1 = repo.start_block(engine, session_id, "pecan", 0, "practice", now=at(1))
+    assert repo.start_block(engine, session_id, "pecan", 0, "practice", now=at(9)) == b1
+    t1 = repo.add_target(engine, b1, drive(), now=at(2))
+    assert repo.add_target(engine, b1, drive(), now=at(3)) == t1
+    ids = repo.add_targets(engine, b1, [drive(0), drive(1), drive(2)], now=at(4))
+    assert ids[0] == t1 and len(set(ids)) == 3
+    assert [t.id for t in repo.list_targets(engine, b1)] == ids
     with pytest.raises(ValueError, match="not a condition"):
-        repo.start_block(engine, session_id, "aprel", 1, "test")
+        repo.start_block(engine, session_id, "aprel", 1, "test", now=T0)
     with pytest.raises(ValueError, match="block kind"):
-        repo.start_block(engine, session_id, "pecan", 0, "warmup")
-    with pytest.raises(ValueError, match="tol_1 must be > 0"):
-        repo.add_target(engine, b1, 1, None, 70.0, 20.0, 0.0, 5.0, 10, False)
-    repo.finish_block(engine, b1, skipped=True)
-    assert repo.list_blocks(engine, session_id)[0].skipped is True
+        repo.start_block(engine, session_id, "pecan", 0, "warmup", now=T0)
+    bad = NewTarget(index=5, task=None, style=(70.0, 20.0), tolerance=(0.0, 5.0), limit=10, preview_allowed=False)
+    with pytest.raises(ValueError, match=r"tolerance\[0\] must be > 0"):
+        repo.add_target(engine, b1, bad, now=T0)
+    with pytest.raises(ValueError, match="1 or 2 values"):
+        repo.add_target(engine, b1, NewTarget(index=6, task=None, style=(1.0, 2.0, 3.0), tolerance=(1.0, 1.0, 1.0),
+                                              limit=None, preview_allowed=False), now=T0)
+    with pytest.raises(ValueError, match="indices repeat"):
+        repo.add_targets(engine, b1, [drive(7), drive(7)], now=T0)
+    repo.finish_block(engine, b1, skipped=True, now=at(30))
+    block = repo.list_blocks(engine, session_id)[0]
+    assert block.skipped is True and block.started_at == at(1) and block.ended_at == at(30)
 
 
-def test_attempts_are_numbered_and_capped(engine, target_id: int) -> None:
-    out = OutcomeIn("place_cup", 31.0, None, 1.0, 0.5, True)
-    preview = repo.record_attempt(engine, target_id, "preview", False, task="place_cup",
-                                  latent=(0.2, None), outcomes=[out])
-    recs = [repo.record_attempt(engine, target_id, "slider", True, latent=(0.1 * i, None),
-                                style_error=1.0, success=False) for i in range(3)]
-    assert preview.number == 1 and [r.number for r in recs] == [2, 3, 4]
+def test_attempts_are_numbered_capped_and_close_their_target(engine, target_id: int) -> None:
+    out = Outcome(task="place_cup", style=(31.0,), error=1.0, within=True, task_error=0.5)
+    preview = repo.record_attempt(engine, target_id, Attempt(kind="preview", is_real=False, task="place_cup",
+                                                             latent=(0.2, None), outcomes=(out,)), now=at(2))
+    recs = [repo.record_attempt(engine, target_id, slider(0.1 * i, style_error=1.0, success=False), now=at(3 + i))
+            for i in range(3)]
+    assert preview.attempt.number == 1 and [r.attempt.number for r in recs] == [2, 3, 4]
     assert [r.real_attempts for r in recs] == [1, 2, 3]
-    with pytest.raises(ValueError, match="used all 3 real attempts"):
-        repo.record_attempt(engine, target_id, "slider", True, latent=(0.5, None))
-    # previews are not capped
-    assert repo.record_attempt(engine, target_id, "preview", False, latent=(0.5, None)).number == 5
+    # the target-ending rule is applied in the write that met it
+    assert [r.target_status for r in recs] == ["open", "open", "exhausted"]
+    assert repo.get_target(engine, target_id).finished_at == at(5)
+    with pytest.raises(ValueError, match="already finished \\(exhausted\\)"):
+        repo.record_attempt(engine, target_id, slider(0.5), now=at(6))
     rows = repo.list_attempts(engine, target_id)
     assert rows[0].outcomes[0].achieved_style_1 == 31.0 and rows[0].outcomes[0].task_error == 0.5
+    assert rows[0].outcomes[0].achieved_style_2 is None
+    assert [r.acted_at for r in rows] == [at(2), at(3), at(4), at(5)]
+
+
+def test_success_closes_the_target_and_previews_are_not_capped(engine, session_id: int) -> None:
+    block = repo.start_block(engine, session_id, "pecan", 0, "test", now=T0)
+    tid = repo.add_target(engine, block, cup(limit=1), now=T0)
+    for i in range(3):
+        assert repo.record_attempt(engine, tid, Attempt(kind="preview", is_real=False, latent=(0.1,)), now=T0).target_status == "open"
+    rec = repo.record_attempt(engine, tid, slider(0.4, success=True), now=at(1))
+    assert rec.target_status == "succeeded" and rec.real_attempts == 1 and rec.attempt.number == 4
+    assert repo.get_target(engine, tid).status == "succeeded"
+
+
+def test_decision_time_is_now_minus_shown_at(engine, target_id: int) -> None:
+    shown = dt.datetime(2026, 3, 1, 11, 0, tzinfo=dt.timezone(dt.timedelta(hours=2)))  # = T0
+    rec = repo.record_attempt(engine, target_id, slider(0.3, shown_at=shown), now=at(2.5))
+    assert rec.attempt.decision_time_ms == 2500.0 and rec.attempt.shown_at == T0 and rec.attempt.acted_at == at(2.5)
+    given = repo.record_attempt(engine, target_id, slider(0.3, shown_at=shown, decision_time_ms=812.5), now=at(9))
+    assert given.attempt.decision_time_ms == 812.5  # given explicitly: kept
+    early = repo.record_attempt(engine, target_id, slider(0.3, shown_at=at(10)), now=at(9))
+    assert early.attempt.decision_time_ms == 0.0  # never negative
 
 
 def test_double_submit_returns_the_first_row(engine, target_id: int) -> None:
     shown = dt.datetime(2026, 1, 1, 12, 0, tzinfo=dt.timezone(dt.timedelta(hours=2)))
-    first = repo.record_attempt(engine, target_id, "slider", True, latent=(0.3, None),
-                                action_key="click-1", shown_at=shown, decision_time_ms=812.5)
-    again = repo.record_attempt(engine, target_id, "slider", True, latent=(0.9, None),
-                                action_key="click-1")
+    first = repo.record_attempt(engine, target_id, slider(0.3, action_key="click-1", shown_at=shown,
+                                                          decision_time_ms=812.5), now=T0)
+    again = repo.record_attempt(engine, target_id, slider(0.9, action_key="click-1"), now=at(1))
     assert again.duplicate and not first.duplicate
-    assert again.attempt_id == first.attempt_id and again.number == first.number
-    assert _count(engine, Attempt) == 1
+    assert again.attempt.id == first.attempt.id and again.attempt.number == first.attempt.number
+    assert again.attempt.latent[0] == 0.3 and again.attempt.acted_at == T0
+    assert _count(engine, AttemptRow) == 1
+    assert repo.find_attempt(engine, "click-1") == again
+    assert repo.find_attempt(engine, "click-2") is None
     stored = repo.list_attempts(engine, target_id)[0]
     assert stored.latent_1 == 0.3
     assert stored.shown_at == dt.datetime(2026, 1, 1, 10, 0, tzinfo=dt.timezone.utc)
-    repo.finish_target(engine, target_id, "succeeded")
+    repo.finish_target(engine, target_id, "succeeded", now=at(2))
     # the double submit of the attempt that finished the target still answers, not errors
-    assert repo.record_attempt(engine, target_id, "slider", True, latent=(0.3, None),
-                               action_key="click-1").duplicate
+    dup = repo.record_attempt(engine, target_id, slider(0.3, action_key="click-1"), now=at(3))
+    assert dup.duplicate and dup.target_status == "succeeded"
+
+
+def test_action_key_of_another_target_is_refused(engine, session_id: int, target_id: int) -> None:
+    block = repo.start_block(engine, session_id, "pecan", 0, "test", now=T0)
+    other = repo.add_target(engine, block, cup(index=1), now=T0)
+    repo.record_attempt(engine, target_id, slider(0.1, action_key="k"), now=T0)
+    with pytest.raises(ValueError, match="already used on target"):
+        repo.record_attempt(engine, other, slider(0.1, action_key="k"), now=T0)
 
 
 def test_attempt_on_finished_or_unknown_target_is_refused(engine, target_id: int) -> None:
-    repo.finish_target(engine, target_id, "exhausted")
-    repo.finish_target(engine, target_id, "exhausted")  # same status again: no-op
+    repo.finish_target(engine, target_id, "exhausted", now=T0)
+    repo.finish_target(engine, target_id, "exhausted", now=T0)  # same status again: no-op
     with pytest.raises(ValueError, match="already finished \\(exhausted\\)"):
-        repo.record_attempt(engine, target_id, "slider", True, latent=(0.1, None))
+        repo.record_attempt(engine, target_id, slider(0.1), now=T0)
     with pytest.raises(ValueError, match="already finished"):
-        repo.finish_target(engine, target_id, "succeeded")
+        repo.finish_target(engine, target_id, "succeeded", now=T0)
     with pytest.raises(ValueError, match="unknown target id 999"):
-        repo.record_attempt(engine, 999, "slider", True, latent=(0.1, None))
-    assert _count(engine, Attempt) == 0
+        repo.record_attempt(engine, 999, slider(0.1), now=T0)
+    assert _count(engine, AttemptRow) == 0
+
+
+def test_settle_target_heals_an_unrecorded_end(engine, session_id: int) -> None:
+    block = repo.start_block(engine, session_id, "pecan", 0, "test", now=T0)
+    tid = repo.add_target(engine, block, cup(limit=2), now=T0)
+    assert repo.settle_target(engine, tid, now=T0) == "open"
+    with session_scope(engine) as s:  # an attempt written by an older version that did not close
+        s.add(AttemptRow(target_id=tid, number=1, kind="slider", is_real=True, latent_1=0.0, success=True,
+                         acted_at=T0))
+    assert repo.settle_target(engine, tid, now=at(7)) == "succeeded"
+    assert repo.get_target(engine, tid).finished_at == at(7)
+
+
+def test_target_end_rule() -> None:
+    assert target_end_status(True, 1, 10) == "succeeded"
+    assert target_end_status(False, 9, 10) == "open"
+    assert target_end_status(False, 10, 10) == "exhausted"
+    assert target_end_status(None, 99, None) == "open"
+    assert target_end_status(None, 10, 10, any_success=True) == "succeeded"
 
 
 @pytest.mark.parametrize(
@@ -152,68 +247,102 @@ def test_attempt_on_finished_or_unknown_target_is_refused(engine, target_id: int
         (dict(kind="click", latent=(float("nan"), 0.0)), "finite number"),
         (dict(kind="jump", latent=(0.0, 0.0)), "attempt kind"),
         (dict(kind="click"), "needs the latent point"),
+        (dict(kind="click", latent=(0.0, 0.0, 1.0)), "at most two"),
         (dict(kind="click", latent=(0.0, 0.0), details={"x": object()}), "JSON"),
         (dict(kind="click", latent=(0.0, 0.0),
-              outcomes=[OutcomeIn("highway", 1.0, 2.0, 0.1, None, True)] * 2), "repeat a task"),
+              outcomes=(Outcome(task="highway", style=(1.0, 2.0), error=0.1, within=True),) * 2), "repeat a task"),
+        (dict(kind="click", latent=(0.0, 0.0),
+              outcomes=(Outcome(task="highway", style=(1.0, 2.0, 3.0), error=0.1, within=True),)), "1 or 2 values"),
+        (dict(kind="click", latent=(0.0, 0.0), outcomes=({"task": "highway"},)), "Outcome values"),
     ],
 )
 def test_bad_attempt_input_is_named(engine, target_id: int, kwargs: dict, message: str) -> None:
-    kwargs = dict(kwargs)
-    kind = kwargs.pop("kind")
     with pytest.raises(ValueError, match=message):
-        repo.record_attempt(engine, target_id, kind, True, **kwargs)
-    assert _count(engine, Attempt) == 0
+        repo.record_attempt(engine, target_id, Attempt(is_real=True, **kwargs), now=T0)
+    assert _count(engine, AttemptRow) == 0
 
 
 def test_query_attempts_store_pair_and_choice(engine, session_id: int) -> None:
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"])
-    sid = repo.register_participant(engine, "Q01", "driving").session_id
-    block = repo.start_block(engine, sid, "aprel", 1, "test")
-    tid = repo.add_target(engine, block, 0, None, 70.0, 20.0, 15.0, 5.0, None, False)
-    outs = [{"task": t, "style_1": 71.0, "style_2": 18.0, "style_error": 2.2,
-             "task_error": None, "within_tolerance": True} for t in ("highway", "intersection")]
-    rec = repo.record_attempt(engine, tid, "query", True, query=(12, 140), choice=1,
-                              outcomes=outs, success=True)
+    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=T0)
+    sid = repo.register_participant(engine, "Q01", "driving", now=T0).session_id
+    block = repo.start_block(engine, sid, "aprel", 1, "test", now=T0)
+    tid = repo.add_target(engine, block, drive(limit=None), now=T0)
+    outs = tuple(Outcome(task=t, style=(71.0, 18.0), error=2.2, within=True) for t in ("highway", "intersection"))
+    rec = repo.record_attempt(engine, tid, Attempt(kind="query", is_real=True, query=(12, 140), choice=1,
+                                                   outcomes=outs, success=True), now=T0)
     row = repo.list_attempts(engine, tid)[0]
     assert (row.query_a, row.query_b, row.choice, row.success) == (12, 140, 1, True)
+    assert (row.outcomes[0].achieved_style_1, row.outcomes[0].achieved_style_2) == (71.0, 18.0)
     assert sorted(o.task for o in row.outcomes) == ["highway", "intersection"]
-    assert rec.outcomes[0].style_1 == 71.0
+    assert rec.attempt.outcomes == outs and rec.attempt.latent == (None, None)
+
+
+def test_session_state_reads_back_what_was_written(engine, session_id: int, target_id: int) -> None:
+    out = Outcome(task="place_cup", style=(31.0,), error=1.0, within=True, task_error=0.5)
+    written = slider(0.2, task="place_cup", outcomes=(out,), success=True, style_error=1.0, task_error=0.5,
+                     action_key="a1", details={"contacts": []}, shown_at=at(1))
+    repo.record_attempt(engine, target_id, written, now=at(3))
+    repo.log_event(engine, "consent_accepted", session_id=session_id, now=T0)
+    repo.save_questionnaire(engine, session_id, "pecan", {"easy_1": 5}, {"easy_1": "easy"}, now=T0)
+    repo.save_open_answer(engine, session_id, "final", "comments", "ok", now=T0)
+    state = repo.load_session_state(engine, session_id)
+    assert state.code == "R01" and state.condition_order == ("pecan", "segma") and not state.withdrawn
+    assert state.events == {"consent_accepted"} and state.questionnaires == {"pecan"}
+    assert state.open_answers == {("final", "comments")}
+    block = state.block("pecan", "test")
+    assert block is not None and block.started_at == at(1) and state.block("segma", "test") is None
+    t = state.target(target_id)
+    assert (t.style, t.tolerance, t.limit, t.status, t.real_attempts, t.previews) == ((30.0,), (3.0,), 3, "succeeded", 1, 0)
+    got = t.attempts[0]
+    from dataclasses import replace
+    assert got == replace(written, id=got.id, target_id=target_id, number=1, acted_at=at(3), decision_time_ms=2000.0)
+    with pytest.raises(LookupError, match="no longer exists"):
+        repo.load_session_state(engine, 999)
+
+
+def test_session_progress_counts_real_attempts_and_finished_test_targets(engine, session_id: int, target_id: int) -> None:
+    repo.record_attempt(engine, target_id, Attempt(kind="preview", is_real=False, latent=(0.0,)), now=T0)
+    repo.record_attempt(engine, target_id, slider(0.1, success=True), now=T0)
+    repo.set_current_step(engine, session_id, "pecan/test/0")
+    (p,) = repo.session_progress(engine, "robot")
+    assert (p.code, p.real_attempts, p.targets_done, p.current_step, p.simulated) == ("R01", 1, 1, "pecan/test/0", False)
+    assert repo.session_progress(engine, "driving") == []
 
 
 def test_questionnaire_values_checked_before_writing(engine, session_id: int) -> None:
     scales = {"easy_1": "easy", "easy_2": "easy"}
     with pytest.raises(ValueError, match="'easy_2' is 8, outside the Likert range 1-7"):
-        repo.save_questionnaire(engine, session_id, "pecan", {"easy_1": 5, "easy_2": 8}, scales)
+        repo.save_questionnaire(engine, session_id, "pecan", {"easy_1": 5, "easy_2": 8}, scales, now=T0)
     with pytest.raises(ValueError, match="integer 1-7"):
-        repo.save_questionnaire(engine, session_id, "pecan", {"easy_1": True}, scales)
+        repo.save_questionnaire(engine, session_id, "pecan", {"easy_1": True}, scales, now=T0)
     assert _count(engine, QuestionnaireAnswer) == 0
-    assert repo.save_questionnaire(engine, session_id, "pecan", {"easy_1": 5, "easy_2": 2}, scales) == 2
-    repo.save_questionnaire(engine, session_id, "pecan", {"easy_1": 6}, scales)  # resubmit
+    assert repo.save_questionnaire(engine, session_id, "pecan", {"easy_1": 5, "easy_2": 2}, scales, now=T0) == 2
+    repo.save_questionnaire(engine, session_id, "pecan", {"easy_1": 6}, scales, now=at(1))  # resubmit
     with session_scope(engine, read_only=True) as s:
-        values = dict(s.execute(select(QuestionnaireAnswer.item_id, QuestionnaireAnswer.value)).all())
-    assert values == {"easy_1": 6, "easy_2": 2}
+        values = {r.item_id: (r.value, r.answered_at) for r in s.scalars(select(QuestionnaireAnswer))}
+    assert values == {"easy_1": (6, at(1)), "easy_2": (2, T0)}
 
 
 def test_open_answers_events_status_and_step(engine, session_id: int) -> None:
-    repo.save_open_answer(engine, session_id, "final", "preferred", "pecan")
-    repo.save_open_answer(engine, session_id, "final", "preferred", "segma")
-    event_id = repo.log_event(engine, "page_shown", "consent", session_id, {"step": 1})
+    repo.save_open_answer(engine, session_id, "final", "preferred", "pecan", now=T0)
+    repo.save_open_answer(engine, session_id, "final", "preferred", "segma", now=T0)
+    event_id = repo.log_event(engine, "page_shown", "consent", session_id, {"step": 1}, now=T0)
     assert isinstance(event_id, int)
     with pytest.raises(ValueError, match="unknown session id 77"):
-        repo.log_event(engine, "error", session_id=77)
-    repo.set_session_status(engine, session_id, "in_progress")
+        repo.log_event(engine, "error", session_id=77, now=T0)
+    repo.set_session_status(engine, session_id, "in_progress", now=at(1))
     repo.set_current_step(engine, session_id, "pecan/test/target-0")
-    repo.set_session_status(engine, session_id, "completed")
+    repo.set_session_status(engine, session_id, "completed", now=at(2))
     with pytest.raises(ValueError, match="session status"):
-        repo.set_session_status(engine, session_id, "paused")
+        repo.set_session_status(engine, session_id, "paused", now=T0)
     s = repo.list_sessions(engine, "robot")[0]
-    assert s.current_step == "pecan/test/target-0" and s.started_at <= s.ended_at
+    assert s.current_step == "pecan/test/target-0" and (s.started_at, s.ended_at) == (at(1), at(2))
 
 
 def test_delete_participant_removes_everything(engine, target_id: int) -> None:
-    repo.record_attempt(engine, target_id, "slider", True, latent=(0.1, None),
-                        outcomes=[OutcomeIn("place_cup", 30.5, None, 0.5, 0.2, True)])
-    repo.delete_participant(engine, "R01")
-    assert _count(engine, Participant) == 0 and _count(engine, Attempt) == 0
+    out = Outcome(task="place_cup", style=(30.5,), error=0.5, within=True, task_error=0.2)
+    repo.record_attempt(engine, target_id, slider(0.1, outcomes=(out,)), now=T0)
+    repo.delete_participant(engine, "R01", now=T0)
+    assert _count(engine, Participant) == 0 and _count(engine, AttemptRow) == 0
     with pytest.raises(ValueError, match="unknown participant code 'R01'"):
-        repo.withdraw_participant(engine, "R01")
+        repo.withdraw_participant(engine, "R01", now=T0)

@@ -20,6 +20,7 @@ import numpy as np
 from study.domain import DOMAINS
 from study.engine.resources import DrivingResources, LoadedModel, RobotResources
 
+FAKES_APP = f"{__file__}:app_resources"  # the value of PECAN_STUDY_RESOURCES that serves these fakes
 DRIVING_TASKS = DOMAINS["driving"].task_ids
 ROBOT_TASKS = DOMAINS["robot"].task_ids
 T_STEPS = 6

@@ -14,11 +14,13 @@ from streamlit.testing.v1 import AppTest
 
 from db import models as m
 from db import repository as repo
+from db.models import utcnow
 from db.session import init_db, session_scope
-from study import models_store
+from study import models
+from study.app import dev
 from study.engine import SessionEngine
-from study.engine.fakes import fake_driving_resources, fake_robot_resources
 from study.protocols import load_protocol
+from study_fakes import FAKES_APP, fake_driving_resources, fake_robot_resources
 
 MAIN = str(Path(__file__).resolve().parents[2] / "study" / "app" / "main.py")
 
@@ -27,16 +29,16 @@ MAIN = str(Path(__file__).resolve().parents[2] / "study" / "app" / "main.py")
 def app_env(tmp_path: Path, monkeypatch):
     url = f"sqlite:///{tmp_path / 'app.sqlite'}"
     monkeypatch.setenv("PECAN_STUDY_DB_URL", url)
-    monkeypatch.setenv("PECAN_STUDY_FAKE_MODELS", "1")
+    monkeypatch.setenv(dev.ENV, FAKES_APP)  # the app's dry-run switch serves the test fakes
     monkeypatch.setenv("PECAN_STUDY_ADMIN_PASSWORD", "secret-pw")
     monkeypatch.setenv("PECAN_STUDY_ADMIN_HASH_FILE", str(tmp_path / "admin.hash"))
-    models_store.clear_cache()
+    dev.clear_cache()
     engine = init_db(url)
     for sid in ("robot", "driving", "followup"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions)
+        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
-    models_store.clear_cache()
+    dev.clear_cache()
     engine.dispose()
 
 
@@ -118,7 +120,7 @@ def _count(engine, model, *where) -> int:
 
 @pytest.mark.parametrize("study", ["robot", "driving"])
 def test_complete_session_in_the_app(app_env, study) -> None:
-    reg = repo.register_participant(app_env, "A01", study)
+    reg = repo.register_participant(app_env, "A01", study, now=utcnow())
     at = _app(reg.token)
     seen = _drive(at, _observer(app_env, reg.token, study))
     assert seen[0] == "consent" and "final" in seen
@@ -133,7 +135,7 @@ def test_complete_session_in_the_app(app_env, study) -> None:
 
 @pytest.mark.slow
 def test_complete_followup_session_in_the_app(app_env) -> None:
-    reg = repo.register_participant(app_env, "A02", "followup")
+    reg = repo.register_participant(app_env, "A02", "followup", now=utcnow())
     at = _app(reg.token)
     seen = _drive(at, _observer(app_env, reg.token, "followup"), max_runs=400)
     assert "final" in seen and ("aprel/practice/0" in seen or "pecan/practice/0" in seen)
@@ -143,7 +145,7 @@ def test_complete_followup_session_in_the_app(app_env) -> None:
 
 
 def test_practice_page_shows_timer_and_console_skip(app_env) -> None:
-    reg = repo.register_participant(app_env, "A03", "followup")
+    reg = repo.register_participant(app_env, "A03", "followup", now=utcnow())
     obs = _observer(app_env, reg.token, "followup")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -155,7 +157,7 @@ def test_practice_page_shows_timer_and_console_skip(app_env) -> None:
 
 
 def test_double_click_on_execute_records_one_attempt(app_env) -> None:
-    reg = repo.register_participant(app_env, "A04", "robot")
+    reg = repo.register_participant(app_env, "A04", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -171,7 +173,7 @@ def test_double_click_on_execute_records_one_attempt(app_env) -> None:
 
 
 def test_pour_coffee_preview_disabled(app_env) -> None:
-    reg = repo.register_participant(app_env, "A05", "robot")
+    reg = repo.register_participant(app_env, "A05", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     while obs.step().target.task != "pour_coffee":
@@ -191,9 +193,9 @@ def test_bad_token_shows_message_and_logs(app_env) -> None:
 
 
 def test_model_failure_shows_message(app_env, monkeypatch) -> None:
-    monkeypatch.delenv("PECAN_STUDY_FAKE_MODELS")
+    monkeypatch.delenv(dev.ENV)  # the real models, from an empty models folder
     monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", "/nonexistent/models")
-    reg = repo.register_participant(app_env, "A06", "robot")
+    reg = repo.register_participant(app_env, "A06", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -226,18 +228,18 @@ def test_console_password_register_withdraw_delete(app_env) -> None:
 
 
 def test_withdrawn_participant_sees_ended_page(app_env) -> None:
-    reg = repo.register_participant(app_env, "A07", "driving")
+    reg = repo.register_participant(app_env, "A07", "driving", now=utcnow())
     at = _app(reg.token)
-    repo.withdraw_participant(app_env, "A07")
+    repo.withdraw_participant(app_env, "A07", now=utcnow())
     at.run()
     assert "Session ended" in _texts(at) and not at.button
 
 
 def test_rendering_failure_is_shown_and_logged(app_env) -> None:
-    reg = repo.register_participant(app_env, "A08", "driving")
+    reg = repo.register_participant(app_env, "A08", "driving", now=utcnow())
     obs = _observer(app_env, reg.token, "driving")
     obs.accept_consent(); obs.finish_instructions()
-    res = models_store.load_resources(load_protocol("driving"), "A08")  # the app's (fake) resources
+    res = dev.resources_for(load_protocol("driving"), "A08")  # the app's (fake) resources
 
     def broken(states, task, dt):
         raise ValueError("a step faster than 200 km/h")
@@ -251,7 +253,7 @@ def test_rendering_failure_is_shown_and_logged(app_env) -> None:
 
 
 def test_click_result_and_counter_in_the_same_run(app_env) -> None:
-    reg = repo.register_participant(app_env, "A09", "driving")  # first enrollment: PECAN first
+    reg = repo.register_participant(app_env, "A09", "driving", now=utcnow())  # first enrollment: PECAN first
     obs = _observer(app_env, reg.token, "driving")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -267,7 +269,7 @@ def test_click_result_and_counter_in_the_same_run(app_env) -> None:
 
 
 def test_console_skips_practice_and_builds_report(app_env) -> None:
-    reg = repo.register_participant(app_env, "C02", "followup")
+    reg = repo.register_participant(app_env, "C02", "followup", now=utcnow())
     obs = _observer(app_env, reg.token, "followup")
     obs.accept_consent(); obs.finish_instructions()
     assert obs.step().target.block_kind == "practice"
@@ -294,8 +296,8 @@ def test_console_prepares_robot_models_with_progress(app_env, monkeypatch, tmp_p
         calls.append(code)
         return {}
 
-    monkeypatch.setattr(models_store, "prepare_robot_models", fake_prepare)
-    repo.register_participant(app_env, "C03", "robot")
+    monkeypatch.setattr(models, "prepare_robot_models", fake_prepare)
+    repo.register_participant(app_env, "C03", "robot", now=utcnow())
     at = _app()
     at.text_input(key="admin_pw").input("secret-pw")
     _button(at, "Log in").click().run()

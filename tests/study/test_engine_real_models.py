@@ -10,7 +10,8 @@ import pytest
 
 from db import repository as repo
 from db.session import init_db
-from study import models_store
+from db.models import utcnow
+from study import models
 from study.engine import SessionEngine
 from study.protocols import load_protocol
 
@@ -20,22 +21,21 @@ pytestmark = pytest.mark.slow
 @pytest.fixture()
 def db(tmp_path: Path, monkeypatch):
     monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path / "models"))
-    monkeypatch.delenv("PECAN_STUDY_FAKE_MODELS", raising=False)
-    models_store.clear_cache()
+    models.clear_cache()
     engine = init_db(f"sqlite:///{tmp_path / 'real.sqlite'}")
     for sid in ("robot", "driving"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions)
+        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
-    models_store.clear_cache()
+    models.clear_cache()
     engine.dispose()
 
 
 def test_driving_session_with_real_model_and_aprel(db) -> None:
     from study.envs.driving import render_trajectory
 
-    reg = repo.register_participant(db, "R01", "driving")
-    eng = SessionEngine.open(db, reg.token)
+    reg = repo.register_participant(db, "R01", "driving", now=utcnow())
+    eng = SessionEngine.open(db, reg.token, resources=models.load_resources)
     eng.accept_consent(); eng.finish_instructions()
     step = eng.step()
     assert step.method == "pecan"
@@ -57,9 +57,9 @@ def test_driving_session_with_real_model_and_aprel(db) -> None:
 
 
 def test_robot_session_with_real_models_and_backend(db) -> None:
-    models_store.prepare_robot_models("R02", tries=2)
-    reg = repo.register_participant(db, "R02", "robot")
-    eng = SessionEngine.open(db, reg.token)
+    models.prepare_robot_models("R02", tries=2)
+    reg = repo.register_participant(db, "R02", "robot", now=utcnow())
+    eng = SessionEngine.open(db, reg.token, resources=models.load_resources)
     eng.accept_consent(); eng.finish_instructions()
     t = eng.step().target
     assert t.task == "handover_plate"

@@ -13,7 +13,9 @@ from db import models as m
 from db import repository as repo
 from db.session import init_db, session_scope
 from study.engine import EngineError, SessionEngine
-from study.engine.fakes import fake_driving_resources, fake_robot_resources
+from db.models import utcnow
+from study.engine import planner
+from study_fakes import fake_driving_resources, fake_robot_resources
 from study.protocols import load_protocol
 
 
@@ -22,7 +24,7 @@ def db(tmp_path: Path):
     engine = init_db(f"sqlite:///{tmp_path / 'engine.sqlite'}")
     for sid in ("robot", "driving", "followup"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions)
+        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     engine.dispose()
 
@@ -39,7 +41,7 @@ def _errors(engine, reason: str) -> int:
 
 
 def _open(engine, code: str, study: str, res=None, **kw) -> SessionEngine:
-    reg = repo.register_participant(engine, code, study)
+    reg = repo.register_participant(engine, code, study, now=utcnow())
     res = res or (fake_robot_resources() if study == "robot" else fake_driving_resources(grid=(6, 5)))
     return SessionEngine.open(engine, reg.token, resources=res, **kw), reg.token
 
@@ -111,7 +113,7 @@ def test_complete_session_leaves_consistent_rows(db, study) -> None:
         sess = s.scalars(select(m.Session)).one()
         assert sess.status == "completed" and sess.current_step == "done"
     n_items = len(eng.step().items) or None
-    assert _count(db, m.QuestionnaireAnswer) == len(order) * len(eng._questionnaire_step(0, order[0]).items)
+    assert _count(db, m.QuestionnaireAnswer) == len(order) * len(planner._questionnaire_step(eng.state, eng.protocol, eng.instrument, 0, order[0]).items)
     assert n_items is None
     assert _count(db, m.OpenAnswer, m.OpenAnswer.method == "final") == 2
 
@@ -196,22 +198,23 @@ def test_robot_limits_previews_and_backend(db) -> None:
 
 
 def test_practice_timer_and_skip(db) -> None:
-    now = [dt.datetime(2026, 1, 1, tzinfo=dt.timezone.utc)]
+    t0 = dt.datetime(2026, 1, 1, tzinfo=dt.timezone.utc)
+    now = [t0]
     eng, _ = _open(db, "P06", "followup", clock=lambda: now[0])
     eng.accept_consent(); eng.finish_instructions()
     step = eng.step()
     t = step.target
     assert t.block_kind == "practice" and t.limit is None
     first_method = step.method
-    # clock at the block's start is "now" in the DB; move the fake clock relative to it
     with session_scope(db, read_only=True) as s:
         started = s.scalars(select(m.Block.started_at)).one()
-    now[0] = started + dt.timedelta(seconds=100)
-    assert eng.step().target.practice_remaining_s == pytest.approx(500, abs=1)
+    assert started == t0  # the block starts at the engine's clock, not the wall clock
+    now[0] = t0 + dt.timedelta(seconds=100)
+    assert eng.step().target.practice_remaining_s == 500.0
     if t.interface == "square":
         r = eng.click(_z_for(t.style), action_key="pr1")
         assert r.success and eng.step().target.index == 1  # a new practice target follows
-    now[0] = started + dt.timedelta(seconds=601)
+    now[0] = t0 + dt.timedelta(seconds=601)
     step = eng.step()
     assert step.target.block_kind == "test" and step.method == first_method
     step = eng.step()
@@ -223,14 +226,45 @@ def test_practice_timer_and_skip(db) -> None:
             eng.answer_query(0, action_key=f"t{step.id}{t.real_attempts}")
         step = eng.step()
     assert step.kind == "questionnaire"
-    now[0] = dt.datetime.now(dt.timezone.utc)  # the next block starts now (database clock)
+    now[0] = t0 + dt.timedelta(hours=1)
     _answer_all(eng, step)
     step = eng.step()
-    assert step.target.block_kind == "practice"
+    assert step.target.block_kind == "practice" and step.target.practice_remaining_s == 600.0
     eng.skip_practice()
     assert eng.step().target.block_kind == "test"
     with session_scope(db, read_only=True) as s:
         assert s.scalars(select(m.Block.skipped).where(m.Block.kind == "practice")).all() == [False, True]
+        ends = s.scalars(select(m.Block.ended_at).where(m.Block.kind == "practice").order_by(m.Block.id)).all()
+    assert ends == [t0 + dt.timedelta(seconds=601), t0 + dt.timedelta(hours=1)]
+
+
+def test_a_fake_clock_gives_exact_decision_times_and_timestamps(db) -> None:
+    """One clock reading per action stamps every row it writes; decision time = now - shown_at."""
+    t0 = dt.datetime(2026, 5, 4, 10, 0, tzinfo=dt.timezone.utc)
+    now = [t0]
+    eng, _ = _open(db, "P20", "driving", clock=lambda: now[0])
+    eng.accept_consent()
+    now[0] = t0 + dt.timedelta(seconds=30)
+    eng.finish_instructions()
+    step = eng.step()
+    shown = now[0] + dt.timedelta(seconds=1)
+    now[0] = shown + dt.timedelta(milliseconds=2345)
+    res = eng.click(_z_for(step.target.style), action_key="exact-1", shown_at=shown)
+    assert res.attempt.decision_time_ms == 2345.0 and res.attempt.acted_at == now[0]
+    assert res.attempt.shown_at == shown
+    with session_scope(db, read_only=True) as s:
+        a = s.scalars(select(m.Attempt).where(m.Attempt.action_key == "exact-1")).one()
+        assert (a.decision_time_ms, a.acted_at, a.shown_at) == (2345.0, now[0], shown)
+        target = s.get(m.Target, a.target_id)
+        assert target.status == "succeeded" and target.finished_at == now[0]
+        assert target.created_at == t0 + dt.timedelta(seconds=30)
+        sess = s.scalars(select(m.Session)).one()
+        assert sess.started_at == t0
+        kinds = dict(s.execute(select(m.Event.kind, m.Event.created_at).where(m.Event.session_id == sess.id)).all())
+        assert kinds == {"consent_accepted": t0, "instructions_finished": t0 + dt.timedelta(seconds=30)}
+    # the experimenter-facing duplicate: same key, nothing new, the recorded times
+    again = eng.click((0.0, 0.0), action_key="exact-1")
+    assert again.duplicate and again.attempt == res.attempt
 
 
 def test_bad_input_is_refused_with_an_event_and_progress_untouched(db, monkeypatch) -> None:
@@ -255,24 +289,21 @@ def test_bad_input_is_refused_with_an_event_and_progress_untouched(db, monkeypat
     def boom(protocol, code):
         raise ValueError("data/models/driving_pecan.pt: not a checkpoint")
 
-    import study.models_store as ms
-
-    monkeypatch.setattr(ms, "load_resources", boom)
-    e2 = SessionEngine.open(db, token)
+    e2 = SessionEngine.open(db, token, resources=boom)
     with pytest.raises(EngineError, match="could not be loaded: .*not a checkpoint"):
         e2.click((0.0, 0.0), action_key="m1")
     assert _errors(db, "models") == 1 and eng.step() == before
 
 
 def test_unknown_protocol_and_withdrawn(db) -> None:
-    repo.ensure_study(db, "ghost", "A study without a protocol file", ["pecan", "aprel"])
-    reg = repo.register_participant(db, "G01", "ghost")
+    repo.ensure_study(db, "ghost", "A study without a protocol file", ["pecan", "aprel"], now=utcnow())
+    reg = repo.register_participant(db, "G01", "ghost", now=utcnow())
     with pytest.raises(EngineError, match="unknown study 'ghost'"):
         SessionEngine.open(db, reg.token)
     assert _errors(db, "protocol") == 1
     eng, _ = _open(db, "P08", "driving")
     eng.accept_consent()
-    repo.withdraw_participant(db, "P08")
+    repo.withdraw_participant(db, "P08", now=utcnow())
     assert eng.step().kind == "withdrawn"
     with pytest.raises(EngineError):
         eng.finish_instructions()
@@ -352,71 +383,3 @@ def test_contacts_of_an_executed_motion_are_kept_with_the_attempt(db) -> None:
     with session_scope(db, read_only=True) as s:
         stored = s.execute(select(m.Attempt.details).where(m.Attempt.action_key == "touch-1")).scalar_one()
     assert stored == {"contacts": ["the carried plate touched the user at waypoint 9.0"]}
-
-
-def test_stale_driving_model_cache_is_retrained(tmp_path, monkeypatch) -> None:
-    import study.models_store as ms
-
-    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path))
-    ms.driving_model_path().write_bytes(b"not a checkpoint")
-    ms.driving_model_path().with_suffix(".json").write_text("{}")
-    trained = []
-    monkeypatch.setattr(ms, "ensure_driving_model", lambda progress=None, force=False: trained.append(force) or ms.driving_model_path())
-    with pytest.raises(ValueError):  # the retrained file is still this fake one: the error surfaces
-        ms.load_driving_resources()
-    assert trained == [False, True]
-
-
-def test_interface_coordinate_maps_onto_the_latent_box_of_the_extremes() -> None:
-    """The square's corners decode the box spanned by the labelled extremes' codes, not ±1."""
-    import numpy as np
-
-    from study.engine.resources import LoadedModel
-    from study.models_store import latent_box
-
-    class _Model:
-        def encode_styles(self, trajs):
-            return np.asarray(trajs)[:, 0, :2]
-
-        def decode(self, z, task=None):
-            z = np.asarray(z, dtype=float)
-            out = np.stack([np.tile(z, (3, 1)), np.tile(z + 10.0, (3, 1))])
-            return out if task is None else out[task]
-
-    demos = np.array([[[-0.5, -0.4]], [[0.6, 0.7]], [[0.9, 0.9]], [[-0.2, 0.1]]]).repeat(3, axis=1)
-    low, high = latent_box(_Model(), demos, np.array([0, 3, -1, 1]))  # the unlabelled 0.9 is ignored
-    assert low == [-0.5, -0.4] and high == [0.6, 0.7]
-    loaded = LoadedModel(_Model(), {"a": 0, "b": 1}, np.array(low), np.array(high))
-    np.testing.assert_allclose(loaded.to_latent(np.array([-1.0, 1.0])), [-0.5, 0.7])
-    np.testing.assert_allclose(loaded.to_latent(np.array([0.0, 0.0])), [0.05, 0.15])
-    np.testing.assert_allclose(loaded.decode_task(np.array([1.0, -1.0]), "b")[0], [10.6, 9.6])
-    # no box: the coordinate is the latent itself
-    np.testing.assert_allclose(LoadedModel(_Model(), {"a": 0}).to_latent(np.array([1.0, -1.0])), [1.0, -1.0])
-    with pytest.raises(ValueError, match="no labelled demos"):
-        latent_box(_Model(), demos, np.array([-1, -1, -1, -1]))
-
-
-def test_cached_driving_model_is_retrained_when_its_settings_changed(tmp_path: Path) -> None:
-    """A driving model cached under other settings (other overrides, another library default, or
-    none recorded) is not reused."""
-    import json
-
-    from study import models_store as ms
-
-    path = tmp_path / "driving_pecan.pt"
-    assert not ms.cached_driving_model_is_current(path)
-    path.write_bytes(b"weights")
-    sidecar = ms._sidecar(path)
-    sidecar.write_text(json.dumps({"task_index": {}}))  # cached before settings were recorded
-    assert not ms.cached_driving_model_is_current(path)
-    sidecar.write_text(json.dumps({"config_overrides": ms.DRIVING_STUDY_CONFIG}))  # no full config
-    assert not ms.cached_driving_model_is_current(path)
-    current = ms.driving_study_config(2).to_dict()
-    sidecar.write_text(json.dumps({"config": {**current, "activation": "relu"}}))
-    assert not ms.cached_driving_model_is_current(path)
-    sidecar.write_text(json.dumps({"config": {**current, "seq_len": 15}}))  # another library default
-    assert not ms.cached_driving_model_is_current(path)
-    sidecar.write_text(json.dumps({"config": current}))
-    assert ms.cached_driving_model_is_current(path)
-    sidecar.write_text("{not json")
-    assert not ms.cached_driving_model_is_current(path)

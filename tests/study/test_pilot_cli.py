@@ -9,17 +9,17 @@ import pytest
 from typer.testing import CliRunner
 
 from study.cli import app
+from study_fakes import app_resources
 
 
 @pytest.fixture()
 def fake_models(monkeypatch):
-    """The models store serves the engine's small fakes (PECAN_STUDY_FAKE_MODELS=1)."""
-    from study import models_store
+    """The pilot's default resources are the tests' small fakes (one set per protocol run)."""
+    from study.simulated import pilot
 
-    monkeypatch.setenv("PECAN_STUDY_FAKE_MODELS", "1")
-    models_store.clear_cache()
-    yield
-    models_store.clear_cache()
+    cache = {}
+    monkeypatch.setattr(pilot, "default_resources",
+                        lambda protocol, code: cache.setdefault(protocol.id, app_resources(protocol, code)))
 
 
 def _run(*args: str):

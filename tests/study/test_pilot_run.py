@@ -1,6 +1,6 @@
 """Pilots of simulated participants through the session engine: complete, consistent, deterministic rows.
 
-Default tests use the engine's own small fakes (`study.engine.fakes`) as resources, so they exercise
+Default tests use the tests' small fakes (tests/study/fakes.py) as resources, so they exercise
 the whole engine and database path in seconds; the slow test runs the real driving model and pools.
 """
 
@@ -15,7 +15,8 @@ import pandas as pd
 import pytest
 
 from db.export import read_tables
-from study.engine.fakes import fake_driving_resources, fake_robot_resources
+from db.models import utcnow
+from study_fakes import fake_driving_resources, fake_robot_resources
 from study.protocols import load_protocol
 from study.simulated.params import ParticipantParams
 from study.simulated.pilot import PilotError, run_pilot
@@ -211,8 +212,8 @@ def test_database_with_real_participants_or_earlier_pilot_is_refused(tmp_path: P
     url = f"sqlite:///{tmp_path / 'real.sqlite'}"
     p = load_protocol("robot")
     engine = init_db(url)
-    repo.ensure_study(engine, p.id, p.title, list(p.conditions))
-    repo.register_participant(engine, "P01", "robot")
+    repo.ensure_study(engine, p.id, p.title, list(p.conditions), now=utcnow())
+    repo.register_participant(engine, "P01", "robot", now=utcnow())
     engine.dispose()
     with pytest.raises(PilotError, match="1 real participant.*'P01'.*--allow-live"):
         run_pilot("robot", 1, 0, url, resources=_fake("robot"))
@@ -239,7 +240,7 @@ def test_a_failing_session_is_withdrawn_and_reported(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_followup_pilot_with_the_real_models(tmp_path: Path) -> None:
-    """End to end with the real pieces: trained driving PECAN (cached by study.models_store), the
+    """End to end with the real pieces: trained driving PECAN (cached by study.models), the
     real driving measure, data set and APReL pools."""
     result = run_pilot("followup", 2, 0, f"sqlite:///{tmp_path / 'real.sqlite'}")
     assert result.failures == {}
@@ -249,7 +250,7 @@ def test_followup_pilot_with_the_real_models(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_robot_pilot_with_the_real_models(tmp_path: Path) -> None:
-    """End to end with per-participant PECAN and SeGMA trained by study.models_store (about a
+    """End to end with per-participant PECAN and SeGMA trained by study.models (about a
     minute per participant when not cached), the pybullet measure and the simulated backend."""
     result = run_pilot("robot", 1, 0, f"sqlite:///{tmp_path / 'robot.sqlite'}")
     assert result.failures == {}

@@ -130,7 +130,7 @@ def test_reachability_ceiling_on_the_engine_fake() -> None:
     tolerance tighter than that offset none is."""
     import dataclasses
 
-    from study.engine.fakes import fake_driving_resources
+    from study_fakes import fake_driving_resources
     from study.protocols import load_protocol
     from study.simulated.reachability import reachable_fraction
 
