@@ -6,13 +6,16 @@ the whole engine and database path in seconds; the slow test runs the real drivi
 
 from __future__ import annotations
 
+import gzip
 import json
+import sqlite3
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from threadpoolctl import threadpool_limits
 
 from db.export import read_tables
 from db.models import utcnow
@@ -40,12 +43,49 @@ def _pilot(tmp: Path, protocol: str, n: int = 3, seed: int = 0, name: str = "p",
 def pilots(tmp_path_factory) -> dict[str, tuple[object, dict[str, pd.DataFrame]]]:
     tmp = tmp_path_factory.mktemp("pilots")
     out = {}
-    for protocol in ("robot", "driving", "followup"):
-        # follow-up: one practice action per method before the experimenter skips the rest
-        params = ParticipantParams(practice_attempts=1) if protocol == "followup" else None
-        result = _pilot(tmp, protocol, params=params)
-        out[protocol] = (result, read_tables(result.db_url))
+    # one BLAS thread: APReL's acquisition scores tie on the fake grid, and a multi-threaded
+    # reduction may break the tie differently from run to run
+    with threadpool_limits(1):
+        for protocol in ("robot", "driving", "followup"):
+            # follow-up: one practice action per method before the experimenter skips the rest
+            params = ParticipantParams(practice_attempts=1) if protocol == "followup" else None
+            result = _pilot(tmp, protocol, params=params)
+            out[protocol] = (result, read_tables(result.db_url))
     return out
+
+
+# Wall-clock columns and the secret token differ between runs; everything else must not.
+_UNSTABLE = {"created_at", "started_at", "ended_at", "finished_at", "shown_at", "acted_at", "decision_time_ms",
+             "answered_at", "withdrawn_at", "token"}
+_TABLES = ("sessions", "blocks", "targets", "attempts", "attempt_outcomes", "questionnaire_answers", "open_answers")
+REFERENCE_ROWS = Path(__file__).with_name("data") / "pilot_rows_seed0.json.gz"
+
+
+def pilot_rows(db_url: str) -> dict:
+    """Every row of a pilot database (raw SQLite values), without the wall-clock columns, plus the
+    event kinds in order."""
+    con = sqlite3.connect(db_url.removeprefix("sqlite:///"))
+    con.row_factory = sqlite3.Row
+    try:
+        rows = {t: [{k: v for k, v in dict(r).items() if k not in _UNSTABLE}
+                    for r in con.execute(f"SELECT * FROM {t} ORDER BY id")] for t in _TABLES}
+        rows["event_kinds"] = [r[0] for r in con.execute("SELECT kind FROM events ORDER BY id")]
+    finally:
+        con.close()
+    return rows
+
+
+@pytest.mark.parametrize("protocol", ["robot", "driving", "followup"])
+def test_pilot_rows_are_those_recorded_before_the_session_seam_refactor(pilots, protocol: str) -> None:
+    """Issue 18: the same seed gives the same rows as the code before the refactor (recorded from
+    commit d90f90a with the same fakes: 3 participants, seed 0, follow-up practice_attempts=1)."""
+    with gzip.open(REFERENCE_ROWS, "rt", encoding="utf-8") as f:
+        before = json.load(f)[protocol]
+    now = pilot_rows(pilots[protocol][0].db_url)
+    for table in (*_TABLES, "event_kinds"):
+        assert len(now[table]) == len(before[table]), table
+        for i, (a, b) in enumerate(zip(now[table], before[table])):
+            assert a == b, f"{table} row {i}: {a} != {b}"
 
 
 def _test_targets(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
