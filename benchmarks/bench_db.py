@@ -1,72 +1,124 @@
-"""Attempt-write latency: milliseconds per `db.repository.record_attempt`, commit included.
+"""Latency of one participant action: the database write alone, and a click through the engine.
 
-The app promises that an attempt is committed before its result is shown, so this latency is
-added to every click. Each run records N attempts (one outcome per task, an action key) into a
-fresh SQLite file (WAL, synchronous=FULL) and reports the median; the figure printed is the
-median over runs, with the 95th percentile over all writes. On a shared machine, read it as an
-upper bound and compare runs made under similar load.
+- `record_attempt`: milliseconds per `db.repository.record_attempt` (one outcome per task, an
+  action key), commit included. The app promises that an attempt is committed before its result
+  is shown, so this latency is added to every click.
+- `click`: one driving click through `study.engine.SessionEngine` and SQLite, rendering excluded:
+  `eng.click(z)` (duplicate check, step, decode with the real driving PECAN for both tasks,
+  highway-env measure, scoring, the committed write that also closes the target) followed by the
+  `eng.step()` the page draws next. Issue 18's budget: median <= 15 ms.
 
-usage: python benchmarks/bench_db.py [--runs 5] [--n 200] [--url URL]
+Each run uses a fresh SQLite file (WAL, synchronous=FULL) and reports the median; the figure
+printed is the median over runs, with the 95th percentile over all actions. On a shared machine,
+read it as an upper bound and compare runs made under similar load (or side by side).
+
+usage: python benchmarks/bench_db.py [--runs 5] [--n 200] [--clicks 30] [--url URL] [--no-engine]
 (--url: measure another database, e.g. a PostgreSQL server; its tables get test rows.)
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import statistics
 import tempfile
 import time
 import uuid
 from pathlib import Path
 
-from db.repository import (
-    OutcomeIn,
-    add_target,
-    ensure_study,
-    record_attempt,
-    register_participant,
-    start_block,
-)
+import numpy as np
+
+from db.repository import add_target, ensure_study, record_attempt, register_participant, start_block
 from db.session import init_db
+from db.values import Attempt, NewTarget, Outcome
+
+
+def _now() -> dt.datetime:
+    return dt.datetime.now(dt.timezone.utc)
 
 
 def one_run(url: str, n: int) -> list[float]:
     """Latencies (ms) of `n` attempts recorded one after another on a new target."""
     engine = init_db(url)
-    ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"])
-    reg = register_participant(engine, f"bench-{uuid.uuid4().hex[:8]}", "driving")
-    block = start_block(engine, reg.session_id, "pecan", 0, "test")
-    target = add_target(engine, block, 0, None, 70.0, 20.0, 15.0, 5.0, None, False)
-    outcomes = [OutcomeIn(t, 71.0, 19.0, 1.4, None, True) for t in ("highway", "intersection")]
+    ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=_now())
+    reg = register_participant(engine, f"bench-{uuid.uuid4().hex[:8]}", "driving", now=_now())
+    block = start_block(engine, reg.session_id, "pecan", 0, "test", now=_now())
+    target = add_target(engine, block, NewTarget(index=0, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0),
+                                                 limit=None, preview_allowed=False), now=_now())
+    outcomes = tuple(Outcome(task=t, style=(71.0, 19.0), error=1.4, within=True) for t in ("highway", "intersection"))
     times = []
     for i in range(n):
         start = time.perf_counter()
-        record_attempt(engine, target, "click", True, latent=(0.1, -0.3), outcomes=outcomes,
-                       style_error=1.4, success=True, decision_time_ms=900.0,
-                       action_key=f"{reg.token}-{i}")
+        record_attempt(engine, target, Attempt(kind="click", is_real=True, latent=(0.1, -0.3), outcomes=outcomes,
+                                               style_error=1.4, success=False, decision_time_ms=900.0,
+                                               action_key=f"{reg.token}-{i}"), now=_now())
         times.append((time.perf_counter() - start) * 1000.0)
     engine.dispose()
     return times
 
 
+def click_run(url: str, resources, n: int, seed: int) -> list[float]:
+    """Latencies (ms) of `n` driving clicks (click + the next step) through the session engine."""
+    from study.engine import SessionEngine
+    from study.protocols import load_protocol
+
+    protocol = load_protocol("driving")
+    engine = init_db(url)
+    ensure_study(engine, protocol.id, protocol.title, list(protocol.conditions), now=_now())
+    reg = register_participant(engine, f"bench-{uuid.uuid4().hex[:8]}", protocol.id, now=_now())
+    eng = SessionEngine.open(engine, reg.token, resources=resources)
+    eng.accept_consent()
+    eng.finish_instructions()
+    rng = np.random.default_rng(seed)
+    times = []
+    for i in range(n):
+        step = eng.step()
+        if step.kind != "target" or step.target.interface != "square":
+            break  # the PECAN block is over
+        z = rng.uniform(-1.0, 1.0, 2)
+        start = time.perf_counter()
+        eng.click(z, action_key=f"{reg.token}-{i}")
+        eng.step()
+        times.append((time.perf_counter() - start) * 1000.0)
+    engine.dispose()
+    return times
+
+
+def _report(name: str, medians: list[float], all_times: list[float], detail: str) -> None:
+    p95 = statistics.quantiles(all_times, n=20)[-1]
+    print(f"{name}: median {statistics.median(medians):.2f} ms "
+          f"(run medians {', '.join(f'{m:.2f}' for m in medians)}; p95 {p95:.2f} ms; {detail})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
-    parser.add_argument("--n", type=int, default=200, help="attempts per run")
+    parser.add_argument("--n", type=int, default=200, help="attempts per record_attempt run")
+    parser.add_argument("--clicks", type=int, default=30, help="clicks per engine run (at most one PECAN block)")
     parser.add_argument("--url", default=None, help="database URL (default: temp SQLite file)")
+    parser.add_argument("--no-engine", action="store_true", help="only the record_attempt latency")
     args = parser.parse_args()
+    backend = "sqlite" if args.url is None else args.url.split(":")[0]
     medians, all_times = [], []
     for _ in range(args.runs):
         with tempfile.TemporaryDirectory() as tmp:
-            url = args.url or f"sqlite:///{Path(tmp) / 'bench.sqlite'}"
-            times = one_run(url, args.n)
+            times = one_run(args.url or f"sqlite:///{Path(tmp) / 'bench.sqlite'}", args.n)
         medians.append(statistics.median(times))
         all_times += times
-    p95 = statistics.quantiles(all_times, n=20)[-1]
-    backend = "sqlite" if args.url is None else args.url.split(":")[0]
-    print(f"record_attempt on {backend}: median {statistics.median(medians):.2f} ms "
-          f"(run medians {', '.join(f'{m:.2f}' for m in medians)}; p95 {p95:.2f} ms; "
-          f"{args.runs} runs x {args.n} attempts)")
+    _report(f"record_attempt on {backend}", medians, all_times, f"{args.runs} runs x {args.n} attempts")
+    if args.no_engine:
+        return
+    from study.models import load_driving_resources
+
+    resources = load_driving_resources()  # the cached driving PECAN (trained first if missing)
+    medians, all_times = [], []
+    for r in range(args.runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            times = click_run(args.url or f"sqlite:///{Path(tmp) / 'bench.sqlite'}", resources, args.clicks, seed=r)
+        medians.append(statistics.median(times))
+        all_times += times
+    _report(f"click through engine + {backend} (real driving PECAN, no rendering)", medians, all_times,
+            f"{args.runs} runs x up to {args.clicks} clicks")
 
 
 if __name__ == "__main__":

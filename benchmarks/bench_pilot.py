@@ -5,7 +5,7 @@ without the report. Warm: the project's cached driving data set and PECAN model
 (`data/driving_dataset.npz`, `data/models/`), trained first if missing. Cold: an empty working
 directory and models directory, so the data set is simulated and PECAN trained inside the run.
 Prints the median of `--repeats` runs; the budget (issue 10) is 180 s for 20 follow-up
-participants, warm. Exit status 1 when the warm median exceeds `--budget`. On a shared machine the
+participants, warm; issue 18's is 30 s (`--budget 30`). Exit status 1 when the warm median exceeds `--budget`. On a shared machine the
 figures are noisy: the load average is printed beside them.
 
     .venv/bin/python benchmarks/bench_pilot.py [--participants 20] [--repeats 1] [--workers 1] [--cold]
@@ -24,7 +24,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CLI = ROOT / ".venv" / "bin" / "pecan-study"
+# the CLI of this checkout, run by this interpreter (works from a git worktree without its own .venv)
+CLI = [sys.executable, "-c", "import sys; from study.cli import main; sys.argv[0] = 'pecan-study'; main()"]
 
 
 def run_once(protocol: str, participants: int, workers: int, cold: bool) -> float:
@@ -35,7 +36,8 @@ def run_once(protocol: str, participants: int, workers: int, cold: bool) -> floa
         if cold:
             env["PECAN_STUDY_MODELS_DIR"] = str(Path(tmp) / "models")
             cwd = Path(tmp)
-        cmd = [str(CLI), "pilot", "--protocol", protocol, "--participants", str(participants), "--seed", "0",
+        env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+        cmd = [*CLI, "pilot", "--protocol", protocol, "--participants", str(participants), "--seed", "0",
                "--db", f"sqlite:///{Path(tmp) / 'bench.sqlite'}", "--no-report", "--workers", str(workers),
                "--summary", str(Path(tmp) / "summary.json")]
         t0 = time.perf_counter()
@@ -57,7 +59,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path, help="append the figures to this JSON-lines file")
     args = ap.parse_args()
     # make sure the warm cache exists before timing
-    subprocess.run([sys.executable, "-c", "from study.models_store import load_driving_resources as f; f()"],
+    subprocess.run([sys.executable, "-c", "from study.models import load_driving_resources as f; f()"],
                    cwd=ROOT, check=True, capture_output=True)
     out = {"protocol": args.protocol, "participants": args.participants, "workers": args.workers,
            "load_average": os.getloadavg()[0]}
