@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from sqlalchemy import Engine, delete, func, select
+from sqlalchemy import Engine, bindparam, delete, func, select
 from sqlalchemy.orm import Session as OrmSession
 from sqlalchemy.orm import selectinload
 
@@ -545,16 +545,6 @@ def _attempt_value(row: AttemptRow) -> Attempt:
     )
 
 
-def _target_value(t: Target) -> TargetState:
-    return TargetState(
-        id=t.id, block_id=t.block_id, index=t.index, task=t.task,
-        style=style_tuple(t.target_style_1, t.target_style_2),
-        tolerance=style_tuple(t.tolerance_1, t.tolerance_2), limit=t.attempt_limit,
-        preview_allowed=bool(t.preview_allowed), status=t.status,
-        attempts=tuple(_attempt_value(a) for a in sorted(t.attempts, key=lambda a: a.number)),
-    )
-
-
 def session_id_for_token(engine: Engine, token: str) -> Optional[int]:
     """The id of the session behind a participant link's token, or None."""
     if not isinstance(token, str) or not token.strip():
@@ -563,41 +553,92 @@ def session_id_for_token(engine: Engine, token: str) -> Optional[int]:
         return s.scalar(select(Session.id).where(Session.token == token))
 
 
+def _state_queries() -> dict[str, Any]:
+    """The statements `load_session_state` runs, built once (bound to the session id `:sid`)."""
+    sid = bindparam("sid")
+    blocks = select(Block.id).where(Block.session_id == sid)
+    targets = select(Target.id).where(Target.block_id.in_(blocks))
+    return {
+        "session": select(Session.id, Session.study_id, Participant.code, Session.status, Session.condition_order,
+                          Session.seed, Session.current_step, Participant.withdrawn)
+        .join(Participant, Participant.id == Session.participant_id).where(Session.id == sid),
+        "events": select(Event.kind).where(Event.session_id == sid),
+        "blocks": select(Block.id, Block.method, Block.position, Block.kind, Block.started_at, Block.ended_at,
+                         Block.skipped).where(Block.session_id == sid).order_by(Block.id),
+        "targets": select(Target.id, Target.block_id, Target.index, Target.task, Target.target_style_1,
+                          Target.target_style_2, Target.tolerance_1, Target.tolerance_2, Target.attempt_limit,
+                          Target.preview_allowed, Target.status)
+        .where(Target.block_id.in_(blocks)).order_by(Target.block_id, Target.index),
+        "attempts": select(AttemptRow.id, AttemptRow.target_id, AttemptRow.number, AttemptRow.kind,
+                           AttemptRow.is_real, AttemptRow.task, AttemptRow.latent_1, AttemptRow.latent_2,
+                           AttemptRow.query_a, AttemptRow.query_b, AttemptRow.choice, AttemptRow.success,
+                           AttemptRow.style_error, AttemptRow.task_error, AttemptRow.shown_at, AttemptRow.acted_at,
+                           AttemptRow.decision_time_ms, AttemptRow.action_key, AttemptRow.details)
+        .where(AttemptRow.target_id.in_(targets)).order_by(AttemptRow.target_id, AttemptRow.number),
+        "outcomes": select(AttemptOutcome.attempt_id, AttemptOutcome.task, AttemptOutcome.achieved_style_1,
+                           AttemptOutcome.achieved_style_2, AttemptOutcome.style_error,
+                           AttemptOutcome.within_tolerance, AttemptOutcome.task_error)
+        .where(AttemptOutcome.attempt_id.in_(select(AttemptRow.id).where(AttemptRow.target_id.in_(targets))))
+        .order_by(AttemptOutcome.id),
+        "questionnaires": select(QuestionnaireAnswer.method).where(QuestionnaireAnswer.session_id == sid).distinct(),
+        "open_answers": select(OpenAnswer.method, OpenAnswer.question_id).where(OpenAnswer.session_id == sid),
+    }
+
+
+_STATE_QUERIES = _state_queries()
+
+
 def load_session_state(engine: Engine, session_id: int) -> SessionState:
     """Everything recorded about one session, read in one transaction (LookupError if it is gone).
 
-    One query per level (blocks, targets, attempts, outcomes) instead of one per row.
+    Prebuilt column selects, one per table, on the session's connection (no ORM objects): this
+    runs on every step of every participant, so it is kept cheap.
     """
+    sid = {"sid": v.integer(session_id, "session_id")}
+    q = _STATE_QUERIES
     with session_scope(engine, read_only=True) as s:
-        row = s.get(Session, session_id, options=[selectinload(Session.participant)])
+        c = s.connection()
+        row = c.execute(q["session"], sid).one_or_none()
         if row is None:
             raise LookupError(f"session {session_id} no longer exists")
-        events = s.scalars(select(Event.kind).where(Event.session_id == session_id)).all()
-        eager = (selectinload(Block.targets).selectinload(Target.attempts)
-                 .selectinload(AttemptRow.outcomes))
-        blocks = tuple(
-            BlockState(
-                id=b.id, method=b.method, position=b.position, kind=b.kind,
-                started_at=b.started_at, ended_at=b.ended_at, skipped=bool(b.skipped),
-                targets=tuple(_target_value(t) for t in sorted(b.targets, key=lambda t: t.index)),
-            )
-            for b in s.scalars(
-                select(Block).where(Block.session_id == session_id).options(eager).order_by(Block.id)
-            )
-        )
-        questionnaires = s.scalars(
-            select(QuestionnaireAnswer.method).where(QuestionnaireAnswer.session_id == session_id)
-        ).all()
-        opens = s.execute(
-            select(OpenAnswer.method, OpenAnswer.question_id).where(OpenAnswer.session_id == session_id)
-        ).all()
-        return SessionState(
-            id=row.id, study_id=row.study_id, code=row.participant.code, status=row.status,
-            condition_order=tuple(row.condition_order), seed=int(row.seed or 0),
-            current_step=row.current_step, withdrawn=bool(row.participant.withdrawn),
-            events=frozenset(events), blocks=blocks, questionnaires=frozenset(questionnaires),
-            open_answers=frozenset((a, b) for a, b in opens),
-        )
+        events = c.execute(q["events"], sid).scalars().all()
+        block_rows = c.execute(q["blocks"], sid).all()
+        target_rows = c.execute(q["targets"], sid).all()
+        attempt_rows = c.execute(q["attempts"], sid).all()
+        outcome_rows = c.execute(q["outcomes"], sid).all()
+        questionnaires = c.execute(q["questionnaires"], sid).scalars().all()
+        opens = c.execute(q["open_answers"], sid).all()
+    outcomes: dict[int, list[Outcome]] = {}
+    for o in outcome_rows:
+        outcomes.setdefault(o.attempt_id, []).append(Outcome(
+            task=o.task, style=style_tuple(o.achieved_style_1, o.achieved_style_2), error=o.style_error,
+            within=bool(o.within_tolerance), task_error=o.task_error))
+    attempts: dict[int, list[Attempt]] = {}
+    for a in attempt_rows:
+        attempts.setdefault(a.target_id, []).append(Attempt(
+            id=a.id, target_id=a.target_id, number=a.number, kind=a.kind, is_real=bool(a.is_real), task=a.task,
+            latent=(a.latent_1, a.latent_2), query=(a.query_a, a.query_b), choice=a.choice,
+            outcomes=tuple(outcomes.get(a.id, ())), success=a.success, style_error=a.style_error,
+            task_error=a.task_error, shown_at=a.shown_at, acted_at=a.acted_at,
+            decision_time_ms=a.decision_time_ms, action_key=a.action_key, details=a.details))
+    targets: dict[int, list[TargetState]] = {}
+    for t in target_rows:
+        targets.setdefault(t.block_id, []).append(TargetState(
+            id=t.id, block_id=t.block_id, index=t.index, task=t.task,
+            style=style_tuple(t.target_style_1, t.target_style_2), tolerance=style_tuple(t.tolerance_1, t.tolerance_2),
+            limit=t.attempt_limit, preview_allowed=bool(t.preview_allowed), status=t.status,
+            attempts=tuple(attempts.get(t.id, ()))))
+    blocks = tuple(
+        BlockState(id=b.id, method=b.method, position=b.position, kind=b.kind, started_at=b.started_at,
+                   ended_at=b.ended_at, skipped=bool(b.skipped), targets=tuple(targets.get(b.id, ())))
+        for b in block_rows
+    )
+    return SessionState(
+        id=row.id, study_id=row.study_id, code=row.code, status=row.status,
+        condition_order=tuple(row.condition_order), seed=int(row.seed or 0), current_step=row.current_step,
+        withdrawn=bool(row.withdrawn), events=frozenset(events), blocks=blocks,
+        questionnaires=frozenset(questionnaires), open_answers=frozenset((m, q) for m, q in opens),
+    )
 
 
 def session_progress(engine: Engine, study_id: Optional[str] = None) -> list[SessionProgress]:
