@@ -6,7 +6,7 @@
    176-style pool, 15,400 pairs) — target ≤ 1 s; also the answer itself (update + learned
    behaviour + record).
 
-Uses the real driving PECAN model (trained once and cached by study.models_store), the real
+Uses the real driving PECAN model (trained once and cached by study.models), the real
 highway-env measure and renderer, and a temporary SQLite database. Prints medians over runs.
 `--browser` also measures, in headless Chromium against the real server, the time from a click in
 the square to the result text and images on screen.
@@ -29,7 +29,8 @@ import numpy as np  # noqa: E402
 
 from db import repository as repo  # noqa: E402
 from db.session import init_db  # noqa: E402
-from study import models_store  # noqa: E402
+from db.models import utcnow  # noqa: E402
+from study import models  # noqa: E402
 from study.engine import SessionEngine  # noqa: E402
 from study.protocols import load_protocol  # noqa: E402
 
@@ -37,13 +38,13 @@ from study.protocols import load_protocol  # noqa: E402
 def _session(engine, code: str, first: str) -> SessionEngine:
     """A driving session of `code` at its first target of method `first`."""
     p = load_protocol("followup")
-    repo.ensure_study(engine, p.id, p.title, p.conditions)
+    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     while True:
-        reg = repo.register_participant(engine, code, "followup")
+        reg = repo.register_participant(engine, code, "followup", now=utcnow())
         if reg.condition_order[0] == first:
             break
         code += "x"
-    eng = SessionEngine.open(engine, reg.token)
+    eng = SessionEngine.open(engine, reg.token, resources=models.load_resources)
     eng.accept_consent()
     eng.finish_instructions()
     eng.skip_practice()
@@ -101,9 +102,9 @@ def bench_browser(runs: int) -> list[float]:
         url = f"sqlite:///{Path(tmp) / 'browser.sqlite'}"
         engine = init_db(url)
         p = load_protocol("followup")
-        repo.ensure_study(engine, p.id, p.title, p.conditions)
-        reg = repo.register_participant(engine, "BENCH-B", "followup")  # first: PECAN first
-        eng = SessionEngine.open(engine, reg.token)
+        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        reg = repo.register_participant(engine, "BENCH-B", "followup", now=utcnow())  # first: PECAN first
+        eng = SessionEngine.open(engine, reg.token, resources=models.load_resources)
         eng.accept_consent(); eng.finish_instructions(); eng.skip_practice()
         with socket.socket() as sock:
             sock.bind(("127.0.0.1", 0))
@@ -151,7 +152,7 @@ def main() -> None:
     ap.add_argument("--browser", action="store_true", help="also time click → result in Chromium")
     args = ap.parse_args()
     t = time.perf_counter()
-    models_store.ensure_driving_model()
+    models.ensure_driving_model()
     print(f"driving model ready in {time.perf_counter() - t:.1f} s (cached after the first run)")
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
