@@ -11,12 +11,11 @@ from sqlalchemy import func, select
 
 from db import models as m
 from db import repository as repo
-from db.session import init_db, session_scope
-from study.engine import EngineError, SessionEngine
 from db.models import utcnow
-from study.engine import planner
-from study_fakes import fake_driving_resources, fake_robot_resources
+from db.session import init_db, session_scope
+from study.engine import EngineError, SessionEngine, planner
 from study.protocols import load_protocol
+from study_fakes import fake_driving_resources, fake_robot_resources
 
 
 @pytest.fixture()
