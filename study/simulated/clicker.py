@@ -89,7 +89,7 @@ class PecanClicker:
         return float(z[0]), float(z[1])
 
     def observe(self, z: Sequence[float], outcomes: Sequence[object]) -> None:
-        """Add what the click at `z` produced (`TaskOutcome`s with .task and .style)."""
+        """Add what the click at `z` produced (`db.values.Outcome`s with .task and .style)."""
         zz = np.asarray(z, dtype=np.float64)
         fallback = self.model.predict(zz[None])[0]
         y = self._vector({o.task: o.style for o in outcomes}, fallback)
