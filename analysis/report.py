@@ -11,7 +11,8 @@ import json
 from importlib import metadata
 from pathlib import Path
 
-from analysis.benchmark_section import benchmark_section
+from analysis.benchmark_codebook import codebook
+from analysis.benchmark_section import PAIRWISE_FILE, benchmark_section
 from analysis.document import (
     BulletList,
     Document,
@@ -29,6 +30,7 @@ from surveys import Instrument, load_instrument
 
 STUDY_ORDER = ("robot", "driving", "followup")
 HTML_NAME, MD_NAME, FIGURE_DIR = "report.html", "report.md", "figures"
+CODEBOOK_NAME = "benchmark_codebook.csv"
 
 
 def _versions() -> str:
@@ -85,7 +87,8 @@ def build_report(
     out_dir: str | Path = "reports",
     instrument_path: str | Path | None = None,
 ) -> Path:
-    """Write report.html (self-contained), report.md and figures/*.svg to `out_dir`.
+    """Write report.html (self-contained), report.md and figures/*.svg to `out_dir` (with a
+    benchmark: also benchmark_pairwise.csv, the full pairwise tables, and benchmark_codebook.csv).
 
     Returns the HTML path. ValueError (one line) when nothing is given or an input is unusable.
     """
@@ -101,16 +104,24 @@ def build_report(
     doc.add(Paragraph(f"Inputs: {'; '.join(inputs)}. Questionnaire: {instrument.path.name} "
                       f"(version {instrument.version}). Software: {_versions()}."))
     doc.add(Paragraph(
-        "Paired comparisons: two-tailed paired t-tests; d_z = mean(difference) / sd(difference); "
-        "'n for 80 % power' = participants a two-tailed paired t-test at alpha = .05 needs for "
-        "80 % power at the observed d_z (statsmodels TTestPower). Benchmark: one-way ANOVA and "
-        "Tukey HSD with diff = mean(group2) − mean(group1), as R's TukeyHSD."
+        "User studies: per measure, both a two-tailed paired t-test and a Wilcoxon signed-rank "
+        "test (R's wilcox.test conventions); the primary test is chosen by Shapiro-Wilk on the "
+        "paired differences; primary p-values are Holm-adjusted within each study. d_z = "
+        "mean(difference) / sd(difference) with a noncentral-t 95 % CI; 'n for 80 % power' at the "
+        "observed d_z and at the CI bound nearer 0 (statsmodels TTestPower). A linear mixed model "
+        "(random intercept per participant) gives the method and the period (order) effects; "
+        "attempts are also modelled as counts (Poisson GEE) with the attempt cap stated. "
+        "Benchmark: one family per result file (comparison); see its section for the tests."
     ))
     if db_url is not None:
         _studies_part(doc, db_url, instrument)
-    if benchmark_dir is not None:
-        benchmark_section(doc, Path(benchmark_dir))
-    return write_report(doc, Path(out_dir))
+    bench = benchmark_section(doc, Path(benchmark_dir)) if benchmark_dir is not None else None
+    html = write_report(doc, Path(out_dir))
+    if bench is not None:
+        bench.pairwise_table().to_csv(Path(out_dir) / PAIRWISE_FILE, index=False,
+                                      float_format="%.10g", lineterminator="\n")
+        codebook().to_csv(Path(out_dir) / CODEBOOK_NAME, index=False, lineterminator="\n")
+    return html
 
 
 def write_report(doc: Document, out_dir: Path) -> Path:

@@ -250,8 +250,8 @@ def delete_participant(engine: Engine, code: str, *, now: dt.datetime) -> None:
         n_sessions = len(participant.sessions)
         s.expunge(participant)
         s.execute(delete(Participant).where(Participant.id == participant.id))
-        s.add(Event(kind="participant_deleted", payload={"code": code, "sessions": n_sessions},
-                    created_at=now))
+        # no code in the event: after a delete no row may name the participant
+        s.add(Event(kind="participant_deleted", payload={"sessions": n_sessions}, created_at=now))
 
     run_write(engine, write)
 

@@ -23,9 +23,11 @@ import torch
 
 from .checkpoint import build_net
 from .clusters import ClusterStandardizer
+from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
 from .config import PecanConfig
 from .model import PecanModel, TrainingInfo
+from .objectives import reconstruction_weights
 from .preprocessing import whitening_projection
 from .network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers
 
@@ -91,20 +93,49 @@ def _loss_terms(
     lab_y: torch.Tensor,
     cfg: PecanConfig,
     generator: torch.Generator | None,
+    weights: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(reconstruction MSE, label CE) on features x (style encoder input x_style); Gumbel sample
-    if a generator is given."""
+    if a generator is given; `weights` (same shape as x) weigh the squared errors."""
     z_style = net.style(x_style)
     if generator is None:
         z_task = net.task_onehot(x)
     else:
         z_task = gumbel_straight_through(net.task_logits(x), cfg.gumbel_temperature, generator)
-    recon = torch.mean((net.decode(z_task, z_style) - x) ** 2)
+    diff = net.decode(z_task, z_style) - x
+    recon = torch.mean(diff**2 if weights is None else diff**2 * weights)
     if len(lab_idx) and cfg.use_labels and cfg.ce_weight > 0:
         ce = torch.nn.functional.cross_entropy(net.classifier(z_style[lab_idx]), lab_y)
     else:
         ce = torch.zeros(())
     return recon, ce
+
+
+def _interp_term(
+    net: PecanNet, x: torch.Tensor, x_style: torch.Tensor, pairs: tuple[torch.Tensor, torch.Tensor],
+    cfg: PecanConfig, generator: torch.Generator, weights: torch.Tensor | None,
+) -> torch.Tensor:
+    """Latent-interpolation loss: for sampled pairs (i, j) of demos of one task group, decode
+    (1 - λ) z_i + λ z_j in i's latent task and compare with (1 - λ) x_i + λ x_j (codes and task
+    detached: the term shapes the decoder between the demonstrations, not the encoders)."""
+    first, second = pairs
+    pick = torch.randint(len(first), (cfg.interp_samples,), generator=generator)
+    i, j = first[pick], second[pick]
+    lam = torch.rand((len(i), 1), generator=generator)
+    with torch.no_grad():
+        z = net.style(x_style)
+        onehot = net.task_onehot(x[i])
+    zmix = (1 - lam) * z[i] + lam * z[j]
+    target = (1 - lam) * x[i] + lam * x[j]
+    diff = net.decode(onehot, zmix) - target
+    return torch.mean(diff**2 if weights is None else diff**2 * weights[i])
+
+
+def _group_pairs(groups: np.ndarray | None, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Every ordered pair (i, j), i != j, of training demos in one group (all demos if no groups)."""
+    g = np.zeros(n, dtype=int) if groups is None else np.asarray(groups)
+    i, j = np.nonzero((g[:, None] == g[None, :]) & ~np.eye(n, dtype=bool))
+    return torch.from_numpy(i), torch.from_numpy(j)
 
 
 def _fit_restart(
@@ -115,6 +146,8 @@ def _fit_restart(
     cfg: PecanConfig,
     generator: torch.Generator,
     report: Callable[[float], None],
+    weights: torch.Tensor | None = None,
+    pairs: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> int:
     """Optimise one initialisation in place; returns the number of steps taken."""
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
@@ -131,12 +164,15 @@ def _fit_restart(
             batches = list(torch.split(perm, cfg.batch_size))
         total = 0.0
         for rows in batches:
+            w = None if weights is None else weights[rows]
             if len(batches) == 1:  # full batch: one forward pass gives both terms
-                recon, ce = _loss_terms(net, x, x_style, all_idx, labels[all_idx], cfg, generator)
+                recon, ce = _loss_terms(net, x, x_style, all_idx, labels[all_idx], cfg, generator, weights)
             else:  # minibatch: the CE term sees every labeled trajectory (as the reference does)
-                recon, _ = _loss_terms(net, x[rows], x_style[rows], all_idx[:0], labels[:0], cfg, generator)
+                recon, _ = _loss_terms(net, x[rows], x_style[rows], all_idx[:0], labels[:0], cfg, generator, w)
                 _, ce = _loss_terms(net, x[all_idx], x_style[all_idx], lab_rows, labels[all_idx], cfg, None)
             loss = cfg.recon_weight * recon + cfg.ce_weight * ce
+            if cfg.interp_weight > 0 and pairs is not None and len(pairs[0]):
+                loss = loss + cfg.interp_weight * _interp_term(net, x, x_style, pairs, cfg, generator, weights)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -164,6 +200,7 @@ def train_pecan(
     seed: int = 0,
     progress: ProgressFn | None = None,
     method: str = "pecan",
+    label_corners: object | None = None,
 ) -> PecanModel:
     """Train PECAN on demonstrations and return the fitted `PecanModel`.
 
@@ -172,6 +209,10 @@ def train_pecan(
       `cfg.use_labels` is False). seed: see the module docstring. progress(step, total, loss): called
       up to ~200 times per run and once at the end with step == total; `total` is
       n_restarts * max_steps (early stopping jumps ahead). method: the name stored in the model.
+    label_corners: optional (m, style_dim) array of ±1, the corner of the style cube each label
+      class stands for (`pecan.corners`); with `classifier_init="corners"` the classifier starts
+      there, and the result does not depend on how the classes are numbered. Without it training
+      follows the paper (a random classifier start).
     """
     if not isinstance(cfg, PecanConfig):
         raise ValueError(f"cfg must be a PecanConfig; got {type(cfg).__name__}")
@@ -185,12 +226,27 @@ def train_pecan(
     if n < cfg.n_tasks:
         warnings.warn(f"{n} trajectories for n_tasks={cfg.n_tasks}: some tasks cannot be seen", stacklevel=2)
     y_np, n_classes = check_labels(labels, n, cfg)
+    corners = order = None
+    if label_corners is not None:
+        corners = check_label_corners(label_corners, n_classes, cfg.style_dim)
+        order = canonical_order(corners)  # train class j = the caller's class order[j]
+        to_canonical = np.empty(n_classes, dtype=np.int64)
+        to_canonical[order] = np.arange(n_classes)
+        y_np = np.where(y_np >= 0, to_canonical[np.maximum(y_np, 0)], -1)
+        corners = corners[order]
     y = torch.from_numpy(y_np)
 
-    standardizer = None
-    if cfg.style_normalization == "cluster":
-        standardizer = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
+    standardizer = groups = None
+    if cfg.style_normalization == "cluster" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0:
+        fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
+        groups = fitted.assign(feats)
+        standardizer = fitted if cfg.style_normalization == "cluster" else None
     x_style = x if standardizer is None else torch.from_numpy(standardizer.transform(feats))
+    weights = None
+    if cfg.recon_scale == "cluster":
+        w = reconstruction_weights(feats, groups, codec.state_dim, cfg.recon_floor)
+        weights = torch.from_numpy(w.astype(np.float32))
+    pairs = _group_pairs(groups, n) if cfg.interp_weight > 0 else None
 
     proj = whitening_projection(x.numpy(), cfg.whitening_eps) if cfg.encoder_input == "whitened" and n > 1 else None
     total_steps = cfg.n_restarts * cfg.max_steps
@@ -208,7 +264,7 @@ def train_pecan(
             init_linear_layers(net, gen)
             if proj is not None:
                 net.input_projection.copy_(torch.from_numpy(proj).float())
-            init_classifier(net.classifier, cfg.classifier_init, gen, cfg.classifier_scale)
+            init_classifier(net.classifier, cfg.classifier_init, gen, cfg.classifier_scale, corners)
             counter = {"step": r * cfg.max_steps}
 
             def report(loss: float) -> None:
@@ -216,9 +272,9 @@ def train_pecan(
                 if progress is not None and counter["step"] % every == 0:
                     progress(counter["step"], total_steps, loss)
 
-            steps = _fit_restart(net, x, x_style, y, cfg, gen, report)
+            steps = _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs)
             with torch.no_grad():
-                recon, ce = _loss_terms(net, x, x_style, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None)
+                recon, ce = _loss_terms(net, x, x_style, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None, weights)
             loss = float(cfg.recon_weight * recon + cfg.ce_weight * ce)
             restart_losses.append(loss)
             if not np.isfinite(loss):
@@ -231,6 +287,11 @@ def train_pecan(
         raise RuntimeError(f"training diverged in every restart (losses {restart_losses}); lower cfg.lr")
     if progress is not None:
         progress(total_steps, total_steps, best_loss)
+    if order is not None:  # the classifier's rows back in the caller's class numbering
+        with torch.no_grad():
+            back = torch.as_tensor(np.argsort(order))
+            best_net.classifier.weight.copy_(best_net.classifier.weight[back].clone())
+            best_net.classifier.bias.copy_(best_net.classifier.bias[back].clone())
     info = TrainingInfo(
         steps=best_steps,
         final_loss=best_loss,

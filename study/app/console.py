@@ -28,7 +28,7 @@ def login() -> bool:
         pw = st.text_input("Password", type="password", key="admin_pw")
         ok = st.form_submit_button("Log in")
     if ok:
-        if auth.check_password(pw):
+        if auth.console_login(pw):  # rate-limited, locks out (study.app.auth)
             st.session_state["admin"] = True
             repo.log_event(context.db_engine(), "console_login", now=context.now())
             st.rerun()
@@ -129,7 +129,7 @@ def participant_panel(study_id: str, code: str) -> None:
     confirm = c3.checkbox(f"Yes, delete all data of {code}", key=f"delc-{code}")
     if c3.button("Delete data", disabled=not confirm, key=f"del-{code}"):
         repo.delete_participant(eng, code, now=context.now())
-        repo.log_event(eng, "delete", code, now=context.now())
+        repo.log_event(eng, "delete", now=context.now())  # no code: nothing may name them afterwards
         st.success(f"All data of {code} deleted.")
 
 

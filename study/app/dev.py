@@ -65,6 +65,15 @@ def dry_run() -> bool:
     return bool(os.environ.get(ENV))
 
 
+def forget(code: str) -> int:
+    """Drop what was served for participant `code` (their data were erased); how many entries."""
+    with _LOCK:
+        keys = [k for k in _CACHE if k[2] == code]
+        for k in keys:
+            del _CACHE[k]
+    return len(keys)
+
+
 def clear_cache() -> None:
     """Forget the resources served (tests; after retraining)."""
     with _LOCK:

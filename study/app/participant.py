@@ -6,7 +6,7 @@ from typing import Optional
 
 import streamlit as st
 
-from study.app import context, page_queries, page_slider, page_square, pages_fixed, results
+from study.app import auth, context, page_queries, page_slider, page_square, pages_fixed, results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
 
@@ -16,6 +16,8 @@ def get_engine(token: str) -> Optional[SessionEngine]:
     cached = st.session_state.get("engine")
     if cached is not None and st.session_state.get("engine_token") == token:
         return cached
+    if not auth.participant_link_ok(token):  # bad links: rate-limited, logged in aggregate
+        return None
     try:
         eng = SessionEngine.open(context.db_engine(), token, resources=context.resources_for, clock=context.now)
     except EngineError as exc:

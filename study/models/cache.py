@@ -27,10 +27,11 @@ def load_resources(protocol: Any, code: str) -> Resources:
         return _CACHE[key]
 
 
-def forget_robot(code: str) -> None:
-    """Drop participant `code`'s robot resources (after their models were retrained)."""
+def forget_robot(code: str) -> bool:
+    """Drop participant `code`'s robot resources (after their models were retrained or erased);
+    True if some were loaded."""
     with _LOCK:
-        _CACHE.pop(("robot", code), None)
+        return _CACHE.pop(("robot", code), None) is not None
 
 
 def clear_cache() -> None:

@@ -19,7 +19,9 @@ import numpy as np
 
 from pecan import train_pecan
 from pecan.baselines.segma import SegmaConfig, train_segma
+from study.datasets.driving import LABEL_CORNERS as DRIVING_LABEL_CORNERS
 from study.datasets.driving import load_or_build_driving_dataset, select_training_set
+from study.datasets.robot import LABEL_CORNERS as ROBOT_LABEL_CORNERS
 from study.datasets.robot import build_robot_dataset
 from study.models.config import (
     DRIVING_SEED,
@@ -70,7 +72,7 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
     trajs = np.asarray(ds.states)[sel.indices]
     cfg = driving_study_config(len(ds.tasks))
-    model = train_pecan(trajs, sel.labels, cfg, seed=DRIVING_SEED,
+    model = train_pecan(trajs, sel.labels, cfg, seed=DRIVING_SEED, label_corners=DRIVING_LABEL_CORNERS,
                         progress=_report(progress, 0.05, 0.95, "training PECAN on 24 driving demos"))
     task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -123,6 +125,7 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
     n = len(tasks)
     trainers = {
         "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels), robot_study_config(n), seed=s,
+                                        label_corners=ROBOT_LABEL_CORNERS,
                                         progress=_report(progress, 0.05, 0.5, f"training PECAN (seed {s})"))),
         "segma": (lambda s: train_segma(trajs, ids, SegmaConfig(n_tasks=n, style_dim=1), seed=s,
                                         progress=_report(progress, 0.5, 0.95, f"training SeGMA (seed {s})"))),
