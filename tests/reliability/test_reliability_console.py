@@ -12,12 +12,13 @@ from streamlit.testing.v1 import AppTest
 
 from db import models as m
 from db import repository as repo
+from db.models import utcnow
 from db.session import init_db, session_scope
-from study import models_store
-from study.app import auth
+from study.app import auth, dev
 from study.app.ratelimit import Throttle, VisitCounter
 from study.protocols import load_protocol
 
+FAKES = Path(__file__).resolve().parents[1] / "study" / "fakes.py"
 MAIN = str(Path(__file__).resolve().parents[2] / "study" / "app" / "main.py")
 GOOD = "correct-horse-battery"
 
@@ -185,14 +186,14 @@ def test_empty_or_odd_tokens_never_reach_the_database(clock: Clock) -> None:
 def app_db(tmp_path: Path, monkeypatch, clock):
     url = f"sqlite:///{tmp_path / 'app.sqlite'}"
     monkeypatch.setenv("PECAN_STUDY_DB_URL", url)
-    monkeypatch.setenv("PECAN_STUDY_FAKE_MODELS", "1")
+    monkeypatch.setenv(dev.ENV, f"{FAKES}:app_resources")  # the tests' tiny models (tests/study/fakes.py)
     monkeypatch.setenv("PECAN_STUDY_ADMIN_HASH_FILE", str(tmp_path / "admin.hash"))
-    models_store.clear_cache()
+    dev.clear_cache()
     engine = init_db(url)
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions)
+    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
-    models_store.clear_cache()
+    dev.clear_cache()
     engine.dispose()
 
 

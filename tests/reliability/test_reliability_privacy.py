@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from db import repository as repo
+from db.models import utcnow
 from db.export import data_dictionary, export_csv, load_csv_export, neutralise_formula, read_tables
 from db.session import init_db
 
@@ -39,11 +40,11 @@ def test_neutralise_formula_prefixes_exactly_the_dangerous_cells() -> None:
 def test_export_neutralises_formulas_and_round_trips(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 's.sqlite'}"
     engine = init_db(url)
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"])
-    reg = repo.register_participant(engine, "P01", "driving")
+    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
+    reg = repo.register_participant(engine, "P01", "driving", now=utcnow())
     for i, text in enumerate(INJECTIONS + PLAIN):
-        repo.save_open_answer(engine, reg.session_id, "final", f"q{i}", text)
-    repo.log_event(engine, "note", "=1+2", session_id=reg.session_id)
+        repo.save_open_answer(engine, reg.session_id, "final", f"q{i}", text, now=utcnow())
+    repo.log_event(engine, "note", "=1+2", session_id=reg.session_id, now=utcnow())
     export_csv(engine, tmp_path / "out")
     for path in (tmp_path / "out").glob("*.csv"):
         with path.open(newline="", encoding="utf-8") as fh:
@@ -80,7 +81,7 @@ def test_new_sqlite_files_are_private_whatever_the_umask(tmp_path: Path) -> None
     try:
         path = tmp_path / "new.sqlite"
         engine = init_db(f"sqlite:///{path}")
-        repo.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"])
+        repo.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"], now=utcnow())
         wal, shm = Path(f"{path}-wal"), Path(f"{path}-shm")
         assert wal.is_file() and shm.is_file()  # WAL mode: both exist while the engine is open
         assert (_mode(path), _mode(wal), _mode(shm)) == (0o600, 0o600, 0o600)
@@ -129,7 +130,8 @@ def _fake_models(models: Path, code: str, seed: int) -> Path:
 
 @pytest.fixture()
 def two_participants(tmp_path: Path, monkeypatch, run):
-    from study import models_store
+    from study import models as study_models
+    from study.models import cache as model_cache
     from study.datasets.robot import participant_seed
 
     models = tmp_path / "models"
@@ -139,55 +141,56 @@ def two_participants(tmp_path: Path, monkeypatch, run):
         assert run("participants", "add", code, "--study", "robot", "--url", url)[0] == 0
         assert run("data", "robot", "--participant", code, "--out", tmp_path / "sets" / f"robot_{code}.npz")[0] == 0
         _fake_models(models, code, participant_seed(code))
-    models_store._CACHE[("robot", "P07")] = object()  # loaded resources of the running app
-    models_store._CACHE[("robot", "P08")] = object()
+    model_cache._CACHE[("robot", "P07")] = object()  # loaded resources of the running app
+    model_cache._CACHE[("robot", "P08")] = object()
     yield url, models, tmp_path
-    models_store.clear_cache()
+    study_models.clear_cache()
 
 
 def test_delete_removes_models_data_set_and_cache_of_that_participant_only(run, two_participants) -> None:
-    from study import models_store
+    from study import models as study_models
+    from study.models import cache as model_cache
     from study.datasets.robot import participant_seed
 
     url, models, tmp = two_participants
     engine = init_db(url)
     seeds = [repo.find_session(engine, "P07", "robot").seed, participant_seed("P07")]
     engine.dispose()
-    assert models_store.robot_models_ready("P07")
+    assert study_models.robot_models_ready("P07")
     code, out, err = run("participants", "delete", "P07", "--yes", "--also", tmp / "sets" / "robot_P07.npz",
                          "--url", url)
     assert code == 0, err
     assert "removed" in out and "robot_P07.npz" in out
-    assert not models_store.robot_models_ready("P07")
-    assert ("robot", "P07") not in models_store._CACHE and ("robot", "P08") in models_store._CACHE
+    assert not study_models.robot_models_ready("P07")
+    assert ("robot", "P07") not in model_cache._CACHE and ("robot", "P08") in model_cache._CACHE
     assert _files_with_traces(models, _traces("P07", seeds)) == []
     assert _files_with_traces(tmp / "sets", _traces("P07", seeds)) == []
-    assert models_store.robot_models_ready("P08") and (tmp / "sets" / "robot_P08.npz").is_file()
+    assert study_models.robot_models_ready("P08") and (tmp / "sets" / "robot_P08.npz").is_file()
     # re-registering the code starts from nothing: no models to reuse
     assert run("participants", "add", "P07", "--study", "robot", "--url", url)[0] == 0
-    assert not models_store.robot_models_ready("P07")
+    assert not study_models.robot_models_ready("P07")
 
 
 def test_delete_needs_confirmation_and_keeps_everything_without_it(run, one_line_error, two_participants) -> None:
-    from study import models_store
+    from study import models as study_models
 
     url, _, _ = two_participants
     one_line_error(run("participants", "delete", "P07", "--url", url), "pass --yes to confirm")
-    assert models_store.robot_models_ready("P07")
+    assert study_models.robot_models_ready("P07")
     assert "P07" in list(read_tables(url)["participants"]["code"])
 
 
 def test_delete_erases_files_left_by_an_earlier_database_only_delete(run, two_participants) -> None:
     """The console's "Delete data" removed only rows: the CLI can still erase the files."""
-    from study import models_store
+    from study import models as study_models
 
     url, _, _ = two_participants
     engine = init_db(url)
-    repo.delete_participant(engine, "P07")
+    repo.delete_participant(engine, "P07", now=utcnow())
     engine.dispose()
     code, out, err = run("participants", "delete", "P07", "--yes", "--url", url)
     assert code == 0 and "no database rows" in out, err
-    assert not models_store.robot_models_ready("P07")
+    assert not study_models.robot_models_ready("P07")
 
 
 def test_database_keeps_no_row_with_the_code_or_seed(run, two_participants) -> None:
@@ -202,11 +205,7 @@ def test_database_keeps_no_row_with_the_code_or_seed(run, two_participants) -> N
             text = " ".join(map(str, row))
             if "P07" in text or str(seed) in text:
                 leftovers.append((name, text))
-    if leftovers:
-        pytest.xfail(
-            "db.repository.delete_participant logs the code in its participant_deleted event "
-            f"(issue-18 scope, not changed here): {leftovers}"
-        )
+    assert leftovers == []  # the participant_deleted event keeps the number of sessions only
 
 
 def test_erase_refuses_a_code_that_names_another_folder(tmp_path: Path) -> None:
