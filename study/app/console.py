@@ -74,11 +74,28 @@ def register(study_id: str) -> None:
         st.success(f"Registered {reg.code}: order {' → '.join(reg.condition_order)}")
 
 
+def show_model_quality(domain: str, code: str) -> None:
+    """The decoded quality of the prepared models (what a participant will meet), with warnings."""
+    for method, quality in models.stored_quality(domain, code).items():
+        if quality is None:
+            st.caption(f"{method}: decoded quality not measured (prepared before it was recorded; retrain to measure)")
+            continue
+        spread = ", ".join(f"{v:.1f}" for v in quality["spread_median"])
+        st.caption(f"{method}: {quality['agreement']:.0%} of the interface's points give the same style in every "
+                   f"task; {quality['out_of_range']:.0%} of decoded styles out of range; median cross-task "
+                   f"spread {spread}; monotonicity per task "
+                   + ", ".join(f"{m:.2f}" for m in quality["monotonicity"]))
+        for warning in quality["warnings"]:
+            st.warning(f"{method}: {warning}. Check the model before a participant uses it.")
+
+
 def prepare_models(study_id: str, code: str) -> None:
     """Train (robot: per participant) or check (driving: cached once) the models, with a progress bar."""
     protocol = load_protocol(study_id)
     ready = models.robot_models_ready(code) if protocol.domain == "robot" else models.driving_model_path().is_file()
     st.markdown(f"Models: **{'ready' if ready else 'not prepared'}**")
+    if ready:
+        show_model_quality(protocol.domain, code)
     if not ready and protocol.domain == "robot":
         st.warning("Prepare this participant's models before they reach the first target "
                    "(after their Pour Coffee demonstrations).")

@@ -8,6 +8,7 @@ One job per module:
 - `study.models.latent_box`: the box the interface's [-1, 1]^d is mapped onto;
 - `study.models.training`: train and cache the driving PECAN and the robot PECAN/SeGMA;
 - `study.models.loading`: read a cache into `DrivingResources` / `RobotResources`;
+- `study.models.quality`: the decoded quality a participant will meet, recorded at preparation;
 - `study.models.cache`: the per-process cache of loaded resources (`load_resources`, `clear_cache`).
 
 Test fakes live with the tests (tests/study/fakes.py). Progress callbacks get (fraction, message).
@@ -20,7 +21,7 @@ from study.models import training
 from study.models.cache import clear_cache, forget_robot, load_resources
 from study.models.config import DRIVING_STUDY_CONFIG, ROBOT_METHODS, ROBOT_STUDY_CONFIG, driving_study_config
 from study.models.latent_box import latent_box
-from study.models.loading import load_driving_resources, load_robot_resources, robot_models_ready
+from study.models.loading import load_driving_resources, load_robot_resources, robot_models_ready, stored_quality
 from study.models.paths import driving_model_path, models_dir, robot_model_dir
 from study.models.task_map import decoder_task_index, task_index_from
 from study.models.training import Progress, cached_driving_model_is_current, ensure_driving_model
@@ -29,7 +30,7 @@ __all__ = [
     "DRIVING_STUDY_CONFIG", "ROBOT_METHODS", "ROBOT_STUDY_CONFIG", "cached_driving_model_is_current",
     "clear_cache", "decoder_task_index", "driving_model_path", "driving_study_config", "ensure_driving_model",
     "latent_box", "load_driving_resources", "load_resources", "load_robot_resources", "models_dir",
-    "prepare_robot_models", "robot_model_dir", "robot_models_ready", "task_index_from",
+    "prepare_robot_models", "robot_model_dir", "robot_models_ready", "stored_quality", "task_index_from",
 ]
 
 

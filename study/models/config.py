@@ -13,20 +13,15 @@ from pecan import PecanConfig
 
 DRIVING_SEED = 0  # seed of the driving training-set selection and of the PECAN training
 N_RANDOM_PER_TASK = 8  # user study: 8 extremes + 16 random demos (SPEC §4)
-# PecanConfig overrides of the driving study model. The library defaults are tuned for the
-# simulation benchmark's metrics on 16 demos; for the participants' square, tanh, 3000 steps and
-# the pooled style input give a space simulated users navigate far better. Follow-up pilot, 20
-# simulated participants, seed 0, attempts per target and success rate: library defaults
-# (ReLU, 1500 steps, cluster-standardised style input) 4.90 and 64 %; + 3000 steps 4.96 and 68 %;
-# + tanh 4.33 and 75 %; + tanh, 3000 steps 3.99 and 70 %; + tanh, 3000 steps, pooled style
-# input 3.09 and 93 % (paper: 2.1). Same method, losses and labels; training takes ~6 s, once
-# (the model is cached and retrained whenever this full config changes).
-DRIVING_STUDY_CONFIG: dict[str, Any] = {"activation": "tanh", "max_steps": 3000, "style_normalization": "pooled"}
-# PecanConfig overrides of the participants' robot PECAN models (1-D style, 3 tasks). Robot pilot,
-# 3 simulated participants, seed 0, real attempts per target and success rate: library defaults
-# (1500 steps) 1.33 and 83 %; 400 steps 1.08 and 100 % (the same as the earlier defaults, pooled
-# style input and 400 steps). The longer schedule helps the driving benchmark, not these users.
-ROBOT_STUDY_CONFIG: dict[str, Any] = {"max_steps": 400}
+# PecanConfig overrides of the study models: none. The participants' models are the library
+# default trained on the study's data (issue: "one model behind the app"). The overrides they
+# had (driving: tanh, 3000 steps, pooled style input, the paper's losses; robot: 400 steps)
+# decoded clicks that disagreed across tasks: on the follow-up's 24 demos, 15 % of a 9 x 9 grid
+# agreed within 15 km/h / 5 ft against 0.68 (3 seeds) for the default; robot slider positions
+# agreeing within 2 cm across the 3 tasks, participants P01-P03: 0.35 / 0.12 / 0.00 against
+# 1.00 / 0.35 / 0.06 (docs/pecan.md, "Where users click"). A future override needs a measurement.
+DRIVING_STUDY_CONFIG: dict[str, Any] = {}
+ROBOT_STUDY_CONFIG: dict[str, Any] = {}
 ROBOT_METHODS = ("pecan", "segma")
 
 

@@ -16,7 +16,7 @@ from study.envs.driving import measure_style as driving_measure
 from study.envs.robot_backend import SimulatedRobotBackend
 from study.models.config import ROBOT_METHODS
 from study.models.latent_box import latent_box
-from study.models.paths import robot_model_dir, sidecar
+from study.models.paths import driving_model_path, robot_model_dir, sidecar
 from study.models.training import ensure_driving_model
 from study.preference import driving_pool, learned_behaviour
 
@@ -74,3 +74,16 @@ def load_robot_resources(code: str) -> RobotResources:
         measure=robot.measure_style, backend=SimulatedRobotBackend(), style_range=robot.style_range,
         demo_styles={t: styles[ids == k] for k, t in enumerate(meta["tasks"])},
     )
+
+
+def stored_quality(domain: str, code: str) -> dict[str, dict[str, Any] | None]:
+    """method -> the decoded quality recorded when the model was prepared (None: not recorded)."""
+    try:
+        if domain == "robot":
+            meta = json.loads((robot_model_dir(code) / "meta.json").read_text())
+            recorded = meta.get("decoded_quality", {})
+            return {m: recorded.get(m) for m in ROBOT_METHODS}
+        meta = json.loads(sidecar(driving_model_path()).read_text())
+        return {"pecan": meta.get("decoded_quality")}
+    except (OSError, ValueError):
+        return {}

@@ -3,7 +3,7 @@
 - Driving (studies `driving` and `followup`): one PECAN model, trained once on the user-study
   training set (24 demos: `select_training_set(ds, seed=0, n_random_per_task=8)`) and cached in
   `<models dir>/driving_pecan.pt` with a JSON sidecar (training indices, labels, latent-task map,
-  full config).
+  full config, and the decoded quality a participant will meet: `study.models.quality`).
 - Robot (study `robot`): per participant, PECAN and SeGMA trained on `build_robot_dataset(code)`
   (3 tasks, style_dim 1), cached in `<models dir>/robot/<code>/` with `meta.json`.
 """
@@ -30,8 +30,13 @@ from study.models.config import (
     driving_study_config,
     robot_study_config,
 )
+from study.engine.resources import LoadedModel
+from study.envs.driving import measure_style as measure_driving_style
+from study.envs.robot import measure_style as measure_robot_style
+from study.envs.robot import style_range as robot_style_range
 from study.models.latent_box import latent_box
 from study.models.paths import driving_model_path, robot_model_dir, sidecar
+from study.models.quality import decoded_quality, quality_summary
 from study.models.task_map import decoder_task_index, task_index_from
 
 Progress = Callable[[float, str], None]
@@ -79,10 +84,14 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     tmp = path.with_suffix(".tmp.pt")
     model.save(tmp)
     os.replace(tmp, path)
+    low, high = latent_box(model, trajs, sel.labels)
+    loaded = LoadedModel(model, task_index, np.asarray(low), np.asarray(high))
+    quality = decoded_quality(loaded, tuple(ds.tasks), lambda s, t: measure_driving_style(s, t, float(ds.dt)),
+                              (40.0, 10.0), (100.0, 30.0), "driving")
     sidecar(path).write_text(json.dumps({
         "training_indices": [int(i) for i in sel.indices], "labels": [int(x) for x in sel.labels],
         "task_index": task_index, "seed": DRIVING_SEED, "config_overrides": DRIVING_STUDY_CONFIG,
-        "config": cfg.to_dict(),
+        "config": cfg.to_dict(), "decoded_quality": quality_summary(quality),
     }, indent=1))
     if progress:
         progress(1.0, "driving model ready")
@@ -139,7 +148,12 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
         model, index, used, err = _train_separating(train, trajs, ids, tasks, seed, tries)
         meta["task_index"][name], meta["seeds"][name] = index, used
         meta.setdefault("reconstruction_mse", {})[name] = err
-        meta.setdefault("latent_box", {})[name] = latent_box(model, trajs, np.asarray(ds.labels))
+        box = latent_box(model, trajs, np.asarray(ds.labels))
+        meta.setdefault("latent_box", {})[name] = box
+        loaded = LoadedModel(model, index, np.asarray(box[0]), np.asarray(box[1]))
+        lo, hi = robot_style_range(tasks[0])
+        quality = decoded_quality(loaded, tasks, lambda q, t: measure_robot_style(q, t), (lo,), (hi,), "robot")
+        meta.setdefault("decoded_quality", {})[name] = quality_summary(quality)
         paths[name] = d / f"{name}.pt"
         model.save(paths[name])
     (d / "meta.json").write_text(json.dumps(meta, indent=1))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from sqlalchemy import func, select
 from streamlit.testing.v1 import AppTest
@@ -311,3 +312,34 @@ def test_console_prepares_robot_models_with_progress(app_env, monkeypatch, tmp_p
     at.button(key="prep-C03").click().run()
     assert calls == ["C03"] and any("Models ready" in s.value for s in at.success)
     assert _count(app_env, m.Event, m.Event.kind == "models_prepared") == 1
+
+
+def test_console_shows_the_decoded_quality_and_warns_below_the_floors(app_env, monkeypatch, tmp_path) -> None:
+    import json
+
+    from pecan.decoded import decoded_metrics_from_styles, latent_grid
+    from study.models.quality import quality_summary
+
+    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path / "models"))
+    d = tmp_path / "models" / "robot" / "C04"
+    d.mkdir(parents=True)
+    grid = latent_grid(1, 17)
+    good_styles = np.repeat((30 + 10 * grid)[:, None, :], 3, axis=1)  # the same cm in every task
+    bad_styles = good_styles + np.array([0.0, 6.0, -6.0])[None, :, None]  # 6 cm apart across tasks
+    good = quality_summary(decoded_metrics_from_styles(grid, good_styles, [20.0], [40.0], [2.0]))
+    bad = quality_summary(decoded_metrics_from_styles(grid, bad_styles, [20.0], [40.0], [2.0]))
+    for name in ("pecan", "segma"):
+        (d / f"{name}.pt").write_bytes(b"x")
+    (d / "meta.json").write_text(json.dumps({"decoded_quality": {"pecan": good, "segma": bad}}))
+    repo.register_participant(app_env, "C04", "robot", now=utcnow())
+    at = _app()
+    at.text_input(key="admin_pw").input("secret-pw-0123")
+    _button(at, "Log in").click().run()
+    at.selectbox(key="study").set_value("robot").run()
+    at.selectbox(key="pick").set_value("C04").run()
+    text = _texts(at)
+    assert "Models: **ready**" in text
+    assert "pecan: 100% of the interface's points give the same style in every task" in text
+    warnings = [w.value for w in at.warning]
+    assert any(w.startswith("segma: only 0% of the interface's points") for w in warnings)
+    assert not any(w.startswith("pecan:") for w in warnings)
