@@ -387,8 +387,14 @@ def cohen_dz_ci(d: Sequence[float], level: float = 0.95) -> EffectSizeCI:
     t, df = dz * math.sqrt(n), n - 1
     tail = (1.0 - level) / 2.0
 
+    def cdf(ncp: float) -> float:
+        # scipy's nct.cdf returns NaN far in a tail (|t| large, e.g. t = -15 with 19 df); there the
+        # probability is ~0 (ncp well above t) or ~1 (ncp well below t)
+        p = float(stats.nct.cdf(t, df, ncp))
+        return p if math.isfinite(p) else (0.0 if ncp > t else 1.0)
+
     def root(target: float) -> float:
-        f = lambda ncp: float(stats.nct.cdf(t, df, ncp)) - target  # noqa: E731
+        f = lambda ncp: cdf(ncp) - target  # noqa: E731
         lo, hi = t - 10.0, t + 10.0
         while f(lo) < 0:
             lo -= 10.0

@@ -148,3 +148,21 @@ def test_cronbach_alpha_constant_item_is_not_computable() -> None:
     data = pd.DataFrame({"a": [1.0, 2.0, 3.0, 4.0], "b": [2.0, 2.0, 2.0, 2.0], "c": [1, 3, 3, 5]})
     r = cronbach_alpha(data)
     assert not r.ok and "constant item(s) b" in r.message and np.isnan(r.alpha)
+
+
+def test_cohen_dz_ci_far_in_the_tail_does_not_fail() -> None:
+    # A large effect (t = -20.3, 19 df) once made scipy's nct.cdf return NaN inside the root
+    # search and the report crash. R 4.2.2:
+    #   d <- c(-3.29,-3.52,-2.82,-3.31,-3.88,-3.07,-2.23,-2.55,-4.03,-4.54,-3.96,-3.36,-5.49,-3.6,
+    #          -4.52,-4.06,-3.89,-3.68,-3.03,-2.46); n <- length(d); t <- mean(d)/sd(d)*sqrt(n)
+    #   f <- function(ncp, p) pt(t, n-1, ncp) - p
+    #   uniroot(f, c(t-40, t+40), p=0.975, tol=1e-12)$root / sqrt(n)   # -6.0316434371
+    #   uniroot(f, c(t-40, t+40), p=0.025, tol=1e-12)$root / sqrt(n)   # -3.0376814615
+    from analysis.stats import cohen_dz_ci
+
+    d = [-3.29, -3.52, -2.82, -3.31, -3.88, -3.07, -2.23, -2.55, -4.03, -4.54, -3.96, -3.36, -5.49, -3.6,
+         -4.52, -4.06, -3.89, -3.68, -3.03, -2.46]
+    res = cohen_dz_ci(d)
+    assert res.dz == pytest.approx(-4.5405665533, abs=1e-9)
+    assert res.ci_low == pytest.approx(-6.0316434371, abs=1e-8)
+    assert res.ci_high == pytest.approx(-3.0376814615, abs=1e-8)
