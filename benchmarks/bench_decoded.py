@@ -1,0 +1,64 @@
+"""Speed of PECAN's default against the paper's losses, and of the decoded metrics (issue #14).
+
+    .venv/bin/python benchmarks/bench_decoded.py [--repeats 3]
+
+Trains PECAN on the driving benchmark's 16-demo training set (seed 0) with the library default
+and with `PAPER_LOSSES`, alternately (so machine load hits both alike), on one torch thread;
+prints the median CPU and wall seconds of each, the ratio, the median time to decode one click in
+both tasks, and the median time of the decoded metrics on the 9 × 9 interface grid (clip rendering
+excluded). Goals: training <= 5 s on one core, decoding <= 5 ms, decoded metrics <= 5 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+import warnings
+
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    from pecan import PecanConfig, train_pecan
+    from pecan.config import PAPER_LOSSES
+    from study.benchmark.envs import get_env
+    from study.benchmark.evaluate import decoded_evaluation
+
+    env = get_env("driving")
+    data = env.load()
+    sel = env.select(data, 0, 4, "extremes")
+    x = data.trajectories[sel.indices]
+    times: dict[str, list[tuple[float, float]]] = {"default": [], "paper": []}
+    model = None
+    for _ in range(args.repeats):
+        for name, over in (("default", {}), ("paper", PAPER_LOSSES)):
+            cpu, wall = time.process_time(), time.perf_counter()
+            trained = train_pecan(x, sel.labels, PecanConfig(n_tasks=2, style_dim=2, **over), 0,
+                                  label_corners=data.label_corners)
+            times[name].append((time.process_time() - cpu, time.perf_counter() - wall))
+            model = trained if name == "default" else model
+    for name, rows in times.items():
+        print(f"train {name:8s} cpu {statistics.median(r[0] for r in rows):.2f} s  "
+              f"wall {statistics.median(r[1] for r in rows):.2f} s")
+    ratio = statistics.median(r[0] for r in times["default"]) / statistics.median(r[0] for r in times["paper"])
+    print(f"ratio default / paper (cpu): {ratio:.2f}")
+    zs = np.random.default_rng(0).uniform(-1, 1, (200, 2))
+    started = time.perf_counter()
+    for z in zs:
+        model.decode(z)
+    print(f"decode one click in every task: {(time.perf_counter() - started) / len(zs) * 1000:.3f} ms")
+    runs = []
+    for _ in range(args.repeats):
+        started = time.perf_counter()
+        decoded_evaluation(model, data, env, sel)
+        runs.append(time.perf_counter() - started)
+    print(f"decoded metrics, 9 x 9 grid: median {statistics.median(runs):.2f} s")
+
+
+if __name__ == "__main__":
+    main()
