@@ -20,7 +20,7 @@ def bench():
 
 def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
     expected = {
-        "driving": (6, ["pecan", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]),
+        "driving": (7, ["pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]),
         "driving_style_dims": (3, [f"pecan (style_dim={d})" for d in (1, 2, 3)]),
         "driving_n_demos": (4, [f"pecan (n_demos={n})" for n in (16, 32, 48, 64)]),
     }
@@ -28,13 +28,13 @@ def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
     for r in bench.results:
         k, methods = expected[r.comparison]
         assert r.k == k and [d.method for d in r.descriptives] == methods, r.comparison
-        assert r.anova.df_between == k - 1 and r.anova.df_within == 20 * k - k  # F(5, 114) etc.
+        assert r.anova.df_between == k - 1 and r.anova.df_within == 20 * k - k  # F(6, 133) etc.
         assert r.friedman.k == k and r.friedman.n == 20  # 20 seeds shared by every group
         if not r.friedman.ok:  # task accuracy 1.0 in every run of every setting of a sweep
             assert "same value" in r.friedman.message and not r.anova.ok
         assert len(r.pairwise) == k * (k - 1) // 2
     # the ANOVA that pooled all files had 13 groups, F(12, 247): never again
-    assert max(r.k for r in bench.results) == 6
+    assert max(r.k for r in bench.results) == 7
 
 
 def test_primary_test_follows_the_variance_rule(bench) -> None:

@@ -62,7 +62,7 @@ def test_cached_driving_model_is_retrained_when_its_settings_changed(tmp_path: P
     sidecar.write_text(json.dumps({"config_overrides": ms.DRIVING_STUDY_CONFIG}))  # no full config
     assert not ms.cached_driving_model_is_current(path)
     current = ms.driving_study_config(2).to_dict()
-    sidecar.write_text(json.dumps({"config": {**current, "activation": "relu"}}))
+    sidecar.write_text(json.dumps({"config": {**current, "activation": "tanh"}}))  # other overrides
     assert not ms.cached_driving_model_is_current(path)
     sidecar.write_text(json.dumps({"config": {**current, "seq_len": 15}}))  # another library default
     assert not ms.cached_driving_model_is_current(path)
