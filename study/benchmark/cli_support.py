@@ -51,6 +51,7 @@ def run_from_cli(
     max_steps: int | None,
     data: Path | None,
     console: Console | None = None,
+    scheduler: str | None = None,
 ) -> int:
     """Run the benchmark with a progress bar and print the summary; return the exit code."""
     console = console or Console(stderr=True)
@@ -67,6 +68,8 @@ def run_from_cli(
 
         check_resumable(out, cfg)  # refuses a file made with other arguments
         console.print(f"resuming {out}: finished runs are kept")
+    if scheduler is not None and scheduler != "local" and jobs != 1:
+        console.print(f"--jobs {jobs} is not used with --scheduler {scheduler}: the cluster's workers set the parallelism")
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console) as bar:
@@ -78,7 +81,8 @@ def run_from_cli(
                 first = res.error.splitlines()[0]
                 bar.console.print(f"[red]FAILED[/red] {res.job.method} run {res.job.run} (seed {res.job.seed}): {first}")
 
-        outcome: BenchmarkOutcome = run_benchmark(cfg, provider, out, jobs=jobs, force=force, on_result=on_result)
+        outcome: BenchmarkOutcome = run_benchmark(cfg, provider, out, jobs=jobs, force=force, on_result=on_result,
+                                                 scheduler=scheduler)
     console.print(f"{len(outcome.results)} models trained ({outcome.skipped} already done) in "
                   f"{outcome.wall_seconds:.1f} s -> {out}")
     if out.exists():

@@ -17,7 +17,8 @@ import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from contextlib import closing
+from typing import Any, Callable, Iterator
 
 from study.benchmark import store
 from study.benchmark.envs import BenchmarkData, EnvProvider
@@ -123,15 +124,19 @@ def _data(provider: EnvProvider) -> BenchmarkData:
     return _DATA[provider]
 
 
-def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None) -> JobResult:
-    """Select the training set, train, score on Ξ. Exceptions become `JobResult.error`."""
+def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None,
+            data: BenchmarkData | None = None) -> JobResult:
+    """Select the training set, train, score on Ξ. Exceptions become `JobResult.error`.
+
+    `data`: the provider's data set if the caller already has it (a Dask cluster ships the
+    client's copy); None loads it once per process (`provider.load()`)."""
     import numpy as np
 
     from pecan.methods import get_method, training_labels
 
     result = JobResult(job)
     try:
-        data = _data(provider)
+        data = _data(provider) if data is None else data
         spec = get_method(job.method)
         k = n_random_per_task(job.n_demos, data.n_tasks)
         sel = provider.select(data, job.seed, k, spec.selection)
@@ -204,6 +209,26 @@ class BenchmarkOutcome:
         return [r for r in self.results if r.error]
 
 
+def _pool_results(provider: EnvProvider, todo: list[Job], max_steps: int | None, jobs: int) -> Iterator[JobResult]:
+    """Run `todo` on a pool of `jobs` spawned processes; yield results as they finish."""
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process that imported torch
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker)
+    try:
+        futures = {pool.submit(run_job, provider, job, max_steps): job for job in todo}
+        for fut in as_completed(futures):
+            try:
+                res = fut.result()
+            except Exception as exc:  # a worker died (e.g. killed): report, keep the rest
+                res = JobResult(futures[fut], error=f"{type(exc).__name__}: {exc}")
+            yield res
+    except BaseException:  # Ctrl-C or generator closed early: stop the workers now
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+
+
 def _rows(env: str, res: JobResult, sweep_columns: list[str]) -> list[dict[str, Any]]:
     job = res.job
     base = {"env": env, "method": job.method, "run": job.run, "seed": job.seed}
@@ -221,12 +246,36 @@ def run_benchmark(
     jobs: int = 1,
     force: bool = False,
     on_result: Callable[[JobResult, int, int], None] | None = None,
+    scheduler: str | None = None,
+    connect_timeout: float | None = None,
 ) -> BenchmarkOutcome:
-    """Run (or resume) the benchmark into `out`; `on_result(result, done, total)` after each job."""
+    """Run (or resume) the benchmark into `out`; `on_result(result, done, total)` after each job.
+
+    Where the jobs run: `scheduler=None` in this process (`jobs=1`) or a pool of `jobs` spawned
+    processes; "local" a Dask `LocalCluster` of `jobs` worker processes; an address such as
+    "tcp://HOST:PORT" the Dask cluster behind it (its workers set the parallelism; `jobs` is
+    unused). `connect_timeout` (s, default `dask_backend.CONNECT_TIMEOUT_S`): how long an
+    unanswering scheduler is waited for before ConnectionError. The results do not depend on any
+    of these."""
     cfg.validate()
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1; got {jobs}")
-    out = Path(out)
+    if scheduler is None:
+        return _run_benchmark(cfg, provider, Path(out), jobs, force, on_result, None)
+    from study.benchmark import dask_backend
+
+    timeout = dask_backend.CONNECT_TIMEOUT_S if connect_timeout is None else connect_timeout
+    connected = time.perf_counter()
+    # connect before touching `out`: an unreachable cluster must not cost a --force'd file
+    with dask_backend.connect(scheduler, jobs, timeout) as client:
+        connect_seconds = time.perf_counter() - connected
+        return _run_benchmark(cfg, provider, Path(out), jobs, force, on_result, client,
+                              {"scheduler": scheduler, "connect_seconds": connect_seconds})
+
+
+def _run_benchmark(cfg: BenchmarkConfig, provider: EnvProvider, out: Path, jobs: int, force: bool,
+                   on_result: Callable[[JobResult, int, int], None] | None, client: Any,
+                   call_info: dict[str, Any] | None = None) -> BenchmarkOutcome:
     cols = cfg.sweep_columns
     if out.exists() and force:
         out.unlink()
@@ -261,26 +310,19 @@ def run_benchmark(
             on_result(res, len(results), len(todo))
 
     store.write_sidecar(out, side)
-    if jobs == 1 or len(todo) <= 1:
-        for job in todo:
-            record(run_job(provider, job, cfg.max_steps))
+    if client is not None:
+        from study.benchmark import dask_backend
+
+        source = dask_backend.run_jobs(client, provider, todo, cfg.max_steps, data)
+    elif jobs == 1 or len(todo) <= 1:
+        source = (run_job(provider, job, cfg.max_steps) for job in todo)
     else:
-        ctx = multiprocessing.get_context("spawn")  # no fork of a process that imported torch
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker)
-        try:
-            futures = {pool.submit(run_job, provider, job, cfg.max_steps): job for job in todo}
-            for fut in as_completed(futures):
-                try:
-                    record(fut.result())
-                except Exception as exc:  # a worker died (e.g. killed): report, keep the rest
-                    record(JobResult(futures[fut], error=f"{type(exc).__name__}: {exc}"))
-        except BaseException:  # Ctrl-C: stop the workers now; finished rows are already on disk
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown()
+        source = _pool_results(provider, todo, cfg.max_steps, jobs)
+    with closing(source):  # Ctrl-C: the pool's or the cluster's unfinished jobs are stopped
+        for res in source:
+            record(res)
     wall = time.perf_counter() - started
-    side.setdefault("wall_seconds_per_call", []).append({"jobs": jobs, "n_trained": len(todo), "seconds": wall})
+    call = {"jobs": jobs, "n_trained": len(todo), "seconds": wall, **(call_info or {})}
+    side.setdefault("wall_seconds_per_call", []).append(call)
     store.write_sidecar(out, side)
     return BenchmarkOutcome(results, len(done), wall)

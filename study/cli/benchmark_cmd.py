@@ -38,6 +38,10 @@ def benchmark(
     n_demos: Optional[str] = typer.Option(None, help="Sweep the training-set size (8 extremes + random), e.g. 16,32,48,64."),
     max_steps: Optional[int] = typer.Option(None, min=1, help="Cap optimiser steps per model (smoke tests only)."),
     data: Optional[Path] = typer.Option(None, help="Data-set file (default: the environment's cached file)."),
+    scheduler: Optional[str] = typer.Option(
+        None, help="Run the jobs on Dask: 'local' (a LocalCluster of --jobs worker processes) or a "
+                   "scheduler address tcp://HOST:PORT (its workers set the parallelism). Default: "
+                   "this process (--jobs 1) or a pool of --jobs processes."),
 ) -> None:
     """Train every method RUNS times, score each on the full trajectory set, append to a CSV.
 
@@ -50,13 +54,20 @@ def benchmark(
     if jobs > MAX_JOBS:
         fail(f"--jobs must be <= {MAX_JOBS}, got {jobs}")
     method_names = tuple(m.strip() for m in methods.split(",") if m.strip())
+    if scheduler is not None:
+        from study.benchmark.dask_backend import check_address
+
+        try:
+            scheduler = check_address(scheduler)
+        except ValueError as exc:
+            fail(str(exc))
     try:
         code = run_from_cli(
             env=env, methods=method_names, runs=runs, jobs=jobs, out=out, seed=seed, force=force,
             style_dims=_int_list(style_dims, "--style-dims"), n_demos=_int_list(n_demos, "--n-demos"),
-            max_steps=max_steps, data=data,
+            max_steps=max_steps, data=data, scheduler=scheduler,
         )
-    except ValueError as exc:
+    except (ValueError, ConnectionError) as exc:
         fail(str(exc))
     if code:
         raise typer.Exit(code)
