@@ -30,7 +30,6 @@ sidecar stays true on a cluster of other machines.
 from __future__ import annotations
 
 import functools
-import time
 import uuid
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any, Iterator
@@ -77,13 +76,11 @@ class SharedData(WorkerPlugin):
         self.data = data
 
 
-
 def run_on_worker(provider: EnvProvider, job: Job, max_steps: int | None,
-                  data_plugin: str | None) -> tuple[JobResult, str, float]:
+                  data_plugin: str | None) -> tuple[JobResult, str]:
     """The task a worker runs: one job with one torch thread, on the data set of the worker plugin
-    `data_plugin` (None: `provider.load()` in this process). Returns the result, the worker's code
-    fingerprint and the wall clock (time.time()) at which the job started."""
-    started = time.time()
+    `data_plugin` (None: `provider.load()` in this process). Returns the result and the worker's
+    code fingerprint."""
     _init_worker()
     data = None
     if data_plugin is not None:
@@ -93,7 +90,7 @@ def run_on_worker(provider: EnvProvider, job: Job, max_steps: int | None,
         if plugin is None:
             raise RuntimeError(f"worker has no data set plugin {data_plugin!r}")
         data = plugin.data
-    return run_job(provider, job, max_steps, data=data), _worker_fingerprint(), started
+    return run_job(provider, job, max_steps, data=data), _worker_fingerprint()
 
 
 @contextmanager
@@ -128,7 +125,8 @@ def connect(scheduler: str, n_workers: int = 1, timeout: float = CONNECT_TIMEOUT
 
 
 def check_workers_code(client: "Client") -> None:
-    """ValueError if a connected worker imports other benchmark code than this client."""
+    """ValueError if a connected worker imports other benchmark code than this client (workers
+    that join later are checked job by job in `run_jobs`)."""
     mine = store.code_fingerprint()
     theirs = client.run(_worker_fingerprint)
     other = sorted(addr for addr, fp in theirs.items() if fp != mine)
@@ -162,7 +160,6 @@ def run_jobs(client: "Client", provider: EnvProvider, todo: list[Job], max_steps
 
     if not todo:
         return
-    check_workers_code(client)
     mine = store.code_fingerprint()
     plugin = share_data(client, data)
     waiting = list(reversed(todo))
@@ -186,7 +183,7 @@ def run_jobs(client: "Client", provider: EnvProvider, todo: list[Job], max_steps
         for fut in running:
             job = futures.pop(fut)
             try:
-                res, fingerprint, _ = fut.result()
+                res, fingerprint = fut.result()
                 if fingerprint != mine:
                     res = JobResult(job, error="the worker that ran it imports other code than this "
                                                "client (code fingerprint differs); row not kept")

@@ -269,6 +269,7 @@ def run_benchmark(
     # connect before touching `out`: an unreachable cluster must not cost a --force'd file
     with dask_backend.connect(scheduler, jobs, timeout) as client:
         connect_seconds = time.perf_counter() - connected
+        dask_backend.check_workers_code(client)
         return _run_benchmark(cfg, provider, Path(out), jobs, force, on_result, client,
                               {"scheduler": scheduler, "connect_seconds": connect_seconds})
 

@@ -143,3 +143,14 @@ def test_cli_local_cluster_and_process_pool_write_the_same_rows(tmp_path) -> Non
     assert CliRunner().invoke(app, [*common, "--out", str(a)]).exit_code == 0
     assert CliRunner().invoke(app, [*common, "--out", str(b), "--scheduler", "local"]).exit_code == 0
     assert rows(a) == rows(b) and len(rows(a)) == 2 * len(METRICS)
+
+
+def test_a_cluster_whose_workers_run_other_code_is_refused_before_anything_runs(
+        tmp_path, cluster, monkeypatch) -> None:
+    from study.benchmark import store
+
+    monkeypatch.setattr(store, "code_fingerprint", lambda root=None: "this client's other code")
+    out = tmp_path / "r.csv"
+    with pytest.raises(ValueError, match=r"Dask worker\(s\) tcp://.* run other code than this client"):
+        run_benchmark(cfg(), TINY, out, scheduler=cluster)
+    assert not out.exists() and not out.with_suffix(".json").exists()
