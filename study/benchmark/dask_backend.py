@@ -115,6 +115,11 @@ def connect(scheduler: str, n_workers: int = 1, timeout: float = CONNECT_TIMEOUT
                 f"Dask scheduler {scheduler} did not answer within {timeout:g} s ({type(exc).__name__}: "
                 f"{exc}); is `dask scheduler` running there and reachable?"
             ) from None
+        except Exception as exc:  # something else answered: e.g. an HTTP server sends no Dask frames
+            raise ConnectionError(
+                f"{scheduler} did not answer as a Dask scheduler ({type(exc).__name__}: "
+                f"{str(exc)[:200]}); is that the scheduler's address (default port 8786, not its dashboard)?"
+            ) from None
     try:
         yield client
     finally:

@@ -3,7 +3,7 @@
 An `EnvProvider` loads the full trajectory set Ξ once (`load`) and picks a seeded training set
 (`select`). The runner only talks to this protocol, so tests inject a tiny synthetic provider and
 new environments plug in without touching the runner. Providers must be picklable (module-level
-classes) because `--jobs N` rebuilds them in worker processes.
+classes) because `--jobs N` and `--scheduler` rebuild them in worker processes.
 """
 
 from __future__ import annotations

@@ -154,3 +154,31 @@ def test_a_cluster_whose_workers_run_other_code_is_refused_before_anything_runs(
     with pytest.raises(ValueError, match=r"Dask worker\(s\) tcp://.* run other code than this client"):
         run_benchmark(cfg(), TINY, out, scheduler=cluster)
     assert not out.exists() and not out.with_suffix(".json").exists()
+
+
+def test_a_server_that_is_not_a_dask_scheduler_is_named(tmp_path) -> None:
+    """E.g. the dashboard's port, or a proxy: an HTTP reply is no Dask message."""
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    port = server.getsockname()[1]
+
+    def answer() -> None:
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            conn.recv(1024)
+            conn.sendall(b"HTTP/1.1 400 Bad Request\r\nconnection: close\r\ncontent-length: 0\r\n\r\n")
+            conn.close()
+
+    threading.Thread(target=answer, daemon=True).start()
+    try:
+        with pytest.raises(ConnectionError, match=rf"tcp://127.0.0.1:{port} did not answer as a Dask scheduler"):
+            run_benchmark(cfg(), TINY, tmp_path / "r.csv", scheduler=f"tcp://127.0.0.1:{port}", connect_timeout=3)
+    finally:
+        server.close()
+    assert not (tmp_path / "r.csv").exists()
