@@ -67,13 +67,13 @@ def latency(client, n: int, plugin: str) -> None:
 def pipelined(client, n: int, plugin: str) -> None:
     from distributed import as_completed
 
-    workers = dask_backend._slots(client)
+    workers = dask_backend.worker_slots(client)
     waiting = [Job("pecan", i, i) for i in range(n)][::-1]
     running = as_completed()
     live: set = set()
 
     def submit_more() -> None:  # the same rule as dask_backend.run_jobs: one job per thread
-        for _ in range(dask_backend._slots(client) - len(live)):
+        for _ in range(dask_backend.worker_slots(client) - len(live)):
             if waiting:
                 fut = client.submit(noop_job, waiting.pop(), plugin, pure=False)
                 live.add(fut)

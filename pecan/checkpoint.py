@@ -21,7 +21,7 @@ import torch
 
 from .clusters import ClusterStandardizer
 from .codec import TrajectoryCodec
-from .config import PecanConfig
+from .config import PAPER_LOSSES, PecanConfig
 from .model import PecanModel, TrainingInfo
 from .network import PecanNet
 
@@ -52,6 +52,7 @@ def build_net(
             decoder_hidden=config.decoder_hidden,
             activation=config.activation,
             n_encoder_inputs=n_encoder_inputs,
+            n_style_inputs=2 * n_features if config.style_normalization == "both" else None,
         )
 
 
@@ -112,6 +113,10 @@ def load_checkpoint(path: str | Path) -> PecanModel:
         config_data = dict(payload["config"])
         if payload["format_version"] == 1:  # written before cluster standardisation existed
             config_data.setdefault("style_normalization", "pooled")
+        # Files written before the decoder-side training terms existed were trained with the
+        # paper's losses: say so in their config rather than fill in today's defaults.
+        for key, value in PAPER_LOSSES.items():
+            config_data.setdefault(key, value)
         config = PecanConfig.from_dict(config_data)
         codec = TrajectoryCodec.from_dict(payload["codec"])
         stored_std = payload.get("standardizer")

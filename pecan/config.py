@@ -19,7 +19,10 @@ CLASSIFIER_INITS = ("corners", "zero", "random")
 REPRESENTATIONS = ("states", "deltas")
 NORMALIZATIONS = ("step", "dim")
 ENCODER_INPUTS = ("whitened", "features")
-STYLE_NORMALIZATIONS = ("cluster", "pooled")
+STYLE_NORMALIZATIONS = ("auto", "cluster", "pooled", "both")
+# style_normalization="auto" standardises within the k-means groups alone ("cluster") when the
+# groups lie at least this many within-group RMS distances apart, else "both" (pecan.clusters).
+AUTO_SEPARATION = 5.0
 RECON_SCALES = ("pooled", "cluster")
 
 
@@ -42,12 +45,19 @@ class PecanConfig:
         so a style that changes few states by little (the highway gap) is as visible to the
         encoders as the task or the speed; "features" feeds them the normalised features. The
         decoder always reconstructs the normalised features.
-      style_normalization: what the style encoder sees. "cluster" (default): each trajectory's
+      style_normalization: what the style encoder sees. "auto" (default): "cluster" when the
+        k-means task groups of the training set lie at least `AUTO_SEPARATION` (5) within-group
+        RMS distances apart (`pecan.clusters.separation_ratio`; driving ~7.5), else "both"
+        (polynomial tasks ~3-4, where "cluster" collapsed monotonicity to 0.02); the trained
+        model's config holds the resolved choice. "cluster": each trajectory's
         features minus the mean trajectory of its k-means group (k = n_tasks, fitted on the
         training set without task labels; `pecan.clusters`), divided per state dimension by the
         group's RMS deviation, so the variation within a task is on a unit scale however far
         apart the tasks lie; "pooled": the same features as the task encoder (the codec's
-        statistics pooled over all tasks). The task encoder and the decoder always use the
+        statistics pooled over all tasks); "both": the two side by side, so the encoder sees
+        the within-task variation on a unit scale and still knows the task (standardising
+        within a group removes the task's offset but not a task that mirrors or turns the
+        style: in the polynomial tasks y = p(x)·b the same style deviates by +d and -d). The task encoder and the decoder always use the
         pooled features.
       encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
       activation: hidden activation, one of "tanh", "relu", "elu".
@@ -59,14 +69,18 @@ class PecanConfig:
       gumbel_temperature: temperature of the straight-through Gumbel-softmax task latent.
     Loss
       recon_weight, ce_weight: weights of the reconstruction MSE and of the label cross-entropy.
-      recon_scale: what the reconstruction error is measured in. "pooled" (the paper): the
+      recon_scale: what the reconstruction error is measured in. "pooled" (the paper's loss): the
         codec's features; "cluster": each demo's error per step and state dimension divided by its
         k-means task group's spread there (floored at `recon_floor` × the group's largest spread
         of that dimension), so within-task differences (the highway gap) must be reproduced
         however far apart the tasks lie (`pecan.objectives`).
-      cycle_weight, cycle_samples: weight and batch size of the latent-cycle term: points drawn
-        uniformly in the box of the labelled demos' codes are decoded in every task and encoded
-        again, and their squared distance to the drawn point is penalised (0 = off, the paper).
+      interp_weight, interp_samples: weight and batch size of the latent-interpolation term: pairs
+        of demos of one task group, their codes mixed with a uniform weight λ, decoded in the
+        pair's latent task and compared with the same mix of the two demos' features, so the
+        decoder interpolates between demonstrations instead of extrapolating (0 = off, the paper).
+        recon_scale="cluster" and interp_weight=1 are the defaults because they make the decoded
+        space, what a participant clicks, agree across tasks (docs/pecan.md, "Where users click");
+        `PAPER_LOSSES` restores the paper's two losses (the `pecan-paper` method).
       use_labels: False trains without the classifier loss (the Ours-L ablation).
       n_label_classes: number of label classes m (None: 1 + the largest label given).
     Optimisation
@@ -88,7 +102,7 @@ class PecanConfig:
     normalization: str = "step"
     encoder_input: str = "features"
     whitening_eps: float = 1e-2
-    style_normalization: str = "cluster"
+    style_normalization: str = "auto"
     encoder_hidden: tuple[int, ...] = (64, 16)
     decoder_hidden: tuple[int, ...] = (16, 64)
     activation: str = "relu"
@@ -97,10 +111,10 @@ class PecanConfig:
     gumbel_temperature: float = 1.0
     recon_weight: float = 1.0
     ce_weight: float = 1.0
-    recon_scale: str = "pooled"
+    recon_scale: str = "cluster"
     recon_floor: float = 0.1
-    cycle_weight: float = 0.0
-    cycle_samples: int = 64
+    interp_weight: float = 1.0
+    interp_samples: int = 64
     use_labels: bool = True
     n_label_classes: int | None = None
     lr: float = 3e-3
@@ -150,7 +164,7 @@ class PecanConfig:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
         if not self.lr_decay < 1:
             raise ValueError(f"lr_decay must be < 1; got {self.lr_decay}")
-        for name in ("recon_weight", "ce_weight", "tolerance", "cycle_weight", "recon_floor"):
+        for name in ("recon_weight", "ce_weight", "tolerance", "recon_floor", "interp_weight"):
             if not float(getattr(self, name)) >= 0:
                 raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
         if self.n_label_classes is not None:
@@ -158,7 +172,7 @@ class PecanConfig:
         if self.batch_size is not None:
             _check_int(self.batch_size, "batch_size", 1)
         _check_int(self.max_steps, "max_steps", 1)
-        _check_int(self.cycle_samples, "cycle_samples", 1)
+        _check_int(self.interp_samples, "interp_samples", 1)
         _check_int(self.patience, "patience", 1)
         _check_int(self.max_lr_drops, "max_lr_drops", 0)
         _check_int(self.n_restarts, "n_restarts", 1)
@@ -184,6 +198,11 @@ class PecanConfig:
         if unknown:
             raise ValueError(f"unknown PecanConfig fields: {unknown}")
         return cls(**data)
+
+
+# The paper's losses and supervision (SPEC §2): plain reconstruction MSE + label cross-entropy,
+# no decoder-side terms. PecanConfig(..., **PAPER_LOSSES) is the `pecan-paper` benchmark method.
+PAPER_LOSSES: dict[str, Any] = {"recon_scale": "pooled", "interp_weight": 0.0}
 
 
 def _check_int(value: object, name: str, minimum: int) -> None:

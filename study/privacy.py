@@ -5,7 +5,7 @@ A participant's trained robot models (`<models dir>/robot/<code>/`: `pecan.pt`, 
 would silently reuse them. `erase_participant_files` removes that folder, any further files
 the caller names (their robot data set written by `pecan-study data robot --out`, imported Pour
 Coffee recordings) and this process's in-memory entries derived from them (the loaded models of
-`study.models_store`, the rendered animations of `study.app.media` when the app is running).
+`study.models`, the rendered animations of `study.app.media` when the app is running).
 
 The database rows are removed by `db.repository.delete_participant`; call both (the CLI command
 `participants delete` does). The code is validated first (`db.validation.participant_code`), so a
@@ -63,18 +63,12 @@ def _forget_in_memory(code: str) -> int:
     """Drop the loaded models of `code` and every rendered animation (the render cache cannot
     tell whose clip is whose; it is rebuilt on demand). Modules not imported are not loaded."""
     n = 0
-    store = sys.modules.get("study.models_store")
-    if store is not None:
-        # models_store keeps loaded resources under ("robot", code). It has no public
-        # per-participant removal yet: its lock and cache are used directly, and if they are
-        # ever renamed the whole cache is cleared (public API) rather than anything kept.
-        cache, lock = getattr(store, "_CACHE", None), getattr(store, "_LOCK", None)
-        if isinstance(cache, dict) and lock is not None:
-            with lock:
-                n += cache.pop(("robot", code), None) is not None
-        else:
-            store.clear_cache()
-            n += 1
+    cache = sys.modules.get("study.models.cache")
+    if cache is not None:  # the loaded models, kept under ("robot", code)
+        n += cache.forget_robot(code)
+    dev = sys.modules.get("study.app.dev")
+    if dev is not None:  # resources the app's dry-run switch served for this code
+        n += dev.forget(code)
     media = sys.modules.get("study.app.media")
     if media is not None:
         n += len(media._cache)

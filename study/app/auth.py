@@ -118,7 +118,7 @@ def _log(kind: str, message: Optional[str], payload: dict[str, Any]) -> None:
         from db import repository as repo
         from study.app import context
 
-        repo.log_event(context.db_engine(), kind, message, payload=payload)
+        repo.log_event(context.db_engine(), kind, message, payload=payload, now=context.now())
     except Exception as exc:  # noqa: BLE001
         print(f"could not log {kind}: {exc}", file=sys.stderr)
 

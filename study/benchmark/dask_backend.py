@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import uuid
+import warnings
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any, Iterator
 
@@ -38,7 +39,7 @@ from distributed import WorkerPlugin
 
 from study.benchmark import store
 from study.benchmark.envs import BenchmarkData, EnvProvider
-from study.benchmark.runner import Job, JobResult, _init_worker, run_job
+from study.benchmark.runner import Job, JobResult, init_worker, run_job
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -81,7 +82,7 @@ def run_on_worker(provider: EnvProvider, job: Job, max_steps: int | None,
     """The task a worker runs: one job with one torch thread, on the data set of the worker plugin
     `data_plugin` (None: `provider.load()` in this process). Returns the result and the worker's
     code fingerprint."""
-    _init_worker()
+    init_worker()
     data = None
     if data_plugin is not None:
         from distributed import get_worker
@@ -102,10 +103,13 @@ def connect(scheduler: str, n_workers: int = 1, timeout: float = CONNECT_TIMEOUT
     scheduler = check_address(scheduler)
     cluster = None
     if scheduler == "local":
-        cluster = LocalCluster(
-            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-            scheduler_kwargs={"allowed_failures": ALLOWED_FAILURES},
-        )
+        with warnings.catch_warnings():
+            # the scheduler's HTTP endpoint (health checks) takes another port when 8787 is busy
+            warnings.filterwarnings("ignore", message="Port .* is already in use")
+            cluster = LocalCluster(
+                n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                scheduler_kwargs={"allowed_failures": ALLOWED_FAILURES},
+            )
         client = Client(cluster, timeout=timeout)
     else:
         try:
@@ -149,7 +153,7 @@ def share_data(client: "Client", data: BenchmarkData) -> str:
     return name
 
 
-def _slots(client: "Client") -> int:
+def worker_slots(client: "Client") -> int:
     """Jobs to keep on the cluster: one per worker thread (at least one, for a cluster that is
     still scaling up). More would queue jobs on a worker, and Dask blames every job on a worker
     that dies for its death."""
@@ -159,7 +163,7 @@ def _slots(client: "Client") -> int:
 def run_jobs(client: "Client", provider: EnvProvider, todo: list[Job], max_steps: int | None,
              data: BenchmarkData) -> Iterator[JobResult]:
     """Run every job on the cluster, yield results as they finish (any order). Jobs are handed out
-    as worker threads free up (`_slots`). On exit (also on Ctrl-C or an error in the consumer) the
+    as worker threads free up (`worker_slots`). On exit (also on Ctrl-C or an error in the consumer) the
     jobs not yet finished are cancelled and the data plugin is removed from the cluster."""
     from distributed import KilledWorker, as_completed
 
@@ -173,7 +177,7 @@ def run_jobs(client: "Client", provider: EnvProvider, todo: list[Job], max_steps
 
     def submit_more() -> None:
         busy = sum(1 for f in futures if not f.done())
-        for _ in range(_slots(client) - busy):
+        for _ in range(worker_slots(client) - busy):
             if not waiting:
                 return
             job = waiting.pop()

@@ -90,11 +90,13 @@ class JobResult:
     error: str | None = None
 
 
-def n_random_per_task(n_demos: int | None, n_tasks: int) -> int:
-    """Random unlabeled demos per task for a training set of `n_demos` (None: the default 4)."""
+def n_random_per_task(n_demos: int | None, n_tasks: int, extremes_per_task: int = EXTREMES_PER_TASK,
+                      default: int = 4) -> int:
+    """Random unlabeled demos per task for a training set of `n_demos` (None: `default`), with
+    `extremes_per_task` labelled extremes per task (an env's `n_extremes_per_task`)."""
     if n_demos is None:
-        return 4
-    extremes = EXTREMES_PER_TASK * n_tasks
+        return default
+    extremes = extremes_per_task * n_tasks
     rest = n_demos - extremes
     if rest < 0 or rest % n_tasks:
         raise ValueError(
@@ -102,6 +104,12 @@ def n_random_per_task(n_demos: int | None, n_tasks: int) -> int:
             f"{n_tasks} random demos (e.g. 16, 32, 48, 64)"
         )
     return rest // n_tasks
+
+
+def _selection_sizes(provider: EnvProvider) -> tuple[int, int]:
+    """(extremes per task, default random per task) an env declares; driving's 4 and 4 otherwise."""
+    return (int(getattr(provider, "n_extremes_per_task", EXTREMES_PER_TASK)),
+            int(getattr(provider, "default_n_random_per_task", 4)))
 
 
 def plan(cfg: BenchmarkConfig) -> list[Job]:
@@ -138,7 +146,7 @@ def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None,
     try:
         data = _data(provider) if data is None else data
         spec = get_method(job.method)
-        k = n_random_per_task(job.n_demos, data.n_tasks)
+        k = n_random_per_task(job.n_demos, data.n_tasks, *_selection_sizes(provider))
         sel = provider.select(data, job.seed, k, spec.selection)
         labels = training_labels(spec, sel.labels, data.task_ids[sel.indices])
         dim = data.style_dim if job.style_dim is None else job.style_dim
@@ -159,7 +167,8 @@ def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None,
     return result
 
 
-def _init_worker() -> None:
+def init_worker() -> None:
+    """One torch thread in this process (a worker runs one job at a time)."""
     import torch
 
     torch.set_num_threads(1)
@@ -212,7 +221,7 @@ class BenchmarkOutcome:
 def _pool_results(provider: EnvProvider, todo: list[Job], max_steps: int | None, jobs: int) -> Iterator[JobResult]:
     """Run `todo` on a pool of `jobs` spawned processes; yield results as they finish."""
     ctx = multiprocessing.get_context("spawn")  # no fork of a process that imported torch
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker)
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=init_worker)
     try:
         futures = {pool.submit(run_job, provider, job, max_steps): job for job in todo}
         for fut in as_completed(futures):
@@ -289,7 +298,7 @@ def _run_benchmark(cfg: BenchmarkConfig, provider: EnvProvider, out: Path, jobs:
         side = store.read_sidecar(out) or {}
     data = _data(provider)  # builds a cached data set once, before any worker needs it
     for n in cfg.n_demos or ():
-        n_random_per_task(n, data.n_tasks)
+        n_random_per_task(n, data.n_tasks, *_selection_sizes(provider))
     todo = [j for j in plan(cfg) if j.key(cols) not in done]
     side.update({"config": cfg.to_dict(), "versions": store.versions(), "metrics": list(METRICS)})
     side.setdefault("timings", [])

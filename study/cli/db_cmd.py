@@ -102,11 +102,16 @@ def export(
     out: Annotated[Path, typer.Option("--out", help="Folder to write the CSV files into.")],
     url: UrlOption = None,
 ) -> None:
-    """Write one long-format CSV per table plus data_dictionary.csv describing every column."""
-    from db.export import export_csv
+    """Write one long-format CSV per table plus data_dictionary.csv describing every column,
+    and the analysis files: trials.csv (one row per attempt, no joins needed) with
+    trials_dictionary.csv, dv_definitions.csv and instrument.csv."""
+    from db.export import export_csv, read_tables
+    from db.export_trials import export_analysis_files
+    from surveys import load_instrument
 
     with db_errors():
         paths = export_csv(resolve_url(url), out)
+        paths += export_analysis_files(read_tables(resolve_url(url)), out, load_instrument().rows())
     typer.echo(f"wrote {len(paths)} files to {out}: {', '.join(p.name for p in paths)}")
 
 
@@ -156,7 +161,9 @@ def add_attempt(
 ) -> None:
     """Enter an attempt by hand (e.g. one made while the app was down), numbered after the others."""
     from db import validation as v
+    from db.models import utcnow
     from db.repository import record_attempt
+    from db.values import Attempt
 
     with db_errors():  # every number is checked before the database is opened
         v.integer(target_id, "target id", minimum=1)
@@ -165,11 +172,11 @@ def add_attempt(
         pair = _ints(query, 2, "--query") + [None, None]
         v.number(style_error, "--style-error")
         with existing_engine(url) as engine:
-            rec = record_attempt(
-                engine, target_id, kind, real, latent=(lat[0], lat[1]), query=(pair[0], pair[1]),
+            rec = record_attempt(engine, target_id, Attempt(
+                kind=kind, is_real=real, latent=(lat[0], lat[1]), query=(pair[0], pair[1]),
                 choice=choice, success=success, style_error=style_error, details={"entered": "cli"},
-            )
-    typer.echo(f"recorded attempt {rec.number} on target {rec.target_id} (id {rec.attempt_id})")
+            ), now=utcnow()).attempt
+    typer.echo(f"recorded attempt {rec.number} on target {rec.target_id} (id {rec.id})")
 
 
 def register(app: typer.Typer) -> None:

@@ -12,7 +12,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
-DOMAINS = {"robot": ("handover_plate", "place_cup", "pour_coffee"), "driving": ("highway", "intersection")}
+from study.domain import DOMAINS as _DOMAINS
+from study.domain import StudyDomain, study_domain
+
+DOMAINS = {d.id: d.task_ids for d in _DOMAINS.values()}  # domain -> its task ids
 INTERFACES = ("slider", "square", "queries")
 ACQUISITIONS = ("mutual_information", "volume_removal", "random")
 
@@ -91,6 +94,11 @@ class Protocol:
     def style_dim(self) -> int:
         """1 for the robot (distance, cm), 2 for driving (speed km/h, gap ft)."""
         return len(self.tolerance)
+
+    @property
+    def study_domain(self) -> StudyDomain:
+        """This protocol's tasks and style dimensions (names, units, ranges, tolerances)."""
+        return study_domain(self)
 
     @property
     def n_targets(self) -> int:
@@ -185,7 +193,7 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
     if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in raw_tol):
         raise r.fail("tolerance", f"must list numbers, got {raw_tol!r}")
     tol = tuple(float(x) for x in raw_tol)
-    want = 1 if domain == "robot" else 2
+    want = _DOMAINS[domain].style_dim
     if len(tol) != want or any(x <= 0 for x in tol):
         raise r.fail("tolerance", f"must list {want} positive number(s) for the {domain} domain, got {list(tol)}")
     limit = r.get("attempt_limit", int, optional=True)

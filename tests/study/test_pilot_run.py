@@ -1,21 +1,25 @@
 """Pilots of simulated participants through the session engine: complete, consistent, deterministic rows.
 
-Default tests use the engine's own small fakes (`study.engine.fakes`) as resources, so they exercise
+Default tests use the tests' small fakes (tests/study/fakes.py) as resources, so they exercise
 the whole engine and database path in seconds; the slow test runs the real driving model and pools.
 """
 
 from __future__ import annotations
 
+import gzip
 import json
+import sqlite3
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from threadpoolctl import threadpool_limits
 
 from db.export import read_tables
-from study.engine.fakes import fake_driving_resources, fake_robot_resources
+from db.models import utcnow
+from study_fakes import fake_driving_resources, fake_robot_resources
 from study.protocols import load_protocol
 from study.simulated.params import ParticipantParams
 from study.simulated.pilot import PilotError, run_pilot
@@ -39,12 +43,49 @@ def _pilot(tmp: Path, protocol: str, n: int = 3, seed: int = 0, name: str = "p",
 def pilots(tmp_path_factory) -> dict[str, tuple[object, dict[str, pd.DataFrame]]]:
     tmp = tmp_path_factory.mktemp("pilots")
     out = {}
-    for protocol in ("robot", "driving", "followup"):
-        # follow-up: one practice action per method before the experimenter skips the rest
-        params = ParticipantParams(practice_attempts=1) if protocol == "followup" else None
-        result = _pilot(tmp, protocol, params=params)
-        out[protocol] = (result, read_tables(result.db_url))
+    # one BLAS thread: APReL's acquisition scores tie on the fake grid, and a multi-threaded
+    # reduction may break the tie differently from run to run
+    with threadpool_limits(1):
+        for protocol in ("robot", "driving", "followup"):
+            # follow-up: one practice action per method before the experimenter skips the rest
+            params = ParticipantParams(practice_attempts=1) if protocol == "followup" else None
+            result = _pilot(tmp, protocol, params=params)
+            out[protocol] = (result, read_tables(result.db_url))
     return out
+
+
+# Wall-clock columns and the secret token differ between runs; everything else must not.
+_UNSTABLE = {"created_at", "started_at", "ended_at", "finished_at", "shown_at", "acted_at", "decision_time_ms",
+             "answered_at", "withdrawn_at", "token"}
+_TABLES = ("sessions", "blocks", "targets", "attempts", "attempt_outcomes", "questionnaire_answers", "open_answers")
+REFERENCE_ROWS = Path(__file__).with_name("data") / "pilot_rows_seed0.json.gz"
+
+
+def pilot_rows(db_url: str) -> dict:
+    """Every row of a pilot database (raw SQLite values), without the wall-clock columns, plus the
+    event kinds in order."""
+    con = sqlite3.connect(db_url.removeprefix("sqlite:///"))
+    con.row_factory = sqlite3.Row
+    try:
+        rows = {t: [{k: v for k, v in dict(r).items() if k not in _UNSTABLE}
+                    for r in con.execute(f"SELECT * FROM {t} ORDER BY id")] for t in _TABLES}
+        rows["event_kinds"] = [r[0] for r in con.execute("SELECT kind FROM events ORDER BY id")]
+    finally:
+        con.close()
+    return rows
+
+
+@pytest.mark.parametrize("protocol", ["robot", "driving", "followup"])
+def test_pilot_rows_are_those_recorded_before_the_session_seam_refactor(pilots, protocol: str) -> None:
+    """Issue 18: the same seed gives the same rows as the code before the refactor (recorded from
+    commit d90f90a with the same fakes: 3 participants, seed 0, follow-up practice_attempts=1)."""
+    with gzip.open(REFERENCE_ROWS, "rt", encoding="utf-8") as f:
+        before = json.load(f)[protocol]
+    now = pilot_rows(pilots[protocol][0].db_url)
+    for table in (*_TABLES, "event_kinds"):
+        assert len(now[table]) == len(before[table]), table
+        for i, (a, b) in enumerate(zip(now[table], before[table])):
+            assert a == b, f"{table} row {i}: {a} != {b}"
 
 
 def _test_targets(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
@@ -211,8 +252,8 @@ def test_database_with_real_participants_or_earlier_pilot_is_refused(tmp_path: P
     url = f"sqlite:///{tmp_path / 'real.sqlite'}"
     p = load_protocol("robot")
     engine = init_db(url)
-    repo.ensure_study(engine, p.id, p.title, list(p.conditions))
-    repo.register_participant(engine, "P01", "robot")
+    repo.ensure_study(engine, p.id, p.title, list(p.conditions), now=utcnow())
+    repo.register_participant(engine, "P01", "robot", now=utcnow())
     engine.dispose()
     with pytest.raises(PilotError, match="1 real participant.*'P01'.*--allow-live"):
         run_pilot("robot", 1, 0, url, resources=_fake("robot"))
@@ -239,7 +280,7 @@ def test_a_failing_session_is_withdrawn_and_reported(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_followup_pilot_with_the_real_models(tmp_path: Path) -> None:
-    """End to end with the real pieces: trained driving PECAN (cached by study.models_store), the
+    """End to end with the real pieces: trained driving PECAN (cached by study.models), the
     real driving measure, data set and APReL pools."""
     result = run_pilot("followup", 2, 0, f"sqlite:///{tmp_path / 'real.sqlite'}")
     assert result.failures == {}
@@ -249,7 +290,7 @@ def test_followup_pilot_with_the_real_models(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_robot_pilot_with_the_real_models(tmp_path: Path) -> None:
-    """End to end with per-participant PECAN and SeGMA trained by study.models_store (about a
+    """End to end with per-participant PECAN and SeGMA trained by study.models (about a
     minute per participant when not cached), the pybullet measure and the simulated backend."""
     result = run_pilot("robot", 1, 0, f"sqlite:///{tmp_path / 'robot.sqlite'}")
     assert result.failures == {}
