@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import logging
 import os
-import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from study.datasets.npzfile import read_npz, write_npz_atomic
 from study.envs.driving import TASKS, generate_trajectory, measure_style
 
 log = logging.getLogger(__name__)
@@ -110,22 +110,12 @@ def build_driving_dataset(
 
 def save_driving_dataset(ds: DrivingDataset, path: str | os.PathLike) -> Path:
     """Write ``ds`` to ``path`` (.npz) atomically (a temporary file renamed into place)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(
-                fh, states=ds.states, commanded=ds.commanded, measured=ds.measured,
-                task_ids=ds.task_ids, tasks=np.array(ds.tasks), dt=np.float64(ds.dt), units=UNITS,
-                format_version=np.int64(FORMAT_VERSION), generator_version=np.str_(ds.generator_version),
-                seed=np.int64(ds.seed),
-            )
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return write_npz_atomic(path, dict(
+        states=ds.states, commanded=ds.commanded, measured=ds.measured,
+        task_ids=ds.task_ids, tasks=np.array(ds.tasks), dt=np.float64(ds.dt), units=UNITS,
+        format_version=np.int64(FORMAT_VERSION), generator_version=np.str_(ds.generator_version),
+        seed=np.int64(ds.seed),
+    ))
 
 
 def _check_arrays(a: dict[str, np.ndarray]) -> str | None:
@@ -159,18 +149,7 @@ def _check_arrays(a: dict[str, np.ndarray]) -> str | None:
 def load_driving_dataset(path: str | os.PathLike) -> DrivingDataset:
     """Read and validate a data-set file; ``ValueError`` names the file and the problem."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such driving data-set file")
-    if not zipfile.is_zipfile(path):
-        raise ValueError(f"{path}: not a readable .npz driving data set (not a zip archive)")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            missing = [k for k in _KEYS if k not in npz.files]
-            a = {k: npz[k] for k in _KEYS if k in npz.files}
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
-        raise ValueError(f"{path}: not a readable .npz driving data set ({exc})") from None
-    if missing:
-        raise ValueError(f"{path}: not a driving data set (missing {missing})")
+    a = read_npz(path, _KEYS, "driving")
     version = a["format_version"]
     if version.shape != () or version.dtype.kind not in "iu" or int(version) != FORMAT_VERSION:
         raise ValueError(

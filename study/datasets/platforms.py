@@ -21,13 +21,13 @@ from __future__ import annotations
 import itertools
 import logging
 import os
-import zipfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from study.datasets.npzfile import read_npz, write_npz_atomic
 from study.envs import platforms as env
 
 log = logging.getLogger(__name__)
@@ -130,38 +130,20 @@ def build_platforms_dataset(
 
 def save_platforms_dataset(ds: PlatformsDataset, path: str | os.PathLike) -> Path:
     """Write ``ds`` to ``path`` (.npz, no pickles) atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(
-                fh, trajectories=ds.trajectories, tasks=ds.tasks, task_names=np.array(ds.task_names),
-                styles=ds.styles, measured=ds.measured, box_yaw_at_release=ds.box_yaw_at_release,
-                style_names=np.array(env.STYLE_NAMES), style_units=np.array(env.STYLE_UNITS),
-                demo_seeds=ds.demo_seeds, retries=np.array(ds.retries, dtype=np.str_).reshape(-1),
-                seed=np.int64(ds.seed), format_version=np.int64(FORMAT_VERSION),
-                generator_version=np.str_(ds.generator_version),
-            )
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return write_npz_atomic(path, dict(
+        trajectories=ds.trajectories, tasks=ds.tasks, task_names=np.array(ds.task_names),
+        styles=ds.styles, measured=ds.measured, box_yaw_at_release=ds.box_yaw_at_release,
+        style_names=np.array(env.STYLE_NAMES), style_units=np.array(env.STYLE_UNITS),
+        demo_seeds=ds.demo_seeds, retries=np.array(ds.retries, dtype=np.str_).reshape(-1),
+        seed=np.int64(ds.seed), format_version=np.int64(FORMAT_VERSION),
+        generator_version=np.str_(ds.generator_version),
+    ))
 
 
 def load_platforms_dataset(path: str | os.PathLike) -> PlatformsDataset:
     """Read and check a data-set file; ValueError names the file and the problem."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such platforms data-set file")
-    if not zipfile.is_zipfile(path):
-        raise ValueError(f"{path}: not a readable .npz platforms data set (not a zip archive)")
-    with np.load(path, allow_pickle=False) as z:
-        missing = [k for k in _KEYS if k not in z.files]
-        if missing:
-            raise ValueError(f"{path}: not a platforms data set (missing {missing})")
-        a = {k: z[k] for k in _KEYS}
+    a = read_npz(path, _KEYS, "platforms")
     if int(a["format_version"]) != FORMAT_VERSION:
         raise ValueError(f"{path}: format_version {int(a['format_version'])} is not supported "
                          f"(expected {FORMAT_VERSION})")
