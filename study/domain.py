@@ -115,12 +115,12 @@ _NAMES = {"highway": "Highway", "intersection": "Intersection", "handover_plate"
 DOMAINS: dict[str, StudyDomain] = {
     "driving": StudyDomain(
         "driving", tuple(TaskInfo(t, _NAMES[t]) for t in DRIVING_TASKS),
-        (StyleDim("speed", "maximum speed", "speed", "km/h", *SPEED_RANGE_KMH, decimals=0),
-         StyleDim("gap", "minimum distance to the other car", "distance", "ft", *GAP_RANGE_FT, decimals=0)),
+        (StyleDim("speed", "maximum speed", "max speed", "km/h", *SPEED_RANGE_KMH, decimals=0),
+         StyleDim("gap", "minimum distance to the other car", "min gap", "ft", *GAP_RANGE_FT, decimals=0)),
     ),
     "robot": StudyDomain(
         "robot", tuple(TaskInfo(t, _NAMES[t]) for t in ROBOT_TASKS),
-        (StyleDim("distance", "closest the robot comes to you", "distance kept", "cm", *STYLE_RANGE_CM,
+        (StyleDim("distance", "closest the robot comes to you", "closest to you", "cm", *STYLE_RANGE_CM,
                   decimals=1),),
     ),
 }

@@ -7,16 +7,16 @@ import datetime as dt
 import streamlit as st
 
 from study.app import media, results
-from study.engine import SessionEngine, Step
+from study.engine import SessionEngine, Step, TargetView
 
 
-def _answer(eng: SessionEngine, target_id: int, choice: int, action_key: str, shown_at: dt.datetime) -> None:
+def _answer(eng: SessionEngine, target: TargetView, choice: int, action_key: str, shown_at: dt.datetime) -> None:
     try:
         result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at)
     except Exception as exc:  # EngineError: logged by the engine
         st.session_state["query_error"] = str(exc)
         return
-    results.remember(target_id, result)
+    results.remember(target, result)
 
 
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
@@ -30,17 +30,18 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
         with col:
             media.show(lambda s=states: media.driving_gif(eng.resources, s, q.task), f"Behaviour {name}", eng)
             st.button(f"I prefer {name}", key=f"pref-{t.target_id}-{n}-{name}", type="primary",
-                      on_click=_answer, args=(eng, t.target_id, choice, base, shown_at))
+                      on_click=_answer, args=(eng, t, choice, base, shown_at))
     err = st.session_state.pop("query_error", None)
     if err:
         st.error(err)
     last = results.current(t.target_id)
     if last is not None:
-        results.show_driving(eng, last.trajectories, last.outcomes, "What the system learned from your answers")
+        results.show_driving(eng, last.trajectories, last.outcomes, "What the system learned from your answers",
+                             t.style, t.tolerance)
     elif t.history:
         st.markdown("**What the system learned from your answers**")
         for o in t.history[-1].outcomes:
-            st.markdown(results.outcome_text(eng.domain, o))
+            st.markdown(results.outcome_text(eng.domain, o, t.style, t.tolerance))
     if t.history:
         st.markdown("**Your previous answers**")
         for a in t.history:

@@ -11,10 +11,10 @@ import datetime as dt
 import streamlit as st
 
 from study.app import media, results
-from study.engine import SessionEngine, Step
+from study.engine import SessionEngine, Step, TargetView
 
 
-def _act(eng: SessionEngine, target_id: int, task: str, preview: bool, action_key: str, shown_at: dt.datetime, slider_key: str) -> None:
+def _act(eng: SessionEngine, target: TargetView, task: str, preview: bool, action_key: str, shown_at: dt.datetime, slider_key: str) -> None:
     value = float(st.session_state.get(slider_key, 0.0))
     try:
         with media.PYBULLET_LOCK:  # the simulated robot backend runs pybullet
@@ -22,7 +22,7 @@ def _act(eng: SessionEngine, target_id: int, task: str, preview: bool, action_ke
     except Exception as exc:  # EngineError: logged by the engine; shown on the page
         st.session_state["slider_error"] = str(exc)
         return
-    results.remember(target_id, result)
+    results.remember(target, result)
 
 
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
@@ -36,10 +36,10 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     c1, c2 = st.columns(2)
     base = f"s{eng.session_id}:t{t.target_id}:n{n}"
     c1.button("Preview", disabled=not t.preview_allowed, key=f"pv-{t.target_id}-{n}",
-              on_click=_act, args=(eng, t.target_id, t.task, True, f"{base}:preview", shown_at, slider_key),
+              on_click=_act, args=(eng, t, t.task, True, f"{base}:preview", shown_at, slider_key),
               help=None if t.preview_allowed else "No preview in this task.")
     c2.button("Execute", type="primary", key=f"ex-{t.target_id}-{n}",
-              on_click=_act, args=(eng, t.target_id, t.task, False, f"{base}:execute", shown_at, slider_key))
+              on_click=_act, args=(eng, t, t.task, False, f"{base}:execute", shown_at, slider_key))
     err = st.session_state.pop("slider_error", None)
     if err:
         st.error(err)
@@ -52,9 +52,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
             media.show(lambda p=path, k=task: media.robot_gif(eng.resources, p, k),
                        "Preview (simulation)" if not last.is_real else "Executed on the robot", eng)
         if last.is_real:
-            o, dim = last.outcomes[0], eng.domain.dims[0]
-            st.markdown(f"Closest the robot came to you: **{dim.format(o.style[0])}** (target {dim.format(t.style[0])}) — "
-                        + results.within_text(o.within))
+            st.markdown(results.outcome_text(eng.domain, last.outcomes[0], t.style, t.tolerance))
     executed = [a for a in t.history if a.is_real]
     if executed:
         dim = eng.domain.dims[0]

@@ -39,7 +39,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     if z is not None and not st.session_state.get(f"{key}-done"):
         st.session_state[f"{key}-done"] = True
         result = eng.click(z, action_key=click_key(eng, t.target_id, n), shown_at=shown_at)
-        results.remember(t.target_id, result)
+        results.remember(t, result)
         if result.target_status != "open":
             st.rerun()  # the ended page
         t = eng.step().target
@@ -57,10 +57,10 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
             st.markdown("**What the corners of the square do**")
             corners(eng, step)
         elif last is not None:
-            results.show_driving(eng, last.trajectories, last.outcomes, f"Your click {last.number}")
+            results.show_driving(eng, last.trajectories, last.outcomes, f"Your click {last.number}", t.style, t.tolerance)
         else:
             st.markdown(f"**Your click {t.history[-1].number}**")
             for o in t.history[-1].outcomes:
-                st.markdown(results.outcome_text(eng.domain, o))
+                st.markdown(results.outcome_text(eng.domain, o, t.style, t.tolerance))
     if t.history and st.toggle("Show the corners' behaviours again", key=f"corners-{t.target_id}"):
         corners(eng, step)  # only rendered on request: keeps each click's page light

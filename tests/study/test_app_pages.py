@@ -170,7 +170,7 @@ def test_double_click_on_execute_records_one_attempt(app_env) -> None:
     eng = at.session_state["engine"]
     eng.slider(0.0, t.task, False, action_key=f"s{eng.session_id}:t{t.target_id}:n0:execute")
     assert _count(app_env, m.Attempt) == 1
-    assert "Closest the robot came to you" in _texts(at)
+    assert "closest to you" in _texts(at) and "(target " in _texts(at)
 
 
 def test_pour_coffee_preview_disabled(app_env) -> None:
@@ -267,7 +267,17 @@ def test_click_result_and_counter_in_the_same_run(app_env) -> None:
     at.session_state[f"sq-{t.target_id}-0-inject"] = (-1.0, -1.0)
     at.run()
     text = _texts(at)
-    assert "Attempts used: 1 of 30" in text and "Your click 1" in text and "tolerance" in text
+    assert "Attempts used: 1 of 30" in text and "Your click 1" in text
+    # per task and dimension: the measured value, the target and the mark of the unrounded check
+    from study.app.results import mark
+    from study.engine.scoring import dimension_checks
+
+    (a,) = obs.step().target.history
+    for o in a.outcomes:
+        checks = dimension_checks(o.style, t.style, t.tolerance)
+        line = next(x for x in text.splitlines() if x.startswith(obs.domain.task_name(o.task) + ": max speed"))
+        assert f"(target {t.style[0]:.0f} ± {t.tolerance[0]:g}) {mark(checks[0])}" in line
+        assert line.endswith(f"(target {t.style[1]:.0f} ± {t.tolerance[1]:g}) {mark(checks[1])}")
     assert _count(app_env, m.Attempt) == 1
     at.run()  # a rerun (e.g. the browser reconnecting) does not record the click again
     assert _count(app_env, m.Attempt) == 1
