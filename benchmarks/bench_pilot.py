@@ -38,7 +38,7 @@ def run_once(protocol: str, participants: int, workers: int, cold: bool) -> floa
             cwd = Path(tmp)
         env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
         cmd = [*CLI, "pilot", "--protocol", protocol, "--participants", str(participants), "--seed", "0",
-               "--db", f"sqlite:///{Path(tmp) / 'bench.sqlite'}", "--no-report", "--workers", str(workers),
+               "--url", f"sqlite:///{Path(tmp) / 'bench.sqlite'}", "--no-report", "--workers", str(workers),
                "--summary", str(Path(tmp) / "summary.json")]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)

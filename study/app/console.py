@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 import tempfile
 import zipfile
 from pathlib import Path
@@ -14,7 +15,7 @@ import streamlit as st
 from db import repository as repo
 from db.export import export_csv
 from study import models
-from study.app import auth, context
+from study.app import auth, context, links
 from study.engine import EngineError, SessionEngine
 from study.protocols import available_protocols, load_protocol
 
@@ -50,13 +51,15 @@ def progress_table(study_id: str) -> pd.DataFrame:
 
 
 def participant_link(token: str) -> str:
-    """The absolute participant URL for this server (relative when the URL is unknown)."""
-    base = ""
-    try:
-        base = (st.context.url or "").split("?")[0]
-    except Exception:
-        base = ""
-    return f"{base}?token={token}"
+    """The absolute participant URL for this server (`$PECAN_STUDY_BASE_URL`, else the address
+    this browser reached the console at, else http://localhost:8501)."""
+    base = os.environ.get(links.BASE_URL_ENV) or ""
+    if not base:
+        try:
+            base = (st.context.url or "").split("?")[0]
+        except Exception:
+            base = ""
+    return links.participant_link(token, base or None)
 
 
 def register(study_id: str) -> None:

@@ -12,7 +12,8 @@ import typer
 
 app = typer.Typer(
     name="pecan-study",
-    help="PECAN study platform: database, data sets, benchmark, report, pilots and the study app.",
+    help="PECAN study platform: database, data sets, benchmark, report, pilots and the study app. "
+    "Start the app (experimenter console and participant pages) with `pecan-study app` or `make app`.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -26,6 +27,7 @@ COMMAND_MODULES = (
     "study.cli.benchmark_cmd",
     "study.cli.report_cmd",
     "study.cli.pilot_cmd",
+    "study.cli.app_cmd",
 )
 
 for _name in COMMAND_MODULES:

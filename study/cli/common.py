@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
-from typing import NoReturn
+from typing import NoReturn, Optional
 
 import typer
 
@@ -29,3 +29,14 @@ def file_errors() -> Iterator[None]:
     except OSError as exc:
         where = f"{short_path(exc.filename)}: " if getattr(exc, "filename", None) else ""
         fail(f"{where}{exc.strerror or exc}")
+
+
+def url_or_deprecated_db(url: Optional[str], db: Optional[str]) -> Optional[str]:
+    """The database URL of a command that took `--db` before it took `--url` (as `db` and
+    `participants` do): `--db` still works, with a warning on stderr; both at once must agree."""
+    if db is None:
+        return url
+    if url is not None and url != db:
+        fail(f"--url {url} and the deprecated --db {db} name different databases; pass only --url")
+    typer.echo("warning: --db is deprecated; use --url (the same option as `db` and `participants`)", err=True)
+    return db

@@ -19,7 +19,10 @@ def add(
         typer.Option(help="Seed of the session's random draws; default: derived from the code."),
     ] = None,
 ) -> None:
-    """Register a participant in a study and print the counterbalanced condition order."""
+    """Register a participant in a study; print the counterbalanced condition order and the link.
+
+    The link's base is $PECAN_STUDY_BASE_URL (default http://localhost:8501, `make app`).
+    """
     from db.models import utcnow
     from db.repository import ensure_study, register_participant
     from db.session import init_db
@@ -41,22 +44,30 @@ def add(
     order = " -> ".join(reg.condition_order)
     typer.echo(f"registered {reg.code} in {reg.study_id} (session {reg.session_id}, seed {reg.seed})")
     typer.echo(f"condition order {reg.order_index}: {order}")
+    from study.app.links import participant_link
+
     typer.echo(f"resume token: {reg.token}")
+    typer.echo(f"participant link: {participant_link(reg.token)}")
 
 
 def list_(
     study: Annotated[Optional[str], typer.Option("--study", help="Only this study.")] = None,
     url: UrlOption = None,
 ) -> None:
-    """List enrolled participants with their condition order and status."""
+    """List enrolled participants with their condition order, status and participant link.
+
+    The links' base is $PECAN_STUDY_BASE_URL (default http://localhost:8501). A participant
+    without a token (deleted) shows "-".
+    """
     from db.repository import list_sessions
+    from study.app.links import participant_link
 
     with existing_engine(url) as engine:
         sessions = list_sessions(engine, study)
     if not sessions:
         typer.echo("no participants" + (f" in study {study}" if study else ""))
         return
-    rows = [("code", "study", "#", "order", "status", "enrolled (UTC)")]
+    rows = [("code", "study", "#", "order", "status", "enrolled (UTC)", "link")]
     rows += [
         (
             s.participant.code + (" (sim)" if s.simulated else ""),
@@ -65,6 +76,7 @@ def list_(
             f"{s.order_index}: {' -> '.join(s.condition_order)}",
             s.status,
             s.created_at.strftime("%Y-%m-%d %H:%M"),
+            participant_link(s.token) if s.token else "-",
         )
         for s in sessions
     ]

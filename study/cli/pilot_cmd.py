@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from study.cli.common import fail
+from study.cli.common import fail, url_or_deprecated_db
 
 
 def _params(model: str, overrides: dict):
@@ -28,7 +28,8 @@ def pilot(
     protocol: str = typer.Option(..., "--protocol", help="Protocol id: robot, driving or followup."),
     participants: int = typer.Option(10, "--participants", help="Number of simulated participants."),
     seed: int = typer.Option(0, "--seed", help="Master seed: participants' targets and every random choice they make."),
-    db: Optional[str] = typer.Option(None, "--db", help="Database URL (default: sqlite:///data/pilot-<protocol>-<seed>.sqlite)."),
+    url: Optional[str] = typer.Option(None, "--url", help="Database URL (default: sqlite:///data/pilot-<protocol>-<seed>.sqlite).",
+                                      show_default=False),
     summary: Optional[Path] = typer.Option(None, "--summary", help="Write the per-method JSON summary here."),
     report_dir: Optional[Path] = typer.Option(None, "--report-dir", help="Report folder (default: reports/pilot-<protocol>-<seed>)."),
     no_report: bool = typer.Option(False, "--no-report", help="Skip the statistics report."),
@@ -43,12 +44,14 @@ def pilot(
     practice_attempts: Optional[int] = typer.Option(None, help="Actions per practice block before it is skipped."),
     max_previews: Optional[int] = typer.Option(None, help="Robot: previews per target before executing."),
     item_noise: Optional[float] = typer.Option(None, help="Sd of questionnaire item noise (Likert points)."),
+    db: Optional[str] = typer.Option(None, "--db", hidden=True, help="Deprecated alias of --url."),
 ) -> None:
     """Pilot a study with simulated participants through the same session engine as the app.
 
     Writes a separate SQLite file by default, never the live database unless --allow-live, then the
     statistics report and (with --summary) the JSON summary. See docs/pilot.md.
     """
+    db = url_or_deprecated_db(url, db)
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from study.simulated.pilot import PilotError, run_pilot
@@ -71,7 +74,7 @@ def pilot(
                 protocol, participants, seed, db, params, allow_live=allow_live, fresh=fresh, workers=workers,
                 progress=lambda done, total, code: bar.update(task, completed=done, code=code),
             )
-    except (PilotError, ValueError) as exc:  # ValueError: e.g. an unusable --db location
+    except (PilotError, ValueError) as exc:  # ValueError: e.g. an unusable --url location
         fail(str(exc))
     typer.echo(f"{len(result.codes)} simulated participants of {result.protocol} in {result.seconds:.1f} s -> {result.db_url}")
     for code, problem in result.failures.items():

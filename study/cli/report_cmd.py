@@ -7,14 +7,14 @@ from typing import Optional
 
 import typer
 
-from study.cli.common import fail
+from study.cli.common import fail, url_or_deprecated_db
 
 DEFAULT_BENCHMARK_DIR = Path("results")
 
 
 def report(
-    db: Optional[str] = typer.Option(
-        None, "--db", help="Database URL, e.g. sqlite:///data/study.sqlite (the user studies)."
+    url: Optional[str] = typer.Option(
+        None, "--url", help="Database URL, e.g. sqlite:///data/study.sqlite (the user studies).", show_default=False,
     ),
     benchmark: Optional[Path] = typer.Option(
         None, "--benchmark", help="Folder of benchmark result CSVs (env, method, run, seed, metric, value)."
@@ -23,12 +23,14 @@ def report(
     instrument: Optional[Path] = typer.Option(
         None, "--instrument", help="Questionnaire file (default: surveys/instrument.yaml)."
     ),
+    db: Optional[str] = typer.Option(None, "--db", hidden=True, help="Deprecated alias of --url."),
 ) -> None:
     """Write a self-contained HTML report (and Markdown) of the studies and/or the benchmark.
 
-    The report covers what it is given. With neither --db nor --benchmark it uses the default
+    The report covers what it is given. With neither --url nor --benchmark it uses the default
     database (PECAN_STUDY_DB_URL, else data/study.sqlite) and ./results, where they exist.
     """
+    db = url_or_deprecated_db(url, db)
     from analysis.report import build_report  # heavy (pandas, pingouin, matplotlib): import late
 
     if db is None and benchmark is None:
@@ -40,7 +42,7 @@ def report(
         benchmark = DEFAULT_BENCHMARK_DIR if DEFAULT_BENCHMARK_DIR.is_dir() else None
         if db is None and benchmark is None:
             fail(f"nothing to report: no database at {path} and no {DEFAULT_BENCHMARK_DIR}/ folder; "
-                 "pass --db URL and/or --benchmark DIR")
+                 "pass --url URL and/or --benchmark DIR")
     try:
         html = build_report(db_url=db, benchmark_dir=benchmark, out_dir=out, instrument_path=instrument)
     except ValueError as exc:

@@ -105,7 +105,7 @@ def _prepare_db(url: str, protocol: Any, allow_live: bool, fresh: bool, now: dt.
     if n:
         raise PilotError(
             f"{url} already holds {n} session(s) of study {protocol.id!r}; use --fresh to start the "
-            "pilot file over, or another --db"
+            "pilot file over, or another --url"
         )
     repo.ensure_study(engine, protocol.id, protocol.title, list(protocol.conditions), now=now)
     return engine

@@ -172,7 +172,7 @@ def test_cli_report_command(driving_db, tmp_path) -> None:
     from study.cli import app
 
     out = tmp_path / "cli"
-    result = CliRunner().invoke(app, ["report", "--db", driving_db, "--out", str(out)])
+    result = CliRunner().invoke(app, ["report", "--url", driving_db, "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert (out / "report.html").is_file() and "t(3) = -3.87" in (out / "report.md").read_text()
     bad = CliRunner().invoke(app, ["report", "--benchmark", str(tmp_path / "nope"), "--out", str(out)])

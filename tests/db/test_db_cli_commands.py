@@ -49,6 +49,9 @@ def test_init_info_add_list_export(cli, db_url: str, tmp_path: Path) -> None:
         assert code == 0, err
         outs.append(out)
     assert "condition order 0: pecan -> aprel" in outs[0]
+    # the link to send, from the token printed above it (base: PECAN_STUDY_BASE_URL's default)
+    token = next(x for x in outs[0].splitlines() if x.startswith("resume token: ")).split(": ")[1]
+    assert f"participant link: http://localhost:8501/?token={token}" in outs[0]
     assert "condition order 1: aprel -> pecan" in outs[1]
     assert "condition order 0: pecan -> aprel" in outs[2]
     code, out, _ = run(cli, "participants", "withdraw", "P01", "--url", db_url)
@@ -60,6 +63,8 @@ def test_init_info_add_list_export(cli, db_url: str, tmp_path: Path) -> None:
     lines = out.strip().splitlines()
     assert lines[0].split()[:3] == ["code", "study", "#"] and len(lines) == 5
     assert "withdrawn" in lines[1] and lines[1].startswith("P01")
+    assert lines[0].split()[-1] == "link" and lines[1].endswith(f"http://localhost:8501/?token={token}")
+    assert all("/?token=" in line for line in lines[1:])
     code, out, _ = run(cli, "db", "info", "--url", db_url)
     assert code == 0 and "schema version: 0001 (latest)" in out
     counts = dict(line.split() for line in out.splitlines() if line.startswith("  "))
@@ -244,3 +249,51 @@ def test_delete_removes_rows_and_models(cli, db_url: str, tmp_path: Path, monkey
     assert code == 0 and "deleted P01: database rows and 1 file(s)/folder(s)" in out, err
     assert not (tmp_path / "models" / "robot" / "P01").exists()
     assert read_tables(db_url)["participants"].empty
+
+
+def test_links_use_the_base_url_variable(cli, sqlite_url: str, monkeypatch) -> None:
+    monkeypatch.setenv("PECAN_STUDY_BASE_URL", "https://study.example.org/pecan/")
+    code, out, err = run(cli, "participants", "add", "L01", "--study", "robot", "--url", sqlite_url)
+    assert code == 0, err
+    (session,) = list_sessions(init_db(sqlite_url))
+    link = f"https://study.example.org/pecan/?token={session.token}"
+    assert f"participant link: {link}" in out
+    code, out, _ = run(cli, "participants", "list", "--url", sqlite_url)
+    assert code == 0 and out.strip().splitlines()[1].endswith(link)
+
+
+def _full_cli() -> typer.Typer:
+    from study.cli import app
+
+    return app
+
+
+def test_report_and_pilot_take_url_and_keep_db_as_a_hidden_alias(tmp_path: Path) -> None:
+    app = _full_cli()
+    for command in ("report", "pilot"):
+        code, out, _ = run(app, command, "--help")
+        assert code == 0 and "--url" in out and "--db" not in out  # the alias works but is not advertised
+    bad = f"sqlite:///{tmp_path / 'a.sqlite'}"
+    code, out, err = run(app, "report", "--url", bad, "--db", f"sqlite:///{tmp_path / 'b.sqlite'}")
+    _one_line_error(code, out, err, "name different databases; pass only --url")
+    # the deprecated spelling still reaches the command, with a warning naming --url
+    code, out, err = run(app, "pilot", "--protocol", "robot", "--db", "nonsense://", "--no-report")
+    assert code != 0 and "warning: --db is deprecated; use --url" in err and "database" in err.splitlines()[-1]
+
+
+def test_help_names_the_app_command_which_runs_the_start_script(monkeypatch) -> None:
+    import os
+
+    from study.cli import app_cmd
+
+    app = _full_cli()
+    code, out, _ = run(app, "--help")
+    assert code == 0 and "pecan-study app" in out and "make app" in out
+    calls = []
+    monkeypatch.setattr(os, "execvpe", lambda prog, args, env: calls.append((prog, args, env)))
+    code, _, err = run(app, "app", "--port", "8600")
+    assert code == 0, err
+    (prog, args, env), = calls
+    assert args == ["bash", str(app_cmd.RUN_APP)] and app_cmd.RUN_APP.is_file()
+    assert env["PORT"] == "8600" and env["PY"]
+    _one_line_error(*run(app, "app", "--port", "70000"), "--port must be 1-65535")

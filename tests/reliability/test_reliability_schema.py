@@ -27,8 +27,8 @@ COMMANDS = [
     ["participants", "withdraw", "P01", "--url", "{url}"],
     ["participants", "delete", "P01", "--yes", "--url", "{url}"],
     ["participants", "answers", "P01", "easy_pos_1=3", "--study", "robot", "--method", "pecan", "--url", "{url}"],
-    ["report", "--db", "{url}", "--out", "{tmp}/report"],
-    ["pilot", "--protocol", "robot", "--participants", "1", "--db", "{url}", "--allow-live", "--no-report"],
+    ["report", "--url", "{url}", "--out", "{tmp}/report"],
+    ["pilot", "--protocol", "robot", "--participants", "1", "--url", "{url}", "--allow-live", "--no-report"],
 ]
 
 

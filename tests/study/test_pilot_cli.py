@@ -36,7 +36,7 @@ def _summary_ok(path: Path, methods: set[str]) -> None:
 
 def test_pilot_writes_the_summary(tmp_path: Path, fake_models) -> None:
     summary = tmp_path / "out" / "summary.json"
-    r = _run("--protocol", "robot", "--participants", "2", "--seed", "3", "--db", f"sqlite:///{tmp_path / 'p.sqlite'}",
+    r = _run("--protocol", "robot", "--participants", "2", "--seed", "3", "--url", f"sqlite:///{tmp_path / 'p.sqlite'}",
              "--summary", str(summary), "--no-report", "--perception-noise", "0.03", "--participant-model", "careful")
     assert r.exit_code == 0, r.output
     assert "2 simulated participants of robot" in r.output and "pecan: attempts" in r.output
@@ -46,7 +46,7 @@ def test_pilot_writes_the_summary(tmp_path: Path, fake_models) -> None:
 @pytest.mark.slow
 def test_pilot_writes_the_report(tmp_path: Path, fake_models) -> None:
     summary, reports = tmp_path / "summary.json", tmp_path / "reports"
-    r = _run("--protocol", "followup", "--participants", "2", "--db", f"sqlite:///{tmp_path / 'p.sqlite'}",
+    r = _run("--protocol", "followup", "--participants", "2", "--url", f"sqlite:///{tmp_path / 'p.sqlite'}",
              "--summary", str(summary), "--report-dir", str(reports))
     assert r.exit_code == 0, r.output
     _summary_ok(summary, {"pecan", "aprel"})
@@ -70,7 +70,7 @@ def test_default_database_is_a_separate_pilot_file(tmp_path: Path, fake_models, 
         (["--protocol", "robot", "--perception-noise", "-1"], "perception_noise must be a finite number >= 0"),
         (["--protocol", "robot", "--rationality", "0"], "rationality must be a finite number > 0"),
         (["--protocol", "robot", "--participants", "0"], "number of participants must be an integer >= 1"),
-        (["--protocol", "robot", "--db", "nonsense://"], "database"),
+        (["--protocol", "robot", "--url", "nonsense://"], "database"),
     ],
 )
 def test_bad_input_is_a_one_line_error(tmp_path: Path, fake_models, monkeypatch, args: list[str], message: str) -> None:
@@ -84,7 +84,7 @@ def test_bad_input_is_a_one_line_error(tmp_path: Path, fake_models, monkeypatch,
 def test_live_database_needs_allow_live(tmp_path: Path, fake_models, monkeypatch) -> None:
     live = f"sqlite:///{tmp_path / 'study.sqlite'}"
     monkeypatch.setenv("PECAN_STUDY_DB_URL", live)
-    r = _run("--protocol", "robot", "--participants", "1", "--db", live, "--no-report")
+    r = _run("--protocol", "robot", "--participants", "1", "--url", live, "--no-report")
     assert r.exit_code != 0 and "live study database" in r.output and "--allow-live" in r.output
-    r = _run("--protocol", "robot", "--participants", "1", "--db", live, "--no-report", "--allow-live")
+    r = _run("--protocol", "robot", "--participants", "1", "--url", live, "--no-report", "--allow-live")
     assert r.exit_code == 0, r.output
