@@ -3,11 +3,42 @@
 from __future__ import annotations
 
 import datetime as dt
+from typing import Sequence
 
 import streamlit as st
 
 from study.app import media, results
+from study.domain import StudyDomain
 from study.engine import SessionEngine, Step, TargetView
+
+
+# how a preferred behaviour differs, per style dimension key: (more, less, the same when shown rounded)
+COMPARATIVES = {
+    "speed": ("faster", "slower", "equally fast"),
+    "gap": ("with the larger gap", "with the smaller gap", "with the same gap"),
+}
+
+
+def answer_text(domain: StudyDomain, style_a: Sequence[float], style_b: Sequence[float], choice: int) -> str:
+    """An answer in the participant's terms, e.g. "you preferred the faster car with the larger
+    gap (A: 72 km/h, 18 ft) over B (60 km/h, 12 ft)": each dimension compared as shown (rounded);
+    ValueError for a choice other than 0 (A) or 1 (B)."""
+    if choice not in (0, 1):
+        raise ValueError(f"an answer is A (0) or B (1), got {choice!r}")
+    chosen, other = (style_a, style_b) if choice == 0 else (style_b, style_a)
+    words, same_flags = [], []
+    for d, c, o in zip(domain.dims, chosen, other):
+        more, less, same = COMPARATIVES.get(d.key, (f"with the higher {d.short}", f"with the lower {d.short}", f"with the same {d.short}"))
+        rc, ro = round(float(c), d.decimals), round(float(o), d.decimals)
+        words.append(more if rc > ro else less if rc < ro else same)
+        same_flags.append(rc == ro)
+    name, other_name = ("A", "B") if choice == 0 else ("B", "A")
+    both = f"({name}: {domain.format_style(chosen)}) over {other_name} ({domain.format_style(other)})"
+    if all(same_flags):
+        return f"you preferred {name} ({domain.format_style(chosen)}) over {other_name} ({domain.format_style(other)}), which look alike"
+    lead = " and ".join(w for w in words if not w.startswith("with "))
+    rest = "".join(f" {w}" for w in words if w.startswith("with "))
+    return f"you preferred the {lead + ' ' if lead else ''}car{rest} {both}"
 
 
 def _answer(eng: SessionEngine, target: TargetView, choice: int, action_key: str, shown_at: dt.datetime) -> None:
@@ -44,5 +75,8 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
             st.markdown(results.outcome_text(eng.domain, o, t.style, t.tolerance))
     if t.history:
         st.markdown("**Your previous answers**")
+        styles = eng.resources.pools[eng.protocol.aprel.query_task].styles  # pool index -> (km/h, ft)
         for a in t.history:
-            st.markdown(f"{a.number}. preferred {'A' if a.choice == 0 else 'B'}")
+            if a.kind != "query" or a.choice not in (0, 1) or None in a.query:
+                continue
+            st.markdown(f"{a.number}. " + answer_text(eng.domain, styles[a.query[0]], styles[a.query[1]], int(a.choice)))

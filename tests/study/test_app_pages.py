@@ -353,3 +353,22 @@ def test_console_shows_the_decoded_quality_and_warns_below_the_floors(app_env, m
     warnings = [w.value for w in at.warning]
     assert any(w.startswith("segma: only 0% of the interface's points") for w in warnings)
     assert not any(w.startswith("pecan:") for w in warnings)
+
+
+def test_history_lists_answers_in_the_participants_terms(app_env) -> None:
+    from study.app.page_queries import answer_text
+
+    repo.register_participant(app_env, "Q00", "driving", now=utcnow())  # order 0: PECAN first
+    reg = repo.register_participant(app_env, "Q01", "driving", now=utcnow())  # order 1: APReL first
+    obs = _observer(app_env, reg.token, "driving")
+    obs.accept_consent(); obs.finish_instructions()
+    assert obs.step().target.interface == "queries"
+    at = _app(reg.token)
+    t = obs.step().target
+    q = obs.next_query()
+    at.button(key=f"pref-{t.target_id}-0-B").click().run()
+    assert not at.exception
+    text = _texts(at)
+    assert "Your previous answers" in text and "preferred A" not in text and "preferred B" not in text
+    assert f"1. {answer_text(obs.domain, q.style_a, q.style_b, 1)}" in text
+    assert f"over A ({obs.domain.format_style(q.style_a)})" in text
