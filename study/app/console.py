@@ -7,7 +7,7 @@ import os
 import tempfile
 import zipfile
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import pandas as pd
 import streamlit as st
@@ -92,6 +92,17 @@ def show_model_quality(domain: str, code: str) -> None:
             st.warning(f"{method}: {warning}. Check the model before a participant uses it.")
 
 
+# where the robot models' demonstrations come from: the protocols have no demonstration step
+ROBOT_DEMOS_NOTE = (
+    "Demonstrations: none are asked of the participant (this protocol has no demonstration step). "
+    "The models train on the built-in demonstrator's demos: 3 per shared task (closest, middle, "
+    "farthest) and the 2 Pour Coffee extremes, varied by this participant's seed "
+    "(`study.datasets.robot`). Recorded extremes can be turned into a data set file with "
+    "`pecan-study data robot --participant CODE --import-pour A --import-pour B --out FILE`, "
+    "but Prepare models does not read that file."
+)
+
+
 def prepare_models(study_id: str, code: str) -> None:
     """Train (robot: per participant) or check (driving: cached once) the models, with a progress bar."""
     protocol = load_protocol(study_id)
@@ -99,9 +110,10 @@ def prepare_models(study_id: str, code: str) -> None:
     st.markdown(f"Models: **{'ready' if ready else 'not prepared'}**")
     if ready:
         show_model_quality(protocol.domain, code)
+    if protocol.domain == "robot":
+        st.caption(ROBOT_DEMOS_NOTE)
     if not ready and protocol.domain == "robot":
-        st.warning("Prepare this participant's models before they reach the first target "
-                   "(after their Pour Coffee demonstrations).")
+        st.warning("Prepare this participant's models before they reach the first target.")
     if st.button("Prepare models" if not ready else "Retrain models", key=f"prep-{code}"):
         bar = st.progress(0.0, text="starting")
 
@@ -136,13 +148,12 @@ def participant_panel(study_id: str, code: str) -> None:
     st.link_button("Start the session (open participant view)", link)
     prepare_models(study_id, code)
     c1, c2, c3 = st.columns(3)
-    if c1.button("Skip practice", key=f"skip-{code}"):
-        try:
-            SessionEngine.open(eng, sess.token, resources=context.resources_for, clock=context.now).skip_practice()
-            st.success("Practice skipped.")
-        except EngineError as exc:
-            st.error(str(exc))
+    if protocol_has_practice(study_id):
+        skip_practice(c1, eng, sess, code)
+    else:
+        c1.caption("No practice in this protocol.")
     if c2.button("Mark withdrawn", key=f"wd-{code}"):
+
         repo.withdraw_participant(eng, code, now=context.now())
         repo.log_event(eng, "withdraw", code, session_id=sess.session_id, now=context.now())
         st.success(f"{code} withdrawn (kept, excluded from analysis).")
@@ -151,6 +162,23 @@ def participant_panel(study_id: str, code: str) -> None:
         repo.delete_participant(eng, code, now=context.now())
         repo.log_event(eng, "delete", now=context.now())  # no code: nothing may name them afterwards
         st.success(f"All data of {code} deleted.")
+
+
+def protocol_has_practice(study_id: str) -> bool:
+    """Whether the study's protocol has a practice block (`practice:` in its YAML)."""
+    return load_protocol(study_id).practice is not None
+
+
+def skip_practice(col: Any, eng: Any, sess: Any, code: str) -> None:
+    """The Skip practice button: enabled while the participant is in a practice block."""
+    in_practice = "/practice/" in (sess.current_step or "")
+    if col.button("Skip practice", key=f"skip-{code}", disabled=not in_practice,
+                  help=None if in_practice else "Enabled while the participant is in a practice block."):
+        try:
+            SessionEngine.open(eng, sess.token, resources=context.resources_for, clock=context.now).skip_practice()
+            st.success("Practice skipped.")
+        except EngineError as exc:
+            st.error(str(exc))
 
 
 def data_tools() -> None:

@@ -372,3 +372,42 @@ def test_history_lists_answers_in_the_participants_terms(app_env) -> None:
     assert "Your previous answers" in text and "preferred A" not in text and "preferred B" not in text
     assert f"1. {answer_text(obs.domain, q.style_a, q.style_b, 1)}" in text
     assert f"over A ({obs.domain.format_style(q.style_a)})" in text
+
+
+def _console(study: str, code: str) -> AppTest:
+    at = _app()
+    at.text_input(key="admin_pw").input("secret-pw-0123")
+    _button(at, "Log in").click().run()
+    at.selectbox(key="study").set_value(study).run()
+    at.selectbox(key="pick").set_value(code).run()
+    return at
+
+
+@pytest.mark.parametrize("study", ["robot", "driving"])
+def test_console_offers_no_skip_practice_without_practice(app_env, study) -> None:
+    assert load_protocol(study).practice is None
+    repo.register_participant(app_env, "K01", study, now=utcnow())
+    at = _console(study, "K01")
+    assert not at.exception
+    assert not any(b.key == "skip-K01" for b in at.button)
+    assert "No practice in this protocol." in _texts(at)
+
+
+def test_console_skip_practice_only_during_practice(app_env) -> None:
+    reg = repo.register_participant(app_env, "K02", "followup", now=utcnow())
+    obs = _observer(app_env, reg.token, "followup")
+    obs.accept_consent()
+    obs.step()  # the instructions: the console's step column
+    at = _console("followup", "K02")
+    assert at.button(key="skip-K02").disabled
+    obs.finish_instructions()
+    assert obs.step().target.block_kind == "practice"
+    at.run()
+    assert not at.button(key="skip-K02").disabled
+
+
+def test_robot_console_says_where_the_demonstrations_come_from(app_env) -> None:
+    repo.register_participant(app_env, "K03", "robot", now=utcnow())
+    text = _texts(_console("robot", "K03"))
+    assert "no demonstration step" in text and "built-in demonstrator" in text
+    assert "after their Pour Coffee demonstrations" not in text
