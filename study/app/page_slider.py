@@ -8,10 +8,37 @@ from __future__ import annotations
 
 import datetime as dt
 
+import numpy as np
 import streamlit as st
 
 from study.app import media, results
 from study.engine import SessionEngine, Step, TargetView
+
+
+NO_PREVIEW = ("No preview in {task}: here you set the slider from what you learned in the earlier "
+              "tasks, and every Execute counts as an attempt.")
+
+
+def end_labels(eng: SessionEngine, method: str, task: str) -> tuple[str, str]:
+    """The slider's two ends in the participant's terms, e.g. ("closest to you (12.3 cm)",
+    "farthest from you (38.0 cm)"): the behaviour decoded at -1 and +1 in `task`, measured once
+    per browser session. Without a measurement the ends say only which is which, or nothing."""
+    key = f"slider-ends:{method}:{task}"
+    if key not in st.session_state:
+        res = eng.resources
+        try:
+            model = res.models[method]
+            with media.PYBULLET_LOCK:
+                ends = [float(res.measure(model.decode_task(np.array([v]), task), task)) for v in (-1.0, 1.0)]
+        except Exception:  # a model or measure that fails here fails visibly on Preview/Execute
+            ends = None
+        st.session_state[key] = ends
+    ends = st.session_state[key]
+    if not ends or not all(np.isfinite(ends)) or ends[0] == ends[1]:
+        return ("", "")
+    dim = eng.domain.dims[0]
+    words = ("closest to you", "farthest from you") if ends[0] < ends[1] else ("farthest from you", "closest to you")
+    return tuple(f"{w} ({dim.format(v)})" for w, v in zip(words, ends))  # type: ignore[return-value]
 
 
 def _act(eng: SessionEngine, target: TargetView, task: str, preview: bool, action_key: str, shown_at: dt.datetime, slider_key: str) -> None:
@@ -32,12 +59,20 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
                  disabled=True, key=f"task-{t.target_id}", help="Tasks come in a fixed order.")
     slider_key = f"slider-{t.target_id}"
     st.slider("Robot behaviour", -1.0, 1.0, 0.0, 0.01, key=slider_key, label_visibility="collapsed")
+    left, right = end_labels(eng, step.method, t.task)
+    if left:
+        e1, e2 = st.columns(2)
+        e1.caption(f"← {left}")
+        e2.markdown(f"<div style='text-align:right;font-size:0.875rem;opacity:0.7'>{right} →</div>",
+                    unsafe_allow_html=True)
     n = len(t.history)
     c1, c2 = st.columns(2)
     base = f"s{eng.session_id}:t{t.target_id}:n{n}"
     c1.button("Preview", disabled=not t.preview_allowed, key=f"pv-{t.target_id}-{n}",
               on_click=_act, args=(eng, t, t.task, True, f"{base}:preview", shown_at, slider_key),
-              help=None if t.preview_allowed else "No preview in this task.")
+              help=None if t.preview_allowed else NO_PREVIEW.format(task=eng.domain.task_name(t.task)))
+    if not t.preview_allowed:
+        c1.caption(NO_PREVIEW.format(task=eng.domain.task_name(t.task)))
     c2.button("Execute", type="primary", key=f"ex-{t.target_id}-{n}",
               on_click=_act, args=(eng, t, t.task, False, f"{base}:execute", shown_at, slider_key))
     err = st.session_state.pop("slider_error", None)
@@ -50,9 +85,10 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     elif last is not None:
         for task, path in last.trajectories.items():
             media.show(lambda p=path, k=task: media.robot_gif(eng.resources, p, k),
-                       "Preview (simulation)" if not last.is_real else "Executed on the robot", eng)
+                       "Preview (simulation)" if not last.is_real else results.executed_caption(eng), eng)
         if last.is_real:
             st.markdown(results.outcome_text(eng.domain, last.outcomes[0], t.style, t.tolerance))
+            results.show_contacts(last.details)
     executed = [a for a in t.history if a.is_real]
     if executed:
         dim = eng.domain.dims[0]

@@ -52,6 +52,27 @@ def outcome_text(domain: StudyDomain, o: Outcome, target: Sequence[float], toler
     return f"{domain.task_name(o.task)}: {dimensions_text(domain, o.style, target, tolerance)}"
 
 
+def executed_caption(eng: SessionEngine) -> str:
+    """What ran the motion: "the robot" only for a backend that says it drives a real arm
+    (`is_real_robot = True`); the simulated backend (and any other) is "the simulated robot"."""
+    real = bool(getattr(eng.resources.backend, "is_real_robot", False))
+    return "Executed on the robot" if real else "Executed on the simulated robot"
+
+
+def show_contacts(details: Optional[dict[str, Any]]) -> None:
+    """What the executed motion touched (recorded with the attempt): contacts with the user first,
+    e.g. "the carried cup touched the user at waypoint 7.3"; nothing when nothing touched."""
+    touched = [str(c) for c in (details or {}).get("contacts", ())]
+    if not touched:
+        return
+    user = [c for c in touched if "user" in c]
+    other = [c for c in touched if "user" not in c]
+    if user:
+        st.warning("**Contact with you** during this motion: " + "; ".join(user) + ".")
+    if other:
+        st.caption("Other contacts during this motion: " + "; ".join(other) + ".")
+
+
 def show_driving(eng: SessionEngine, trajectories: dict[str, Any], outcomes: Sequence[Outcome], title: str,
                  target: Sequence[float], tolerance: Sequence[float]) -> None:
     """Both tasks side by side with their achieved style checked against `target` ± `tolerance`."""
@@ -86,9 +107,10 @@ def ended_page(eng: SessionEngine) -> bool:
                      target, tolerance)
     else:
         for task, path in result.trajectories.items():
-            media.show(lambda p=path, k=task: media.robot_gif(eng.resources, p, k), "Executed on the robot", eng)
+            media.show(lambda p=path, k=task: media.robot_gif(eng.resources, p, k), executed_caption(eng), eng)
         for o in result.outcomes:
             st.markdown(outcome_text(eng.domain, o, target, tolerance))
+        show_contacts(result.details)
     if st.button("Continue", type="primary", key=f"ended_go_{result.attempt_id}"):
         st.session_state.pop("ended", None)
         st.session_state.pop("last_result", None)

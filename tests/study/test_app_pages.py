@@ -411,3 +411,64 @@ def test_robot_console_says_where_the_demonstrations_come_from(app_env) -> None:
     text = _texts(_console("robot", "K03"))
     assert "no demonstration step" in text and "built-in demonstrator" in text
     assert "after their Pour Coffee demonstrations" not in text
+
+
+def _robot_at_target(app_env, code: str, task: str | None = None) -> tuple[SessionEngine, AppTest]:
+    reg = repo.register_participant(app_env, code, "robot", now=utcnow())
+    obs = _observer(app_env, reg.token, "robot")
+    obs.accept_consent(); obs.finish_instructions()
+    while task is not None and obs.step().target.task != task:
+        t = obs.step().target
+        obs.slider(1.0, t.task, False, action_key=f"x{t.target_id}{t.real_attempts}")
+    return obs, _app(reg.token)
+
+
+def test_slider_ends_are_labelled_closest_and_farthest_with_cm(app_env) -> None:
+    _, at = _robot_at_target(app_env, "R01")
+    # the fakes decode v to 20 + 15 v cm (PECAN first for the first enrollment): -1 → 5 cm, +1 → 35 cm
+    assert any(c.value == "← closest to you (5.0 cm)" for c in at.caption)
+    assert "farthest from you (35.0 cm) →" in _texts(at)
+
+
+def test_pour_coffee_preview_says_why_it_is_off(app_env) -> None:
+    obs, at = _robot_at_target(app_env, "R02", "pour_coffee")
+    t = obs.step().target
+    assert at.button(key=f"pv-{t.target_id}-0").disabled
+    assert any(c.value.startswith("No preview in Pour coffee: ") for c in at.caption)
+
+
+def test_execution_names_the_simulated_robot_and_shows_contacts_with_the_user(app_env) -> None:
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class Touching:
+        executed_path: np.ndarray
+        style_cm: float
+        task_error_cm: float
+        contact_details: tuple[str, ...] = ("the carried plate touched the user at waypoint 7.3",
+                                            "link2 touched the table at waypoint 1.0")
+
+    res = dev.resources_for(load_protocol("robot"), "R03")  # the app's (fake) resources
+    res.backend.execute = lambda path, task: Touching(np.asarray(path), float(path[0, 0]) + 0.5, 1.0)
+    obs, at = _robot_at_target(app_env, "R03")
+    t = obs.step().target
+    at.button(key=f"ex-{t.target_id}-0").click().run()
+    assert not at.exception
+    assert any(w.value == "**Contact with you** during this motion: the carried plate touched the user at "
+               "waypoint 7.3." for w in at.warning)
+    assert any("link2 touched the table" in c.value for c in at.caption)
+    assert _image_captions(at) == ["Executed on the simulated robot"]
+    res.backend.is_real_robot = True  # a driver of a real arm says so
+    at.run()
+    assert _image_captions(at) == ["Executed on the robot"]
+
+
+def _image_captions(at: AppTest) -> list[str]:
+    """The captions of every image on the page (AppTest has no accessor for them)."""
+    out, stack = [], [at.main]
+    while stack:
+        node = stack.pop()
+        if type(node).__name__ == "Image":
+            out += [i.caption for i in node.proto.imgs]
+        stack.extend(getattr(node, "children", {}).values())
+    return out
