@@ -1,4 +1,5 @@
-"""`train_pecan`: fit PECAN (reconstruction + label cross-entropy, SPEC §2) to demonstrations.
+"""`train_pecan`: fit PECAN (reconstruction + label cross-entropy, SPEC §2, plus the decoder-side
+terms of `pecan.objectives` unless `PAPER_LOSSES` turns them off) to demonstrations.
 
 Schedule: Adam on the full batch (or minibatches with `batch_size`), the learning rate cut by
 `lr_decay` whenever the training loss stalls for `patience` steps, stop after `max_lr_drops` cuts
@@ -7,8 +8,9 @@ final training loss (measured deterministically, argmax task latent) is returned
 
 What the seed controls: one integer `seed` determines, through a `numpy.random.SeedSequence`, one
 `torch.Generator` per restart, which draws that restart's weight initialisation, every Gumbel noise
-sample and the minibatch order; the seed itself also draws the k-means++ initialisations of the
-style encoder's cluster standardisation (`pecan.clusters`). Torch's and numpy's global RNGs are
+sample, the minibatch order and the latent-interpolation term's pairs and mixing weights; the seed
+itself also draws the k-means++ initialisations of the task groups (`pecan.clusters`) that the
+style input, the within-task reconstruction scale and the interpolation pairs use. Torch's and numpy's global RNGs are
 neither used nor changed. Same data, config and seed give identical weights on the same CPU build.
 """
 
