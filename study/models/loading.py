@@ -17,23 +17,78 @@ from study.envs.robot_backend import SimulatedRobotBackend
 from study.models.config import ROBOT_METHODS
 from study.models.latent_box import latent_box
 from study.models.paths import driving_model_path, robot_model_dir, sidecar
-from study.models.training import ensure_driving_model
+from study.models.training import dataset_hash, ensure_driving_model, file_sha256, model_method
 from study.preference import driving_pool, learned_behaviour
+
+
+class ModelMismatch(ValueError):
+    """A checkpoint does not belong to the condition it is loaded for (never retrained over: the
+    experimenter must look at what was swapped)."""
+
+
+def _json(value: Any) -> Any:
+    return json.loads(json.dumps(value))
+
+
+def check_binding(path: Path, model: Any, recorded: Any, method: str, where: str) -> None:
+    """Refuse (ModelMismatch) a checkpoint whose stored method, config or file hash differs from
+    what its sidecar recorded for `method`; ValueError if the sidecar predates the binding."""
+    if not isinstance(recorded, dict) or not {"method", "config", "sha256"} <= set(recorded):
+        raise ValueError(f"{where} does not record the method, config and hash of {path.name} "
+                         "(prepared before models were bound to their condition); prepare the models again")
+    found = model_method(model)
+    if recorded["method"] != method or found != method:
+        raise ModelMismatch(f"{path} holds a {found!r} model but is loaded as the {method!r} model "
+                            f"({where} records {recorded['method']!r}); refusing to run it")
+    config = _json(model.config.to_dict())
+    if config != recorded["config"]:
+        diff = sorted(k for k in set(config) | set(recorded["config"]) if config.get(k) != recorded["config"].get(k))
+        raise ModelMismatch(f"{path} was trained with another config than {where} records "
+                            f"(differs in {', '.join(diff)}); refusing to run it")
+    digest = file_sha256(path)
+    if digest != recorded["sha256"]:
+        raise ModelMismatch(f"{path} is not the checkpoint {where} was written for (file hash "
+                            f"{digest[:12]}…, recorded {recorded['sha256'][:12]}…); refusing to run it")
+
+
+def _check_domain(meta: dict[str, Any], domain: str, where: str) -> None:
+    found = meta.get("study_domain")
+    if found is None:
+        raise ValueError(f"{where} does not record its study domain (prepared before models were bound "
+                         "to their condition); prepare the models again")
+    if found != domain:
+        raise ModelMismatch(f"{where} holds {found!r} models, not models of the {domain!r} study; refusing to run them")
+
+
+def _load_driving(path: Path) -> tuple[dict[str, Any], Any]:
+    meta = json.loads(sidecar(path).read_text())
+    _check_domain(meta, "driving", str(sidecar(path)))
+    model = load_model(path)
+    check_binding(path, model, meta, "pecan", str(sidecar(path)))
+    return meta, model
 
 
 def load_driving_resources(features: str = "linear") -> DrivingResources:
     """The cached driving model (trained on first use), the measure and the APReL pools built with
-    the feature map `features` (see `study.preference`)."""
+    the feature map `features` (see `study.preference`).
+
+    A checkpoint that is not the one its sidecar binds (another method, config, file or training
+    data) is refused with `ModelMismatch`; a damaged or pre-binding cache is retrained once."""
     path = ensure_driving_model()
     try:
-        meta = json.loads(sidecar(path).read_text())
-        model = load_model(path)
+        meta, model = _load_driving(path)
+    except ModelMismatch:
+        raise
     except (ValueError, OSError, KeyError) as exc:  # a stale or damaged cache: train it again, once
         print(f"retraining the cached driving model ({exc})")
         path = ensure_driving_model(force=True)
-        meta = json.loads(sidecar(path).read_text())
-        model = load_model(path)
+        meta, model = _load_driving(path)
     ds = load_or_build_driving_dataset()
+    idx = meta["training_indices"]
+    found = dataset_hash(np.asarray(ds.states)[idx], np.asarray(meta["labels"]))
+    if found != meta.get("dataset_hash"):
+        raise ModelMismatch(f"{path} was trained on another driving data set (hash {str(meta.get('dataset_hash'))[:12]}…) "
+                            f"than the one loaded now ({found[:12]}…); delete it and its .json to train it again, or restore its data set")
     tasks = tuple(ds.tasks)
     low, high = latent_box(model, np.asarray(ds.states)[meta["training_indices"]], np.asarray(meta["labels"]))
     return DrivingResources(
@@ -54,19 +109,31 @@ def robot_models_ready(code: str) -> bool:
 
 
 def _robot_model(d: Path, meta: dict[str, Any], method: str) -> LoadedModel:
-    """One cached robot model with its task map and latent box (models cached before the box was
-    recorded in meta.json decode the slider value as it is)."""
+    """One cached robot model with its task map and latent box, checked against the binding in
+    meta.json (ModelMismatch if `<method>.pt` is not the model meta.json records)."""
     box = meta.get("latent_box", {}).get(method)
     low, high = (np.asarray(box[0]), np.asarray(box[1])) if box else (None, None)
-    return LoadedModel(load_model(d / f"{method}.pt"), meta["task_index"][method], low, high)
+    path = d / f"{method}.pt"
+    model = load_model(path)
+    check_binding(path, model, (meta.get("models") or {}).get(method), method, str(d / "meta.json"))
+    return LoadedModel(model, meta["task_index"][method], low, high)
 
 
 def load_robot_resources(code: str) -> RobotResources:
-    """Participant `code`'s robot models (ValueError if not prepared), measure and backend."""
+    """Participant `code`'s robot models (ValueError if not prepared), measure and backend.
+
+    Refused (`ModelMismatch`, naming both) when the folder's models were prepared for another
+    participant or study, or a checkpoint is not the one meta.json binds (e.g. pecan.pt and
+    segma.pt swapped)."""
     if not robot_models_ready(code):
         raise ValueError(f"the robot models of participant {code!r} are not prepared yet (experimenter console: Prepare models)")
     d = robot_model_dir(code)
     meta = json.loads((d / "meta.json").read_text())
+    where = str(d / "meta.json")
+    _check_domain(meta, "robot", where)
+    if meta.get("participant") != code:
+        raise ModelMismatch(f"{where} holds the models of participant {meta.get('participant')!r}, "
+                            f"not of {code!r}; refusing to run them (prepare {code!r}'s models)")
     styles = np.asarray(meta["styles_cm"], dtype=np.float64)
     ids = np.asarray(meta["task_ids"])
     return RobotResources(

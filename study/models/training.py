@@ -6,10 +6,15 @@
   full config, and the decoded quality a participant will meet: `study.models.quality`).
 - Robot (study `robot`): per participant, PECAN and SeGMA trained on `build_robot_dataset(code)`
   (3 tasks, style_dim 1), cached in `<models dir>/robot/<code>/` with `meta.json`.
+
+Every sidecar binds its checkpoints to their condition (`study.models.loading` checks it): study
+domain, participant (robot) or data-set hash (driving), and per checkpoint its method, full config
+and file SHA-256 (`model_binding`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -40,6 +45,39 @@ from study.models.quality import decoded_quality, quality_summary
 from study.models.task_map import decoder_task_index, task_index_from
 
 Progress = Callable[[float, str], None]
+
+
+# ------------------------------------------------------------------ binding a checkpoint to its condition
+def model_method(model: Any) -> str:
+    """The method a loaded model was trained as: a baseline's stored model type ("segma"), else
+    the PECAN model's stored `method` ("pecan")."""
+    kind = getattr(model, "model_type", None)
+    return str(kind) if kind else str(getattr(model, "method", "unknown"))
+
+
+def file_sha256(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes (binds a sidecar to exactly one checkpoint file)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def dataset_hash(*arrays: Any) -> str:
+    """Hex SHA-256 of the training data (shapes + values rounded to 1e-6, so a rebuilt data set
+    with the same content hashes the same)."""
+    h = hashlib.sha256()
+    for a in arrays:
+        arr = np.round(np.asarray(a, dtype=np.float64), 6) + 0.0  # + 0.0: -0.0 hashes as 0.0
+        h.update(repr(arr.shape).encode())
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def model_binding(model: Any, path: Path) -> dict[str, Any]:
+    """What ties one saved checkpoint to its condition: method, full config, file hash."""
+    return {"method": model_method(model), "config": model.config.to_dict(), "sha256": file_sha256(path)}
 
 
 def _report(progress: Optional[Progress], lo: float, hi: float, message: str) -> Callable[[int, int, float], None]:
@@ -89,6 +127,8 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     quality = decoded_quality(loaded, tuple(ds.tasks), lambda s, t: measure_driving_style(s, t, float(ds.dt)),
                               (40.0, 10.0), (100.0, 30.0), "driving")
     sidecar(path).write_text(json.dumps({
+        **model_binding(model, path), "study_domain": "driving",
+        "dataset_hash": dataset_hash(trajs, sel.labels),
         "training_indices": [int(i) for i in sel.indices], "labels": [int(x) for x in sel.labels],
         "task_index": task_index, "seed": DRIVING_SEED, "config_overrides": DRIVING_STUDY_CONFIG,
         "config": cfg.to_dict(), "decoded_quality": quality_summary(quality),
@@ -142,7 +182,9 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
     d = robot_model_dir(code)
     d.mkdir(parents=True, exist_ok=True)
     meta: dict[str, Any] = {"tasks": list(tasks), "styles_cm": [float(x) for x in ds.styles_cm],
-                            "task_ids": [int(x) for x in ids], "task_index": {}, "seeds": {}}
+                            "task_ids": [int(x) for x in ids], "task_index": {}, "seeds": {},
+                            "study_domain": "robot", "participant": code,
+                            "dataset_hash": dataset_hash(trajs, ids), "models": {}}
     paths = {}
     for name, train in trainers.items():
         model, index, used, err = _train_separating(train, trajs, ids, tasks, seed, tries)
@@ -156,6 +198,7 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
         meta.setdefault("decoded_quality", {})[name] = quality_summary(quality)
         paths[name] = d / f"{name}.pt"
         model.save(paths[name])
+        meta["models"][name] = model_binding(model, paths[name])
     (d / "meta.json").write_text(json.dumps(meta, indent=1))
     if progress:
         progress(1.0, "models ready")

@@ -1,0 +1,103 @@
+"""D4: a checkpoint is bound to its condition (method, study domain, participant or data-set hash,
+config, file hash) and loading refuses a mismatch naming both sides (`study.models.loading`)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pecan import PecanConfig, train_pecan
+from pecan.baselines.segma import SegmaConfig
+from study import models as ms
+from study.models import loading, training
+from study.models.loading import ModelMismatch
+
+
+@pytest.fixture()
+def tiny_robot(tmp_path: Path, monkeypatch) -> Path:
+    """Robot models of R01 and R02 prepared by the real `prepare_robot_models`, trained for a few
+    steps only (the binding, not the fit, is under test)."""
+    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path / "models"))
+    monkeypatch.setattr(training, "robot_study_config", lambda n: PecanConfig(n_tasks=n, style_dim=1, max_steps=5))
+    monkeypatch.setattr(training, "SegmaConfig", lambda **kw: SegmaConfig(max_steps=5, min_steps=1, **kw))
+    ms.clear_cache()
+    for code in ("R01", "R02"):
+        ms.prepare_robot_models(code, tries=1)
+    yield tmp_path / "models" / "robot"
+    ms.clear_cache()
+
+
+def test_prepared_robot_models_record_their_binding_and_load(tiny_robot: Path) -> None:
+    meta = json.loads((tiny_robot / "R01" / "meta.json").read_text())
+    assert meta["study_domain"] == "robot" and meta["participant"] == "R01" and len(meta["dataset_hash"]) == 64
+    assert {m: b["method"] for m, b in meta["models"].items()} == {"pecan": "pecan", "segma": "segma"}
+    assert meta["models"]["pecan"]["config"]["max_steps"] == 5
+    res = ms.load_robot_resources("R01")
+    assert set(res.models) == {"pecan", "segma"}
+
+
+def test_swapped_pecan_and_segma_checkpoints_are_refused(tiny_robot: Path) -> None:
+    d = tiny_robot / "R01"
+    (d / "pecan.pt").rename(d / "tmp.pt")
+    (d / "segma.pt").rename(d / "pecan.pt")
+    (d / "tmp.pt").rename(d / "segma.pt")
+    with pytest.raises(ModelMismatch, match=r"pecan\.pt holds a 'segma' model but is loaded as the 'pecan' model"):
+        ms.load_robot_resources("R01")
+
+
+def test_another_participants_models_are_refused(tiny_robot: Path) -> None:
+    shutil.rmtree(tiny_robot / "R01")
+    shutil.copytree(tiny_robot / "R02", tiny_robot / "R01")
+    with pytest.raises(ModelMismatch, match=r"participant 'R02', not of 'R01'"):
+        ms.load_robot_resources("R01")
+    # the same method from another participant, copied over one file: the file hash differs
+    shutil.rmtree(tiny_robot / "R01")
+    shutil.copytree(tiny_robot / "R02", tiny_robot / "R01")
+    meta = json.loads((tiny_robot / "R01" / "meta.json").read_text())
+    (tiny_robot / "R01" / "meta.json").write_text(json.dumps({**meta, "participant": "R01"}))
+    (tiny_robot / "R01" / "pecan.pt").write_bytes((tiny_robot / "R02" / "segma.pt").read_bytes())
+    with pytest.raises(ModelMismatch, match="'segma' model but is loaded as the 'pecan'"):
+        ms.load_robot_resources("R01")
+
+
+def test_robot_meta_without_binding_is_refused_with_a_reason(tiny_robot: Path) -> None:
+    path = tiny_robot / "R01" / "meta.json"
+    meta = json.loads(path.read_text())
+    path.write_text(json.dumps({k: v for k, v in meta.items() if k != "models"}))
+    with pytest.raises(ValueError, match="prepare the models again"):
+        ms.load_robot_resources("R01")
+    path.write_text(json.dumps({**meta, "study_domain": "driving"}))
+    with pytest.raises(ModelMismatch, match="'driving' models, not models of the 'robot' study"):
+        ms.load_robot_resources("R01")
+
+
+def _tiny_driving(seed: int):
+    rng = np.random.default_rng(seed)
+    trajs = rng.normal(size=(8, 12, 4))
+    labels = np.array([0, 1, 2, 3, -1, -1, -1, -1])
+    return trajs, labels, train_pecan(trajs, labels, PecanConfig(n_tasks=2, style_dim=2, max_steps=5), seed=seed)
+
+
+def test_another_driving_model_in_driving_pecan_pt_is_refused_not_retrained(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path))
+    path = ms.driving_model_path()
+    trajs, labels, model = _tiny_driving(0)
+    model.save(path)
+    meta = {**training.model_binding(model, path), "study_domain": "driving",
+            "dataset_hash": training.dataset_hash(trajs, labels)}
+    ms.driving_model_path().with_suffix(".json").write_text(json.dumps(meta))
+    assert loading._load_driving(path)[1].method == "pecan"  # the bound checkpoint loads
+    _, _, other = _tiny_driving(1)  # another driving PECAN, same config, other weights
+    other.save(path)
+    calls = []
+    monkeypatch.setattr(loading, "ensure_driving_model", lambda progress=None, force=False: calls.append(force) or path)
+    with pytest.raises(ModelMismatch, match=r"driving_pecan\.pt is not the checkpoint .*driving_pecan\.json was written for"):
+        ms.load_driving_resources()
+    assert calls == [False]  # refused, not silently retrained over
+    ms.driving_model_path().with_suffix(".json").write_text(json.dumps({**meta, "method": "segma"}))
+    with pytest.raises(ModelMismatch, match="holds a 'pecan' model but is loaded as the 'pecan' model .*records 'segma'"):
+        ms.load_driving_resources()
