@@ -37,6 +37,7 @@ from db.models import (
 )
 from db.session import run_write, session_scope
 from db.values import (
+    CONSENT_EVENT,
     Attempt,
     BlockState,
     NewTarget,
@@ -320,6 +321,26 @@ def set_session_status(engine: Engine, session_id: int, status: str, *, now: dt.
     run_write(engine, write)
 
 
+def record_consent(engine: Engine, session_id: int, *, now: dt.datetime) -> None:
+    """The participant consented: the consent event and status "in_progress" (with `started_at`)
+    in one transaction, so a crash leaves both or neither. Idempotent: a second call writes nothing."""
+    now = _now(now)
+
+    def write(s: OrmSession) -> None:
+        session = s.get(Session, v.integer(session_id, "session_id"), with_for_update=True)
+        if session is None:
+            raise ValueError(f"unknown session id {session_id}")
+        seen = s.scalar(select(Event.id).where(Event.session_id == session.id, Event.kind == CONSENT_EVENT).limit(1))
+        if seen is None:
+            s.add(Event(session_id=session.id, kind=CONSENT_EVENT, created_at=now))
+        if session.status == "registered":
+            session.status = "in_progress"
+        if session.started_at is None:
+            session.started_at = now
+
+    run_write(engine, write)
+
+
 def set_current_step(engine: Engine, session_id: int, step: str) -> None:
     """Remember where the participant is (an engine-defined step id, at most 200 characters)."""
     if not isinstance(step, str) or not step or len(step) > 200:
@@ -379,6 +400,28 @@ def finish_block(engine: Engine, block_id: int, skipped: bool = False, *, now: d
             raise ValueError(f"unknown block id {block_id}")
         block.ended_at = block.ended_at or now
         block.skipped = bool(skipped) or block.skipped
+
+    run_write(engine, write)
+
+
+def skip_block(engine: Engine, session_id: int, block_id: int, payload: Optional[dict[str, Any]] = None,
+               *, now: dt.datetime) -> None:
+    """The experimenter skipped a (practice) block: its end, the skipped mark and the
+    "practice_skipped" event in one transaction (a crash leaves both or neither; a second call on a
+    block already skipped writes nothing)."""
+    if payload is not None:
+        _check_json(payload, "payload")
+    now = _now(now)
+
+    def write(s: OrmSession) -> None:
+        block = s.get(Block, v.integer(block_id, "block_id"), with_for_update=True)
+        if block is None or block.session_id != session_id:
+            raise ValueError(f"unknown block id {block_id} of session {session_id}")
+        if block.skipped:
+            return
+        block.ended_at = block.ended_at or now
+        block.skipped = True
+        s.add(Event(session_id=session_id, kind="practice_skipped", payload=payload, created_at=now))
 
     run_write(engine, write)
 

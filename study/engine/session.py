@@ -25,7 +25,7 @@ import numpy as np
 import surveys
 from db import repository as repo
 from db.session import as_engine
-from db.values import CONSENT_EVENT, INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
+from db.values import INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
 from study.domain import StudyDomain
 from study.engine import planner
 from study.engine.aprel import AprelState
@@ -212,8 +212,7 @@ class SessionEngine:
         now = self.clock()
         step = self._step(now)
         if step.kind == "consent":
-            repo.log_event(self.engine, CONSENT_EVENT, session_id=self.session_id, now=now)
-            repo.set_session_status(self.engine, self.session_id, "in_progress", now=now)
+            repo.record_consent(self.engine, self.session_id, now=now)  # event + status: one transaction
         elif step.kind == "withdrawn":
             raise self._fail("withdrawn", "This session has ended; nothing was recorded.")
         return self._step(now)
@@ -236,9 +235,7 @@ class SessionEngine:
             raise self._fail("wrong_step", f"There is no practice to skip (the current step is {step.id!r}).")
         if self.protocol.practice is not None and not self.protocol.practice.skippable:
             raise self._fail("protocol", "This protocol does not allow skipping the practice.")
-        repo.finish_block(self.engine, step.target.block_id, skipped=True, now=now)
-        repo.log_event(self.engine, "practice_skipped", session_id=self.session_id,
-                       payload={"method": step.method}, now=now)
+        repo.skip_block(self.engine, self.session_id, step.target.block_id, {"method": step.method}, now=now)
         return self._step(now)
 
     # ---------------------------------------------------------------- attempts

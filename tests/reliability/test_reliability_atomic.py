@@ -1,0 +1,103 @@
+"""D6: consent and practice_skipped are one transaction each (event + status): a failure at the
+second statement leaves neither written, and the action can be retried."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+from sqlalchemy import event, select
+
+from db import models as m
+from db import repository as repo
+from db.models import utcnow
+from db.session import init_db, session_scope
+from db.values import CONSENT_EVENT
+from study.engine import SessionEngine
+from study.protocols import load_protocol
+
+FAKES = Path(__file__).resolve().parents[1] / "study" / "fakes.py"
+
+
+def _fakes():
+    if "study_fakes" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("study_fakes", FAKES)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["study_fakes"] = module
+        spec.loader.exec_module(module)
+    return sys.modules["study_fakes"]
+
+
+@pytest.fixture()
+def db(tmp_path: Path):
+    engine = init_db(f"sqlite:///{tmp_path / 'atomic.sqlite'}")
+    for sid in ("driving", "followup"):
+        p = load_protocol(sid)
+        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    yield engine
+    engine.dispose()
+
+
+class Crash(RuntimeError):
+    """The process dies here (stands in for a kill or a full disk at this statement)."""
+
+
+def _crash_at(engine, *needles: str):
+    """Fail the first statement containing every needle (case-insensitive), once."""
+    state = {"armed": True}
+
+    def before(conn, cursor, statement, params, context, executemany):
+        if state["armed"] and all(n.lower() in statement.lower() for n in needles):
+            state["armed"] = False
+            raise Crash(statement)
+
+    event.listen(engine, "before_cursor_execute", before)
+    return state
+
+
+def _session(engine):
+    with session_scope(engine, read_only=True) as s:
+        sess = s.scalars(select(m.Session)).one()
+        kinds = s.scalars(select(m.Event.kind).where(m.Event.session_id == sess.id)).all()
+        return sess.status, sess.started_at, kinds
+
+
+def _open(engine, study: str) -> SessionEngine:
+    reg = repo.register_participant(engine, "P01", study, now=utcnow())
+    return SessionEngine.open(engine, reg.token, resources=_fakes().fake_driving_resources(grid=(6, 5)))
+
+
+@pytest.mark.parametrize("needles", [("update", "sessions", "status"), ("insert", "events")])
+def test_consent_is_event_and_status_together(db, needles) -> None:
+    eng = _open(db, "driving")
+    _crash_at(db, *needles)
+    with pytest.raises(Crash):
+        eng.accept_consent()
+    status, started, kinds = _session(db)
+    assert (status, started, CONSENT_EVENT in kinds) == ("registered", None, False), (status, started, kinds)
+    assert eng.accept_consent().kind == "instructions"  # the retry starts the session once
+    status, started, kinds = _session(db)
+    assert status == "in_progress" and started is not None and kinds.count(CONSENT_EVENT) == 1
+
+
+@pytest.mark.parametrize("needles", [("insert", "events"), ("update", "blocks")])
+def test_practice_skip_is_block_end_and_event_together(db, needles) -> None:
+    eng = _open(db, "followup")
+    eng.accept_consent()
+    eng.finish_instructions()
+    step = eng.step()
+    assert step.target.block_kind == "practice"
+    _crash_at(db, *needles)
+    with pytest.raises(Crash):
+        eng.skip_practice()
+    with session_scope(db, read_only=True) as s:
+        block = s.get(m.Block, step.target.block_id)
+        assert (block.ended_at, block.skipped) == (None, False)
+    assert "practice_skipped" not in _session(db)[2]
+    assert eng.skip_practice().target.block_kind == "test"  # the retry skips it once
+    with session_scope(db, read_only=True) as s:
+        block = s.get(m.Block, step.target.block_id)
+        assert block.ended_at is not None and block.skipped
+    assert _session(db)[2].count("practice_skipped") == 1
