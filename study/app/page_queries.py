@@ -12,7 +12,7 @@ from study.engine import SessionEngine, Step
 
 def _answer(eng: SessionEngine, target_id: int, choice: int, action_key: str, shown_at: dt.datetime) -> None:
     try:
-        result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at)
+        result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at, target_id=target_id)
     except Exception as exc:  # EngineError: logged by the engine
         st.session_state["query_error"] = str(exc)
         return

@@ -18,7 +18,7 @@ def _act(eng: SessionEngine, target_id: int, task: str, preview: bool, action_ke
     value = float(st.session_state.get(slider_key, 0.0))
     try:
         with media.PYBULLET_LOCK:  # the simulated robot backend runs pybullet
-            result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at)
+            result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at, target_id=target_id)
     except Exception as exc:  # EngineError: logged by the engine; shown on the page
         st.session_state["slider_error"] = str(exc)
         return

@@ -38,7 +38,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     z = picked_point(st.session_state.get(key)) or st.session_state.pop(f"{key}-inject", None)  # tests inject
     if z is not None and not st.session_state.get(f"{key}-done"):
         st.session_state[f"{key}-done"] = True
-        result = eng.click(z, action_key=click_key(eng, t.target_id, n), shown_at=shown_at)
+        result = eng.click(z, action_key=click_key(eng, t.target_id, n), shown_at=shown_at, target_id=t.target_id)
         results.remember(t.target_id, result)
         if result.target_status != "open":
             st.rerun()  # the ended page

@@ -200,11 +200,24 @@ class SessionEngine:
         """Where the participant is, computed from the database (creating blocks/targets on entry)."""
         return self._step(self.clock())
 
-    def _require_target(self, interface: str, now: dt.datetime) -> Step:
+    def _require_target(self, interface: str, now: dt.datetime, target_id: Optional[int] = None) -> Step:
+        """The current step, which must be a target of `interface`; with `target_id` (the target the
+        page showed when the participant acted) it must also be that target, else the action is
+        stale (another window moved the session on) and is refused, nothing recorded."""
         step = self._step(now)
+        if target_id is not None and (step.kind != "target" or step.target is None or step.target.target_id != target_id):
+            raise self._stale(target_id, step)
         if step.kind != "target" or step.target is None or step.target.interface != interface:
             raise self._fail("wrong_step", f"This action is not available now (the current step is {step.id!r}).", interface=interface)
         return step
+
+    STALE_MESSAGE = ("This page is out of date: the session has moved on, perhaps in another window "
+                     "(this session continues there). Nothing was recorded; the page now shows the current step.")
+
+    def _stale(self, target_id: Optional[int], step: Optional[Step] = None) -> EngineError:
+        """The refusal of an action made on a step that is no longer current (logged, not recorded)."""
+        current = step.id if step is not None else self._state.current_step
+        return self._fail("stale_step", self.STALE_MESSAGE, acted_on_target=target_id, current=current)
 
     # ---------------------------------------------------------------- fixed pages
     def accept_consent(self) -> Step:
@@ -254,7 +267,19 @@ class SessionEngine:
             attempt, action_key=attempt.action_key or uuid.uuid4().hex,
             style_error=summary_error(attempt.outcomes), task_error=summary_task_error(attempt.outcomes),
         )
-        rec = repo.record_attempt(self.engine, step.target.target_id, attempt, now=now)
+        try:
+            rec = repo.record_attempt(self.engine, step.target.target_id, attempt, now=now)
+        except ValueError as exc:
+            # another view acted between this action's step check and its write: the same key was
+            # recorded (return that result), or the target ended (this action is stale)
+            dup = self._duplicate(attempt.action_key)
+            if dup is not None:
+                return dup
+            state = self._reload()
+            target = next((t for b in state.blocks for t in b.targets if t.id == step.target.target_id), None)
+            if target is not None and (target.status != "open" or "real attempts" in str(exc)):
+                raise self._stale(step.target.target_id) from exc
+            raise
         return AttemptResult(rec.attempt, rec.target_status, {} if rec.duplicate else trajectories,
                              duplicate=rec.duplicate)
 
@@ -271,13 +296,16 @@ class SessionEngine:
             outcomes.append(score_style(task, style, t.style, t.tolerance))
         return outcomes, problems
 
-    def click(self, z: Sequence[float], action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None) -> AttemptResult:
-        """PECAN 2D: decode `z` for every task, measure, score and record (kind "click")."""
+    def click(self, z: Sequence[float], action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
+              *, target_id: Optional[int] = None) -> AttemptResult:
+        """PECAN 2D: decode `z` for every task, measure, score and record (kind "click").
+
+        `target_id`: the target the page showed (refused as stale if it is no longer current)."""
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
         now = self.clock()
-        step = self._require_target("square", now)
+        step = self._require_target("square", now, target_id)
         try:
             zz = np.asarray(z, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
@@ -302,14 +330,17 @@ class SessionEngine:
             raise self._fail("models", f"No model is loaded for this interface ({self.label(method)}).") from None
 
     def slider(
-        self, value: float, task: str, preview: bool, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None
+        self, value: float, task: str, preview: bool, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
+        *, target_id: Optional[int] = None,
     ) -> AttemptResult:
-        """Robot 1D: preview (sim attempt, measured from the decoded path) or execute (real attempt)."""
+        """Robot 1D: preview (sim attempt, measured from the decoded path) or execute (real attempt).
+
+        `target_id`: the target the page showed (refused as stale if it is no longer current)."""
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
         now = self.clock()
-        step = self._require_target("slider", now)
+        step = self._require_target("slider", now, target_id)
         t = step.target
         try:
             v = float(value)
@@ -364,13 +395,16 @@ class SessionEngine:
         answers, key = self._query_context(step)
         return self._aprel_state().query(step.target.target_id, key, answers)
 
-    def answer_query(self, choice: int, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None) -> AttemptResult:
-        """Record that A (0) or B (1) of the current query was preferred; score the learned behaviour."""
+    def answer_query(self, choice: int, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
+                     *, target_id: Optional[int] = None) -> AttemptResult:
+        """Record that A (0) or B (1) of the current query was preferred; score the learned behaviour.
+
+        `target_id`: the target the page showed (refused as stale if it is no longer current)."""
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
         now = self.clock()
-        step = self._require_target("queries", now)
+        step = self._require_target("queries", now, target_id)
         if choice not in (0, 1) or isinstance(choice, bool):
             raise self._fail("bad_choice", f"The answer {choice!r} is not A (0) or B (1); nothing was recorded.")
         answers, key = self._query_context(step)

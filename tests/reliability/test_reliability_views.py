@@ -1,0 +1,168 @@
+"""D1 and D2: several views (browser tabs, the console's tab) acting on one session at once.
+
+Every action carries the target it was made on; an action on a target that is no longer current is
+refused ("this session continues in another window") and recorded nowhere; a repeated action key
+returns the recorded result. Checked in the database after 2-4 threads race on one session."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sqlalchemy import select
+
+from db import models as m
+from db import repository as repo
+from db.models import utcnow
+from db.session import init_db, session_scope
+from study.engine import EngineError, SessionEngine
+from study.protocols import load_protocol
+from study.protocols.schema import TargetSpec
+
+FAKES = Path(__file__).resolve().parents[1] / "study" / "fakes.py"
+
+
+def _fakes():
+    if "study_fakes" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("study_fakes", FAKES)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["study_fakes"] = module
+        spec.loader.exec_module(module)
+    return sys.modules["study_fakes"]
+
+
+@pytest.fixture()
+def db(tmp_path: Path):
+    engine = init_db(f"sqlite:///{tmp_path / 'views.sqlite'}")
+    p = load_protocol("driving")
+    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    yield engine
+    engine.dispose()
+
+
+def _hit(style) -> tuple[float, float]:
+    """A click inside both tasks' tolerance of the fake driving model (tests/study/fakes.py)."""
+    return ((style[0] - 70.0 - 1.5) / 30.0, (style[1] - 20.0) / 10.0)
+
+
+# the driving protocol with 8 targets per method and 4 attempts each: many target changes to race on
+PROTOCOL = replace(load_protocol("driving"), targets=(TargetSpec(None, 8, False),), attempt_limit=4)
+
+
+def _open(db, sid: int, res) -> SessionEngine:
+    return SessionEngine(db, sid, PROTOCOL, resources=res)
+
+
+def _start(db) -> tuple[int, object]:
+    reg = repo.register_participant(db, "P01", "driving", now=utcnow())
+    res = _fakes().fake_driving_resources(grid=(6, 5))
+    eng = _open(db, reg.session_id, res)
+    eng.accept_consent()
+    eng.finish_instructions()
+    return reg.session_id, res
+
+
+def _view(db, token, res, seed: int, log: list, errors: list, shared_keys: bool, max_actions: int = 25) -> None:
+    """One open page: read the step, think a little (the page may go stale meanwhile), act on it."""
+    rng = np.random.default_rng(seed)
+    eng = _open(db, token, res)
+    try:
+        for i in range(max_actions):
+            step = eng.step()
+            if step.kind != "target" or step.target.interface != "square":
+                return
+            t = step.target
+            time.sleep(float(rng.uniform(0, 0.01)))
+            z = _hit(t.style) if rng.random() < 0.25 else (float(rng.uniform(-1, -0.6)), 1.0)
+            # shared keys: two views of the same page send the same key (the app's click_key)
+            key = f"t{t.target_id}:n{len(t.history)}" if shared_keys else f"v{seed}:{i}"
+            try:
+                r = eng.click(z, action_key=key, target_id=t.target_id)
+            except EngineError as exc:
+                log.append(("refused", key, t.target_id, exc.kind, str(exc)))
+                continue
+            log.append(("ok", key, t.target_id, r.duplicate, r.attempt.id, bool(r.success)))
+    except Exception as exc:  # any other error fails the test
+        errors.append(repr(exc))
+
+
+def _check(db, log: list) -> None:
+    with session_scope(db, read_only=True) as s:
+        targets = s.scalars(select(m.Target).join(m.Block).order_by(m.Target.id)).all()
+        by_key = {a.action_key: a for t in targets for a in t.attempts}
+        for t in targets:
+            attempts = sorted(t.attempts, key=lambda a: a.number)
+            successes = [a for a in attempts if a.success]
+            if t.status == "succeeded":
+                assert successes and attempts[-1].success, f"target {t.id} closed without its success as last attempt"
+            else:
+                assert not successes, f"target {t.id} has a success but is {t.status}"
+            if t.status == "exhausted":
+                assert sum(a.is_real for a in attempts) == t.attempt_limit
+            assert len(successes) <= 1, f"target {t.id} has attempts after its success"
+    for entry in log:
+        if entry[0] == "ok":
+            _, key, target_id, _dup, attempt_id, success = entry
+            row = by_key[key]
+            assert row.target_id == target_id, f"attempt {key} made on target {target_id} landed on {row.target_id}"
+            assert row.id == attempt_id and bool(row.success) == success, "a duplicate key returned another result"
+        else:
+            _, key, target_id, reason, message = entry
+            assert reason == "stale_step" and "another window" in message, entry
+            row = by_key.get(key)
+            assert row is None or row.target_id == target_id  # a shared key may be another view's
+
+
+@pytest.mark.parametrize("n_views,shared_keys", [(2, True), (3, False), (4, True), (4, False)])
+def test_concurrent_views_never_record_on_a_step_they_were_not_made_on(db, n_views, shared_keys) -> None:
+    token, res = _start(db)
+    log: list = []
+    errors: list = []
+    threads = [threading.Thread(target=_view, args=(db, token, res, k, log, errors, shared_keys)) for k in range(n_views)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(60)
+    assert not errors, errors
+    assert any(e[0] == "ok" for e in log)
+    _check(db, log)
+
+
+def test_a_stale_page_is_refused_and_recorded_nowhere(db) -> None:
+    token, res = _start(db)
+    a, b = _open(db, token, res), _open(db, token, res)
+    old = a.step().target  # both tabs show the first target
+    assert b.click(_hit(old.style), action_key="b1", target_id=old.target_id).target_status == "succeeded"
+    new = b.step().target
+    assert new.target_id != old.target_id
+    with pytest.raises(EngineError, match="continues there") as info:
+        a.click(_hit(old.style), action_key="a1", target_id=old.target_id)
+    assert info.value.kind == "stale_step"
+    assert repo.find_attempt(db, "a1") is None and b.step().target.history == ()
+    # the same key again (a repeated event of b's page) returns the recorded result, not a new one
+    again = a.click((-1.0, 1.0), action_key="b1", target_id=old.target_id)
+    assert again.duplicate and again.success and again.attempt.target_id == old.target_id
+
+
+def test_a_write_that_loses_the_race_is_refused_as_stale(db, monkeypatch) -> None:
+    """Both views pass the step check; the other one closes the target before this one's write."""
+    token, res = _start(db)
+    a, b = _open(db, token, res), _open(db, token, res)
+    t = a.step().target
+    real = repo.record_attempt
+
+    def record_after_b(engine, target_id, attempt, *, now):
+        monkeypatch.setattr(repo, "record_attempt", real)
+        b.click(_hit(t.style), action_key="b-wins", target_id=t.target_id)
+        return real(engine, target_id, attempt, now=now)
+
+    monkeypatch.setattr(repo, "record_attempt", record_after_b)
+    with pytest.raises(EngineError, match="another window") as info:
+        a.click((-1.0, 1.0), action_key="a-late", target_id=t.target_id)
+    assert info.value.kind == "stale_step" and repo.find_attempt(db, "a-late") is None
