@@ -919,6 +919,76 @@ def save_questionnaire(
     return run_write(engine, write)
 
 
+def submit_questionnaire(
+    engine: Engine,
+    session_id: int,
+    method: str,
+    answers: Mapping[str, int],
+    scales: Mapping[str, Optional[str]],
+    open_answers: Optional[Mapping[str, str]] = None,
+    *,
+    now: dt.datetime,
+) -> tuple[bool, dict[str, int], dict[str, str]]:
+    """One complete questionnaire submission for `method`: every Likert answer and every open
+    answer in one transaction; **the first complete submission wins**.
+
+    Returns (written, stored Likert answers, stored open answers of `method`): `written` is False
+    when a submission for (session, method) was recorded before, and then nothing is written (the
+    caller compares the stored answers with its own). Everything is checked before any write.
+    """
+    v.identifier(method, "method")
+    if not isinstance(answers, Mapping) or not answers:
+        raise ValueError("answers must be a non-empty mapping item_id -> value 1-7")
+    clean = {v.identifier(item, "item id"): v.likert(item, value) for item, value in answers.items()}
+    for item, scale in scales.items():
+        if scale is not None:
+            v.identifier(scale, f"scale of {item!r}")
+    opens: dict[str, str] = {}
+    for qid, text in (open_answers or {}).items():
+        v.identifier(qid, "question id")
+        if not isinstance(text, str):
+            raise ValueError(f"answer text must be a string, got {type(text).__name__}")
+        opens[qid] = text
+    now = _now(now)
+
+    def write(s: OrmSession) -> tuple[bool, dict[str, int], dict[str, str]]:
+        # the session row lock serialises two views' submissions (PostgreSQL; SQLite locks the file)
+        session = s.get(Session, v.integer(session_id, "session_id"), with_for_update=True)
+        if session is None:
+            raise ValueError(f"unknown session id {session_id}")
+        stored = dict(s.execute(
+            select(QuestionnaireAnswer.item_id, QuestionnaireAnswer.value)
+            .where(QuestionnaireAnswer.session_id == session_id, QuestionnaireAnswer.method == method)
+        ).all())
+        if stored:
+            stored_open = dict(s.execute(
+                select(OpenAnswer.question_id, OpenAnswer.text)
+                .where(OpenAnswer.session_id == session_id, OpenAnswer.method == method)
+            ).all())
+            return False, stored, stored_open
+        s.add_all(QuestionnaireAnswer(session_id=session_id, method=method, item_id=item, value=value,
+                                      scale=scales.get(item), answered_at=now) for item, value in clean.items())
+        s.add_all(OpenAnswer(session_id=session_id, method=method, question_id=qid, text=text, answered_at=now)
+                  for qid, text in opens.items())
+        return True, clean, opens
+
+    return run_write(engine, write)
+
+
+def questionnaire_answers(engine: Engine, session_id: int, method: str) -> tuple[dict[str, int], dict[str, str]]:
+    """The stored (Likert answers, open answers) of one method's questionnaire."""
+    with session_scope(engine, read_only=True) as s:
+        likert = dict(s.execute(
+            select(QuestionnaireAnswer.item_id, QuestionnaireAnswer.value)
+            .where(QuestionnaireAnswer.session_id == session_id, QuestionnaireAnswer.method == method)
+        ).all())
+        opens = dict(s.execute(
+            select(OpenAnswer.question_id, OpenAnswer.text)
+            .where(OpenAnswer.session_id == session_id, OpenAnswer.method == method)
+        ).all())
+    return likert, opens
+
+
 def save_open_answer(
     engine: Engine, session_id: int, method: str, question_id: str, text: str, *, now: dt.datetime
 ) -> None:

@@ -444,23 +444,31 @@ class SessionEngine:
 
     # ---------------------------------------------------------------- questionnaires
     def submit_questionnaire(self, method: str, answers: dict[str, int], open_answers: Optional[dict[str, str]] = None) -> Step:
-        """Validate and save the method's questionnaire (a double submit is ignored)."""
+        """Validate and save the method's questionnaire, Likert and open answers in one transaction.
+
+        The first complete submission wins: the same answers again (a double submit) are ignored;
+        other answers for a questionnaire already submitted (another window) are refused with
+        EngineError kind "already_submitted", nothing merged."""
         now = self.clock()
         step = self._step(now)
-        if method in self._state.questionnaires:
-            return step
-        if step.kind != "questionnaire" or step.method != method:
+        done = method in self._state.questionnaires
+        if not done and (step.kind != "questionnaire" or step.method != method):
             raise self._fail("wrong_step", f"The questionnaire about {self.label(method) if method in self._state.condition_order else method!r} is not shown now (the current step is {step.id!r}).")
         clean = {k: v for k, v in answers.items()}
-        try:
-            surveys.validate_answers(self.instrument, self.protocol.id, clean)
-        except ValueError as exc:
-            raise self._fail("bad_answers", f"Please answer every statement: {exc}") from exc
-        scales = {item: scale for item, _, scale in step.items}
-        for qid, text in (open_answers or {}).items():
-            if text and text.strip() and (method, qid) not in self._state.open_answers:
-                repo.save_open_answer(self.engine, self.session_id, method, qid, text.strip(), now=now)
-        repo.save_questionnaire(self.engine, self.session_id, method, {k: int(v) for k, v in clean.items()}, scales, now=now)
+        opens = {qid: text.strip() for qid, text in (open_answers or {}).items() if isinstance(text, str) and text.strip()}
+        if done:
+            written, stored, stored_open = False, *repo.questionnaire_answers(self.engine, self.session_id, method)
+        else:
+            try:
+                surveys.validate_answers(self.instrument, self.protocol.id, clean)
+            except ValueError as exc:
+                raise self._fail("bad_answers", f"Please answer every statement: {exc}") from exc
+            scales = {item: scale for item, _, scale in step.items}
+            written, stored, stored_open = repo.submit_questionnaire(
+                self.engine, self.session_id, method, {k: int(v) for k, v in clean.items()}, scales, opens, now=now)
+        if not written and (stored != clean or stored_open != opens):
+            raise self._fail("already_submitted", "This questionnaire was already submitted (this session continues in "
+                             "another window); the answers on this page were not saved.", method=method)
         return self._step(now)
 
     def submit_final(self, preferred: Optional[str], comments: str = "") -> Step:

@@ -166,3 +166,89 @@ def test_a_write_that_loses_the_race_is_refused_as_stale(db, monkeypatch) -> Non
     with pytest.raises(EngineError, match="another window") as info:
         a.click((-1.0, 1.0), action_key="a-late", target_id=t.target_id)
     assert info.value.kind == "stale_step" and repo.find_attempt(db, "a-late") is None
+
+
+# --------------------------------------------------------------------------- D2: questionnaires
+
+
+def _to_questionnaire(db) -> tuple[int, object]:
+    """A driving session (one target per method) played up to its first questionnaire."""
+    reg = repo.register_participant(db, "Q01", "driving", now=utcnow())
+    res = _fakes().fake_driving_resources(grid=(6, 5))
+    eng = SessionEngine.open(db, reg.token, resources=res)
+    eng.accept_consent()
+    eng.finish_instructions()
+    t = eng.step().target
+    eng.click(_hit(t.style), action_key="q-hit", target_id=t.target_id)
+    assert eng.step().kind == "questionnaire"
+    return reg.session_id, res
+
+
+def _stored(db, sid: int, method: str):
+    return repo.questionnaire_answers(db, sid, method)
+
+
+def test_a_second_views_questionnaire_is_refused_not_merged(db, monkeypatch) -> None:
+    """View B passes the step check, then view A submits before B writes: B's answers are refused
+    (before the fix: Likert answers from B, free text from A)."""
+    import surveys
+
+    sid, res = _to_questionnaire(db)
+    proto = load_protocol("driving")
+    a, b = SessionEngine(db, sid, proto, resources=res), SessionEngine(db, sid, proto, resources=res)
+    step = a.step()
+    first = ({item: 2 for item, _, _ in step.items}, {q: "from A" for q, _ in step.open_questions})
+    second = ({item: 6 for item, _, _ in step.items}, {q: "from B" for q, _ in step.open_questions})
+    real = surveys.validate_answers
+    calls = []
+
+    def a_submits_meanwhile(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:  # B's validation: A's whole submission lands now
+            a.submit_questionnaire(step.method, *first)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(surveys, "validate_answers", a_submits_meanwhile)
+    with pytest.raises(EngineError, match="already submitted .*another window") as info:
+        b.submit_questionnaire(step.method, *second)
+    assert info.value.kind == "already_submitted"
+    assert _stored(db, sid, step.method) == first
+    monkeypatch.setattr(surveys, "validate_answers", real)
+    assert a.submit_questionnaire(step.method, *first).kind != "questionnaire"  # a double submit: ignored
+    with pytest.raises(EngineError, match="already submitted"):  # B again, now after the fact
+        b.submit_questionnaire(step.method, *second)
+    assert _stored(db, sid, step.method) == first
+
+
+@pytest.mark.parametrize("n_views", [2, 4])
+def test_racing_questionnaire_submissions_keep_exactly_one(db, n_views) -> None:
+    sid, res = _to_questionnaire(db)
+    proto = load_protocol("driving")
+    views = [SessionEngine(db, sid, proto, resources=res) for _ in range(n_views)]
+    step = views[0].step()
+    for v in views:
+        v.step()
+    outcomes: dict[int, str] = {}
+    gate = threading.Barrier(n_views)
+
+    def submit(k: int) -> None:
+        gate.wait()
+        try:
+            views[k].submit_questionnaire(step.method, {item: k + 1 for item, _, _ in step.items},
+                                          {q: f"view {k}" for q, _ in step.open_questions})
+            outcomes[k] = "saved"
+        except EngineError as exc:
+            outcomes[k] = exc.kind
+        except Exception as exc:  # noqa: BLE001 - reported by the assertion below
+            outcomes[k] = repr(exc)
+
+    threads = [threading.Thread(target=submit, args=(k,)) for k in range(n_views)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(60)
+    winners = [k for k, o in outcomes.items() if o == "saved"]
+    assert len(winners) == 1 and all(o == "already_submitted" for k, o in outcomes.items() if k not in winners), outcomes
+    k = winners[0]
+    likert, opens = _stored(db, sid, step.method)
+    assert set(likert.values()) == {k + 1} and set(opens.values()) == {f"view {k}"}
