@@ -975,6 +975,35 @@ def submit_questionnaire(
     return run_write(engine, write)
 
 
+def complete_session(engine: Engine, session_id: int, final_answers: Mapping[str, str], *, now: dt.datetime) -> bool:
+    """The final page: its open answers (method "final") and status "completed" (with `ended_at`)
+    in one transaction, so a crash leaves both or neither. The first submission wins: a session
+    already completed writes nothing and returns False."""
+    opens: dict[str, str] = {}
+    for qid, text in final_answers.items():
+        v.identifier(qid, "question id")
+        if not isinstance(text, str):
+            raise ValueError(f"answer text must be a string, got {type(text).__name__}")
+        opens[qid] = text
+    now = _now(now)
+
+    def write(s: OrmSession) -> bool:
+        session = s.get(Session, v.integer(session_id, "session_id"), with_for_update=True)
+        if session is None:
+            raise ValueError(f"unknown session id {session_id}")
+        if session.status in ("completed", "withdrawn"):
+            return False
+        have = set(s.scalars(select(OpenAnswer.question_id).where(
+            OpenAnswer.session_id == session_id, OpenAnswer.method == "final")).all())
+        s.add_all(OpenAnswer(session_id=session_id, method="final", question_id=qid, text=text, answered_at=now)
+                  for qid, text in opens.items() if qid not in have)
+        session.status = "completed"
+        session.ended_at = session.ended_at or now
+        return True
+
+    return run_write(engine, write)
+
+
 def questionnaire_answers(engine: Engine, session_id: int, method: str) -> tuple[dict[str, int], dict[str, str]]:
     """The stored (Likert answers, open answers) of one method's questionnaire."""
     with session_scope(engine, read_only=True) as s:

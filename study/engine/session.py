@@ -472,7 +472,8 @@ class SessionEngine:
         return self._step(now)
 
     def submit_final(self, preferred: Optional[str], comments: str = "") -> Step:
-        """Save the preferred method and the final comments; completes the session."""
+        """Save the preferred method and the final comments and complete the session, in one
+        transaction (the first submission wins; a later one from another view changes nothing)."""
         now = self.clock()
         step = self._step(now)
         if step.kind == "done":
@@ -482,9 +483,11 @@ class SessionEngine:
         if self.protocol.final.preferred and preferred not in self._state.condition_order:
             raise self._fail("bad_answers", "Please choose the interface you preferred.")
         qid = self.instrument.final_question.id
-        if comments and comments.strip() and ("final", "comments") not in self._state.open_answers:
-            repo.save_open_answer(self.engine, self.session_id, "final", "comments", comments.strip(), now=now)
-        if preferred is not None and ("final", qid) not in self._state.open_answers:
-            repo.save_open_answer(self.engine, self.session_id, "final", qid, preferred, now=now)
-        repo.set_session_status(self.engine, self.session_id, "completed", now=now)
+        final: dict[str, str] = {}
+        if comments and comments.strip():
+            final["comments"] = comments.strip()
+        if preferred is not None:
+            final[qid] = preferred
+        # answers + "completed" in one transaction; a second view's later submission writes nothing
+        repo.complete_session(self.engine, self.session_id, final, now=now)
         return self._step(now)

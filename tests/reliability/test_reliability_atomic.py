@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from sqlalchemy import event, select
+from sqlalchemy import event, func, select
 
 from db import models as m
 from db import repository as repo
@@ -101,3 +101,48 @@ def test_practice_skip_is_block_end_and_event_together(db, needles) -> None:
         block = s.get(m.Block, step.target.block_id)
         assert block.ended_at is not None and block.skipped
     assert _session(db)[2].count("practice_skipped") == 1
+
+
+def _to_final(eng: SessionEngine) -> None:
+    """Play a driving session on the fakes up to its final page."""
+    import numpy as np
+
+    for _ in range(200):
+        step = eng.step()
+        if step.kind == "final":
+            return
+        if step.kind == "consent":
+            eng.accept_consent()
+        elif step.kind == "instructions":
+            eng.finish_instructions()
+        elif step.kind == "questionnaire":
+            eng.submit_questionnaire(step.method, {i: 4 for i, _, _ in step.items})
+        elif step.target.interface == "square":
+            s = step.target.style
+            eng.click(((s[0] - 71.5) / 30.0, (s[1] - 20.0) / 10.0), action_key=f"{step.id}-{step.target.real_attempts}")
+        else:
+            q, t = eng.next_query(), step.target
+            d = [np.hypot((x[0] - t.style[0]) / 60, (x[1] - t.style[1]) / 20) for x in (q.style_a, q.style_b)]
+            eng.answer_query(int(d[1] < d[0]), action_key=f"{step.id}-{t.real_attempts}")
+    raise AssertionError("the session did not reach its final page")
+
+
+@pytest.mark.parametrize("needles", [("update", "sessions", "status"), ("insert", "open_answers")])
+def test_final_answers_and_completion_are_one_transaction(db, needles) -> None:
+    eng = _open(db, "driving")
+    _to_final(eng)
+    with session_scope(db, read_only=True) as s:
+        before = s.scalar(select(func.count()).select_from(m.OpenAnswer))
+    _crash_at(db, *needles)
+    with pytest.raises(Crash):
+        eng.submit_final("pecan", "thanks")
+    with session_scope(db, read_only=True) as s:
+        assert s.scalar(select(func.count()).select_from(m.OpenAnswer)) == before
+        sess = s.scalars(select(m.Session)).one()
+        assert (sess.status, sess.ended_at) == ("in_progress", None)
+    assert eng.submit_final("pecan", "thanks").kind == "done"  # the retry completes it once
+    assert eng.submit_final("aprel", "changed my mind").kind == "done"  # a later submission: nothing
+    with session_scope(db, read_only=True) as s:
+        finals = dict(s.execute(select(m.OpenAnswer.question_id, m.OpenAnswer.text).where(m.OpenAnswer.method == "final")).all())
+        assert "thanks" in finals.values() and "pecan" in finals.values() and len(finals) == 2
+        assert s.scalars(select(m.Session)).one().status == "completed"
