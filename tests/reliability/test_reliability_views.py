@@ -252,3 +252,33 @@ def test_racing_questionnaire_submissions_keep_exactly_one(db, n_views) -> None:
     k = winners[0]
     likert, opens = _stored(db, sid, step.method)
     assert set(likert.values()) == {k + 1} and set(opens.values()) == {f"view {k}"}
+
+
+def test_stale_slider_and_query_actions_are_refused(db) -> None:
+    """The slider (robot) and the APReL answer carry their target too."""
+    p = load_protocol("robot")
+    repo.ensure_study(db, p.id, p.title, p.conditions, now=utcnow())
+    reg = repo.register_participant(db, "S01", "robot", now=utcnow())
+    res = _fakes().fake_robot_resources()
+    a, b = (SessionEngine.open(db, reg.token, resources=res) for _ in range(2))
+    a.accept_consent()
+    a.finish_instructions()
+    step = a.step()
+    t = step.target
+    v = (t.style[0] - 20.5 - (2.0 if step.method == "segma" else 0.0)) / 15.0
+    assert b.slider(v, t.task, False, action_key="b-ex", target_id=t.target_id).target_status == "succeeded"
+    with pytest.raises(EngineError, match="another window") as info:
+        a.slider(v, t.task, True, action_key="a-pv", target_id=t.target_id)
+    assert info.value.kind == "stale_step" and repo.find_attempt(db, "a-pv") is None
+
+    sid, dres = _to_questionnaire(db)
+    eng = SessionEngine(db, sid, load_protocol("driving"), resources=dres)
+    first = eng.step()
+    eng.submit_questionnaire(first.method, {i: 4 for i, _, _ in first.items})
+    done_target = [tg.id for blk in eng.state.blocks for tg in blk.targets][0]
+    current = eng.step()
+    assert current.target.interface == "queries" and current.target.target_id != done_target
+    with pytest.raises(EngineError, match="another window"):
+        eng.answer_query(0, action_key="q-stale", target_id=done_target)
+    assert repo.find_attempt(db, "q-stale") is None
+    assert eng.answer_query(0, action_key="q-ok", target_id=current.target.target_id).attempt.target_id == current.target.target_id
