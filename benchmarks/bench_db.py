@@ -7,6 +7,9 @@
   `eng.click(z)` (duplicate check, step, decode with the real driving PECAN for both tasks,
   highway-env measure, scoring, the committed write that also closes the target) followed by the
   `eng.step()` the page draws next. Issue 18's budget: median <= 15 ms.
+- `step check`: the same clicks carrying the target they were made on (`target_id=`, what the app's
+  pages send, issue 19 D1) against clicks without it, runs interleaved; issue 19's budget: the
+  check adds <= 2 ms per action.
 
 Each run uses a fresh SQLite file (WAL, synchronous=FULL) and reports the median; the figure
 printed is the median over runs, with the 95th percentile over all actions. On a shared machine,
@@ -57,8 +60,9 @@ def one_run(url: str, n: int) -> list[float]:
     return times
 
 
-def click_run(url: str, resources, n: int, seed: int) -> list[float]:
-    """Latencies (ms) of `n` driving clicks (click + the next step) through the session engine."""
+def click_run(url: str, resources, n: int, seed: int, carry_target: bool = True) -> list[float]:
+    """Latencies (ms) of `n` driving clicks (click + the next step) through the session engine;
+    `carry_target`: each click names the target it was made on (the app's step check)."""
     from study.engine import SessionEngine
     from study.protocols import load_protocol
 
@@ -77,7 +81,10 @@ def click_run(url: str, resources, n: int, seed: int) -> list[float]:
             break  # the PECAN block is over
         z = rng.uniform(-1.0, 1.0, 2)
         start = time.perf_counter()
-        eng.click(z, action_key=f"{reg.token}-{i}")
+        if carry_target:
+            eng.click(z, action_key=f"{reg.token}-{i}", target_id=step.target.target_id)
+        else:
+            eng.click(z, action_key=f"{reg.token}-{i}")
         eng.step()
         times.append((time.perf_counter() - start) * 1000.0)
     engine.dispose()
@@ -111,14 +118,19 @@ def main() -> None:
     from study.models import load_driving_resources
 
     resources = load_driving_resources()  # the cached driving PECAN (trained first if missing)
-    medians, all_times = [], []
+    runs: dict[bool, tuple[list[float], list[float]]] = {True: ([], []), False: ([], [])}
     for r in range(args.runs):
-        with tempfile.TemporaryDirectory() as tmp:
-            times = click_run(args.url or f"sqlite:///{Path(tmp) / 'bench.sqlite'}", resources, args.clicks, seed=r)
-        medians.append(statistics.median(times))
-        all_times += times
-    _report(f"click through engine + {backend} (real driving PECAN, no rendering)", medians, all_times,
-            f"{args.runs} runs x up to {args.clicks} clicks")
+        for carry in (True, False):  # interleaved: both variants see the same machine load
+            with tempfile.TemporaryDirectory() as tmp:
+                times = click_run(args.url or f"sqlite:///{Path(tmp) / 'bench.sqlite'}", resources, args.clicks,
+                                  seed=r, carry_target=carry)
+            runs[carry][0].append(statistics.median(times))
+            runs[carry][1].extend(times)
+    _report(f"click through engine + {backend} (real driving PECAN, no rendering)", *runs[True],
+            f"{args.runs} runs x up to {args.clicks} clicks, each carrying its target id")
+    _report("  the same clicks without the target id", *runs[False], f"{args.runs} runs")
+    added = statistics.median(runs[True][0]) - statistics.median(runs[False][0])
+    print(f"step check (target id): adds {added:+.2f} ms per action (median of run medians; budget <= 2 ms)")
 
 
 if __name__ == "__main__":

@@ -33,16 +33,16 @@ def _json(value: Any) -> Any:
 def check_binding(path: Path, model: Any, recorded: Any, method: str, where: str) -> None:
     """Refuse (ModelMismatch) a checkpoint whose stored method, config or file hash differs from
     what its sidecar recorded for `method`; ValueError if the sidecar predates the binding."""
-    if not isinstance(recorded, dict) or not {"method", "config", "sha256"} <= set(recorded):
+    if not isinstance(recorded, dict) or not {"method", "model_config", "sha256"} <= set(recorded):
         raise ValueError(f"{where} does not record the method, config and hash of {path.name} "
                          "(prepared before models were bound to their condition); prepare the models again")
     found = model_method(model)
     if recorded["method"] != method or found != method:
         raise ModelMismatch(f"{path} holds a {found!r} model but is loaded as the {method!r} model "
                             f"({where} records {recorded['method']!r}); refusing to run it")
-    config = _json(model.config.to_dict())
-    if config != recorded["config"]:
-        diff = sorted(k for k in set(config) | set(recorded["config"]) if config.get(k) != recorded["config"].get(k))
+    config, stored = _json(model.config.to_dict()), recorded["model_config"]
+    if config != stored:
+        diff = sorted(k for k in set(config) | set(stored) if config.get(k) != stored.get(k))
         raise ModelMismatch(f"{path} was trained with another config than {where} records "
                             f"(differs in {', '.join(diff)}); refusing to run it")
     digest = file_sha256(path)

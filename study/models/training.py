@@ -76,8 +76,9 @@ def dataset_hash(*arrays: Any) -> str:
 
 
 def model_binding(model: Any, path: Path) -> dict[str, Any]:
-    """What ties one saved checkpoint to its condition: method, full config, file hash."""
-    return {"method": model_method(model), "config": model.config.to_dict(), "sha256": file_sha256(path)}
+    """What ties one saved checkpoint to its condition: method, the model's full config as stored in
+    the checkpoint (`model_config`; a sidecar's `config` is the study config asked for), file hash."""
+    return {"method": model_method(model), "model_config": model.config.to_dict(), "sha256": file_sha256(path)}
 
 
 def _report(progress: Optional[Progress], lo: float, hi: float, message: str) -> Callable[[int, int, float], None]:

@@ -35,7 +35,7 @@ def test_prepared_robot_models_record_their_binding_and_load(tiny_robot: Path) -
     meta = json.loads((tiny_robot / "R01" / "meta.json").read_text())
     assert meta["study_domain"] == "robot" and meta["participant"] == "R01" and len(meta["dataset_hash"]) == 64
     assert {m: b["method"] for m, b in meta["models"].items()} == {"pecan": "pecan", "segma": "segma"}
-    assert meta["models"]["pecan"]["config"]["max_steps"] == 5
+    assert meta["models"]["pecan"]["model_config"]["max_steps"] == 5
     res = ms.load_robot_resources("R01")
     assert set(res.models) == {"pecan", "segma"}
 
