@@ -101,3 +101,21 @@ def test_another_driving_model_in_driving_pecan_pt_is_refused_not_retrained(tmp_
     ms.driving_model_path().with_suffix(".json").write_text(json.dumps({**meta, "method": "segma"}))
     with pytest.raises(ModelMismatch, match="holds a 'pecan' model but is loaded as the 'pecan' model .*records 'segma'"):
         ms.load_driving_resources()
+
+
+@pytest.mark.slow
+def test_driving_model_trained_by_the_study_loads_and_a_swap_is_refused(tmp_path: Path, monkeypatch) -> None:
+    """End to end: `ensure_driving_model` writes a sidecar that `load_driving_resources` accepts
+    (a few training steps), and copying another model over the checkpoint is refused."""
+    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path))
+    monkeypatch.setattr(training, "driving_study_config",
+                        lambda n: PecanConfig(n_tasks=n, style_dim=2, max_steps=5))
+    monkeypatch.setattr(training, "task_index_from", lambda *_: {"highway": 0, "intersection": 1})  # 5 steps do not separate tasks
+    res = ms.load_driving_resources()
+    assert set(res.models) == {"pecan"}
+    meta = json.loads(ms.driving_model_path().with_suffix(".json").read_text())
+    assert meta["study_domain"] == "driving" and meta["method"] == "pecan" and len(meta["dataset_hash"]) == 64
+    _, _, other = _tiny_driving(3)
+    other.save(ms.driving_model_path())
+    with pytest.raises(ModelMismatch, match="driving_pecan.pt"):
+        ms.load_driving_resources()
