@@ -14,7 +14,8 @@ def _answer(eng: SessionEngine, target_id: int, choice: int, action_key: str, sh
     try:
         result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at, target_id=target_id)
     except Exception as exc:  # EngineError: logged by the engine
-        st.session_state["query_error"] = str(exc)
+        if not results.refused_as_stale(exc):
+            st.session_state["query_error"] = str(exc)
         return
     results.remember(target_id, result)
 

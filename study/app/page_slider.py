@@ -20,7 +20,8 @@ def _act(eng: SessionEngine, target_id: int, task: str, preview: bool, action_ke
         with media.PYBULLET_LOCK:  # the simulated robot backend runs pybullet
             result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at, target_id=target_id)
     except Exception as exc:  # EngineError: logged by the engine; shown on the page
-        st.session_state["slider_error"] = str(exc)
+        if not results.refused_as_stale(exc):
+            st.session_state["slider_error"] = str(exc)
         return
     results.remember(target_id, result)
 

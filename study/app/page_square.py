@@ -8,7 +8,7 @@ import streamlit as st
 
 from study.app import media, results
 from study.app.square import picked_point, show_square
-from study.engine import SessionEngine, Step
+from study.engine import EngineError, SessionEngine, Step
 
 CORNER_NAMES = {(-1.0, 1.0): "top left", (1.0, 1.0): "top right", (-1.0, -1.0): "bottom left", (1.0, -1.0): "bottom right"}
 
@@ -38,7 +38,12 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     z = picked_point(st.session_state.get(key)) or st.session_state.pop(f"{key}-inject", None)  # tests inject
     if z is not None and not st.session_state.get(f"{key}-done"):
         st.session_state[f"{key}-done"] = True
-        result = eng.click(z, action_key=click_key(eng, t.target_id, n), shown_at=shown_at, target_id=t.target_id)
+        try:
+            result = eng.click(z, action_key=click_key(eng, t.target_id, n), shown_at=shown_at, target_id=t.target_id)
+        except EngineError as exc:
+            if results.refused_as_stale(exc):
+                st.rerun()  # the current step, with the notice
+            raise
         results.remember(t.target_id, result)
         if result.target_status != "open":
             st.rerun()  # the ended page

@@ -53,6 +53,9 @@ def render(token: str) -> None:
     if st.session_state.get("last_logged_step") != step.id:
         eng.log("page_shown", step.id)
         st.session_state["last_logged_step"] = step.id
+    notice = st.session_state.pop(results.STALE_NOTICE, None)
+    if notice:  # an action of this view was refused: another window moved the session on
+        st.warning(notice)
     if results.ended_page(eng):
         return
     when = shown_at(step)

@@ -8,7 +8,18 @@ import streamlit as st
 
 from study.app import media
 from study.domain import StudyDomain
-from study.engine import AttemptResult, Outcome, SessionEngine
+from study.engine import AttemptResult, EngineError, Outcome, SessionEngine
+
+STALE_NOTICE = "stale_notice"  # session-state key: a refusal shown above whatever step comes next
+
+
+def refused_as_stale(exc: Exception) -> bool:
+    """Keep a stale-step refusal (another window moved the session on) for the next run's page,
+    which shows the current step; True if `exc` was one."""
+    if isinstance(exc, EngineError) and exc.kind == "stale_step":
+        st.session_state[STALE_NOTICE] = str(exc)
+        return True
+    return False
 
 
 def within_text(within: bool) -> str:

@@ -173,6 +173,23 @@ def test_double_click_on_execute_records_one_attempt(app_env) -> None:
     assert "Closest the robot came to you" in _texts(at)
 
 
+def test_a_stale_tab_is_refused_and_shows_the_current_step(app_env) -> None:
+    """Issue 19 D1: this tab still shows target 1 when another window finishes it; its Execute is
+    refused with "continues in another window", nothing recorded, and the tab moves on."""
+    reg = repo.register_participant(app_env, "A14", "robot", now=utcnow())
+    obs = _observer(app_env, reg.token, "robot")
+    obs.accept_consent(); obs.finish_instructions()
+    at = _app(reg.token)
+    step = obs.step()
+    t = step.target
+    v = (t.style[0] - 20.5 - (2.0 if step.method == "segma" else 0.0)) / 15.0
+    assert obs.slider(v, t.task, False, action_key="other-window", target_id=t.target_id).target_status == "succeeded"
+    at.button(key=f"ex-{t.target_id}-0").click().run()
+    assert "continues there" in "\n".join(w.value for w in at.warning)
+    assert _count(app_env, m.Attempt) == 1  # only the other window's
+    assert f"ex-{obs.step().target.target_id}-0" in [b.key for b in at.button]  # the current target's page
+
+
 def test_pour_coffee_preview_disabled(app_env) -> None:
     reg = repo.register_participant(app_env, "A05", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
