@@ -170,7 +170,7 @@ def test_double_click_on_execute_records_one_attempt(app_env) -> None:
     eng = at.session_state["engine"]
     eng.slider(0.0, t.task, False, action_key=f"s{eng.session_id}:t{t.target_id}:n0:execute")
     assert _count(app_env, m.Attempt) == 1
-    assert "Closest the robot came to you" in _texts(at)
+    assert "closest to you" in _texts(at) and "(target " in _texts(at)
 
 
 def test_a_stale_tab_is_refused_and_shows_the_current_step(app_env) -> None:
@@ -284,7 +284,17 @@ def test_click_result_and_counter_in_the_same_run(app_env) -> None:
     at.session_state[f"sq-{t.target_id}-0-inject"] = (-1.0, -1.0)
     at.run()
     text = _texts(at)
-    assert "Attempts used: 1 of 30" in text and "Your click 1" in text and "tolerance" in text
+    assert "Attempts used: 1 of 30" in text and "Your click 1" in text
+    # per task and dimension: the measured value, the target and the mark of the unrounded check
+    from study.app.results import mark
+    from study.engine.scoring import dimension_checks
+
+    (a,) = obs.step().target.history
+    for o in a.outcomes:
+        checks = dimension_checks(o.style, t.style, t.tolerance)
+        line = next(x for x in text.splitlines() if x.startswith(obs.domain.task_name(o.task) + ": max speed"))
+        assert f"(target {t.style[0]:.0f} ± {t.tolerance[0]:g}) {mark(checks[0])}" in line
+        assert line.endswith(f"(target {t.style[1]:.0f} ± {t.tolerance[1]:g}) {mark(checks[1])}")
     assert _count(app_env, m.Attempt) == 1
     at.run()  # a rerun (e.g. the browser reconnecting) does not record the click again
     assert _count(app_env, m.Attempt) == 1
@@ -360,3 +370,122 @@ def test_console_shows_the_decoded_quality_and_warns_below_the_floors(app_env, m
     warnings = [w.value for w in at.warning]
     assert any(w.startswith("segma: only 0% of the interface's points") for w in warnings)
     assert not any(w.startswith("pecan:") for w in warnings)
+
+
+def test_history_lists_answers_in_the_participants_terms(app_env) -> None:
+    from study.app.page_queries import answer_text
+
+    repo.register_participant(app_env, "Q00", "driving", now=utcnow())  # order 0: PECAN first
+    reg = repo.register_participant(app_env, "Q01", "driving", now=utcnow())  # order 1: APReL first
+    obs = _observer(app_env, reg.token, "driving")
+    obs.accept_consent(); obs.finish_instructions()
+    assert obs.step().target.interface == "queries"
+    at = _app(reg.token)
+    t = obs.step().target
+    q = obs.next_query()
+    at.button(key=f"pref-{t.target_id}-0-B").click().run()
+    assert not at.exception
+    text = _texts(at)
+    assert "Your previous answers" in text and "preferred A" not in text and "preferred B" not in text
+    assert f"1. {answer_text(obs.domain, q.style_a, q.style_b, 1)}" in text
+    assert f"over A ({obs.domain.format_style(q.style_a)})" in text
+
+
+def _console(study: str, code: str) -> AppTest:
+    at = _app()
+    at.text_input(key="admin_pw").input("secret-pw-0123")
+    _button(at, "Log in").click().run()
+    at.selectbox(key="study").set_value(study).run()
+    at.selectbox(key="pick").set_value(code).run()
+    return at
+
+
+@pytest.mark.parametrize("study", ["robot", "driving"])
+def test_console_offers_no_skip_practice_without_practice(app_env, study) -> None:
+    assert load_protocol(study).practice is None
+    repo.register_participant(app_env, "K01", study, now=utcnow())
+    at = _console(study, "K01")
+    assert not at.exception
+    assert not any(b.key == "skip-K01" for b in at.button)
+    assert "No practice in this protocol." in _texts(at)
+
+
+def test_console_skip_practice_only_during_practice(app_env) -> None:
+    reg = repo.register_participant(app_env, "K02", "followup", now=utcnow())
+    obs = _observer(app_env, reg.token, "followup")
+    obs.accept_consent()
+    obs.step()  # the instructions: the console's step column
+    at = _console("followup", "K02")
+    assert at.button(key="skip-K02").disabled
+    obs.finish_instructions()
+    assert obs.step().target.block_kind == "practice"
+    at.run()
+    assert not at.button(key="skip-K02").disabled
+
+
+def test_robot_console_says_where_the_demonstrations_come_from(app_env) -> None:
+    repo.register_participant(app_env, "K03", "robot", now=utcnow())
+    text = _texts(_console("robot", "K03"))
+    assert "no demonstration step" in text and "built-in demonstrator" in text
+    assert "after their Pour Coffee demonstrations" not in text
+
+
+def _robot_at_target(app_env, code: str, task: str | None = None) -> tuple[SessionEngine, AppTest]:
+    reg = repo.register_participant(app_env, code, "robot", now=utcnow())
+    obs = _observer(app_env, reg.token, "robot")
+    obs.accept_consent(); obs.finish_instructions()
+    while task is not None and obs.step().target.task != task:
+        t = obs.step().target
+        obs.slider(1.0, t.task, False, action_key=f"x{t.target_id}{t.real_attempts}")
+    return obs, _app(reg.token)
+
+
+def test_slider_ends_are_labelled_closest_and_farthest_with_cm(app_env) -> None:
+    _, at = _robot_at_target(app_env, "R01")
+    # the fakes decode v to 20 + 15 v cm (PECAN first for the first enrollment): -1 → 5 cm, +1 → 35 cm
+    assert any(c.value == "← closest to you (5.0 cm)" for c in at.caption)
+    assert "farthest from you (35.0 cm) →" in _texts(at)
+
+
+def test_pour_coffee_preview_says_why_it_is_off(app_env) -> None:
+    obs, at = _robot_at_target(app_env, "R02", "pour_coffee")
+    t = obs.step().target
+    assert at.button(key=f"pv-{t.target_id}-0").disabled
+    assert any(c.value.startswith("No preview in Pour coffee: ") for c in at.caption)
+
+
+def test_execution_names_the_simulated_robot_and_shows_contacts_with_the_user(app_env) -> None:
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class Touching:
+        executed_path: np.ndarray
+        style_cm: float
+        task_error_cm: float
+        contact_details: tuple[str, ...] = ("the carried plate touched the user at waypoint 7.3",
+                                            "link2 touched the table at waypoint 1.0")
+
+    res = dev.resources_for(load_protocol("robot"), "R03")  # the app's (fake) resources
+    res.backend.execute = lambda path, task: Touching(np.asarray(path), float(path[0, 0]) + 0.5, 1.0)
+    obs, at = _robot_at_target(app_env, "R03")
+    t = obs.step().target
+    at.button(key=f"ex-{t.target_id}-0").click().run()
+    assert not at.exception
+    assert any(w.value == "**Contact with you** during this motion: the carried plate touched the user at "
+               "waypoint 7.3." for w in at.warning)
+    assert any("link2 touched the table" in c.value for c in at.caption)
+    assert _image_captions(at) == ["Executed on the simulated robot"]
+    res.backend.is_real_robot = True  # a driver of a real arm says so
+    at.run()
+    assert _image_captions(at) == ["Executed on the robot"]
+
+
+def _image_captions(at: AppTest) -> list[str]:
+    """The captions of every image on the page (AppTest has no accessor for them)."""
+    out, stack = [], [at.main]
+    while stack:
+        node = stack.pop()
+        if type(node).__name__ == "Image":
+            out += [i.caption for i in node.proto.imgs]
+        stack.extend(getattr(node, "children", {}).values())
+    return out
