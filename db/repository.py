@@ -37,6 +37,7 @@ from db.models import (
 )
 from db.session import run_write, session_scope
 from db.values import (
+    CONSENT_EVENT,
     Attempt,
     BlockState,
     NewTarget,
@@ -320,6 +321,26 @@ def set_session_status(engine: Engine, session_id: int, status: str, *, now: dt.
     run_write(engine, write)
 
 
+def record_consent(engine: Engine, session_id: int, *, now: dt.datetime) -> None:
+    """The participant consented: the consent event and status "in_progress" (with `started_at`)
+    in one transaction, so a crash leaves both or neither. Idempotent: a second call writes nothing."""
+    now = _now(now)
+
+    def write(s: OrmSession) -> None:
+        session = s.get(Session, v.integer(session_id, "session_id"), with_for_update=True)
+        if session is None:
+            raise ValueError(f"unknown session id {session_id}")
+        seen = s.scalar(select(Event.id).where(Event.session_id == session.id, Event.kind == CONSENT_EVENT).limit(1))
+        if seen is None:
+            s.add(Event(session_id=session.id, kind=CONSENT_EVENT, created_at=now))
+        if session.status == "registered":
+            session.status = "in_progress"
+        if session.started_at is None:
+            session.started_at = now
+
+    run_write(engine, write)
+
+
 def set_current_step(engine: Engine, session_id: int, step: str) -> None:
     """Remember where the participant is (an engine-defined step id, at most 200 characters)."""
     if not isinstance(step, str) or not step or len(step) > 200:
@@ -379,6 +400,28 @@ def finish_block(engine: Engine, block_id: int, skipped: bool = False, *, now: d
             raise ValueError(f"unknown block id {block_id}")
         block.ended_at = block.ended_at or now
         block.skipped = bool(skipped) or block.skipped
+
+    run_write(engine, write)
+
+
+def skip_block(engine: Engine, session_id: int, block_id: int, payload: Optional[dict[str, Any]] = None,
+               *, now: dt.datetime) -> None:
+    """The experimenter skipped a (practice) block: its end, the skipped mark and the
+    "practice_skipped" event in one transaction (a crash leaves both or neither; a second call on a
+    block already skipped writes nothing)."""
+    if payload is not None:
+        _check_json(payload, "payload")
+    now = _now(now)
+
+    def write(s: OrmSession) -> None:
+        block = s.get(Block, v.integer(block_id, "block_id"), with_for_update=True)
+        if block is None or block.session_id != session_id:
+            raise ValueError(f"unknown block id {block_id} of session {session_id}")
+        if block.skipped:
+            return
+        block.ended_at = block.ended_at or now
+        block.skipped = True
+        s.add(Event(session_id=session_id, kind="practice_skipped", payload=payload, created_at=now))
 
     run_write(engine, write)
 
@@ -874,6 +917,105 @@ def save_questionnaire(
         return len(clean)
 
     return run_write(engine, write)
+
+
+def submit_questionnaire(
+    engine: Engine,
+    session_id: int,
+    method: str,
+    answers: Mapping[str, int],
+    scales: Mapping[str, Optional[str]],
+    open_answers: Optional[Mapping[str, str]] = None,
+    *,
+    now: dt.datetime,
+) -> tuple[bool, dict[str, int], dict[str, str]]:
+    """One complete questionnaire submission for `method`: every Likert answer and every open
+    answer in one transaction; **the first complete submission wins**.
+
+    Returns (written, stored Likert answers, stored open answers of `method`): `written` is False
+    when a submission for (session, method) was recorded before, and then nothing is written (the
+    caller compares the stored answers with its own). Everything is checked before any write.
+    """
+    v.identifier(method, "method")
+    if not isinstance(answers, Mapping) or not answers:
+        raise ValueError("answers must be a non-empty mapping item_id -> value 1-7")
+    clean = {v.identifier(item, "item id"): v.likert(item, value) for item, value in answers.items()}
+    for item, scale in scales.items():
+        if scale is not None:
+            v.identifier(scale, f"scale of {item!r}")
+    opens: dict[str, str] = {}
+    for qid, text in (open_answers or {}).items():
+        v.identifier(qid, "question id")
+        if not isinstance(text, str):
+            raise ValueError(f"answer text must be a string, got {type(text).__name__}")
+        opens[qid] = text
+    now = _now(now)
+
+    def write(s: OrmSession) -> tuple[bool, dict[str, int], dict[str, str]]:
+        # the session row lock serialises two views' submissions (PostgreSQL; SQLite locks the file)
+        session = s.get(Session, v.integer(session_id, "session_id"), with_for_update=True)
+        if session is None:
+            raise ValueError(f"unknown session id {session_id}")
+        stored = dict(s.execute(
+            select(QuestionnaireAnswer.item_id, QuestionnaireAnswer.value)
+            .where(QuestionnaireAnswer.session_id == session_id, QuestionnaireAnswer.method == method)
+        ).all())
+        if stored:
+            stored_open = dict(s.execute(
+                select(OpenAnswer.question_id, OpenAnswer.text)
+                .where(OpenAnswer.session_id == session_id, OpenAnswer.method == method)
+            ).all())
+            return False, stored, stored_open
+        s.add_all(QuestionnaireAnswer(session_id=session_id, method=method, item_id=item, value=value,
+                                      scale=scales.get(item), answered_at=now) for item, value in clean.items())
+        s.add_all(OpenAnswer(session_id=session_id, method=method, question_id=qid, text=text, answered_at=now)
+                  for qid, text in opens.items())
+        return True, clean, opens
+
+    return run_write(engine, write)
+
+
+def complete_session(engine: Engine, session_id: int, final_answers: Mapping[str, str], *, now: dt.datetime) -> bool:
+    """The final page: its open answers (method "final") and status "completed" (with `ended_at`)
+    in one transaction, so a crash leaves both or neither. The first submission wins: a session
+    already completed writes nothing and returns False."""
+    opens: dict[str, str] = {}
+    for qid, text in final_answers.items():
+        v.identifier(qid, "question id")
+        if not isinstance(text, str):
+            raise ValueError(f"answer text must be a string, got {type(text).__name__}")
+        opens[qid] = text
+    now = _now(now)
+
+    def write(s: OrmSession) -> bool:
+        session = s.get(Session, v.integer(session_id, "session_id"), with_for_update=True)
+        if session is None:
+            raise ValueError(f"unknown session id {session_id}")
+        if session.status in ("completed", "withdrawn"):
+            return False
+        have = set(s.scalars(select(OpenAnswer.question_id).where(
+            OpenAnswer.session_id == session_id, OpenAnswer.method == "final")).all())
+        s.add_all(OpenAnswer(session_id=session_id, method="final", question_id=qid, text=text, answered_at=now)
+                  for qid, text in opens.items() if qid not in have)
+        session.status = "completed"
+        session.ended_at = session.ended_at or now
+        return True
+
+    return run_write(engine, write)
+
+
+def questionnaire_answers(engine: Engine, session_id: int, method: str) -> tuple[dict[str, int], dict[str, str]]:
+    """The stored (Likert answers, open answers) of one method's questionnaire."""
+    with session_scope(engine, read_only=True) as s:
+        likert = dict(s.execute(
+            select(QuestionnaireAnswer.item_id, QuestionnaireAnswer.value)
+            .where(QuestionnaireAnswer.session_id == session_id, QuestionnaireAnswer.method == method)
+        ).all())
+        opens = dict(s.execute(
+            select(OpenAnswer.question_id, OpenAnswer.text)
+            .where(OpenAnswer.session_id == session_id, OpenAnswer.method == method)
+        ).all())
+    return likert, opens
 
 
 def save_open_answer(

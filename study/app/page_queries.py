@@ -43,9 +43,10 @@ def answer_text(domain: StudyDomain, style_a: Sequence[float], style_b: Sequence
 
 def _answer(eng: SessionEngine, target: TargetView, choice: int, action_key: str, shown_at: dt.datetime) -> None:
     try:
-        result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at)
+        result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at, target_id=target.target_id)
     except Exception as exc:  # EngineError: logged by the engine
-        st.session_state["query_error"] = str(exc)
+        if not results.refused_as_stale(exc):
+            st.session_state["query_error"] = str(exc)
         return
     results.remember(target, result)
 

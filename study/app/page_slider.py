@@ -45,9 +45,10 @@ def _act(eng: SessionEngine, target: TargetView, task: str, preview: bool, actio
     value = float(st.session_state.get(slider_key, 0.0))
     try:
         with media.PYBULLET_LOCK:  # the simulated robot backend runs pybullet
-            result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at)
+            result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at, target_id=target.target_id)
     except Exception as exc:  # EngineError: logged by the engine; shown on the page
-        st.session_state["slider_error"] = str(exc)
+        if not results.refused_as_stale(exc):
+            st.session_state["slider_error"] = str(exc)
         return
     results.remember(target, result)
 

@@ -8,11 +8,21 @@ import streamlit as st
 
 from study.app import media
 from study.domain import StyleDim, StudyDomain
-from study.engine import AttemptResult, Outcome, SessionEngine, TargetView
+from study.engine import AttemptResult, EngineError, Outcome, SessionEngine, TargetView
 from study.engine.scoring import dimension_checks, within_dim
 
 # how many decimals beyond a dimension's own a display may add to agree with the verdict
 MAX_EXTRA_DECIMALS = 6
+STALE_NOTICE = "stale_notice"  # session-state key: a refusal shown above whatever step comes next
+
+
+def refused_as_stale(exc: Exception) -> bool:
+    """Keep a stale-step refusal (another window moved the session on) for the next run's page,
+    which shows the current step; True if `exc` was one."""
+    if isinstance(exc, EngineError) and exc.kind == "stale_step":
+        st.session_state[STALE_NOTICE] = str(exc)
+        return True
+    return False
 
 
 def within_text(within: bool) -> str:

@@ -25,7 +25,7 @@ import numpy as np
 import surveys
 from db import repository as repo
 from db.session import as_engine
-from db.values import CONSENT_EVENT, INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
+from db.values import INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
 from study.domain import StudyDomain
 from study.engine import planner
 from study.engine.aprel import AprelState
@@ -200,11 +200,24 @@ class SessionEngine:
         """Where the participant is, computed from the database (creating blocks/targets on entry)."""
         return self._step(self.clock())
 
-    def _require_target(self, interface: str, now: dt.datetime) -> Step:
+    def _require_target(self, interface: str, now: dt.datetime, target_id: Optional[int] = None) -> Step:
+        """The current step, which must be a target of `interface`; with `target_id` (the target the
+        page showed when the participant acted) it must also be that target, else the action is
+        stale (another window moved the session on) and is refused, nothing recorded."""
         step = self._step(now)
+        if target_id is not None and (step.kind != "target" or step.target is None or step.target.target_id != target_id):
+            raise self._stale(target_id, step)
         if step.kind != "target" or step.target is None or step.target.interface != interface:
             raise self._fail("wrong_step", f"This action is not available now (the current step is {step.id!r}).", interface=interface)
         return step
+
+    STALE_MESSAGE = ("This page is out of date: the session has moved on, perhaps in another window "
+                     "(this session continues there). Nothing was recorded; the page now shows the current step.")
+
+    def _stale(self, target_id: Optional[int], step: Optional[Step] = None) -> EngineError:
+        """The refusal of an action made on a step that is no longer current (logged, not recorded)."""
+        current = step.id if step is not None else self._state.current_step
+        return self._fail("stale_step", self.STALE_MESSAGE, acted_on_target=target_id, current=current)
 
     # ---------------------------------------------------------------- fixed pages
     def accept_consent(self) -> Step:
@@ -212,8 +225,7 @@ class SessionEngine:
         now = self.clock()
         step = self._step(now)
         if step.kind == "consent":
-            repo.log_event(self.engine, CONSENT_EVENT, session_id=self.session_id, now=now)
-            repo.set_session_status(self.engine, self.session_id, "in_progress", now=now)
+            repo.record_consent(self.engine, self.session_id, now=now)  # event + status: one transaction
         elif step.kind == "withdrawn":
             raise self._fail("withdrawn", "This session has ended; nothing was recorded.")
         return self._step(now)
@@ -236,9 +248,7 @@ class SessionEngine:
             raise self._fail("wrong_step", f"There is no practice to skip (the current step is {step.id!r}).")
         if self.protocol.practice is not None and not self.protocol.practice.skippable:
             raise self._fail("protocol", "This protocol does not allow skipping the practice.")
-        repo.finish_block(self.engine, step.target.block_id, skipped=True, now=now)
-        repo.log_event(self.engine, "practice_skipped", session_id=self.session_id,
-                       payload={"method": step.method}, now=now)
+        repo.skip_block(self.engine, self.session_id, step.target.block_id, {"method": step.method}, now=now)
         return self._step(now)
 
     # ---------------------------------------------------------------- attempts
@@ -257,7 +267,19 @@ class SessionEngine:
             attempt, action_key=attempt.action_key or uuid.uuid4().hex,
             style_error=summary_error(attempt.outcomes), task_error=summary_task_error(attempt.outcomes),
         )
-        rec = repo.record_attempt(self.engine, step.target.target_id, attempt, now=now)
+        try:
+            rec = repo.record_attempt(self.engine, step.target.target_id, attempt, now=now)
+        except ValueError as exc:
+            # another view acted between this action's step check and its write: the same key was
+            # recorded (return that result), or the target ended (this action is stale)
+            dup = self._duplicate(attempt.action_key)
+            if dup is not None:
+                return dup
+            state = self._reload()
+            target = next((t for b in state.blocks for t in b.targets if t.id == step.target.target_id), None)
+            if target is not None and (target.status != "open" or "real attempts" in str(exc)):
+                raise self._stale(step.target.target_id) from exc
+            raise
         return AttemptResult(rec.attempt, rec.target_status, {} if rec.duplicate else trajectories,
                              duplicate=rec.duplicate)
 
@@ -274,13 +296,16 @@ class SessionEngine:
             outcomes.append(score_style(task, style, t.style, t.tolerance))
         return outcomes, problems
 
-    def click(self, z: Sequence[float], action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None) -> AttemptResult:
-        """PECAN 2D: decode `z` for every task, measure, score and record (kind "click")."""
+    def click(self, z: Sequence[float], action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
+              *, target_id: Optional[int] = None) -> AttemptResult:
+        """PECAN 2D: decode `z` for every task, measure, score and record (kind "click").
+
+        `target_id`: the target the page showed (refused as stale if it is no longer current)."""
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
         now = self.clock()
-        step = self._require_target("square", now)
+        step = self._require_target("square", now, target_id)
         try:
             zz = np.asarray(z, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
@@ -305,14 +330,17 @@ class SessionEngine:
             raise self._fail("models", f"No model is loaded for this interface ({self.label(method)}).") from None
 
     def slider(
-        self, value: float, task: str, preview: bool, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None
+        self, value: float, task: str, preview: bool, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
+        *, target_id: Optional[int] = None,
     ) -> AttemptResult:
-        """Robot 1D: preview (sim attempt, measured from the decoded path) or execute (real attempt)."""
+        """Robot 1D: preview (sim attempt, measured from the decoded path) or execute (real attempt).
+
+        `target_id`: the target the page showed (refused as stale if it is no longer current)."""
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
         now = self.clock()
-        step = self._require_target("slider", now)
+        step = self._require_target("slider", now, target_id)
         t = step.target
         try:
             v = float(value)
@@ -367,13 +395,16 @@ class SessionEngine:
         answers, key = self._query_context(step)
         return self._aprel_state().query(step.target.target_id, key, answers)
 
-    def answer_query(self, choice: int, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None) -> AttemptResult:
-        """Record that A (0) or B (1) of the current query was preferred; score the learned behaviour."""
+    def answer_query(self, choice: int, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
+                     *, target_id: Optional[int] = None) -> AttemptResult:
+        """Record that A (0) or B (1) of the current query was preferred; score the learned behaviour.
+
+        `target_id`: the target the page showed (refused as stale if it is no longer current)."""
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
         now = self.clock()
-        step = self._require_target("queries", now)
+        step = self._require_target("queries", now, target_id)
         if choice not in (0, 1) or isinstance(choice, bool):
             raise self._fail("bad_choice", f"The answer {choice!r} is not A (0) or B (1); nothing was recorded.")
         answers, key = self._query_context(step)
@@ -413,27 +444,36 @@ class SessionEngine:
 
     # ---------------------------------------------------------------- questionnaires
     def submit_questionnaire(self, method: str, answers: dict[str, int], open_answers: Optional[dict[str, str]] = None) -> Step:
-        """Validate and save the method's questionnaire (a double submit is ignored)."""
+        """Validate and save the method's questionnaire, Likert and open answers in one transaction.
+
+        The first complete submission wins: the same answers again (a double submit) are ignored;
+        other answers for a questionnaire already submitted (another window) are refused with
+        EngineError kind "already_submitted", nothing merged."""
         now = self.clock()
         step = self._step(now)
-        if method in self._state.questionnaires:
-            return step
-        if step.kind != "questionnaire" or step.method != method:
+        done = method in self._state.questionnaires
+        if not done and (step.kind != "questionnaire" or step.method != method):
             raise self._fail("wrong_step", f"The questionnaire about {self.label(method) if method in self._state.condition_order else method!r} is not shown now (the current step is {step.id!r}).")
         clean = {k: v for k, v in answers.items()}
-        try:
-            surveys.validate_answers(self.instrument, self.protocol.id, clean)
-        except ValueError as exc:
-            raise self._fail("bad_answers", f"Please answer every statement: {exc}") from exc
-        scales = {item: scale for item, _, scale in step.items}
-        for qid, text in (open_answers or {}).items():
-            if text and text.strip() and (method, qid) not in self._state.open_answers:
-                repo.save_open_answer(self.engine, self.session_id, method, qid, text.strip(), now=now)
-        repo.save_questionnaire(self.engine, self.session_id, method, {k: int(v) for k, v in clean.items()}, scales, now=now)
+        opens = {qid: text.strip() for qid, text in (open_answers or {}).items() if isinstance(text, str) and text.strip()}
+        if done:
+            written, stored, stored_open = False, *repo.questionnaire_answers(self.engine, self.session_id, method)
+        else:
+            try:
+                surveys.validate_answers(self.instrument, self.protocol.id, clean)
+            except ValueError as exc:
+                raise self._fail("bad_answers", f"Please answer every statement: {exc}") from exc
+            scales = {item: scale for item, _, scale in step.items}
+            written, stored, stored_open = repo.submit_questionnaire(
+                self.engine, self.session_id, method, {k: int(v) for k, v in clean.items()}, scales, opens, now=now)
+        if not written and (stored != clean or stored_open != opens):
+            raise self._fail("already_submitted", "This questionnaire was already submitted (this session continues in "
+                             "another window); the answers on this page were not saved.", method=method)
         return self._step(now)
 
     def submit_final(self, preferred: Optional[str], comments: str = "") -> Step:
-        """Save the preferred method and the final comments; completes the session."""
+        """Save the preferred method and the final comments and complete the session, in one
+        transaction (the first submission wins; a later one from another view changes nothing)."""
         now = self.clock()
         step = self._step(now)
         if step.kind == "done":
@@ -443,9 +483,11 @@ class SessionEngine:
         if self.protocol.final.preferred and preferred not in self._state.condition_order:
             raise self._fail("bad_answers", "Please choose the interface you preferred.")
         qid = self.instrument.final_question.id
-        if comments and comments.strip() and ("final", "comments") not in self._state.open_answers:
-            repo.save_open_answer(self.engine, self.session_id, "final", "comments", comments.strip(), now=now)
-        if preferred is not None and ("final", qid) not in self._state.open_answers:
-            repo.save_open_answer(self.engine, self.session_id, "final", qid, preferred, now=now)
-        repo.set_session_status(self.engine, self.session_id, "completed", now=now)
+        final: dict[str, str] = {}
+        if comments and comments.strip():
+            final["comments"] = comments.strip()
+        if preferred is not None:
+            final[qid] = preferred
+        # answers + "completed" in one transaction; a second view's later submission writes nothing
+        repo.complete_session(self.engine, self.session_id, final, now=now)
         return self._step(now)
