@@ -874,6 +874,19 @@ def _check_json(value: Any, what: str) -> None:
         raise ValueError(f"{what} must be JSON-serialisable: {exc}") from None
 
 
+def _checked_likert(method: str, answers: Mapping[str, int], scales: Mapping[str, Optional[str]]) -> dict[str, int]:
+    """item id -> value of a Likert submission, every id, value (1-7) and scale id checked first
+    (ValueError naming the bad one), so one bad value stores nothing."""
+    v.identifier(method, "method")
+    if not isinstance(answers, Mapping) or not answers:
+        raise ValueError("answers must be a non-empty mapping item_id -> value 1-7")
+    clean = {v.identifier(item, "item id"): v.likert(item, value) for item, value in answers.items()}
+    for item, scale in scales.items():
+        if scale is not None:
+            v.identifier(scale, f"scale of {item!r}")
+    return clean
+
+
 def save_questionnaire(
     engine: Engine,
     session_id: int,
@@ -887,13 +900,7 @@ def save_questionnaire(
 
     Every value is checked before anything is written: one bad value stores nothing.
     """
-    v.identifier(method, "method")
-    if not isinstance(answers, Mapping) or not answers:
-        raise ValueError("answers must be a non-empty mapping item_id -> value 1-7")
-    clean = {v.identifier(item, "item id"): v.likert(item, value) for item, value in answers.items()}
-    for item, scale in scales.items():
-        if scale is not None:
-            v.identifier(scale, f"scale of {item!r}")
+    clean = _checked_likert(method, answers, scales)
     now = _now(now)
 
     def write(s: OrmSession) -> int:
@@ -936,13 +943,7 @@ def submit_questionnaire(
     when a submission for (session, method) was recorded before, and then nothing is written (the
     caller compares the stored answers with its own). Everything is checked before any write.
     """
-    v.identifier(method, "method")
-    if not isinstance(answers, Mapping) or not answers:
-        raise ValueError("answers must be a non-empty mapping item_id -> value 1-7")
-    clean = {v.identifier(item, "item id"): v.likert(item, value) for item, value in answers.items()}
-    for item, scale in scales.items():
-        if scale is not None:
-            v.identifier(scale, f"scale of {item!r}")
+    clean = _checked_likert(method, answers, scales)
     opens: dict[str, str] = {}
     for qid, text in (open_answers or {}).items():
         v.identifier(qid, "question id")

@@ -1,7 +1,11 @@
-"""Fixtures of the reliability suite: the whole `pecan-study` CLI and one-line-error checks."""
+"""Fixtures of the reliability suite: the whole `pecan-study` CLI, one-line-error checks, and the
+study suite's fakes (tests/study/fakes.py) importable as `study_fakes`, loaded by path as
+tests/study/conftest.py does (the tests are not a package)."""
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -9,6 +13,13 @@ import pytest
 from typer.testing import CliRunner
 
 Result = tuple[int, str, str]
+FAKES_PATH = Path(__file__).resolve().parents[1] / "study" / "fakes.py"
+
+if "study_fakes" not in sys.modules:
+    _spec = importlib.util.spec_from_file_location("study_fakes", FAKES_PATH)
+    _module = importlib.util.module_from_spec(_spec)
+    sys.modules["study_fakes"] = _module
+    _spec.loader.exec_module(_module)
 
 
 @pytest.fixture(scope="session")

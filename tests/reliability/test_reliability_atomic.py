@@ -3,8 +3,6 @@ second statement leaves neither written, and the action can be retried."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,17 +15,8 @@ from db.session import init_db, session_scope
 from db.values import CONSENT_EVENT
 from study.engine import SessionEngine
 from study.protocols import load_protocol
+from study_fakes import fake_driving_resources
 
-FAKES = Path(__file__).resolve().parents[1] / "study" / "fakes.py"
-
-
-def _fakes():
-    if "study_fakes" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("study_fakes", FAKES)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["study_fakes"] = module
-        spec.loader.exec_module(module)
-    return sys.modules["study_fakes"]
 
 
 @pytest.fixture()
@@ -66,7 +55,7 @@ def _session(engine):
 
 def _open(engine, study: str) -> SessionEngine:
     reg = repo.register_participant(engine, "P01", study, now=utcnow())
-    return SessionEngine.open(engine, reg.token, resources=_fakes().fake_driving_resources(grid=(6, 5)))
+    return SessionEngine.open(engine, reg.token, resources=fake_driving_resources(grid=(6, 5)))
 
 
 @pytest.mark.parametrize("needles", [("update", "sessions", "status"), ("insert", "events")])

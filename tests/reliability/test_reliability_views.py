@@ -6,8 +6,6 @@ returns the recorded result. Checked in the database after 2-4 threads race on o
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import threading
 import time
 from dataclasses import replace
@@ -23,18 +21,9 @@ from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import EngineError, SessionEngine
 from study.protocols import load_protocol
+from study_fakes import fake_driving_resources, fake_robot_resources
 from study.protocols.schema import TargetSpec
 
-FAKES = Path(__file__).resolve().parents[1] / "study" / "fakes.py"
-
-
-def _fakes():
-    if "study_fakes" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("study_fakes", FAKES)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["study_fakes"] = module
-        spec.loader.exec_module(module)
-    return sys.modules["study_fakes"]
 
 
 @pytest.fixture()
@@ -61,7 +50,7 @@ def _open(db, sid: int, res) -> SessionEngine:
 
 def _start(db) -> tuple[int, object]:
     reg = repo.register_participant(db, "P01", "driving", now=utcnow())
-    res = _fakes().fake_driving_resources(grid=(6, 5))
+    res = fake_driving_resources(grid=(6, 5))
     eng = _open(db, reg.session_id, res)
     eng.accept_consent()
     eng.finish_instructions()
@@ -174,7 +163,7 @@ def test_a_write_that_loses_the_race_is_refused_as_stale(db, monkeypatch) -> Non
 def _to_questionnaire(db) -> tuple[int, object]:
     """A driving session (one target per method) played up to its first questionnaire."""
     reg = repo.register_participant(db, "Q01", "driving", now=utcnow())
-    res = _fakes().fake_driving_resources(grid=(6, 5))
+    res = fake_driving_resources(grid=(6, 5))
     eng = SessionEngine.open(db, reg.token, resources=res)
     eng.accept_consent()
     eng.finish_instructions()
@@ -259,7 +248,7 @@ def test_stale_slider_and_query_actions_are_refused(db) -> None:
     p = load_protocol("robot")
     repo.ensure_study(db, p.id, p.title, p.conditions, now=utcnow())
     reg = repo.register_participant(db, "S01", "robot", now=utcnow())
-    res = _fakes().fake_robot_resources()
+    res = fake_robot_resources()
     a, b = (SessionEngine.open(db, reg.token, resources=res) for _ in range(2))
     a.accept_consent()
     a.finish_instructions()
