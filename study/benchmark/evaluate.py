@@ -71,18 +71,6 @@ def latent_task_of_true_task(latent_tasks: np.ndarray, true_tasks: np.ndarray, n
     return out
 
 
-def latent_box_of(model: StyleModel, trajectories: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per latent dimension (min, max) of the codes of the labelled demos (labels >= 0), widened
-    to ±0.5 around a degenerate dimension (the app's `latent_box`)."""
-    labelled = np.asarray(labels) >= 0
-    if not labelled.any():
-        labelled = np.ones(len(labels), dtype=bool)
-    codes = np.asarray(model.encode_styles(trajectories[labelled]), dtype=np.float64).reshape(int(labelled.sum()), -1)
-    low, high = codes.min(axis=0), codes.max(axis=0)
-    flat = high - low < 1e-6
-    return np.where(flat, low - 0.5, low), np.where(flat, high + 0.5, high)
-
-
 def decode_batch(model: StyleModel, z: np.ndarray) -> np.ndarray:
     """(M, d) latent styles -> (M, n_tasks, T, D): the model's batch decode where it has one
     (PECAN), else one point at a time (the StyleModel protocol decodes one z)."""
@@ -106,7 +94,10 @@ def decoded_evaluation(model: StyleModel, data: BenchmarkData, provider: EnvProv
         latent_tasks = model.encode_tasks(data.trajectories)
     order = latent_task_of_true_task(np.asarray(latent_tasks), data.task_ids, model.n_tasks)
     # pick the encoder's latent tasks in true-task order (the model may have more latent tasks)
-    low, high = latent_box_of(model, data.trajectories[selection.indices], selection.labels)
+    from study.models.latent_box import latent_box  # the box the app maps the interface onto
+
+    box = latent_box(model, data.trajectories[selection.indices], selection.labels)
+    low, high = np.asarray(box[0]), np.asarray(box[1])
 
     def decode(u: np.ndarray) -> np.ndarray:
         return decode_batch(model, low + (u + 1.0) / 2.0 * (high - low))[:, order]
