@@ -28,7 +28,7 @@ from __future__ import annotations
 import itertools
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -66,26 +66,14 @@ class DecodedMetrics:
     n_points: int
     n_missing: int  # decoded (point, task) pairs that could not be measured
 
-    @property
-    def min_monotonicity(self) -> float:
-        return float(min(self.monotonicity))
-
-    @property
-    def mean_coverage(self) -> float:
-        return float(np.mean(self.coverage))
-
-    @property
-    def min_line_monotone(self) -> float:
-        return float(min(self.line_monotone))
-
     def flat(self, prefix: str = "decoded_") -> dict[str, float]:
         """One number per column (for CSVs): per-dimension spreads as `<prefix>spread_median_<k>`,
         per-task figures summarised by their minimum (monotonicity, line_monotone) or mean (coverage)."""
         out = {
             f"{prefix}agreement": self.agreement,
-            f"{prefix}monotonicity": self.min_monotonicity,
-            f"{prefix}line_monotone": self.min_line_monotone,
-            f"{prefix}coverage": self.mean_coverage,
+            f"{prefix}monotonicity": float(min(self.monotonicity)),
+            f"{prefix}line_monotone": float(min(self.line_monotone)),
+            f"{prefix}coverage": float(np.mean(self.coverage)),
             f"{prefix}out_of_range": self.out_of_range,
             f"{prefix}missing": float(self.n_missing),
         }
@@ -94,8 +82,6 @@ class DecodedMetrics:
             out[f"{prefix}spread_p90_{k}"] = p
         return out
 
-    def to_dict(self) -> dict[str, object]:
-        return asdict(self)
 
 
 def _check_box(style_low: object, style_high: object, tolerance: object, s: int) -> tuple[np.ndarray, ...]:
