@@ -44,7 +44,7 @@ from analysis.stats import Anova, holm, one_way_anova, tukey_hsd, wilcoxon_signe
 COLUMNS = ("env", "method", "run", "seed", "metric", "value")
 CODEBOOK_FILE = "codebook.csv"  # results/codebook.csv describes the CSVs; it is not a result file
 # display order (others follow alphabetically)
-METHOD_ORDER = ("pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high")
+METHOD_ORDER = ("pecan", "pecan-paper", "pecan-measured", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high")
 METRIC_ORDER = ("task_accuracy", "trajectory_error", "inconsistency", "monotonicity", "disentanglement")
 TEST_RULE = (
     "Levene (median-centred) p ≥ .05 → one-way ANOVA + Tukey HSD; p < .05 → Welch ANOVA + "

@@ -150,6 +150,20 @@ class TrajectoryCodec:
             return rep
         return np.einsum("ol,...ld->...od", self._w_out, rep)
 
+    def states_torch(self, features: "torch.Tensor", resample: bool = True) -> "torch.Tensor":
+        """`states` in torch, differentiable: (B, seq_len * state_dim) -> (B, out_len, state_dim)
+        (or (B, seq_len, state_dim) with `resample=False`)."""
+        import torch
+
+        std = torch.as_tensor(self.std, dtype=features.dtype)
+        mean = torch.as_tensor(self.mean, dtype=features.dtype)
+        rep = features.reshape(*features.shape[:-1], self.seq_len, self.state_dim) * std + mean
+        if self.representation == "deltas":
+            rep = torch.cumsum(rep, dim=-2)
+        if self.out_len == self.seq_len or not resample:
+            return rep
+        return torch.einsum("ol,...ld->...od", torch.as_tensor(self._w_out, dtype=features.dtype), rep)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "representation": self.representation,

@@ -81,6 +81,9 @@ class PecanConfig:
         recon_scale="cluster" and interp_weight=1 are the defaults because they make the decoded
         space, what a participant clicks, agree across tasks (docs/pecan.md, "Where users click");
         `PAPER_LOSSES` restores the paper's two losses (the `pecan-paper` method).
+      measure_weight, measure_samples: weight of the measured-style term and its number of points
+        drawn in the interface's box per step (`pecan.measured`); the term is added only when
+        `train_pecan` is given a `StyleMeasure` (an environment's differentiable style measure).
       use_labels: False trains without the classifier loss (the Ours-L ablation).
       n_label_classes: number of label classes m (None: 1 + the largest label given).
     Optimisation
@@ -115,6 +118,8 @@ class PecanConfig:
     recon_floor: float = 0.1
     interp_weight: float = 1.0
     interp_samples: int = 64
+    measure_weight: float = 1e-4
+    measure_samples: int = 64
     use_labels: bool = True
     n_label_classes: int | None = None
     lr: float = 3e-3
@@ -164,7 +169,7 @@ class PecanConfig:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
         if not self.lr_decay < 1:
             raise ValueError(f"lr_decay must be < 1; got {self.lr_decay}")
-        for name in ("recon_weight", "ce_weight", "tolerance", "recon_floor", "interp_weight"):
+        for name in ("recon_weight", "ce_weight", "tolerance", "recon_floor", "interp_weight", "measure_weight"):
             if not float(getattr(self, name)) >= 0:
                 raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
         if self.n_label_classes is not None:
@@ -173,6 +178,7 @@ class PecanConfig:
             _check_int(self.batch_size, "batch_size", 1)
         _check_int(self.max_steps, "max_steps", 1)
         _check_int(self.interp_samples, "interp_samples", 1)
+        _check_int(self.measure_samples, "measure_samples", 1)
         _check_int(self.patience, "patience", 1)
         _check_int(self.max_lr_drops, "max_lr_drops", 0)
         _check_int(self.n_restarts, "n_restarts", 1)
@@ -202,7 +208,7 @@ class PecanConfig:
 
 # The paper's losses and supervision (SPEC §2): plain reconstruction MSE + label cross-entropy,
 # no decoder-side terms. PecanConfig(..., **PAPER_LOSSES) is the `pecan-paper` benchmark method.
-PAPER_LOSSES: dict[str, Any] = {"recon_scale": "pooled", "interp_weight": 0.0}
+PAPER_LOSSES: dict[str, Any] = {"recon_scale": "pooled", "interp_weight": 0.0, "measure_weight": 0.0}
 
 
 def _check_int(value: object, name: str, minimum: int) -> None:

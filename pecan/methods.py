@@ -7,6 +7,8 @@
 `labels` is what `spec.labels` names, on the same demos for every method:
   pecan         "extremes"     style labels on the extreme corners (SPEC §2), library defaults
   pecan-paper   "extremes"     the same with the paper's two losses only (`PAPER_LOSSES`)
+  pecan-measured "extremes"    PECAN plus the measured-style term (`pecan.measured`): needs the
+                               environment's differentiable style measure (`style_measure=`)
   ours-l        "none"         PECAN without labels (labels ignored)
   ours-x        "intermediate" PECAN with labels on intermediate styles (another demo selection)
   segma         "tasks"        the true task of every demo (task labels, not style labels)
@@ -38,6 +40,7 @@ class MethodSpec:
     labels: str
     description: str
     train: Trainer
+    uses_measure: bool = False
 
     @property
     def selection(self) -> str:
@@ -53,15 +56,24 @@ class MethodSpec:
         seed: int = 0,
         max_steps: int | None = None,
         label_corners: np.ndarray | None = None,
+        style_measure: object | None = None,
     ) -> StyleModel:
         """Train on `trajectories` with `labels`; `label_corners` (m, d) ±1 declares each extreme
-        class's corner of the style cube (used by PECAN when the classes are the extremes)."""
+        class's corner of the style cube (used by PECAN when the classes are the extremes);
+        `style_measure` (a `pecan.measured.StyleMeasure`) is required by, and only given to, the
+        methods with `uses_measure`."""
+        if self.uses_measure:
+            if style_measure is None:
+                raise ValueError(f"{self.name} needs the environment's differentiable style measure (style_measure=)")
+            return self.train(trajectories, labels, n_tasks, style_dim, int(seed), max_steps, label_corners,
+                              style_measure)
         return self.train(trajectories, labels, n_tasks, style_dim, int(seed), max_steps, label_corners)
 
 
 def _pecan(method: str) -> Trainer:
     def train(trajs: np.ndarray, labels: np.ndarray | None, n_tasks: int, style_dim: int, seed: int,
-              max_steps: int | None, label_corners: np.ndarray | None = None) -> StyleModel:
+              max_steps: int | None, label_corners: np.ndarray | None = None,
+              style_measure: object | None = None) -> StyleModel:
         from pecan import PecanConfig
         from pecan.ablations import train_ours_l, train_ours_x
         from pecan.config import PAPER_LOSSES
@@ -79,7 +91,8 @@ def _pecan(method: str) -> Trainer:
         corners = label_corners
         if corners is not None and np.shape(corners)[1:] != (style_dim,):
             corners = None  # a style-dimension sweep: the declared corners are of another cube
-        return train_pecan(trajs, _labels(labels, len(trajs)), cfg, seed, label_corners=corners, method=method)
+        return train_pecan(trajs, _labels(labels, len(trajs)), cfg, seed, label_corners=corners, method=method,
+                           style_measure=style_measure)
 
     return train
 
@@ -121,6 +134,8 @@ METHODS: dict[str, MethodSpec] = {
     for spec in (
         MethodSpec("pecan", "extremes", "PECAN with style labels on the extremes", _pecan("pecan")),
         MethodSpec("pecan-paper", "extremes", "PECAN with the paper's two losses only", _pecan("pecan-paper")),
+        MethodSpec("pecan-measured", "extremes", "PECAN plus the measured-style term (the env's style measure)",
+                   _pecan("pecan-measured"), uses_measure=True),
         MethodSpec("ours-l", "none", "PECAN without labels (reconstruction only)", _pecan("ours-l")),
         MethodSpec("ours-x", "intermediate", "PECAN with labels on intermediate styles", _pecan("ours-x")),
         MethodSpec("segma", "tasks", "SeGMA, Gaussian mixture autoencoder with task labels", _segma),

@@ -29,8 +29,9 @@ from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
 from .config import AUTO_SEPARATION, PecanConfig
 from .model import PecanModel, TrainingInfo
+from .measured import StyleMeasure, measure_all, measured_term
 from .objectives import reconstruction_weights
-from .preprocessing import whitening_projection
+from .preprocessing import interpolation_matrix, whitening_projection
 from .network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers
 
 ProgressFn = Callable[[int, int, float], None]
@@ -140,6 +141,51 @@ def _group_pairs(groups: np.ndarray | None, n: int) -> tuple[torch.Tensor, torch
     return torch.from_numpy(i), torch.from_numpy(j)
 
 
+class _Measured:
+    """What the measured-style term needs, fixed for a training run (`pecan.measured`)."""
+
+    def __init__(self, measure: StyleMeasure, codec: TrajectoryCodec, feats: np.ndarray,
+                 groups: np.ndarray | None, style_dim: int) -> None:
+        n = feats.shape[0]
+        if len(measure.context) != n:
+            raise ValueError(f"StyleMeasure.context needs one entry per trajectory ({n}); got {len(measure.context)}")
+        self.measure, self.codec = measure, codec
+        steps = codec.out_len if measure.steps is None else int(measure.steps)
+        if steps < 2:
+            raise ValueError(f"StyleMeasure.steps must be >= 2; got {measure.steps}")
+        self.resample = torch.as_tensor(interpolation_matrix(codec.seq_len, steps), dtype=torch.float32)
+        self.scale = measure.checked_scale(style_dim)
+        g = np.zeros(n, dtype=int) if groups is None else np.asarray(groups)
+        self.group_rows = [np.nonzero(g == k)[0] for k in np.unique(g)]
+        with torch.no_grad():  # the demos as the decoder can give them back (codec round trip)
+            styles = measure_all(measure, self.states(torch.from_numpy(feats)), list(measure.context))
+        if styles.shape != (n, style_dim) or not bool(torch.isfinite(styles).all()):
+            raise ValueError(
+                f"the style measure must give ({n}, {style_dim}) finite styles for the training "
+                f"demos; got shape {tuple(styles.shape)}"
+            )
+        self.demo_styles = styles.float()
+        self.low, self.high = self.demo_styles.min(dim=0).values, self.demo_styles.max(dim=0).values
+
+    def states(self, features: torch.Tensor) -> torch.Tensor:
+        """Decoder features -> states at the measure's `steps` (differentiable)."""
+        coarse = self.codec.states_torch(features, resample=False).float()
+        return torch.einsum("sl,bld->bsd", self.resample, coarse)
+
+    def term(self, net: PecanNet, x: torch.Tensor, x_style: torch.Tensor, labels: torch.Tensor,
+             cfg: PecanConfig, generator: torch.Generator) -> torch.Tensor:
+        with torch.no_grad():
+            onehots = net.task_onehot(x)
+
+        def decode_states(onehot: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+            return self.states(net.decode(onehot, z))
+
+        return measured_term(
+            decode_states, net.style(x_style), onehots, self.group_rows, self.demo_styles, labels >= 0,
+            self.measure, self.scale, self.low, self.high, cfg.measure_samples, generator,
+        )
+
+
 def _fit_restart(
     net: PecanNet,
     x: torch.Tensor,
@@ -150,6 +196,7 @@ def _fit_restart(
     report: Callable[[float], None],
     weights: torch.Tensor | None = None,
     pairs: tuple[torch.Tensor, torch.Tensor] | None = None,
+    measured: "_Measured | None" = None,
 ) -> int:
     """Optimise one initialisation in place; returns the number of steps taken."""
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
@@ -175,6 +222,8 @@ def _fit_restart(
             loss = cfg.recon_weight * recon + cfg.ce_weight * ce
             if cfg.interp_weight > 0 and pairs is not None and len(pairs[0]):
                 loss = loss + cfg.interp_weight * _interp_term(net, x, x_style, pairs, cfg, generator, weights)
+            if measured is not None:
+                loss = loss + cfg.measure_weight * measured.term(net, x, x_style, labels, cfg, generator)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -203,6 +252,7 @@ def train_pecan(
     progress: ProgressFn | None = None,
     method: str = "pecan",
     label_corners: object | None = None,
+    style_measure: StyleMeasure | None = None,
 ) -> PecanModel:
     """Train PECAN on demonstrations and return the fitted `PecanModel`.
 
@@ -215,6 +265,9 @@ def train_pecan(
       class stands for (`pecan.corners`); with `classifier_init="corners"` the classifier starts
       there, and the result does not depend on how the classes are numbered. Without it training
       follows the paper (a random classifier start).
+    style_measure: an environment's differentiable style measure (`pecan.measured.StyleMeasure`,
+      context per trajectory); with it and `cfg.measure_weight > 0` the loss adds the
+      measured-style term, so one latent point decodes to one measured style in every task.
     """
     if not isinstance(cfg, PecanConfig):
         raise ValueError(f"cfg must be a PecanConfig; got {type(cfg).__name__}")
@@ -240,7 +293,8 @@ def train_pecan(
 
     standardizer = groups = None
     separation = float("nan")
-    if cfg.style_normalization != "pooled" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0:
+    use_measure = style_measure is not None and cfg.measure_weight > 0
+    if cfg.style_normalization != "pooled" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0 or use_measure:
         fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
         groups = fitted.assign(feats)
         separation = separation_ratio(feats, groups)
@@ -255,6 +309,7 @@ def train_pecan(
         w = reconstruction_weights(feats, groups, codec.state_dim, cfg.recon_floor)
         weights = torch.from_numpy(w.astype(np.float32))
     pairs = _group_pairs(groups, n) if cfg.interp_weight > 0 else None
+    measured = _Measured(style_measure, codec, feats, groups, cfg.style_dim) if use_measure else None
 
     proj = whitening_projection(x.numpy(), cfg.whitening_eps) if cfg.encoder_input == "whitened" and n > 1 else None
     total_steps = cfg.n_restarts * cfg.max_steps
@@ -280,7 +335,7 @@ def train_pecan(
                 if progress is not None and counter["step"] % every == 0:
                     progress(counter["step"], total_steps, loss)
 
-            steps = _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs)
+            steps = _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured)
             with torch.no_grad():
                 recon, ce = _loss_terms(net, x, x_style, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None, weights)
             loss = float(cfg.recon_weight * recon + cfg.ce_weight * ce)

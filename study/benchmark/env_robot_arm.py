@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -99,3 +100,11 @@ class RobotArmProvider:
         from study.envs import robot
 
         return per_point_measure(lambda traj, k: robot.measure_style(traj, robot.TASKS[k]), 1)(states, task)
+
+    def style_measure(self, data: BenchmarkData, sel: Selection) -> Any:
+        """The FK measure in torch for `pecan-measured` (scale: the env's tolerance, cm)."""
+        from study.envs import robot
+        from study.envs.robot_style_torch import robot_style_measure
+
+        tasks = [robot.TASKS[t] for t in data.task_ids[sel.indices]]
+        return robot_style_measure(tasks, self.style_space.tolerance[0])

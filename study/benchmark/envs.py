@@ -124,6 +124,13 @@ class DrivingProvider:
         tasks, dt = data.raw.tasks, float(data.raw.dt)
         return per_point_measure(lambda traj, k: measure_style(traj, tasks[k], dt), 2)(states, task)
 
+    def style_measure(self, data: BenchmarkData, sel: Selection) -> Any:
+        """The driving measure in torch for `pecan-measured` (scale: the study tolerance)."""
+        from study.envs.driving_style import driving_style_measure
+
+        tasks = [data.raw.tasks[t] for t in data.task_ids[sel.indices]]
+        return driving_style_measure(tasks, float(data.raw.dt), data.trajectories.shape[1], self.style_space.tolerance)
+
 
 def available_envs() -> dict[str, EnvProvider]:
     """Environment name -> provider, for the environments whose data code exists in this tree

@@ -154,7 +154,9 @@ def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None,
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # e.g. PECAN's style_dim vs label-class warning in sweeps
             corners = data.label_corners if spec.labels == "extremes" else None
-            model = spec(data.trajectories[sel.indices], labels, data.n_tasks, dim, job.seed, max_steps, corners)
+            measure = _style_measure(provider, data, sel) if spec.uses_measure else None
+            model = spec(data.trajectories[sel.indices], labels, data.n_tasks, dim, job.seed, max_steps, corners,
+                         measure)
         result.train_seconds = time.perf_counter() - started
         started = time.perf_counter()
         result.metrics = {k: float(v) for k, v in evaluate(model, data, provider, sel).items()}
@@ -165,6 +167,14 @@ def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None,
     except Exception as exc:  # report any failure with its seed; the benchmark goes on
         result.error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
     return result
+
+
+def _style_measure(provider: EnvProvider, data: BenchmarkData, sel: object) -> object:
+    """The env's differentiable style measure for a training selection; ValueError without one."""
+    build = getattr(provider, "style_measure", None)
+    if build is None:
+        raise ValueError(f"env {provider.name!r} has no differentiable style measure (needed by pecan-measured)")
+    return build(data, sel)
 
 
 def init_worker() -> None:

@@ -19,9 +19,15 @@ bias that single-sample extremes of noise would give.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from study.envs.driving_scene import (
+    CAR_LENGTH_M,
+    CAR_WIDTH_M,
+    HEADINGS_RAD,
     FT_TO_M,
     KMH_TO_MS,
     bumper_distance_m,
@@ -29,6 +35,9 @@ from study.envs.driving_scene import (
     check_states,
     check_task,
 )
+
+if TYPE_CHECKING:
+    from pecan.measured import StyleMeasure
 
 SMOOTHING_S = 1.0
 FINE_DT_S = 0.2
@@ -75,3 +84,69 @@ def measure_style(states: np.ndarray, task: str, dt: float) -> tuple[float, floa
     max_speed_kmh = float(step_m.max() / dt / KMH_TO_MS)
     min_gap_ft = float(bumper_distance_m(smooth, task).min() / FT_TO_M)
     return max_speed_kmh, min_gap_ft
+
+
+def measure_style_torch(states: "torch.Tensor", task: str, dt: float, refine: bool = True) -> "torch.Tensor":
+    """`measure_style` for a batch in torch, differentiable in ``states``: (B, T, 4) m -> (B, 2)
+    (max speed km/h, min bumper distance ft), for PECAN's measured-style term
+    (`pecan.measured`). Same refinement, smoothing and extremes as `measure_style`, except that
+    overlapping cars give a negative distance (minus the penetration depth) instead of 0, so a
+    collision has a gradient out of it; on trajectories without overlap the two agree.
+    ``refine=False`` skips the interpolation to ``FINE_DT_S`` (cheaper on a coarse trajectory
+    that is piecewise linear anyway, as a decoded one is; a close approach between two samples
+    is then missed).
+    """
+    import torch
+
+    from pecan.preprocessing import interpolation_matrix
+
+    check_task(task)
+    dt = check_dt(dt)
+    k = int(np.ceil(dt / FINE_DT_S - 1e-9))
+    if k > 1 and refine:
+        n = states.shape[-2]
+        w = torch.as_tensor(interpolation_matrix(n, (n - 1) * k + 1), dtype=states.dtype)
+        states, dt = torch.einsum("ft,btd->bfd", w, states), dt / k
+    win = smoothing_window(dt, states.shape[-2])
+    if win > 1:
+        csum = torch.cumsum(torch.nn.functional.pad(states, (0, 0, 1, 0)), dim=-2)
+        states = (csum[:, win:] - csum[:, :-win]) / win
+    step = states[:, 1:, 0:2] - states[:, :-1, 0:2]
+    speed = torch.sqrt((step**2).sum(-1) + 1e-12).amax(dim=-1) / dt / KMH_TO_MS
+    h_auto, h_other = HEADINGS_RAD[task]
+    half_a = torch.as_tensor(_half_extent(h_auto), dtype=states.dtype)
+    half_o = torch.as_tensor(_half_extent(h_other), dtype=states.dtype)
+    sep = (states[..., 2:4] - states[..., 0:2]).abs() - half_a - half_o  # (B, T, 2), > 0: apart
+    outside = torch.sqrt((torch.relu(sep) ** 2).sum(-1) + 1e-12) - 1e-6
+    inside = torch.clamp(sep.amax(dim=-1), max=0.0)
+    gap = (outside + inside).amin(dim=-1) / FT_TO_M
+    return torch.stack([speed, gap], dim=-1)
+
+
+def _half_extent(heading_rad: float) -> np.ndarray:
+    """Half length and width of a car's axis-aligned rectangle along (x, y), m."""
+    along_x = abs(np.cos(heading_rad)) > 0.5
+    return np.array([CAR_LENGTH_M, CAR_WIDTH_M] if along_x else [CAR_WIDTH_M, CAR_LENGTH_M]) / 2
+
+
+# The measured-style term measures decoded trajectories at the decoder's 30 resampled steps; the
+# measure's own refinement then interpolates between them as the decoded trajectory does.
+MEASURE_STEPS = 30
+
+
+def driving_style_measure(tasks: Sequence[str], dt: float, n_steps: int,
+                          tolerance: Sequence[float]) -> StyleMeasure:
+    """The driving measure as a `pecan.measured.StyleMeasure` for `train_pecan`.
+
+    tasks: the task name of each training trajectory (it fixes the cars' headings the gap
+    needs; PECAN's task encoder never sees it); dt (s) and n_steps: the training trajectories'
+    time step and length; tolerance: (km/h, ft) the study's "same style" tolerance, the unit the
+    term's differences are measured in.
+    """
+    from pecan.measured import StyleMeasure
+
+    coarse_dt = check_dt(dt) * (int(n_steps) - 1) / (MEASURE_STEPS - 1)
+    return StyleMeasure(
+        fn=lambda states, task: measure_style_torch(states, task, coarse_dt),
+        context=[str(t) for t in tasks], scale=[float(x) for x in tolerance], steps=MEASURE_STEPS,
+    )

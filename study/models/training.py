@@ -37,11 +37,12 @@ from study.models.config import (
 )
 from study.engine.resources import LoadedModel
 from study.envs.driving import measure_style as measure_driving_style
+from study.envs.driving_style import driving_style_measure
 from study.envs.robot import measure_style as measure_robot_style
 from study.envs.robot import style_range as robot_style_range
 from study.models.latent_box import latent_box
 from study.models.paths import driving_model_path, robot_model_dir, sidecar
-from study.models.quality import decoded_quality, quality_summary
+from study.models.quality import QUALITY_TOLERANCE, decoded_quality, quality_summary
 from study.models.task_map import decoder_task_index, task_index_from
 
 Progress = Callable[[float, str], None]
@@ -116,7 +117,10 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
     trajs = np.asarray(ds.states)[sel.indices]
     cfg = driving_study_config(len(ds.tasks))
+    demo_tasks = [ds.tasks[t] for t in np.asarray(ds.task_ids)[sel.indices]]
+    measure = driving_style_measure(demo_tasks, float(ds.dt), trajs.shape[1], QUALITY_TOLERANCE["driving"])
     model = train_pecan(trajs, sel.labels, cfg, seed=DRIVING_SEED, label_corners=DRIVING_LABEL_CORNERS,
+                        style_measure=measure,
                         progress=_report(progress, 0.05, 0.95, "training PECAN on 24 driving demos"))
     task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -133,6 +137,7 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
         "training_indices": [int(i) for i in sel.indices], "labels": [int(x) for x in sel.labels],
         "task_index": task_index, "seed": DRIVING_SEED, "config_overrides": DRIVING_STUDY_CONFIG,
         "config": cfg.to_dict(), "decoded_quality": quality_summary(quality),
+        "style_measure": {"measure": "driving max speed (km/h) and min gap (ft)", "scale": list(QUALITY_TOLERANCE["driving"])},
     }, indent=1))
     if progress:
         progress(1.0, "driving model ready")

@@ -1,0 +1,101 @@
+"""The robot's style measure in torch, differentiable in the joint path, for PECAN's
+measured-style term (`pecan.measured`).
+
+`measure_style_torch` is `study.envs.robot.measure_style` (the smallest distance, cm, between the
+user's axis and the densified flange path) with the forward kinematics written as a product of
+the xArm 6 URDF's joint transforms instead of pybullet's; tests check the two agree.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from functools import lru_cache
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from study.envs import robot_geometry as geo
+from study.envs.robot_scene import ARM_JOINTS, ARM_URDF
+
+JOINT_NAMES = tuple(f"joint{i}" for i in ARM_JOINTS)  # pybullet joint k is the URDF's "joint{k}"
+
+if TYPE_CHECKING:
+    from pecan.measured import StyleMeasure
+
+SUBSTEPS = 4  # as study.envs.robot.SUBSTEPS: interpolation points per waypoint interval
+
+
+@lru_cache(maxsize=1)
+def joint_origins() -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """(xyz m, rpy rad) of each arm joint's origin in its parent link, read from the URDF that
+    pybullet loads (every arm joint of the xArm 6 turns about its own z axis)."""
+    import pybullet_data
+
+    root = ET.parse(os.path.join(pybullet_data.getDataPath(), ARM_URDF)).getroot()
+    joints = {j.get("name"): j for j in root.findall("joint")}  # not the <transmission> ones
+    out = []
+    for name in JOINT_NAMES:
+        joint = joints[name]
+        axis = np.array(joint.find("axis").get("xyz").split(), dtype=float)
+        if not np.allclose(axis, [0, 0, 1]):
+            raise ValueError(f"{ARM_URDF}: joint {name} turns about {axis}, expected z")
+        origin = joint.find("origin")
+        out.append((np.array(origin.get("xyz").split(), dtype=float), np.array(origin.get("rpy").split(), dtype=float)))
+    return tuple(out)
+
+
+def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
+    r, p, y = rpy
+    rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
+    ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+    rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def flange_positions(q: torch.Tensor) -> torch.Tensor:
+    """Flange (link 6 frame origin) positions (..., 3) m for joint positions (..., 6) rad."""
+    rot = torch.eye(3, dtype=q.dtype).expand(*q.shape[:-1], 3, 3)
+    pos = torch.zeros(*q.shape[:-1], 3, dtype=q.dtype)
+    for k, (xyz, rpy) in enumerate(joint_origins()):
+        pos = pos + (rot @ torch.as_tensor(xyz, dtype=q.dtype)[:, None])[..., 0]
+        rot = rot @ torch.as_tensor(_rpy_matrix(rpy), dtype=q.dtype)
+        c, s = torch.cos(q[..., k]), torch.sin(q[..., k])
+        zero, one = torch.zeros_like(c), torch.ones_like(c)
+        rz = torch.stack([c, -s, zero, s, c, zero, zero, zero, one], dim=-1).reshape(*c.shape, 3, 3)
+        rot = rot @ rz
+    return pos
+
+
+def measure_style_torch(joint_paths: torch.Tensor, task: str, substeps: int = SUBSTEPS) -> torch.Tensor:
+    """(B, T, 6) joint paths (rad) -> (B, 1) smallest flange distance (cm) from the user's axis,
+    over the path interpolated with `substeps` points per waypoint interval (the study's 4; 1
+    measures the waypoints alone, cheaper in training).
+
+    `task` is accepted for the `StyleMeasure` interface; the measure is the same in every task."""
+    frac = torch.arange(substeps, dtype=joint_paths.dtype) / substeps
+    step = joint_paths[:, 1:] - joint_paths[:, :-1]
+    inner = joint_paths[:, :-1, None, :] + frac[None, None, :, None] * step[:, :, None, :]
+    dense = torch.cat([inner.reshape(joint_paths.shape[0], -1, joint_paths.shape[2]), joint_paths[:, -1:]], dim=1)
+    pts = flange_positions(dense)
+    horizontal = torch.sqrt((pts[..., 0] - geo.USER_XY[0]) ** 2 + (pts[..., 1] - geo.USER_XY[1]) ** 2 + 1e-12)
+    lo, hi = geo.USER_Z_RANGE
+    vertical = torch.relu(torch.maximum(lo - pts[..., 2], pts[..., 2] - hi))
+    distance = torch.sqrt(horizontal**2 + vertical**2)
+    return (distance.amin(dim=-1) * 100.0)[:, None]
+
+
+# Interpolation points per waypoint interval in training: 2 stays within 0.14 cm of the study's 4
+# on the participants' demos (1, the waypoints alone, is off by up to 0.57 cm) at half the cost.
+TRAINING_SUBSTEPS = 2
+
+
+def robot_style_measure(tasks: Sequence[str], tolerance_cm: float = 2.0) -> StyleMeasure:
+    """The robot measure as a `pecan.measured.StyleMeasure` (one task name per training demo;
+    differences in units of `tolerance_cm`)."""
+    from pecan.measured import StyleMeasure
+
+    return StyleMeasure(fn=lambda paths, task: measure_style_torch(paths, task, TRAINING_SUBSTEPS),
+                        context=[str(t) for t in tasks], scale=[float(tolerance_cm)])
