@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -15,23 +14,7 @@ from .clusters import ClusterStandardizer
 from .codec import TrajectoryCodec
 from .config import PecanConfig
 from .network import PecanNet
-
-
-@dataclass
-class TrainingInfo:
-    """What training did: steps and final loss of the chosen restart, and of every restart."""
-
-    steps: int = 0
-    final_loss: float = float("nan")
-    recon_loss: float = float("nan")
-    ce_loss: float = float("nan")
-    restart: int = 0
-    restart_losses: list[float] = field(default_factory=list)
-    seconds: float = 0.0
-    separation: float = float("nan")  # k-means groups' separation ratio (pecan.clusters), if fitted
-
-    def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+from .stack import TrainingInfo
 
 
 @contextlib.contextmanager

@@ -1,21 +1,25 @@
 """`train_pecan`: fit PECAN (reconstruction + label cross-entropy, SPEC §2, plus the decoder-side
 terms of `pecan.objectives` unless `PAPER_LOSSES` turns them off) to demonstrations.
 
-Schedule: Adam on the full batch (or minibatches with `batch_size`), the learning rate cut by
-`lr_decay` whenever the training loss stalls for `patience` steps, stop after `max_lr_drops` cuts
-(the plateau) or `max_steps`. `n_restarts` independent initialisations; the restart with the lowest
-final training loss (measured deterministically, argmax task latent) is returned.
+Schedule (`pecan.stack.plateau_descent`, the loop every method shares): Adam on the full batch
+(or minibatches with `batch_size`), the learning rate cut by `lr_decay` whenever the training loss
+stalls for `patience` steps, stop after `max_lr_drops` cuts (the plateau) or `max_steps`.
+`n_restarts` independent initialisations; the restart with the lowest final training loss
+(measured deterministically, argmax task latent) is returned (`pecan.stack.train_restarts`).
 
 What the seed controls: one integer `seed` determines, through a `numpy.random.SeedSequence`, one
-`torch.Generator` per restart, which draws that restart's weight initialisation, every Gumbel noise
-sample, the minibatch order and the latent-interpolation term's pairs and mixing weights; the seed
-itself also draws the k-means++ initialisations of the task groups (`pecan.clusters`) that the
-style input, the within-task reconstruction scale and the interpolation pairs use. Torch's and numpy's global RNGs are
-neither used nor changed. Same data, config and seed give identical weights on the same CPU build.
+`torch.Generator` per restart (`pecan.stack.restart_generators`, the scheme every method shares),
+which draws that restart's weight initialisation, every Gumbel noise sample, the minibatch order
+and the latent-interpolation term's pairs and mixing weights; the seed itself also draws the
+k-means++ initialisations of the task groups (`pecan.clusters`) that the style input, the
+within-task reconstruction scale and the interpolation pairs use. Torch's and numpy's global RNGs
+are neither used nor changed. Same data, config and seed give identical weights on the same CPU
+build.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from collections.abc import Callable
@@ -28,15 +32,13 @@ from .clusters import ClusterStandardizer, separation_ratio
 from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
 from .config import AUTO_SEPARATION, PecanConfig
-from .model import PecanModel, TrainingInfo
+from .model import PecanModel
 from .objectives import reconstruction_weights
 from .preprocessing import whitening_projection
 from .network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers
-
-ProgressFn = Callable[[int, int, float], None]
-
-# How many progress calls a training run makes at most (plus the final one).
-_PROGRESS_CALLS = 200
+from .stack import (
+    PlateauSchedule, ProgressFn, check_label_values, check_seed, descend, plateau_descent, train_restarts,
+)
 
 
 def check_labels(labels: object, n: int, cfg: PecanConfig) -> tuple[np.ndarray, int]:
@@ -52,23 +54,8 @@ def check_labels(labels: object, n: int, cfg: PecanConfig) -> tuple[np.ndarray, 
         return np.full(n, -1, dtype=np.int64), default_m
     if labels is None:
         raise ValueError("labels are required when cfg.use_labels is True (use_labels=False trains without)")
-    arr = np.asarray(labels)
-    if arr.shape != (n,):
-        raise ValueError(f"labels must have shape ({n},) (one per trajectory); got {arr.shape}")
-    if arr.dtype.kind == "f":
-        if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
-            raise ValueError("labels must be integers (-1 = unlabeled); got non-integer values")
-    elif arr.dtype.kind not in "iu":
-        raise ValueError(f"labels must be integers (-1 = unlabeled); got dtype {arr.dtype}")
-    arr = arr.astype(np.int64)
-    if np.any(arr < -1):
-        raise ValueError(f"labels must be -1 (unlabeled) or >= 0; got {sorted(set(arr[arr < -1].tolist()))}")
+    arr = check_label_values(labels, n, cfg.n_label_classes)
     m = cfg.n_label_classes or int(arr.max()) + 1
-    if np.any(arr >= m):
-        raise ValueError(
-            f"labels out of range: n_label_classes={m} allows 0..{m - 1}; got "
-            f"{sorted(set(arr[arr >= m].tolist()))}"
-        )
     present = np.unique(arr[arr >= 0])
     if len(present) < 2:
         raise ValueError(
@@ -152,13 +139,11 @@ def _fit_restart(
     pairs: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> int:
     """Optimise one initialisation in place; returns the number of steps taken."""
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, fused=True)
-    lr, best, since_best, drops = cfg.lr, float("inf"), 0, 0
     all_idx = torch.nonzero(labels >= 0).flatten()
     lab_rows = torch.arange(len(all_idx))
     n = x.shape[0]
-    step = 0
-    for step in range(1, cfg.max_steps + 1):
+
+    def epoch(step: int, opt: torch.optim.Optimizer) -> float:
         if cfg.batch_size is None or cfg.batch_size >= n:
             batches = [torch.arange(n)]
         else:
@@ -175,24 +160,17 @@ def _fit_restart(
             loss = cfg.recon_weight * recon + cfg.ce_weight * ce
             if cfg.interp_weight > 0 and pairs is not None and len(pairs[0]):
                 loss = loss + cfg.interp_weight * _interp_term(net, x, x_style, pairs, cfg, generator, weights)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
+            descend(opt, loss)
             total += loss.item() * len(rows) / n
-        report(total)
-        if total < best * (1.0 - cfg.tolerance):
-            best, since_best = total, 0
-        else:
-            since_best += 1
-        if since_best >= cfg.patience:
-            drops += 1
-            if drops > cfg.max_lr_drops:
-                break
-            lr *= cfg.lr_decay
-            for group in opt.param_groups:
-                group["lr"] = lr
-            since_best = 0
-    return step
+        return total
+
+    return plateau_descent(net.parameters(), schedule(cfg), epoch, report)
+
+
+def schedule(cfg: PecanConfig) -> PlateauSchedule:
+    """PECAN's plateau schedule: the loss checked every epoch, a relative tolerance, no minimum."""
+    return PlateauSchedule(lr=cfg.lr, max_steps=cfg.max_steps, patience=cfg.patience, lr_decay=cfg.lr_decay,
+                           max_lr_drops=cfg.max_lr_drops, rel_tol=cfg.tolerance)
 
 
 def train_pecan(
@@ -218,8 +196,7 @@ def train_pecan(
     """
     if not isinstance(cfg, PecanConfig):
         raise ValueError(f"cfg must be a PecanConfig; got {type(cfg).__name__}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative int; got {seed!r}")
+    seed = check_seed(seed)
     started = time.perf_counter()
     codec = TrajectoryCodec.fit(trajectories, cfg.seq_len, cfg.representation, cfg.normalization)
     feats = codec.features(trajectories)
@@ -257,57 +234,29 @@ def train_pecan(
     pairs = _group_pairs(groups, n) if cfg.interp_weight > 0 else None
 
     proj = whitening_projection(x.numpy(), cfg.whitening_eps) if cfg.encoder_input == "whitened" and n > 1 else None
-    total_steps = cfg.n_restarts * cfg.max_steps
-    every = max(1, total_steps // _PROGRESS_CALLS)
-    seeds = np.random.SeedSequence(int(seed)).generate_state(cfg.n_restarts, dtype=np.uint64)
-    old_threads = torch.get_num_threads()
-    if cfg.num_threads is not None:
-        torch.set_num_threads(cfg.num_threads)
-    best_net, best_loss, best_terms, best_r, best_steps = None, float("inf"), (0.0, 0.0), 0, 0
-    restart_losses: list[float] = []
-    try:
-        for r in range(cfg.n_restarts):
-            gen = torch.Generator().manual_seed(int(seeds[r]) & 0x7FFF_FFFF_FFFF_FFFF)
-            net = build_net(cfg, codec.n_features, n_classes, None if proj is None else proj.shape[1])
-            init_linear_layers(net, gen)
-            if proj is not None:
-                net.input_projection.copy_(torch.from_numpy(proj).float())
-            init_classifier(net.classifier, cfg.classifier_init, gen, cfg.classifier_scale, corners)
-            counter = {"step": r * cfg.max_steps}
 
-            def report(loss: float) -> None:
-                counter["step"] += 1
-                if progress is not None and counter["step"] % every == 0:
-                    progress(counter["step"], total_steps, loss)
+    def build(gen: torch.Generator) -> PecanNet:
+        net = build_net(cfg, codec.n_features, n_classes, None if proj is None else proj.shape[1])
+        init_linear_layers(net, gen)
+        if proj is not None:
+            net.input_projection.copy_(torch.from_numpy(proj).float())
+        init_classifier(net.classifier, cfg.classifier_init, gen, cfg.classifier_scale, corners)
+        return net
 
-            steps = _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs)
-            with torch.no_grad():
-                recon, ce = _loss_terms(net, x, x_style, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None, weights)
-            loss = float(cfg.recon_weight * recon + cfg.ce_weight * ce)
-            restart_losses.append(loss)
-            if not np.isfinite(loss):
-                continue
-            if loss < best_loss:
-                best_net, best_loss, best_terms, best_r, best_steps = net, loss, (float(recon), float(ce)), r, steps
-    finally:
-        torch.set_num_threads(old_threads)
-    if best_net is None:
-        raise RuntimeError(f"training diverged in every restart (losses {restart_losses}); lower cfg.lr")
-    if progress is not None:
-        progress(total_steps, total_steps, best_loss)
+    def score(net: PecanNet) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        recon, ce = _loss_terms(net, x, x_style, torch.nonzero(y >= 0).flatten(), y[y >= 0], cfg, None, weights)
+        return cfg.recon_weight * recon + cfg.ce_weight * ce, recon, ce
+
+    best = train_restarts(
+        seed, cfg.n_restarts, cfg.max_steps, build,
+        lambda net, gen, report: _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs),
+        score, progress, cfg.num_threads,
+    )
+    best_net = best.net
     if order is not None:  # the classifier's rows back in the caller's class numbering
         with torch.no_grad():
             back = torch.as_tensor(np.argsort(order))
             best_net.classifier.weight.copy_(best_net.classifier.weight[back].clone())
             best_net.classifier.bias.copy_(best_net.classifier.bias[back].clone())
-    info = TrainingInfo(
-        steps=best_steps,
-        final_loss=best_loss,
-        recon_loss=best_terms[0],
-        ce_loss=best_terms[1],
-        restart=best_r,
-        restart_losses=restart_losses,
-        seconds=time.perf_counter() - started,
-        separation=float(separation),
-    )
+    info = dataclasses.replace(best.info, seconds=time.perf_counter() - started, separation=float(separation))
     return PecanModel(best_net, cfg, codec, n_classes, method=method, info=info, standardizer=standardizer)

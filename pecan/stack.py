@@ -1,0 +1,240 @@
+"""What every method in `pecan` trains with: one seeding scheme, one plateau training loop, one
+restart driver and one label check (PECAN, its ablations, SeGMA and Joint VAE).
+
+A method adds only its networks and losses: `build(generator)` makes and initialises a network,
+`epoch(step, optimizer)` takes that step's optimiser steps and returns its training loss, and
+`score(net)` gives the final training loss (no sampling noise) that picks the best restart.
+
+Seeding: one integer `seed` gives, through `numpy.random.SeedSequence(seed)`, one 63-bit seed per
+restart and from it one `torch.Generator` (`restart_generators`); that generator draws everything
+random in the restart (weights, sampling noise, minibatch order). Torch's and numpy's global RNGs are
+neither used nor changed by training, so the same data, config and seed give the same weights.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+ProgressFn = Callable[[int, int, float], None]
+
+# How many progress calls a training run makes at most (plus the final one).
+PROGRESS_CALLS = 200
+
+
+# ------------------------------------------------------------------ seeding
+def check_seed(seed: object) -> int:
+    """`seed` as an int, or ValueError unless it is a non-negative integer (not a bool)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative int; got {seed!r}")
+    return int(seed)
+
+
+def restart_generators(seed: int, n_restarts: int) -> list[torch.Generator]:
+    """One `torch.Generator` per restart, seeded from `SeedSequence(seed)` (module docstring)."""
+    seeds = np.random.SeedSequence(check_seed(seed)).generate_state(n_restarts, dtype=np.uint64)
+    return [torch.Generator().manual_seed(int(s) & 0x7FFF_FFFF_FFFF_FFFF) for s in seeds]
+
+
+@contextlib.contextmanager
+def torch_threads(num_threads: int | None) -> Iterator[None]:
+    """Run a block on `num_threads` torch intra-op threads (None: leave the setting), then restore
+    the caller's setting. One thread is the fastest for these tiny networks."""
+    old = torch.get_num_threads()
+    if num_threads is not None:
+        torch.set_num_threads(int(num_threads))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
+def default_init(module: nn.Module, generator: torch.Generator) -> None:
+    """torch's default `nn.Linear` initialisation (weights and biases uniform in ±1/sqrt(fan_in)),
+    drawn from `generator` instead of the global RNG."""
+    with torch.no_grad():
+        for layer in module.modules():
+            if isinstance(layer, nn.Linear):
+                bound = 1.0 / math.sqrt(layer.weight.shape[1])
+                layer.weight.uniform_(-bound, bound, generator=generator)
+                layer.bias.uniform_(-bound, bound, generator=generator)
+
+
+# ------------------------------------------------------------------ the plateau training loop
+@dataclass(frozen=True)
+class PlateauSchedule:
+    """Adam with a plateau schedule and early stopping.
+
+    Every `window` epochs the mean loss of the window is compared with the best so far; it improves
+    when below best·(1 − rel_tol) − abs_tol (for a negative best, best·(1 + rel_tol) − abs_tol: the
+    baselines' losses hold log terms). After `patience` windows without improvement (and not before
+    epoch `min_steps`) the learning rate is multiplied by `lr_decay`; at the next plateau after
+    `max_lr_drops` drops training stops. At most `max_steps` epochs.
+    """
+
+    lr: float
+    max_steps: int
+    patience: int
+    lr_decay: float
+    max_lr_drops: int
+    rel_tol: float = 0.0
+    abs_tol: float = 0.0
+    window: int = 1
+    min_steps: int = 0
+
+    def improves(self, loss: float, best: float) -> bool:
+        scaled = best * (1.0 - self.rel_tol) if best >= 0 else best * (1.0 + self.rel_tol)
+        return loss < scaled - self.abs_tol
+
+
+def descend(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
+    """One optimiser step on `loss` (gradients cleared first)."""
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+
+
+def plateau_descent(
+    params: Iterable[nn.Parameter],
+    schedule: PlateauSchedule,
+    epoch: Callable[[int, torch.optim.Optimizer], float],
+    report: Callable[[float], None] | None = None,
+) -> int:
+    """Run `epoch(step, optimizer) -> loss` (it takes its own optimiser steps, `descend`) under
+    `schedule`; `report(loss)` after every epoch. Stops at the first non-finite epoch loss (the
+    restart has diverged; `train_restarts` then drops it). Returns the number of epochs run."""
+    opt = torch.optim.Adam(params, lr=schedule.lr, fused=True)
+    best, stale, drops, window_sum = math.inf, 0, 0, 0.0
+    step = 0
+    for step in range(1, schedule.max_steps + 1):
+        loss = epoch(step, opt)
+        if not math.isfinite(loss):
+            break
+        if report is not None:
+            report(loss)
+        window_sum += loss
+        if step % schedule.window:
+            continue
+        mean, window_sum = window_sum / schedule.window, 0.0
+        if schedule.improves(mean, best):
+            best, stale = mean, 0
+            continue
+        stale += 1
+        if step < schedule.min_steps or stale < schedule.patience:
+            continue
+        if drops >= schedule.max_lr_drops:
+            break
+        drops, stale = drops + 1, 0
+        for group in opt.param_groups:
+            group["lr"] *= schedule.lr_decay
+    return step
+
+
+# ------------------------------------------------------------------ restarts
+@dataclass
+class TrainingInfo:
+    """What training did: steps and final loss of the chosen restart, and of every restart."""
+
+    steps: int = 0
+    final_loss: float = float("nan")
+    recon_loss: float = float("nan")
+    ce_loss: float = float("nan")
+    restart: int = 0
+    restart_losses: list[float] = field(default_factory=list)
+    seconds: float = 0.0
+    separation: float = float("nan")  # PECAN: k-means groups' separation ratio (pecan.clusters)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> "TrainingInfo":
+        """Inverse of `to_dict`; keys it does not know (older files' "seed") are dropped."""
+        return cls(**{k: v for k, v in (data or {}).items() if k in cls.__dataclass_fields__})
+
+
+@dataclass
+class Restarts:
+    """The best restart's network and what the restarts did."""
+
+    net: nn.Module
+    info: TrainingInfo
+
+
+def train_restarts(
+    seed: int,
+    n_restarts: int,
+    max_steps: int,
+    build: Callable[[torch.Generator], nn.Module],
+    fit: Callable[[nn.Module, torch.Generator, Callable[[float], None]], int],
+    score: Callable[[nn.Module], tuple[float, float, float]],
+    progress: ProgressFn | None = None,
+    num_threads: int | None = 1,
+) -> Restarts:
+    """Train `n_restarts` initialisations and keep the one with the lowest final training loss.
+
+    Per restart r (generator r of `restart_generators(seed, n_restarts)`): `net = build(gen)`,
+    `steps = fit(net, gen, report)` (usually `plateau_descent`), then `score(net)` -> (loss,
+    reconstruction term, label term) without sampling noise. Restarts whose loss is not finite are
+    dropped; RuntimeError if all are. progress(step, total, loss): up to `PROGRESS_CALLS` times and
+    once at the end with step == total = n_restarts * max_steps (early stopping jumps ahead).
+    """
+    total_steps = n_restarts * max_steps
+    every = max(1, total_steps // PROGRESS_CALLS)
+    best: tuple[nn.Module, float, float, float, int, int] | None = None
+    losses: list[float] = []
+    with torch_threads(num_threads):
+        for r, gen in enumerate(restart_generators(seed, n_restarts)):
+            net = build(gen)
+            counter = {"step": r * max_steps}
+
+            def report(loss: float) -> None:
+                counter["step"] += 1
+                if progress is not None and counter["step"] % every == 0:
+                    progress(counter["step"], total_steps, loss)
+
+            steps = fit(net, gen, report)
+            with torch.no_grad():
+                loss, recon, label = (float(v) for v in score(net))
+            losses.append(loss)
+            if math.isfinite(loss) and (best is None or loss < best[1]):
+                best = (net, loss, recon, label, r, steps)
+    if best is None:
+        raise RuntimeError(f"training diverged in every restart (losses {losses}); lower the learning rate")
+    if progress is not None:
+        progress(total_steps, total_steps, best[1])
+    net, loss, recon, label, r, steps = best
+    return Restarts(net, TrainingInfo(steps=steps, final_loss=loss, recon_loss=recon, ce_loss=label,
+                                      restart=r, restart_losses=losses))
+
+
+# ------------------------------------------------------------------ labels
+def check_label_values(labels: object, n: int, n_classes: int | None = None, name: str = "labels") -> np.ndarray:
+    """`labels` as an int64 array (n,) of -1 (unlabeled) or 0..n_classes-1 (any >= 0 when
+    n_classes is None); ValueError naming `name` and the bad values otherwise."""
+    if labels is None:
+        raise ValueError(f"{name} are required (an int array, -1 = unlabeled)")
+    arr = np.asarray(labels)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},) (one per trajectory); got {arr.shape}")
+    if arr.dtype.kind == "f":
+        if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
+            raise ValueError(f"{name} must be integers (-1 = unlabeled); got non-integer values")
+    elif arr.dtype.kind not in "iu":
+        raise ValueError(f"{name} must be integers (-1 = unlabeled); got dtype {arr.dtype}")
+    arr = arr.astype(np.int64)
+    if np.any(arr < -1):
+        raise ValueError(f"{name} must be -1 (unlabeled) or >= 0; got {sorted(set(arr[arr < -1].tolist()))}")
+    if n_classes is not None and np.any(arr >= n_classes):
+        raise ValueError(
+            f"{name} out of range: {n_classes} classes allow 0..{n_classes - 1}; got "
+            f"{sorted(set(arr[arr >= n_classes].tolist()))}"
+        )
+    return arr
