@@ -173,6 +173,23 @@ class TrajectoryCodec:
             normalization=str(data.get("normalization", "dim")),
         )
 
+    @classmethod
+    def from_legacy_dict(cls, data: dict[str, Any]) -> "TrajectoryCodec":
+        """The codec of a baseline checkpoint written before the shared stack (its own codec:
+        `n_steps`, `input_length`, `state_dim`, a normaliser of one mean/std per state dimension,
+        or per step and dimension with `per_step`), as the same mapping of states to features."""
+        n_steps, state_dim = int(data["n_steps"]), int(data["state_dim"])
+        per_step = bool(data.get("per_step", False))
+        mean = np.asarray(data["normalizer"]["mean"], dtype=np.float64)
+        std = np.asarray(data["normalizer"]["std"], dtype=np.float64)
+        shape = (n_steps, state_dim)
+        if per_step:
+            mean, std = mean.reshape(shape), std.reshape(shape)
+        else:
+            mean, std = np.broadcast_to(mean, shape).copy(), np.broadcast_to(std, shape).copy()
+        return cls("states", n_steps, int(data["input_length"]), state_dim, mean, std,
+                   "step" if per_step else "dim")
+
 
 def _to_deltas(states: np.ndarray) -> np.ndarray:
     """(N, L, D) states -> first state followed by the L-1 per-step differences."""

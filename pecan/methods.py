@@ -147,24 +147,8 @@ def training_labels(spec: MethodSpec, selection_labels: np.ndarray, task_ids: np
 
 
 def load_model(path: str | Path) -> StyleModel:
-    """Load a checkpoint of any method, dispatching on the model type stored in the file."""
-    from pecan.baselines._common import read_torch_dict
+    """Load a checkpoint of any method (`pecan.checkpoint`: the class its family names; older
+    PECAN and baseline formats included)."""
+    from pecan.checkpoint import load_checkpoint
 
-    header = read_torch_dict(path)
-    fmt = header.get("format")
-    if fmt == "pecan-model":
-        from pecan import PecanModel
-
-        return PecanModel.load(path)
-    if fmt == "pecan-baseline-checkpoint":
-        kind = header.get("model_type")
-        if kind == "segma":
-            from pecan.baselines.segma import SegmaModel
-
-            return SegmaModel.load(path)
-        if kind == "jointvae":
-            from pecan.baselines.jointvae import JointVAEModel
-
-            return JointVAEModel.load(path)
-        raise ValueError(f"checkpoint {path} holds an unknown model type {kind!r}")
-    raise ValueError(f"{path} is not a checkpoint of any pecan method (format {fmt!r})")
+    return load_checkpoint(path)

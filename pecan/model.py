@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -14,28 +12,11 @@ from .clusters import ClusterStandardizer
 from .codec import TrajectoryCodec
 from .config import PecanConfig
 from .network import PecanNet
+from .base import MethodModel, one_thread
 from .stack import TrainingInfo
 
 
-@contextlib.contextmanager
-def one_thread() -> Iterator[None]:
-    """Run torch on one intra-op thread, then restore the caller's setting.
-
-    These networks are tiny: extra threads only add synchronisation, and on a loaded machine a
-    2-thread decode took ~15 ms instead of ~0.4 ms (measured; see docs/pecan.md).
-    """
-    old = torch.get_num_threads()
-    if old != 1:
-        torch.set_num_threads(1)
-    try:
-        with torch.no_grad():
-            yield
-    finally:
-        if old != 1:
-            torch.set_num_threads(old)
-
-
-class PecanModel:
+class PecanModel(MethodModel):
     """Task encoder, style encoder and decoder of a trained PECAN model (see docs/pecan.md).
 
     Attributes: `n_tasks`, `style_dim`, `n_label_classes`, `config`, `codec`, `method` (a name for
@@ -54,20 +35,13 @@ class PecanModel:
         info: TrainingInfo | None = None,
         standardizer: ClusterStandardizer | None = None,
     ) -> None:
-        self.net = net.eval()
-        self.config = config
-        self.codec = codec
+        super().__init__(net, config, codec, method, info)
         self.n_label_classes = int(n_label_classes)
-        self.method = method
-        self.info = info or TrainingInfo()
         self.standardizer = standardizer
-        self.n_tasks = config.n_tasks
-        self.style_dim = config.style_dim
+
+    family = "pecan"
 
     # ---- encoding -------------------------------------------------------------------------
-    def _features(self, trajectories: object) -> torch.Tensor:
-        return torch.from_numpy(self.codec.features(trajectories))
-
     def _style_input(self, feats: torch.Tensor) -> torch.Tensor:
         """The style encoder's input for codec features (per-cluster standardised if fitted)."""
         if self.standardizer is None:
@@ -92,16 +66,6 @@ class PecanModel:
             return torch.softmax(self.net.classifier(zt), dim=-1).double().numpy()
 
     # ---- decoding -------------------------------------------------------------------------
-    def _style_tensor(self, z: np.ndarray) -> torch.Tensor:
-        arr = np.asarray(z, dtype=np.float32)
-        if arr.ndim not in (1, 2) or arr.shape[-1] != self.style_dim:
-            raise ValueError(
-                f"z must have shape ({self.style_dim},) or (M, {self.style_dim}); got {arr.shape}"
-            )
-        if not np.all(np.isfinite(arr)):
-            raise ValueError("z contains NaN or inf")
-        return torch.from_numpy(arr)
-
     def decode(self, z: np.ndarray, task: int | None = None) -> np.ndarray:
         """Decode a style in every task, or in one task, as states in the input's units.
 
@@ -110,26 +74,13 @@ class PecanModel:
         T is the training trajectories' length. The canonical space is [-1, 1]^d; points outside
         are decoded as given (extrapolation).
         """
-        zt = self._style_tensor(z)
-        single = zt.ndim == 1
-        zt = zt.reshape(-1, self.style_dim)
-        if task is None:
-            tasks = list(range(self.n_tasks))
-        else:
-            if isinstance(task, bool) or not isinstance(task, (int, np.integer)):
-                raise ValueError(f"task must be an int in [0, {self.n_tasks}); got {task!r}")
-            if not 0 <= int(task) < self.n_tasks:
-                raise ValueError(f"task must be in [0, {self.n_tasks}); got {task}")
-            tasks = [int(task)]
-        m, k = zt.shape[0], len(tasks)
-        onehot = torch.zeros(m, k, self.n_tasks)
-        onehot[:, range(k), tasks] = 1.0
-        with one_thread():
-            feats = self.net.decode(onehot, zt[:, None, :].expand(m, k, self.style_dim))
-        states = self.codec.states(feats.numpy())  # (M, k, T, D)
-        if task is not None:
-            states = states[:, 0]
-        return states[0] if single else states
+        def run(zt: torch.Tensor, tasks: list[int]) -> torch.Tensor:
+            m, k = zt.shape[0], len(tasks)
+            onehot = torch.zeros(m, k, self.n_tasks)
+            onehot[:, range(k), tasks] = 1.0
+            return self.net.decode(onehot, zt[:, None, :].expand(m, k, self.style_dim))
+
+        return self._decoded(z, task, run)
 
     def reconstruct(self, trajectories: object) -> np.ndarray:
         """Encode then decode each trajectory in its own latent task: (N, T, D) in input units."""
@@ -139,18 +90,18 @@ class PecanModel:
         return self.codec.states(out.numpy())
 
     # ---- checkpoints ----------------------------------------------------------------------
-    def save(self, path: str | Path) -> None:
-        """Write weights, config, normaliser, lengths and format version to `path`."""
-        from .checkpoint import save_checkpoint
-
-        save_checkpoint(self, path)
+    def checkpoint_fields(self) -> dict[str, Any]:
+        return {
+            "n_label_classes": self.n_label_classes,
+            "n_encoder_inputs": None if self.net.input_projection is None else self.net.input_projection.shape[1],
+            "standardizer": None if self.standardizer is None else self.standardizer.to_dict(),
+        }
 
     @classmethod
-    def load(cls, path: str | Path) -> "PecanModel":
-        """Read a checkpoint written by `save`; clear `CheckpointError` when it does not fit."""
-        from .checkpoint import load_checkpoint
+    def from_checkpoint(cls, payload: dict[str, Any], path: Path) -> "PecanModel":
+        from .checkpoint import pecan_from_payload
 
-        return load_checkpoint(path)
+        return pecan_from_payload(payload, path)
 
     def __repr__(self) -> str:
         return (

@@ -15,8 +15,10 @@ where each capacity C grows linearly from 0 to its maximum over `capacity_steps`
          favouring disentangled latents.
 
 Interface: `encode_tasks` = argmax q(c); `encode_styles` = the posterior mean μ (not bounded, not
-squashed); `decode(z, task=t)` decodes the one-hot of t with z. Seed: fixes the initialisation and
-all sampling noise (reparameterisation and Gumbel) of training.
+squashed); `decode(z, task=t)` decodes the one-hot of t with z. Seed: the shared scheme
+(`pecan.stack`): one generator per restart draws the initialisation and all sampling noise
+(reparameterisation and Gumbel) of training. The restart kept is the one with the lowest loss
+without noise (z = μ, c = softmax(logits / temperature), full capacities).
 """
 
 from __future__ import annotations
@@ -29,20 +31,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from pecan.baselines._common import (
-    BaselineModel,
-    best_restart,
-    ConfigDict,
-    LoopSettings,
-    ProgressFn,
-    TrajectoryCodec,
-    check_positive,
-    mlp,
-    seeded,
-    style_tensor,
-    task_index,
-    train_loop,
-)
+from pecan.baselines.base import BaselineModel, ConfigDict, check_positive, train_baseline
+from pecan.network import mlp
+from pecan.stack import ProgressFn
 
 MODEL_TYPE = "jointvae"
 PRESETS = ("low", "high")
@@ -94,13 +85,13 @@ def jointvae_config(n_tasks: int, style_dim: int, preset: str = "low", **overrid
 class _JointVAENet(nn.Module):
     def __init__(self, cfg: JointVAEConfig, flat_dim: int) -> None:
         super().__init__()
-        self.trunk = mlp([flat_dim, *cfg.hidden])
+        self.trunk = mlp([flat_dim, *cfg.hidden], "relu")
         self.act = nn.ReLU()
         width = cfg.hidden[-1]
         self.mu = nn.Linear(width, cfg.style_dim)
         self.logvar = nn.Linear(width, cfg.style_dim)
         self.task_logits = nn.Linear(width, cfg.n_tasks)
-        self.decoder = mlp([cfg.n_tasks + cfg.style_dim, *reversed(cfg.hidden), flat_dim])
+        self.decoder = mlp([cfg.n_tasks + cfg.style_dim, *reversed(cfg.hidden), flat_dim], "relu")
 
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         h = self.act(self.trunk(x))
@@ -109,39 +100,57 @@ class _JointVAENet(nn.Module):
     def decode(self, c: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         return self.decoder(torch.cat([c, z], dim=-1))
 
+    def loss(self, x: torch.Tensor, cfg: JointVAEConfig, ramp: float, generator: torch.Generator | None) -> torch.Tensor:
+        """The loss of the module docstring at capacity fraction `ramp`; sampled with `generator`,
+        or without noise (z = μ, c = softmax(logits / temperature)) when it is None."""
+        mu, logvar, logits = self.encode(x)
+        if generator is None:
+            z, c = mu, (logits / cfg.temperature).softmax(1)
+        else:
+            z = mu + torch.randn(mu.shape, generator=generator) * (0.5 * logvar).exp()
+            gumbel = -torch.empty_like(logits).exponential_(generator=generator).log()
+            c = ((logits + gumbel) / cfg.temperature).softmax(1)
+        recon = ((self.decode(c, z) - x) ** 2).sum(1).mean()
+        kl_cont, kl_disc = _kl_terms(mu, logvar, logits)
+        cap = (kl_cont - ramp * cfg.cont_capacity).abs() + (kl_disc - ramp * cfg.disc_max).abs()
+        return recon + cfg.gamma * cap
+
 
 class JointVAEModel(BaselineModel):
     """A trained Joint VAE with the `pecan.interface.StyleModel` methods."""
 
-    model_type = MODEL_TYPE
+    family = MODEL_TYPE
     config_class = JointVAEConfig
     net_class = _JointVAENet
 
-    @torch.no_grad()
+    def _posterior(self, trajectories: object) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        with torch.no_grad():
+            return self.net.encode(self._features(trajectories))
+
     def encode_tasks(self, trajectories: object) -> np.ndarray:
         """(N, T, D) -> (N,) argmax of the categorical posterior."""
-        return self.net.encode(self.codec.encode(trajectories))[2].argmax(1).numpy()
+        return self._posterior(trajectories)[2].argmax(1).numpy()
 
-    @torch.no_grad()
     def encode_styles(self, trajectories: object) -> np.ndarray:
         """(N, T, D) -> (N, style_dim) posterior means (unbounded)."""
-        return self.net.encode(self.codec.encode(trajectories))[0].numpy().astype(np.float64)
+        return self._posterior(trajectories)[0].numpy().astype(np.float64)
 
-    @torch.no_grad()
     def decode(self, z: np.ndarray, task: int | None = None) -> np.ndarray:
-        """Style (style_dim,) -> (n_tasks, T, D), or (T, D) for `task`."""
-        style = style_tensor(z, self.style_dim)
-        tasks = list(range(self.n_tasks)) if task is None else [task_index(task, self.n_tasks)]
-        onehot = F.one_hot(torch.as_tensor(tasks), self.n_tasks).float()
-        out = self.codec.decode(self.net.decode(onehot, style.expand(len(tasks), -1)))
-        return out if task is None else out[0]
+        """Style (style_dim,) -> (n_tasks, T, D), or (T, D) for `task`; a batch (M, style_dim) ->
+        (M, n_tasks, T, D) or (M, T, D)."""
 
-    @torch.no_grad()
+        def run(zt: torch.Tensor, tasks: list[int]) -> torch.Tensor:
+            onehot = F.one_hot(torch.as_tensor(tasks), self.n_tasks).float()
+            m, k = len(zt), len(tasks)
+            return self.net.decode(onehot.expand(m, k, -1), zt[:, None, :].expand(m, k, -1))
+
+        return self._decoded(z, task, run)
+
     def reconstruct(self, trajectories: object) -> np.ndarray:
         """(N, T, D) -> (N, T, D): decode (argmax task, posterior mean) of each trajectory."""
-        mu, _, logits = self.net.encode(self.codec.encode(trajectories))
-        onehot = F.one_hot(logits.argmax(1), self.n_tasks).float()
-        return self.codec.decode(self.net.decode(onehot, mu))
+        mu, _, logits = self._posterior(trajectories)
+        with torch.no_grad():
+            return self._states(self.net.decode(F.one_hot(logits.argmax(1), self.n_tasks).float(), mu))
 
 
 def _kl_terms(mu: torch.Tensor, logvar: torch.Tensor, logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -171,24 +180,10 @@ def train_jointvae(
     elif preset is not None and preset != cfg.preset:
         cfg = jointvae_config(cfg.n_tasks, cfg.style_dim, preset)
     cfg.validate()
-    codec = TrajectoryCodec.fit(trajectories, cfg.n_steps, cfg.per_step_norm)
-    x = codec.encode(trajectories)
-    settings = LoopSettings(lr=cfg.lr, max_steps=cfg.max_steps, min_steps=min(cfg.capacity_steps, cfg.max_steps))
-    def fit(restart_seed: int) -> tuple[_JointVAENet, int, float]:
-        with seeded(restart_seed):
-            net = _JointVAENet(cfg, codec.flat_dim)
-
-            def step_loss(step: int) -> torch.Tensor:
-                mu, logvar, logits = net.encode(x)
-                z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()
-                c = F.gumbel_softmax(logits, tau=cfg.temperature, hard=False)
-                recon = ((net.decode(c, z) - x) ** 2).sum(1).mean()
-                kl_cont, kl_disc = _kl_terms(mu, logvar, logits)
-                ramp = min(1.0, step / cfg.capacity_steps)
-                cap = (kl_cont - ramp * cfg.cont_capacity).abs() + (kl_disc - ramp * cfg.disc_max).abs()
-                return recon + cfg.gamma * cap
-
-            return (net, *train_loop(list(net.parameters()), step_loss, settings, progress))
-
-    net, info = best_restart(fit, seed, cfg.n_restarts)
-    return JointVAEModel(cfg, codec, net, info)
+    method = f"jointvae-{cfg.preset}" if cfg.preset in PRESETS else MODEL_TYPE
+    return train_baseline(
+        JointVAEModel, method, trajectories, cfg, seed,
+        lambda net, x, gen, step: net.loss(x, cfg, min(1.0, step / cfg.capacity_steps), gen),
+        lambda net, x: net.loss(x, cfg, 1.0, None),
+        min_steps=min(cfg.capacity_steps, cfg.max_steps), progress=progress,
+    )

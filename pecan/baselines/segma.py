@@ -11,8 +11,9 @@ with p(t | z) ∝ exp(-|z - μ_t|² / 2). The latent task of a trajectory is arg
 is z - μ_t (unbounded, in latent units). Decoding style s in task t decodes s + μ_t, so a style moves
 from task a to task b by adding μ_b - μ_a.
 
-Seed: fixes the weight initialisation (torch CPU RNG); training is full-batch and
-deterministic given the seed.
+Seed: the shared scheme (`pecan.stack`): one generator per restart draws the weight initialisation;
+training is full-batch and deterministic given the seed. Schedule: the baselines' plateau loop
+(`pecan.baselines.base`), never fewer than `min_steps` steps.
 """
 
 from __future__ import annotations
@@ -24,21 +25,10 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from pecan.baselines._common import (
-    BaselineModel,
-    best_restart,
-    ConfigDict,
-    LoopSettings,
-    ProgressFn,
-    TrajectoryCodec,
-    check_labels,
-    mlp,
-    seeded,
-    style_tensor,
-    task_index,
-    train_loop,
-)
+from pecan.baselines.base import BaselineModel, ConfigDict, train_baseline
 from pecan.baselines.cramer_wold import cramer_wold_sq
+from pecan.network import mlp
+from pecan.stack import ProgressFn, check_label_values
 
 MODEL_TYPE = "segma"
 
@@ -90,50 +80,59 @@ def initial_means(n_tasks: int, dim: int, radius: float) -> torch.Tensor:
 class _SegmaNet(nn.Module):
     def __init__(self, cfg: SegmaConfig, flat_dim: int) -> None:
         super().__init__()
-        self.encoder = mlp([flat_dim, *cfg.hidden, cfg.style_dim])
-        self.decoder = mlp([cfg.style_dim, *reversed(cfg.hidden), flat_dim])
+        self.encoder = mlp([flat_dim, *cfg.hidden, cfg.style_dim], "relu")
+        self.decoder = mlp([cfg.style_dim, *reversed(cfg.hidden), flat_dim], "relu")
         self.means = nn.Parameter(initial_means(cfg.n_tasks, cfg.style_dim, cfg.mean_init_radius))
 
     def logits(self, z: torch.Tensor) -> torch.Tensor:
         """Log posterior over components up to a constant (unit variances, uniform priors)."""
         return -0.5 * ((z.unsqueeze(1) - self.means.unsqueeze(0)) ** 2).sum(-1)
 
+    def loss(self, x: torch.Tensor, labels: torch.Tensor, cfg: SegmaConfig) -> torch.Tensor:
+        """The SeGMA loss of the module docstring on features x with task labels (-1 = none)."""
+        z = self.encoder(x)
+        sq = (self.decoder(z) - x) ** 2
+        loss = sq.sum(1).mean() if cfg.recon_sum else sq.mean()
+        if cfg.cw_weight:
+            loss = loss + cfg.cw_weight * torch.log(cramer_wold_sq(z, self.means))
+        mask = labels >= 0
+        if cfg.ce_weight and mask.any():
+            loss = loss + cfg.ce_weight * F.cross_entropy(self.logits(z[mask]), labels[mask])
+        return loss
+
 
 class SegmaModel(BaselineModel):
     """A trained SeGMA model with the `pecan.interface.StyleModel` methods."""
 
-    model_type = MODEL_TYPE
+    family = MODEL_TYPE
     config_class = SegmaConfig
     net_class = _SegmaNet
 
-    @torch.no_grad()
     def _latents(self, trajectories: object) -> torch.Tensor:
-        return self.net.encoder(self.codec.encode(trajectories))
+        with torch.no_grad():
+            return self.net.encoder(self._features(trajectories))
 
-    @torch.no_grad()
     def encode_tasks(self, trajectories: object) -> np.ndarray:
         """(N, T, D) -> (N,) the most probable mixture component of each latent."""
-        return self.net.logits(self._latents(trajectories)).argmax(1).numpy()
+        with torch.no_grad():
+            return self.net.logits(self._latents(trajectories)).argmax(1).numpy()
 
-    @torch.no_grad()
     def encode_styles(self, trajectories: object) -> np.ndarray:
         """(N, T, D) -> (N, style_dim): latent minus the mean of its component (not bounded)."""
-        z = self._latents(trajectories)
-        task = self.net.logits(z).argmax(1)
-        return (z - self.net.means[task]).numpy().astype(np.float64)
+        with torch.no_grad():
+            z = self._latents(trajectories)
+            task = self.net.logits(z).argmax(1)
+            return (z - self.net.means[task]).numpy().astype(np.float64)
 
-    @torch.no_grad()
     def decode(self, z: np.ndarray, task: int | None = None) -> np.ndarray:
-        """Style (style_dim,) -> (n_tasks, T, D), or (T, D) for `task`: decodes z + μ_task."""
-        style = style_tensor(z, self.style_dim)
-        tasks = range(self.n_tasks) if task is None else [task_index(task, self.n_tasks)]
-        out = self.codec.decode(self.net.decoder(style + self.net.means[list(tasks)]))
-        return out if task is None else out[0]
+        """Style (style_dim,) -> (n_tasks, T, D), or (T, D) for `task`: decodes z + μ_task; a batch
+        (M, style_dim) -> (M, n_tasks, T, D) or (M, T, D)."""
+        return self._decoded(z, task, lambda zt, tasks: self.net.decoder(zt[:, None, :] + self.net.means[tasks][None]))
 
-    @torch.no_grad()
     def reconstruct(self, trajectories: object) -> np.ndarray:
         """(N, T, D) -> (N, T, D): each trajectory encoded and decoded in its latent task."""
-        return self.codec.decode(self.net.decoder(self._latents(trajectories)))
+        with torch.no_grad():
+            return self._states(self.net.decoder(self._latents(trajectories)))
 
     @property
     def task_means(self) -> np.ndarray:
@@ -150,26 +149,9 @@ def train_segma(
 ) -> SegmaModel:
     """Train SeGMA on (N, T, D) trajectories with task labels (N,) (-1 = unlabeled)."""
     cfg.validate()
-    codec = TrajectoryCodec.fit(trajectories, cfg.n_steps, cfg.per_step_norm)
-    x = codec.encode(trajectories)
-    labels = torch.as_tensor(check_labels(task_labels, len(x), cfg.n_tasks, "task_labels"))
-    mask = labels >= 0
-    settings = LoopSettings(lr=cfg.lr, max_steps=cfg.max_steps, min_steps=cfg.min_steps)
-    def fit(restart_seed: int) -> tuple[_SegmaNet, int, float]:
-        with seeded(restart_seed):
-            net = _SegmaNet(cfg, codec.flat_dim)
-
-            def step_loss(_: int) -> torch.Tensor:
-                z = net.encoder(x)
-                sq = (net.decoder(z) - x) ** 2
-                loss = sq.sum(1).mean() if cfg.recon_sum else sq.mean()
-                if cfg.cw_weight:
-                    loss = loss + cfg.cw_weight * torch.log(cramer_wold_sq(z, net.means))
-                if cfg.ce_weight and mask.any():
-                    loss = loss + cfg.ce_weight * F.cross_entropy(net.logits(z[mask]), labels[mask])
-                return loss
-
-            return (net, *train_loop(list(net.parameters()), step_loss, settings, progress))
-
-    net, info = best_restart(fit, seed, cfg.n_restarts)
-    return SegmaModel(cfg, codec, net, info)
+    labels = torch.as_tensor(check_label_values(task_labels, len(trajectories), cfg.n_tasks, "task_labels"))
+    return train_baseline(
+        SegmaModel, MODEL_TYPE, trajectories, cfg, seed,
+        lambda net, x, gen, step: net.loss(x, labels, cfg), lambda net, x: net.loss(x, labels, cfg),
+        min_steps=cfg.min_steps, progress=progress,
+    )

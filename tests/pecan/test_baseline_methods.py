@@ -54,5 +54,5 @@ def test_load_model_names_a_bad_file(tmp_path) -> None:
         load_model(tmp_path / "missing.pt")
     bad = tmp_path / "bad.pt"
     bad.write_text("garbage")
-    with pytest.raises(ValueError, match="bad.pt could not be read"):
+    with pytest.raises(ValueError, match="bad.pt: not a readable checkpoint"):
         load_model(bad)

@@ -87,7 +87,7 @@ def test_segma_is_deterministic_and_round_trips_through_a_checkpoint(trained, tm
 
 def test_segma_bad_input_is_named() -> None:
     x, tasks, _ = toy_set(3)
-    with pytest.raises(ValueError, match="task_labels must lie in"):
+    with pytest.raises(ValueError, match="task_labels out of range"):
         train_segma(x, np.full(len(x), 5), FAST)
     with pytest.raises(ValueError, match="shape"):
         train_segma(x, tasks[:-1], FAST)
@@ -103,7 +103,7 @@ def test_segma_checkpoint_errors_name_the_file(tmp_path, trained) -> None:
     with pytest.raises(ValueError, match="junk.pt"):
         SegmaModel.load(junk)
     model, x, _ = trained
-    with pytest.raises(ValueError, match="z must be 2"):
+    with pytest.raises(ValueError, match="z must have shape"):
         model.decode(np.zeros(3))
     with pytest.raises(ValueError, match="task must be"):
         model.decode(np.zeros(2), task=2)
@@ -111,15 +111,11 @@ def test_segma_checkpoint_errors_name_the_file(tmp_path, trained) -> None:
         model.encode_tasks(x[:, :, :2])
 
 
-def test_restarts_keep_the_lowest_training_loss_and_the_first_uses_the_seed() -> None:
-    from pecan.baselines._common import restart_seeds
-
+def test_restarts_keep_the_lowest_training_loss_and_the_first_is_the_same_with_fewer() -> None:
     x, tasks, _ = toy_set(3)
     cfg = SegmaConfig(2, 2, max_steps=100, min_steps=100, n_restarts=2)
     model = train_segma(x, tasks, cfg, seed=4)
-    losses = model.info["restart_losses"]
-    assert len(losses) == 2 and model.info["final_loss"] == min(losses)
-    seeds = restart_seeds(4, 3)
-    assert seeds[0] == 4 and len(set(seeds)) == 3 and seeds == restart_seeds(4, 3)
+    losses = model.info.restart_losses
+    assert len(losses) == 2 and model.info.final_loss == min(losses) and losses[0] != losses[1]
     one = train_segma(x, tasks, SegmaConfig(2, 2, max_steps=100, min_steps=100, n_restarts=1), seed=4)
-    assert one.info["restart_losses"] == losses[:1]
+    assert one.info.restart_losses == losses[:1]

@@ -127,7 +127,7 @@ def test_checkpoint_errors_name_the_file_and_the_mismatch(tmp_path, model) -> No
     payload = torch.load(path, weights_only=True)
     other = tmp_path / "other.pt"
     torch.save({**payload, "format_version": 99}, other)
-    with pytest.raises(CheckpointError, match=f"other.pt: checkpoint format version 99; this code reads versions 1, 2"):
+    with pytest.raises(CheckpointError, match=f"other.pt: checkpoint format version 99; this code reads versions 1, 2, 3"):
         PecanModel.load(other)
 
     foreign = tmp_path / "foreign.pt"

@@ -1,0 +1,92 @@
+"""The shared stack: one seeding scheme, the plateau loop, the restart driver, the label check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from pecan.stack import (
+    PlateauSchedule, check_label_values, plateau_descent, restart_generators, train_restarts,
+)
+
+
+def _scripted(losses: list[float]):
+    """An epoch function replaying `losses`, recording the learning rate it saw each epoch."""
+    seen: list[float] = []
+
+    def epoch(step: int, opt: torch.optim.Optimizer) -> float:
+        seen.append(opt.param_groups[0]["lr"])
+        return losses[step - 1]
+
+    return epoch, seen
+
+
+def test_restart_generators_follow_the_seed_and_a_prefix_does_not_depend_on_the_count() -> None:
+    a = [g.initial_seed() for g in restart_generators(7, 3)]
+    assert a == [g.initial_seed() for g in restart_generators(7, 3)] and len(set(a)) == 3
+    assert [g.initial_seed() for g in restart_generators(7, 1)] == a[:1]
+    assert a != [g.initial_seed() for g in restart_generators(8, 3)]
+    with pytest.raises(ValueError, match="non-negative int"):
+        restart_generators(-1, 2)
+
+
+def test_the_plateau_cuts_the_rate_then_stops() -> None:
+    param = [torch.nn.Parameter(torch.zeros(1))]
+    sched = PlateauSchedule(lr=1.0, max_steps=50, patience=2, lr_decay=0.5, max_lr_drops=1, rel_tol=0.1)
+    # improves at 1 (from inf) and 2 (by more than 10 %), not at 3-4 (cut), not at 5-6 (stop)
+    epoch, seen = _scripted([10.0, 5.0, 4.9, 4.8, 4.7, 4.6] + [0.0] * 44)
+    assert plateau_descent(param, sched, epoch) == 6
+    assert seen == [1.0] * 4 + [0.5] * 2
+
+
+def test_windows_an_absolute_tolerance_and_a_minimum_number_of_steps() -> None:
+    param = [torch.nn.Parameter(torch.zeros(1))]
+    flat = [-3.0] * 40  # negative losses (log terms): never improves after the first window
+    sched = PlateauSchedule(lr=1.0, max_steps=40, patience=1, lr_decay=0.5, max_lr_drops=0, abs_tol=0.1,
+                            window=4, min_steps=20)
+    epoch, _ = _scripted(flat)
+    assert plateau_descent(param, sched, epoch) == 20  # the second window is stale, but not before 20
+    assert PlateauSchedule(1.0, 1, 1, 0.5, 0, rel_tol=0.1).improves(-3.4, -3.0)
+    assert not PlateauSchedule(1.0, 1, 1, 0.5, 0, rel_tol=0.1).improves(-3.2, -3.0)
+
+
+def test_a_diverged_restart_is_dropped_and_all_diverging_is_an_error() -> None:
+    def build(gen: torch.Generator) -> torch.nn.Module:
+        net = torch.nn.Linear(1, 1)
+        net.weight.data.fill_(torch.rand((), generator=gen).item())
+        return net
+
+    scores = iter([math.nan, 2.0, 1.0])
+    calls: list[tuple[int, int]] = []
+    best = train_restarts(0, 3, 10, build, lambda net, gen, report: [report(1.0) for _ in range(3)] and 3,
+                          lambda net: (next(scores), 0.0, 0.0), progress=lambda s, t, l: calls.append((s, t)))
+    assert best.info.restart == 2 and best.info.final_loss == 1.0 and math.isnan(best.info.restart_losses[0])
+    assert calls[-1] == (30, 30)
+    with pytest.raises(RuntimeError, match="diverged in every restart"):
+        train_restarts(0, 2, 10, build, lambda net, gen, report: 1, lambda net: (math.inf, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("method", ["pecan", "segma", "jointvae-low"])
+def test_training_leaves_the_global_rngs_alone(method: str) -> None:
+    from pecan.methods import METHODS
+
+    x = np.stack([np.stack([np.linspace(0, 1 + a, 8), np.full(8, b)], 1) for a in (0, 1) for b in (0, 1)] * 2)
+    labels = np.array([0, 1, 2, 3, -1, -1, -1, -1]) if method == "pecan" else np.array([0, 0, 1, 1] * 2)
+    torch.manual_seed(123)
+    np.random.seed(5)
+    before, np_before = torch.get_rng_state(), np.random.get_state()[1].copy()
+    METHODS[method](x, labels, n_tasks=2, style_dim=2, seed=0, max_steps=20)
+    assert torch.equal(torch.get_rng_state(), before) and np.array_equal(np.random.get_state()[1], np_before)
+
+
+def test_one_label_check_names_the_problem() -> None:
+    assert check_label_values([0, -1, 2], 3, 3).tolist() == [0, -1, 2]
+    for bad, message in [([0, 1], "shape \\(3,\\)"), ([0.5, 1, 1], "integers"), (["a", "b", "c"], "integers"),
+                         ([0, -2, 1], "-1 \\(unlabeled\\) or >= 0; got \\[-2\\]"),
+                         ([0, 3, 1], "task_labels out of range: 3 classes allow 0..2; got \\[3\\]"),
+                         (None, "task_labels are required")]:
+        with pytest.raises(ValueError, match=message):
+            check_label_values(bad, 3, 3, "task_labels")
