@@ -2,7 +2,8 @@
 
 For every env given (default: the five of issue 15) and every method, trains one model with seed 0
 on the env's default training set (one torch thread, this process) and scores it on the full set
-Ξ, printing the training and evaluation seconds and a few metrics. One seed only: these are
+Ξ, printing the training and evaluation seconds (wall clock), the CPU seconds of the whole job (what
+a loaded machine inflates least) and a few metrics. One seed only: these are
 speed figures and a smoke check, not results (the benchmark's 20 runs are).
 
     .venv/bin/python benchmarks/bench_envs.py [--envs robot-arm,polynomial-4] [--methods pecan,segma]
@@ -32,16 +33,18 @@ def main() -> None:
     from study.benchmark.runner import Job, run_job
 
     torch.set_num_threads(1)
-    print(f"{'env':<13} {'method':<14} {'train s':>8} {'eval s':>7}  " + "  ".join(SHOWN))
+    print(f"{'env':<13} {'method':<14} {'train s':>8} {'eval s':>7} {'cpu s':>7}  " + "  ".join(SHOWN))
     for env in args.envs.split(","):
         provider = get_env(env)
         for method in args.methods.split(","):
+            cpu = time.process_time()
             res = run_job(provider, Job(method, 0, 0))
+            cpu = time.process_time() - cpu
             if res.error:
                 print(f"{env:<13} {method:<14} FAILED {res.error.splitlines()[0]}")
                 continue
             cells = "  ".join(f"{res.metrics[m]:.3f}" for m in SHOWN)
-            print(f"{env:<13} {method:<14} {res.train_seconds:8.1f} {res.eval_seconds:7.1f}  {cells}"
+            print(f"{env:<13} {method:<14} {res.train_seconds:8.1f} {res.eval_seconds:7.1f} {cpu:7.1f}  {cells}"
                   f"   (load {os.getloadavg()[0]:.1f}, {time.strftime('%H:%M:%S')})", flush=True)
 
 

@@ -38,9 +38,32 @@ def silverman_gamma(n: int) -> float:
 
 @lru_cache(maxsize=None)
 def _jacobi(dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Squared Gauss–Jacobi nodes t² and weights (summing to 1) of the density of v·e. The nodes
+    are symmetric (±t), so each t² is kept once with the weights of both: half the exponentials."""
     a = (dim - 3) / 2.0
     nodes, weights = roots_jacobi(QUADRATURE_NODES, a, a)
-    return nodes**2, weights / weights.sum()
+    half = QUADRATURE_NODES // 2
+    t2 = nodes[:half] ** 2  # nodes ascend: the first half are the negative ones
+    w = weights[:half] + weights[::-1][:half]
+    if QUADRATURE_NODES % 2:  # the middle node t = 0
+        t2, w = np.append(t2, 0.0), np.append(w, weights[half])
+    return t2, w / weights.sum()
+
+
+class _Quadrature(torch.autograd.Function):
+    """φ_D(s) = Σ_k w_k exp(-s t²_k) with its derivative -Σ_k w_k t²_k exp(-s t²_k) computed from
+    the same exponentials (one matrix product each way, no per-node intermediate gradients)."""
+
+    @staticmethod
+    def forward(ctx, s: torch.Tensor, t2: torch.Tensor, w: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
+        e = torch.exp(-s.unsqueeze(-1) * t2)
+        ctx.save_for_backward(e, t2, w)
+        return e @ w
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None, None]:  # type: ignore[override]
+        e, t2, w = ctx.saved_tensors
+        return -grad * (e @ (w * t2)), None, None
 
 
 def phi(s: torch.Tensor, dim: int) -> torch.Tensor:
@@ -52,13 +75,26 @@ def phi(s: torch.Tensor, dim: int) -> torch.Tensor:
     if dim == 2:
         return torch.special.i0e(s / 2.0)
     t2, w = _jacobi(dim)
-    t2_t = torch.as_tensor(t2, dtype=s.dtype)
-    w_t = torch.as_tensor(w, dtype=s.dtype)
-    return (torch.exp(-s.unsqueeze(-1) * t2_t) * w_t).sum(-1)
+    return _Quadrature.apply(s, torch.as_tensor(t2, dtype=s.dtype), torch.as_tensor(w, dtype=s.dtype))
 
 
 def _sq_dists(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return ((a.unsqueeze(1) - b.unsqueeze(0)) ** 2).sum(-1)
+
+
+@lru_cache(maxsize=8)
+def _pairs(n: int) -> tuple[torch.Tensor, torch.Tensor]:
+    i, j = torch.triu_indices(n, n, 1)
+    return i, j
+
+
+def _mean_phi_within(z: torch.Tensor, scale: float, dim: int) -> torch.Tensor:
+    """mean_ij φ_D(|z_i - z_j|² / scale) over all n² ordered pairs, from the n(n-1)/2 pairs i < j
+    (φ is symmetric and φ(0) = 1): half the work of the full matrix, the same value."""
+    n = z.shape[0]
+    i, j = _pairs(n)
+    s = ((z[i] - z[j]) ** 2).sum(-1) / scale
+    return (n + 2.0 * phi(s, dim).sum()) / (n * n)
 
 
 def cramer_wold_sq(z: torch.Tensor, means: torch.Tensor, gamma: float | None = None) -> torch.Tensor:
@@ -67,7 +103,7 @@ def cramer_wold_sq(z: torch.Tensor, means: torch.Tensor, gamma: float | None = N
         raise ValueError(f"need z (n, D) and means (K, D); got {tuple(z.shape)}, {tuple(means.shape)}")
     dim = z.shape[1]
     g = silverman_gamma(z.shape[0]) if gamma is None else float(gamma)
-    zz = phi(_sq_dists(z, z) / (4 * g), dim).mean() / (2 * math.sqrt(math.pi * g))
-    mm = phi(_sq_dists(means, means) / (4 * (1 + g)), dim).mean() / (2 * math.sqrt(math.pi * (1 + g)))
+    zz = _mean_phi_within(z, 4 * g, dim) / (2 * math.sqrt(math.pi * g))
+    mm = _mean_phi_within(means, 4 * (1 + g), dim) / (2 * math.sqrt(math.pi * (1 + g)))
     zm = phi(_sq_dists(z, means) / (2 * (1 + 2 * g)), dim).mean() / math.sqrt(2 * math.pi * (1 + 2 * g))
     return zz + mm - 2 * zm

@@ -119,3 +119,38 @@ def test_restarts_keep_the_lowest_training_loss_and_the_first_is_the_same_with_f
     assert len(losses) == 2 and model.info.final_loss == min(losses) and losses[0] != losses[1]
     one = train_segma(x, tasks, SegmaConfig(2, 2, max_steps=100, min_steps=100, n_restarts=1), seed=4)
     assert one.info.restart_losses == losses[:1]
+
+
+def _cramer_wold_reference(z: torch.Tensor, means: torch.Tensor) -> torch.Tensor:
+    """The distance as written in the module docstring: full n × n matrices, all 64 Gauss–Jacobi
+    nodes, autograd through every term (the implementation before the vectorised one)."""
+    from scipy.special import roots_jacobi
+
+    d, g = z.shape[1], silverman_gamma(z.shape[0])
+    nodes, weights = roots_jacobi(64, (d - 3) / 2, (d - 3) / 2)
+    t2, w = torch.as_tensor(nodes**2), torch.as_tensor(weights / weights.sum())
+
+    def mean_phi(a: torch.Tensor, b: torch.Tensor, scale: float) -> torch.Tensor:
+        s = ((a[:, None] - b[None]) ** 2).sum(-1) / scale
+        return (torch.exp(-s[..., None] * t2) * w).sum(-1).mean()
+
+    return (mean_phi(z, z, 4 * g) / (2 * np.sqrt(np.pi * g))
+            + mean_phi(means, means, 4 * (1 + g)) / (2 * np.sqrt(np.pi * (1 + g)))
+            - 2 * mean_phi(z, means, 2 * (1 + 2 * g)) / np.sqrt(2 * np.pi * (1 + 2 * g)))
+
+
+@pytest.mark.parametrize("dim", [3, 5, 6])
+def test_the_vectorised_cramer_wold_distance_and_its_gradient_match_the_formula(dim: int) -> None:
+    gen = torch.Generator().manual_seed(dim)
+    z0 = 2 * torch.randn(40, dim, generator=gen, dtype=torch.float64)
+    m0 = 3 * torch.randn(3, dim, generator=gen, dtype=torch.float64)
+    values, grads = [], []
+    for f in (cramer_wold_sq, _cramer_wold_reference):
+        z, m = z0.clone().requires_grad_(), m0.clone().requires_grad_()
+        v = torch.log(f(z, m))
+        v.backward()
+        values.append(v.item())
+        grads.append((z.grad, m.grad))
+    assert values[0] == pytest.approx(values[1], rel=1e-12)
+    for new, ref in zip(grads[0], grads[1]):
+        torch.testing.assert_close(new, ref, rtol=1e-10, atol=1e-14)
