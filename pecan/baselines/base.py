@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
@@ -104,6 +105,7 @@ def train_baseline(
     """Fit the codec, train `cfg.n_restarts` restarts of `model_class.net_class` (torch's default
     layer initialisation, drawn from the restart's generator) minimising `loss(net, x, generator,
     step)` under `SCHEDULE`, keep the lowest `final_loss(net, x)` (the loss without sampling noise)."""
+    started = time.perf_counter()
     codec = TrajectoryCodec.fit(trajectories, cfg.n_steps, "states", "step" if cfg.per_step_norm else "dim")
     x = torch.from_numpy(codec.features(trajectories))
     schedule = PlateauSchedule(lr=cfg.lr, max_steps=cfg.max_steps, min_steps=min_steps, **SCHEDULE)
@@ -125,4 +127,5 @@ def train_baseline(
         return final_loss(net, x), math.nan, math.nan
 
     best = train_restarts(seed, cfg.n_restarts, cfg.max_steps, build, fit, score, progress)
-    return model_class(best.net, cfg, codec, method, best.info)
+    info = dataclasses.replace(best.info, seconds=time.perf_counter() - started)
+    return model_class(best.net, cfg, codec, method, info)
