@@ -87,7 +87,7 @@ def test_segma_is_deterministic_and_round_trips_through_a_checkpoint(trained, tm
 
 def test_segma_bad_input_is_named() -> None:
     x, tasks, _ = toy_set(3)
-    with pytest.raises(ValueError, match="task_labels must lie in"):
+    with pytest.raises(ValueError, match="task_labels out of range"):
         train_segma(x, np.full(len(x), 5), FAST)
     with pytest.raises(ValueError, match="shape"):
         train_segma(x, tasks[:-1], FAST)
@@ -103,7 +103,7 @@ def test_segma_checkpoint_errors_name_the_file(tmp_path, trained) -> None:
     with pytest.raises(ValueError, match="junk.pt"):
         SegmaModel.load(junk)
     model, x, _ = trained
-    with pytest.raises(ValueError, match="z must be 2"):
+    with pytest.raises(ValueError, match="z must have shape"):
         model.decode(np.zeros(3))
     with pytest.raises(ValueError, match="task must be"):
         model.decode(np.zeros(2), task=2)
@@ -111,15 +111,46 @@ def test_segma_checkpoint_errors_name_the_file(tmp_path, trained) -> None:
         model.encode_tasks(x[:, :, :2])
 
 
-def test_restarts_keep_the_lowest_training_loss_and_the_first_uses_the_seed() -> None:
-    from pecan.baselines._common import restart_seeds
-
+def test_restarts_keep_the_lowest_training_loss_and_the_first_is_the_same_with_fewer() -> None:
     x, tasks, _ = toy_set(3)
     cfg = SegmaConfig(2, 2, max_steps=100, min_steps=100, n_restarts=2)
     model = train_segma(x, tasks, cfg, seed=4)
-    losses = model.info["restart_losses"]
-    assert len(losses) == 2 and model.info["final_loss"] == min(losses)
-    seeds = restart_seeds(4, 3)
-    assert seeds[0] == 4 and len(set(seeds)) == 3 and seeds == restart_seeds(4, 3)
+    losses = model.info.restart_losses
+    assert len(losses) == 2 and model.info.final_loss == min(losses) and losses[0] != losses[1]
     one = train_segma(x, tasks, SegmaConfig(2, 2, max_steps=100, min_steps=100, n_restarts=1), seed=4)
-    assert one.info["restart_losses"] == losses[:1]
+    assert one.info.restart_losses == losses[:1]
+
+
+def _cramer_wold_reference(z: torch.Tensor, means: torch.Tensor) -> torch.Tensor:
+    """The distance as written in the module docstring: full n × n matrices, all 64 Gauss–Jacobi
+    nodes, autograd through every term (the implementation before the vectorised one)."""
+    from scipy.special import roots_jacobi
+
+    d, g = z.shape[1], silverman_gamma(z.shape[0])
+    nodes, weights = roots_jacobi(64, (d - 3) / 2, (d - 3) / 2)
+    t2, w = torch.as_tensor(nodes**2), torch.as_tensor(weights / weights.sum())
+
+    def mean_phi(a: torch.Tensor, b: torch.Tensor, scale: float) -> torch.Tensor:
+        s = ((a[:, None] - b[None]) ** 2).sum(-1) / scale
+        return (torch.exp(-s[..., None] * t2) * w).sum(-1).mean()
+
+    return (mean_phi(z, z, 4 * g) / (2 * np.sqrt(np.pi * g))
+            + mean_phi(means, means, 4 * (1 + g)) / (2 * np.sqrt(np.pi * (1 + g)))
+            - 2 * mean_phi(z, means, 2 * (1 + 2 * g)) / np.sqrt(2 * np.pi * (1 + 2 * g)))
+
+
+@pytest.mark.parametrize("dim", [3, 5, 6])
+def test_the_vectorised_cramer_wold_distance_and_its_gradient_match_the_formula(dim: int) -> None:
+    gen = torch.Generator().manual_seed(dim)
+    z0 = 2 * torch.randn(40, dim, generator=gen, dtype=torch.float64)
+    m0 = 3 * torch.randn(3, dim, generator=gen, dtype=torch.float64)
+    values, grads = [], []
+    for f in (cramer_wold_sq, _cramer_wold_reference):
+        z, m = z0.clone().requires_grad_(), m0.clone().requires_grad_()
+        v = torch.log(f(z, m))
+        v.backward()
+        values.append(v.item())
+        grads.append((z.grad, m.grad))
+    assert values[0] == pytest.approx(values[1], rel=1e-12)
+    for new, ref in zip(grads[0], grads[1]):
+        torch.testing.assert_close(new, ref, rtol=1e-10, atol=1e-14)
