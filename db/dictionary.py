@@ -89,9 +89,18 @@ DESCRIPTIONS: dict[str, dict[str, str]] = {
         "averaged over tasks; robot = |achieved - target| in cm",
         "task_error": "robot: final position error, cm",
         "success": "true if the attempt reached the target within tolerance",
-        "shown_at": "when the stimulus of this attempt was shown (UTC)",
-        "acted_at": "when the participant acted (UTC)",
-        "decision_time_ms": "time from shown to acting, milliseconds",
+        "shown_at": "SERVER clock: when the server first sent this attempt's page (UTC)",
+        "acted_at": "SERVER clock: when the server recorded the action (UTC)",
+        "decision_time_ms": "time from the stimulus on screen to acting, milliseconds; from the browser's "
+        "clock (browser_acted_ms - browser_shown_ms) when the page sent both, else from the server's "
+        "(acted_at - shown_at); decision_time_source says which",
+        "browser_shown_ms": "BROWSER clock: when the stimulus (the page's clips/square) was first painted, "
+        "performance.timeOrigin + performance.now() in Unix epoch ms of the participant's computer; "
+        "empty if the page sent no time",
+        "browser_acted_ms": "BROWSER clock: when the participant pressed (pointer down / Enter), same clock "
+        "as browser_shown_ms; empty if the page sent no time",
+        "decision_time_source": "browser (decision_time_ms from browser_*_ms), server (from acted_at - "
+        "shown_at, which include network and server delays) or given (set by the caller, e.g. the pilot)",
         "action_key": "client-generated id of the action (double submits record one row)",
         "details": "JSON with descriptive extras",
     },

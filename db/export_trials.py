@@ -67,9 +67,15 @@ TRIAL_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("style_error_2", "float", "|achieved - target| in dimension 2 (ft), mean over tasks"),
     ("task_error", "float", "robot: final position error, cm"),
     ("success", "boolean", "true if the attempt reached the target within tolerance"),
-    ("decision_time_ms", "float", "time from stimulus shown to action, milliseconds"),
-    ("shown_at", "datetime", "when the stimulus was shown (UTC, ISO 8601)"),
-    ("acted_at", "datetime", "when the participant acted (UTC, ISO 8601)"),
+    ("decision_time_ms", "float", "time from the stimulus on screen to the action, milliseconds: from the "
+     "browser's clock when decision_time_source is 'browser', else from the server's"),
+    ("decision_time_source", "text", "browser (browser_acted_ms - browser_shown_ms), server (acted_at - "
+     "shown_at, includes network and server delays) or given (set by the caller, e.g. the pilot)"),
+    ("browser_shown_ms", "float", "BROWSER clock: stimulus first painted, Unix epoch ms of the "
+     "participant's computer (performance.timeOrigin + performance.now())"),
+    ("browser_acted_ms", "float", "BROWSER clock: the participant's press (pointer down / Enter), same clock"),
+    ("shown_at", "datetime", "SERVER clock: when the server first sent the page (UTC, ISO 8601)"),
+    ("acted_at", "datetime", "SERVER clock: when the server recorded the action (UTC, ISO 8601)"),
     ("in_analysis", "boolean", "true if the report's DVs use this row's target: completed, not "
      "withdrawn, test block, target not open"),
 )
@@ -99,6 +105,9 @@ def trial_table(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
     rows = (attempts.merge(targets, on="target_id", how="left")
             .merge(blocks, on="block_id", how="left")
             .merge(sessions, on="session_id", how="left"))
+    for col in ("browser_shown_ms", "browser_acted_ms", "decision_time_source"):  # exports before 0002
+        if col not in rows.columns:
+            rows[col] = None
     rows["is_real"] = _bool(rows["is_real"].fillna(True))
     rows = rows.sort_values(["session_id", "period", "block_kind", "target_index", "attempt_number"],
                             kind="stable").reset_index(drop=True)

@@ -243,6 +243,12 @@ class Attempt(Base):
     shown_at: Mapped[Optional[dt.datetime]] = mapped_column(UTCDateTime())
     acted_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
     decision_time_ms: Mapped[Optional[float]] = mapped_column(Float)
+    # the browser's own clock (performance.timeOrigin + performance.now(), Unix epoch ms by the
+    # participant's computer): the stimulus on screen and the click; NULL when the page sent none
+    browser_shown_ms: Mapped[Optional[float]] = mapped_column(Float)
+    browser_acted_ms: Mapped[Optional[float]] = mapped_column(Float)
+    # which clock decision_time_ms comes from: "browser" (acted - shown above) or "server"
+    decision_time_source: Mapped[Optional[str]] = mapped_column(String(16))
     # client-generated id of the action: a double click or double submit records one row
     action_key: Mapped[Optional[str]] = mapped_column(String(128), unique=True)
     details: Mapped[Optional[dict[str, Any]]] = mapped_column(JSON)

@@ -584,7 +584,8 @@ def _attempt_value(row: AttemptRow) -> Attempt:
         query=(row.query_a, row.query_b), choice=row.choice, outcomes=outcomes,
         success=row.success, style_error=row.style_error, task_error=row.task_error,
         shown_at=row.shown_at, acted_at=row.acted_at, decision_time_ms=row.decision_time_ms,
-        action_key=row.action_key, details=row.details,
+        browser_shown_ms=row.browser_shown_ms, browser_acted_ms=row.browser_acted_ms,
+        decision_time_source=row.decision_time_source, action_key=row.action_key, details=row.details,
     )
 
 
@@ -616,7 +617,8 @@ def _state_queries() -> dict[str, Any]:
                            AttemptRow.is_real, AttemptRow.task, AttemptRow.latent_1, AttemptRow.latent_2,
                            AttemptRow.query_a, AttemptRow.query_b, AttemptRow.choice, AttemptRow.success,
                            AttemptRow.style_error, AttemptRow.task_error, AttemptRow.shown_at, AttemptRow.acted_at,
-                           AttemptRow.decision_time_ms, AttemptRow.action_key, AttemptRow.details)
+                           AttemptRow.decision_time_ms, AttemptRow.browser_shown_ms, AttemptRow.browser_acted_ms,
+                           AttemptRow.decision_time_source, AttemptRow.action_key, AttemptRow.details)
         .where(AttemptRow.target_id.in_(targets)).order_by(AttemptRow.target_id, AttemptRow.number),
         "outcomes": select(AttemptOutcome.attempt_id, AttemptOutcome.task, AttemptOutcome.achieved_style_1,
                            AttemptOutcome.achieved_style_2, AttemptOutcome.style_error,
@@ -663,7 +665,9 @@ def load_session_state(engine: Engine, session_id: int) -> SessionState:
             latent=(a.latent_1, a.latent_2), query=(a.query_a, a.query_b), choice=a.choice,
             outcomes=tuple(outcomes.get(a.id, ())), success=a.success, style_error=a.style_error,
             task_error=a.task_error, shown_at=a.shown_at, acted_at=a.acted_at,
-            decision_time_ms=a.decision_time_ms, action_key=a.action_key, details=a.details))
+            decision_time_ms=a.decision_time_ms, browser_shown_ms=a.browser_shown_ms,
+            browser_acted_ms=a.browser_acted_ms, decision_time_source=a.decision_time_source,
+            action_key=a.action_key, details=a.details))
     targets: dict[int, list[TargetState]] = {}
     for t in target_rows:
         targets.setdefault(t.block_id, []).append(TargetState(
@@ -743,7 +747,9 @@ def _pair(value: Any, what: str) -> tuple[Any, Any]:
 def _checked_attempt(a: Attempt, now: dt.datetime) -> dict[str, Any]:
     """An Attempt checked and laid out as the attempt row's columns (ValueError on bad input).
 
-    Decision time: given, else `now` − `shown_at` in ms (never negative).
+    Decision time: given (source "given"), else the browser's `browser_acted_ms` −
+    `browser_shown_ms` when both are set (source "browser"), else `now` − `shown_at` in ms, never
+    negative (source "server").
     """
     if not isinstance(a, Attempt):
         raise ValueError(f"attempt must be a db.values.Attempt, got {type(a).__name__}")
@@ -775,15 +781,23 @@ def _checked_attempt(a: Attempt, now: dt.datetime) -> dict[str, Any]:
         _check_json(a.details, "details")
     decision = v.number(a.decision_time_ms, "decision_time_ms")
     shown = as_utc(a.shown_at)
-    if decision is None and shown is not None:
-        decision = max(0.0, (now - shown).total_seconds() * 1000.0)
+    b_shown = v.number(a.browser_shown_ms, "browser_shown_ms")
+    b_acted = v.number(a.browser_acted_ms, "browser_acted_ms")
+    if b_shown is not None and b_acted is not None and b_acted < b_shown:
+        raise ValueError(f"browser_acted_ms ({b_acted}) is before browser_shown_ms ({b_shown})")
+    source = "given" if decision is not None else None
+    if decision is None and b_shown is not None and b_acted is not None:
+        decision, source = b_acted - b_shown, "browser"
+    elif decision is None and shown is not None:
+        decision, source = max(0.0, (now - shown).total_seconds() * 1000.0), "server"
     return dict(
         kind=a.kind, is_real=bool(a.is_real), task=a.task, latent_1=lat_1, latent_2=lat_2,
         query_a=q_a, query_b=q_b, choice=choice,
         style_error=v.number(a.style_error, "style_error"),
         task_error=v.number(a.task_error, "task_error"),
         success=v.flag(a.success, "success", optional=True),
-        shown_at=shown, acted_at=now, decision_time_ms=decision, action_key=key, details=a.details,
+        shown_at=shown, acted_at=now, decision_time_ms=decision, browser_shown_ms=b_shown,
+        browser_acted_ms=b_acted, decision_time_source=source, action_key=key, details=a.details,
         outcomes=[
             AttemptOutcome(task=o.task, achieved_style_1=style_columns(o.style)[0],
                            achieved_style_2=style_columns(o.style)[1], style_error=o.error,

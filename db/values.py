@@ -55,7 +55,9 @@ class Attempt:
 
     Handed to `record_attempt` without `id`, `target_id`, `number` and `acted_at` (the database
     assigns them; `acted_at` is the `now` of the write); read back with every field set.
-    `latent` is the interface coordinate (1 or 2 values, or () for a query); `query` the pool
+    Decision time: from the browser's times when both are given (`browser_acted_ms` −
+    `browser_shown_ms`), else from the server's (`acted_at` − `shown_at`); `decision_time_source`
+    says which. `latent` is the interface coordinate (1 or 2 values, or () for a query); `query` the pool
     indices (a, b) and `choice` 0/1 of an APReL answer.
     """
 
@@ -71,6 +73,11 @@ class Attempt:
     task_error: Optional[float] = None
     shown_at: Optional[dt.datetime] = None
     decision_time_ms: Optional[float] = None
+    # the browser's performance clock (Unix epoch ms on the participant's computer): when the
+    # stimulus was on screen and when the participant acted; None when the page sent none
+    browser_shown_ms: Optional[float] = None
+    browser_acted_ms: Optional[float] = None
+    decision_time_source: Optional[str] = None  # set by the database: "browser" or "server"
     action_key: Optional[str] = None
     details: Optional[dict[str, Any]] = None
     # set by the database

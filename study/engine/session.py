@@ -8,8 +8,10 @@ achieved with the injected resources, and record it with `db.repository.record_a
 applies the duplicate rule and the target-ending rule in the same transaction.
 
 Time: every action reads the injected `clock` once; that `now` stamps every row the action writes
-and is the end of the decision time (`now - shown_at`). A fake clock therefore gives exact
-timestamps and decision times end to end.
+and is the end of the server's decision time (`now - shown_at`). A fake clock therefore gives exact
+timestamps and decision times end to end. The app also passes the browser's own times
+(`browser_times`: stimulus painted, press); when given they are the decision time's source, the
+server's times are kept beside them.
 """
 
 from __future__ import annotations
@@ -38,6 +40,14 @@ from study.protocols import Protocol, load_protocol
 
 CORNERS = ((-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0))
 Clock = Callable[[], dt.datetime]
+# (stimulus on screen, press) on the browser's performance clock, Unix epoch ms; None: not sent
+BrowserTimes = Optional[tuple[Optional[float], Optional[float]]]
+
+
+def _browser(times: BrowserTimes) -> dict[str, Optional[float]]:
+    """The attempt fields of `browser_times` (both None when the page sent none)."""
+    shown, acted = times if times is not None else (None, None)
+    return {"browser_shown_ms": shown, "browser_acted_ms": acted}
 
 
 def utcnow() -> dt.datetime:
@@ -297,10 +307,12 @@ class SessionEngine:
         return outcomes, problems
 
     def click(self, z: Sequence[float], action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
-              *, target_id: Optional[int] = None) -> AttemptResult:
+              *, target_id: Optional[int] = None, browser_times: BrowserTimes = None) -> AttemptResult:
         """PECAN 2D: decode `z` for every task, measure, score and record (kind "click").
 
-        `target_id`: the target the page showed (refused as stale if it is no longer current)."""
+        `target_id`: the target the page showed (refused as stale if it is no longer current);
+        `browser_times`: (stimulus on screen, press) in the browser's epoch ms, the decision time's
+        source when given (see `db.values.Attempt`)."""
         dup = self._duplicate(action_key)
         if dup is not None:
             return dup
@@ -319,7 +331,7 @@ class SessionEngine:
         attempt = Attempt(
             kind="click", is_real=True, latent=(float(zz[0]), float(zz[1])), outcomes=tuple(outcomes),
             success=success, shown_at=shown_at, action_key=action_key,
-            details={"measure_errors": problems} if problems else None,
+            details={"measure_errors": problems} if problems else None, **_browser(browser_times),
         )
         return self._record(step, attempt, trajectories, now)
 
@@ -331,7 +343,7 @@ class SessionEngine:
 
     def slider(
         self, value: float, task: str, preview: bool, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
-        *, target_id: Optional[int] = None,
+        *, target_id: Optional[int] = None, browser_times: BrowserTimes = None,
     ) -> AttemptResult:
         """Robot 1D: preview (sim attempt, measured from the decoded path) or execute (real attempt).
 
@@ -356,7 +368,7 @@ class SessionEngine:
         path = self._model(step.method).decode_task(np.array([v]), task)
         kind = "preview" if preview else "slider"
         base = Attempt(kind=kind, is_real=not preview, task=task, latent=(v, None), shown_at=shown_at,
-                       action_key=action_key)
+                       action_key=action_key, **_browser(browser_times))
         try:
             if preview:
                 style, task_err = float(res.measure(path, task)), None
@@ -396,7 +408,7 @@ class SessionEngine:
         return self._aprel_state().query(step.target.target_id, key, answers)
 
     def answer_query(self, choice: int, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
-                     *, target_id: Optional[int] = None) -> AttemptResult:
+                     *, target_id: Optional[int] = None, browser_times: BrowserTimes = None) -> AttemptResult:
         """Record that A (0) or B (1) of the current query was preferred; score the learned behaviour.
 
         `target_id`: the target the page showed (refused as stale if it is no longer current)."""
@@ -417,7 +429,7 @@ class SessionEngine:
         attempt = Attempt(
             kind="query", is_real=True, query=(q.a, q.b), choice=int(choice), outcomes=outcomes,
             success=all(o.within for o in outcomes), shown_at=shown_at, action_key=action_key,
-            details={"learned": {k: int(v) for k, v in learned.items()}},
+            details={"learned": {k: int(v) for k, v in learned.items()}}, **_browser(browser_times),
         )
         trajectories = {task: res.dataset_states[i] for task, i in learned.items()}
         return self._record(step, attempt, trajectories, now)

@@ -295,7 +295,8 @@ def test_session_state_reads_back_what_was_written(engine, session_id: int, targ
     assert (t.style, t.tolerance, t.limit, t.status, t.real_attempts, t.previews) == ((30.0,), (3.0,), 3, "succeeded", 1, 0)
     got = t.attempts[0]
     from dataclasses import replace
-    assert got == replace(written, id=got.id, target_id=target_id, number=1, acted_at=at(3), decision_time_ms=2000.0)
+    assert got == replace(written, id=got.id, target_id=target_id, number=1, acted_at=at(3), decision_time_ms=2000.0,
+                          decision_time_source="server")
     with pytest.raises(LookupError, match="no longer exists"):
         repo.load_session_state(engine, 999)
 
@@ -346,3 +347,20 @@ def test_delete_participant_removes_everything(engine, target_id: int) -> None:
     assert _count(engine, Participant) == 0 and _count(engine, AttemptRow) == 0
     with pytest.raises(ValueError, match="unknown participant code 'R01'"):
         repo.withdraw_participant(engine, "R01", now=T0)
+
+
+def test_browser_times_give_the_decision_time_and_are_kept_beside_the_servers(engine, target_id: int) -> None:
+    # the server saw the page 5 s before the action (network, rendering); the browser painted the
+    # stimulus 1.25 s before the press: the decision time is the browser's, the server's times stay
+    rec = repo.record_attempt(engine, target_id, slider(0.1, task="place_cup", shown_at=at(1),
+                                                        browser_shown_ms=1.7e12, browser_acted_ms=1.7e12 + 1250.0),
+                              now=at(6))
+    a = rec.attempt
+    assert (a.decision_time_ms, a.decision_time_source) == (1250.0, "browser")
+    assert (a.shown_at, a.acted_at, a.browser_shown_ms, a.browser_acted_ms) == (at(1), at(6), 1.7e12, 1.7e12 + 1250.0)
+    # only the server's times: the server's difference, so marked
+    b = repo.record_attempt(engine, target_id, slider(0.2, task="place_cup", shown_at=at(6)), now=at(8)).attempt
+    assert (b.decision_time_ms, b.decision_time_source, b.browser_shown_ms) == (2000.0, "server", None)
+    with pytest.raises(ValueError, match="browser_acted_ms .* is before browser_shown_ms"):
+        repo.record_attempt(engine, target_id, slider(0.3, task="place_cup", browser_shown_ms=2000.0,
+                                                      browser_acted_ms=1000.0), now=at(9))
