@@ -1086,3 +1086,14 @@ def log_event(
         return event.id
 
     return run_write(engine, write)
+
+
+def session_event_payloads(engine: Engine, session_id: int, kind: str) -> list[dict[str, Any]]:
+    """The payloads of a session's events of `kind`, oldest first (an event without one gives {}):
+    what the app reads back to restore a page (e.g. a result already acknowledged, a
+    questionnaire's answers given so far)."""
+    v.identifier(kind, "event kind")
+    sid = v.integer(session_id, "session_id")
+    with session_scope(engine, read_only=True) as s:
+        rows = s.scalars(select(Event.payload).where(Event.session_id == sid, Event.kind == kind).order_by(Event.id))
+        return [dict(p or {}) for p in rows]

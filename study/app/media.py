@@ -31,14 +31,28 @@ def _cached(key: str, make: Callable[[], bytes]) -> bytes:
     return _cache[key]
 
 
+MAX_CLIP_S = 8.0  # a clip plays at most this long (a longer trajectory plays faster)
+MIN_SPEEDUP = 2.0  # the renderer's default: twice real time
+
+
+def clip_speedup(n_states: int, dt: float, max_s: float = MAX_CLIP_S) -> float:
+    """How many times faster than real time a trajectory of `n_states` states `dt` s apart plays
+    so the clip lasts at most `max_s` s (never slower than MIN_SPEEDUP)."""
+    duration = max(0, int(n_states) - 1) * float(dt)
+    return max(MIN_SPEEDUP, duration / max_s)
+
+
 def driving_gif(res: Any, states: np.ndarray, task: str) -> bytes:
-    """GIF of a driving trajectory (ValueError from the renderer propagates)."""
+    """GIF of a driving trajectory, at most MAX_CLIP_S long, without the per-frame overlay of the
+    current speed and gap (the pages write the maximum speed and minimum gap beside each clip:
+    the values targets are stated in). ValueError from the renderer propagates."""
 
     def make() -> bytes:
         if res.render is None:
             from study.envs.driving import render_trajectory
 
-            return render_trajectory(states, task, res.dt, fmt="gif")
+            return render_trajectory(states, task, res.dt, fmt="gif", hud=False,
+                                     speedup=clip_speedup(len(states), res.dt))
         return res.render(states, task, res.dt)
 
     return _cached(_key("drive", states, task, res.render), make)

@@ -7,7 +7,7 @@ from typing import Sequence
 
 import streamlit as st
 
-from study.app import media, results
+from study.app import browser_clock, media, results
 from study.domain import StudyDomain
 from study.engine import SessionEngine, Step, TargetView
 
@@ -41,9 +41,19 @@ def answer_text(domain: StudyDomain, style_a: Sequence[float], style_b: Sequence
     return f"you preferred the {lead + ' ' if lead else ''}car{rest} {both}"
 
 
-def _answer(eng: SessionEngine, target: TargetView, choice: int, action_key: str, shown_at: dt.datetime) -> None:
+BUTTONS = ("I prefer A", "I prefer B")
+
+
+def clock_key(target_id: int) -> str:
+    """Session-state key of a target's browser timer (its value names the query page it timed)."""
+    return f"clock-{target_id}"
+
+
+def _answer(eng: SessionEngine, target: TargetView, choice: int, action_key: str, shown_at: dt.datetime, page: str) -> None:
+    times = browser_clock.times(st.session_state.get(clock_key(target.target_id)), page)
     try:
-        result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at, target_id=target.target_id)
+        result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at, target_id=target.target_id,
+                                  browser_times=times)
     except Exception as exc:  # EngineError: logged by the engine
         if not results.refused_as_stale(exc):
             st.session_state["query_error"] = str(exc)
@@ -58,15 +68,16 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     st.markdown(f"Which behaviour do you prefer? ({eng.domain.task_name(q.task)})")
     ca, cb = st.columns(2)
     base = f"s{eng.session_id}:t{t.target_id}:n{n}:query"
+    page = browser_clock.page_id(t.target_id, n)
     for col, name, states, choice in ((ca, "A", q.states_a, 0), (cb, "B", q.states_b, 1)):
         with col:
             media.show(lambda s=states: media.driving_gif(eng.resources, s, q.task), f"Behaviour {name}", eng)
             st.button(f"I prefer {name}", key=f"pref-{t.target_id}-{n}-{name}", type="primary",
-                      on_click=_answer, args=(eng, t, choice, base, shown_at))
+                      on_click=_answer, args=(eng, t, choice, base, shown_at, page))
     err = st.session_state.pop("query_error", None)
     if err:
         st.error(err)
-    last = results.current(t.target_id)
+    last = results.current(t.target_id) or results.restored(eng, t, step.method)
     if last is not None:
         results.show_driving(eng, last.trajectories, last.outcomes, "What the system learned from your answers",
                              t.style, t.tolerance)
@@ -81,3 +92,4 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
             if a.kind != "query" or a.choice not in (0, 1) or None in a.query:
                 continue
             st.markdown(f"{a.number}. " + answer_text(eng.domain, styles[a.query[0]], styles[a.query[1]], int(a.choice)))
+    browser_clock.timer(clock_key(t.target_id), page, BUTTONS)  # last: it times the clips above

@@ -11,7 +11,7 @@ import datetime as dt
 import numpy as np
 import streamlit as st
 
-from study.app import media, results
+from study.app import browser_clock, media, results
 from study.engine import SessionEngine, Step, TargetView
 
 
@@ -41,11 +41,22 @@ def end_labels(eng: SessionEngine, method: str, task: str) -> tuple[str, str]:
     return tuple(f"{w} ({dim.format(v)})" for w, v in zip(words, ends))  # type: ignore[return-value]
 
 
-def _act(eng: SessionEngine, target: TargetView, task: str, preview: bool, action_key: str, shown_at: dt.datetime, slider_key: str) -> None:
+BUTTONS = ("Preview", "Execute")
+
+
+def clock_key(target_id: int) -> str:
+    """Session-state key of a target's browser timer (its value names the attempt page it timed)."""
+    return f"clock-{target_id}"
+
+
+def _act(eng: SessionEngine, target: TargetView, task: str, preview: bool, action_key: str, shown_at: dt.datetime,
+         slider_key: str, page: str) -> None:
     value = float(st.session_state.get(slider_key, 0.0))
+    times = browser_clock.times(st.session_state.get(clock_key(target.target_id)), page)
     try:
         with media.PYBULLET_LOCK:  # the simulated robot backend runs pybullet
-            result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at, target_id=target.target_id)
+            result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at, target_id=target.target_id,
+                                browser_times=times)
     except Exception as exc:  # EngineError: logged by the engine; shown on the page
         if not results.refused_as_stale(exc):
             st.session_state["slider_error"] = str(exc)
@@ -69,17 +80,18 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     n = len(t.history)
     c1, c2 = st.columns(2)
     base = f"s{eng.session_id}:t{t.target_id}:n{n}"
+    page = browser_clock.page_id(t.target_id, n)
     c1.button("Preview", disabled=not t.preview_allowed, key=f"pv-{t.target_id}-{n}",
-              on_click=_act, args=(eng, t, t.task, True, f"{base}:preview", shown_at, slider_key),
+              on_click=_act, args=(eng, t, t.task, True, f"{base}:preview", shown_at, slider_key, page),
               help=None if t.preview_allowed else NO_PREVIEW.format(task=eng.domain.task_name(t.task)))
     if not t.preview_allowed:
         c1.caption(NO_PREVIEW.format(task=eng.domain.task_name(t.task)))
     c2.button("Execute", type="primary", key=f"ex-{t.target_id}-{n}",
-              on_click=_act, args=(eng, t, t.task, False, f"{base}:execute", shown_at, slider_key))
+              on_click=_act, args=(eng, t, t.task, False, f"{base}:execute", shown_at, slider_key, page))
     err = st.session_state.pop("slider_error", None)
     if err:
         st.error(err)
-    last = results.current(t.target_id)
+    last = results.current(t.target_id) or results.restored(eng, t, step.method)
     if last is not None and (last.details or {}).get("refused"):
         st.warning(f"The robot could not perform this motion ({last.details['refused']}). "
                    + ("It counts as an attempt." if last.is_real else "Try another position."))
@@ -94,3 +106,4 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     if executed:
         dim = eng.domain.dims[0]
         st.caption("Previous executions: " + ", ".join(dim.format(a.outcomes[0].style[0]) for a in executed if a.outcomes))
+    browser_clock.timer(clock_key(t.target_id), page, BUTTONS)  # last: it times the clips above

@@ -3,14 +3,21 @@
 from __future__ import annotations
 
 import datetime as dt
+from typing import Any, Optional
 
+import numpy as np
 import streamlit as st
 
-from study.app import media, results
-from study.app.square import picked_point, show_square
+from study.app import browser_clock, media, results
+from study.app.square import GRID, axis_hints
 from study.engine import EngineError, SessionEngine, Step
 
-CORNER_NAMES = {(-1.0, 1.0): "top left", (1.0, 1.0): "top right", (-1.0, -1.0): "bottom left", (1.0, -1.0): "bottom right"}
+CORNERS = (((-1.0, 1.0), "tl", "top left"), ((1.0, 1.0), "tr", "top right"),
+           ((-1.0, -1.0), "bl", "bottom left"), ((1.0, -1.0), "br", "bottom right"))
+CORNER_NAMES = {z: name for z, _, name in CORNERS}
+CORNER_MARKS = {mark: mark.upper() for _, mark, _ in CORNERS}
+SQUARE_HELP = ("Click a point, or use the arrow keys (Shift: bigger steps) and press Enter. The edges show "
+               "how the corners behave on average over both tasks.")
 
 
 def click_key(eng: SessionEngine, target_id: int, n: int) -> str:
@@ -18,28 +25,64 @@ def click_key(eng: SessionEngine, target_id: int, n: int) -> str:
     return f"s{eng.session_id}:t{target_id}:n{n}:click"
 
 
+def square_key(target_id: int) -> str:
+    """Session-state key of a target's square (one component per target; its value names its page)."""
+    return f"sq-{target_id}"
+
+
+def corner_caption(eng: SessionEngine, task: str, style: tuple[float, ...]) -> str:
+    """A corner clip's caption with the style targets are stated in, e.g.
+    "Highway: max speed 81 km/h, min gap 12 ft" (the task's name alone if it was not measured)."""
+    name = eng.domain.task_name(task)
+    if len(style) != len(eng.domain.dims):
+        return f"{name}: not measured"
+    return f"{name}: " + ", ".join(f"{d.short} {d.format(v)}" for d, v in zip(eng.domain.dims, style))
+
+
 def corners(eng: SessionEngine, step: Step) -> None:
-    """The behaviours at the four corners of the square, in both tasks."""
+    """The behaviours at the four corners of the square, in both tasks, each clip captioned with
+    its maximum speed and minimum gap."""
     data = eng.corners(step.method)
-    for z in ((-1.0, 1.0), (1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)):
-        st.markdown(f"*Corner {CORNER_NAMES[z]}*")
+    for z, mark, name in CORNERS:
+        st.markdown(f"*Corner {name}* ({mark.upper()})")
         cols = st.columns(len(data[z]))
-        for col, (task, (states, _style)) in zip(cols, data[z].items()):
+        for col, (task, (states, style)) in zip(cols, data[z].items()):
             with col:
-                media.show(lambda s=states, t=task: media.driving_gif(eng.resources, s, t), eng.domain.task_name(task), eng)
+                media.show(lambda s=states, t=task: media.driving_gif(eng.resources, s, t),
+                           corner_caption(eng, task, style), eng)
+
+
+def _axes(eng: SessionEngine, step: Step) -> dict[str, dict[str, str]]:
+    """The square's axis hints from the corners (none if the corners cannot be measured)."""
+    try:
+        data = eng.corners(step.method)
+    except EngineError:
+        return {}
+    return axis_hints(eng.domain, {z: [style for _, style in by_task.values()] for z, by_task in data.items()})
+
+
+def _picked(key: str, page: str, n_key: str) -> tuple[Optional[tuple[float, float]], Optional[browser_clock.BrowserTimes]]:
+    """The point clicked on this page and its browser times (tests inject a point under
+    `n_key` + "-inject": a custom component cannot be clicked in AppTest)."""
+    value: Any = st.session_state.get(key)
+    z = browser_clock.picked(value, page)
+    if z is not None:
+        return z, browser_clock.times(value, page)
+    return st.session_state.pop(f"{n_key}-inject", None), None
 
 
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     t = step.target
     n = len(t.history)
-    key = f"sq-{t.target_id}-{n}"
-    # the click arrives as the chart's widget state: handle it before drawing, so the page shows
-    # the new dot and the result in this same run (one script run per click)
-    z = picked_point(st.session_state.get(key)) or st.session_state.pop(f"{key}-inject", None)  # tests inject
-    if z is not None and not st.session_state.get(f"{key}-done"):
-        st.session_state[f"{key}-done"] = True
+    key, page, n_key = square_key(t.target_id), browser_clock.page_id(t.target_id, n), f"sq-{t.target_id}-{n}"
+    # the click arrives as the component's value: handle it before drawing, so the page shows the
+    # new dot and the result in this same run (one script run per click)
+    z, times = _picked(key, page, n_key)
+    if z is not None and not st.session_state.get(f"{n_key}-done"):
+        st.session_state[f"{n_key}-done"] = True
         try:
-            result = eng.click(z, action_key=click_key(eng, t.target_id, n), shown_at=shown_at, target_id=t.target_id)
+            result = eng.click(z, action_key=click_key(eng, t.target_id, n), shown_at=shown_at, target_id=t.target_id,
+                               browser_times=times)
         except EngineError as exc:
             if results.refused_as_stale(exc):
                 st.rerun()  # the current step, with the notice
@@ -49,15 +92,16 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
             st.rerun()  # the ended page
         t = eng.step().target
         n = len(t.history)
-        key = f"sq-{t.target_id}-{n}"
+        page = browser_clock.page_id(t.target_id, n)
     left, right = st.columns([1, 1.2])
     with left:
-        st.markdown("Click anywhere in the square.")
-        show_square(key, [(a.latent[0], a.latent[1]) for a in t.history], [(a.latent[0], a.latent[1]) for a in t.earlier])
+        browser_clock.square(key, page, [(a.latent[0], a.latent[1]) for a in t.history],
+                             [(a.latent[0], a.latent[1]) for a in t.earlier], grid=GRID, axes=_axes(eng, step),
+                             corner_labels=CORNER_MARKS, help=SQUARE_HELP)
         if t.earlier:
             st.caption("Grey dots: your clicks for the earlier targets.")
     with right:
-        last = results.current(t.target_id)
+        last = results.current(t.target_id) or results.restored(eng, t, step.method)
         if not t.history:
             st.markdown("**What the corners of the square do**")
             corners(eng, step)

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 from typing import Any, Optional, Sequence
 
+import numpy as np
 import streamlit as st
 
+from db import repository as repo
+from db.values import Attempt
 from study.app import media
 from study.domain import StyleDim, StudyDomain
 from study.engine import AttemptResult, EngineError, Outcome, SessionEngine, TargetView
@@ -98,15 +101,80 @@ def show_driving(eng: SessionEngine, trajectories: dict[str, Any], outcomes: Seq
                 st.warning(f"{eng.domain.task_name(task)}: the style of this behaviour could not be measured.")
 
 
+CONTINUED_EVENT = "result_continued"  # the participant left a target's ended page (payload: target_id)
+
+
+def trajectories_of(eng: SessionEngine, method: Optional[str], attempt: Attempt) -> dict[str, Any]:
+    """The clips' trajectories of a recorded attempt, recomputed from what the database holds (the
+    models are deterministic): a click decoded again in every task, a query's learned behaviours
+    from the data set, a slider position decoded in its task (the commanded path: for the
+    simulated robot what it executes). Empty if nothing can be shown (a refused motion, no model)."""
+    res = eng.resources
+    try:
+        if attempt.kind == "query":
+            learned = (attempt.details or {}).get("learned") or {}
+            return {task: res.dataset_states[int(i)] for task, i in learned.items()}
+        if (attempt.details or {}).get("refused") or method is None:
+            return {}
+        model = res.models[method]
+        if attempt.kind == "click":
+            return model.decode_all(np.asarray(attempt.latent[:2], dtype=np.float64), eng.protocol.tasks)
+        return {attempt.task: np.asarray(model.decode_task(np.array([float(attempt.latent[0])]), attempt.task))}
+    except Exception as exc:  # shown as text only; the attempt itself is safe in the database
+        eng.log("error", f"the clips of attempt {attempt.id} could not be recomputed: {exc}", reason="restore")
+        return {}
+
+
+def restored_result(eng: SessionEngine, method: Optional[str], attempt: Attempt, status: str) -> AttemptResult:
+    """A recorded attempt as the result a page shows, clips recomputed (kept per browser session)."""
+    key = f"restored:{attempt.id}"
+    if key not in st.session_state:
+        st.session_state[key] = trajectories_of(eng, method, attempt)
+    return AttemptResult(attempt, status, st.session_state[key])
+
+
+def restored(eng: SessionEngine, target: TargetView, method: Optional[str]) -> Optional[AttemptResult]:
+    """The target's last result rebuilt from the database (after a reload), or None."""
+    if not target.history:
+        return None
+    result = restored_result(eng, method, target.history[-1], "open")
+    st.session_state["last_result"] = (target.target_id, result)
+    return result
+
+
+def _pending_ended(eng: SessionEngine) -> Optional[tuple[AttemptResult, tuple[float, ...], tuple[float, ...]]]:
+    """From the database: the session's latest attempt if it ended its target (success, or the
+    last allowed real attempt) and the participant has not pressed Continue on its page since."""
+    state = eng.state
+    latest = None
+    for b in state.blocks:
+        for t in b.targets:
+            if t.attempts and (latest is None or t.attempts[-1].id > latest[1].attempts[-1].id):
+                latest = (b, t)
+    if latest is None:
+        return None
+    block, target = latest
+    a = target.attempts[-1]
+    ended_by_it = bool(a.success) or (a.is_real and target.limit is not None and target.real_attempts >= target.limit)
+    if target.status == "open" or not ended_by_it:
+        return None
+    if any(p.get("target_id") == target.id for p in repo.session_event_payloads(eng.engine, eng.session_id, CONTINUED_EVENT)):
+        return None
+    return restored_result(eng, block.method, a, target.status), tuple(target.style), tuple(target.tolerance)
+
+
 def ended_page(eng: SessionEngine) -> bool:
     """After a target ended, show its last result and wait for Continue (True if shown).
 
-    Browser-session state only: the attempt is already in the database, so a refresh simply
-    skips this page.
+    Restored from the database after a reload: the page stays until Continue is pressed (an
+    event `result_continued` with the target's id), so a reload never skips it.
     """
     ended: Optional[tuple[AttemptResult, tuple[float, ...], tuple[float, ...]]] = st.session_state.get("ended")
     if ended is None:
-        return False
+        ended = _pending_ended(eng)
+        if ended is None:
+            return False
+        st.session_state["ended"] = ended
     result, target, tolerance = ended
     st.title("Target reached!" if result.target_status == "succeeded" else "No attempts left for this target")
     if (result.details or {}).get("refused"):
@@ -122,6 +190,7 @@ def ended_page(eng: SessionEngine) -> bool:
             st.markdown(outcome_text(eng.domain, o, target, tolerance))
         show_contacts(result.details)
     if st.button("Continue", type="primary", key=f"ended_go_{result.attempt_id}"):
+        eng.log(CONTINUED_EVENT, target_id=int(result.attempt.target_id))
         st.session_state.pop("ended", None)
         st.session_state.pop("last_result", None)
         st.rerun()

@@ -43,11 +43,16 @@ def app_env(tmp_path: Path, monkeypatch):
     engine.dispose()
 
 
-def _app(token: str | None = None) -> AppTest:
+def _app(token: str | None = None, past_ended: bool = True) -> AppTest:
+    """The app for `token`; with `past_ended`, Continue on the result pages of targets a test
+    ended from outside the app (they wait for Continue, restored from the database)."""
     at = AppTest.from_file(MAIN, default_timeout=60)
     if token:
         at.query_params["token"] = token
-    return at.run()
+    at.run()
+    while past_ended and (go := [b for b in at.button if b.key and b.key.startswith("ended_go_")]):
+        go[0].click().run()
+    return at
 
 
 def _texts(at: AppTest) -> str:
@@ -187,7 +192,11 @@ def test_a_stale_tab_is_refused_and_shows_the_current_step(app_env) -> None:
     at.button(key=f"ex-{t.target_id}-0").click().run()
     assert "continues there" in "\n".join(w.value for w in at.warning)
     assert _count(app_env, m.Attempt) == 1  # only the other window's
-    assert f"ex-{obs.step().target.target_id}-0" in [b.key for b in at.button]  # the current target's page
+    # the current step is the other window's "Target reached!" page (kept until Continue, issue 17),
+    # then the next target's page
+    assert "Target reached!" in [x.value for x in at.title]
+    at.button(key=[b.key for b in at.button if b.key.startswith("ended_go_")][0]).click().run()
+    assert f"ex-{obs.step().target.target_id}-0" in [b.key for b in at.button]
 
 
 def test_pour_coffee_preview_disabled(app_env) -> None:
