@@ -6,7 +6,7 @@ from typing import Optional
 
 import streamlit as st
 
-from study.app import auth, context, page_queries, page_slider, page_square, pages_fixed, results
+from study.app import auth, context, page_queries, page_questionnaire, page_slider, page_square, pages_fixed, results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
 
@@ -61,7 +61,7 @@ def render(token: str) -> None:
     when = shown_at(step)
     pages = {
         "consent": pages_fixed.consent, "instructions": pages_fixed.instructions,
-        "questionnaire": pages_fixed.questionnaire, "final": pages_fixed.final,
+        "questionnaire": page_questionnaire.questionnaire, "final": page_questionnaire.final,
         "done": pages_fixed.done, "withdrawn": pages_fixed.withdrawn,
     }
     try:

@@ -1,7 +1,7 @@
 """Streamlit AppTest of every page and a complete session of each protocol (fake models).
 
-Square clicks can't be driven in AppTest (a Vega-Lite selection), so they are injected through
-session state under the chart's key + "-inject", the path the page reads after the chart.
+Square clicks can't be driven in AppTest (a browser component), so they are injected through
+session state under "sq-<target>-<n>-inject", the path the page reads when the square sent nothing.
 """
 
 from __future__ import annotations
