@@ -95,16 +95,24 @@ def _wait(pred, timeout: float = 20.0):
     raise AssertionError("timed out waiting")
 
 
+def _square_frame(page):
+    """The square component's frame (the page's browser-clock component in square mode)."""
+    frame = page.frame_locator("iframe[title*='browser_clock']").first
+    frame.locator("rect[data-role='square']").wait_for(timeout=30000)
+    return frame
+
+
 def _square(page):
-    page.locator("[data-testid='stVegaLiteChart']").first.scroll_into_view_if_needed(timeout=30000)
-    chart = page.locator(".vega-embed canvas, .vega-embed svg.marks").first
+    """The square's box in page coordinates, once its clips are loaded."""
+    rect = _square_frame(page).locator("rect[data-role='square']")
+    rect.scroll_into_view_if_needed(timeout=30000)
     try:
-        chart.wait_for(timeout=30000)
+        page.wait_for_function("() => [...document.images].every(i => i.complete)", timeout=30000)
     except Exception:
         page.screenshot(path="/tmp/browser_fail.png", full_page=True)
         raise
-    page.wait_for_timeout(500)
-    return chart.bounding_box()
+    page.wait_for_timeout(300)
+    return rect.bounding_box()
 
 
 def test_click_in_square_then_restart_resumes(setup) -> None:
