@@ -125,7 +125,7 @@ def bench_browser(runs: int) -> list[float]:
                     "--disable-component-update", "--disable-sync", "--no-first-run"])
                 page = browser.new_page(viewport={"width": 1400, "height": 1000})
                 page.goto(f"http://127.0.0.1:{port}/?token={reg.token}")
-                square = page.locator(".vega-embed svg.marks, .vega-embed canvas").first
+                square = page.frame_locator("iframe[title*='browser_clock']").first.locator("rect[data-role='square']")
                 square.wait_for(timeout=120000)
                 page.wait_for_timeout(3000)
                 for i in range(runs):
