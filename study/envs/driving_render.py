@@ -127,6 +127,19 @@ def _draw_intersection(d: ImageDraw.ImageDraw, cam: _Camera) -> None:
             d.line([cam.px(a, hmid), cam.px(b, hmid)], fill=LINE, width=1)
 
 
+CAMERA_MARGIN_M = 4.0  # a car's centre is kept this far inside the picture's edge
+
+
+def _follow(own: float, other: float, preferred: float, half: float, margin: float = CAMERA_MARGIN_M) -> float:
+    """The camera's centre along one axis: `preferred`, moved just enough to keep both cars in the
+    picture (`half`: half its extent, m), or when they are too far apart for that, the car
+    driven by the style (`own`) alone."""
+    lo, hi = max(own, other) - half + margin, min(own, other) + half - margin
+    if lo > hi:  # both cannot be shown: the style's car stays in the picture
+        lo, hi = own - half + margin, own + half - margin
+    return float(min(max(preferred, lo), hi))
+
+
 def _frame_states(states: np.ndarray, dt: float, fps: float, speedup: float) -> np.ndarray:
     """States at the animation's frame times (linear interpolation), at most MAX_FRAMES."""
     t = np.arange(states.shape[0]) * dt
@@ -152,10 +165,13 @@ def _draw_frames(
     base = _palette_image(size)
     frames = []
     for k in range(fs.shape[0]):
+        half_w, half_h = size[0] / scale / 2, size[1] / scale / 2
         if task == "highway":
-            centre = np.array([fs[k, 0] + 0.25 * size[0] / scale, np.mean(_HW_ROAD_Y)])
+            centre = np.array([_follow(fs[k, 0], fs[k, 2], fs[k, 0] + 0.25 * size[0] / scale, half_w),
+                               np.mean(_HW_ROAD_Y)])
         else:
-            centre = np.array([np.mean(_IX_ROAD_X), fs[k, 1] + 0.2 * size[1] / scale])
+            centre = np.array([_follow(fs[k, 0], fs[k, 2], np.mean(_IX_ROAD_X), half_w),
+                               _follow(fs[k, 1], fs[k, 3], fs[k, 1] + 0.2 * size[1] / scale, half_h)])
         cam = _Camera(centre, scale, size)
         img = base.copy()
         d = ImageDraw.Draw(img)

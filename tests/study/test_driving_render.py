@@ -104,3 +104,25 @@ def test_cli_writes_refuses_and_overwrites(tmp_path: Path, monkeypatch) -> None:
     assert result.exit_code == 1 and "exists; pass --force" in result.output
     result = runner.invoke(app, ["data", "driving", "--out", str(out), "--force"])
     assert result.exit_code == 0, result.output
+
+
+@pytest.mark.parametrize("own, other, preferred", [(0.0, 40.0, 30.0), (0.0, -50.0, 30.0), (10.0, 200.0, 40.0)])
+def test_camera_keeps_the_other_car_in_the_picture_when_both_fit(own: float, other: float, preferred: float) -> None:
+    half, margin = 60.0, driving_render.CAMERA_MARGIN_M
+    c = driving_render._follow(own, other, preferred, half)
+    assert abs(c - own) <= half - margin + 1e-9  # the style's car is always in the picture
+    if abs(other - own) <= 2 * (half - margin):
+        assert abs(c - other) <= half - margin + 1e-9  # and the other car whenever both fit
+    else:
+        assert c == pytest.approx(min(max(preferred, own - half + margin), own + half - margin))
+
+
+def test_app_clips_last_at_most_8_s() -> None:
+    from study.app.media import MAX_CLIP_S, clip_speedup
+
+    states = generate_trajectory("highway", 70.0, 20.0).states  # 45 s of driving
+    speedup = clip_speedup(len(states), DT_S)
+    gif = render_trajectory(states, "highway", DT_S, hud=False, speedup=speedup)
+    img = Image.open(io.BytesIO(gif))
+    assert img.n_frames * img.info["duration"] / 1000.0 <= MAX_CLIP_S + 0.1
+    assert clip_speedup(11, 0.1) == 2.0  # a short trajectory keeps the renderer's default
