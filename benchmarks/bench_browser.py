@@ -47,7 +47,11 @@ SHOWN = """async (text) => {
   const ready = () => document.body.innerText.includes(text) && [...document.images].length > 0
                 && [...document.images].every(i => i.complete && i.naturalWidth > 0)
                 && !document.querySelector('[data-stale="true"] img');
-  while (!ready()) await new Promise(r => setTimeout(r, 10));
+  const give_up = performance.now() + 120000;
+  while (!ready()) {
+    if (performance.now() > give_up) throw new Error("not on screen within 120 s: " + text);
+    await new Promise(r => setTimeout(r, 10));
+  }
   await new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)));
   return performance.timeOrigin + performance.now();
 }"""
@@ -105,7 +109,11 @@ async def _participant_clicks(browser, url: str, clicks: int, seed: int, out: li
     """One participant clicking `clicks` times along the square's left edge (far from most targets)."""
     page = await browser.new_page(viewport={"width": 1400, "height": 1000})
     await page.goto(url)
-    box = await _square_box(page)
+    try:
+        box = await _square_box(page)
+    except Exception:
+        await page.screenshot(path=str(Path(tempfile.gettempdir()) / f"bench_browser_square_{seed}.png"), full_page=True)
+        raise
     for i in range(clicks):
         if await page.get_by_text("Target reached!").count():
             break
