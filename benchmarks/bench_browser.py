@@ -42,11 +42,16 @@ ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-gpu", "--d
         "--disable-sync", "--no-first-run"]
 FAKES = f"{ROOT / 'tests' / 'study' / 'fakes.py'}:app_resources"
 NOW = "performance.timeOrigin + performance.now()"
-# resolves when the result text is on the page and every image is loaded: the frame after, in ms
-SHOWN = """async (text) => {
-  const ready = () => document.body.innerText.includes(text) && [...document.images].length > 0
-                && [...document.images].every(i => i.complete && i.naturalWidth > 0)
-                && !document.querySelector('[data-stale="true"] img');
+IMAGES = "[...document.images].map(i => i.src)"
+FRESH = {"click": 2, "robot": 1}  # new clips a result brings (the fakes' clips all look alike: 0)
+# resolves when the result text is on the page with at least `fresh` images that were not there
+# before the press (clips are content-addressed: a new clip is a new URL), every image loaded:
+# the time of the frame after that, in ms on the browser's clock
+SHOWN = """async ([text, before, fresh]) => {
+  const old = new Set(before);
+  const ready = () => document.body.innerText.includes(text)
+                && [...document.images].filter(i => !old.has(i.src)).length >= fresh
+                && [...document.images].every(i => i.complete && i.naturalWidth > 0);
   const give_up = performance.now() + 120000;
   while (!ready()) {
     if (performance.now() > give_up) throw new Error("not on screen within 120 s: " + text);
@@ -101,7 +106,7 @@ class Server:
 async def _square_box(page):
     rect = page.frame_locator("iframe[title*='browser_clock']").first.locator("rect[data-role='square']")
     await rect.wait_for(timeout=180000)
-    await page.evaluate(SHOWN, "What the corners")  # the first page's clips (first use renders them)
+    await page.evaluate(SHOWN, ["What the corners", [], 8])  # the corners' clips (first use renders them)
     return await rect.bounding_box()
 
 
@@ -118,9 +123,14 @@ async def _participant_clicks(browser, url: str, clicks: int, seed: int, out: li
         if await page.get_by_text("Target reached!").count():
             break
         fy = 0.05 + 0.9 * (((seed * 7 + i * 13) % 23) / 22)
+        before = await page.evaluate(IMAGES)
         t0 = await page.evaluate(NOW)
         await page.mouse.click(box["x"] + 3 + (i % 4), box["y"] + fy * box["height"])
-        t1 = await page.evaluate(SHOWN, f"Your click {i + 1}")
+        try:
+            t1 = await page.evaluate(SHOWN, [f"Your click {i + 1}", before, FRESH["click"]])
+        except Exception:
+            await page.screenshot(path=str(Path(tempfile.gettempdir()) / f"bench_browser_click_{seed}_{i}.png"), full_page=True)
+            raise
         out.append((t1 - t0) / 1000.0)
         await page.wait_for_timeout(300)
     await page.close()
@@ -144,18 +154,19 @@ async def _robot_actions(browser, url: str, n: int, out: dict[str, list[float]])
         if await page.get_by_role("button", name="Continue").count():
             await page.get_by_role("button", name="Continue").click()
             await page.get_by_role("button", name="Execute").wait_for(timeout=60000)
-        for label, caption in (("Preview", "Preview (simulation)"), ("Execute", "Executed on the simulated robot")):
+        slider = page.get_by_role("slider")
+        if await slider.count():  # a new position each round: a new motion, a new clip
+            for _ in range(7):
+                await slider.first.press("ArrowRight")
+            await page.wait_for_timeout(1500)
+        for label in ("Preview", "Execute"):
             button = page.get_by_role("button", name=label)
             if await button.count() == 0 or await button.is_disabled():
                 continue
-            before = await page.get_by_text(caption).count()
+            before = await page.evaluate(IMAGES)
             t0 = await page.evaluate(NOW)
             await button.click()
-            await page.wait_for_function("([t, k]) => document.body.innerText.split(t).length - 1 > k || "
-                                         "document.body.innerText.includes('No attempts left') || "
-                                         "document.body.innerText.includes('Target reached')", arg=[caption, before],
-                                         timeout=120000)
-            t1 = await page.evaluate(SHOWN, "")
+            t1 = await page.evaluate(SHOWN, ["", before, FRESH["robot"]])
             out[label].append((t1 - t0) / 1000.0)
             await page.wait_for_timeout(300)
         done += 1
@@ -226,6 +237,8 @@ def main() -> int:
     ap.add_argument("--robot-code", default="sim-robot-0-001", help="a participant whose robot models are prepared")
     ap.add_argument("--fakes", action="store_true", help="serve the test fakes instead of the trained models")
     args = ap.parse_args()
+    if args.fakes:
+        FRESH.update(click=0, robot=0)
     with tempfile.TemporaryDirectory() as tmp:
         url = f"sqlite:///{Path(tmp) / 'bench.sqlite'}"
         engine = init_db(url)
