@@ -59,6 +59,7 @@ _UNSTABLE = {"created_at", "started_at", "ended_at", "finished_at", "shown_at", 
              "answered_at", "withdrawn_at", "token"}
 _TABLES = ("sessions", "blocks", "targets", "attempts", "attempt_outcomes", "questionnaire_answers", "open_answers")
 REFERENCE_ROWS = Path(__file__).with_name("data") / "pilot_rows_seed0.json.gz"
+ADDED_ATTEMPT_COLUMNS = {"browser_shown_ms": None, "browser_acted_ms": None, "decision_time_source": "server"}
 
 
 def pilot_rows(db_url: str) -> dict:
@@ -85,6 +86,10 @@ def test_pilot_rows_are_those_recorded_before_the_session_seam_refactor(pilots, 
     for table in (*_TABLES, "event_kinds"):
         assert len(now[table]) == len(before[table]), table
         for i, (a, b) in enumerate(zip(now[table], before[table])):
+            if table == "attempts":  # columns added after the reference (migration 0002, issue 17)
+                assert set(a) - set(b) == set(ADDED_ATTEMPT_COLUMNS), table
+                # simulated participants send no browser times: the server's clock, so marked
+                assert {k: a.pop(k) for k in ADDED_ATTEMPT_COLUMNS} == ADDED_ATTEMPT_COLUMNS, f"attempts row {i}"
             assert a == b, f"{table} row {i}: {a} != {b}"
 
 
