@@ -8,7 +8,8 @@ A test checks that every column of the schema is described here (or deliberately
 from __future__ import annotations
 
 # columns kept out of exports: secrets that would let anyone resume a participant's session
-NOT_EXPORTED = {("sessions", "token")}
+# (and the anonymous study link's key, which would let anyone enroll)
+NOT_EXPORTED = {("sessions", "token"), ("study_links", "join_key")}
 
 _ID = "row id (primary key)"
 # how db.export writes free text that a spreadsheet would run as a formula
@@ -40,7 +41,8 @@ DESCRIPTIONS: dict[str, dict[str, str]] = {
         "enrollment_index": "0-based enrollment rank within the study (withdrawn ones included)",
         "order_index": "index of the counterbalanced order (alternation / balanced Latin square row)",
         "condition_order": "JSON list of the methods in the order this participant uses them",
-        "status": "registered, in_progress, completed or withdrawn",
+        "status": "registered, in_progress, completed, withdrawn, or declined (did not consent: "
+        "nothing else recorded)",
         "current_step": "engine step id the participant was last at (for resuming)",
         "seed": "seed of the session's random draws (target styles and similar)",
         "created_at": "when the session was created (UTC)",
@@ -125,6 +127,13 @@ DESCRIPTIONS: dict[str, dict[str, str]] = {
         "and comments is the closing free-text question",
         "text": "the participant's answer (for preferred_method: a method id)" + _ESCAPED,
         "answered_at": "when the answer was saved (UTC)",
+    },
+    "study_links": {
+        "study_id": "studies.id of the study with an anonymous link (?study=<id>&join=<key>)",
+        "open": "true while the link registers new participants; false: it shows 'this study is closed'",
+        "created_at": "when the link was made (UTC)",
+        "changed_at": "when the link was last opened, closed or renewed (UTC)",
+        "joined": "participants registered through this link (a renewed key keeps counting)",
     },
     "events": {
         "id": _ID,

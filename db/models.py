@@ -138,7 +138,7 @@ class Session(Base):
     # index of the counterbalanced order (row of the balanced Latin square / alternation)
     order_index: Mapped[int] = mapped_column(Integer)
     condition_order: Mapped[list[Any]] = mapped_column(JSON)
-    # registered -> in_progress -> completed; or withdrawn
+    # registered -> in_progress -> completed; or withdrawn; or declined (no consent)
     status: Mapped[str] = mapped_column(String(32), default="registered")
     # secret token in the participant link; resumes the session after a refresh or restart
     token: Mapped[Optional[str]] = mapped_column(String(128), unique=True)
@@ -319,3 +319,24 @@ class Event(Base):
     created_at: Mapped[dt.datetime] = mapped_column(
         UTCDateTime(), default=utcnow, server_default=func.now()
     )
+
+
+class StudyLink(Base):
+    """A study's anonymous link (`?study=<id>&join=<key>`): opening it registers a new participant
+    with a counterbalanced order (online panels). At most one per study; `open` says whether it
+    registers anyone now (closed: "this study is closed").
+
+    `join_key` is kept in clear so that the console can show the link again: unlike a session
+    token it opens nobody's data; it only lets a visitor enroll, which is what a link posted on a
+    panel is for. A new key (`db.enrollment.new_study_link`) makes the old link invalid.
+    """
+
+    __tablename__ = "study_links"
+
+    study_id: Mapped[str] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), primary_key=True)
+    join_key: Mapped[str] = mapped_column(String(64), unique=True)
+    open: Mapped[bool] = mapped_column(default=False)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    changed_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    # participants registered through the link so far
+    joined: Mapped[int] = mapped_column(Integer, default=0)

@@ -51,7 +51,9 @@ from db.values import (
     target_end_status,
 )
 
-SESSION_STATUSES = ("registered", "in_progress", "completed", "withdrawn")
+SESSION_STATUSES = ("registered", "in_progress", "completed", "withdrawn", "declined")
+# statuses of sessions no longer taking part: not counted when balancing the orders
+ENDED_WITHOUT_DATA = ("withdrawn", "declined")
 BLOCK_KINDS = ("practice", "test")
 TARGET_END_STATUSES = ("succeeded", "exhausted")
 ATTEMPT_KINDS = ("click", "slider", "preview", "query")
@@ -181,7 +183,7 @@ def register_participant(
             .where(
                 Session.study_id == study_id,
                 Participant.withdrawn.is_(False),
-                Session.status != "withdrawn",
+                Session.status.not_in(ENDED_WITHOUT_DATA),
             )
         ).all()
         order_index = assign_order_index(list(active), len(orders))
@@ -234,9 +236,12 @@ def withdraw_participant(engine: Engine, code: str, *, now: dt.datetime) -> None
             participant.withdrawn_at = now
         for session in participant.sessions:
             if session.status != "withdrawn":
+                # the status before, so that `db.enrollment.reinstate_participant` can restore it
+                previous = {"previous_status": session.status,
+                            "previous_ended_at": None if session.ended_at is None else as_utc(session.ended_at).isoformat()}
                 session.status = "withdrawn"
                 session.ended_at = session.ended_at or now
-                s.add(Event(session_id=session.id, kind="withdraw", message=code, created_at=now))
+                s.add(Event(session_id=session.id, kind="withdraw", message=code, payload=previous, created_at=now))
 
     run_write(engine, write)
 
@@ -315,7 +320,7 @@ def set_session_status(engine: Engine, session_id: int, status: str, *, now: dt.
         session.status = status
         if status == "in_progress" and session.started_at is None:
             session.started_at = now
-        if status in ("completed", "withdrawn") and session.ended_at is None:
+        if status in ("completed",) + ENDED_WITHOUT_DATA and session.ended_at is None:
             session.ended_at = now
 
     run_write(engine, write)
@@ -323,13 +328,16 @@ def set_session_status(engine: Engine, session_id: int, status: str, *, now: dt.
 
 def record_consent(engine: Engine, session_id: int, *, now: dt.datetime) -> None:
     """The participant consented: the consent event and status "in_progress" (with `started_at`)
-    in one transaction, so a crash leaves both or neither. Idempotent: a second call writes nothing."""
+    in one transaction, so a crash leaves both or neither. Idempotent: a second call writes nothing,
+    and so does a call on a session that declined or was withdrawn."""
     now = _now(now)
 
     def write(s: OrmSession) -> None:
         session = s.get(Session, v.integer(session_id, "session_id"), with_for_update=True)
         if session is None:
             raise ValueError(f"unknown session id {session_id}")
+        if session.status in ENDED_WITHOUT_DATA:  # declined (e.g. in another window) or withdrawn: nothing
+            return
         seen = s.scalar(select(Event.id).where(Event.session_id == session.id, Event.kind == CONSENT_EVENT).limit(1))
         if seen is None:
             s.add(Event(session_id=session.id, kind=CONSENT_EVENT, created_at=now))
@@ -686,12 +694,12 @@ def load_session_state(engine: Engine, session_id: int) -> SessionState:
 
 def session_progress(engine: Engine, study_id: Optional[str] = None) -> list[SessionProgress]:
     """Per session (optionally of one study), by enrollment: status, step, real attempts and
-    finished test targets (what the experimenter console lists)."""
+    finished targets of the test blocks (practice excluded; what the experimenter console lists)."""
     with session_scope(engine, read_only=True) as s:
         real = dict(s.execute(
             select(Block.session_id, func.count(AttemptRow.id))
             .join(Target, Target.block_id == Block.id).join(AttemptRow, AttemptRow.target_id == Target.id)
-            .where(AttemptRow.is_real.is_(True)).group_by(Block.session_id)
+            .where(AttemptRow.is_real.is_(True), Block.kind == "test").group_by(Block.session_id)
         ).all())
         done = dict(s.execute(
             select(Block.session_id, func.count(Target.id)).join(Target, Target.block_id == Block.id)
@@ -992,7 +1000,7 @@ def complete_session(engine: Engine, session_id: int, final_answers: Mapping[str
         session = s.get(Session, v.integer(session_id, "session_id"), with_for_update=True)
         if session is None:
             raise ValueError(f"unknown session id {session_id}")
-        if session.status in ("completed", "withdrawn"):
+        if session.status in ("completed",) + ENDED_WITHOUT_DATA:
             return False
         have = set(s.scalars(select(OpenAnswer.question_id).where(
             OpenAnswer.session_id == session_id, OpenAnswer.method == "final")).all())

@@ -7,7 +7,7 @@ recorded — it returns that write (`StartBlock`, `AddTargets`, `FinishBlock`, `
 engine applies it with the same `now` and plans again on the new state. Target styles come from
 the injected `sample(rng, task)` (the engine's resources know the style ranges and the demos).
 
-Order: consent → instructions → per method of the condition order: practice (if the protocol has
+Order: consent (or, declined, the decline page) → instructions → per method of the condition order: practice (if the protocol has
 it) → test targets → the method's questionnaire → final.
 """
 
@@ -90,6 +90,8 @@ def plan(
     """The step the participant is at, or the write needed first (see the module docstring)."""
     if state.status == "withdrawn" or state.withdrawn:
         return Step("withdrawn", "withdrawn")
+    if state.status == "declined":  # no consent: nothing more is shown or recorded
+        return Step("declined", "declined")
     if state.status == "completed":
         return Step("done", "done")
     if CONSENT_EVENT not in state.events:

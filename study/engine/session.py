@@ -24,6 +24,7 @@ import numpy as np
 
 import surveys
 from db import repository as repo
+from db.enrollment import record_decline
 from db.session import as_engine
 from db.values import INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
 from study.domain import StudyDomain
@@ -230,13 +231,25 @@ class SessionEngine:
             raise self._fail("withdrawn", "This session has ended; nothing was recorded.")
         return self._step(now)
 
+    def decline_consent(self) -> Step:
+        """The participant did not consent: status "declined" and a `consent_declined` event in one
+        transaction (`db.enrollment.record_decline`); nothing else is recorded afterwards. Once the
+        participant has consented (e.g. in another window) a decline changes nothing."""
+        now = self.clock()
+        step = self._step(now)
+        if step.kind == "consent":
+            record_decline(self.engine, self.session_id, now=now)
+        elif step.kind == "withdrawn":
+            raise self._fail("withdrawn", "This session has ended; nothing was recorded.")
+        return self._step(now)
+
     def finish_instructions(self) -> Step:
         """The participant read the instructions."""
         now = self.clock()
         step = self._step(now)
         if step.kind == "instructions":
             repo.log_event(self.engine, INSTRUCTIONS_EVENT, session_id=self.session_id, now=now)
-        elif step.kind in ("consent", "withdrawn"):
+        elif step.kind in ("consent", "withdrawn", "declined"):
             raise self._fail("wrong_step", f"The instructions are not shown now (the current step is {step.id!r}).")
         return self._step(now)
 

@@ -28,3 +28,31 @@ comments: true            # an open-ended comment box after each method's questi
 final:
   preferred: true         # "which interface did you prefer?" (method ids are never shown)
   comments: true
+# What participants read (study.protocols.consent). Replace every "FILL IN" before a real session:
+# the console warns while one is left. Markdown is allowed in the texts.
+consent:
+  text: >-
+    You are invited to take part in a study about teaching a robot arm how to behave. You will
+    set how far a robot arm keeps from you while it hands over a plate, places a cup and pours
+    coffee, with two different interfaces, and answer short questionnaires. It takes about
+    30–45 minutes. Only a pseudonymous code is stored with your answers; no name or e-mail
+    address. Taking part is voluntary: you may stop at any time without giving a reason.
+  investigator:                 # who participants can contact about the study
+    name: "FILL IN: name of the principal investigator"
+    email: "FILL IN: investigator's e-mail address"
+  ethics_board:                 # the board that approved the study, with its approval number
+    name: "FILL IN: name of the ethics board (IRB)"
+    approval: "FILL IN: approval number"
+    email: "FILL IN: the board's e-mail address"
+  decline_text: >-
+    You chose not to take part. Nothing more will be recorded about you. Thank you for your time;
+    you can close this page.
+debrief: >-
+  Thank you for taking part. The study compares two ways of personalising a robot's behaviour:
+  both interfaces you used map one control to the robot's distance from you, learned from
+  demonstrations in different ways. Your answers help us find out which one people can use more
+  easily and more accurately. If you have questions, or wish your data to be withdrawn, please
+  contact the investigator below and quote your participant code.
+# Online panels (e.g. Prolific): a completion code shown on the last page and/or a URL the
+# "Return to the panel" button opens, e.g. {code: C1A2B3, redirect_url: "https://app.prolific.com/submissions/complete?cc=C1A2B3"}.
+completion: null

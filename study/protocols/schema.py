@@ -14,6 +14,7 @@ from typing import Any, Optional
 
 from study.domain import DOMAINS as _DOMAINS
 from study.domain import StudyDomain, study_domain
+from study.protocols.consent import Texts, parse_texts
 
 DOMAINS = {d.id: d.task_ids for d in _DOMAINS.values()}  # domain -> its task ids
 INTERFACES = ("slider", "square", "queries")
@@ -89,6 +90,7 @@ class Protocol:
     comments: bool
     final: FinalQuestions
     path: Path
+    texts: Optional[Texts] = None  # consent, contacts, decline, debrief, completion (always set by parse_protocol)
 
     @property
     def style_dim(self) -> int:
@@ -230,10 +232,11 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
         questionnaire[m] = tuple(scales)
     raw_f = r.get("final", dict)
     final = FinalQuestions(bool(r.get("final.preferred", bool, raw_f)), bool(r.get("final.comments", bool, raw_f)))
+    texts = parse_texts(r.fail, data)
     return Protocol(
         id=pid, title=r.get("title", str), conditions=conditions, domain=domain,
         interfaces={m: interfaces[m] for m in conditions}, tasks=tasks, targets=tuple(targets),
         sampling=Sampling(margin, min_dist), tolerance=tol, attempt_limit=limit, practice=practice,
         aprel=aprel, questionnaire=questionnaire, comments=bool(r.get("comments", bool)), final=final,
-        path=path,
+        path=path, texts=texts,
     )
