@@ -26,6 +26,7 @@ from analysis.document import (
 from analysis.selection import FILTER_RULES, select_sessions
 from analysis.study_section import study_section
 from analysis.tables import load_tables, redact_url
+from db.export import study_tables
 from surveys import Instrument, load_instrument
 
 STUDY_ORDER = ("robot", "driving", "followup")
@@ -53,8 +54,10 @@ def _conditions(value: object) -> list[str]:
     return [str(v) for v in value] if isinstance(value, (list, tuple)) else []
 
 
-def _studies_part(doc: Document, db_url: str, instrument: Instrument) -> None:
+def _studies_part(doc: Document, db_url: str, instrument: Instrument, study: str | None = None) -> None:
     tables = load_tables(db_url)
+    if study is not None:  # one study's rows only (db.export.study_tables)
+        tables = study_tables(tables, study)
     selection = select_sessions(tables)
     doc.add(Heading(2, "Data filter"))
     doc.add(BulletList(FILTER_RULES))
@@ -86,10 +89,12 @@ def build_report(
     benchmark_dir: str | Path | None = None,
     out_dir: str | Path = "reports",
     instrument_path: str | Path | None = None,
+    study: str | None = None,
 ) -> Path:
     """Write report.html (self-contained), report.md and figures/*.svg to `out_dir` (with a
     benchmark: also benchmark_pairwise.csv, the full pairwise tables, and benchmark_codebook.csv).
 
+    `study`: only that study of the database (ValueError if it has none of that id).
     Returns the HTML path. ValueError (one line) when nothing is given or an input is unusable.
     """
     if db_url is None and benchmark_dir is None:
@@ -98,7 +103,7 @@ def build_report(
     doc = Document("PECAN study report")
     inputs = []
     if db_url is not None:
-        inputs.append(f"database {redact_url(db_url)}")
+        inputs.append(f"database {redact_url(db_url)}" + (f", study {study}" if study else ""))
     if benchmark_dir is not None:
         inputs.append(f"benchmark results {benchmark_dir}")
     doc.add(Paragraph(f"Inputs: {'; '.join(inputs)}. Questionnaire: {instrument.path.name} "
@@ -114,7 +119,7 @@ def build_report(
         "Benchmark: one family per result file (comparison); see its section for the tests."
     ))
     if db_url is not None:
-        _studies_part(doc, db_url, instrument)
+        _studies_part(doc, db_url, instrument, study)
     bench = benchmark_section(doc, Path(benchmark_dir)) if benchmark_dir is not None else None
     html = write_report(doc, Path(out_dir))
     if bench is not None:

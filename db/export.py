@@ -133,9 +133,52 @@ def data_dictionary() -> pd.DataFrame:
     return pd.DataFrame(rows, columns=DICTIONARY_COLUMNS)
 
 
-def export_csv(url: str | URL | Engine, out_dir: str | Path) -> list[Path]:
-    """Write `<table>.csv` for every table plus `data_dictionary.csv` into `out_dir`; returns the paths."""
+# how each table's rows belong to a study: (column, the table whose ids it holds)
+_STUDY_KEYS = {
+    "studies": ("id", None), "study_links": ("study_id", None), "sessions": ("study_id", None),
+    "participants": ("id", "sessions.participant_id"), "blocks": ("session_id", "sessions.id"),
+    "targets": ("block_id", "blocks.id"), "attempts": ("target_id", "targets.id"),
+    "attempt_outcomes": ("attempt_id", "attempts.id"),
+}
+
+
+def study_tables(frames: dict[str, pd.DataFrame], study_id: str) -> dict[str, pd.DataFrame]:
+    """The rows of `frames` (from `read_tables`) that belong to one study: its study row and link,
+    its sessions, their participants, blocks, targets, attempts, outcomes, answers and events.
+    Rows outside any session (console events) are left out; so is every row of a table that
+    cannot be traced to a session. ValueError if the study is not in the database."""
+    if study_id not in set(frames["studies"]["id"].astype(str)):
+        known = ", ".join(sorted(frames["studies"]["id"].astype(str))) or "(none)"
+        raise ValueError(f"unknown study {study_id!r}; studies in the database: {known}")
+    out: dict[str, pd.DataFrame] = {}
+
+    def ids(ref: str) -> set:
+        table, column = ref.split(".")
+        return set(out[table][column].dropna())
+
+    for name in ("studies", "study_links", "sessions", "participants", "blocks", "targets", "attempts",
+                 "attempt_outcomes"):
+        if name not in frames:
+            continue
+        column, ref = _STUDY_KEYS[name]
+        frame = frames[name]
+        keep = frame[column].astype("string") == study_id if ref is None else frame[column].isin(ids(ref))
+        out[name] = frame[keep.fillna(False).astype(bool)].reset_index(drop=True)
+    sessions = ids("sessions.id")
+    for name, frame in frames.items():
+        if name in out:
+            continue
+        keep = frame["session_id"].isin(sessions) if "session_id" in frame else pd.Series(False, index=frame.index)
+        out[name] = frame[keep.fillna(False).astype(bool)].reset_index(drop=True)
+    return {name: out[name] for name in frames}
+
+
+def export_csv(url: str | URL | Engine, out_dir: str | Path, study: str | None = None) -> list[Path]:
+    """Write `<table>.csv` for every table plus `data_dictionary.csv` into `out_dir`; returns the
+    paths. With `study`, only that study's rows (`study_tables`)."""
     frames = read_tables(url)
+    if study is not None:
+        frames = study_tables(frames, study)
     dictionary = data_dictionary()
     out = Path(out_dir)
     try:

@@ -23,6 +23,7 @@ import math
 import os
 import secrets
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -37,6 +38,8 @@ LOCAL_CLIENT = "local"  # Streamlit gives no IP address for some connections (e.
 
 LOGIN_THROTTLE = Throttle(free=3, base_s=1.0, max_delay_s=60.0, lockout_after=10, lockout_s=900.0)
 BAD_TOKENS = VisitCounter(per_window=10, window_s=60.0, flush_s=60.0)
+INVALID_LINK = ("This participant link is not valid (unknown or expired token). "
+                "Please ask the experimenter for a new link.")
 
 
 def hash_path() -> Path:
@@ -182,7 +185,65 @@ def token_check(token: Any, client: str, exists: Callable[[str], bool],
              "seconds": round(summary.seconds, 1)})
     if refused:
         return "Too many invalid participant links from this computer. Please wait a minute and ask the experimenter."
-    return "This participant link is not valid (unknown or expired token). Please ask the experimenter for a new link."
+    return INVALID_LINK
+
+
+BAD_STUDY_LINKS = VisitCounter(per_window=10, window_s=60.0, flush_s=60.0)
+# registrations through a study link per client: at most JOINS_PER_WINDOW per JOIN_WINDOW_S
+JOINS_PER_WINDOW, JOIN_WINDOW_S = 10, 600.0
+JOINS = VisitCounter(per_window=JOINS_PER_WINDOW, window_s=JOIN_WINDOW_S, flush_s=JOIN_WINDOW_S)
+INVALID_STUDY_LINK = "This study link is not valid. Please check the address you were given."
+CLOSED_STUDY = ("This study is closed: it is not taking new participants at the moment. "
+                "Thank you for your interest.")
+
+
+@dataclass(frozen=True)
+class JoinOutcome:
+    """What a visit of a study link gave: a new participant's token, or the page to show instead
+    (`closed`: the study is closed; otherwise `message` says why the link was refused)."""
+
+    token: Optional[str] = None
+    message: Optional[str] = None
+    closed: bool = False
+
+
+def study_link_visit(study_id: Any, join_key: Any, client: str, join: Callable[[], str],
+                     check: Callable[[], None], log: Callable[[str, Optional[str], dict], None] = _log) -> JoinOutcome:
+    """A visit of `?study=<id>&join=<key>` (`study.app.participant.join`): `check()` raises
+    `db.enrollment.BadStudyLink`/`StudyClosed`, `join()` registers and returns the token.
+
+    Bad links are rate limited and logged in aggregate like bad tokens (`bad_study_link_visits`
+    events; more than 10 a minute from one client are refused before any database lookup); one
+    client may register at most JOINS_PER_WINDOW participants per JOIN_WINDOW_S (a reload keeps
+    the participant: the page moves to `?token=`).
+    """
+    from db.enrollment import BadStudyLink, StudyClosed
+
+    refused = not BAD_STUDY_LINKS.allowed(client)
+    if not refused:
+        try:
+            check()
+        except StudyClosed:
+            return JoinOutcome(closed=True, message=CLOSED_STUDY)
+        except BadStudyLink:
+            pass
+        else:
+            if not JOINS.allowed(client):
+                log("join_refused", "too many registrations through a study link from one client",
+                    {"client": client, "limit": JOINS_PER_WINDOW, "seconds": JOIN_WINDOW_S})
+                return JoinOutcome(message="Too many new sessions were started from this computer. "
+                                           "Please wait a few minutes or ask the experimenter.")
+            JOINS.visit(client)
+            return JoinOutcome(token=join())
+    BAD_STUDY_LINKS.visit(client, refused=refused)
+    summary = BAD_STUDY_LINKS.take_summary()
+    if summary is not None:
+        log("bad_study_link_visits", f"{summary.visits} visit(s) with an invalid study link",
+            {"visits": summary.visits, "clients": summary.clients, "refused": summary.refused,
+             "seconds": round(summary.seconds, 1)})
+    if refused:
+        return JoinOutcome(message="Too many invalid study links from this computer. Please wait a minute.")
+    return JoinOutcome(message=INVALID_STUDY_LINK)
 
 
 def participant_link_ok(token: Any) -> bool:

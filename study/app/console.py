@@ -12,17 +12,23 @@ from typing import Any, Optional
 import pandas as pd
 import streamlit as st
 
+from db import enrollment
 from db import repository as repo
 from db.export import export_csv
+from db.values import SessionProgress
 from study import models
-from study.app import auth, context, links
+from study.app import auth, console_session, context, links
 from study.engine import EngineError, SessionEngine
 from study.protocols import available_protocols, load_protocol
 
 
 def login() -> bool:
-    """Ask for the password; True once the experimenter is logged in."""
+    """Ask for the password; True once the experimenter is logged in. A valid console cookie
+    (`study.app.console_session`) logs this browser in again after a reload."""
     if st.session_state.get("admin"):
+        return True
+    if not st.session_state.get("logged_out") and console_session.valid(console_session.from_browser()):
+        st.session_state["admin"] = True
         return True
     st.title("Experimenter console")
     with st.form("login"):
@@ -31,6 +37,8 @@ def login() -> bool:
     if ok:
         if auth.console_login(pw):  # rate-limited, locks out (study.app.auth)
             st.session_state["admin"] = True
+            st.session_state["logged_out"] = False
+            st.session_state["set_cookie"] = console_session.issue()
             repo.log_event(context.db_engine(), "console_login", now=context.now())
             st.rerun()
         st.error("Wrong password.")
@@ -39,27 +47,72 @@ def login() -> bool:
     return False
 
 
+def logout_button() -> None:
+    """Set the cookie a login asked for; a Log out button that clears it."""
+    if "set_cookie" in st.session_state:
+        console_session.write_cookie(st.session_state.pop("set_cookie"))
+    if st.sidebar.button("Log out", key="logout"):
+        st.session_state["admin"] = False
+        st.session_state["logged_out"] = True  # the browser still sends the old cookie this session
+        st.session_state["clear_cookie"] = True
+        st.rerun()
+
+
+def flash(kind: str, message: str) -> None:
+    """Show `message` (success/error/warning/info) after the rerun that follows an action."""
+    st.session_state.setdefault("flash", []).append((kind, message))
+
+
+def show_flash() -> None:
+    for kind, message in st.session_state.pop("flash", []):
+        getattr(st, kind)(message)
+
+
+def step_text(p: SessionProgress) -> str:
+    """Where the participant is, in words the console can trust: finished, declined, withdrawn
+    (with the step they were at), not started, or the engine's step id."""
+    if p.withdrawn or p.status == "withdrawn":
+        return f"withdrawn (was at {p.current_step})" if p.current_step else "withdrawn"
+    if p.status == "completed":
+        return "finished"
+    if p.status == "declined":
+        return "declined consent"
+    if p.status == "registered":
+        return "not started" if not p.current_step or p.current_step == "consent" else p.current_step
+    return p.current_step or "—"
+
+
+def status_text(p: SessionProgress) -> str:
+    """The session's status; a withdrawn participant reads withdrawn whatever the session says."""
+    return "withdrawn" if p.withdrawn else p.status
+
+
 def progress_table(study_id: str) -> pd.DataFrame:
-    """One row per session: code, order, status, current step, real attempts, targets done."""
+    """One row per session: code, order, status, where they are, real attempts and finished
+    targets of the test blocks (practice excluded)."""
     rows = [
-        {"code": p.code, "order": " → ".join(p.condition_order), "status": p.status, "withdrawn": p.withdrawn,
-         "step": p.current_step or "", "real attempts": p.real_attempts, "targets done": p.targets_done,
-         "simulated": p.simulated}
+        {"code": p.code, "order": " → ".join(p.condition_order), "status": status_text(p), "step": step_text(p),
+         "real attempts (test)": p.real_attempts, "targets done": p.targets_done, "simulated": p.simulated}
         for p in repo.session_progress(context.db_engine(), study_id)
     ]
     return pd.DataFrame(rows)
 
 
-def participant_link(token: str) -> str:
-    """The absolute participant URL for this server (`$PECAN_STUDY_BASE_URL`, else the address
-    this browser reached the console at, else http://localhost:8501)."""
+def base_url() -> Optional[str]:
+    """This server's public address: `$PECAN_STUDY_BASE_URL`, else the address this browser
+    reached the console at (None: http://localhost:8501)."""
     base = os.environ.get(links.BASE_URL_ENV) or ""
     if not base:
         try:
             base = (st.context.url or "").split("?")[0]
         except Exception:
             base = ""
-    return links.participant_link(token, base or None)
+    return base or None
+
+
+def participant_link(token: str) -> str:
+    """The absolute participant URL for this server (see `base_url`)."""
+    return links.participant_link(token, base_url())
 
 
 def register(study_id: str) -> None:
@@ -104,7 +157,8 @@ ROBOT_DEMOS_NOTE = (
 
 
 def prepare_models(study_id: str, code: str) -> None:
-    """Train (robot: per participant) or check (driving: cached once) the models, with a progress bar."""
+    """Train (robot: per participant) or check (driving: cached once) the models, with a progress
+    bar; the page is redrawn afterwards, so the state shown is the one after preparing."""
     protocol = load_protocol(study_id)
     ready = models.robot_models_ready(code) if protocol.domain == "robot" else models.driving_model_path().is_file()
     st.markdown(f"Models: **{'ready' if ready else 'not prepared'}**")
@@ -127,41 +181,63 @@ def prepare_models(study_id: str, code: str) -> None:
                 models.ensure_driving_model(progress, force=ready)
                 models.clear_cache()
         except Exception as exc:
-            st.error(f"Model preparation failed: {exc}")
+            flash("error", f"Model preparation failed: {exc}")
             repo.log_event(context.db_engine(), "error", f"model preparation failed: {exc}",
                            payload={"reason": "models", "code": code}, now=context.now())
-            return
+            st.rerun()
         repo.log_event(context.db_engine(), "models_prepared", code, now=context.now())
-        st.success("Models ready.")
+        flash("success", "Models ready.")
+        st.rerun()
 
 
 def participant_panel(study_id: str, code: str) -> None:
+    """One participant: status, link, models and the actions; every action redraws the page."""
     eng = context.db_engine()
     sess = next((s for s in repo.session_progress(eng, study_id) if s.code == code), None)
     if sess is None:
         st.warning(f"{code} is not registered in this study.")
         return
-    st.markdown(f"**{code}** — order: {' → '.join(sess.condition_order)} · status: {sess.status} · step: {sess.current_step or '—'}")
-    link = participant_link(sess.token)
-    st.markdown("Participant link (open it on the participant's screen):")
-    st.code(link, language=None)
-    st.link_button("Start the session (open participant view)", link)
-    prepare_models(study_id, code)
+    show_flash()
+    st.markdown(f"**{code}** — order: {' → '.join(sess.condition_order)} · status: **{status_text(sess)}** · "
+                f"step: {step_text(sess)} · real attempts (test): {sess.real_attempts}")
+    ended = sess.withdrawn or sess.status in ("withdrawn", "declined", "completed")
+    if sess.withdrawn or sess.status == "withdrawn":
+        st.info(f"{code} is withdrawn: kept, excluded from analysis and from the order balance; their link "
+                "shows 'session ended'.")
+        if st.button(f"Reinstate {code} (undo the withdrawal)", key=f"rein-{code}"):
+            try:
+                enrollment.reinstate_participant(eng, code, now=context.now())
+                flash("success", f"{code} reinstated: they continue where they were.")
+            except ValueError as exc:
+                flash("error", str(exc))
+            st.rerun()
+    elif sess.status == "declined":
+        st.info(f"{code} did not consent: nothing else is recorded; their link shows the thank-you page.")
+    if not ended or sess.status == "completed":
+        if sess.token:
+            link = participant_link(sess.token)
+            st.markdown("Participant link (open it on the participant's screen):")
+            st.code(link, language=None)
+            if not ended:
+                st.link_button("Start the session (open participant view)", link)
+    if not ended:
+        prepare_models(study_id, code)
     c1, c2, c3 = st.columns(3)
-    if protocol_has_practice(study_id):
-        skip_practice(c1, eng, sess, code)
-    else:
-        c1.caption("No practice in this protocol.")
-    if c2.button("Mark withdrawn", key=f"wd-{code}"):
-
-        repo.withdraw_participant(eng, code, now=context.now())
-        repo.log_event(eng, "withdraw", code, session_id=sess.session_id, now=context.now())
-        st.success(f"{code} withdrawn (kept, excluded from analysis).")
+    if not ended:
+        if protocol_has_practice(study_id):
+            skip_practice(c1, eng, sess, code)
+        else:
+            c1.caption("No practice in this protocol.")
+        if c2.button("Mark withdrawn", key=f"wd-{code}"):
+            repo.withdraw_participant(eng, code, now=context.now())  # logs the withdraw event itself
+            flash("success", f"{code} withdrawn (kept, excluded from analysis). Reinstate undoes it.")
+            st.rerun()
     confirm = c3.checkbox(f"Yes, delete all data of {code}", key=f"delc-{code}")
     if c3.button("Delete data", disabled=not confirm, key=f"del-{code}"):
-        repo.delete_participant(eng, code, now=context.now())
-        repo.log_event(eng, "delete", now=context.now())  # no code: nothing may name them afterwards
-        st.success(f"All data of {code} deleted.")
+        repo.delete_participant(eng, code, now=context.now())  # logs participant_deleted, no code
+        st.session_state["pick_next"] = None  # the deleted participant's panel is gone
+        flash("success", f"All data of {code} deleted.")
+        st.rerun()
 
 
 def protocol_has_practice(study_id: str) -> bool:
@@ -176,44 +252,87 @@ def skip_practice(col: Any, eng: Any, sess: Any, code: str) -> None:
                   help=None if in_practice else "Enabled while the participant is in a practice block."):
         try:
             SessionEngine.open(eng, sess.token, resources=context.resources_for, clock=context.now).skip_practice()
-            st.success("Practice skipped.")
+            flash("success", "Practice skipped.")
         except EngineError as exc:
-            st.error(str(exc))
+            flash("error", str(exc))
+        st.rerun()
 
 
-def data_tools() -> None:
+def study_link_panel(study_id: str) -> None:
+    """The study's anonymous link (`?study=<id>&join=<key>`, online panels): open, close, renew."""
+    eng = context.db_engine()
+    now = context.now()
+    link = enrollment.get_study_link(eng, study_id)
+    st.markdown("**Anonymous study link** (online panels): each visitor is registered on arrival with "
+                "a counterbalanced order and a code W…; the console lists them like the others.")
+    if link is None:
+        if st.button("Create and open the study link", key="link-open"):
+            enrollment.open_study_link(eng, study_id, now=now)
+            st.rerun()
+        return
+    url = links.study_link(study_id, link.join_key, base_url())
+    st.code(url, language=None)
+    st.caption(f"{'Open' if link.open else 'Closed'} · {link.joined} joined through it · changed "
+               f"{link.changed_at:%Y-%m-%d %H:%M} UTC")
+    c1, c2 = st.columns(2)
+    if link.open and c1.button("Close the link", key="link-close"):
+        enrollment.close_study_link(eng, study_id, now=now)
+        st.rerun()
+    if not link.open and c1.button("Open the link", key="link-open"):
+        enrollment.open_study_link(eng, study_id, now=now)
+        st.rerun()
+    if c2.button("New link (the old one stops working)", key="link-renew"):
+        enrollment.new_study_link(eng, study_id, now=now)
+        st.rerun()
+
+
+def data_tools(study_id: str) -> None:
+    """Export CSV and the report, for the study picked above or every study in the database."""
     url = context.db_url()
+    scope = st.radio("Data of", [f"this study ({study_id})", "every study"], horizontal=True, key="data_scope")
+    study: Optional[str] = study_id if scope.startswith("this study") else None
+    name = study or "all"
     c1, c2 = st.columns(2)
     if c1.button("Export CSV", key="export"):
-        with tempfile.TemporaryDirectory() as tmp:
-            paths = export_csv(url, tmp)
-            buf = io.BytesIO()
-            with zipfile.ZipFile(buf, "w") as z:
-                for p in paths:
-                    z.write(p, Path(p).name)
-        st.session_state["export_zip"] = buf.getvalue()
-        repo.log_event(context.db_engine(), "export", f"{len(paths)} files", now=context.now())
+        try:
+            with tempfile.TemporaryDirectory() as tmp:
+                paths = export_csv(url, tmp, study=study)
+                buf = io.BytesIO()
+                with zipfile.ZipFile(buf, "w") as z:
+                    for p in paths:
+                        z.write(p, Path(p).name)
+            st.session_state["export_zip"] = (name, buf.getvalue())
+            repo.log_event(context.db_engine(), "export", f"{len(paths)} files", payload={"study": study},
+                           now=context.now())
+        except ValueError as exc:
+            st.error(f"The export failed: {exc}")
     if "export_zip" in st.session_state:
-        c1.download_button("Download export (zip)", st.session_state["export_zip"], "pecan_study_export.zip", key="export_dl")
+        zname, data = st.session_state["export_zip"]
+        c1.download_button(f"Download export of {zname} (zip)", data, f"pecan_study_export_{zname}.zip",
+                           key="export_dl")
     if c2.button("Build report", key="report"):
         try:
             from analysis.report import build_report  # heavy (statistics, figures): only when asked
 
             out = Path(tempfile.mkdtemp(prefix="pecan_report_"))
-            html = build_report(db_url=url, out_dir=out)
-            st.session_state["report_html"] = Path(html).read_bytes()
-            repo.log_event(context.db_engine(), "report", str(html), now=context.now())
+            html = build_report(db_url=url, out_dir=out, study=study)
+            st.session_state["report_html"] = (name, Path(html).read_bytes())
+            repo.log_event(context.db_engine(), "report", str(html), payload={"study": study}, now=context.now())
         except Exception as exc:
             st.error(f"The report could not be built: {exc}")
             repo.log_event(context.db_engine(), "error", f"report failed: {exc}", payload={"reason": "report"},
                            now=context.now())
     if "report_html" in st.session_state:
-        c2.download_button("Download report (HTML)", st.session_state["report_html"], "report.html", key="report_dl")
+        rname, data = st.session_state["report_html"]
+        c2.download_button(f"Download report of {rname} (HTML)", data, f"report_{rname}.html", key="report_dl")
 
 
 def render() -> None:
+    if st.session_state.pop("clear_cookie", False):
+        console_session.write_cookie(None)
     if not login():
         return
+    logout_button()
     st.title("Experimenter console")
     study_id = st.selectbox("Study", available_protocols(), key="study")
     protocol = load_protocol(study_id)
@@ -221,18 +340,30 @@ def render() -> None:
         repo.ensure_study(context.db_engine(), protocol.id, protocol.title, protocol.conditions, now=context.now())
         st.session_state["ensured"] = study_id
     st.caption(protocol.title)
+    if protocol.texts is not None and protocol.texts.unfilled:
+        st.warning(f"{protocol.path.name}: the participants' texts still have placeholders (FILL IN) in "
+                   f"{', '.join(protocol.texts.unfilled)}. Edit the protocol file before a real session.")
     tab_p, tab_live, tab_data = st.tabs(["Participants", "Live progress", "Data"])
     with tab_p:
         register(study_id)
+        if "pick_next" in st.session_state:  # set by an action after the picker was drawn
+            nxt = st.session_state.pop("pick_next")
+            st.session_state.pop("pick", None) if nxt is None else st.session_state.update(pick=nxt)
         table = progress_table(study_id)
         codes = list(table["code"]) if len(table) else []
+        if st.session_state.get("pick") not in codes:
+            st.session_state.pop("pick", None)
         code: Optional[str] = st.selectbox("Participant", codes, index=len(codes) - 1 if codes else None, key="pick")
         if code:
             participant_panel(study_id, code)
+        else:
+            show_flash()
+        with st.expander("Anonymous study link", expanded=False):
+            study_link_panel(study_id)
     with tab_live:
         live(study_id)
     with tab_data:
-        data_tools()
+        data_tools(study_id)
 
 
 @st.fragment(run_every=5)

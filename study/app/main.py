@@ -1,5 +1,6 @@
-"""Entry point: `streamlit run study/app/main.py`. With `?token=…` the participant's session, else
-the experimenter console."""
+"""Entry point: `streamlit run study/app/main.py`. With `?token=…` the participant's session, with
+`?study=…&join=…` a new participant through the study's anonymous link, else the experimenter
+console."""
 
 from __future__ import annotations
 
@@ -29,5 +30,7 @@ _first_start()
 token = st.query_params.get("token")
 if token:
     participant.render(token)
+elif "join" in st.query_params:  # an anonymous study link: registers a participant on arrival
+    participant.join(st.query_params.get("study"), st.query_params.get("join"))
 else:
     console.render()

@@ -6,11 +6,6 @@ import streamlit as st
 
 from study.engine import SessionEngine, Step
 
-CONSENT = """You are invited to take part in a study about teaching robots how to behave. You will set
-the behaviour of a robot (a car or a robot arm) with two different interfaces and answer short
-questionnaires. It takes about 30–45 minutes. Only a pseudonymous code is stored with your answers;
-no name or e-mail address. You may stop at any time without giving a reason."""
-
 INSTRUCTIONS = {
     "square": "**Square:** click anywhere in the square. Each point is a behaviour; the robot performs it "
               "in every task at once. Dots show where you clicked before.",
@@ -22,11 +17,19 @@ INSTRUCTIONS = {
 
 
 def consent(eng: SessionEngine, step: Step) -> None:
+    """The protocol's information sheet and contacts; consent or "I do not consent" (recorded as a
+    `consent_declined` event and status declined, then the decline page; nothing more recorded)."""
+    texts = eng.protocol.texts
     st.title("Welcome")
-    st.markdown(CONSENT)
+    st.markdown(texts.consent)
+    st.markdown(texts.contacts_markdown())
     agreed = st.checkbox("I have read the information above and agree to take part.", key="consent_box")
-    if st.button("Continue", disabled=not agreed, type="primary", key="consent_go"):
+    c1, c2 = st.columns(2)
+    if c1.button("Continue", disabled=not agreed, type="primary", key="consent_go"):
         eng.accept_consent()
+        st.rerun()
+    if c2.button("I do not consent", key="consent_decline"):
+        eng.decline_consent()
         st.rerun()
 
 
@@ -83,8 +86,30 @@ def final(eng: SessionEngine, step: Step) -> None:
 
 
 def done(eng: SessionEngine, step: Step) -> None:
+    """The debrief, the contacts, the participant's code and (online panels) the completion code
+    and the button back to the panel. A button, not an automatic redirect: the debrief is read first."""
+    texts = eng.protocol.texts
     st.title("Thank you!")
-    st.markdown("Your session is complete. Thank you for taking part. You can close this page.")
+    st.markdown("Your session is complete.")
+    st.markdown(texts.debrief)
+    st.markdown(texts.contacts_markdown())
+    st.caption(f"Your participant code: {eng.participant_code} (quote it if you contact us).")
+    completion = texts.completion
+    if completion is not None and completion.code:
+        st.markdown("Your completion code (enter it on the panel's page):")
+        st.code(completion.code, language=None)
+    if completion is not None and completion.redirect_url:
+        st.link_button("Return to the panel", completion.redirect_url, type="primary")
+    else:
+        st.markdown("You can close this page.")
+
+
+def declined(eng: SessionEngine, step: Step) -> None:
+    """After "I do not consent": the protocol's decline text and the contacts; no buttons."""
+    texts = eng.protocol.texts
+    st.title("Thank you")
+    st.markdown(texts.decline)
+    st.markdown(texts.contacts_markdown())
 
 
 def withdrawn(eng: SessionEngine, step: Step) -> None:

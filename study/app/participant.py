@@ -6,6 +6,7 @@ from typing import Optional
 
 import streamlit as st
 
+from db import enrollment
 from study.app import auth, context, page_queries, page_slider, page_square, pages_fixed, results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
@@ -27,6 +28,30 @@ def get_engine(token: str) -> Optional[SessionEngine]:
     return eng
 
 
+def join(study_id: object, join_key: object) -> None:
+    """`?study=<id>&join=<key>`: register a new participant through the study's anonymous link
+    (`db.enrollment.join_study`, counterbalanced), move the address to their `?token=` (so a
+    reload resumes, never registers again) and show their first page; or the closed/invalid page."""
+    joined = st.session_state.get("joined_token")
+    if joined is None:
+        eng = context.db_engine()
+        outcome = auth.study_link_visit(
+            study_id, join_key, auth.client_id(),
+            join=lambda: enrollment.join_study(eng, study_id, join_key, now=context.now()).token,
+            check=lambda: enrollment.check_study_link(eng, study_id, join_key))
+        if outcome.token is None:
+            if outcome.closed:
+                st.title("This study is closed")
+                st.markdown(outcome.message)
+            else:
+                st.error(outcome.message)
+            return
+        joined = st.session_state["joined_token"] = outcome.token
+    st.query_params.clear()
+    st.query_params["token"] = joined
+    render(joined)
+
+
 def shown_at(step: Step) -> object:
     """When the current page (step + attempts so far) was first displayed: the decision-time origin."""
     n = len(step.target.history) if step.target else 0
@@ -35,6 +60,9 @@ def shown_at(step: Step) -> object:
         st.session_state[key] = context.now()
     return st.session_state[key]
 
+
+# steps after which nothing is written for the session (not even page_shown events)
+NO_DATA_STEPS = ("withdrawn", "declined")
 
 HIDE_CHART_TOOLBAR = "<style>[data-testid='stElementToolbar']{display:none}</style>"
 
@@ -49,6 +77,14 @@ def render(token: str) -> None:
         step = eng.step()
     except EngineError as exc:
         st.error(str(exc))
+        return
+    except LookupError:  # the participant was deleted while this page was open: the bad-link page
+        for key in ("engine", "engine_token", "ended", "last_result"):
+            st.session_state.pop(key, None)
+        st.error(auth.INVALID_LINK)
+        return
+    if step.kind in NO_DATA_STEPS:  # withdrawn or declined: one page, nothing more recorded
+        pages_fixed.declined(eng, step) if step.kind == "declined" else pages_fixed.withdrawn(eng, step)
         return
     if st.session_state.get("last_logged_step") != step.id:
         eng.log("page_shown", step.id)

@@ -101,17 +101,23 @@ def info(url: UrlOption = None) -> None:
 def export(
     out: Annotated[Path, typer.Option("--out", help="Folder to write the CSV files into.")],
     url: UrlOption = None,
+    study: Annotated[Optional[str], typer.Option(
+        "--study", help="Only this study's rows (e.g. driving); default: every study.", show_default=False)] = None,
 ) -> None:
     """Write one long-format CSV per table plus data_dictionary.csv describing every column,
     and the analysis files: trials.csv (one row per attempt, no joins needed) with
-    trials_dictionary.csv, dv_definitions.csv and instrument.csv."""
-    from db.export import export_csv, read_tables
+    trials_dictionary.csv, dv_definitions.csv and instrument.csv. With --study, only the rows of
+    that study (its sessions, their participants, attempts, answers and events)."""
+    from db.export import export_csv, read_tables, study_tables
     from db.export_trials import export_analysis_files
     from surveys import load_instrument
 
     with db_errors():
-        paths = export_csv(resolve_url(url), out)
-        paths += export_analysis_files(read_tables(resolve_url(url)), out, load_instrument().rows())
+        paths = export_csv(resolve_url(url), out, study=study)
+        tables = read_tables(resolve_url(url))
+        if study is not None:
+            tables = study_tables(tables, study)
+        paths += export_analysis_files(tables, out, load_instrument().rows())
     typer.echo(f"wrote {len(paths)} files to {out}: {', '.join(p.name for p in paths)}")
 
 

@@ -24,11 +24,16 @@ def report(
         None, "--instrument", help="Questionnaire file (default: surveys/instrument.yaml)."
     ),
     db: Optional[str] = typer.Option(None, "--db", hidden=True, help="Deprecated alias of --url."),
+    study: Optional[str] = typer.Option(
+        None, "--study", help="Report only this study of the database (e.g. driving); default: every study.",
+        show_default=False,
+    ),
 ) -> None:
     """Write a self-contained HTML report (and Markdown) of the studies and/or the benchmark.
 
     The report covers what it is given. With neither --url nor --benchmark it uses the default
     database (PECAN_STUDY_DB_URL, else data/study.sqlite) and ./results, where they exist.
+    --study limits the user-study part to one study.
     """
     db = url_or_deprecated_db(url, db)
     from analysis.report import build_report  # heavy (pandas, pingouin, matplotlib): import late
@@ -44,7 +49,7 @@ def report(
             fail(f"nothing to report: no database at {path} and no {DEFAULT_BENCHMARK_DIR}/ folder; "
                  "pass --url URL and/or --benchmark DIR")
     try:
-        html = build_report(db_url=db, benchmark_dir=benchmark, out_dir=out, instrument_path=instrument)
+        html = build_report(db_url=db, benchmark_dir=benchmark, out_dir=out, instrument_path=instrument, study=study)
     except ValueError as exc:
         fail(str(exc))
     except OSError as exc:

@@ -192,7 +192,8 @@ class SessionEngine:
                 break
             self._apply(out, now)
             state = self._reload()
-        if state.current_step != out.id:
+        # withdrawn/declined: nothing is written any more (the console keeps showing where they were)
+        if state.current_step != out.id and out.kind not in ("withdrawn", "declined"):
             repo.set_current_step(self.engine, self.session_id, out.id)
             self._state = replace(state, current_step=out.id)
         return out

@@ -315,7 +315,7 @@ def test_console_skips_practice_and_builds_report(app_env) -> None:
     assert obs.step().target.block_kind == "test"
     at.button(key="report").click().run()
     assert not at.exception
-    assert "report_html" in at.session_state and b"<html" in at.session_state["report_html"].lower()
+    assert "report_html" in at.session_state and b"<html" in at.session_state["report_html"][1].lower()
 
 
 def test_console_prepares_robot_models_with_progress(app_env, monkeypatch, tmp_path) -> None:
