@@ -347,11 +347,10 @@ def render() -> None:
     with tab_p:
         register(study_id)
         if "pick_next" in st.session_state:  # set by an action after the picker was drawn
-            nxt = st.session_state.pop("pick_next")
-            st.session_state.pop("pick", None) if nxt is None else st.session_state.update(pick=nxt)
+            st.session_state["pick"] = st.session_state.pop("pick_next")  # None: no panel
         table = progress_table(study_id)
         codes = list(table["code"]) if len(table) else []
-        if st.session_state.get("pick") not in codes:
+        if st.session_state.get("pick") not in codes + [None]:
             st.session_state.pop("pick", None)
         code: Optional[str] = st.selectbox("Participant", codes, index=len(codes) - 1 if codes else None, key="pick")
         if code:
