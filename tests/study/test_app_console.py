@@ -389,3 +389,42 @@ def test_console_opens_closes_and_renews_the_study_link(app_env) -> None:
     at.button(key="link-renew").click().run()
     renewed = en.get_study_link(app_env, "driving")
     assert renewed.open and renewed.join_key != link.join_key
+
+
+# ------------------------------------------------------------------ a double submit is recorded once
+
+
+def test_double_submit_of_a_questionnaire_and_the_final_page_records_once(app_env) -> None:
+    reg = repo.register_participant(app_env, "S01", "robot", now=utcnow())
+    obs = SessionEngine.open(app_env, reg.token, resources=fake_robot_resources())
+    obs.accept_consent(); obs.finish_instructions()
+    while obs.step().kind == "target":
+        t = obs.step().target
+        obs.slider(1.0, t.task, False, action_key=f"x{t.target_id}{t.real_attempts}", target_id=t.target_id)
+    step = obs.step()
+    assert step.kind == "questionnaire"
+    at = _app(token=reg.token)
+    for item, _, _ in step.items:
+        at.radio(key=f"q-{step.method}-{item}").set_value(4)
+    next(b for b in at.button if b.label == "Submit").click().run()
+    rows = _count(app_env, m.QuestionnaireAnswer)
+    assert rows == len(step.items)
+    eng = at.session_state["engine"]  # the second click of a double click, reaching the server late
+    eng.submit_questionnaire(step.method, {item: 4 for item, _, _ in step.items}, {})
+    assert _count(app_env, m.QuestionnaireAnswer) == rows
+    while obs.step().kind != "final":  # the other method, done by the observer
+        s = obs.step()
+        if s.kind == "target":
+            t = s.target
+            obs.slider(1.0, t.task, False, action_key=f"y{t.target_id}{t.real_attempts}", target_id=t.target_id)
+        else:
+            obs.submit_questionnaire(s.method, {item: 4 for item, _, _ in s.items}, {})
+    at.run()
+    final = obs.step()
+    at.radio(key="final_pref").set_value(final.labels[0])
+    at.text_area(key="final_comments").input("fine")
+    next(b for b in at.button if b.label == "Finish").click().run()
+    opens = _count(app_env, m.OpenAnswer, m.OpenAnswer.method == "final")
+    assert opens == 2 and "Thank you!" in _texts(at)
+    eng.submit_final(final.choices[0], "fine")  # the double submit
+    assert _count(app_env, m.OpenAnswer, m.OpenAnswer.method == "final") == opens
