@@ -15,7 +15,7 @@ from db.models import utcnow
 from db.values import NewTarget
 from db.export import load_csv_export, read_tables
 from db.repository import list_sessions
-from db.session import init_db
+from db.session import head_revision, init_db
 from study.cli import db_cmd, participants_cmd
 
 
@@ -42,7 +42,7 @@ def _one_line_error(code: int, out: str, err: str, needle: str) -> None:
 
 def test_init_info_add_list_export(cli, db_url: str, tmp_path: Path) -> None:
     code, out, _ = run(cli, "db", "init", "--url", db_url)
-    assert code == 0 and "schema version 0001" in out
+    assert code == 0 and f"schema version {head_revision()}" in out
     outs = []
     for c in ("P01", "P02", "P03"):
         code, out, err = run(cli, "participants", "add", c, "--study", "driving", "--url", db_url)
@@ -66,11 +66,11 @@ def test_init_info_add_list_export(cli, db_url: str, tmp_path: Path) -> None:
     assert lines[0].split()[-1] == "link" and lines[1].endswith(f"http://localhost:8501/?token={token}")
     assert all("/?token=" in line for line in lines[1:])
     code, out, _ = run(cli, "db", "info", "--url", db_url)
-    assert code == 0 and "schema version: 0001 (latest)" in out
+    assert code == 0 and f"schema version: {head_revision()} (latest)" in out
     counts = dict(line.split() for line in out.splitlines() if line.startswith("  "))
     assert counts["participants"] == "4" and counts["sessions"] == "4" and counts["studies"] == "1"
     code, out, _ = run(cli, "db", "export", "--out", str(tmp_path / "exp"), "--url", db_url)
-    assert code == 0 and "wrote 15 files" in out and "trials.csv" in out  # 10 tables + dictionary + 4 analysis files
+    assert code == 0 and "wrote 16 files" in out and "trials.csv" in out  # 11 tables + dictionary + 4 analysis files
     assert list(load_csv_export(tmp_path / "exp")["participants"]["code"]) == ["P01", "P02", "P03", "P04"]
 
 
