@@ -81,3 +81,51 @@ def test_questionnaire_scales_exist_in_the_instrument() -> None:
         for method, scales in p.questionnaire.items():
             assert set(scales) == set(inst.studies[study]), (study, method)
             assert all(s in inst.scales for s in scales)
+
+
+def _texts_edit(edit):
+    data = _raw("driving")
+    edit(data)
+    return data
+
+
+@pytest.mark.parametrize(
+    "edit, field, problem",
+    [
+        (lambda d: d.pop("consent"), "consent", "is missing"),
+        (lambda d: d["consent"].update(text="  "), "consent.text", "non-empty text"),
+        (lambda d: d["consent"]["investigator"].update(email="not an address"), "consent.investigator.email",
+         "must be an e-mail address"),
+        (lambda d: d["consent"]["ethics_board"].pop("approval"), "consent.ethics_board.approval", "non-empty text"),
+        (lambda d: d["consent"].update(ethics="x"), "consent.ethics", "is not a known field"),
+        (lambda d: d.pop("debrief"), "debrief", "is missing"),
+        (lambda d: d.update(completion={"redirect_url": "javascript:alert(1)"}), "completion.redirect_url",
+         "http\\(s\\) address"),
+        (lambda d: d.update(completion={"code": "has space"}), "completion.code", "letters, digits"),
+        (lambda d: d.update(completion={}), "completion", "code and/or a redirect_url"),
+    ],
+)
+def test_bad_participant_texts_are_named(edit, field, problem) -> None:
+    with pytest.raises(ValueError, match=rf"driving.yaml: field '{field}' .*{problem}"):
+        parse_protocol(PROTOCOL_DIR / "driving.yaml", _texts_edit(edit))
+
+
+def test_participant_texts_parse_with_contacts_and_completion() -> None:
+    def fill(d):
+        d["consent"]["investigator"] = {"name": "Dr A. Researcher", "email": "a@lab.example", "phone": "+1 555 0100"}
+        d["consent"]["ethics_board"] = {"name": "University IRB", "approval": "IRB-2026-117", "email": "irb@uni.example"}
+        d["completion"] = {"code": "C1A2B3", "redirect_url": "https://app.prolific.com/submissions/complete?cc=C1A2B3"}
+
+    texts = parse_protocol(PROTOCOL_DIR / "driving.yaml", _texts_edit(fill)).texts
+    assert texts.unfilled == ()
+    assert texts.contacts_markdown() == ("**Investigator:** Dr A. Researcher, a@lab.example, +1 555 0100  \n"
+                                         "**Ethics board:** University IRB, irb@uni.example (approval number IRB-2026-117)")
+    assert texts.completion.code == "C1A2B3" and texts.completion.redirect_url.startswith("https://")
+    assert texts.decline.startswith("You chose not to take part")
+
+
+def test_shipped_files_have_their_placeholders_listed() -> None:
+    for study in available_protocols():
+        texts = load_protocol(study).texts
+        assert texts.consent and texts.debrief and texts.completion is None
+        assert "consent.ethics_board.approval" in texts.unfilled and "consent.text" not in texts.unfilled
