@@ -98,6 +98,19 @@ def withdraw(
     typer.echo(f"withdrew {code}")
 
 
+def reinstate(
+    code: Annotated[str, typer.Argument(help="Participant code.")],
+    url: UrlOption = None,
+) -> None:
+    """Undo `withdraw`: the participant counts again and continues where they were."""
+    from db.enrollment import reinstate_participant
+    from db.models import utcnow
+
+    with existing_engine(url) as engine:
+        n = reinstate_participant(engine, code, now=utcnow())
+    typer.echo(f"reinstated {code} ({n} session(s))")
+
+
 def delete(
     code: Annotated[str, typer.Argument(help="Participant code.")],
     yes: Annotated[bool, typer.Option("--yes", help="Confirm: this cannot be undone.")] = False,
@@ -197,6 +210,7 @@ def register(app: typer.Typer) -> None:
     group.command("add")(add)
     group.command("list")(list_)
     group.command("withdraw")(withdraw)
+    group.command("reinstate")(reinstate)
     group.command("delete")(delete)
     group.command("answers")(answers)
     app.add_typer(group, name="participants")

@@ -62,3 +62,12 @@ def test_report_one_study(tmp_path: Path) -> None:
     md = (out / "report.md").read_text()
     assert "study robot" in md and "| robot |" in md.replace("|robot|", "| robot |")
     assert "| driving |" not in md
+
+
+def test_participants_reinstate_undoes_withdraw(tmp_path: Path) -> None:
+    url = _db(tmp_path)
+    assert CliRunner().invoke(app, ["participants", "withdraw", "D01", "--url", url]).exit_code == 0
+    result = CliRunner().invoke(app, ["participants", "reinstate", "D01", "--url", url])
+    assert result.exit_code == 0 and result.stdout.strip() == "reinstated D01 (1 session(s))"
+    again = CliRunner().invoke(app, ["participants", "reinstate", "D01", "--url", url])
+    assert again.exit_code == 1 and again.stderr.strip() == "error: participant 'D01' is not withdrawn"
