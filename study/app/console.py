@@ -229,14 +229,20 @@ def participant_panel(study_id: str, code: str) -> None:
         else:
             c1.caption("No practice in this protocol.")
         if c2.button("Mark withdrawn", key=f"wd-{code}"):
-            repo.withdraw_participant(eng, code, now=context.now())  # logs the withdraw event itself
-            flash("success", f"{code} withdrawn (kept, excluded from analysis). Reinstate undoes it.")
+            try:  # (another console may have deleted them meanwhile)
+                repo.withdraw_participant(eng, code, now=context.now())  # logs the withdraw event itself
+                flash("success", f"{code} withdrawn (kept, excluded from analysis). Reinstate undoes it.")
+            except ValueError as exc:
+                flash("error", str(exc))
             st.rerun()
     confirm = c3.checkbox(f"Yes, delete all data of {code}", key=f"delc-{code}")
     if c3.button("Delete data", disabled=not confirm, key=f"del-{code}"):
-        repo.delete_participant(eng, code, now=context.now())  # logs participant_deleted, no code
+        try:
+            repo.delete_participant(eng, code, now=context.now())  # logs participant_deleted, no code
+            flash("success", f"All data of {code} deleted.")
+        except ValueError as exc:
+            flash("error", str(exc))
         st.session_state["pick_next"] = None  # the deleted participant's panel is gone
-        flash("success", f"All data of {code} deleted.")
         st.rerun()
 
 

@@ -428,3 +428,12 @@ def test_double_submit_of_a_questionnaire_and_the_final_page_records_once(app_en
     assert opens == 2 and "Thank you!" in _texts(at)
     eng.submit_final(final.choices[0], "fine")  # the double submit
     assert _count(app_env, m.OpenAnswer, m.OpenAnswer.method == "final") == opens
+
+
+def test_console_action_on_a_participant_deleted_elsewhere_shows_them_gone(app_env) -> None:
+    repo.register_participant(app_env, "C09", "robot", now=utcnow())
+    at = _console("robot", "C09")
+    repo.delete_participant(app_env, "C09", now=utcnow())  # e.g. from the CLI or another console
+    at.button(key="wd-C09").click().run()
+    assert not at.exception and "**C09**" not in _texts(at) and not any(b.key == "wd-C09" for b in at.button)
+    assert _count(app_env, m.Participant) == 0
