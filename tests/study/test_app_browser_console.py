@@ -84,17 +84,22 @@ def _pick(page, study: str, code: str) -> None:
     page.get_by_text(load_protocol(study).title, exact=True).wait_for(timeout=30000)
     box = page.get_by_role("combobox", name="Participant")
     expect(box).to_be_enabled(timeout=30000)
-    page.wait_for_timeout(1000)  # let the rerun that the study change started finish
-    box.click()
-    try:
-        page.get_by_role("option", name=code, exact=True).click(timeout=10000)
-        page.get_by_text(f"{code} —").wait_for(timeout=30000)
-    except Exception:
+    panel = page.get_by_text(f"{code} —")
+    for _ in range(4):  # a rerun of the page may close the list while it opens: try again
+        if panel.count():
+            return
+        page.wait_for_timeout(500)
+        box.click()
+        try:
+            page.get_by_role("option", name=code, exact=True).click(timeout=5000)
+            panel.wait_for(timeout=15000)
+        except Exception:
+            page.keyboard.press("Escape")
+    if not panel.count():
         page.screenshot(path="/tmp/console_pick_fail.png", full_page=True)
-        raise
+        raise AssertionError(f"could not pick {code} in the console")
 
 
-@pytest.mark.slow  # ~30 s on the shared machine: a dozen round trips of the console
 def test_console_after_withdraw_and_delete_and_login_kept_on_reload(world) -> None:
     from playwright.sync_api import expect, sync_playwright
 
