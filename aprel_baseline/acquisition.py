@@ -10,6 +10,13 @@ samples, in blocks of pairs that stay in cache):
 - random: a uniformly random admissible pair.
 
 Pairs of identical feature rows, and pairs listed in `exclude`, are never chosen.
+
+Speed: `query_scores` runs the same element-wise operations, in the same order, on blocks of
+pairs into buffers allocated once per call (`_ScoreBuffers`), so every score is bit-identical to
+the allocating functions `mutual_information` / `volume_removal` (tests compare them with
+`np.array_equal`) while no block allocates (fresh arrays of this size cost page faults, about
+two thirds of the time). Blocks of 256 pairs keep the buffers (~200 kB each at 100 samples)
+in the core's cache.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from aprel_baseline._checks import as_pool, make_rng
 from aprel_baseline.belief import SamplingBelief
 
 ACQUISITIONS = ("mutual_information", "volume_removal", "random")
-_BLOCK_PAIRS = 1024  # pairs scored per vectorised block (1024 x 100 samples: ~0.8 MB per array)
+_BLOCK_PAIRS = 256  # pairs scored per vectorised block (256 x 100 samples: ~0.2 MB per buffer)
 
 
 def all_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -102,17 +109,68 @@ def _pair_indices(pair: Any, n: int) -> tuple[int, int]:
     return i, j
 
 
+class _ScoreBuffers:
+    """Work arrays for scoring blocks of up to `rows` pairs against `m` samples, reused per block.
+
+    Each method performs exactly the operations of its allocating counterpart above (same ufuncs,
+    same operands, same order), writing into these buffers, so the results are bit-identical.
+    """
+
+    def __init__(self, rows: int, m: int) -> None:
+        self.x = np.empty((rows, m))  # logits
+        self.y = np.empty((rows, m))
+        self.a = np.empty((rows, m))
+        self.e = np.empty((rows, m))
+        self.ge = np.empty((rows, m), dtype=bool)
+
+    def logits(self, rewards: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+        """`pair_logits(rewards, first, second)` into the buffer."""
+        k = first.size
+        x, y = self.x[:k], self.y[:k]
+        np.take(rewards, first, axis=0, out=x)
+        np.take(rewards, second, axis=0, out=y)
+        np.subtract(x, y, out=x)
+        return x
+
+    def mutual_information(self, logits: np.ndarray) -> np.ndarray:
+        """`mutual_information(logits)` (see `_probability_and_entropy`), into the buffers."""
+        k = logits.shape[0]
+        a, e, small, entropy, ge = self.a[:k], self.e[:k], self.y[:k], self.x[:k], self.ge[:k]
+        np.abs(logits, out=a)
+        np.negative(a, out=e)
+        np.exp(e, out=e)  # e = exp(-|x|)
+        np.add(1.0, e, out=small)
+        np.divide(e, small, out=small)  # σ(−|x|)
+        np.greater_equal(logits, 0, out=ge)  # before `entropy` overwrites the logits
+        np.log1p(e, out=entropy)
+        np.multiply(a, small, out=e)
+        np.add(entropy, e, out=entropy)
+        np.subtract(1.0, small, out=small, where=ge)  # now σ(x)
+        return _binary_entropy_bits(small.mean(axis=1)) - entropy.mean(axis=1) / np.log(2.0)
+
+    def volume_removal(self, logits: np.ndarray) -> np.ndarray:
+        """`volume_removal(logits)`, into the buffers."""
+        k = logits.shape[0]
+        p = self.a[:k]
+        expit(logits, out=p)
+        p_bar = p.mean(axis=1)
+        return 1.0 - (p_bar**2 + (1.0 - p_bar) ** 2)
+
+
 def query_scores(belief: SamplingBelief, pool_features: Any, acquisition: str = "mutual_information") -> np.ndarray:
-    """The acquisition value of every pair in `all_pairs(n)` (no masking)."""
+    """The acquisition value of every pair in `all_pairs(n)` (no masking); bit-identical to
+    `mutual_information` / `volume_removal` applied to `pair_logits` of every pair."""
     if acquisition not in _SCORES:
         raise ValueError(f"unknown acquisition {acquisition!r}; choose one of {', '.join(_SCORES)}")
     pool = as_pool(pool_features, belief.dim)
     rewards = belief.beta * (pool @ belief.samples.T)  # (n, M)
     first, second = all_pairs(pool.shape[0])
     scores = np.empty(first.size)
-    for start in range(0, first.size, _BLOCK_PAIRS):  # blocks only keep the arrays in cache
+    buffers = _ScoreBuffers(min(_BLOCK_PAIRS, first.size), rewards.shape[1])
+    score = getattr(buffers, acquisition)
+    for start in range(0, first.size, _BLOCK_PAIRS):  # blocks keep the buffers in cache
         block = slice(start, start + _BLOCK_PAIRS)
-        scores[block] = _SCORES[acquisition](pair_logits(rewards, first[block], second[block]))
+        scores[block] = score(buffers.logits(rewards, first[block], second[block]))
     return scores
 
 

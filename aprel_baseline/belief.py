@@ -9,6 +9,12 @@ the likelihood is the product of the softmax probabilities of every answer.
 Randomness (all from the `rng` given): with no answers, `n_samples` i.i.d. draws uniform on the
 sphere (the prior, sampled exactly); on every update, first a `(steps, dim)` block of proposal
 noise, then `steps` uniforms for the accept tests.
+
+Speed: each step's accept test compares log u with the log-likelihood difference computed in
+plain floats (`_approx_log_likelihood`, within ~1e-12 of `log_likelihood`); only when the two
+sides are closer than `_DECISION_MARGIN` are both likelihoods computed the exact way. So every
+decision, and every kept state, is the one of the exact computation (the tests replay chains
+against it bit for bit), at about half the cost per step.
 """
 
 from __future__ import annotations
@@ -20,6 +26,10 @@ from typing import Any
 import numpy as np
 
 from aprel_baseline._checks import as_feature_vector, check_beta, check_preferred, make_rng
+
+# An accept test closer than this to its threshold is redone with the exact likelihoods: the
+# plain-float log-likelihood differs from the exact one by rounding only (~1e-12 for any size).
+_DECISION_MARGIN = 1e-7
 
 
 @dataclass(frozen=True)
@@ -40,6 +50,20 @@ def log_likelihood(w: np.ndarray, differences: np.ndarray, beta: float) -> np.nd
     """Σ_k log σ(β w·d_k) for w of shape (dim,) or (m, dim); `differences` is (K, dim)."""
     z = beta * (np.asarray(w) @ differences.T)
     return -np.logaddexp(0.0, -z).sum(axis=-1)
+
+
+def _exact_log_likelihood(w: np.ndarray, scaled: np.ndarray) -> float:
+    """Σ_k log σ(scaled_k · w): the chain's exact log-likelihood (`scaled` = β · differences)."""
+    return float(-np.logaddexp(0.0, -(scaled @ w)).sum())
+
+
+def _approx_log_likelihood(w: np.ndarray, scaled: np.ndarray) -> float:
+    """`_exact_log_likelihood` up to rounding, in plain floats (faster for a handful of answers):
+    log σ(z) = −(max(−z, 0) + log1p(exp(−|z|)))."""
+    total = 0.0
+    for z in scaled.dot(w).tolist():
+        total -= (-z if z < 0.0 else 0.0) + math.log1p(math.exp(-abs(z)))
+    return total
 
 
 def _positive_int(value: Any, name: str, minimum: int) -> int:
@@ -119,17 +143,28 @@ class SamplingBelief:
         log_u = np.log(self.rng.random(n_steps))
         scaled = self.beta * self._differences  # (K, dim): log-lik of w is -Σ log(1 + exp(-scaled @ w))
         current = start
-        current_ll = float(-np.logaddexp(0.0, -(scaled @ current)).sum())
+        current_ll = _approx_log_likelihood(current, scaled)
+        exact_current_ll: float | None = None  # computed only when a test is too close to call
         kept = np.empty((self.n_samples, self.dim))
         accepted = 0
+        log_u = log_u.tolist()
         for t in range(n_steps):
             proposal = current + noise[t]
-            norm = math.sqrt(float(proposal @ proposal))
+            # ndarray.dot of two vectors is the same BLAS dot as `@` (bit for bit), with less overhead
+            norm = math.sqrt(float(proposal.dot(proposal)))
             if norm > 0.0:  # a proposal at the origin has no direction: reject it
                 proposal = proposal / norm
-                proposal_ll = float(-np.logaddexp(0.0, -(scaled @ proposal)).sum())
-                if log_u[t] < proposal_ll - current_ll:
-                    current, current_ll = proposal, proposal_ll
+                proposal_ll = _approx_log_likelihood(proposal, scaled)
+                margin = log_u[t] - (proposal_ll - current_ll)
+                if abs(margin) > _DECISION_MARGIN:
+                    accept, exact_proposal_ll = margin < 0.0, None
+                else:  # too close to call on rounded values: decide on the exact likelihoods
+                    if exact_current_ll is None:
+                        exact_current_ll = _exact_log_likelihood(current, scaled)
+                    exact_proposal_ll = _exact_log_likelihood(proposal, scaled)
+                    accept = log_u[t] < exact_proposal_ll - exact_current_ll
+                if accept:
+                    current, current_ll, exact_current_ll = proposal, proposal_ll, exact_proposal_ll
                     accepted += 1
             done = t + 1 - self.burnin
             if done > 0 and done % self.thin == 0:

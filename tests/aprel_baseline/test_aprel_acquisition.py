@@ -152,3 +152,21 @@ def test_blocked_scoring_equals_one_block(acquisition: str) -> None:
     logits = pair_logits(belief.beta * (pool @ belief.samples.T), first, second)
     whole = {"mutual_information": mutual_information, "volume_removal": volume_removal}[acquisition](logits)
     np.testing.assert_allclose(query_scores(belief, pool, acquisition), whole, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("acquisition", ["mutual_information", "volume_removal"])
+def test_buffered_scores_are_bit_identical_to_the_allocating_functions(acquisition: str) -> None:
+    """Issue 18: `query_scores` reuses work buffers per block of pairs; every score must be the
+    same float as the plain functions give on all pairs at once (ties and the study's argmax
+    depend on the last bit). Pools larger than one block, a partial last block, rounded pools
+    (many exact ties), extreme betas (probabilities 0 and 1)."""
+    plain = {"mutual_information": mutual_information, "volume_removal": volume_removal}[acquisition]
+    rng = np.random.default_rng(18)
+    for n, dim, m, beta, scale in [(40, 4, 100, 1.0, 1.0), (57, 2, 33, 300.0, 1.0), (25, 3, 7, 0.01, 50.0),
+                                   (23, 4, 100, 1.0, 0.0), (3, 1, 1, 2.0, 1.0)]:
+        pool = rng.normal(size=(n, dim)) * scale if scale else np.round(rng.normal(size=(n, dim)) * 2)
+        belief = _belief_with_samples(rng.normal(size=(m, dim)), beta=beta)
+        first, second = all_pairs(n)
+        expected = plain(pair_logits(belief.beta * (pool @ belief.samples.T), first, second))
+        got = query_scores(belief, pool, acquisition)
+        assert np.array_equal(got, expected), (n, dim, m, beta, np.max(np.abs(got - expected)))

@@ -7,6 +7,7 @@ import copy
 import numpy as np
 import pytest
 
+import aprel_baseline.belief as belief_module
 from aprel_baseline import SamplingBelief, select_query
 from aprel_baseline.belief import log_likelihood
 
@@ -144,3 +145,50 @@ def test_recorded_answers_are_copies_that_cannot_be_changed() -> None:
     np.testing.assert_array_equal(answer.f_a, [0.0, 1.0])
     with pytest.raises(ValueError):
         answer.f_a[0] = 3.0
+
+
+def _exact_chain(belief: SamplingBelief, start: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """The chain as written before issue 18: every accept test on the exact (numpy) likelihoods."""
+    import math
+
+    n_steps = belief.burnin + belief.n_samples * belief.thin
+    noise = rng.normal(0.0, belief.proposal_std, size=(n_steps, belief.dim))
+    log_u = np.log(rng.random(n_steps))
+    scaled = belief.beta * np.array([a.difference for a in belief.answers])
+    current = start
+    current_ll = float(-np.logaddexp(0.0, -(scaled @ current)).sum())
+    kept, accepted = np.empty((belief.n_samples, belief.dim)), 0
+    for t in range(n_steps):
+        proposal = current + noise[t]
+        norm = math.sqrt(float(proposal @ proposal))
+        if norm > 0.0:
+            proposal = proposal / norm
+            proposal_ll = float(-np.logaddexp(0.0, -(scaled @ proposal)).sum())
+            if log_u[t] < proposal_ll - current_ll:
+                current, current_ll = proposal, proposal_ll
+                accepted += 1
+        done = t + 1 - belief.burnin
+        if done > 0 and done % belief.thin == 0:
+            kept[done // belief.thin - 1] = current
+    return kept, accepted / n_steps
+
+
+@pytest.mark.parametrize("margin", [belief_module._DECISION_MARGIN, -1.0, np.inf])
+def test_chain_is_bit_identical_to_the_exact_likelihood_chain(monkeypatch, margin: float) -> None:
+    """Issue 18: the accept tests run on plain-float likelihoods and fall back to the exact ones
+    when too close to call. Kept states and acceptance rate must be those of the exact chain, bit
+    for bit: with the shipped margin, never falling back (-1) and always falling back (inf).
+    Includes answers with zero difference (every likelihood ties) and sharp betas."""
+    monkeypatch.setattr(belief_module, "_DECISION_MARGIN", margin)
+    rng = np.random.default_rng(5)
+    for trial in range(12):
+        dim, beta = 1 + trial % 4, (0.1, 1.0, 20.0, 300.0)[trial % 4]
+        belief = SamplingBelief(dim, n_samples=15, burnin=25, thin=3, proposal_std=0.2, beta=beta, rng=trial)
+        for k in range(1 + trial % 6):
+            f_a = rng.normal(size=dim)
+            f_b = f_a.copy() if trial % 5 == 0 else rng.normal(size=dim)
+            start, rng_before = belief.mean, copy.deepcopy(belief.rng)
+            belief.update(f_a, f_b, int(rng.integers(2)))
+            kept, rate = _exact_chain(belief, start, rng_before)
+            assert np.array_equal(belief.samples, kept), (trial, k)
+            assert belief.acceptance_rate == rate
