@@ -6,6 +6,7 @@ message starts with the file path and names the offending key, scale or item.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -141,11 +142,23 @@ def load_instrument(path: str | Path | None = None) -> Instrument:
     file = Path(path) if path is not None else DEFAULT_PATH
     if not file.is_file():
         raise InstrumentError(f"{file}: instrument file not found")
+    raw = file.read_bytes()
+    key = (file, hashlib.sha256(raw).digest())
+    if key in _PARSED:
+        return _PARSED[key]
     try:
-        data = yaml.safe_load(file.read_text(encoding="utf-8"))
+        data = yaml.safe_load(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise InstrumentError(f"{file}: not UTF-8 text (byte {exc.start})") from None
     except yaml.YAMLError as exc:
         raise InstrumentError(f"{file}: not valid YAML ({exc})") from exc
-    return _parse(file, data)
+    instrument = _PARSED[key] = _parse(file, data)
+    return instrument
+
+
+# parsed instruments by (file, content digest): every session engine asks for the instrument; an
+# edited file has another digest and is parsed again
+_PARSED: dict[tuple[Path, bytes], Instrument] = {}
 
 
 def _fail(file: Path, message: str) -> InstrumentError:

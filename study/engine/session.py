@@ -10,6 +10,11 @@ applies the duplicate rule and the target-ending rule in the same transaction.
 Time: every action reads the injected `clock` once; that `now` stamps every row the action writes
 and is the end of the decision time (`now - shown_at`). A fake clock therefore gives exact
 timestamps and decision times end to end.
+
+Cost (issue 18): an action reads the `SessionState` once, and the duplicate rule is answered from
+that read (an action key recorded in this session is in it; `record_attempt` still applies the
+rule in its own transaction, for keys recorded elsewhere or in between), so a click is one read
+and one committed write, plus a planner write only when the protocol needs one.
 """
 
 from __future__ import annotations
@@ -62,6 +67,7 @@ class SessionEngine:
         resources: Union[Resources, ResourcesFor, None] = None,
         clock: Clock = utcnow,
         instrument: Any = None,
+        state: Optional[SessionState] = None,
     ) -> None:
         self.engine = engine
         self.session_id = session_id
@@ -77,7 +83,8 @@ class SessionEngine:
         self._instrument = instrument
         self._aprel: Optional[AprelState] = None
         self._corners: dict[str, dict] = {}
-        self._state = repo.load_session_state(engine, session_id)
+        # `state`: the session's state just read by the caller (`open`), saving a second read
+        self._state = state if state is not None and state.id == session_id else repo.load_session_state(engine, session_id)
 
     # ---------------------------------------------------------------- opening
     @classmethod
@@ -106,7 +113,7 @@ class SessionEngine:
             msg = f"The protocol of this session cannot be used: {exc}"
             repo.log_event(engine, "error", msg, session_id=sid, payload={"reason": "protocol"}, now=clock())
             raise EngineError(msg, "protocol") from exc
-        return cls(engine, sid, protocol, resources=resources, clock=clock, instrument=instrument)
+        return cls(engine, sid, protocol, resources=resources, clock=clock, instrument=instrument, state=state)
 
     # ---------------------------------------------------------------- helpers
     def _fail(self, reason: str, message: str, **payload: Any) -> EngineError:
@@ -180,8 +187,9 @@ class SessionEngine:
         else:  # pragma: no cover - the planner returns nothing else
             raise TypeError(f"unknown write {write!r}")
 
-    def _step(self, now: dt.datetime) -> Step:
-        state = self._reload()
+    def _step(self, now: dt.datetime, state: Optional[SessionState] = None) -> Step:
+        """Plan the step at `now` from `state` (default: read now), applying the writes it needs."""
+        state = self._reload() if state is None else state
         while True:
             try:
                 out = planner.plan(state, self.protocol, now, sample=self._sample, instrument=self.instrument)
@@ -200,11 +208,13 @@ class SessionEngine:
         """Where the participant is, computed from the database (creating blocks/targets on entry)."""
         return self._step(self.clock())
 
-    def _require_target(self, interface: str, now: dt.datetime, target_id: Optional[int] = None) -> Step:
+    def _require_target(self, interface: str, now: dt.datetime, target_id: Optional[int] = None,
+                        state: Optional[SessionState] = None) -> Step:
         """The current step, which must be a target of `interface`; with `target_id` (the target the
         page showed when the participant acted) it must also be that target, else the action is
-        stale (another window moved the session on) and is refused, nothing recorded."""
-        step = self._step(now)
+        stale (another window moved the session on) and is refused, nothing recorded. `state`: the
+        action's read of the session (default: read now)."""
+        step = self._step(now, state)
         if target_id is not None and (step.kind != "target" or step.target is None or step.target.target_id != target_id):
             raise self._stale(target_id, step)
         if step.kind != "target" or step.target is None or step.target.interface != interface:
@@ -253,13 +263,26 @@ class SessionEngine:
 
     # ---------------------------------------------------------------- attempts
     def _duplicate(self, action_key: Optional[str]) -> Optional[AttemptResult]:
-        """The recorded result of `action_key` (the duplicate rule of `db`), or None."""
+        """The recorded result of `action_key` anywhere in the database (the duplicate rule of
+        `db`), or None."""
         if not action_key:
             return None
         rec = repo.find_attempt(self.engine, action_key)
         if rec is None:
             return None
         return AttemptResult(rec.attempt, rec.target_status, {}, duplicate=True)
+
+    def _read_for_action(self, action_key: Optional[str]) -> tuple[SessionState, Optional[AttemptResult]]:
+        """The action's one read of the session, and the recorded result of `action_key` if this
+        session already holds it (a repeated action: returned as it was, nothing recomputed)."""
+        state = self._reload()
+        if action_key:
+            for block in state.blocks:
+                for target in block.targets:
+                    for a in target.attempts:
+                        if a.action_key == action_key:
+                            return state, AttemptResult(a, target.status, {}, duplicate=True)
+        return state, None
 
     def _record(self, step: Step, attempt: Attempt, trajectories: dict[str, np.ndarray], now: dt.datetime) -> AttemptResult:
         """Commit one attempt on the current target at `now`; `db` closes the target if it ended."""
@@ -301,11 +324,11 @@ class SessionEngine:
         """PECAN 2D: decode `z` for every task, measure, score and record (kind "click").
 
         `target_id`: the target the page showed (refused as stale if it is no longer current)."""
-        dup = self._duplicate(action_key)
+        state, dup = self._read_for_action(action_key)
         if dup is not None:
             return dup
         now = self.clock()
-        step = self._require_target("square", now, target_id)
+        step = self._require_target("square", now, target_id, state)
         try:
             zz = np.asarray(z, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
@@ -336,11 +359,11 @@ class SessionEngine:
         """Robot 1D: preview (sim attempt, measured from the decoded path) or execute (real attempt).
 
         `target_id`: the target the page showed (refused as stale if it is no longer current)."""
-        dup = self._duplicate(action_key)
+        state, dup = self._read_for_action(action_key)
         if dup is not None:
             return dup
         now = self.clock()
-        step = self._require_target("slider", now, target_id)
+        step = self._require_target("slider", now, target_id, state)
         t = step.target
         try:
             v = float(value)
@@ -400,11 +423,11 @@ class SessionEngine:
         """Record that A (0) or B (1) of the current query was preferred; score the learned behaviour.
 
         `target_id`: the target the page showed (refused as stale if it is no longer current)."""
-        dup = self._duplicate(action_key)
+        state, dup = self._read_for_action(action_key)
         if dup is not None:
             return dup
         now = self.clock()
-        step = self._require_target("queries", now, target_id)
+        step = self._require_target("queries", now, target_id, state)
         if choice not in (0, 1) or isinstance(choice, bool):
             raise self._fail("bad_choice", f"The answer {choice!r} is not A (0) or B (1); nothing was recorded.")
         answers, key = self._query_context(step)

@@ -10,6 +10,7 @@ raises ValueError naming the file, line and column; `parse_protocol` then checks
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -92,10 +93,26 @@ def load_protocol_data(study_id: str) -> dict[str, Any]:
     return read_protocol_file(path)
 
 
+# parsed protocols by (file, content digest): a session engine opens the protocol on every page
+# and every simulated participant; an edited file has another digest and is parsed again
+_PARSED: dict[tuple[Path, bytes], Protocol] = {}
+
+
 def load_protocol(study_id: str) -> Protocol:
-    """The validated, typed protocol of `study_id` (ValueError naming the file and the field)."""
-    data = load_protocol_data(study_id)
-    return parse_protocol(PROTOCOL_DIR / f"{study_id}.yaml", data)
+    """The validated, typed protocol of `study_id` (ValueError naming the file and the field).
+
+    A file whose bytes were parsed before gives the same (frozen) `Protocol` object again."""
+    path = PROTOCOL_DIR / f"{study_id}.yaml"
+    try:
+        key = (path, hashlib.sha256(path.read_bytes()).digest()) if isinstance(study_id, str) and "/" not in study_id else None
+    except OSError:
+        key = None  # load_protocol_data names the problem
+    if key is not None and key in _PARSED:
+        return _PARSED[key]
+    protocol = parse_protocol(path, load_protocol_data(study_id))
+    if key is not None:
+        _PARSED[key] = protocol
+    return protocol
 
 
 def check_all_protocols() -> list[str]:
