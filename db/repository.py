@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from sqlalchemy import Engine, bindparam, delete, func, select
+from sqlalchemy import Engine, bindparam, delete, func, insert, select
 from sqlalchemy.orm import Session as OrmSession
 from sqlalchemy.orm import selectinload
 
@@ -342,14 +342,18 @@ def record_consent(engine: Engine, session_id: int, *, now: dt.datetime) -> None
 
 
 def set_current_step(engine: Engine, session_id: int, step: str) -> None:
-    """Remember where the participant is (an engine-defined step id, at most 200 characters)."""
+    """Remember where the participant is (an engine-defined step id, at most 200 characters).
+
+    The step is derived from the recorded rows (the engine plans it again on every page), so this
+    write is committed without a disk sync (`run_write(synced=False)`): a machine crash may lose
+    it, never a row it was derived from. It saves one sync per page change (issue 18)."""
     if not isinstance(step, str) or not step or len(step) > 200:
         raise ValueError(f"step must be a non-empty string of at most 200 characters, got {step!r}")
 
     def write(s: OrmSession) -> None:
         _session(s, session_id).current_step = step
 
-    run_write(engine, write)
+    run_write(engine, write, synced=False)
 
 
 # --------------------------------------------------------------------------- blocks, targets
@@ -785,17 +789,39 @@ def _checked_attempt(a: Attempt, now: dt.datetime) -> dict[str, Any]:
         success=v.flag(a.success, "success", optional=True),
         shown_at=shown, acted_at=now, decision_time_ms=decision, action_key=key, details=a.details,
         outcomes=[
-            AttemptOutcome(task=o.task, achieved_style_1=style_columns(o.style)[0],
-                           achieved_style_2=style_columns(o.style)[1], style_error=o.error,
-                           task_error=o.task_error, within_tolerance=o.within)
+            dict(task=o.task, achieved_style_1=style_columns(o.style)[0],
+                 achieved_style_2=style_columns(o.style)[1], style_error=o.error,
+                 task_error=o.task_error, within_tolerance=o.within)
             for o in outs
         ],
     )
 
 
+# the inserts of `record_attempt`, built once: Core statements (no unit of work for three rows)
+_INSERT_ATTEMPT = insert(AttemptRow.__table__).returning(AttemptRow.__table__.c.id)
+_INSERT_OUTCOMES = insert(AttemptOutcome.__table__)
+
+
+def _recorded_value(attempt_id: int, target_id: int, number: int, row: Mapping[str, Any]) -> Attempt:
+    """The `Attempt` value of a row just inserted from `row` (the `_checked_attempt` columns)."""
+    return Attempt(
+        id=attempt_id, target_id=target_id, number=number, kind=row["kind"], is_real=row["is_real"],
+        task=row["task"], latent=(row["latent_1"], row["latent_2"]), query=(row["query_a"], row["query_b"]),
+        choice=row["choice"],
+        outcomes=tuple(Outcome(task=o["task"], style=style_tuple(o["achieved_style_1"], o["achieved_style_2"]),
+                               error=o["style_error"], within=bool(o["within_tolerance"]), task_error=o["task_error"])
+                       for o in row["outcomes"]),
+        success=row["success"], style_error=row["style_error"], task_error=row["task_error"],
+        shown_at=row["shown_at"], acted_at=row["acted_at"], decision_time_ms=row["decision_time_ms"],
+        action_key=row["action_key"], details=row["details"],
+    )
+
+
 def _recorded_by_key(s: OrmSession, action_key: str) -> Optional[Recorded]:
     """The duplicate rule: the attempt recorded with `action_key` (with its target's status and
-    real-attempt count), or None."""
+    real-attempt count), or None (one indexed lookup; the full read only for a repeated key)."""
+    if s.scalar(select(AttemptRow.id).where(AttemptRow.action_key == action_key)) is None:
+        return None
     earlier = s.scalar(
         select(AttemptRow).options(selectinload(AttemptRow.outcomes))
         .where(AttemptRow.action_key == action_key)
@@ -851,15 +877,17 @@ def record_attempt(engine: Engine, target_id: int, attempt: Attempt, *, now: dt.
             raise ValueError(
                 f"target {target_id} has used all {target.attempt_limit} real attempts"
             )
-        row = AttemptRow(target_id=target.id, number=(last or 0) + 1, **values)
-        s.add(row)
-        s.flush()
+        number = (last or 0) + 1
+        columns = {k: v for k, v in values.items() if k != "outcomes"}
+        attempt_id = s.execute(_INSERT_ATTEMPT, {"target_id": target.id, "number": number, **columns}).scalar_one()
+        if values["outcomes"]:
+            s.execute(_INSERT_OUTCOMES, [{"attempt_id": attempt_id, **o} for o in values["outcomes"]])
         real += int(values["is_real"])
         status = target_end_status(values["success"], real, target.attempt_limit)
         if status != "open":
             target.status, target.finished_at = status, now
-        return Recorded(attempt=_attempt_value(row), duplicate=False, target_status=status,
-                        real_attempts=real)
+        return Recorded(attempt=_recorded_value(attempt_id, target.id, number, values), duplicate=False,
+                        target_status=status, real_attempts=real)
 
     return run_write(engine, write)
 

@@ -8,7 +8,9 @@
   writers queue on the busy timeout instead of failing with "database is locked").
 - `session_scope(engine)` — one short transaction: commit on exit, rollback on error.
 - `run_write(engine, fn)` — `fn(session)` in its own write transaction with a bounded retry on lock
-  contention, serialization failures and unique-constraint races.
+  contention, serialization failures and unique-constraint races. `synced=False` (SQLite) commits
+  that one transaction with `synchronous=NORMAL`: for data derived from what is already stored
+  (the participant's current step), which a machine crash may lose and the next read recomputes.
 - `init_db(url)` — Alembic upgrade to the latest revision; returns an engine.
 - `check_revision_known(engine, url)` — ValueError when the database was made by a newer version
   of this software (its Alembic revision is not one this code ships); `init_db` and
@@ -28,7 +30,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
-from sqlalchemy import Engine, create_engine, event, inspect
+from sqlalchemy import Connection, Engine, create_engine, event, inspect
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.exc import ArgumentError, DBAPIError, IntegrityError, OperationalError
 from sqlalchemy.orm import Session
@@ -221,17 +223,42 @@ def _is_transient(exc: DBAPIError) -> bool:
     return isinstance(exc, OperationalError) and ("locked" in message or "busy" in message)
 
 
-def run_write(engine: Engine, fn: Callable[[Session], T], tries: int = MAX_WRITE_TRIES) -> T:
+@contextlib.contextmanager
+def _unsynced(engine: Engine) -> Iterator[Engine | Connection]:
+    """A connection whose commits are not synced to disk (SQLite `synchronous=NORMAL`, restored to
+    FULL afterwards); other databases get the engine unchanged.
+
+    In WAL mode a NORMAL commit survives a crash of the process but may be lost (rolled back as a
+    whole) in a crash of the machine before the next synced commit, which syncs it too."""
+    if engine.dialect.name != "sqlite":
+        yield engine
+        return
+    with engine.connect() as conn:
+        raw = conn.connection.driver_connection  # outside any transaction: PRAGMA applies now
+        raw.execute("PRAGMA synchronous=NORMAL")
+        try:
+            yield conn
+        finally:
+            raw.execute("PRAGMA synchronous=FULL")
+
+
+def run_write(engine: Engine, fn: Callable[[Session], T], tries: int = MAX_WRITE_TRIES, *,
+              synced: bool = True) -> T:
     """Run `fn(session)` in its own committed write transaction, retrying transient failures.
 
     `fn` must be safe to re-run (it re-reads whatever it decides on). ValueError raised by `fn`
     is never retried. Retries stop after `tries` attempts or once BUSY_TIMEOUT_S has passed
     (a lock held that long is not contention); the last database error then propagates.
+    `synced=False`: on SQLite, commit without syncing to disk (`_unsynced`), only for rows that
+    are derived from stored ones and recomputed when lost.
     """
     deadline = time.monotonic() + BUSY_TIMEOUT_S
     for attempt in range(tries):
         try:
-            with session_scope(engine) as session:
+            if synced:
+                with session_scope(engine) as session:
+                    return fn(session)
+            with _unsynced(engine) as bind, session_scope(bind) as session:  # type: ignore[arg-type]
                 return fn(session)
         except DBAPIError as exc:
             last = attempt == tries - 1 or time.monotonic() > deadline
