@@ -8,6 +8,7 @@ sorted tables, fixed figure metadata).
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from importlib import metadata
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from analysis.document import (
     to_markdown,
 )
 from analysis.selection import FILTER_RULES, select_sessions
-from analysis.study_section import study_section
+from analysis.study_section import StudyDomainLike, study_section
 from analysis.tables import load_tables, redact_url
 from surveys import Instrument, load_instrument
 
@@ -53,7 +54,8 @@ def _conditions(value: object) -> list[str]:
     return [str(v) for v in value] if isinstance(value, (list, tuple)) else []
 
 
-def _studies_part(doc: Document, db_url: str, instrument: Instrument) -> None:
+def _studies_part(doc: Document, db_url: str, instrument: Instrument,
+                  domains: Mapping[str, StudyDomainLike]) -> None:
     tables = load_tables(db_url)
     selection = select_sessions(tables)
     doc.add(Heading(2, "Data filter"))
@@ -78,7 +80,7 @@ def _studies_part(doc: Document, db_url: str, instrument: Instrument) -> None:
         seen = blocks.loc[blocks["session_id"].isin(sessions["session_id"]), "method"].astype(str)
         study = study.copy()
         study["conditions"] = study["conditions"] + sorted(set(seen) - set(study["conditions"]))
-        study_section(doc, study, sessions, tables, instrument)
+        study_section(doc, study, sessions, tables, instrument, domains.get(str(study["id"])))
 
 
 def build_report(
@@ -86,9 +88,14 @@ def build_report(
     benchmark_dir: str | Path | None = None,
     out_dir: str | Path = "reports",
     instrument_path: str | Path | None = None,
+    domains: Mapping[str, StudyDomainLike] | None = None,
 ) -> Path:
     """Write report.html (self-contained), report.md and figures/*.svg to `out_dir` (with a
     benchmark: also benchmark_pairwise.csv, the full pairwise tables, and benchmark_codebook.csv).
+
+    `domains`: per study id, its domain (`study.protocols.study_domains()`): the names and units
+    of the style dimensions and of the task error in the labels; a study without one is reported
+    without units (this package knows no study's units itself).
 
     Returns the HTML path. ValueError (one line) when nothing is given or an input is unusable.
     """
@@ -114,7 +121,7 @@ def build_report(
         "Benchmark: one family per result file (comparison); see its section for the tests."
     ))
     if db_url is not None:
-        _studies_part(doc, db_url, instrument)
+        _studies_part(doc, db_url, instrument, domains or {})
     bench = benchmark_section(doc, Path(benchmark_dir)) if benchmark_dir is not None else None
     html = write_report(doc, Path(out_dir))
     if bench is not None:

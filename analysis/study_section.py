@@ -8,7 +8,9 @@ and questionnaire scales (one family per study); the primary test of each compar
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any, Optional, Protocol
 
 import pandas as pd
 
@@ -29,13 +31,6 @@ from analysis.questionnaire import comment_counts, preference_counts, scale_data
 from analysis.stats import cronbach_alpha
 from surveys import Instrument
 
-STYLE_UNITS = {"robot": "cm", "driving": "km/h & ft, Euclidean", "followup": "km/h & ft, Euclidean"}
-TASK_UNITS = {"robot": "cm"}
-# per-dimension style error: label and unit per study with two style dimensions
-DIMENSION_NAMES = {
-    "driving": (("speed", "km/h"), ("distance", "ft")),
-    "followup": (("speed", "km/h"), ("distance", "ft")),
-}
 STARS = "* p < .05, ** p < .01, *** p < .001 (primary paired test, Holm-adjusted)"
 TEST_COLUMNS = (
     "Measure", "Difference", "n pairs", "Mean diff [95 % CI]", "t(df)", "p (t)", "Wilcoxon V",
@@ -182,10 +177,27 @@ def _figure_panels(measures: list[_Measure], adjusted: dict[int, Comparison]) ->
     return panels
 
 
-def _dv_measures(study_id: str, dvs: ParticipantDVs, methods: list[str]) -> _Measures:
+class StudyDomainLike(Protocol):
+    """What the report reads of a study's domain (`study.domain.StudyDomain` has it): per style
+    dimension its short name and unit, and the unit of the task error (None: no task error)."""
+
+    dims: Sequence[Any]  # each with `.short` (e.g. "max speed") and `.unit` (e.g. "km/h")
+    task_error_unit: Optional[str]
+
+
+def _units(domain: Optional[StudyDomainLike]) -> tuple[list[tuple[str, str]], dict[str, Optional[str]]]:
+    """(per dimension (short name, unit); unit per error column), from the study's domain (no
+    units without one)."""
+    if domain is None:
+        return [], {"style_error": None, "task_error": None}
+    dims = [(str(d.short), str(d.unit)) for d in domain.dims]
+    style = " & ".join(u for _, u in dims) + (", Euclidean" if len(dims) > 1 else "")
+    return dims, {"style_error": style or None, "task_error": domain.task_error_unit}
+
+
+def _dv_measures(domain: Optional[StudyDomainLike], dvs: ParticipantDVs, methods: list[str]) -> _Measures:
     measures = _Measures(methods)
-    units = {"style_error": STYLE_UNITS, "task_error": TASK_UNITS}
-    dims = DIMENSION_NAMES.get(study_id)
+    dims, units = _units(domain)
     for column, label in DVS:
         values = dvs.values[["session_id", "method", column]].rename(columns={column: "value"})
         if values["value"].notna().sum() == 0:
@@ -193,12 +205,12 @@ def _dv_measures(study_id: str, dvs: ParticipantDVs, methods: list[str]) -> _Mea
         if column == "sim_attempts" and not dvs.any_previews:
             continue
         if column.startswith("style_error_"):
-            if dvs.values["style_error_2"].notna().sum() == 0 or dims is None:
-                continue  # one style dimension: the combined error already is in its unit
+            if dvs.values["style_error_2"].notna().sum() == 0 or len(dims) < 2:
+                continue  # one style dimension (or no domain): the combined error says it all
             name, unit = dims[int(column[-1]) - 1]
             label, axis = f"Style error, {name} (last attempt) ({unit})", f"|{name} error| ({unit})"
         elif column in units:
-            unit = units[column].get(study_id)
+            unit = units[column]
             label = f"{label} ({unit})" if unit else label
             axis = f"error ({unit})" if unit else "error"
         elif column == "success":
@@ -322,8 +334,9 @@ def _periods(tables: dict, sessions: list[int]) -> pd.DataFrame:
 
 
 def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, tables: dict,
-                  instrument: Instrument) -> None:
-    """Append the section of one study (`study`: a row of the studies table, conditions a list)."""
+                  instrument: Instrument, domain: Optional[StudyDomainLike] = None) -> None:
+    """Append the section of one study (`study`: a row of the studies table, conditions a list);
+    `domain` names the style dimensions and their units (labels without units if None)."""
     study_id = str(study["id"])
     methods = [str(m) for m in study["conditions"]]
     ids = [int(s) for s in sessions["session_id"]]
@@ -339,7 +352,7 @@ def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, table
         return
     periods = _periods(tables, ids)
     dvs = participant_dvs(tables, ids)
-    perf = None if dvs.values.empty else _dv_measures(study_id, dvs, methods)
+    perf = None if dvs.values.empty else _dv_measures(domain, dvs, methods)
     scale_doc = Document("")
     scales = _scale_measures(scale_doc, study_id, tables, ids, methods, instrument)
     parts = [p for p in (perf, scales) if p is not None]

@@ -57,11 +57,14 @@ class StyleDim:
 
 @dataclass(frozen=True)
 class StudyDomain:
-    """A domain's tasks and style dimensions (`id`: "driving" or "robot")."""
+    """A domain's tasks and style dimensions (`id`: "driving" or "robot"); `task_error_unit`: the
+    unit of an attempt's task error (robot: the end position's distance from the goal), None
+    where the domain has none."""
 
     id: str
     tasks: tuple[TaskInfo, ...]
     dims: tuple[StyleDim, ...]
+    task_error_unit: Optional[str] = None
 
     @property
     def task_ids(self) -> tuple[str, ...]:
@@ -122,6 +125,7 @@ DOMAINS: dict[str, StudyDomain] = {
         "robot", tuple(TaskInfo(t, _NAMES[t]) for t in ROBOT_TASKS),
         (StyleDim("distance", "closest the robot comes to you", "closest to you", "cm", *STYLE_RANGE_CM,
                   decimals=1),),
+        task_error_unit="cm",
     ),
 }
 

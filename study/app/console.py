@@ -17,7 +17,7 @@ from db.export import export_csv
 from study import models
 from study.app import auth, context, links
 from study.engine import EngineError, SessionEngine
-from study.protocols import available_protocols, load_protocol
+from study.protocols import available_protocols, load_protocol, study_domains
 
 
 def login() -> bool:
@@ -200,7 +200,7 @@ def data_tools() -> None:
             from analysis.report import build_report  # heavy (statistics, figures): only when asked
 
             out = Path(tempfile.mkdtemp(prefix="pecan_report_"))
-            html = build_report(db_url=url, out_dir=out)
+            html = build_report(db_url=url, out_dir=out, domains=study_domains())
             st.session_state["report_html"] = Path(html).read_bytes()
             repo.log_event(context.db_engine(), "report", str(html), now=context.now())
         except Exception as exc:

@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from study.cli.common import fail, url_or_deprecated_db
+from study.protocols import study_domains
 
 
 def _params(model: str, overrides: dict):
@@ -92,7 +93,7 @@ def pilot(
 
         out = report_dir or Path("reports") / f"pilot-{result.protocol}-{seed}"
         try:
-            typer.echo(f"wrote {build_report(db_url=result.db_url, out_dir=out)}")
+            typer.echo(f"wrote {build_report(db_url=result.db_url, out_dir=out, domains=study_domains())}")
         except ValueError as exc:
             fail(f"the pilot ran but the report failed: {exc}")
     if result.failures:

@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from study.cli.common import fail, url_or_deprecated_db
+from study.protocols import study_domains
 
 DEFAULT_BENCHMARK_DIR = Path("results")
 
@@ -44,7 +45,8 @@ def report(
             fail(f"nothing to report: no database at {path} and no {DEFAULT_BENCHMARK_DIR}/ folder; "
                  "pass --url URL and/or --benchmark DIR")
     try:
-        html = build_report(db_url=db, benchmark_dir=benchmark, out_dir=out, instrument_path=instrument)
+        html = build_report(db_url=db, benchmark_dir=benchmark, out_dir=out, instrument_path=instrument,
+                            domains=study_domains())
     except ValueError as exc:
         fail(str(exc))
     except OSError as exc:

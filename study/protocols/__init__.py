@@ -23,7 +23,7 @@ MAX_PROTOCOL_BYTES = 1_000_000  # a protocol is a few kB; anything this big is n
 
 __all__ = [
     "PROTOCOL_DIR", "Protocol", "available_protocols", "check_all_protocols", "load_protocol",
-    "load_protocol_data", "read_protocol_file",
+    "load_protocol_data", "read_protocol_file", "study_domains",
 ]
 
 
@@ -113,6 +113,18 @@ def load_protocol(study_id: str) -> Protocol:
     if key is not None:
         _PARSED[key] = protocol
     return protocol
+
+
+def study_domains() -> dict[str, Any]:
+    """The study domain (`study.domain.StudyDomain`: tasks, style names, units, tolerances) of
+    every shipped protocol that loads, by study id: what the report reads for its labels."""
+    out = {}
+    for study_id in available_protocols():
+        try:
+            out[study_id] = load_protocol(study_id).study_domain
+        except ValueError:
+            continue  # a broken protocol file is reported by check_all_protocols
+    return out
 
 
 def check_all_protocols() -> list[str]:

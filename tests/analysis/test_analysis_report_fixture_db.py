@@ -8,6 +8,7 @@ import pytest
 from scipy import stats
 
 from analysis.report import build_report
+from study.protocols import study_domains
 
 PECAN_ATTEMPTS = [2, 3, 4, 5]
 APREL_ATTEMPTS = [4, 4, 7, 9]
@@ -15,9 +16,10 @@ PECAN_STYLE = [1.0, 2.0, 3.0, 6.0]  # style error of the last real attempt
 APREL_STYLE = [3.0, 5.0, 4.0, 8.0]
 
 
-def _report_md(out, db_url=None, benchmark_dir=None) -> str:
-    """Build the report into `out` and return its Markdown text."""
-    build_report(db_url=db_url, benchmark_dir=benchmark_dir, out_dir=out)
+def _report_md(out, db_url=None, benchmark_dir=None, domains=None) -> str:
+    """Build the report into `out` (units from the shipped protocols' domains) and return its Markdown."""
+    build_report(db_url=db_url, benchmark_dir=benchmark_dir, out_dir=out,
+                 domains=study_domains() if domains is None else domains)
     return (out / "report.md").read_text(encoding="utf-8")
 
 
@@ -203,6 +205,9 @@ def test_robot_study_previews_task_error_and_open_targets(make_db, kit, tmp_path
     assert "2.00 (0.58)" in md
     # task error of the last real attempt (cm): pecan (1+k + 3+k) / 2 -> 2, 3, 4; segma 5
     assert "| Task error (last attempt) (cm) | 3.00 (0.58) | 5.00 (0.00) |" in md
+    # the units come from the domain given, not from the study id
+    bare = _report_md(tmp_path / "bare", db_url=url, domains={})
+    assert "| Task error (last attempt) | 3.00 (0.58) |" in bare and "(cm)" not in bare
     assert "3 target(s) still open in completed sessions were left out." in md
     assert "99.00" not in md
 

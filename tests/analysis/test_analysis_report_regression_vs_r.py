@@ -20,6 +20,7 @@ import math
 import pytest
 
 from analysis.report import build_report
+from study.protocols import study_domains
 
 PECAN_ATTEMPTS = [2, 3, 4, 5, 2, 3]
 APREL_ATTEMPTS = [4, 4, 7, 9, 6, 3]
@@ -51,7 +52,7 @@ def crossover_md(make_db, kit, tmp_path) -> str:
             targets={m: [_target(kit, m, k)] for m in ("pecan", "aprel")},
         ))
     url = make_db("driving", ["pecan", "aprel"], people)
-    build_report(db_url=url, out_dir=tmp_path / "out")
+    build_report(db_url=url, out_dir=tmp_path / "out", domains=study_domains())
     return (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
 
 
@@ -73,10 +74,10 @@ def test_paired_tests_rule_and_holm_match_r(crossover_md) -> None:
     row = _row(md, "Style error (last attempt) (km/h & ft, Euclidean) | pecan − aprel")
     assert row[3] .startswith("-4.08 [") and row[4] == "t(5) = -11.87" and row[10] == "< 0.001"
     # per dimension, in its own unit: speed M 2.50 vs 6.17 km/h (t = -11), distance 1.08 vs 2.62 ft
-    assert "| Style error, speed (last attempt) (km/h) | 2.50 (" in md
-    assert "| Style error, distance (last attempt) (ft) | 1.08 (" in md
-    assert _row(md, "Style error, speed (last attempt) (km/h) | pecan")[4] == "t(5) = -11.00"
-    assert _row(md, "Style error, distance (last attempt) (ft) | pecan")[4] == "t(5) = -10.26"
+    assert "| Style error, max speed (last attempt) (km/h) | 2.50 (" in md
+    assert "| Style error, min gap (last attempt) (ft) | 1.08 (" in md
+    assert _row(md, "Style error, max speed (last attempt) (km/h) | pecan")[4] == "t(5) = -11.00"
+    assert _row(md, "Style error, min gap (last attempt) (ft) | pecan")[4] == "t(5) = -10.26"
     # success: every target succeeded -> all differences zero -> not computable, not in the family
     row = _row(md, "Success rate | pecan − aprel")
     assert "not computable: the differences are constant (all 0)" in row[-1]
