@@ -25,7 +25,7 @@ from study.envs.robot_scene import (
     quat_from_rpy,
 )
 
-TASKS = ("handover_plate", "place_cup", "pour_coffee")
+TASKS: tuple[str, ...] = tuple(geo.TASK_SPECS)  # the tasks are defined once, with their geometry
 TASK_OBJECTS = {name: spec.obj for name, spec in geo.TASK_SPECS.items()}  # the carried object
 N_STEPS = 20  # waypoints per generated demo (the reference arm data used 20 steps x 6 joints)
 SUBSTEPS = 4  # joint-space interpolation points per waypoint interval when measuring the style

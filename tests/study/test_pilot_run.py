@@ -325,3 +325,50 @@ def test_a_refused_robot_motion_does_not_stop_the_simulated_participant(tmp_path
     assert len(refused) >= 1
     assert not set(refused["id"]) & set(outcomes["attempt_id"])
     assert (tables["sessions"]["status"] == "completed").all()
+
+
+def test_a_fake_clock_gives_exact_decision_times_end_to_end(tmp_path: Path) -> None:
+    """Issue 18: one injected clock from registration through every action of a pilot: each
+    attempt's decision time is exactly acted_at − shown_at (the simulated think time plus one
+    tick), and two pilots on the same fake clock write the same rows, timestamps included."""
+    import datetime as dt
+
+    from sqlalchemy import select
+
+    from db import models as m
+    from db.session import make_engine, session_scope
+
+    def ticking(step_ms: int = 250):
+        t = [dt.datetime(2026, 3, 2, 9, 0, tzinfo=dt.timezone.utc)]
+
+        def clock() -> dt.datetime:
+            t[0] += dt.timedelta(milliseconds=step_ms)
+            return t[0]
+        return clock
+
+    params = ParticipantParams(practice_attempts=1)
+    with threadpool_limits(1):
+        urls = [_pilot(tmp_path, "followup", n=2, name=f"clock{i}", params=params, clock=ticking()).db_url
+                for i in range(2)]
+    engine = make_engine(urls[0])
+    with session_scope(engine, read_only=True) as s:
+        attempts = s.scalars(select(m.Attempt)).all()
+    engine.dispose()
+    assert len(attempts) > 20
+    for a in attempts:
+        assert a.shown_at < a.acted_at
+        # to the microsecond the clock ticks in (float ms: the code's (now - shown).total_seconds() * 1000)
+        assert a.decision_time_ms == pytest.approx((a.acted_at - a.shown_at) / dt.timedelta(milliseconds=1), abs=1e-9)
+    tables = [pilot_rows_with_times(u) for u in urls]
+    assert tables[0] == tables[1]
+
+
+def pilot_rows_with_times(db_url: str) -> dict:
+    """Every row of every pilot table (raw SQLite values, timestamps included), without the tokens."""
+    con = sqlite3.connect(db_url.removeprefix("sqlite:///"))
+    con.row_factory = sqlite3.Row
+    try:
+        return {t: [{k: v for k, v in dict(r).items() if k != "token"} for r in con.execute(f"SELECT * FROM {t} ORDER BY id")]
+                for t in (*_TABLES, "events")}
+    finally:
+        con.close()
