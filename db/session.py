@@ -125,8 +125,18 @@ def _check_sqlite_location(path: Path, create: bool) -> None:
         raise ValueError(f"database path {path} is not writable")
 
 
-def make_engine(url: str | URL) -> Engine:
-    """An engine for `url` (SQLite or PostgreSQL with psycopg 3), configured for short durable writes."""
+SYNC_MODES = ("FULL", "NORMAL")
+
+
+def make_engine(url: str | URL, *, synchronous: str = "FULL") -> Engine:
+    """An engine for `url` (SQLite or PostgreSQL with psycopg 3), configured for short durable writes.
+
+    `synchronous` (SQLite): "FULL", the default, syncs every commit to disk; "NORMAL" (WAL) syncs
+    only at checkpoints, so a commit survives a crash of the process but the last ones may be
+    lost in a crash of the machine. Only for data that can be made again: the pilot's own file of
+    simulated participants (the same seed gives the same rows), never a study database."""
+    if synchronous not in SYNC_MODES:
+        raise ValueError(f"synchronous must be one of {SYNC_MODES}, got {synchronous!r}")
     parsed = parse_url(url)
     if parsed.get_backend_name() == "postgresql":
         return create_engine(parsed, pool_pre_ping=True)
@@ -135,7 +145,7 @@ def make_engine(url: str | URL) -> Engine:
     if in_memory:
         kwargs["poolclass"] = StaticPool
     engine = create_engine(parsed, **kwargs)
-    _configure_sqlite(engine, wal=not in_memory)
+    _configure_sqlite(engine, wal=not in_memory, synchronous=synchronous)
     if not in_memory:
         path = sqlite_path(parsed)
 
@@ -171,7 +181,7 @@ def restrict_permissions(path: Path) -> None:
             continue
 
 
-def _configure_sqlite(engine: Engine, wal: bool) -> None:
+def _configure_sqlite(engine: Engine, wal: bool, synchronous: str = "FULL") -> None:
     """Pragmas on every new connection; explicit BEGIN (IMMEDIATE for writes) on every transaction."""
 
     @event.listens_for(engine, "connect")
@@ -183,7 +193,7 @@ def _configure_sqlite(engine: Engine, wal: bool) -> None:
             cur.execute("PRAGMA journal_mode=WAL")
         cur.execute("PRAGMA foreign_keys=ON")
         cur.execute(f"PRAGMA busy_timeout={int(BUSY_TIMEOUT_S * 1000)}")
-        cur.execute("PRAGMA synchronous=FULL")
+        cur.execute(f"PRAGMA synchronous={synchronous}")
         cur.close()
 
     @event.listens_for(engine, "begin")
@@ -225,8 +235,8 @@ def _is_transient(exc: DBAPIError) -> bool:
 
 @contextlib.contextmanager
 def _unsynced(engine: Engine) -> Iterator[Engine | Connection]:
-    """A connection whose commits are not synced to disk (SQLite `synchronous=NORMAL`, restored to
-    FULL afterwards); other databases get the engine unchanged.
+    """A connection whose commits are not synced to disk (SQLite `synchronous=NORMAL`, restored
+    afterwards); other databases get the engine unchanged.
 
     In WAL mode a NORMAL commit survives a crash of the process but may be lost (rolled back as a
     whole) in a crash of the machine before the next synced commit, which syncs it too."""
@@ -235,11 +245,14 @@ def _unsynced(engine: Engine) -> Iterator[Engine | Connection]:
         return
     with engine.connect() as conn:
         raw = conn.connection.driver_connection  # outside any transaction: PRAGMA applies now
+        before = int(raw.execute("PRAGMA synchronous").fetchone()[0])  # 2 FULL (the default), 1 NORMAL
         raw.execute("PRAGMA synchronous=NORMAL")
         try:
             yield conn
         finally:
-            raw.execute("PRAGMA synchronous=FULL")
+            if conn.in_transaction():  # the mode can only change outside a transaction
+                conn.rollback()
+            raw.execute(f"PRAGMA synchronous={before}")
 
 
 def run_write(engine: Engine, fn: Callable[[Session], T], tries: int = MAX_WRITE_TRIES, *,
@@ -300,8 +313,9 @@ def current_revision(engine: Engine) -> str | None:
         return MigrationContext.configure(conn).get_current_revision()
 
 
-def init_db(url: str | URL) -> Engine:
-    """Create or migrate the schema at `url` to the latest revision; returns an engine.
+def init_db(url: str | URL, *, synchronous: str = "FULL") -> Engine:
+    """Create or migrate the schema at `url` to the latest revision; returns an engine
+    (`synchronous`: see `make_engine`).
 
     ValueError with a one-line message when the location cannot be written.
     """
@@ -311,7 +325,7 @@ def init_db(url: str | URL) -> Engine:
     path = sqlite_path(url)
     if path is not None and path.is_file():
         restrict_permissions(path)
-    engine = make_engine(url)
+    engine = make_engine(url, synchronous=synchronous)
     with _unreachable_as_value_error(url, engine):
         check_revision_known(engine, url)
         command.upgrade(alembic_config(engine), "head")

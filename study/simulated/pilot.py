@@ -10,6 +10,12 @@ same seed, protocol, participant count and parameters give the same rows (timest
 The pilot writes to its own SQLite file by default (`data/pilot-<protocol>-<seed>.sqlite`) and
 refuses the live study database (`db.session.default_url()`, i.e. `PECAN_STUDY_DB_URL`) and any
 database holding a real (non-simulated) participant unless `allow_live=True`.
+
+Durability: a pilot's own file holds simulated participants only, which the same seed makes
+again row for row, so it is written with SQLite `synchronous=NORMAL` (WAL): every commit survives
+a crash of the process; a crash of the machine may lose the last commits (the file stays
+consistent; rerun with --fresh). With `allow_live=True` the writes keep the study database's
+`synchronous=FULL`.
 """
 
 from __future__ import annotations
@@ -99,7 +105,7 @@ def _prepare_db(url: str, protocol: Any, allow_live: bool, fresh: bool, now: dt.
         path.parent.mkdir(parents=True, exist_ok=True)
     elif fresh:
         raise PilotError("--fresh deletes a SQLite pilot file; for other databases use a new, empty database")
-    engine = init_db(url)
+    engine = init_db(url, synchronous=pilot_synchronous(allow_live))
     _refuse_real(engine, allow_live)
     n = len(repo.list_sessions(engine, protocol.id))
     if n:
@@ -109,6 +115,12 @@ def _prepare_db(url: str, protocol: Any, allow_live: bool, fresh: bool, now: dt.
         )
     repo.ensure_study(engine, protocol.id, protocol.title, list(protocol.conditions), now=now)
     return engine
+
+
+def pilot_synchronous(allow_live: bool) -> str:
+    """SQLite `synchronous` of the pilot's writes: NORMAL on a file of simulated participants only
+    (see the module docstring), FULL when the pilot may write into a live database."""
+    return "FULL" if allow_live else "NORMAL"
 
 
 def _refuse_real(url_or_engine: Any, allow_live: bool) -> None:
@@ -155,8 +167,8 @@ def _session(db: Any, protocol_id: str, code: str, token: str, seed: np.random.S
 
 def _session_job(args: tuple) -> tuple[str, dict[str, Any], Optional[str]]:
     """`_session` in a worker process (its own database engine, default resources)."""
-    url, *rest = args
-    engine = make_engine(url)
+    url, synchronous, *rest = args
+    engine = make_engine(url, synchronous=synchronous)
     try:
         return _session(engine, *rest, None)
     finally:
@@ -210,7 +222,8 @@ def run_pilot(
             result.codes.append(code)
             result.participants[code] = {"condition_order": list(reg.condition_order)}
             jobs.append((reg, child.spawn(1)[0]))
-        for done, (code, summary, failure) in enumerate(_run_all(engine, url, protocol, jobs, params, resources, workers, clock), 1):
+        runs = _run_all(engine, url, protocol, jobs, params, resources, workers, clock, pilot_synchronous(allow_live))
+        for done, (code, summary, failure) in enumerate(runs, 1):
             result.participants[code].update(summary)
             if failure is not None:
                 result.failures[code] = failure
@@ -226,7 +239,8 @@ def run_pilot(
 
 
 def _run_all(engine: Any, url: str, protocol: Any, jobs: list, params: ParticipantParams,
-             resources: Optional[ResourcesFor], workers: int, clock: Optional[Clock] = None):
+             resources: Optional[ResourcesFor], workers: int, clock: Optional[Clock] = None,
+             synchronous: str = "FULL"):
     """Yield (code, summary, failure) per session: in order in this process, or as workers finish."""
     if workers == 1:
         for reg, seq in jobs:
@@ -236,6 +250,7 @@ def _run_all(engine: Any, url: str, protocol: Any, jobs: list, params: Participa
         default_resources(protocol, jobs[0][0].code)  # train/cache the shared driving model once, first
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = [pool.submit(_session_job, (url, protocol.id, reg.code, reg.token, seq, params)) for reg, seq in jobs]
+        futures = [pool.submit(_session_job, (url, synchronous, protocol.id, reg.code, reg.token, seq, params))
+                   for reg, seq in jobs]
         for f in as_completed(futures):
             yield f.result()

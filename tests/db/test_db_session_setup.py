@@ -138,3 +138,33 @@ def test_run_write_retries_a_unique_race(engine) -> None:
         return s.get(Study, "raced").title
 
     assert run_write(engine, write) == "theirs" and len(calls) == 2
+
+
+def test_unsynced_writes_and_the_pilot_sync_mode(tmp_path) -> None:
+    """Issue 18: `run_write(synced=False)` commits with synchronous=NORMAL and restores the
+    connection's mode; an engine made with synchronous="NORMAL" (the pilot's own file) keeps it;
+    anything else is refused."""
+    from db.session import _unsynced, run_write
+
+    url = f"sqlite:///{tmp_path / 's.sqlite'}"
+    engine = init_db(url)
+    with _unsynced(engine) as conn:
+        assert conn.exec_driver_sql("PRAGMA synchronous").scalar() == 1  # NORMAL for this write
+    run_write(engine, lambda s: s.execute(text("CREATE TABLE t (x INTEGER)")) and None)
+    run_write(engine, lambda s: s.execute(text("INSERT INTO t VALUES (7)")) and None, synced=False)
+    with engine.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA synchronous").scalar() == 2  # FULL again
+    other = make_engine(url)
+    with other.connect() as conn:
+        assert conn.exec_driver_sql("SELECT x FROM t").scalar() == 7  # committed
+    pilot = make_engine(url, synchronous="NORMAL")
+    with pilot.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA synchronous").scalar() == 1
+    with _unsynced(pilot) as conn:
+        pass
+    with pilot.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA synchronous").scalar() == 1  # restored to NORMAL, not FULL
+    with pytest.raises(ValueError, match="synchronous must be one of"):
+        make_engine(url, synchronous="OFF")
+    for e in (engine, other, pilot):
+        e.dispose()
