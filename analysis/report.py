@@ -8,6 +8,7 @@ sorted tables, fixed figure metadata).
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from importlib import metadata
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from analysis.document import (
     to_markdown,
 )
 from analysis.selection import FILTER_RULES, select_sessions
-from analysis.study_section import study_section
+from analysis.study_section import StudyDomainLike, study_section
 from analysis.tables import load_tables, redact_url
 from db.export import study_tables
 from surveys import Instrument, load_instrument
@@ -54,7 +55,8 @@ def _conditions(value: object) -> list[str]:
     return [str(v) for v in value] if isinstance(value, (list, tuple)) else []
 
 
-def _studies_part(doc: Document, db_url: str, instrument: Instrument, study: str | None = None) -> None:
+def _studies_part(doc: Document, db_url: str, instrument: Instrument,
+                  domains: Mapping[str, StudyDomainLike], study: str | None = None) -> None:
     tables = load_tables(db_url)
     if study is not None:  # one study's rows only (db.export.study_tables)
         tables = study_tables(tables, study)
@@ -81,7 +83,7 @@ def _studies_part(doc: Document, db_url: str, instrument: Instrument, study: str
         seen = blocks.loc[blocks["session_id"].isin(sessions["session_id"]), "method"].astype(str)
         study = study.copy()
         study["conditions"] = study["conditions"] + sorted(set(seen) - set(study["conditions"]))
-        study_section(doc, study, sessions, tables, instrument)
+        study_section(doc, study, sessions, tables, instrument, domains.get(str(study["id"])))
 
 
 def build_report(
@@ -90,11 +92,16 @@ def build_report(
     out_dir: str | Path = "reports",
     instrument_path: str | Path | None = None,
     study: str | None = None,
+    domains: Mapping[str, StudyDomainLike] | None = None,
 ) -> Path:
     """Write report.html (self-contained), report.md and figures/*.svg to `out_dir` (with a
     benchmark: also benchmark_pairwise.csv, the full pairwise tables, and benchmark_codebook.csv).
 
     `study`: only that study of the database (ValueError if it has none of that id).
+    `domains`: per study id, its domain (`study.protocols.study_domains()`): the names and units
+    of the style dimensions and of the task error in the labels; a study without one is reported
+    without units (this package knows no study's units itself).
+
     Returns the HTML path. ValueError (one line) when nothing is given or an input is unusable.
     """
     if db_url is None and benchmark_dir is None:
@@ -119,7 +126,7 @@ def build_report(
         "Benchmark: one family per result file (comparison); see its section for the tests."
     ))
     if db_url is not None:
-        _studies_part(doc, db_url, instrument, study)
+        _studies_part(doc, db_url, instrument, domains or {}, study)
     bench = benchmark_section(doc, Path(benchmark_dir)) if benchmark_dir is not None else None
     html = write_report(doc, Path(out_dir))
     if bench is not None:

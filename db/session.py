@@ -8,7 +8,9 @@
   writers queue on the busy timeout instead of failing with "database is locked").
 - `session_scope(engine)` — one short transaction: commit on exit, rollback on error.
 - `run_write(engine, fn)` — `fn(session)` in its own write transaction with a bounded retry on lock
-  contention, serialization failures and unique-constraint races.
+  contention, serialization failures and unique-constraint races. `synced=False` (SQLite) commits
+  that one transaction with `synchronous=NORMAL`: for data derived from what is already stored
+  (the participant's current step), which a machine crash may lose and the next read recomputes.
 - `init_db(url)` — Alembic upgrade to the latest revision; returns an engine.
 - `check_revision_known(engine, url)` — ValueError when the database was made by a newer version
   of this software (its Alembic revision is not one this code ships); `init_db` and
@@ -28,7 +30,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
-from sqlalchemy import Engine, create_engine, event, inspect
+from sqlalchemy import Connection, Engine, create_engine, event, inspect
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.exc import ArgumentError, DBAPIError, IntegrityError, OperationalError
 from sqlalchemy.orm import Session
@@ -123,8 +125,18 @@ def _check_sqlite_location(path: Path, create: bool) -> None:
         raise ValueError(f"database path {path} is not writable")
 
 
-def make_engine(url: str | URL) -> Engine:
-    """An engine for `url` (SQLite or PostgreSQL with psycopg 3), configured for short durable writes."""
+SYNC_MODES = ("FULL", "NORMAL")
+
+
+def make_engine(url: str | URL, *, synchronous: str = "FULL") -> Engine:
+    """An engine for `url` (SQLite or PostgreSQL with psycopg 3), configured for short durable writes.
+
+    `synchronous` (SQLite): "FULL", the default, syncs every commit to disk; "NORMAL" (WAL) syncs
+    only at checkpoints, so a commit survives a crash of the process but the last ones may be
+    lost in a crash of the machine. Only for data that can be made again: the pilot's own file of
+    simulated participants (the same seed gives the same rows), never a study database."""
+    if synchronous not in SYNC_MODES:
+        raise ValueError(f"synchronous must be one of {SYNC_MODES}, got {synchronous!r}")
     parsed = parse_url(url)
     if parsed.get_backend_name() == "postgresql":
         return create_engine(parsed, pool_pre_ping=True)
@@ -133,7 +145,7 @@ def make_engine(url: str | URL) -> Engine:
     if in_memory:
         kwargs["poolclass"] = StaticPool
     engine = create_engine(parsed, **kwargs)
-    _configure_sqlite(engine, wal=not in_memory)
+    _configure_sqlite(engine, wal=not in_memory, synchronous=synchronous)
     if not in_memory:
         path = sqlite_path(parsed)
 
@@ -169,7 +181,7 @@ def restrict_permissions(path: Path) -> None:
             continue
 
 
-def _configure_sqlite(engine: Engine, wal: bool) -> None:
+def _configure_sqlite(engine: Engine, wal: bool, synchronous: str = "FULL") -> None:
     """Pragmas on every new connection; explicit BEGIN (IMMEDIATE for writes) on every transaction."""
 
     @event.listens_for(engine, "connect")
@@ -181,7 +193,7 @@ def _configure_sqlite(engine: Engine, wal: bool) -> None:
             cur.execute("PRAGMA journal_mode=WAL")
         cur.execute("PRAGMA foreign_keys=ON")
         cur.execute(f"PRAGMA busy_timeout={int(BUSY_TIMEOUT_S * 1000)}")
-        cur.execute("PRAGMA synchronous=FULL")
+        cur.execute(f"PRAGMA synchronous={synchronous}")
         cur.close()
 
     @event.listens_for(engine, "begin")
@@ -221,17 +233,45 @@ def _is_transient(exc: DBAPIError) -> bool:
     return isinstance(exc, OperationalError) and ("locked" in message or "busy" in message)
 
 
-def run_write(engine: Engine, fn: Callable[[Session], T], tries: int = MAX_WRITE_TRIES) -> T:
+@contextlib.contextmanager
+def _unsynced(engine: Engine) -> Iterator[Engine | Connection]:
+    """A connection whose commits are not synced to disk (SQLite `synchronous=NORMAL`, restored
+    afterwards); other databases get the engine unchanged.
+
+    In WAL mode a NORMAL commit survives a crash of the process but may be lost (rolled back as a
+    whole) in a crash of the machine before the next synced commit, which syncs it too."""
+    if engine.dialect.name != "sqlite":
+        yield engine
+        return
+    with engine.connect() as conn:
+        raw = conn.connection.driver_connection  # outside any transaction: PRAGMA applies now
+        before = int(raw.execute("PRAGMA synchronous").fetchone()[0])  # 2 FULL (the default), 1 NORMAL
+        raw.execute("PRAGMA synchronous=NORMAL")
+        try:
+            yield conn
+        finally:
+            if conn.in_transaction():  # the mode can only change outside a transaction
+                conn.rollback()
+            raw.execute(f"PRAGMA synchronous={before}")
+
+
+def run_write(engine: Engine, fn: Callable[[Session], T], tries: int = MAX_WRITE_TRIES, *,
+              synced: bool = True) -> T:
     """Run `fn(session)` in its own committed write transaction, retrying transient failures.
 
     `fn` must be safe to re-run (it re-reads whatever it decides on). ValueError raised by `fn`
     is never retried. Retries stop after `tries` attempts or once BUSY_TIMEOUT_S has passed
     (a lock held that long is not contention); the last database error then propagates.
+    `synced=False`: on SQLite, commit without syncing to disk (`_unsynced`), only for rows that
+    are derived from stored ones and recomputed when lost.
     """
     deadline = time.monotonic() + BUSY_TIMEOUT_S
     for attempt in range(tries):
         try:
-            with session_scope(engine) as session:
+            if synced:
+                with session_scope(engine) as session:
+                    return fn(session)
+            with _unsynced(engine) as bind, session_scope(bind) as session:  # type: ignore[arg-type]
                 return fn(session)
         except DBAPIError as exc:
             last = attempt == tries - 1 or time.monotonic() > deadline
@@ -273,8 +313,9 @@ def current_revision(engine: Engine) -> str | None:
         return MigrationContext.configure(conn).get_current_revision()
 
 
-def init_db(url: str | URL) -> Engine:
-    """Create or migrate the schema at `url` to the latest revision; returns an engine.
+def init_db(url: str | URL, *, synchronous: str = "FULL") -> Engine:
+    """Create or migrate the schema at `url` to the latest revision; returns an engine
+    (`synchronous`: see `make_engine`).
 
     ValueError with a one-line message when the location cannot be written.
     """
@@ -284,7 +325,7 @@ def init_db(url: str | URL) -> Engine:
     path = sqlite_path(url)
     if path is not None and path.is_file():
         restrict_permissions(path)
-    engine = make_engine(url)
+    engine = make_engine(url, synchronous=synchronous)
     with _unreachable_as_value_error(url, engine):
         check_revision_known(engine, url)
         command.upgrade(alembic_config(engine), "head")

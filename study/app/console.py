@@ -19,7 +19,7 @@ from db.values import SessionProgress
 from study import models
 from study.app import auth, console_session, context, links
 from study.engine import EngineError, SessionEngine
-from study.protocols import available_protocols, load_protocol
+from study.protocols import available_protocols, load_protocol, study_domains
 
 
 def login() -> bool:
@@ -321,7 +321,7 @@ def data_tools(study_id: str) -> None:
             from analysis.report import build_report  # heavy (statistics, figures): only when asked
 
             out = Path(tempfile.mkdtemp(prefix="pecan_report_"))
-            html = build_report(db_url=url, out_dir=out, study=study)
+            html = build_report(db_url=url, out_dir=out, study=study, domains=study_domains())
             st.session_state["report_html"] = (name, Path(html).read_bytes())
             repo.log_event(context.db_engine(), "report", str(html), payload={"study": study}, now=context.now())
         except Exception as exc:
