@@ -11,7 +11,6 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import json
-import secrets
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Optional
@@ -36,6 +35,7 @@ from db.models import (
     as_utc,
 )
 from db.session import run_write, session_scope
+from db.tokens import IssuedToken, hash_token, issue_token  # noqa: F401 (re-exported: one token scheme)
 from db.values import (
     CONSENT_EVENT,
     Attempt,
@@ -60,7 +60,10 @@ _MAX_SEED = 2**31 - 1
 
 @dataclass(frozen=True)
 class RegisteredSession:
-    """What `register_participant` created: ids, the counterbalanced order and the resume token."""
+    """What `register_participant` created: ids, the counterbalanced order and the resume token.
+
+    `token` is the clear link token: it exists only here (the database keeps its keyed hash,
+    `db.tokens`), so show or hand it over now; `reissue_token` makes a new one."""
 
     participant_id: int
     session_id: int
@@ -141,7 +144,9 @@ def register_participant(
 
     The study must exist (`ensure_study`) unless `conditions` is given, which creates it. The
     order is the one least used among participants still taking part (`db.counterbalance`).
-    `seed` defaults to `derive_seed(study_id, code)`.
+    `seed` defaults to `derive_seed(study_id, code)`. The link token is issued by
+    `db.tokens.issue_token`: the session stores its keyed hash, the clear token is returned once
+    (`RegisteredSession.token`).
     """
     v.participant_code(code)
     v.identifier(study_id, "study id")
@@ -153,6 +158,7 @@ def register_participant(
         raise ValueError(f"seed must be <= {_MAX_SEED}, got {seed}")
     v.flag(simulated, "simulated")
     now = _now(now)
+    issued = issue_token(engine)
 
     def write(s: OrmSession) -> RegisteredSession:
         # the study row lock serialises concurrent enrollments (PostgreSQL; SQLite locks the file)
@@ -193,7 +199,7 @@ def register_participant(
             enrollment_index=0 if last is None else last + 1,
             order_index=order_index,
             condition_order=orders[order_index],
-            token=secrets.token_urlsafe(24),
+            token=issued.digest,
             seed=seed,
             simulated=bool(simulated),
             created_at=now,
@@ -207,7 +213,7 @@ def register_participant(
             study_id=study_id,
             condition_order=list(session.condition_order),
             order_index=order_index,
-            token=session.token,
+            token=issued.clear,
             seed=seed,
             enrollment_index=session.enrollment_index,
         )
@@ -267,16 +273,57 @@ def _session(s: OrmSession, session_id: int) -> Session:
     return session
 
 
+def _token_digest(engine: Engine, token: Any) -> Optional[str]:
+    """The stored (keyed-hash) form of a presented link token, or None for a token that cannot be
+    one (not a string, empty, absurdly long, or holding a NUL byte)."""
+    if not isinstance(token, str) or not token.strip() or len(token) > 512 or "\x00" in token:
+        return None
+    return hash_token(engine, token)
+
+
 def get_session_by_token(engine: Engine, token: str) -> Optional[Session]:
-    """The session behind a participant link's token (participant and study loaded), or None."""
-    if not isinstance(token, str) or not token:
+    """The session behind a participant link's clear token (participant and study loaded), or
+    None; the token is hashed first (`db.tokens.hash_token`), the database holds no clear token."""
+    digest = _token_digest(engine, token)
+    if digest is None:
         return None
     with session_scope(engine, read_only=True) as s:
         return s.scalar(
             select(Session)
             .options(selectinload(Session.participant), selectinload(Session.study))
-            .where(Session.token == token)
+            .where(Session.token == digest)
         )
+
+
+def reissue_token(engine: Engine, code: str, study_id: Optional[str] = None, *, now: dt.datetime) -> str:
+    """A new participant link for `code` (in `study_id`, required when the code is in several
+    studies): stores the new token's keyed hash, which invalidates the old link at once, logs a
+    `link_reissued` event (no token in it) and returns the clear token (show it; it is kept nowhere).
+
+    ValueError for an unknown code, a code in several studies without `study_id`, or a deleted
+    or withdrawn participant (their session is over)."""
+    v.participant_code(code)
+    if study_id is not None:
+        v.identifier(study_id, "study id")
+    now = _now(now)
+    issued = issue_token(engine)
+
+    def write(s: OrmSession) -> str:
+        participant = _participant(s, code)
+        sessions = [x for x in participant.sessions if study_id is None or x.study_id == study_id]
+        if not sessions:
+            raise ValueError(f"participant {code!r} is not enrolled in study {study_id!r}")
+        if len(sessions) > 1:
+            raise ValueError(f"participant {code!r} is in several studies "
+                             f"({', '.join(x.study_id for x in sessions)}); name one with --study")
+        session = sessions[0]
+        if participant.withdrawn or session.status == "withdrawn":
+            raise ValueError(f"participant {code!r} has withdrawn; no new link is issued")
+        session.token = issued.digest
+        s.add(Event(session_id=session.id, kind="link_reissued", created_at=now))
+        return issued.clear
+
+    return run_write(engine, write)
 
 
 def find_session(engine: Engine, code: str, study_id: str) -> Session:
@@ -589,11 +636,12 @@ def _attempt_value(row: AttemptRow) -> Attempt:
 
 
 def session_id_for_token(engine: Engine, token: str) -> Optional[int]:
-    """The id of the session behind a participant link's token, or None."""
-    if not isinstance(token, str) or not token.strip():
+    """The id of the session behind a participant link's clear token, or None (hashed first)."""
+    digest = _token_digest(engine, token)
+    if digest is None:
         return None
     with session_scope(engine, read_only=True) as s:
-        return s.scalar(select(Session.id).where(Session.token == token))
+        return s.scalar(select(Session.id).where(Session.token == digest))
 
 
 def _state_queries() -> dict[str, Any]:
@@ -702,7 +750,7 @@ def session_progress(engine: Engine, study_id: Optional[str] = None) -> list[Ses
             session_id=x.id, code=x.participant.code, condition_order=tuple(x.condition_order),
             status=x.status, withdrawn=bool(x.participant.withdrawn), current_step=x.current_step,
             real_attempts=int(real.get(x.id, 0)), targets_done=int(done.get(x.id, 0)),
-            simulated=bool(x.simulated), token=x.token,
+            simulated=bool(x.simulated),
         )
         for x in list_sessions(engine, study_id)
     ]

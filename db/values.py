@@ -15,7 +15,7 @@ Two rules of the study live here, once:
 from __future__ import annotations
 
 import datetime as dt
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
 # event kinds that mark progress through the fixed pages
@@ -182,7 +182,6 @@ class SessionProgress:
     real_attempts: int
     targets_done: int
     simulated: bool
-    token: Optional[str] = field(default=None, repr=False)
 
 
 @dataclass(frozen=True, kw_only=True)

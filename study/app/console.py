@@ -74,7 +74,39 @@ def register(study_id: str) -> None:
             repo.log_event(context.db_engine(), "error", str(exc), payload={"reason": "register"}, now=context.now())
             return
         st.session_state["pick"] = reg.code  # show the new participant's panel
+        remember_link(reg.code, reg.token)
         st.success(f"Registered {reg.code}: order {' → '.join(reg.condition_order)}")
+
+
+ISSUED_LINKS = "issued_links"  # session-state key: code -> link issued in this browser session
+
+
+def remember_link(code: str, token: str) -> None:
+    """Keep a just-issued link for this browser session only: the database keeps a keyed hash of
+    its token (`db.tokens`), so the console can show a link only right after issuing it."""
+    st.session_state.setdefault(ISSUED_LINKS, {})[code] = participant_link(token)
+
+
+def link_panel(study_id: str, code: str) -> None:
+    """The participant's link if it was issued in this browser session, and "Issue a new link"
+    (which invalidates the old one: the participant must get the new link)."""
+    link = st.session_state.get(ISSUED_LINKS, {}).get(code)
+    if link:
+        st.markdown("Participant link (open it on the participant's screen; it is shown only in this browser "
+                    "session, the database keeps only a hash of it):")
+        st.code(link, language=None)
+        st.link_button("Start the session (open participant view)", link)
+    else:
+        st.caption(f"The link of {code} was shown when it was issued; the database keeps only a hash of it. "
+                   "Issuing a new link makes the old one stop working.")
+    if st.button("Issue a new link", key=f"reissue-{code}"):
+        try:
+            token = repo.reissue_token(context.db_engine(), code, study_id, now=context.now())
+        except ValueError as exc:
+            st.error(str(exc))
+            return
+        remember_link(code, token)
+        st.rerun()
 
 
 def show_model_quality(domain: str, code: str) -> None:
@@ -142,10 +174,7 @@ def participant_panel(study_id: str, code: str) -> None:
         st.warning(f"{code} is not registered in this study.")
         return
     st.markdown(f"**{code}** — order: {' → '.join(sess.condition_order)} · status: {sess.status} · step: {sess.current_step or '—'}")
-    link = participant_link(sess.token)
-    st.markdown("Participant link (open it on the participant's screen):")
-    st.code(link, language=None)
-    st.link_button("Start the session (open participant view)", link)
+    link_panel(study_id, code)
     prepare_models(study_id, code)
     c1, c2, c3 = st.columns(3)
     if protocol_has_practice(study_id):
@@ -175,7 +204,8 @@ def skip_practice(col: Any, eng: Any, sess: Any, code: str) -> None:
     if col.button("Skip practice", key=f"skip-{code}", disabled=not in_practice,
                   help=None if in_practice else "Enabled while the participant is in a practice block."):
         try:
-            SessionEngine.open(eng, sess.token, resources=context.resources_for, clock=context.now).skip_practice()
+            SessionEngine.for_session(eng, sess.session_id, resources=context.resources_for,
+                                      clock=context.now).skip_practice()
             st.success("Practice skipped.")
         except EngineError as exc:
             st.error(str(exc))

@@ -6,6 +6,7 @@ from typing import Optional
 
 import streamlit as st
 
+from db import repository as repo
 from study.app import auth, context, page_queries, page_slider, page_square, pages_fixed, results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
@@ -15,7 +16,10 @@ def get_engine(token: str) -> Optional[SessionEngine]:
     """The session engine of `token`, kept in this browser session (None + message if refused)."""
     cached = st.session_state.get("engine")
     if cached is not None and st.session_state.get("engine_token") == token:
-        return cached
+        # a re-issued link invalidates this one at once, open tabs included (one indexed lookup)
+        if repo.session_id_for_token(cached.engine, token) == cached.session_id:
+            return cached
+        st.session_state.pop("engine", None)
     if not auth.participant_link_ok(token):  # bad links: rate-limited, logged in aggregate
         return None
     try:

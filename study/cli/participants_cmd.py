@@ -1,4 +1,10 @@
-"""`pecan-study participants add|list|withdraw|delete|answers`: enroll pseudonymous participants."""
+"""`pecan-study participants add|list|reissue|withdraw|delete|answers`: enroll pseudonymous
+participants.
+
+Links: the database keeps only a keyed hash of each link's token (`db.tokens`), so `add` prints
+the link once and `reissue CODE` prints a new one (the old link stops working); `list` cannot
+show links.
+"""
 
 from __future__ import annotations
 
@@ -21,7 +27,9 @@ def add(
 ) -> None:
     """Register a participant in a study; print the counterbalanced condition order and the link.
 
-    The link's base is $PECAN_STUDY_BASE_URL (default http://localhost:8501, `make app`).
+    The link is shown only now (the database keeps a keyed hash of its token); a lost link is
+    replaced with `participants reissue CODE`. Its base is $PECAN_STUDY_BASE_URL (default
+    http://localhost:8501, `make app`).
     """
     from db.models import utcnow
     from db.repository import ensure_study, register_participant
@@ -48,26 +56,48 @@ def add(
 
     typer.echo(f"resume token: {reg.token}")
     typer.echo(f"participant link: {participant_link(reg.token)}")
+    typer.echo("(shown once: the database keeps only a hash; `participants reissue CODE` makes a new link)")
+
+
+def reissue(
+    code: Annotated[str, typer.Argument(help="Participant code.")],
+    study: Annotated[Optional[str], typer.Option("--study", help="Study id (needed if the code is in several).")] = None,
+    url: UrlOption = None,
+) -> None:
+    """Issue a new participant link for CODE and print it; the old link stops working at once.
+
+    Use it when a link was lost (links are shown once: the database keeps only a keyed hash).
+    """
+    from db import validation as v
+    from db.models import utcnow
+    from db.repository import reissue_token
+    from study.app.links import participant_link
+
+    with db_errors():
+        v.participant_code(code)
+        with existing_engine(url) as engine:
+            token = reissue_token(engine, code, study, now=utcnow())
+    typer.echo(f"new link for {code} (the previous link no longer works):")
+    typer.echo(f"participant link: {participant_link(token)}")
 
 
 def list_(
     study: Annotated[Optional[str], typer.Option("--study", help="Only this study.")] = None,
     url: UrlOption = None,
 ) -> None:
-    """List enrolled participants with their condition order, status and participant link.
+    """List enrolled participants with their condition order and status.
 
-    The links' base is $PECAN_STUDY_BASE_URL (default http://localhost:8501). A participant
-    without a token (deleted) shows "-".
+    Links are not listed: the database keeps only a keyed hash of each token. A lost link is
+    replaced with `participants reissue CODE` (the old one then stops working).
     """
     from db.repository import list_sessions
-    from study.app.links import participant_link
 
     with existing_engine(url) as engine:
         sessions = list_sessions(engine, study)
     if not sessions:
         typer.echo("no participants" + (f" in study {study}" if study else ""))
         return
-    rows = [("code", "study", "#", "order", "status", "enrolled (UTC)", "link")]
+    rows = [("code", "study", "#", "order", "status", "enrolled (UTC)")]
     rows += [
         (
             s.participant.code + (" (sim)" if s.simulated else ""),
@@ -76,13 +106,13 @@ def list_(
             f"{s.order_index}: {' -> '.join(s.condition_order)}",
             s.status,
             s.created_at.strftime("%Y-%m-%d %H:%M"),
-            participant_link(s.token) if s.token else "-",
         )
         for s in sessions
     ]
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
         typer.echo("  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip())
+    typer.echo("links are shown once (at registration); a new one: pecan-study participants reissue CODE")
 
 
 def withdraw(
@@ -191,11 +221,12 @@ def answers(
 def register(app: typer.Typer) -> None:
     """Add the `participants` command group to the main app."""
     group = typer.Typer(
-        help="Enroll, list, withdraw and delete pseudonymous participants; enter paper answers.",
+        help="Enroll, list, re-issue links, withdraw and delete pseudonymous participants; enter paper answers.",
         no_args_is_help=True,
     )
     group.command("add")(add)
     group.command("list")(list_)
+    group.command("reissue")(reissue)
     group.command("withdraw")(withdraw)
     group.command("delete")(delete)
     group.command("answers")(answers)

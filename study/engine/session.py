@@ -99,6 +99,22 @@ class SessionEngine:
             msg = "This participant link is not valid (unknown or expired token). Please ask the experimenter for a new link."
             repo.log_event(engine, "error", msg, payload={"reason": "bad_token", "token_prefix": shown}, now=clock())
             raise EngineError(msg, "bad_token")
+        return cls.for_session(engine, sid, resources=resources, clock=clock, instrument=instrument)
+
+    @classmethod
+    def for_session(
+        cls,
+        db: Any,
+        session_id: int,
+        *,
+        resources: Union[Resources, ResourcesFor, None] = None,
+        clock: Clock = utcnow,
+        instrument: Any = None,
+    ) -> "SessionEngine":
+        """The session `session_id` (the experimenter console's way in: it holds no clear link
+        token, `db.tokens`); EngineError (and an event) if its protocol cannot be used."""
+        engine = as_engine(db)
+        sid = session_id
         state = repo.load_session_state(engine, sid)
         try:
             protocol = load_protocol(state.study_id)

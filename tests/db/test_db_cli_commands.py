@@ -15,7 +15,7 @@ from db.models import utcnow
 from db.values import NewTarget
 from db.export import load_csv_export, read_tables
 from db.repository import list_sessions
-from db.session import init_db
+from db.session import head_revision, init_db
 from study.cli import db_cmd, participants_cmd
 
 
@@ -42,7 +42,7 @@ def _one_line_error(code: int, out: str, err: str, needle: str) -> None:
 
 def test_init_info_add_list_export(cli, db_url: str, tmp_path: Path) -> None:
     code, out, _ = run(cli, "db", "init", "--url", db_url)
-    assert code == 0 and "schema version 0001" in out
+    assert code == 0 and f"schema version {head_revision()}" in out
     outs = []
     for c in ("P01", "P02", "P03"):
         code, out, err = run(cli, "participants", "add", c, "--study", "driving", "--url", db_url)
@@ -61,12 +61,12 @@ def test_init_info_add_list_export(cli, db_url: str, tmp_path: Path) -> None:
     code, out, _ = run(cli, "participants", "list", "--url", db_url)
     assert code == 0
     lines = out.strip().splitlines()
-    assert lines[0].split()[:3] == ["code", "study", "#"] and len(lines) == 5
+    assert lines[0].split()[:3] == ["code", "study", "#"] and len(lines) == 6
     assert "withdrawn" in lines[1] and lines[1].startswith("P01")
-    assert lines[0].split()[-1] == "link" and lines[1].endswith(f"http://localhost:8501/?token={token}")
-    assert all("/?token=" in line for line in lines[1:])
+    # links are shown once: the database keeps only their tokens' keyed hashes
+    assert "?token=" not in out and token not in out and "participants reissue CODE" in lines[-1]
     code, out, _ = run(cli, "db", "info", "--url", db_url)
-    assert code == 0 and "schema version: 0001 (latest)" in out
+    assert code == 0 and f"schema version: {head_revision()} (latest)" in out
     counts = dict(line.split() for line in out.splitlines() if line.startswith("  "))
     assert counts["participants"] == "4" and counts["sessions"] == "4" and counts["studies"] == "1"
     code, out, _ = run(cli, "db", "export", "--out", str(tmp_path / "exp"), "--url", db_url)
@@ -255,11 +255,12 @@ def test_links_use_the_base_url_variable(cli, sqlite_url: str, monkeypatch) -> N
     monkeypatch.setenv("PECAN_STUDY_BASE_URL", "https://study.example.org/pecan/")
     code, out, err = run(cli, "participants", "add", "L01", "--study", "robot", "--url", sqlite_url)
     assert code == 0, err
-    (session,) = list_sessions(init_db(sqlite_url))
-    link = f"https://study.example.org/pecan/?token={session.token}"
-    assert f"participant link: {link}" in out
-    code, out, _ = run(cli, "participants", "list", "--url", sqlite_url)
-    assert code == 0 and out.strip().splitlines()[1].endswith(link)
+    token = next(x for x in out.splitlines() if x.startswith("resume token: ")).split(": ")[1]
+    assert f"participant link: https://study.example.org/pecan/?token={token}" in out
+    code, out, err = run(cli, "participants", "reissue", "L01", "--url", sqlite_url)
+    assert code == 0, err
+    new = out.strip().splitlines()[-1]
+    assert new.startswith("participant link: https://study.example.org/pecan/?token=") and token not in new
 
 
 def _full_cli() -> typer.Typer:
