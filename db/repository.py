@@ -922,6 +922,16 @@ def _check_json(value: Any, what: str) -> None:
         raise ValueError(f"{what} must be JSON-serialisable: {exc}") from None
 
 
+def _answer_text(text: Any) -> str:
+    """A free-text answer as stored: a string without NUL bytes (PostgreSQL cannot store them in
+    text; refused here so that SQLite and PostgreSQL behave the same). ValueError otherwise."""
+    if not isinstance(text, str):
+        raise ValueError(f"answer text must be a string, got {type(text).__name__}")
+    if "\x00" in text:
+        raise ValueError("answer text must not contain NUL bytes (\\x00)")
+    return text
+
+
 def _checked_likert(method: str, answers: Mapping[str, int], scales: Mapping[str, Optional[str]]) -> dict[str, int]:
     """item id -> value of a Likert submission, every id, value (1-7) and scale id checked first
     (ValueError naming the bad one), so one bad value stores nothing."""
@@ -995,8 +1005,7 @@ def submit_questionnaire(
     opens: dict[str, str] = {}
     for qid, text in (open_answers or {}).items():
         v.identifier(qid, "question id")
-        if not isinstance(text, str):
-            raise ValueError(f"answer text must be a string, got {type(text).__name__}")
+        _answer_text(text)
         opens[qid] = text
     now = _now(now)
 
@@ -1031,8 +1040,7 @@ def complete_session(engine: Engine, session_id: int, final_answers: Mapping[str
     opens: dict[str, str] = {}
     for qid, text in final_answers.items():
         v.identifier(qid, "question id")
-        if not isinstance(text, str):
-            raise ValueError(f"answer text must be a string, got {type(text).__name__}")
+        _answer_text(text)
         opens[qid] = text
     now = _now(now)
 
@@ -1073,8 +1081,7 @@ def save_open_answer(
     """Store an open-ended answer (free text, or a choice such as the preferred method)."""
     v.identifier(method, "method")
     v.identifier(question_id, "question id")
-    if not isinstance(text, str):
-        raise ValueError(f"answer text must be a string, got {type(text).__name__}")
+    _answer_text(text)
     now = _now(now)
 
     def write(s: OrmSession) -> None:

@@ -10,6 +10,7 @@ import streamlit as st
 from study.app import media, results
 from study.domain import StudyDomain
 from study.engine import SessionEngine, Step, TargetView
+from study.engine.errors import from_exception
 
 
 # how a preferred behaviour differs, per style dimension key: (more, less, the same when shown rounded)
@@ -46,7 +47,7 @@ def _answer(eng: SessionEngine, target: TargetView, choice: int, action_key: str
         result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at, target_id=target.target_id)
     except Exception as exc:  # EngineError: logged by the engine
         if not results.refused_as_stale(exc):
-            st.session_state["query_error"] = str(exc)
+            st.session_state["query_error"] = str(from_exception(exc))  # the participant's message
         return
     results.remember(target, result)
 

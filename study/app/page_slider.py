@@ -13,6 +13,7 @@ import streamlit as st
 
 from study.app import media, results
 from study.engine import SessionEngine, Step, TargetView
+from study.engine.errors import from_exception
 
 
 NO_PREVIEW = ("No preview in {task}: here you set the slider from what you learned in the earlier "
@@ -48,7 +49,7 @@ def _act(eng: SessionEngine, target: TargetView, task: str, preview: bool, actio
             result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at, target_id=target.target_id)
     except Exception as exc:  # EngineError: logged by the engine; shown on the page
         if not results.refused_as_stale(exc):
-            st.session_state["slider_error"] = str(exc)
+            st.session_state["slider_error"] = str(from_exception(exc))  # the participant's message
         return
     results.remember(target, result)
 

@@ -43,6 +43,8 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
         except EngineError as exc:
             if results.refused_as_stale(exc):
                 st.rerun()  # the current step, with the notice
+            if exc.retry:  # nothing was saved (e.g. disk full): the same click may be sent again
+                st.session_state.pop(f"{key}-done", None)
             raise
         results.remember(t, result)
         if result.target_status != "open":

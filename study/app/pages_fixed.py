@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import streamlit as st
 
-from study.engine import SessionEngine, Step
+from study.app import results
+from study.engine import EngineError, SessionEngine, Step
 
 CONSENT = """You are invited to take part in a study about teaching robots how to behave. You will set
 the behaviour of a robot (a car or a robot arm) with two different interfaces and answer short
@@ -48,23 +49,41 @@ def instructions(eng: SessionEngine, step: Step) -> None:
         st.rerun()
 
 
+QUESTIONNAIRE_ERROR = "questionnaire_error"  # session-state key: what the Submit callback met
+
+
+def _submit_questionnaire(eng: SessionEngine, step: Step) -> None:
+    """The Submit button's callback: runs before the page, so a submission from a window whose
+    questionnaire another window already submitted is refused with "this session continues in
+    another window" above the current step (not silently dropped); other errors show on the page."""
+    answers = {item_id: st.session_state.get(f"q-{step.method}-{item_id}") for item_id, _, _ in step.items}
+    opens = {qid: st.session_state.get(f"o-{step.method}-{qid}") or "" for qid, _ in step.open_questions}
+    missing = [i for i, v in answers.items() if v is None]
+    if missing and step.method not in eng.state.questionnaires:
+        st.session_state[QUESTIONNAIRE_ERROR] = f"Please answer every statement ({len(missing)} left)."
+        eng.log("error", "questionnaire incomplete", reason="bad_answers", missing=missing)
+        return
+    try:
+        eng.submit_questionnaire(step.method, answers, opens)
+    except EngineError as exc:
+        if not results.refused_as_stale(exc):  # stale: the current step + the notice
+            st.session_state[QUESTIONNAIRE_ERROR] = exc
+
+
 def questionnaire(eng: SessionEngine, step: Step) -> None:
     st.title(f"Questions about {step.label}")
     st.caption("1 = strongly disagree … 7 = strongly agree")
     with st.form(f"q-{step.method}"):
-        answers = {}
         for item_id, text, _scale in step.items:
-            answers[item_id] = st.radio(text, [1, 2, 3, 4, 5, 6, 7], index=None, horizontal=True, key=f"q-{step.method}-{item_id}")
-        opens = {qid: st.text_area(text, key=f"o-{step.method}-{qid}") for qid, text in step.open_questions}
-        sent = st.form_submit_button("Submit", type="primary")
-    if sent:
-        missing = [i for i, v in answers.items() if v is None]
-        if missing:
-            st.error(f"Please answer every statement ({len(missing)} left).")
-            eng.log("error", "questionnaire incomplete", reason="bad_answers", missing=missing)
-            return
-        eng.submit_questionnaire(step.method, answers, opens)
-        st.rerun()
+            st.radio(text, [1, 2, 3, 4, 5, 6, 7], index=None, horizontal=True, key=f"q-{step.method}-{item_id}")
+        for qid, text in step.open_questions:
+            st.text_area(text, key=f"o-{step.method}-{qid}")
+        st.form_submit_button("Submit", type="primary", on_click=_submit_questionnaire, args=(eng, step))
+    error = st.session_state.pop(QUESTIONNAIRE_ERROR, None)
+    if isinstance(error, EngineError):
+        raise error  # shown by the participant page (with "Try again" when repeating can help)
+    if error:
+        st.error(error)
 
 
 def final(eng: SessionEngine, step: Step) -> None:

@@ -10,6 +10,7 @@ from db import repository as repo
 from study.app import auth, context, page_queries, page_slider, page_square, pages_fixed, results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
+from study.engine.errors import from_exception
 
 
 def get_engine(token: str) -> Optional[SessionEngine]:
@@ -20,12 +21,12 @@ def get_engine(token: str) -> Optional[SessionEngine]:
         if repo.session_id_for_token(cached.engine, token) == cached.session_id:
             return cached
         st.session_state.pop("engine", None)
-    if not auth.participant_link_ok(token):  # bad links: rate-limited, logged in aggregate
-        return None
     try:
+        if not auth.participant_link_ok(token):  # bad links: rate-limited, logged in aggregate
+            return None
         eng = SessionEngine.open(context.db_engine(), token, resources=context.resources_for, clock=context.now)
-    except EngineError as exc:
-        st.error(str(exc))
+    except Exception as exc:  # EngineError; or the database cannot be reached for the link check
+        show_error(from_exception(exc))
         return None
     st.session_state["engine"], st.session_state["engine_token"] = eng, token
     return eng
@@ -50,10 +51,28 @@ def render(token: str) -> None:
     if eng is None:
         return
     try:
-        step = eng.step()
-    except EngineError as exc:
-        st.error(str(exc))
-        return
+        page(eng)
+    except EngineError as exc:  # logged by the engine; progress untouched
+        show_error(exc)
+    except Exception as exc:  # a failure outside the engine (e.g. drawing): a message, never a traceback
+        error = from_exception(exc)
+        try:
+            eng.log("error", error.detail, reason=error.kind, where="page")
+        except EngineError:
+            pass  # the engine wrote it to the Python log instead
+        show_error(error)
+
+
+def show_error(exc: EngineError) -> None:
+    """An error as the participant sees it: the message, and a "Try again" when repeating can help."""
+    st.error(str(exc))
+    if exc.retry:
+        st.button("Try again", key="retry_after_error")  # a click reruns the page
+
+
+def page(eng: SessionEngine) -> None:
+    """The current step's page (EngineError for anything that goes wrong)."""
+    step = eng.step()
     if st.session_state.get("last_logged_step") != step.id:
         eng.log("page_shown", step.id)
         st.session_state["last_logged_step"] = step.id
@@ -68,19 +87,16 @@ def render(token: str) -> None:
         "questionnaire": pages_fixed.questionnaire, "final": pages_fixed.final,
         "done": pages_fixed.done, "withdrawn": pages_fixed.withdrawn,
     }
-    try:
-        if step.kind == "target":
-            eng.resources  # load the models now: a failure shows here, not after an action
-            top = st.container()
-            {"square": page_square.render, "slider": page_slider.render, "queries": page_queries.render}[
-                step.target.interface](eng, step, when)
-            now = eng.step()  # the header after the page: a click handled in this run is counted
-            with top:
-                header(eng, now if now.kind == "target" else step)
-        else:
-            pages[step.kind](eng, step)
-    except EngineError as exc:  # already logged by the engine; progress untouched
-        st.error(str(exc))
+    if step.kind == "target":
+        eng.resources  # load the models now: a failure shows here, not after an action
+        top = st.container()
+        {"square": page_square.render, "slider": page_slider.render, "queries": page_queries.render}[
+            step.target.interface](eng, step, when)
+        now = eng.step()  # the header after the page: a click handled in this run is counted
+        with top:
+            header(eng, now if now.kind == "target" else step)
+    else:
+        pages[step.kind](eng, step)
 
 
 def header(eng: SessionEngine, step: Step) -> None:

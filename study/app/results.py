@@ -17,9 +17,10 @@ STALE_NOTICE = "stale_notice"  # session-state key: a refusal shown above whatev
 
 
 def refused_as_stale(exc: Exception) -> bool:
-    """Keep a stale-step refusal (another window moved the session on) for the next run's page,
-    which shows the current step; True if `exc` was one."""
-    if isinstance(exc, EngineError) and exc.kind == "stale_step":
+    """Keep a stale-step refusal (another window moved the session on; a questionnaire already
+    submitted there; a write the database refused because the step ended) for the next run's
+    page, which shows the current step; True if `exc` was one."""
+    if isinstance(exc, EngineError) and exc.kind in ("stale_step", "already_submitted", "refused"):
         st.session_state[STALE_NOTICE] = str(exc)
         return True
     return False

@@ -15,6 +15,8 @@ timestamps and decision times end to end.
 from __future__ import annotations
 
 import datetime as dt
+import functools
+import logging
 import math
 import uuid
 from dataclasses import replace
@@ -29,7 +31,7 @@ from db.values import INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
 from study.domain import StudyDomain
 from study.engine import planner
 from study.engine.aprel import AprelState
-from study.engine.errors import EngineError
+from study.engine.errors import EngineError, from_exception, strip_nul
 from study.engine.resources import DrivingResources, Resources, ResourcesFor, RobotResources
 from study.engine.scoring import score_style, summary_error, summary_task_error
 from study.engine.steps import AttemptResult, Query, Step
@@ -38,6 +40,37 @@ from study.protocols import Protocol, load_protocol
 
 CORNERS = ((-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0))
 Clock = Callable[[], dt.datetime]
+LOG = logging.getLogger("study.engine")
+
+
+def _log_failure(engine: Any, error: EngineError, session_id: Optional[int], now: dt.datetime, **payload: Any) -> None:
+    """Write `error`'s detail to the events log; when the database cannot take it (disk full,
+    unreachable) to the Python log (`study.engine`, stderr of the app) instead."""
+    try:
+        repo.log_event(engine, "error", error.detail, session_id=session_id,
+                       payload={"reason": error.kind, **payload}, now=now)
+    except Exception as exc:  # the failure itself may be that the database cannot be written
+        LOG.error("session %s: %s (%s); the event could not be written: %s", session_id, error.kind,
+                  error.detail, exc)
+
+
+def participant_action(method: Callable) -> Callable:
+    """Every failure of `method` leaves as an EngineError (`study.engine.errors.from_exception`),
+    its detail in the events log: a page shows the participant a message, never a traceback."""
+
+    @functools.wraps(method)
+    def guarded(self: "SessionEngine", *args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(self, *args, **kwargs)
+        except EngineError:
+            raise  # already logged where it was raised
+        except Exception as exc:
+            error = from_exception(exc)
+            _log_failure(self.engine, error, self.session_id, self.clock(), action=method.__name__,
+                         step=self._state.current_step)
+            raise error from exc
+
+    return guarded
 
 
 def utcnow() -> dt.datetime:
@@ -93,7 +126,12 @@ class SessionEngine:
         """The session of participant `token` in `db` (a database URL or a SQLAlchemy Engine);
         EngineError (and an event) if the token is unusable."""
         engine = as_engine(db)
-        sid = repo.session_id_for_token(engine, token)
+        try:
+            sid = repo.session_id_for_token(engine, token)
+        except Exception as exc:  # e.g. the database is unreachable or the token key unreadable
+            error = from_exception(exc)
+            _log_failure(engine, error, None, clock(), action="open")
+            raise error from exc
         if sid is None:
             shown = token[:6] + "…" if isinstance(token, str) and token else repr(token)
             msg = "This participant link is not valid (unknown or expired token). Please ask the experimenter for a new link."
@@ -115,24 +153,27 @@ class SessionEngine:
         token, `db.tokens`); EngineError (and an event) if its protocol cannot be used."""
         engine = as_engine(db)
         sid = session_id
-        state = repo.load_session_state(engine, sid)
         try:
-            protocol = load_protocol(state.study_id)
-        except ValueError as exc:
-            msg = f"The protocol of this session cannot be used: {exc}"
-            repo.log_event(engine, "error", msg, session_id=sid, payload={"reason": "protocol"}, now=clock())
-            raise EngineError(msg, "protocol") from exc
-        return cls(engine, sid, protocol, resources=resources, clock=clock, instrument=instrument)
+            state = repo.load_session_state(engine, sid)
+            try:
+                protocol = load_protocol(state.study_id)
+            except ValueError as exc:
+                msg = f"The protocol of this session cannot be used: {exc}"
+                raise EngineError(msg, "protocol") from exc
+            return cls(engine, sid, protocol, resources=resources, clock=clock, instrument=instrument)
+        except Exception as exc:
+            error = from_exception(exc)
+            _log_failure(engine, error, None if error.kind == "session_gone" else sid, clock(), action="open")
+            raise error from exc
 
     # ---------------------------------------------------------------- helpers
     def _fail(self, reason: str, message: str, **payload: Any) -> EngineError:
         """Log an error event for this session and return the EngineError to raise."""
-        repo.log_event(
-            self.engine, "error", message, session_id=self.session_id,
-            payload={"reason": reason, "step": self._state.current_step, **payload}, now=self.clock(),
-        )
-        return EngineError(message, reason)
+        error = EngineError(message, reason)
+        _log_failure(self.engine, error, self.session_id, self.clock(), step=self._state.current_step, **payload)
+        return error
 
+    @participant_action
     def log(self, kind: str, message: Optional[str] = None, **payload: Any) -> None:
         """Write an event of this session (e.g. page_shown) at the clock's now."""
         repo.log_event(self.engine, kind, message, session_id=self.session_id, payload=payload or None,
@@ -212,6 +253,7 @@ class SessionEngine:
             self._state = replace(state, current_step=out.id)
         return out
 
+    @participant_action
     def step(self) -> Step:
         """Where the participant is, computed from the database (creating blocks/targets on entry)."""
         return self._step(self.clock())
@@ -236,6 +278,7 @@ class SessionEngine:
         return self._fail("stale_step", self.STALE_MESSAGE, acted_on_target=target_id, current=current)
 
     # ---------------------------------------------------------------- fixed pages
+    @participant_action
     def accept_consent(self) -> Step:
         """The participant agreed to take part; starts the session."""
         now = self.clock()
@@ -246,6 +289,7 @@ class SessionEngine:
             raise self._fail("withdrawn", "This session has ended; nothing was recorded.")
         return self._step(now)
 
+    @participant_action
     def finish_instructions(self) -> Step:
         """The participant read the instructions."""
         now = self.clock()
@@ -256,6 +300,7 @@ class SessionEngine:
             raise self._fail("wrong_step", f"The instructions are not shown now (the current step is {step.id!r}).")
         return self._step(now)
 
+    @participant_action
     def skip_practice(self) -> Step:
         """Experimenter: end the current practice block now (marked skipped)."""
         now = self.clock()
@@ -312,6 +357,7 @@ class SessionEngine:
             outcomes.append(score_style(task, style, t.style, t.tolerance))
         return outcomes, problems
 
+    @participant_action
     def click(self, z: Sequence[float], action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
               *, target_id: Optional[int] = None) -> AttemptResult:
         """PECAN 2D: decode `z` for every task, measure, score and record (kind "click").
@@ -345,6 +391,7 @@ class SessionEngine:
         except KeyError:
             raise self._fail("models", f"No model is loaded for this interface ({self.label(method)}).") from None
 
+    @participant_action
     def slider(
         self, value: float, task: str, preview: bool, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
         *, target_id: Optional[int] = None,
@@ -405,12 +452,14 @@ class SessionEngine:
         key = (step.method, step.target.block_kind, step.target.index)
         return answers, key
 
+    @participant_action
     def next_query(self) -> Query:
         """The pair to show now (deterministic from the recorded answers of the current target)."""
         step = self._require_target("queries", self.clock())
         answers, key = self._query_context(step)
         return self._aprel_state().query(step.target.target_id, key, answers)
 
+    @participant_action
     def answer_query(self, choice: int, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
                      *, target_id: Optional[int] = None) -> AttemptResult:
         """Record that A (0) or B (1) of the current query was preferred; score the learned behaviour.
@@ -439,6 +488,7 @@ class SessionEngine:
         return self._record(step, attempt, trajectories, now)
 
     # ---------------------------------------------------------------- square helpers
+    @participant_action
     def corners(self, method: Optional[str] = None) -> dict[tuple[float, float], dict[str, tuple[np.ndarray, tuple[float, ...]]]]:
         """The four corners' behaviours of the square: {z: {task: (states, measured style)}}."""
         method = method or self.step().method
@@ -459,6 +509,7 @@ class SessionEngine:
         return self._corners[method]
 
     # ---------------------------------------------------------------- questionnaires
+    @participant_action
     def submit_questionnaire(self, method: str, answers: dict[str, int], open_answers: Optional[dict[str, str]] = None) -> Step:
         """Validate and save the method's questionnaire, Likert and open answers in one transaction.
 
@@ -471,7 +522,9 @@ class SessionEngine:
         if not done and (step.kind != "questionnaire" or step.method != method):
             raise self._fail("wrong_step", f"The questionnaire about {self.label(method) if method in self._state.condition_order else method!r} is not shown now (the current step is {step.id!r}).")
         clean = {k: v for k, v in answers.items()}
-        opens = {qid: text.strip() for qid, text in (open_answers or {}).items() if isinstance(text, str) and text.strip()}
+        # NUL bytes stripped before the database (PostgreSQL refuses them in text)
+        opens = {qid: strip_nul(text).strip() for qid, text in (open_answers or {}).items()
+                 if isinstance(text, str) and strip_nul(text).strip()}
         if done:
             written, stored, stored_open = False, *repo.questionnaire_answers(self.engine, self.session_id, method)
         else:
@@ -487,6 +540,7 @@ class SessionEngine:
                              "another window); the answers on this page were not saved.", method=method)
         return self._step(now)
 
+    @participant_action
     def submit_final(self, preferred: Optional[str], comments: str = "") -> Step:
         """Save the preferred method and the final comments and complete the session, in one
         transaction (the first submission wins; a later one from another view changes nothing)."""
@@ -500,7 +554,8 @@ class SessionEngine:
             raise self._fail("bad_answers", "Please choose the interface you preferred.")
         qid = self.instrument.final_question.id
         final: dict[str, str] = {}
-        if comments and comments.strip():
+        comments = strip_nul(comments) if isinstance(comments, str) else ""
+        if comments.strip():
             final["comments"] = comments.strip()
         if preferred is not None:
             final[qid] = preferred

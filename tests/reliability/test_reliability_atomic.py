@@ -3,6 +3,7 @@ second statement leaves neither written, and the action can be retried."""
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import pytest
@@ -13,7 +14,7 @@ from db import repository as repo
 from db.models import utcnow
 from db.session import init_db, session_scope
 from db.values import CONSENT_EVENT
-from study.engine import SessionEngine
+from study.engine import EngineError, SessionEngine
 from study.protocols import load_protocol
 from study_fakes import fake_driving_resources
 
@@ -31,6 +32,14 @@ def db(tmp_path: Path):
 
 class Crash(RuntimeError):
     """The process dies here (stands in for a kill or a full disk at this statement)."""
+
+
+@contextlib.contextmanager
+def _crashes():
+    """The crash reaches the caller as the engine's one error type (issue 19 D3), caused by it."""
+    with pytest.raises(EngineError) as info:
+        yield
+    assert isinstance(info.value.__cause__, Crash) and info.value.retry, info.value
 
 
 def _crash_at(engine, *needles: str):
@@ -62,7 +71,7 @@ def _open(engine, study: str) -> SessionEngine:
 def test_consent_is_event_and_status_together(db, needles) -> None:
     eng = _open(db, "driving")
     _crash_at(db, *needles)
-    with pytest.raises(Crash):
+    with _crashes():
         eng.accept_consent()
     status, started, kinds = _session(db)
     assert (status, started, CONSENT_EVENT in kinds) == ("registered", None, False), (status, started, kinds)
@@ -79,7 +88,7 @@ def test_practice_skip_is_block_end_and_event_together(db, needles) -> None:
     step = eng.step()
     assert step.target.block_kind == "practice"
     _crash_at(db, *needles)
-    with pytest.raises(Crash):
+    with _crashes():
         eng.skip_practice()
     with session_scope(db, read_only=True) as s:
         block = s.get(m.Block, step.target.block_id)
@@ -123,7 +132,7 @@ def test_final_answers_and_completion_are_one_transaction(db, needles) -> None:
     with session_scope(db, read_only=True) as s:
         before = s.scalar(select(func.count()).select_from(m.OpenAnswer))
     _crash_at(db, *needles)
-    with pytest.raises(Crash):
+    with _crashes():
         eng.submit_final("pecan", "thanks")
     with session_scope(db, read_only=True) as s:
         assert s.scalar(select(func.count()).select_from(m.OpenAnswer)) == before
