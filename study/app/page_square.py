@@ -18,6 +18,38 @@ def click_key(eng: SessionEngine, target_id: int, n: int) -> str:
     return f"s{eng.session_id}:t{target_id}:n{n}:click"
 
 
+SHOWN = "square_shown"  # session-state key: (target id, chart key, clicks) of the square last drawn
+
+
+def stale_click(eng: SessionEngine, step: Step) -> None:
+    """A click on a square this view drew for a target that is no longer current (another window
+    moved the session on) arrives as that chart's state in the next run: sent with its target, the
+    engine refuses it as stale, and the page shows "this session continues in another window"
+    above the current step; nothing is recorded."""
+    shown = st.session_state.get(SHOWN)
+    if not shown or (step.target is not None and step.target.target_id == shown[0]):
+        return
+    target_id, key, n = st.session_state.pop(SHOWN)
+    z = picked_point(st.session_state.get(key))
+    if z is None or st.session_state.get(f"{key}-done"):
+        return
+    st.session_state[f"{key}-done"] = True
+    try:
+        eng.click(z, action_key=click_key(eng, target_id, n), target_id=target_id)
+    except EngineError as exc:
+        results.refused_as_stale(exc)
+    else:  # the other window's click with the same key was recorded, not this one
+        st.session_state[results.STALE_NOTICE] = eng.STALE_MESSAGE
+
+
+def _other_windows_click(result, z) -> bool:
+    """True if `result` is another window's click recorded under this click's key (same target,
+    same click number), not this view's: this view's click was not recorded."""
+    latent = result.attempt.latent
+    return bool(result.duplicate and latent[0] is not None
+                and (abs(latent[0] - z[0]) > 1e-9 or abs((latent[1] or 0.0) - z[1]) > 1e-9))
+
+
 def corners(eng: SessionEngine, step: Step) -> None:
     """The behaviours at the four corners of the square, in both tasks."""
     data = eng.corners(step.method)
@@ -47,6 +79,9 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
                 st.session_state.pop(f"{key}-done", None)
             raise
         results.remember(t, result)
+        if _other_windows_click(result, z):
+            st.session_state[results.STALE_NOTICE] = eng.STALE_MESSAGE
+            st.rerun()  # the current state (the other window's click) with the notice
         if result.target_status != "open":
             st.rerun()  # the ended page
         t = eng.step().target
@@ -55,6 +90,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     left, right = st.columns([1, 1.2])
     with left:
         st.markdown("Click anywhere in the square.")
+        st.session_state[SHOWN] = (t.target_id, key, n)
         show_square(key, [(a.latent[0], a.latent[1]) for a in t.history], [(a.latent[0], a.latent[1]) for a in t.earlier])
         if t.earlier:
             st.caption("Grey dots: your clicks for the earlier targets.")

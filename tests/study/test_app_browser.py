@@ -139,3 +139,71 @@ def test_click_in_square_then_restart_resumes(setup) -> None:
         browser.close()
     with session_scope(engine, read_only=True) as s:
         assert s.scalar(select(m.Session.current_step)) == "pecan/test/0"
+
+
+def _z_to_pixel(box, z) -> tuple[float, float]:
+    """The page position of square point z = (z1, z2) in [-1, 1]² (z2 up)."""
+    return box["x"] + (z[0] + 1) / 2 * box["width"], box["y"] + (1 - (z[1] + 1) / 2) * box["width"]
+
+
+@pytest.mark.slow  # about 60 s on the shared 2-core machine
+def test_two_views_of_one_participant_clicking(setup) -> None:
+    """Issue 19: two Chromium pages of one participant click the same target in turns (the second
+    view's n-th click meets the first view's under the same action key: the recorded one wins and
+    the second view says the session continues in another window), then one view reaches the
+    target; the other view's next click, on the finished target, is refused with "this session
+    continues in another window". In the database: no target closed without its successful
+    attempt, no attempt on a step it was not made on (none after the target's success, none on
+    the next target)."""
+    from playwright.sync_api import sync_playwright
+
+    engine, reg, server = setup
+    server.start()
+    url = f"http://127.0.0.1:{server.port}/?token={reg.token}"
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        a, b = browser.new_page(), browser.new_page()
+        a.goto(url)
+        a.get_by_text("I have read the information above").click()
+        a.get_by_role("button", name="Continue").click()
+        a.get_by_role("button", name="Start").click()
+        box_a = _square(a)
+        b.goto(url)  # the second view opens on the same step
+        b.get_by_text("target 1 of 1").wait_for(timeout=30000)
+        box_b = _square(b)
+        with session_scope(engine, read_only=True) as s:
+            target = s.scalars(select(m.Target)).one()
+            style = (target.target_style_1, target.target_style_2)
+        hit = ((style[0] - 71.5) / 30.0, (style[1] - 20.0) / 10.0)  # the fake model (tests/study/fakes.py)
+        miss = (-0.9 if hit[0] > 0 else 0.9, -0.9 if hit[1] > 0 else 0.9)
+        for i in range(3):  # both views click, without waiting for each other
+            a.bring_to_front()
+            a.mouse.click(*_z_to_pixel(_square(a), (miss[0], miss[1] * (0.9 - 0.1 * i))))
+            b.bring_to_front()
+            b.mouse.click(*_z_to_pixel(_square(b), (miss[0] * (0.9 - 0.1 * i), miss[1])))
+            _wait(lambda: len(_attempts(engine)) > i, timeout=30)
+        a.wait_for_timeout(2000)  # let the last clicks land
+        a.bring_to_front()
+        a.mouse.click(*_z_to_pixel(_square(a), hit))
+        _wait(lambda: _target_status(engine) == "succeeded", timeout=30)
+        a.get_by_text("Target reached").wait_for(timeout=20000)
+        before = len(_attempts(engine))
+        b.bring_to_front()
+        b.mouse.click(*_z_to_pixel(_square(b), (0.0, 0.0)))  # the stale view acts on the finished target
+        b.get_by_text("continues there").wait_for(timeout=30000)
+        assert len(_attempts(engine)) == before  # recorded nowhere
+        browser.close()
+    with session_scope(engine, read_only=True) as s:
+        for t in s.scalars(select(m.Target)):
+            attempts = sorted(t.attempts, key=lambda x: x.number)
+            assert [x.number for x in attempts] == list(range(1, len(attempts) + 1))
+            if t.status == "succeeded":
+                assert attempts and attempts[-1].success and not any(x.success for x in attempts[:-1])
+                assert all(x.acted_at <= t.finished_at for x in attempts)
+            kinds = {x.kind for x in attempts}
+            assert kinds <= ({"click"} if t.block.method == "pecan" else {"query"}), kinds
+
+
+def _target_status(engine) -> str:
+    with session_scope(engine, read_only=True) as s:
+        return s.scalars(select(m.Target.status)).first()
