@@ -21,25 +21,35 @@ def click_key(eng: SessionEngine, target_id: int, n: int) -> str:
 SHOWN = "square_shown"  # session-state key: (target id, chart key, clicks) of the square last drawn
 
 
-def stale_click(eng: SessionEngine, step: Step) -> None:
-    """A click on a square this view drew for a target that is no longer current (another window
-    moved the session on) arrives as that chart's state in the next run: sent with its target, the
-    engine refuses it as stale, and the page shows "this session continues in another window"
-    above the current step; nothing is recorded."""
+def stale_click(eng: SessionEngine, step: Step) -> bool:
+    """A click on a square this view drew before another window moved the session on (finished
+    the target, or clicked it: the page would now draw another chart) arrives as that chart's
+    state in the next run. It is sent with the target and click number it was made on: refused by
+    the engine as stale if the target ended, or met by the other window's click under the same key;
+    either way the page shows "this session continues in another window" above the current step
+    and nothing of this click is recorded. (A click on the still-current target under a new key is
+    recorded as usual.) True if it recorded this click (the caller reads the step again)."""
     shown = st.session_state.get(SHOWN)
-    if not shown or (step.target is not None and step.target.target_id == shown[0]):
-        return
+    t = step.target
+    if not shown or (t is not None and t.target_id == shown[0] and len(t.history) == shown[2]):
+        return False
     target_id, key, n = st.session_state.pop(SHOWN)
-    z = picked_point(st.session_state.get(key))
+    z = picked_point(st.session_state.get(key)) or st.session_state.pop(f"{key}-inject", None)  # tests inject
     if z is None or st.session_state.get(f"{key}-done"):
-        return
+        return False
     st.session_state[f"{key}-done"] = True
     try:
-        eng.click(z, action_key=click_key(eng, target_id, n), target_id=target_id)
+        result = eng.click(z, action_key=click_key(eng, target_id, n), target_id=target_id)
     except EngineError as exc:
-        results.refused_as_stale(exc)
-    else:  # the other window's click with the same key was recorded, not this one
+        if not results.refused_as_stale(exc):
+            raise
+        return False
+    if _other_windows_click(result, z):
         st.session_state[results.STALE_NOTICE] = eng.STALE_MESSAGE
+        return False
+    if t is not None and t.target_id == target_id:
+        results.remember(t, result)
+    return not result.duplicate
 
 
 def _other_windows_click(result, z) -> bool:

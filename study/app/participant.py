@@ -76,7 +76,8 @@ def page(eng: SessionEngine) -> None:
     if st.session_state.get("last_logged_step") != step.id:
         eng.log("page_shown", step.id)
         st.session_state["last_logged_step"] = step.id
-    page_square.stale_click(eng, step)  # a click this view made on a target finished elsewhere
+    if page_square.stale_click(eng, step):  # a click on a square drawn before another window acted
+        step = eng.step()
     notice = st.session_state.pop(results.STALE_NOTICE, None)
     if notice:  # an action of this view was refused: another window moved the session on
         st.warning(notice)

@@ -227,3 +227,26 @@ def test_a_stale_views_questionnaire_says_the_session_continues_elsewhere(app_db
     likert, opens = repo.questionnaire_answers(app_db, obs.session_id, step.method)
     assert set(likert.values()) == {2} and set(opens.values()) == {"from A"}
     assert f"Questions about {step.label}" not in _shown(b)  # B now shows the current step
+
+
+def test_a_stale_views_square_click_says_the_session_continues_elsewhere(app_db) -> None:
+    """The square's click arrives as chart state in the next run: a view whose target another
+    window finished shows the notice (before: the click was dropped silently); a view whose click
+    meets the other window's click under the same key (same target, same click number) too."""
+    from study.app.page_square import click_key
+
+    token, obs = _participant(app_db, "driving", "W01")
+    t = obs.step().target
+    b = _app(token)
+    obs.click((0.9, 0.9), action_key=click_key(obs, t.target_id, 0), target_id=t.target_id)  # window A
+    b.session_state[f"sq-{t.target_id}-0-inject"] = (-0.5, 0.5)  # B's first click, the same key
+    b.run()
+    assert not b.exception and "continues there" in "\n".join(w.value for w in b.warning)
+    assert _attempts(app_db) == 1
+    hit = ((t.style[0] - 71.5) / 30.0, (t.style[1] - 20.0) / 10.0)
+    obs.click(hit, action_key="A-hit", target_id=t.target_id)  # window A reaches the target
+    assert obs.step().kind == "questionnaire"
+    b.session_state[f"sq-{t.target_id}-1-inject"] = (0.0, 0.0)  # B clicks its stale square
+    b.run()
+    assert not b.exception and "continues there" in "\n".join(w.value for w in b.warning)
+    assert _attempts(app_db) == 2 and "Questions about" in _shown(b)
