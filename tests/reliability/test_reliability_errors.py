@@ -152,7 +152,8 @@ def test_every_participant_action_is_guarded(db, monkeypatch, action) -> None:
     assert info.value.kind == "database_unavailable" and CALL in str(info.value)
 
 
-def test_opening_a_session_on_an_unreachable_database_is_an_engine_error() -> None:
+def test_opening_a_session_on_an_unreachable_database_is_an_engine_error(monkeypatch) -> None:
+    monkeypatch.setenv("PECAN_STUDY_TOKEN_KEY", "k" * 40)  # no key file for a server database in the repo
     url = "postgresql+psycopg://nobody@127.0.0.1:1/none?connect_timeout=2"  # nothing listens on port 1
     with pytest.raises(EngineError) as info:
         SessionEngine.open(url, "some-token", resources=fake_driving_resources(grid=(6, 5)))
