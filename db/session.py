@@ -221,6 +221,42 @@ def _is_transient(exc: DBAPIError) -> bool:
     return isinstance(exc, OperationalError) and ("locked" in message or "busy" in message)
 
 
+def failure_kind(exc: BaseException) -> str | None:
+    """What a database failure means for the person whose action it stopped: "disk_full"
+    (SQLite "database or disk is full", PostgreSQL SQLSTATE 53100, OSError ENOSPC),
+    "database_unavailable" (any other OperationalError / InterfaceError, a lost connection,
+    SQLSTATE classes 08 and 57), "bad_input" (DataError, SQLSTATE class 22, e.g. a NUL byte in
+    PostgreSQL text), or None when `exc` (with its causes) is no database failure."""
+    import errno
+
+    from sqlalchemy.exc import DataError, InterfaceError
+
+    chain, seen, e = [], set(), exc
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        chain.append(e)
+        orig = getattr(e, "orig", None)
+        if orig is not None:
+            chain.append(orig)
+        e = e.__cause__ or e.__context__
+
+    def state(x: BaseException) -> str:
+        return str(getattr(x, "sqlstate", None) or getattr(x, "pgcode", None) or "")
+
+    for x in chain:
+        text = str(x).lower()
+        if (isinstance(x, OSError) and x.errno == errno.ENOSPC) or "database or disk is full" in text \
+                or "no space left on device" in text or state(x) == "53100":
+            return "disk_full"
+    for x in chain:
+        if isinstance(x, DataError) or state(x).startswith("22"):
+            return "bad_input"
+        if isinstance(x, (OperationalError, InterfaceError)) or state(x)[:2] in ("08", "57") \
+                or (isinstance(x, DBAPIError) and x.connection_invalidated):
+            return "database_unavailable"
+    return None
+
+
 def run_write(engine: Engine, fn: Callable[[Session], T], tries: int = MAX_WRITE_TRIES) -> T:
     """Run `fn(session)` in its own committed write transaction, retrying transient failures.
 

@@ -24,7 +24,6 @@ before it was lost: every write is one committed transaction).
 
 from __future__ import annotations
 
-import errno
 from typing import Optional
 
 CALL = "Please call the experimenter."
@@ -60,47 +59,23 @@ class EngineError(ValueError):
         self.retry = retry
 
 
-def _sqlstate(exc: BaseException) -> str:
-    orig = getattr(exc, "orig", None)
-    return str(getattr(orig, "sqlstate", None) or getattr(orig, "pgcode", None) or "")
-
-
-def _chain(exc: BaseException):
-    """`exc`, its driver exception and its causes (a loop guard stops cycles)."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        seen.add(id(exc))
-        yield exc
-        orig = getattr(exc, "orig", None)
-        if orig is not None and id(orig) not in seen:
-            seen.add(id(orig))
-            yield orig
-        exc = exc.__cause__ or exc.__context__
-
-
 def kind_of(exc: BaseException) -> str:
     """The kind (see the module doc) of a failure that is not an EngineError."""
-    from sqlalchemy.exc import DataError, DBAPIError, InterfaceError, OperationalError
+    from db.session import failure_kind  # the database's own errors are db's to read
 
+    kind = failure_kind(exc)
+    if kind is not None:
+        return kind
     try:
         import yaml
-        yaml_error: tuple[type, ...] = (yaml.YAMLError,)
+        seen, e = set(), exc
+        while e is not None and id(e) not in seen:
+            if isinstance(e, yaml.YAMLError):
+                return "protocol"
+            seen.add(id(e))
+            e = e.__cause__ or e.__context__
     except ImportError:  # pragma: no cover - yaml is a dependency
-        yaml_error = ()
-    for e in _chain(exc):
-        text = str(e).lower()
-        if (isinstance(e, OSError) and e.errno == errno.ENOSPC) or "database or disk is full" in text \
-                or "no space left on device" in text or _sqlstate(e) == "53100":
-            return "disk_full"
-    for e in _chain(exc):
-        state = _sqlstate(e)
-        if isinstance(e, DataError) or state.startswith("22"):
-            return "bad_input"
-        if isinstance(e, (OperationalError, InterfaceError)) or state[:2] in ("08", "57") \
-                or (isinstance(e, DBAPIError) and e.connection_invalidated):
-            return "database_unavailable"
-        if yaml_error and isinstance(e, yaml_error):
-            return "protocol"
+        pass
     if isinstance(exc, LookupError) and not isinstance(exc, (KeyError, IndexError)):
         return "session_gone"  # db.repository.load_session_state: the session was deleted
     if isinstance(exc, ValueError):
