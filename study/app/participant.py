@@ -15,13 +15,13 @@ from study.engine.errors import from_exception
 
 def get_engine(token: str) -> Optional[SessionEngine]:
     """The session engine of `token`, kept in this browser session (None + message if refused)."""
-    cached = st.session_state.get("engine")
-    if cached is not None and st.session_state.get("engine_token") == token:
-        # a re-issued link invalidates this one at once, open tabs included (one indexed lookup)
-        if repo.session_id_for_token(cached.engine, token) == cached.session_id:
-            return cached
-        st.session_state.pop("engine", None)
     try:
+        cached = st.session_state.get("engine")
+        if cached is not None and st.session_state.get("engine_token") == token:
+            # a re-issued link invalidates this one at once, open tabs included (one indexed lookup)
+            if repo.session_id_for_token(cached.engine, token) == cached.session_id:
+                return cached
+            st.session_state.pop("engine", None)
         if not auth.participant_link_ok(token):  # bad links: rate-limited, logged in aggregate
             return None
         eng = SessionEngine.open(context.db_engine(), token, resources=context.resources_for, clock=context.now)

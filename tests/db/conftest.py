@@ -177,6 +177,8 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'study.sqlite'}"
         return
+    # the link-token key of a server database (db/tokens.py): in the test's folder, not data/
+    request.getfixturevalue("monkeypatch").setenv("PECAN_STUDY_TOKEN_KEY_FILE", str(tmp_path / "token.key"))
     server: PgServer = request.getfixturevalue("pg_server")
     url = server.create_database()
     try:

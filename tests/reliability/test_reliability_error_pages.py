@@ -250,3 +250,22 @@ def test_a_stale_views_square_click_says_the_session_continues_elsewhere(app_db)
     b.run()
     assert not b.exception and "continues there" in "\n".join(w.value for w in b.warning)
     assert _attempts(app_db) == 2 and "Questions about" in _shown(b)
+
+
+def test_an_open_tab_when_the_database_goes_away(app_db, monkeypatch) -> None:
+    """The open tab re-checks its link on every run: a database that cannot be reached then is the
+    "please call the experimenter" page, and the tab works again when it is back."""
+    token, obs = _participant(app_db, "driving", "G01")
+    at = _app(token)
+    assert not at.exception and not at.error
+    real = repo.session_id_for_token
+
+    def unavailable(*args, **kwargs):
+        raise OperationalError("SELECT ...", {}, sqlite3.OperationalError("unable to open database file"))
+
+    monkeypatch.setattr(repo, "session_id_for_token", unavailable)
+    at.run()
+    _assert_call_page(at)
+    monkeypatch.setattr(repo, "session_id_for_token", real)
+    at.button(key="retry_after_error").click().run()
+    assert not at.exception and not at.error and "target 1 of 1" in _shown(at)
