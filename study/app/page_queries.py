@@ -10,6 +10,7 @@ import streamlit as st
 from study.app import browser_clock, media, results
 from study.domain import StudyDomain
 from study.engine import SessionEngine, Step, TargetView
+from study.engine.errors import from_exception
 
 
 # how a preferred behaviour differs, per style dimension key: (more, less, the same when shown rounded)
@@ -56,7 +57,7 @@ def _answer(eng: SessionEngine, target: TargetView, choice: int, action_key: str
                                   browser_times=times)
     except Exception as exc:  # EngineError: logged by the engine
         if not results.refused_as_stale(exc):
-            st.session_state["query_error"] = str(exc)
+            st.session_state["query_error"] = str(from_exception(exc))  # the participant's message
         return
     results.remember(target, result)
 

@@ -13,7 +13,8 @@ from typing import Any
 import streamlit as st
 
 from db import repository as repo
-from study.engine import SessionEngine, Step
+from study.app import pages_fixed
+from study.engine import EngineError, SessionEngine, Step
 
 DRAFT_EVENT = "answer_draft"
 LIKERT = [1, 2, 3, 4, 5, 6, 7]
@@ -58,23 +59,22 @@ def questionnaire(eng: SessionEngine, step: Step) -> None:
     open_keys = {qid: f"o-{step.method}-{qid}" for qid, _ in step.open_questions}
     _restore(eng, page, {**likert_keys, **open_keys},
              {**{q: LIKERT for q in likert_keys}, **{q: str for q in open_keys}})
-    answers = {}
     for item_id, text, _scale in step.items:
         k = likert_keys[item_id]
-        answers[item_id] = st.radio(text, LIKERT, index=None, horizontal=True, key=k,
+        st.radio(text, LIKERT, index=None, horizontal=True, key=k,
                                     on_change=_save, args=(eng, page, item_id, k))
-    opens = {}
     for qid, text in step.open_questions:
         k = open_keys[qid]
-        opens[qid] = st.text_area(text, key=k, on_change=_save, args=(eng, page, qid, k))
-    if st.button("Submit", type="primary", key=f"{page}-submit"):
-        missing = [i for i, v in answers.items() if v is None]
-        if missing:
-            st.error(f"Please answer every statement ({len(missing)} left).")
-            eng.log("error", "questionnaire incomplete", reason="bad_answers", missing=missing)
-            return
-        eng.submit_questionnaire(step.method, answers, opens)
-        st.rerun()
+        st.text_area(text, key=k, on_change=_save, args=(eng, page, qid, k))
+    # the callback runs before the next page run: a Submit from a window whose questionnaire another
+    # window already submitted gets "this session continues in another window" (not dropped silently)
+    st.button("Submit", type="primary", key=f"{page}-submit", on_click=pages_fixed.submit_questionnaire,
+              args=(eng, step))
+    error = st.session_state.pop(pages_fixed.QUESTIONNAIRE_ERROR, None)
+    if isinstance(error, EngineError):
+        raise error  # shown by the participant page (with "Try again" when repeating can help)
+    if error:
+        st.error(error)
 
 
 def final(eng: SessionEngine, step: Step) -> None:

@@ -13,6 +13,7 @@ import streamlit as st
 
 from study.app import browser_clock, media, results
 from study.engine import SessionEngine, Step, TargetView
+from study.engine.errors import from_exception
 
 
 NO_PREVIEW = ("No preview in {task}: here you set the slider from what you learned in the earlier "
@@ -59,7 +60,7 @@ def _act(eng: SessionEngine, target: TargetView, task: str, preview: bool, actio
                                 browser_times=times)
     except Exception as exc:  # EngineError: logged by the engine; shown on the page
         if not results.refused_as_stale(exc):
-            st.session_state["slider_error"] = str(exc)
+            st.session_state["slider_error"] = str(from_exception(exc))  # the participant's message
         return
     results.remember(target, result)
 

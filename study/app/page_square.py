@@ -30,6 +30,49 @@ def square_key(target_id: int) -> str:
     return f"sq-{target_id}"
 
 
+SHOWN = "square_shown"  # session-state key: (target id, click number) of the square this view drew last
+
+
+def stale_click(eng: SessionEngine, step: Step) -> bool:
+    """A click on a square this view drew before another window moved the session on (finished
+    the target, or clicked it, so the page would now draw another square) arrives in the next run.
+    It is sent with the target and click number it was made on: refused by the engine as stale if
+    the target ended, or met by the other window's click under the same key; either way the page
+    shows "this session continues in another window" above the current step and nothing of this
+    click is recorded. (A click on the still-current target under a new key is recorded as usual.)
+    True if it recorded this click (the caller reads the step again)."""
+    shown = st.session_state.get(SHOWN)
+    t = step.target
+    if not shown or (t is not None and t.target_id == shown[0] and len(t.history) == shown[1]):
+        return False
+    target_id, n = st.session_state.pop(SHOWN)
+    key, page, n_key = square_key(target_id), browser_clock.page_id(target_id, n), f"sq-{target_id}-{n}"
+    z, times = _picked(key, page, n_key)
+    if z is None or st.session_state.get(f"{n_key}-done"):
+        return False
+    st.session_state[f"{n_key}-done"] = True
+    try:
+        result = eng.click(z, action_key=click_key(eng, target_id, n), target_id=target_id, browser_times=times)
+    except EngineError as exc:
+        if not results.refused_as_stale(exc):
+            raise
+        return False
+    if _other_windows_click(result, z):
+        st.session_state[results.STALE_NOTICE] = eng.STALE_MESSAGE
+        return False
+    if t is not None and t.target_id == target_id:
+        results.remember(t, result)
+    return not result.duplicate
+
+
+def _other_windows_click(result, z) -> bool:
+    """True if `result` is another window's click recorded under this click's key (same target,
+    same click number), not this view's: this view's click was not recorded."""
+    latent = result.attempt.latent
+    return bool(result.duplicate and latent[0] is not None
+                and (abs(latent[0] - z[0]) > 1e-9 or abs((latent[1] or 0.0) - z[1]) > 1e-9))
+
+
 def corner_caption(eng: SessionEngine, task: str, style: tuple[float, ...]) -> str:
     """A corner clip's caption with the style targets are stated in, e.g.
     "Highway: max speed 81 km/h, min gap 12 ft" (the task's name alone if it was not measured)."""
@@ -86,8 +129,13 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
         except EngineError as exc:
             if results.refused_as_stale(exc):
                 st.rerun()  # the current step, with the notice
+            if exc.retry:  # nothing was saved (e.g. disk full): the same click may be sent again
+                st.session_state.pop(f"{n_key}-done", None)
             raise
         results.remember(t, result)
+        if _other_windows_click(result, z):
+            st.session_state[results.STALE_NOTICE] = eng.STALE_MESSAGE
+            st.rerun()  # the current state (the other window's click) with the notice
         if result.target_status != "open":
             st.rerun()  # the ended page
         t = eng.step().target
@@ -95,6 +143,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
         page = browser_clock.page_id(t.target_id, n)
     left, right = st.columns([1, 1.2])
     with left:
+        st.session_state[SHOWN] = (t.target_id, n)
         browser_clock.square(key, page, [(a.latent[0], a.latent[1]) for a in t.history],
                              [(a.latent[0], a.latent[1]) for a in t.earlier], grid=GRID, axes=_axes(eng, step),
                              corner_labels=CORNER_MARKS, help=SQUARE_HELP)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import streamlit as st
 
-from study.engine import SessionEngine, Step
+from study.app import results
+from study.engine import EngineError, SessionEngine, Step
 
 INSTRUCTIONS = {
     "square": "**Square:** click anywhere in the square. Each point is a behaviour; the robot performs it "
@@ -51,38 +52,25 @@ def instructions(eng: SessionEngine, step: Step) -> None:
         st.rerun()
 
 
-def questionnaire(eng: SessionEngine, step: Step) -> None:
-    st.title(f"Questions about {step.label}")
-    st.caption("1 = strongly disagree … 7 = strongly agree")
-    with st.form(f"q-{step.method}"):
-        answers = {}
-        for item_id, text, _scale in step.items:
-            answers[item_id] = st.radio(text, [1, 2, 3, 4, 5, 6, 7], index=None, horizontal=True, key=f"q-{step.method}-{item_id}")
-        opens = {qid: st.text_area(text, key=f"o-{step.method}-{qid}") for qid, text in step.open_questions}
-        sent = st.form_submit_button("Submit", type="primary")
-    if sent:
-        missing = [i for i, v in answers.items() if v is None]
-        if missing:
-            st.error(f"Please answer every statement ({len(missing)} left).")
-            eng.log("error", "questionnaire incomplete", reason="bad_answers", missing=missing)
-            return
+QUESTIONNAIRE_ERROR = "questionnaire_error"  # session-state key: what the Submit callback met
+
+
+def submit_questionnaire(eng: SessionEngine, step: Step) -> None:
+    """The Submit button's callback: runs before the page, so a submission from a window whose
+    questionnaire another window already submitted is refused with "this session continues in
+    another window" above the current step (not silently dropped); other errors show on the page."""
+    answers = {item_id: st.session_state.get(f"q-{step.method}-{item_id}") for item_id, _, _ in step.items}
+    opens = {qid: st.session_state.get(f"o-{step.method}-{qid}") or "" for qid, _ in step.open_questions}
+    missing = [i for i, v in answers.items() if v is None]
+    if missing and step.method not in eng.state.questionnaires:
+        st.session_state[QUESTIONNAIRE_ERROR] = f"Please answer every statement ({len(missing)} left)."
+        eng.log("error", "questionnaire incomplete", reason="bad_answers", missing=missing)
+        return
+    try:
         eng.submit_questionnaire(step.method, answers, opens)
-        st.rerun()
-
-
-def final(eng: SessionEngine, step: Step) -> None:
-    st.title("Last questions")
-    with st.form("final"):
-        label = st.radio("Overall, which interface did you prefer?", list(step.labels), index=None, key="final_pref")
-        comments = st.text_area("Any other comments?", key="final_comments")
-        sent = st.form_submit_button("Finish", type="primary")
-    if sent:
-        if label is None:
-            st.error("Please choose the interface you preferred.")
-            eng.log("error", "final preference missing", reason="bad_answers")
-            return
-        eng.submit_final(step.choices[step.labels.index(label)], comments)
-        st.rerun()
+    except EngineError as exc:
+        if not results.refused_as_stale(exc):  # stale: the current step + the notice
+            st.session_state[QUESTIONNAIRE_ERROR] = exc
 
 
 def done(eng: SessionEngine, step: Step) -> None:

@@ -7,22 +7,27 @@ from typing import Optional
 import streamlit as st
 
 from db import enrollment
+from db import repository as repo
 from study.app import auth, context, page_queries, page_questionnaire, page_slider, page_square, pages_fixed, results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
+from study.engine.errors import from_exception
 
 
 def get_engine(token: str) -> Optional[SessionEngine]:
     """The session engine of `token`, kept in this browser session (None + message if refused)."""
-    cached = st.session_state.get("engine")
-    if cached is not None and st.session_state.get("engine_token") == token:
-        return cached
-    if not auth.participant_link_ok(token):  # bad links: rate-limited, logged in aggregate
-        return None
     try:
+        cached = st.session_state.get("engine")
+        if cached is not None and st.session_state.get("engine_token") == token:
+            # a re-issued link invalidates this one at once, open tabs included (one indexed lookup)
+            if repo.session_id_for_token(cached.engine, token) == cached.session_id:
+                return cached
+            st.session_state.pop("engine", None)
+        if not auth.participant_link_ok(token):  # bad links: rate-limited, logged in aggregate
+            return None
         eng = SessionEngine.open(context.db_engine(), token, resources=context.resources_for, clock=context.now)
-    except EngineError as exc:
-        st.error(str(exc))
+    except Exception as exc:  # EngineError; or the database cannot be reached for the link check
+        show_error(from_exception(exc))
         return None
     st.session_state["engine"], st.session_state["engine_token"] = eng, token
     return eng
@@ -74,21 +79,49 @@ def render(token: str) -> None:
     if eng is None:
         return
     try:
-        step = eng.step()
-    except EngineError as exc:
-        st.error(str(exc))
-        return
-    except LookupError:  # the participant was deleted while this page was open: the bad-link page
-        for key in ("engine", "engine_token", "ended", "last_result"):
-            st.session_state.pop(key, None)
-        st.error(auth.INVALID_LINK)
-        return
+        page(eng)
+    except EngineError as exc:  # logged by the engine; progress untouched
+        if exc.kind == "session_gone":
+            _gone()
+        else:
+            show_error(exc)
+    except Exception as exc:  # a failure outside the engine (e.g. drawing): a message, never a traceback
+        error = from_exception(exc)
+        if error.kind == "session_gone":  # deleted while this page was open
+            _gone()
+            return
+        try:
+            eng.log("error", error.detail, reason=error.kind, where="page")
+        except EngineError:
+            pass  # the engine wrote it to the Python log instead
+        show_error(error)
+
+
+def _gone() -> None:
+    """The participant was deleted while this page was open: forget the session, the bad-link page."""
+    for key in ("engine", "engine_token", "ended", "last_result"):
+        st.session_state.pop(key, None)
+    st.error(auth.INVALID_LINK)
+
+
+def show_error(exc: EngineError) -> None:
+    """An error as the participant sees it: the message, and a "Try again" when repeating can help."""
+    st.error(str(exc))
+    if exc.retry:
+        st.button("Try again", key="retry_after_error")  # a click reruns the page
+
+
+def page(eng: SessionEngine) -> None:
+    """The current step's page (EngineError for anything that goes wrong)."""
+    step = eng.step()
     if step.kind in NO_DATA_STEPS:  # withdrawn or declined: one page, nothing more recorded
         pages_fixed.declined(eng, step) if step.kind == "declined" else pages_fixed.withdrawn(eng, step)
         return
     if st.session_state.get("last_logged_step") != step.id:
         eng.log("page_shown", step.id)
         st.session_state["last_logged_step"] = step.id
+    if page_square.stale_click(eng, step):  # a click on a square drawn before another window acted
+        step = eng.step()
     notice = st.session_state.pop(results.STALE_NOTICE, None)
     if notice:  # an action of this view was refused: another window moved the session on
         st.warning(notice)
@@ -100,19 +133,16 @@ def render(token: str) -> None:
         "questionnaire": page_questionnaire.questionnaire, "final": page_questionnaire.final,
         "done": pages_fixed.done, "withdrawn": pages_fixed.withdrawn,
     }
-    try:
-        if step.kind == "target":
-            eng.resources  # load the models now: a failure shows here, not after an action
-            top = st.container()
-            {"square": page_square.render, "slider": page_slider.render, "queries": page_queries.render}[
-                step.target.interface](eng, step, when)
-            now = eng.step()  # the header after the page: a click handled in this run is counted
-            with top:
-                header(eng, now if now.kind == "target" else step)
-        else:
-            pages[step.kind](eng, step)
-    except EngineError as exc:  # already logged by the engine; progress untouched
-        st.error(str(exc))
+    if step.kind == "target":
+        eng.resources  # load the models now: a failure shows here, not after an action
+        top = st.container()
+        {"square": page_square.render, "slider": page_slider.render, "queries": page_queries.render}[
+            step.target.interface](eng, step, when)
+        now = eng.step()  # the header after the page: a click handled in this run is counted
+        with top:
+            header(eng, now if now.kind == "target" else step)
+    else:
+        pages[step.kind](eng, step)
 
 
 def header(eng: SessionEngine, step: Step) -> None:

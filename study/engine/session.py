@@ -22,6 +22,8 @@ and one committed write, plus a planner write only when the protocol needs one.
 from __future__ import annotations
 
 import datetime as dt
+import functools
+import logging
 import math
 import uuid
 from dataclasses import replace
@@ -37,7 +39,7 @@ from db.values import INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
 from study.domain import StudyDomain
 from study.engine import planner
 from study.engine.aprel import AprelState
-from study.engine.errors import EngineError
+from study.engine.errors import EngineError, from_exception, strip_nul
 from study.engine.resources import DrivingResources, Resources, ResourcesFor, RobotResources
 from study.engine.scoring import score_style, summary_error, summary_task_error
 from study.engine.steps import AttemptResult, Query, Step
@@ -54,6 +56,39 @@ def _browser(times: BrowserTimes) -> dict[str, Optional[float]]:
     """The attempt fields of `browser_times` (both None when the page sent none)."""
     shown, acted = times if times is not None else (None, None)
     return {"browser_shown_ms": shown, "browser_acted_ms": acted}
+
+
+LOG = logging.getLogger("study.engine")
+
+
+def _log_failure(engine: Any, error: EngineError, session_id: Optional[int], now: dt.datetime, **payload: Any) -> None:
+    """Write `error`'s detail to the events log; when the database cannot take it (disk full,
+    unreachable) to the Python log (`study.engine`, stderr of the app) instead."""
+    try:
+        repo.log_event(engine, "error", error.detail, session_id=session_id,
+                       payload={"reason": error.kind, **payload}, now=now)
+    except Exception as exc:  # the failure itself may be that the database cannot be written
+        LOG.error("session %s: %s (%s); the event could not be written: %s", session_id, error.kind,
+                  error.detail, exc)
+
+
+def participant_action(method: Callable) -> Callable:
+    """Every failure of `method` leaves as an EngineError (`study.engine.errors.from_exception`),
+    its detail in the events log: a page shows the participant a message, never a traceback."""
+
+    @functools.wraps(method)
+    def guarded(self: "SessionEngine", *args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(self, *args, **kwargs)
+        except EngineError:
+            raise  # already logged where it was raised
+        except Exception as exc:
+            error = from_exception(exc)
+            _log_failure(self.engine, error, self.session_id, self.clock(), action=method.__name__,
+                         step=self._state.current_step)
+            raise error from exc
+
+    return guarded
 
 
 def utcnow() -> dt.datetime:
@@ -111,30 +146,55 @@ class SessionEngine:
         """The session of participant `token` in `db` (a database URL or a SQLAlchemy Engine);
         EngineError (and an event) if the token is unusable."""
         engine = as_engine(db)
-        sid = repo.session_id_for_token(engine, token)
+        try:
+            sid = repo.session_id_for_token(engine, token)
+        except Exception as exc:  # e.g. the database is unreachable or the token key unreadable
+            error = from_exception(exc)
+            _log_failure(engine, error, None, clock(), action="open")
+            raise error from exc
         if sid is None:
             shown = token[:6] + "…" if isinstance(token, str) and token else repr(token)
             msg = "This participant link is not valid (unknown or expired token). Please ask the experimenter for a new link."
             repo.log_event(engine, "error", msg, payload={"reason": "bad_token", "token_prefix": shown}, now=clock())
             raise EngineError(msg, "bad_token")
-        state = repo.load_session_state(engine, sid)
+        return cls.for_session(engine, sid, resources=resources, clock=clock, instrument=instrument)
+
+    @classmethod
+    def for_session(
+        cls,
+        db: Any,
+        session_id: int,
+        *,
+        resources: Union[Resources, ResourcesFor, None] = None,
+        clock: Clock = utcnow,
+        instrument: Any = None,
+    ) -> "SessionEngine":
+        """The session `session_id` (the experimenter console's way in: it holds no clear link
+        token, `db.tokens`); EngineError (and an event) if its protocol cannot be used."""
+        engine = as_engine(db)
+        sid = session_id
         try:
-            protocol = load_protocol(state.study_id)
-        except ValueError as exc:
-            msg = f"The protocol of this session cannot be used: {exc}"
-            repo.log_event(engine, "error", msg, session_id=sid, payload={"reason": "protocol"}, now=clock())
-            raise EngineError(msg, "protocol") from exc
-        return cls(engine, sid, protocol, resources=resources, clock=clock, instrument=instrument, state=state)
+            state = repo.load_session_state(engine, sid)
+            try:
+                protocol = load_protocol(state.study_id)
+            except ValueError as exc:
+                msg = f"The protocol of this session cannot be used: {exc}"
+                raise EngineError(msg, "protocol") from exc
+            return cls(engine, sid, protocol, resources=resources, clock=clock, instrument=instrument,
+                       state=state)
+        except Exception as exc:
+            error = from_exception(exc)
+            _log_failure(engine, error, None if error.kind == "session_gone" else sid, clock(), action="open")
+            raise error from exc
 
     # ---------------------------------------------------------------- helpers
     def _fail(self, reason: str, message: str, **payload: Any) -> EngineError:
         """Log an error event for this session and return the EngineError to raise."""
-        repo.log_event(
-            self.engine, "error", message, session_id=self.session_id,
-            payload={"reason": reason, "step": self._state.current_step, **payload}, now=self.clock(),
-        )
-        return EngineError(message, reason)
+        error = EngineError(message, reason)
+        _log_failure(self.engine, error, self.session_id, self.clock(), step=self._state.current_step, **payload)
+        return error
 
+    @participant_action
     def log(self, kind: str, message: Optional[str] = None, **payload: Any) -> None:
         """Write an event of this session (e.g. page_shown) at the clock's now."""
         repo.log_event(self.engine, kind, message, session_id=self.session_id, payload=payload or None,
@@ -216,6 +276,7 @@ class SessionEngine:
             self._state = replace(state, current_step=out.id)
         return out
 
+    @participant_action
     def step(self) -> Step:
         """Where the participant is, computed from the database (creating blocks/targets on entry)."""
         return self._step(self.clock())
@@ -242,6 +303,7 @@ class SessionEngine:
         return self._fail("stale_step", self.STALE_MESSAGE, acted_on_target=target_id, current=current)
 
     # ---------------------------------------------------------------- fixed pages
+    @participant_action
     def accept_consent(self) -> Step:
         """The participant agreed to take part; starts the session."""
         now = self.clock()
@@ -252,6 +314,7 @@ class SessionEngine:
             raise self._fail("withdrawn", "This session has ended; nothing was recorded.")
         return self._step(now)
 
+    @participant_action
     def decline_consent(self) -> Step:
         """The participant did not consent: status "declined" and a `consent_declined` event in one
         transaction (`db.enrollment.record_decline`); nothing else is recorded afterwards. Once the
@@ -264,6 +327,7 @@ class SessionEngine:
             raise self._fail("withdrawn", "This session has ended; nothing was recorded.")
         return self._step(now)
 
+    @participant_action
     def finish_instructions(self) -> Step:
         """The participant read the instructions."""
         now = self.clock()
@@ -274,6 +338,7 @@ class SessionEngine:
             raise self._fail("wrong_step", f"The instructions are not shown now (the current step is {step.id!r}).")
         return self._step(now)
 
+    @participant_action
     def skip_practice(self) -> Step:
         """Experimenter: end the current practice block now (marked skipped)."""
         now = self.clock()
@@ -343,6 +408,7 @@ class SessionEngine:
             outcomes.append(score_style(task, style, t.style, t.tolerance))
         return outcomes, problems
 
+    @participant_action
     def click(self, z: Sequence[float], action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
               *, target_id: Optional[int] = None, browser_times: BrowserTimes = None) -> AttemptResult:
         """PECAN 2D: decode `z` for every task, measure, score and record (kind "click").
@@ -378,6 +444,7 @@ class SessionEngine:
         except KeyError:
             raise self._fail("models", f"No model is loaded for this interface ({self.label(method)}).") from None
 
+    @participant_action
     def slider(
         self, value: float, task: str, preview: bool, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
         *, target_id: Optional[int] = None, browser_times: BrowserTimes = None,
@@ -438,12 +505,14 @@ class SessionEngine:
         key = (step.method, step.target.block_kind, step.target.index)
         return answers, key
 
+    @participant_action
     def next_query(self) -> Query:
         """The pair to show now (deterministic from the recorded answers of the current target)."""
         step = self._require_target("queries", self.clock())
         answers, key = self._query_context(step)
         return self._aprel_state().query(step.target.target_id, key, answers)
 
+    @participant_action
     def answer_query(self, choice: int, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
                      *, target_id: Optional[int] = None, browser_times: BrowserTimes = None) -> AttemptResult:
         """Record that A (0) or B (1) of the current query was preferred; score the learned behaviour.
@@ -472,6 +541,7 @@ class SessionEngine:
         return self._record(step, attempt, trajectories, now)
 
     # ---------------------------------------------------------------- square helpers
+    @participant_action
     def corners(self, method: Optional[str] = None) -> dict[tuple[float, float], dict[str, tuple[np.ndarray, tuple[float, ...]]]]:
         """The four corners' behaviours of the square: {z: {task: (states, measured style)}}."""
         method = method or self.step().method
@@ -492,6 +562,7 @@ class SessionEngine:
         return self._corners[method]
 
     # ---------------------------------------------------------------- questionnaires
+    @participant_action
     def submit_questionnaire(self, method: str, answers: dict[str, int], open_answers: Optional[dict[str, str]] = None) -> Step:
         """Validate and save the method's questionnaire, Likert and open answers in one transaction.
 
@@ -504,7 +575,9 @@ class SessionEngine:
         if not done and (step.kind != "questionnaire" or step.method != method):
             raise self._fail("wrong_step", f"The questionnaire about {self.label(method) if method in self._state.condition_order else method!r} is not shown now (the current step is {step.id!r}).")
         clean = {k: v for k, v in answers.items()}
-        opens = {qid: text.strip() for qid, text in (open_answers or {}).items() if isinstance(text, str) and text.strip()}
+        # NUL bytes stripped before the database (PostgreSQL refuses them in text)
+        opens = {qid: strip_nul(text).strip() for qid, text in (open_answers or {}).items()
+                 if isinstance(text, str) and strip_nul(text).strip()}
         if done:
             written, stored, stored_open = False, *repo.questionnaire_answers(self.engine, self.session_id, method)
         else:
@@ -520,6 +593,7 @@ class SessionEngine:
                              "another window); the answers on this page were not saved.", method=method)
         return self._step(now)
 
+    @participant_action
     def submit_final(self, preferred: Optional[str], comments: str = "") -> Step:
         """Save the preferred method and the final comments and complete the session, in one
         transaction (the first submission wins; a later one from another view changes nothing)."""
@@ -533,7 +607,8 @@ class SessionEngine:
             raise self._fail("bad_answers", "Please choose the interface you preferred.")
         qid = self.instrument.final_question.id
         final: dict[str, str] = {}
-        if comments and comments.strip():
+        comments = strip_nul(comments) if isinstance(comments, str) else ""
+        if comments.strip():
             final["comments"] = comments.strip()
         if preferred is not None:
             final[qid] = preferred
