@@ -1,7 +1,10 @@
 """The per-process cache of loaded resources: one copy of each model set, shared by sessions.
 
 Keys: ("robot", participant code) or ("driving", APReL feature map); every driving and follow-up
-participant shares the driving model. Guarded by a lock (Streamlit serves sessions in threads).
+participant shares the driving model. Streamlit serves sessions in threads: each key has its own
+lock, so loading (or first training) one participant's models never holds up another's. Across
+processes and servers, the model store's file locks (`study.models.store`) make one process train
+a model while the others wait for it and load the same files.
 """
 
 from __future__ import annotations
@@ -13,7 +16,13 @@ from study.engine.resources import Resources
 from study.models.loading import load_driving_resources, load_robot_resources
 
 _CACHE: dict[tuple[str, str], Resources] = {}
-_LOCK = threading.Lock()
+_KEY_LOCKS: dict[tuple[str, str], threading.Lock] = {}
+_LOCK = threading.Lock()  # guards the two dicts only (held for microseconds)
+
+
+def _key_lock(key: tuple[str, str]) -> threading.Lock:
+    with _LOCK:
+        return _KEY_LOCKS.setdefault(key, threading.Lock())
 
 
 def load_resources(protocol: Any, code: str) -> Resources:
@@ -22,9 +31,16 @@ def load_resources(protocol: Any, code: str) -> Resources:
     features = protocol.aprel.features if getattr(protocol, "aprel", None) else "linear"
     key = ("robot", code) if protocol.domain == "robot" else ("driving", features)
     with _LOCK:
-        if key not in _CACHE:
-            _CACHE[key] = load_robot_resources(code) if protocol.domain == "robot" else load_driving_resources(features)
-        return _CACHE[key]
+        if key in _CACHE:
+            return _CACHE[key]
+    with _key_lock(key):  # one load per key; other keys load meanwhile
+        with _LOCK:
+            if key in _CACHE:
+                return _CACHE[key]
+        loaded = load_robot_resources(code) if protocol.domain == "robot" else load_driving_resources(features)
+        with _LOCK:
+            _CACHE[key] = loaded
+        return loaded
 
 
 def forget_robot(code: str) -> bool:

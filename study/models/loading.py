@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,8 @@ from study.envs.robot_backend import SimulatedRobotBackend
 from study.models.config import ROBOT_METHODS
 from study.models.latent_box import latent_box
 from study.models.paths import driving_model_path, robot_model_dir, sidecar
-from study.models.training import dataset_hash, ensure_driving_model, file_sha256, model_method
+from study.models import store
+from study.models.training import DRIVING_LOCK, dataset_hash, ensure_driving_model, file_sha256, model_method, robot_lock
 from study.preference import driving_pool, learned_behaviour
 
 
@@ -61,10 +63,11 @@ def _check_domain(meta: dict[str, Any], domain: str, where: str) -> None:
 
 
 def _load_driving(path: Path) -> tuple[dict[str, Any], Any]:
-    meta = json.loads(sidecar(path).read_text())
-    _check_domain(meta, "driving", str(sidecar(path)))
-    model = load_model(path)
-    check_binding(path, model, meta, "pecan", str(sidecar(path)))
+    with store.locked(DRIVING_LOCK, shared=True):  # never an old sidecar with a new checkpoint
+        meta = json.loads(sidecar(path).read_text())
+        _check_domain(meta, "driving", str(sidecar(path)))
+        model = load_model(path)
+        check_binding(path, model, meta, "pecan", str(sidecar(path)))
     return meta, model
 
 
@@ -75,13 +78,14 @@ def load_driving_resources(features: str = "linear") -> DrivingResources:
     A checkpoint that is not the one its sidecar binds (another method, config, file or training
     data) is refused with `ModelMismatch`; a damaged or pre-binding cache is retrained once."""
     path = ensure_driving_model()
+    seen = time.time()
     try:
         meta, model = _load_driving(path)
     except ModelMismatch:
         raise
     except (ValueError, OSError, KeyError) as exc:  # a stale or damaged cache: train it again, once
         print(f"retraining the cached driving model ({exc})")
-        path = ensure_driving_model(force=True)
+        path = ensure_driving_model(force=True, requested_at=seen)  # unless another server just did
         meta, model = _load_driving(path)
     ds = load_or_build_driving_dataset()
     idx = meta["training_indices"]
@@ -125,19 +129,21 @@ def load_robot_resources(code: str) -> RobotResources:
     Refused (`ModelMismatch`, naming both) when the folder's models were prepared for another
     participant or study, or a checkpoint is not the one meta.json binds (e.g. pecan.pt and
     segma.pt swapped)."""
-    if not robot_models_ready(code):
-        raise ValueError(f"the robot models of participant {code!r} are not prepared yet (experimenter console: Prepare models)")
-    d = robot_model_dir(code)
-    meta = json.loads((d / "meta.json").read_text())
-    where = str(d / "meta.json")
-    _check_domain(meta, "robot", where)
-    if meta.get("participant") != code:
-        raise ModelMismatch(f"{where} holds the models of participant {meta.get('participant')!r}, "
-                            f"not of {code!r}; refusing to run them (prepare {code!r}'s models)")
+    with store.locked(robot_lock(code), shared=True):  # waits for a preparation in progress
+        if not robot_models_ready(code):
+            raise ValueError(f"the robot models of participant {code!r} are not prepared yet (experimenter console: Prepare models)")
+        d = robot_model_dir(code)
+        meta = json.loads((d / "meta.json").read_text())
+        where = str(d / "meta.json")
+        _check_domain(meta, "robot", where)
+        if meta.get("participant") != code:
+            raise ModelMismatch(f"{where} holds the models of participant {meta.get('participant')!r}, "
+                                f"not of {code!r}; refusing to run them (prepare {code!r}'s models)")
+        loaded = {m: _robot_model(d, meta, m) for m in ROBOT_METHODS}
     styles = np.asarray(meta["styles_cm"], dtype=np.float64)
     ids = np.asarray(meta["task_ids"])
     return RobotResources(
-        models={m: _robot_model(d, meta, m) for m in ROBOT_METHODS},
+        models=loaded,
         measure=robot.measure_style, backend=SimulatedRobotBackend(), style_range=robot.style_range,
         demo_styles={t: styles[ids == k] for k, t in enumerate(meta["tasks"])},
     )

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
+import time
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -41,6 +41,7 @@ from study.envs.robot import measure_style as measure_robot_style
 from study.envs.robot import style_range as robot_style_range
 from study.models.latent_box import latent_box
 from study.models.paths import driving_model_path, robot_model_dir, sidecar
+from study.models import store
 from study.models.quality import decoded_quality, quality_summary
 from study.models.task_map import decoder_task_index, task_index_from
 
@@ -105,11 +106,46 @@ def cached_driving_model_is_current(path: Path) -> bool:
         return False
 
 
-def ensure_driving_model(progress: Optional[Progress] = None, force: bool = False) -> Path:
-    """Train and cache the driving PECAN model unless a valid cached one exists; returns its path."""
+DRIVING_LOCK = "driving_pecan"
+
+
+def robot_lock(code: str) -> str:
+    """The store lock name of participant `code`'s robot models."""
+    return f"robot-{code}"
+
+
+def _prepared_since(meta_path: Path, requested_at: Optional[float]) -> bool:
+    """Whether the sidecar at `meta_path` records a preparation that finished at or after
+    `requested_at` (epoch s): then a concurrent request already did the work asked for."""
+    if requested_at is None:
+        return False
+    try:
+        return float(json.loads(meta_path.read_text())["prepared_at"]) >= requested_at
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
+def ensure_driving_model(progress: Optional[Progress] = None, force: bool = False,
+                         requested_at: Optional[float] = None) -> Path:
+    """Train and cache the driving PECAN model unless a valid cached one exists; returns its path.
+
+    Runs under the store's exclusive lock (`study.models.store`): processes asking at the same
+    moment train it once; the others wait and reuse it. `force` retrains a current model too,
+    unless it was prepared at or after `requested_at` (epoch s; e.g. when Retrain was clicked on
+    two servers at once, the second finds the first's fresh model)."""
     path = driving_model_path()
-    if not force and cached_driving_model_is_current(path):
-        return path
+
+    def current() -> bool:
+        if force:
+            return _prepared_since(sidecar(path), requested_at)
+        return cached_driving_model_is_current(path)
+
+    store.ensure(DRIVING_LOCK, current, lambda: _train_driving(path, progress))
+    return path
+
+
+def _train_driving(path: Path, progress: Optional[Progress]) -> None:
+    """Train the driving model and write checkpoint and sidecar atomically (hold its lock)."""
     if progress:
         progress(0.0, "loading the driving data set")
     ds = load_or_build_driving_dataset()
@@ -119,16 +155,13 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     model = train_pecan(trajs, sel.labels, cfg, seed=DRIVING_SEED, label_corners=DRIVING_LABEL_CORNERS,
                         progress=_report(progress, 0.05, 0.95, "training PECAN on 24 driving demos"))
     task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.pt")
-    model.save(tmp)
-    os.replace(tmp, path)
+    store.write_atomic(path, model.save)
     low, high = latent_box(model, trajs, sel.labels)
     loaded = LoadedModel(model, task_index, np.asarray(low), np.asarray(high))
     quality = decoded_quality(loaded, tuple(ds.tasks), lambda s, t: measure_driving_style(s, t, float(ds.dt)),
                               (40.0, 10.0), (100.0, 30.0), "driving")
-    sidecar(path).write_text(json.dumps({
-        **model_binding(model, path), "study_domain": "driving",
+    store.write_text_atomic(sidecar(path), json.dumps({
+        **model_binding(model, path), "study_domain": "driving", "prepared_at": time.time(),
         "dataset_hash": dataset_hash(trajs, sel.labels),
         "training_indices": [int(i) for i in sel.indices], "labels": [int(x) for x in sel.labels],
         "task_index": task_index, "seed": DRIVING_SEED, "config_overrides": DRIVING_STUDY_CONFIG,
@@ -136,7 +169,6 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     }, indent=1))
     if progress:
         progress(1.0, "driving model ready")
-    return path
 
 
 def _train_separating(train: Callable[[int], Any], trajs: np.ndarray, task_ids: np.ndarray, tasks: tuple[str, ...],
@@ -159,13 +191,25 @@ def _train_separating(train: Callable[[int], Any], trajs: np.ndarray, task_ids: 
     return best
 
 
-def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0, tries: int = 4) -> dict[str, Path]:
+def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0, tries: int = 4,
+                         requested_at: Optional[float] = None) -> dict[str, Path]:
     """Train participant `code`'s PECAN and SeGMA on the shared demos + their Pour Coffee extremes.
 
     A model whose task encoder merges two tasks is retrained with the next seed (up to `tries`);
     the latent task behind each environment task is the decoder-based one-to-one map. (Use
     `study.models.prepare_robot_models`, which also drops the stale copy from the process cache.)
+    Runs under the store's exclusive lock of the participant; skipped (the paths returned) when a
+    concurrent request's preparation finished at or after `requested_at` (epoch s). Every file is
+    written atomically, meta.json last.
     """
+    d = robot_model_dir(code)
+    store.ensure(robot_lock(code), lambda: _prepared_since(d / "meta.json", requested_at),
+                 lambda: _train_robot(code, progress, seed, tries))
+    return {name: d / f"{name}.pt" for name in ("pecan", "segma")}
+
+
+def _train_robot(code: str, progress: Optional[Progress], seed: int, tries: int) -> None:
+    """Train and write participant `code`'s robot models (hold their store lock)."""
     if progress:
         progress(0.0, "building the demonstrations")
     ds = build_robot_dataset(code)
@@ -197,10 +241,9 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
         lo, hi = robot_style_range(tasks[0])
         quality = decoded_quality(loaded, tasks, lambda q, t: measure_robot_style(q, t), (lo,), (hi,), "robot")
         meta.setdefault("decoded_quality", {})[name] = quality_summary(quality)
-        paths[name] = d / f"{name}.pt"
-        model.save(paths[name])
+        paths[name] = store.write_atomic(d / f"{name}.pt", model.save)
         meta["models"][name] = model_binding(model, paths[name])
-    (d / "meta.json").write_text(json.dumps(meta, indent=1))
+    meta["prepared_at"] = time.time()
+    store.write_text_atomic(d / "meta.json", json.dumps(meta, indent=1))
     if progress:
         progress(1.0, "models ready")
-    return paths

@@ -18,7 +18,7 @@ def test_stale_driving_model_cache_is_retrained(tmp_path, monkeypatch) -> None:
     ms.driving_model_path().write_bytes(b"not a checkpoint")
     ms.driving_model_path().with_suffix(".json").write_text("{}")
     trained = []
-    monkeypatch.setattr(loading, "ensure_driving_model", lambda progress=None, force=False: trained.append(force) or ms.driving_model_path())
+    monkeypatch.setattr(loading, "ensure_driving_model", lambda progress=None, force=False, requested_at=None: trained.append(force) or ms.driving_model_path())
     with pytest.raises(ValueError):  # the retrained file is still this fake one: the error surfaces
         ms.load_driving_resources()
     assert trained == [False, True]
