@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import os
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 from typing import Any, Optional
@@ -15,7 +16,7 @@ import streamlit as st
 from db import repository as repo
 from db.export import export_csv
 from study import models
-from study.app import auth, context, links
+from study.app import auth, context, links, workers
 from study.engine import EngineError, SessionEngine
 from study.protocols import available_protocols, load_protocol
 
@@ -120,11 +121,13 @@ def prepare_models(study_id: str, code: str) -> None:
         def progress(frac: float, msg: str) -> None:
             bar.progress(max(0.0, min(1.0, frac)), text=msg)
 
-        try:
+        asked = time.time()  # Prepare clicked on two servers at once: trained once (study.models.store)
+        try:  # trained in a worker process: this server's other sessions go on meanwhile
             if protocol.domain == "robot":
-                models.prepare_robot_models(code, progress)
+                workers.call_with_progress(models.prepare_robot_models, code, progress=progress, requested_at=asked)
+                models.forget_robot(code)
             else:
-                models.ensure_driving_model(progress, force=ready)
+                workers.call_with_progress(models.ensure_driving_model, progress=progress, force=ready, requested_at=asked)
                 models.clear_cache()
         except Exception as exc:
             st.error(f"Model preparation failed: {exc}")

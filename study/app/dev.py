@@ -19,11 +19,13 @@ from pathlib import Path
 from typing import Any
 
 from study import models
+from study.app import workers
 from study.engine import Resources, ResourcesFor
 
 ENV = "PECAN_STUDY_RESOURCES"
 ROOT = Path(__file__).resolve().parents[2]
 _CACHE: dict[tuple[str, str, str], Resources] = {}
+_WRAPPED: dict[int, tuple[Resources, Resources]] = {}  # id(loaded) -> (loaded, offloaded copy)
 _LOCK = threading.Lock()
 
 
@@ -40,6 +42,7 @@ def _import(spec: str) -> ResourcesFor:
         module = importlib.util.module_from_spec(mod_spec)
         sys.modules[mod_spec.name] = module  # dataclasses look their module up while it loads
         mod_spec.loader.exec_module(module)
+        workers.register_path_module(module)  # its functions may run in worker processes
     else:
         module = importlib.import_module(where)
     fn = getattr(module, name, None)
@@ -48,16 +51,37 @@ def _import(spec: str) -> ResourcesFor:
     return fn
 
 
+def _real(protocol: Any, code: str) -> Resources:
+    """The study's models; a missing driving model is trained in a worker process first (the
+    model store makes one server train it while the others wait)."""
+    if protocol.domain != "robot" and not models.cached_driving_model_is_current(models.driving_model_path()):
+        workers.call(models.ensure_driving_model)
+    return models.load_resources(protocol, code)
+
+
 def resources_for(protocol: Any, code: str) -> Resources:
-    """The app's `ResourcesFor`: the loader of `PECAN_STUDY_RESOURCES` if set, else the real models."""
+    """The app's `ResourcesFor`: the loader of `PECAN_STUDY_RESOURCES` if set, else the real
+    models; robot measures and backends run in worker processes (`study.app.workers.offload`:
+    the same object comes back while the loaded resources are the same)."""
     spec = os.environ.get(ENV)
     if not spec:
-        return models.load_resources(protocol, code)
+        return _offloaded(_real(protocol, code))
     key = (spec, protocol.domain, code if protocol.domain == "robot" else "")
     with _LOCK:
         if key not in _CACHE:
             _CACHE[key] = _import(spec)(protocol, code)
-        return _CACHE[key]
+        raw = _CACHE[key]
+    return _offloaded(raw)
+
+
+def _offloaded(raw: Resources) -> Resources:
+    with _LOCK:
+        hit = _WRAPPED.get(id(raw))
+        if hit is not None and hit[0] is raw:
+            return hit[1]
+        wrapped = workers.offload(raw)
+        _WRAPPED[id(raw)] = (raw, wrapped)
+        return wrapped
 
 
 def dry_run() -> bool:
@@ -71,6 +95,7 @@ def forget(code: str) -> int:
         keys = [k for k in _CACHE if k[2] == code]
         for k in keys:
             del _CACHE[k]
+        _WRAPPED.clear()
     return len(keys)
 
 
@@ -78,4 +103,5 @@ def clear_cache() -> None:
     """Forget the resources served (tests; after retraining)."""
     with _LOCK:
         _CACHE.clear()
+        _WRAPPED.clear()
     models.clear_cache()

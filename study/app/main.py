@@ -14,13 +14,15 @@ os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 
 import streamlit as st  # noqa: E402
 
-from study.app import auth, console, participant  # noqa: E402
+from study.app import auth, console, participant, workers  # noqa: E402
 
 
 @st.cache_resource(show_spinner=False)
 def _first_start() -> bool:
-    """Generate and print the experimenter password once per installation."""
+    """Generate and print the experimenter password once per installation; start the worker
+    processes that render clips and run the robot (`study.app.workers`)."""
     auth.ensure_password()
+    workers.warm_up()
     return True
 
 

@@ -1,19 +1,19 @@
-"""Animations for the pages: rendered through the resources' renderer, cached, failures shown."""
+"""Animations for the pages: rendered through the resources' renderer in a worker process
+(`study.app.workers`: one session's rendering never waits for another's), cached, failures shown."""
 
 from __future__ import annotations
 
+import functools
 import hashlib
-import threading
 from typing import Any, Callable, Optional
 
 import numpy as np
 import streamlit as st
 
+from study.app import workers
+
 _CACHE_MAX = 256
 _cache: dict[str, bytes] = {}
-# pybullet's client is not thread-safe and Streamlit runs each browser session in its own thread:
-# robot rendering and robot execution take this lock
-PYBULLET_LOCK = threading.Lock()
 
 
 def _key(kind: str, states: np.ndarray, task: str, render: object) -> str:
@@ -38,22 +38,21 @@ def driving_gif(res: Any, states: np.ndarray, task: str) -> bytes:
         if res.render is None:
             from study.envs.driving import render_trajectory
 
-            return render_trajectory(states, task, res.dt, fmt="gif")
-        return res.render(states, task, res.dt)
+            return workers.call(functools.partial(render_trajectory, fmt="gif"), states, task, res.dt)
+        return workers.call(res.render, states, task, res.dt)
 
     return _cached(_key("drive", states, task, res.render), make)
 
 
 def robot_gif(res: Any, path: np.ndarray, task: str) -> bytes:
-    """GIF of a robot joint path (rendered under PYBULLET_LOCK)."""
+    """GIF of a robot joint path (rendered in a worker with its own pybullet scene)."""
 
     def make() -> bytes:
-        with PYBULLET_LOCK:
-            if res.render is None:
-                from study.envs.robot import render_path
+        if res.render is None:
+            from study.envs.robot import render_path
 
-                return render_path(path, task, fmt="gif")
-            return res.render(path, task)
+            return workers.call(functools.partial(render_path, fmt="gif"), path, task)
+        return workers.call(res.render, path, task)
 
     return _cached(_key("robot", path, task, res.render), make)
 

@@ -28,8 +28,7 @@ def end_labels(eng: SessionEngine, method: str, task: str) -> tuple[str, str]:
         res = eng.resources
         try:
             model = res.models[method]
-            with media.PYBULLET_LOCK:
-                ends = [float(res.measure(model.decode_task(np.array([v]), task), task)) for v in (-1.0, 1.0)]
+            ends = [float(res.measure(model.decode_task(np.array([v]), task), task)) for v in (-1.0, 1.0)]
         except Exception:  # a model or measure that fails here fails visibly on Preview/Execute
             ends = None
         st.session_state[key] = ends
@@ -44,8 +43,8 @@ def end_labels(eng: SessionEngine, method: str, task: str) -> tuple[str, str]:
 def _act(eng: SessionEngine, target: TargetView, task: str, preview: bool, action_key: str, shown_at: dt.datetime, slider_key: str) -> None:
     value = float(st.session_state.get(slider_key, 0.0))
     try:
-        with media.PYBULLET_LOCK:  # the simulated robot backend runs pybullet
-            result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at, target_id=target.target_id)
+        # the measure and the backend run in a worker process (study.app.workers.offload)
+        result = eng.slider(value, task, preview, action_key=action_key, shown_at=shown_at, target_id=target.target_id)
     except Exception as exc:  # EngineError: logged by the engine; shown on the page
         if not results.refused_as_stale(exc):
             st.session_state["slider_error"] = str(exc)

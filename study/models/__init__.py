@@ -28,15 +28,17 @@ from study.models.training import Progress, cached_driving_model_is_current, ens
 
 __all__ = [
     "DRIVING_STUDY_CONFIG", "ROBOT_METHODS", "ROBOT_STUDY_CONFIG", "cached_driving_model_is_current",
-    "clear_cache", "decoder_task_index", "driving_model_path", "driving_study_config", "ensure_driving_model",
+    "clear_cache", "decoder_task_index", "forget_robot", "driving_model_path", "driving_study_config", "ensure_driving_model",
     "latent_box", "load_driving_resources", "load_resources", "load_robot_resources", "models_dir",
     "prepare_robot_models", "robot_model_dir", "robot_models_ready", "stored_quality", "task_index_from",
 ]
 
 
-def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0, tries: int = 4) -> dict[str, Path]:
-    """Train participant `code`'s robot PECAN and SeGMA (`study.models.training.prepare_robot_models`)
-    and drop their stale copy from the process cache."""
-    paths = training.prepare_robot_models(code, progress, seed=seed, tries=tries)
+def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0, tries: int = 4,
+                         requested_at: Optional[float] = None) -> dict[str, Path]:
+    """Train participant `code`'s robot PECAN and SeGMA (`study.models.training.prepare_robot_models`;
+    skipped if a preparation finished at or after `requested_at`) and drop their stale copy from
+    the process cache."""
+    paths = training.prepare_robot_models(code, progress, seed=seed, tries=tries, requested_at=requested_at)
     forget_robot(code)
     return paths

@@ -20,6 +20,9 @@ def _load_fakes():
     module = importlib.util.module_from_spec(spec)
     sys.modules["study_fakes"] = module
     spec.loader.exec_module(module)
+    from study.app import workers
+
+    workers.register_path_module(module)  # the fakes' functions may run in the app's worker processes
     return module
 
 

@@ -152,3 +152,50 @@ def app_resources(protocol, code: str):
     """The app's dry-run loader (`PECAN_STUDY_RESOURCES=tests/study/fakes.py:app_resources`):
     robot fakes, or driving fakes on an 8 × 6 grid (fast query selection)."""
     return fake_robot_resources() if protocol.domain == "robot" else fake_driving_resources(grid=(8, 6))
+
+
+class SceneHoldingMeasure:
+    """A robot measure that holds the process's pybullet lock (`SCENE_LOCK`) for `seconds`, as a
+    real measure or rendering does while it uses the scene; reads the distance like the fake one.
+    Picklable, so the app's worker processes can run it."""
+
+    def __init__(self, seconds: float):
+        self.seconds = seconds
+
+    def __call__(self, path: np.ndarray, task: str) -> float:
+        import time
+
+        from study.envs.robot_scene import SCENE_LOCK
+
+        with SCENE_LOCK:
+            time.sleep(self.seconds)
+        return float(np.asarray(path)[0, 0])
+
+
+class SceneHoldingBackend(FakeBackend):
+    """FakeBackend whose execution holds the pybullet lock for `seconds` (a simulated arm)."""
+
+    def __init__(self, seconds: float):
+        super().__init__()
+        self.seconds = seconds
+
+    def execute(self, joint_path: np.ndarray, task: str) -> FakeExecution:
+        SceneHoldingMeasure(self.seconds)(joint_path, task)
+        return super().execute(joint_path, task)
+
+
+def scene_holding_gif(path: np.ndarray, task: str) -> bytes:
+    """fake_gif drawn while holding the pybullet lock for 0.1 s (robot rendering)."""
+    SceneHoldingMeasure(0.1)(path, task)
+    return fake_gif()
+
+
+def die_once(marker: str) -> str:
+    """Kill the calling process the first time (no `marker` file yet); return "survived" after."""
+    import os
+    from pathlib import Path
+
+    if not Path(marker).exists():
+        Path(marker).touch()
+        os._exit(3)
+    return "survived"

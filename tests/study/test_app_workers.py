@@ -1,0 +1,114 @@
+"""Heavy app work in worker processes (`study.app.workers`): one participant's slow robot preview
+does not hold up another participant's execution and clip, a dead worker is replaced."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from study.app import media, workers
+from study_fakes import SceneHoldingBackend, SceneHoldingMeasure, die_once, fake_robot_resources, scene_holding_gif
+
+PREVIEW_S = 2.0  # participant A's slow preview holds the pybullet lock this long
+BOUND_S = 1.2  # participant B's execution (0.2 s of pybullet) + clip (0.1 s) must finish within this
+
+
+def _b_delay(n: int, monkeypatch) -> tuple[float, float]:
+    """Seconds A's slow preview and B's execution + clip took when B starts 0.3 s after A, with
+    `n` worker processes (0: in the server's threads, as before)."""
+    monkeypatch.setenv(workers.ENV, str(n))
+    workers.shutdown()
+    workers.warm_up()
+    a = workers.offload(dataclasses.replace(fake_robot_resources(), measure=SceneHoldingMeasure(PREVIEW_S)))
+    b = workers.offload(dataclasses.replace(fake_robot_resources(), backend=SceneHoldingBackend(0.2),
+                                            render=scene_holding_gif))
+    path = np.full((6, 1), 21.0)
+    took = {}
+
+    def preview_a() -> None:
+        t0 = time.perf_counter()
+        a.measure(path, "pick_and_place")
+        took["a"] = time.perf_counter() - t0
+
+    thread = threading.Thread(target=preview_a)
+    thread.start()
+    time.sleep(0.3)
+    t0 = time.perf_counter()
+    done = b.backend.execute(path, "pick_and_place")
+    media._cache.clear()
+    gif = media.robot_gif(b, done.executed_path, "pick_and_place")
+    took["b"] = time.perf_counter() - t0
+    thread.join()
+    assert done.style_cm == pytest.approx(21.5) and gif.startswith(b"GIF")
+    return took["a"], took["b"]
+
+
+def test_slow_preview_of_one_session_does_not_delay_another_sessions_click(monkeypatch) -> None:
+    try:
+        a, b = _b_delay(2, monkeypatch)
+        assert a >= PREVIEW_S and b < BOUND_S  # ran side by side, each in its own worker
+        # the control: in the server's threads both need the one pybullet lock, so B waits for A
+        a0, b0 = _b_delay(0, monkeypatch)
+        assert b0 >= PREVIEW_S - 0.3 - 0.05
+    finally:
+        workers.shutdown()
+
+
+def test_dead_worker_is_replaced_and_the_call_retried(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv(workers.ENV, "1")
+    workers.shutdown()
+    try:
+        assert workers.call(die_once, str(tmp_path / "died")) == "survived"
+        assert (tmp_path / "died").exists()
+        assert workers.call(int, "7") == 7  # the new pool serves later calls
+    finally:
+        workers.shutdown()
+
+
+def test_what_cannot_be_pickled_runs_in_the_calling_thread(monkeypatch) -> None:
+    monkeypatch.setenv(workers.ENV, "1")
+    me = threading.get_ident()
+    try:
+        assert workers.call(lambda: threading.get_ident()) == me
+    finally:
+        workers.shutdown()
+
+
+def test_exceptions_of_a_worker_reach_the_caller(monkeypatch) -> None:
+    monkeypatch.setenv(workers.ENV, "1")
+    try:
+        with pytest.raises(ValueError, match="invalid literal"):
+            workers.call(int, "not a number")
+    finally:
+        workers.shutdown()
+
+
+def test_progress_of_a_worker_is_relayed(monkeypatch) -> None:
+    monkeypatch.setenv(workers.ENV, "1")
+    seen = []
+    try:
+        out = workers.call_with_progress(_report_twice, 0.6, progress=lambda f, m: seen.append((f, m)), poll_s=0.1)
+    finally:
+        workers.shutdown()
+    assert out == "done" and seen and seen[-1] == (1.0, "finished")
+
+
+def _report_twice(seconds: float, progress) -> str:
+    progress(0.5, "half way")
+    time.sleep(seconds)
+    progress(1.0, "finished")
+    return "done"
+
+
+def test_bad_worker_count_is_named(monkeypatch) -> None:
+    monkeypatch.setenv(workers.ENV, "two")
+    with pytest.raises(ValueError, match="PECAN_STUDY_WORKERS.*'two'"):
+        workers.n_workers()
+    monkeypatch.setenv(workers.ENV, "-1")
+    with pytest.raises(ValueError, match="0 or more"):
+        workers.n_workers()
