@@ -22,14 +22,21 @@ def _first_start() -> bool:
     """Generate and print the experimenter password once per installation; start the worker
     processes that render clips and run the robot (`study.app.workers`)."""
     auth.ensure_password()
-    workers.warm_up()
+    workers.warm_up_in_background()
     return True
 
 
-st.set_page_config(page_title="Robot behaviour study", layout="wide")
-_first_start()
-token = st.query_params.get("token")
-if token:
-    participant.render(token)
-else:
-    console.render()
+def main() -> None:
+    st.set_page_config(page_title="Robot behaviour study", layout="wide")
+    _first_start()
+    token = st.query_params.get("token")
+    if token:
+        participant.render(token)
+    else:
+        console.render()
+
+
+# Streamlit runs this file as __main__; a worker process of study.app.workers (multiprocessing's
+# spawn) imports the parent's main file again as __mp_main__ and must not draw or start anything
+if __name__ != "__mp_main__":
+    main()

@@ -244,3 +244,10 @@ def warm_up(timeout: float = 120.0) -> float:
     for f in futs:
         f.result(timeout)
     return time.perf_counter() - t0
+
+
+def warm_up_in_background() -> threading.Thread:
+    """`warm_up` in a daemon thread: the server answers its first page meanwhile."""
+    thread = threading.Thread(target=warm_up, name="pecan-workers-warm-up", daemon=True)
+    thread.start()
+    return thread
