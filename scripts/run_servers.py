@@ -188,6 +188,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         from db.session import init_db  # migrate once before the servers race to
 
         init_db(url).dispose()
+    # the experimenter password: generated (and printed) once here, not by N servers racing
+    subprocess.run([sys.executable, "-m", "study.app.auth"], cwd=ROOT, check=True)
     servers = [start_server(args.base_port + i, url, args.models_dir) for i in range(args.servers)]
     try:
         for s in servers:
