@@ -84,20 +84,24 @@ async def _click(page, n: int, where: tuple[float, float], same_clips: bool) -> 
     """Click n at `where` (fractions of the square from its top left): seconds from the click to
     both new clips on screen."""
     square = page.locator(".vega-embed svg.marks, .vega-embed canvas").first
-    await square.scroll_into_view_if_needed()
+    try:
+        await square.scroll_into_view_if_needed(timeout=60000)
+    except Exception:
+        print(f"no square on {page.url}: {(await page.inner_text('body'))[:600]!r}", file=sys.stderr)
+        raise
     box = await square.bounding_box()
     before = await page.evaluate("[...document.images].map(i => i.src)")
     t0 = time.perf_counter()
     fx, fy = where
     await page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["width"])
-    await page.get_by_text(f"Your click {n}").first.wait_for(timeout=60000)
+    await page.get_by_text(f"Your click {n}").first.wait_for(timeout=300000)
     # two clips of this run: not in an element Streamlit marks stale (left from the last run) and,
     # with real models, not the clips shown before the click (the fakes draw every clip alike)
     await page.wait_for_function(
         "([before, same]) => { const im = [...document.images].filter(i => i.src.includes('/media/')"
         " && !i.closest(\"[data-stale='true']\") && (same || !before.includes(i.src)));"
         " return im.length >= 2 && im.every(i => i.complete && i.naturalWidth > 0); }",
-        arg=[before, same_clips], timeout=60000)
+        arg=[before, same_clips], timeout=300000)
     return time.perf_counter() - t0
 
 
@@ -116,6 +120,14 @@ def _where(engine, code: str, n: int, k: int, fakes: bool) -> tuple[float, float
                           .where(m.Participant.code == code, m.Target.status == "open")).one()
     z1 = ((speed + 30.0 if speed < 70.0 else speed - 30.0) - 70.0) / 30.0
     return (z1 + 1.0) / 2.0, fy
+
+
+def _target_open(engine, code: str) -> bool:
+    with session_scope(engine, read_only=True) as s:
+        return s.scalar(select(func.count()).select_from(m.Target).join(m.Block, m.Target.block_id == m.Block.id)
+                        .join(m.Session, m.Block.session_id == m.Session.id)
+                        .join(m.Participant, m.Session.participant_id == m.Participant.id)
+                        .where(m.Participant.code == code, m.Target.status == "open")) == 1
 
 
 def _attempt_numbers(engine) -> dict[str, list[int]]:
@@ -169,6 +181,7 @@ def main() -> int:
         home = {c: servers[i % len(servers)].url for i, c in enumerate(codes)}
         times: list[float] = []
         load_during: list[float] = []
+        acked = {c: 0 for c in codes}  # clicks each page acknowledged
 
         async def run() -> None:
             async with async_playwright() as pw:
@@ -182,8 +195,11 @@ def main() -> int:
                 print(f"{len(codes)} participants at their first target in {time.perf_counter() - t0:.1f} s")
                 for n in range(1, args.clicks + 1):
                     await asyncio.sleep(1.0)
+                    active = [c for c in codes if acked[c] == n - 1 and _target_open(engine, c)]  # a hit ends a target
                     took = await asyncio.gather(*(_click(pages[c], n, _where(engine, c, n, k, args.fakes), args.fakes)
-                                               for k, c in enumerate(codes)))
+                                               for k, c in enumerate(active)))
+                    for c in active:
+                        acked[c] = n
                     load_during.append(os.getloadavg()[0])
                     times.extend(took)
                     print(f"round {n}: slowest {max(took):.2f} s, median {statistics.median(took):.2f} s", flush=True)
@@ -200,15 +216,17 @@ def main() -> int:
             s.kill()
         pg.stop()
         shutil.rmtree(tmp, ignore_errors=True)
-    expected = list(range(1, args.clicks + 1))
-    lost = sum(max(0, args.clicks - len(set(numbers.get(c, [])))) for c in codes)
+    # every acknowledged click is in the db exactly once, numbered 1..n, and nothing else is
+    lost = sum(len(set(range(1, acked[c] + 1)) - set(numbers.get(c, []))) for c in codes)
     doubled = sum(len(v) - len(set(v)) for v in numbers.values())
-    wrong = [c for c in codes if numbers.get(c) != expected]
+    wrong = [c for c in codes if numbers.get(c, []) != list(range(1, acked[c] + 1))]
+    ended = [c for c in codes if acked[c] < args.clicks]
     q = statistics.quantiles(times, n=20, method="inclusive")
     print(f"{args.servers} servers × {args.workers} worker(s), {len(codes)} participants × {args.clicks} simultaneous "
           f"clicks ({'fake' if args.fakes else 'real'} models), {len(times)} clicks:")
     print(f"  click → both clips on screen: p50 {statistics.median(times):.2f} s, p95 {q[18]:.2f} s, max {max(times):.2f} s")
-    print(f"  attempts in the db: {total}; lost {lost}, doubled {doubled}, wrong sequence: {wrong or 'none'}")
+    print(f"  attempts in the db: {total} (acknowledged {sum(acked.values())}); lost {lost}, doubled {doubled}, "
+          f"wrong sequence: {wrong or 'none'}; targets reached early: {ended or 'none'}")
     print(f"  load average (1 min) before {load_before[0]:.2f}, during the rounds {min(load_during):.2f}–{max(load_during):.2f}; "
           f"{os.cpu_count()} CPUs")
     ok = q[18] <= 2.0 and lost == 0 and doubled == 0 and not wrong
