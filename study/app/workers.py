@@ -199,6 +199,8 @@ class InWorker:
         return call(self.fn, *args, **kwargs)
 
     def __getattr__(self, name: str) -> Any:
+        if name == "fn":  # not set yet (copy, unpickling): no recursion
+            raise AttributeError(name)
         return getattr(self.fn, name)
 
 
@@ -213,16 +215,20 @@ class WorkerBackend:
         return call(self.backend.execute, joint_path, task)
 
     def __getattr__(self, name: str) -> Any:
+        if name == "backend":
+            raise AttributeError(name)
         return getattr(self.backend, name)
 
 
 def offload(res: Any) -> Any:
-    """A copy of robot resources whose style measure and backend run in workers (driving
-    resources unchanged: their measure is a few array operations). Rendering goes through
-    `call` in `study.app.media`."""
+    """A copy of robot resources whose style measure and simulated backend run in workers
+    (driving resources unchanged: their measure is a few array operations; a backend with
+    `is_real_robot = True` stays in the server). Rendering goes through `call` in `study.app.media`."""
     if n_workers() == 0 or not hasattr(res, "backend"):
         return res
-    return dataclasses.replace(res, measure=InWorker(res.measure), backend=WorkerBackend(res.backend))
+    # a real arm's driver stays in the server: one arm, never driven from two worker processes
+    backend = res.backend if getattr(res.backend, "is_real_robot", False) else WorkerBackend(res.backend)
+    return dataclasses.replace(res, measure=InWorker(res.measure), backend=backend)
 
 
 def _ready(hold_s: float) -> int:

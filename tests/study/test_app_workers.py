@@ -112,3 +112,20 @@ def test_bad_worker_count_is_named(monkeypatch) -> None:
     monkeypatch.setenv(workers.ENV, "-1")
     with pytest.raises(ValueError, match="0 or more"):
         workers.n_workers()
+
+
+def test_offload_keeps_a_real_arm_in_the_server_and_driving_unchanged(monkeypatch) -> None:
+    from study_fakes import FakeBackend, fake_driving_resources
+
+    monkeypatch.setenv(workers.ENV, "2")
+    sim = workers.offload(fake_robot_resources())
+    assert isinstance(sim.backend, workers.WorkerBackend) and isinstance(sim.measure, workers.InWorker)
+    arm = FakeBackend()
+    arm.is_real_robot = True
+    real = workers.offload(dataclasses.replace(fake_robot_resources(), backend=arm))
+    assert real.backend is arm
+    driving = fake_driving_resources(with_pools=False)
+    assert workers.offload(driving) is driving
+    monkeypatch.setenv(workers.ENV, "0")
+    res = fake_robot_resources()
+    assert workers.offload(res) is res
