@@ -14,8 +14,11 @@ import pytest
 from study.app import media, workers
 from study_fakes import SceneHoldingBackend, SceneHoldingMeasure, die_once, fake_robot_resources, scene_holding_gif
 
-PREVIEW_S = 2.0  # participant A's slow preview holds the pybullet lock this long
-BOUND_S = 1.2  # participant B's execution (0.2 s of pybullet) + clip (0.1 s) must finish within this
+PREVIEW_S = 4.0  # participant A's slow preview holds the pybullet lock this long
+# participant B's execution (0.2 s of pybullet) + clip (0.1 s), started 0.3 s after A's preview,
+# must finish within this: well before A lets the lock go (3.7 s after B started), with room for
+# a loaded machine's process switching
+BOUND_S = 2.5
 
 
 def _b_delay(n: int, monkeypatch) -> tuple[float, float]:
@@ -54,7 +57,7 @@ def test_slow_preview_of_one_session_does_not_delay_another_sessions_click(monke
         assert a >= PREVIEW_S and b < BOUND_S  # ran side by side, each in its own worker
         # the control: in the server's threads both need the one pybullet lock, so B waits for A
         a0, b0 = _b_delay(0, monkeypatch)
-        assert b0 >= PREVIEW_S - 0.3 - 0.05
+        assert b0 >= PREVIEW_S - 0.3 - 0.05 > BOUND_S
     finally:
         workers.shutdown()
 
