@@ -14,7 +14,10 @@ FAKES_PATH = Path(__file__).with_name("fakes.py")
 
 
 def _load_fakes():
-    if "study_fakes" in sys.modules:
+    if "study_fakes" in sys.modules:  # loaded by another conftest (tests/reliability): register it too
+        from study.app import workers
+
+        workers.register_path_module(sys.modules["study_fakes"])
         return sys.modules["study_fakes"]
     spec = importlib.util.spec_from_file_location("study_fakes", FAKES_PATH)
     module = importlib.util.module_from_spec(spec)
