@@ -2,8 +2,9 @@
 
     .venv/bin/python benchmarks/bench_decoded.py [--repeats 3]
 
-Trains PECAN on the driving benchmark's 16-demo training set (seed 0) with the library default
-and with `PAPER_LOSSES`, alternately (so machine load hits both alike), on one torch thread;
+Trains PECAN on the driving benchmark's 16-demo training set (seed 0) with the library default,
+with the default plus the env's style measure (`pecan-measured`: the measured-style term) and with
+`PAPER_LOSSES`, alternately (so machine load hits both alike), on one torch thread;
 prints the median CPU and wall seconds of each, the ratio, the median time to decode one click in
 both tasks, and the median time of the decoded metrics on the 9 × 9 interface grid (clip rendering
 excluded). Goals: training <= 5 s on one core, decoding <= 5 ms, decoded metrics <= 5 s.
@@ -33,20 +34,23 @@ def main() -> None:
     data = env.load()
     sel = env.select(data, 0, 4, "extremes")
     x = data.trajectories[sel.indices]
-    times: dict[str, list[tuple[float, float]]] = {"default": [], "paper": []}
+    measure = env.style_measure(data, sel)
+    times: dict[str, list[tuple[float, float]]] = {"default": [], "measured": [], "paper": []}
     model = None
     for _ in range(args.repeats):
-        for name, over in (("default", {}), ("paper", PAPER_LOSSES)):
+        for name, over in (("default", {}), ("measured", {}), ("paper", PAPER_LOSSES)):
             cpu, wall = time.process_time(), time.perf_counter()
             trained = train_pecan(x, sel.labels, PecanConfig(n_tasks=2, style_dim=2, **over), 0,
-                                  label_corners=data.label_corners)
+                                  label_corners=data.label_corners,
+                                  style_measure=measure if name == "measured" else None)
             times[name].append((time.process_time() - cpu, time.perf_counter() - wall))
             model = trained if name == "default" else model
     for name, rows in times.items():
         print(f"train {name:8s} cpu {statistics.median(r[0] for r in rows):.2f} s  "
               f"wall {statistics.median(r[1] for r in rows):.2f} s")
-    ratio = statistics.median(r[0] for r in times["default"]) / statistics.median(r[0] for r in times["paper"])
-    print(f"ratio default / paper (cpu): {ratio:.2f}")
+    for name in ("default", "measured"):
+        ratio = statistics.median(r[0] for r in times[name]) / statistics.median(r[0] for r in times["paper"])
+        print(f"ratio {name} / paper (cpu): {ratio:.2f}")
     zs = np.random.default_rng(0).uniform(-1, 1, (200, 2))
     started = time.perf_counter()
     for z in zs:
