@@ -43,6 +43,9 @@ def check_binding(path: Path, model: Any, recorded: Any, method: str, where: str
         raise ModelMismatch(f"{path} holds a {found!r} model but is loaded as the {method!r} model "
                             f"({where} records {recorded['method']!r}); refusing to run it")
     config, stored = _json(model.config.to_dict()), recorded["model_config"]
+    # a setting the sidecar lacks was added to the software after it was written: the checkpoint
+    # loader filled it in (with the value that training had, e.g. PAPER_LOSSES), nothing to compare
+    config = {k: v for k, v in config.items() if k in stored}
     if config != stored:
         diff = sorted(k for k in set(config) | set(stored) if config.get(k) != stored.get(k))
         raise ModelMismatch(f"{path} was trained with another config than {where} records "

@@ -119,3 +119,20 @@ def test_driving_model_trained_by_the_study_loads_and_a_swap_is_refused(tmp_path
     other.save(ms.driving_model_path())
     with pytest.raises(ModelMismatch, match="driving_pecan.pt"):
         ms.load_driving_resources()
+
+
+def test_a_sidecar_written_before_a_setting_existed_still_loads_and_a_changed_one_is_refused(tiny_robot: Path) -> None:
+    # participants' models prepared before `measure_weight` existed: their sidecars lack it (the
+    # checkpoint loader fills it in), which is no mismatch; a recorded setting that differs is one
+    path = tiny_robot / "R01" / "meta.json"
+    meta = json.loads(path.read_text())
+    for key in ("measure_weight", "measure_samples"):
+        del meta["models"]["pecan"]["model_config"][key]
+    path.write_text(json.dumps(meta))
+    ms.clear_cache()
+    assert set(ms.load_robot_resources("R01").models) == {"pecan", "segma"}
+    meta["models"]["pecan"]["model_config"]["max_steps"] = 6
+    path.write_text(json.dumps(meta))
+    ms.clear_cache()
+    with pytest.raises(ModelMismatch, match=r"another config than .* \(differs in max_steps\)"):
+        ms.load_robot_resources("R01")
