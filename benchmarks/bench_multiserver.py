@@ -70,12 +70,17 @@ def _register(engine, n: int) -> dict[str, str]:
     return tokens
 
 
+def _square(page):
+    """The square of the participant page (its browser-clock component's drawing area)."""
+    return page.frame_locator("iframe[title*='browser_clock']").first.locator("rect[data-role='square']")
+
+
 async def _start(page, url: str, token: str) -> None:
     await page.goto(f"{url}/?token={token}")
     await page.get_by_text("I have read the information above").click(timeout=180000)
     await page.get_by_role("button", name="Continue").click(timeout=60000)
     await page.get_by_role("button", name="Start").click(timeout=60000)
-    await page.locator(".vega-embed svg.marks, .vega-embed canvas").first.wait_for(timeout=180000)
+    await _square(page).wait_for(timeout=180000)
     # the corners' clips (rendered on the server's first participant, cached after)
     await page.wait_for_function("[...document.images].filter(i => i.src.includes('/media/')).length >= 8 && "
                                  "[...document.images].every(i => i.complete)", timeout=300000)
@@ -84,7 +89,7 @@ async def _start(page, url: str, token: str) -> None:
 async def _click(page, n: int, where: tuple[float, float], same_clips: bool) -> float:
     """Click n at `where` (fractions of the square from its top left): seconds from the click to
     both new clips on screen."""
-    square = page.locator(".vega-embed svg.marks, .vega-embed canvas").first
+    square = _square(page)
     try:
         await square.scroll_into_view_if_needed(timeout=60000)
     except Exception:
