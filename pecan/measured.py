@@ -99,8 +99,7 @@ def measured_term(
     # Demo transfer: each code decoded in every group's latent task gives its demo's style.
     transfer = torch.zeros(())
     for g in reps:
-        states = decode_states(onehots[g].expand(n, -1), codes)
-        styles = measure_all(measure, states, [measure.context[g]] * n)
+        styles = measure.fn(decode_states(onehots[g].expand(n, -1), codes), measure.context[g])
         transfer = transfer + torch.mean(((styles - demo_styles) / scale) ** 2)
     transfer = transfer / len(reps)
     # Agreement and range on points spread over the interface's box.
@@ -110,8 +109,7 @@ def measured_term(
     z = lo_z + torch.rand((n_samples, codes.shape[1]), generator=generator) * (hi_z - lo_z)
     per_group = []
     for g in reps:
-        states = decode_states(onehots[g].expand(n_samples, -1), z)
-        per_group.append(measure_all(measure, states, [measure.context[g]] * n_samples) / scale)
+        per_group.append(measure.fn(decode_states(onehots[g].expand(n_samples, -1), z), measure.context[g]) / scale)
     stacked = torch.stack(per_group)  # (G, B, d)
     agreement = torch.mean((stacked - stacked.mean(dim=0, keepdim=True)) ** 2) if len(reps) > 1 else torch.zeros(())
     lo, hi = low / scale, high / scale

@@ -18,14 +18,13 @@ import numpy as np
 import torch
 
 from study.envs import robot_geometry as geo
+from study.envs.robot import SUBSTEPS
 from study.envs.robot_scene import ARM_JOINTS, ARM_URDF
 
 JOINT_NAMES = tuple(f"joint{i}" for i in ARM_JOINTS)  # pybullet joint k is the URDF's "joint{k}"
 
 if TYPE_CHECKING:
     from pecan.measured import StyleMeasure
-
-SUBSTEPS = 4  # as study.envs.robot.SUBSTEPS: interpolation points per waypoint interval
 
 
 @lru_cache(maxsize=1)
