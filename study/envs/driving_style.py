@@ -125,3 +125,26 @@ def measure_style_torch(states: "torch.Tensor", task: str, dt: float, refine: bo
 def _half_extent(heading_rad: float) -> np.ndarray:
     """Half length and width of a car's axis-aligned rectangle along (x, y), m."""
     return car_boxes(np.zeros(2), heading_rad)[2:]
+
+
+# The measured-style term measures decoded trajectories at the decoder's 30 resampled steps; the
+# measure's own refinement then interpolates between them as the decoded trajectory does.
+MEASURE_STEPS = 30
+
+
+def driving_style_measure(tasks: Sequence[str], dt: float, n_steps: int,
+                          tolerance: Sequence[float]) -> StyleMeasure:
+    """The driving measure as a `pecan.measured.StyleMeasure` for `train_pecan`.
+
+    tasks: the task name of each training trajectory (it fixes the cars' headings the gap
+    needs; PECAN's task encoder never sees it); dt (s) and n_steps: the training trajectories'
+    time step and length; tolerance: (km/h, ft) the study's "same style" tolerance, the unit the
+    term's differences are measured in.
+    """
+    from pecan.measured import StyleMeasure
+
+    coarse_dt = check_dt(dt) * (int(n_steps) - 1) / (MEASURE_STEPS - 1)
+    return StyleMeasure(
+        fn=lambda states, task: measure_style_torch(states, task, coarse_dt),
+        context=[str(t) for t in tasks], scale=[float(x) for x in tolerance], steps=MEASURE_STEPS,
+    )
