@@ -12,6 +12,14 @@ Real models by default (the driving PECAN model and its renderer: copy or point 
 at a store holding driving_pecan.pt; data/driving_dataset.npz must exist or is built); `--fakes`
 serves the tests' fakes (tests/study/fakes.py) to measure the servers and database alone.
 
+How the end is seen (`--wait`): `events` (default) arms, before the click, a MutationObserver
+and an image-load listener in the page that check the DOM's text and images only when something
+changes, and report the frame after both clips are loaded; `poll` is the earlier instrument
+(Playwright's locator wait plus a `wait_for_function` evaluated on every animation frame, each
+evaluation reading `innerText`, which forces a style and layout pass). With 8 pages on 2 cores
+the polling's own renderer work is part of what it measures; the figures of both are in
+docs/deploy.md.
+
 `--timing DIR` records every click's path (the servers' timestamps via $PECAN_STUDY_TIMING, each
 page's websocket traffic, clip fetches and loads) and prints where the time goes; every run also
 prints the CPU seconds per process group (servers, workers, Chromium, PostgreSQL, itself).
@@ -71,6 +79,27 @@ COLLECT = """() => { const o = performance.timeOrigin; const tm = window.__tm;
   const other = performance.getEntriesByType('resource').filter(r => !r.name.includes('/media/') && o + r.startTime >= tm.click)
     .map(r => [r.name, o + r.startTime, o + r.responseEnd]);
   return {...tm, done: performance.timeOrigin + performance.now(), res, other, ws: window.__ws.slice()}; }"""
+# armed before click n: a promise (window.__shown) resolving, on the browser's clock (epoch ms), at
+# the frame after "Your click n" is in the page and two clips outside Streamlit's stale elements
+# are loaded (same=false: also not among the `before` srcs), or the renderer's refusal message is
+# shown; checked only when the DOM changes or an image loads (textContent: no layout pass)
+WATCH = """([n, before, same]) => { window.__shown = new Promise((resolve) => {
+  const text = 'Your click ' + n;
+  const ready = () => { const body = document.body.textContent;
+    if (body.includes('could not be shown')) return true;
+    if (!body.includes(text)) return false;
+    const im = [...document.images].filter(i => i.src.includes('/media/') && !i.closest("[data-stale='true']")
+                                             && (same || !before.includes(i.src)));
+    return im.length >= 2 && im.every(i => i.complete && i.naturalWidth > 0); };
+  let done = false;
+  const check = () => { if (done || !ready()) return; done = true; obs.disconnect();
+    document.removeEventListener('load', check, true);
+    requestAnimationFrame(() => resolve(performance.timeOrigin + performance.now())); };
+  const obs = new MutationObserver(check);
+  obs.observe(document.body, {childList: true, subtree: true, characterData: true, attributes: true,
+                              attributeFilter: ['data-stale', 'src']});
+  document.addEventListener('load', check, true); }); }"""
+WAITS = ("events", "poll")
 FAKES = f"{ROOT / 'tests' / 'study' / 'fakes.py'}:app_resources"
 
 
@@ -102,7 +131,7 @@ def _square(page):
 
 
 async def _start(page, url: str, token: str) -> None:
-    await page.goto(f"{url}/?token={token}")
+    await page.goto(f"{url}/?token={token}", timeout=180000)
     await page.get_by_text("I have read the information above").click(timeout=180000)
     await page.get_by_role("button", name="Continue").click(timeout=60000)
     await page.get_by_role("button", name="Start").click(timeout=60000)
@@ -112,9 +141,10 @@ async def _start(page, url: str, token: str) -> None:
                                  "[...document.images].every(i => i.complete)", timeout=300000)
 
 
-async def _click(page, n: int, where: tuple[float, float], same_clips: bool, trace: str | None = None) -> float:
+async def _click(page, n: int, where: tuple[float, float], same_clips: bool, trace: str | None = None,
+                 wait: str = "events") -> float:
     """Click n at `where` (fractions of the square from its top left): seconds from the click to
-    both new clips on screen."""
+    both new clips on screen (seen by `wait`: "events" or "poll", see the module's docstring)."""
     square = _square(page)
     try:
         await square.scroll_into_view_if_needed(timeout=60000)
@@ -125,9 +155,14 @@ async def _click(page, n: int, where: tuple[float, float], same_clips: bool, tra
     before = await page.evaluate("[...document.images].map(i => i.src)")
     if trace:
         await page.evaluate(ARM, n)
+    if wait == "events":
+        await page.evaluate(WATCH, [n, before, same_clips])
     t0 = time.perf_counter()
     fx, fy = where
     await page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["width"])
+    if wait == "events":
+        await asyncio.wait_for(page.evaluate("window.__shown"), timeout=300)
+        return await _after_click(page, n, t0, trace)
     await page.get_by_text(f"Your click {n}").first.wait_for(timeout=300000)
     # two clips of this run: not in an element Streamlit marks stale (left from the last run);
     # same_clips=False also requires srcs not shown before the click (off: it never completed
@@ -138,6 +173,11 @@ async def _click(page, n: int, where: tuple[float, float], same_clips: bool, tra
         " return (im.length >= 2 && im.every(i => i.complete && i.naturalWidth > 0))"
         " || document.body.innerText.includes('could not be shown'); }",  # the renderer refused the states
         arg=[before, same_clips], timeout=300000)
+    return await _after_click(page, n, t0, trace)
+
+
+async def _after_click(page, n: int, t0: float, trace: str | None) -> float:
+    """Seconds since `t0` (the click); with `trace` the page's timeline is kept; a refused clip is counted."""
     took = time.perf_counter() - t0
     if trace:
         TRACES.append(dict(await page.evaluate(COLLECT), who=trace, n=n, took=took))
@@ -295,6 +335,8 @@ def main() -> int:
     ap.add_argument("--models-dir", default=str(ROOT / "data" / "models"),
                     help="a model store holding the driving model (copied to a temporary store)")
     ap.add_argument("--fakes", action="store_true", help="serve the tests' fake models instead of the real ones")
+    ap.add_argument("--wait", choices=WAITS, default="events",
+                    help="how the end of a click is seen: in-page events (default) or the earlier polling")
     ap.add_argument("--timing", metavar="DIR", help="record the servers' and browsers' timestamps of every click "
                     "in DIR (server.jsonl, browser.json) and print where the time goes")
     args = ap.parse_args()
@@ -357,7 +399,7 @@ def main() -> int:
                         cpu_idle.setdefault(g, []).append((cpu0[g] - cpu_a[g]) / (t0 - ta))
                     active = [c for c in codes if acked[c] == n - 1 and _target_open(engine, c)]  # a hit ends a target
                     took = await asyncio.gather(*(_click(pages[c], n, _where(engine, c, n, k, args.fakes), True,
-                                                       tokens[c][:12] if timing_dir else None)
+                                                       tokens[c][:12] if timing_dir else None, args.wait)
                                                for k, c in enumerate(active)))
                     for c in active:
                         acked[c] = n
@@ -387,7 +429,7 @@ def main() -> int:
     ended = [c for c in codes if acked[c] < args.clicks]
     q = statistics.quantiles(times, n=20, method="inclusive")
     print(f"{args.servers} servers × {args.workers} worker(s), {len(codes)} participants × {args.clicks} simultaneous "
-          f"clicks ({'fake' if args.fakes else 'real'} models), {len(times)} clicks:")
+          f"clicks ({'fake' if args.fakes else 'real'} models, end seen by {args.wait}), {len(times)} clicks:")
     print(f"  click → both clips on screen: p50 {statistics.median(times):.2f} s, p95 {q[18]:.2f} s, max {max(times):.2f} s")
     print(f"  clicks whose clip the renderer refused (a message instead of the GIF): {len(REFUSED)}")
     print(f"  attempts in the db: {total} (acknowledged {sum(acked.values())}); lost {lost}, doubled {doubled}, "
@@ -399,6 +441,8 @@ def main() -> int:
           + f"; total {statistics.median([sum(x) for x in zip(*cpu_rounds.values())]):.2f}")
     print("  CPU use between rounds, every page idle (CPU s per s): "
           + ", ".join(f"{g} {statistics.median(v):.2f}" for g, v in cpu_idle.items()))
+    print("  ... Chromium's in the second before each round: "
+          + ", ".join(f"round {i + 1} {v:.2f}" for i, v in enumerate(cpu_idle.get("chromium", []))))
     if timing_dir:
         import json
 
