@@ -1,24 +1,25 @@
 """Held-out check of PECAN's one default, `style_normalization="auto"` (issue 15 item 5).
 
 `"auto"` standardises the style encoder's input within the k-means task groups (`"cluster"`) when
-the groups lie at least `pecan.config.AUTO_SEPARATION` within-group RMS distances apart, else
-feeds it the pooled and the standardised features side by side (`"both"`). The threshold was set
-after seeing driving, platforms, polynomial-4/5 and robot-arm. This script measures it on family
-members of the polynomial env nobody tuned on (`HELDOUT`: another coefficient range, another x
-range, another length, another dimension), training PECAN (the library defaults, the env's
-default training set) with `"cluster"`, `"both"` and `"pooled"` on the same seeds, and reports
-which of them `"auto"` resolves to (from the training set's separation ratio, recorded in the
-model's `info.separation`) and whether that was the better one.
+the groups lie at least `pecan.config.AUTO_SEPARATION` (5) within-group RMS distances apart and
+the labelled styles do not mirror between the groups (label alignment >= `AUTO_ALIGNMENT`, -0.5;
+`pecan.clusters.auto_normalization`), else feeds it the pooled and the standardised features side
+by side (`"both"`). Separation alone (the rule before) failed on `TUNING`'s first two members;
+those three members chose the alignment term and are tuning data now. `FRESH` holds the members
+fixed with the rule before any of them was run (another coefficient range, x range, length and
+training split). For each member PECAN (the library defaults) is trained with `"cluster"`,
+`"both"` and `"pooled"` on the same seeds; the report says what `"auto"` resolves to on each
+seed's training set now and before, and what that gives.
 
-    .venv/bin/python benchmarks/bench_auto_heldout.py --seeds 10 --jobs 2 --out results/heldout/auto.csv
+    .venv/bin/python benchmarks/bench_auto_heldout.py --seeds 10 --jobs 2 --verify-auto --out results/heldout/auto.csv
 
 Rows (member, normalization, seed, separation, resolved, metric, value) are written as each model
 finishes; an existing file is resumed (its finished models are not retrained). `--verify-auto`
-also trains `"auto"` itself on the first seed of every member and checks its metrics equal those
-of the choice it resolved to. `--alignment` trains nothing: it prints, for the benchmark envs and
-the members, the separation ratio and the label alignment (`label_alignment`), a criterion that
-tells the mirrored polynomial tasks apart. The seed controls the training-set selection and the networks'
-initialisation (as in `pecan-study benchmark`). One torch thread per process.
+also trains `"auto"` itself on the first seed of every member; the report checks it resolved as
+the rule says and gave that choice's metrics. `--alignment` trains nothing: it prints, for the
+benchmark envs and the members, the separation ratio and the label alignment. The seed controls
+the training-set selection and the networks' initialisation (as in `pecan-study benchmark`). One
+torch thread per process.
 """
 
 from __future__ import annotations
@@ -38,14 +39,28 @@ SHOWN = ("task_accuracy", "monotonicity", "inconsistency_rel", "decoded_agreemen
 FIELDS = ("member", "normalization", "seed", "separation", "resolved", "metric", "value")
 
 
-# None of these was run before the threshold was set (docs/pecan.md lists what was).
-HELDOUT = (
+# Tuning data now: run before the rule (separation and label alignment) was set; its results chose it.
+TUNING = (
     PolynomialProvider(name="poly4-coef2-3", coef_low=2.0, coef_high=3.0),
     PolynomialProvider(name="poly4-x0-1", x_low=0.0, x_high=1.0),
     PolynomialProvider(name="poly3", dim=3),
-    PolynomialProvider(name="poly4-length50", length=50),  # not in the default run (CPU): --members poly4-length50
 )
-DEFAULT_MEMBERS = ("poly4-coef2-3", "poly4-x0-1", "poly3")
+# The fresh check: fixed (with the rule, AUTO_SEPARATION and AUTO_ALIGNMENT) before any was run.
+# poly4-length50 was defined with the tuning members but never run.
+FRESH = (
+    PolynomialProvider(name="poly4-coefneg", coef_low=-1.5, coef_high=-0.5),
+    PolynomialProvider(name="poly4-x05-15", x_low=0.5, x_high=1.5),
+    PolynomialProvider(name="poly4-length50", length=50),
+    PolynomialProvider(name="poly4-split24"),  # 8 random unlabelled demos per task, not 25 (N_RANDOM)
+)
+HELDOUT = TUNING + FRESH
+N_RANDOM = {"poly4-split24": 8}  # unlabelled demos per task where a member's split is not the env's
+DEFAULT_MEMBERS = tuple(m.name for m in HELDOUT)
+
+
+def n_random(member) -> int:
+    """Unlabelled demos per task in `member`'s training set (its own split or the env's default)."""
+    return N_RANDOM.get(member.name, getattr(member, "default_n_random_per_task", 4))
 
 
 def train_one(member: PolynomialProvider, normalization: str, seed: int) -> tuple[float, str, dict[str, float], float]:
@@ -64,7 +79,7 @@ def train_one(member: PolynomialProvider, normalization: str, seed: int) -> tupl
     provider = member
     data = provider.load()
     spec = get_method("pecan")
-    sel = provider.select(data, seed, provider.default_n_random_per_task, spec.selection)
+    sel = provider.select(data, seed, n_random(provider), spec.selection)
     labels = training_labels(spec, sel.labels, data.task_ids[sel.indices])
     cfg = PecanConfig(n_tasks=data.n_tasks, style_dim=data.style_dim, style_normalization=normalization)
     with warnings.catch_warnings():
@@ -75,23 +90,19 @@ def train_one(member: PolynomialProvider, normalization: str, seed: int) -> tupl
 
 
 def label_alignment(provider, seed: int) -> tuple[float, float]:
-    """(separation ratio, label alignment) of the env's default training set for `seed`, no training.
-
-    Label alignment: per label class, the mean cluster-standardised features (`pecan.clusters`,
-    as `"cluster"` feeds the style encoder) of its members in each k-means group; the cosine
-    between two groups' means, averaged over classes and group pairs. About −1 where a task
-    mirrors the style (the polynomial tasks), ≥ 0 where a style deviates the same way or in
-    other coordinates in every task."""
+    """(separation ratio, label alignment) of the env's default training set for `seed`, no
+    training: what `train_pecan` computes (`pecan.clusters.separation_ratio`, `label_alignment`)
+    before `"auto"` resolves."""
     import numpy as np
 
     from pecan import PecanConfig
-    from pecan.clusters import ClusterStandardizer, separation_ratio
+    from pecan.clusters import ClusterStandardizer, label_alignment as alignment_of, separation_ratio
     from pecan.codec import TrajectoryCodec
     from pecan.methods import get_method, training_labels
 
     data = provider.load()
     spec = get_method("pecan")
-    sel = provider.select(data, seed, getattr(provider, "default_n_random_per_task", 4), spec.selection)
+    sel = provider.select(data, seed, n_random(provider), spec.selection)
     labels = np.asarray(training_labels(spec, sel.labels, data.task_ids[sel.indices]))
     cfg = PecanConfig(n_tasks=data.n_tasks, style_dim=data.style_dim)
     trajs = data.trajectories[sel.indices]
@@ -99,16 +110,7 @@ def label_alignment(provider, seed: int) -> tuple[float, float]:
     feats = codec.features(trajs)
     std = ClusterStandardizer.fit(feats, data.n_tasks, codec.std, seed)
     groups = std.assign(feats)
-    x = std.transform(feats)
-    cosines = []
-    for c in np.unique(labels[labels >= 0]):
-        means = [x[(labels == c) & (groups == k)].mean(axis=0) for k in np.unique(groups)
-                 if ((labels == c) & (groups == k)).any()]
-        for i in range(len(means)):
-            for j in range(i + 1, len(means)):
-                a, b = means[i], means[j]
-                cosines.append(float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b))))
-    return separation_ratio(feats, groups), float(np.mean(cosines))
+    return separation_ratio(feats, groups), alignment_of(std.transform(feats), groups, labels)
 
 
 def alignment_report(seeds: tuple[int, ...] = (0, 1, 2)) -> None:
@@ -187,36 +189,65 @@ def main(argv: list[str] | None = None) -> None:
     report(args.out)
 
 
+def _choices(member: str, sep: "pd.Series") -> tuple["pd.Series", "pd.Series", "pd.Series"]:
+    """Per seed: the label alignment of the training set, what `"auto"` resolves to now
+    (`pecan.clusters.auto_normalization`) and what it resolved to by separation alone (before)."""
+    import numpy as np
+    import pandas as pd
+
+    from pecan.clusters import auto_normalization
+    from pecan.config import AUTO_ALIGNMENT, AUTO_SEPARATION
+
+    provider = {m.name: m for m in HELDOUT}[member]
+    align = pd.Series([label_alignment(provider, int(s))[1] for s in sep.index], index=sep.index)
+    new = pd.Series([auto_normalization(sep[s], align[s], AUTO_SEPARATION, AUTO_ALIGNMENT) for s in sep.index],
+                    index=sep.index)
+    old = pd.Series(np.where(sep >= AUTO_SEPARATION, "cluster", "both"), index=sep.index)
+    return align, new, old
+
+
 def report(path: Path) -> None:
-    """Print the Markdown table: per member and normalization the mean ± SE over seeds, the
-    choice `auto` makes on each seed's training set (from its separation ratio), and paired
-    t-tests (scipy) of what `auto` gives against each fixed choice."""
+    """Print the Markdown table: per member (tuning data or fresh) and normalization the mean ± SE
+    over seeds, the choice `"auto"` makes on each seed's training set now (separation and label
+    alignment) and made before (separation alone), and paired t-tests (scipy) of what `"auto"`
+    gives now against each fixed choice and against the old rule."""
     import numpy as np
     import pandas as pd
     from scipy import stats
 
-    from pecan.config import AUTO_SEPARATION
-
     df = pd.read_csv(path)
+    verified = df[df["normalization"] == "auto"]
     df = df[df["normalization"] != "auto"]
-    print("\n| member | separation | auto → | normalization | " + " | ".join(SHOWN) + " |")
-    print("|---|---|---|---|" + "---|" * len(SHOWN))
+    tuning = {m.name for m in TUNING}
+    print("\n| member | data | separation | alignment | auto → (before) | normalization | "
+          + " | ".join(SHOWN) + " |")
+    print("|---|---|---|---|---|---|" + "---|" * len(SHOWN))
     tests = []
     for member, g in df.groupby("member", sort=False):
         sep = g.groupby("seed")["separation"].first().astype(float)
-        choice = pd.Series(np.where(sep >= AUTO_SEPARATION, "cluster", "both"), index=sep.index)
-        picks = ", ".join(f"{n} {int((choice == n).sum())}/{len(choice)}" for n in ("cluster", "both")
-                          if (choice == n).any())
+        align, choice, old = _choices(member, sep)
+
+        def picks(c: pd.Series) -> str:
+            return ", ".join(f"{n} {int((c == n).sum())}/{len(c)}" for n in ("cluster", "both") if (c == n).any())
+
         rows = {norm: g[g["normalization"] == norm].pivot_table(index="seed", columns="metric", values="value")
                 for norm in NORMALIZATIONS}
         rows["auto"] = pd.DataFrame([rows[choice[s]].loc[s] for s in sep.index], index=sep.index)
-        for norm in ("auto", *NORMALIZATIONS):
+        rows["auto (before)"] = pd.DataFrame([rows[old[s]].loc[s] for s in sep.index], index=sep.index)
+        kind = "tuning" if member in tuning else "fresh"
+        for seed, v in verified[verified["member"] == member].groupby("seed"):
+            resolved = v["resolved"].iloc[0]
+            same = np.allclose(v.set_index("metric")["value"], rows[resolved].loc[seed].reindex(v["metric"]))
+            tests.append(f"  {member} seed {seed}: 'auto' trained resolved to {resolved} (rule: {choice[seed]}), "
+                         f"metrics {'equal' if same else 'DIFFER from'} the {resolved} run's")
+        for norm in ("auto", "auto (before)", *NORMALIZATIONS):
             t = rows[norm]
             cells = [f"{t[m].mean():.3f} ± {t[m].std(ddof=1) / np.sqrt(len(t)):.3f}" for m in SHOWN]
-            print(f"| {member} | {sep.min():.2f}–{sep.max():.2f} | {picks} | {norm} | " + " | ".join(cells) + " |")
+            print(f"| {member} | {kind} | {sep.min():.2f}–{sep.max():.2f} | {align.min():+.2f}–{align.max():+.2f} | "
+                  f"{picks(choice)} ({picks(old)}) | {norm} | " + " | ".join(cells) + " |")
         for metric in ("monotonicity", "decoded_agreement", "task_accuracy"):
             a = rows["auto"][metric].to_numpy()
-            for other in NORMALIZATIONS:
+            for other in ("auto (before)", *NORMALIZATIONS):
                 b = rows[other][metric].reindex(sep.index).to_numpy()
                 if np.allclose(a, b):
                     tests.append(f"  {member} {metric}: auto = {other} on every seed")

@@ -187,3 +187,49 @@ def separation_ratio(features: np.ndarray, groups: np.ndarray) -> float:
                                              for i, k in enumerate(ids)])))
     between = min(float(np.linalg.norm(a - b)) for i, a in enumerate(centroids) for b in centroids[i + 1:])
     return float(between / within) if within > 0 else float("inf")
+
+
+def label_alignment(standardized: np.ndarray, groups: np.ndarray, labels: np.ndarray) -> float:
+    """Whether a labelled style deviates the same way from its group's mean in every group.
+
+    standardized: (N, F) cluster-standardised features (`ClusterStandardizer.transform`, what
+    `"cluster"` feeds the style encoder); groups: (N,) k-means group of each row; labels: (N,)
+    style class per row, -1 for unlabelled. Per class, the mean standardised row of its members
+    in each group; the cosine between two groups' means, averaged over every class and group pair
+    (unitless, in [-1, 1]). About -1 where a task mirrors the style (polynomial y = b·p(x): the
+    same style deviates by +d in one task and -d in the other), ~0 where the tasks vary in other
+    coordinates (driving), > 0 where they share the style's direction. NaN when no class has
+    members in two groups (nothing to compare).
+    """
+    x = np.asarray(standardized, dtype=np.float64)
+    g = np.asarray(groups)
+    y = np.asarray(labels)
+    if x.ndim != 2 or g.shape != (len(x),) or y.shape != (len(x),):
+        raise ValueError(f"standardized must be (N, F) with (N,) groups and labels; got {x.shape}, "
+                         f"{g.shape}, {y.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError("standardized features must be finite")
+    cosines = []
+    for c in np.unique(y[y >= 0]):
+        means = [x[(y == c) & (g == k)].mean(axis=0) for k in np.unique(g) if np.any((y == c) & (g == k))]
+        for i, a in enumerate(means):
+            for b in means[i + 1:]:
+                norm = float(np.linalg.norm(a) * np.linalg.norm(b))
+                if norm > 0:
+                    cosines.append(float(a @ b) / norm)
+    return float(np.mean(cosines)) if cosines else float("nan")
+
+
+def auto_normalization(separation: float, alignment: float, min_separation: float, min_alignment: float) -> str:
+    """What `style_normalization="auto"` resolves to: "cluster" when the k-means groups lie at least
+    `min_separation` within-group RMS distances apart (`separation_ratio`) and the labelled styles
+    do not mirror between them (`label_alignment` >= `min_alignment`, or NaN: nothing to compare),
+    else "both". Separation alone let "cluster" collapse mirrored polynomial tasks lying far apart
+    (docs/pecan.md, held-out check)."""
+    separation, alignment = float(separation), float(alignment)
+    if np.isnan(separation) or separation < 0:
+        raise ValueError(f"separation must be a ratio >= 0; got {separation!r}")
+    if not (np.isnan(alignment) or -1.0 - 1e-9 <= alignment <= 1.0 + 1e-9):
+        raise ValueError(f"alignment must be a cosine in [-1, 1] or NaN; got {alignment!r}")
+    mirrored = not np.isnan(alignment) and alignment < min_alignment
+    return "cluster" if separation >= min_separation and not mirrored else "both"

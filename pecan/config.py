@@ -21,8 +21,10 @@ NORMALIZATIONS = ("step", "dim")
 ENCODER_INPUTS = ("whitened", "features")
 STYLE_NORMALIZATIONS = ("auto", "cluster", "pooled", "both")
 # style_normalization="auto" standardises within the k-means groups alone ("cluster") when the
-# groups lie at least this many within-group RMS distances apart, else "both" (pecan.clusters).
+# groups lie at least AUTO_SEPARATION within-group RMS distances apart and the labelled styles do
+# not mirror between them (label alignment >= AUTO_ALIGNMENT), else "both" (pecan.clusters).
 AUTO_SEPARATION = 5.0
+AUTO_ALIGNMENT = -0.5
 RECON_SCALES = ("pooled", "cluster")
 
 

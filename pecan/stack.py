@@ -150,6 +150,7 @@ class TrainingInfo:
     restart_losses: list[float] = field(default_factory=list)
     seconds: float = 0.0
     separation: float = float("nan")  # PECAN: k-means groups' separation ratio (pecan.clusters)
+    alignment: float = float("nan")  # PECAN: label alignment between the groups (pecan.clusters)
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)

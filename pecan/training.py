@@ -28,10 +28,10 @@ import numpy as np
 import torch
 
 from .checkpoint import build_net
-from .clusters import ClusterStandardizer, separation_ratio
+from .clusters import ClusterStandardizer, auto_normalization, label_alignment, separation_ratio
 from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
-from .config import AUTO_SEPARATION, PecanConfig
+from .config import AUTO_ALIGNMENT, AUTO_SEPARATION, PecanConfig
 from .measured import StyleMeasure, measure_all, measured_term
 from .model import PecanModel
 from .objectives import reconstruction_weights
@@ -300,14 +300,16 @@ def train_pecan(
     y = torch.from_numpy(y_np)
 
     standardizer = groups = None
-    separation = float("nan")
+    separation = alignment = float("nan")
     use_measure = style_measure is not None and cfg.measure_weight > 0
     if cfg.style_normalization != "pooled" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0 or use_measure:
         fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
         groups = fitted.assign(feats)
         separation = separation_ratio(feats, groups)
+        alignment = label_alignment(fitted.transform(feats), groups, y_np)
         if cfg.style_normalization == "auto":  # the model records the resolved choice
-            cfg = cfg.replace(style_normalization="cluster" if separation >= AUTO_SEPARATION else "both")
+            resolved = auto_normalization(separation, alignment, AUTO_SEPARATION, AUTO_ALIGNMENT)
+            cfg = cfg.replace(style_normalization=resolved)
         standardizer = fitted if cfg.style_normalization in ("cluster", "both") else None
     x_style = x if standardizer is None else torch.from_numpy(standardizer.transform(feats))
     if cfg.style_normalization == "both":
@@ -349,5 +351,6 @@ def train_pecan(
             back = torch.as_tensor(np.argsort(order))
             best_net.classifier.weight.copy_(best_net.classifier.weight[back].clone())
             best_net.classifier.bias.copy_(best_net.classifier.bias[back].clone())
-    info = dataclasses.replace(best.info, seconds=time.perf_counter() - started, separation=float(separation))
+    info = dataclasses.replace(best.info, seconds=time.perf_counter() - started, separation=float(separation),
+                               alignment=float(alignment))
     return PecanModel(best_net, cfg, codec, n_classes, method=method, info=info, standardizer=standardizer)
