@@ -216,8 +216,8 @@ def report(path: Path) -> None:
     from scipy import stats
 
     df = pd.read_csv(path)
-    verified = df[df["normalization"] == "auto"]
-    df = df[df["normalization"] != "auto"]
+    verified = df[df["normalization"] == "auto"]  # "auto-v1": trained under the separation-only rule
+    df = df[df["normalization"].isin(NORMALIZATIONS)]
     tuning = {m.name for m in TUNING}
     print("\n| member | data | separation | alignment | auto → (before) | normalization | "
           + " | ".join(SHOWN) + " |")

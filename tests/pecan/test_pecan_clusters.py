@@ -191,3 +191,49 @@ def test_auto_picks_cluster_for_far_apart_tasks_and_both_for_mirrored_ones() -> 
     groups = b.standardizer.assign(feats)
     assert separation_ratio(feats, groups) == pytest.approx(b.info.separation)
     assert separation_ratio(feats, np.zeros(len(feats), dtype=int)) == 0.0
+
+
+def test_auto_vetoes_cluster_where_far_apart_tasks_mirror_the_style() -> None:
+    """Shifted by 50 and mirrored: separation >= 5 but label alignment ~ -1, so "both";
+    shifted only: alignment ~ +1, so "cluster" (the rule of `pecan.clusters.auto_normalization`)."""
+    t = np.linspace(0.0, 1.0, 12)
+    styles = np.r_[0.5, 1.5, np.random.default_rng(2).uniform(0.5, 1.5, size=6)]
+    labels = np.array(([0, 1] + [-1] * 6) * 2)
+    cfg = QUICK.replace(style_dim=1)
+    shifted = np.stack([np.stack([t, s * t + 50.0 * k], axis=1) for k in (0, 1) for s in styles])
+    mirrored = np.stack([np.stack([t, (1 - 2 * k) * s * t + 50.0 * k], axis=1) for k in (0, 1) for s in styles])
+    a = train_pecan(shifted, labels, cfg, seed=0)
+    b = train_pecan(mirrored, labels, cfg, seed=0)
+    assert a.info.separation >= 5.0 and b.info.separation >= 5.0
+    assert a.info.alignment == pytest.approx(1.0, abs=1e-6)
+    assert b.info.alignment == pytest.approx(-1.0, abs=1e-6)
+    assert a.config.style_normalization == "cluster"
+    assert b.config.style_normalization == "both"
+
+
+def test_label_alignment_and_auto_normalization_values_and_bad_input() -> None:
+    from pecan.clusters import auto_normalization, label_alignment
+
+    x = np.array([[1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0], [1.0, 0.0]])
+    groups = np.array([0, 0, 1, 1])
+    assert label_alignment(x, groups, np.array([0, 1, 0, 1])) == pytest.approx(-1.0)  # mirrored
+    assert label_alignment(x, groups, np.array([0, 1, 1, 0])) == pytest.approx(1.0)  # same way
+    # styles in disjoint coordinates (driving's tasks): orthogonal
+    y = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    assert label_alignment(y, groups, np.array([0, 1, 0, 1])) == pytest.approx(0.0)
+    # no class in two groups, or none labelled: nothing to compare
+    assert np.isnan(label_alignment(x, groups, np.array([0, 0, 1, 1])))
+    assert np.isnan(label_alignment(x, groups, np.full(4, -1)))
+    with pytest.raises(ValueError, match="standardized must be"):
+        label_alignment(x, groups[:3], np.zeros(4, dtype=int))
+    with pytest.raises(ValueError, match="finite"):
+        label_alignment(np.full((4, 2), np.nan), groups, np.zeros(4, dtype=int))
+
+    assert auto_normalization(7.5, 0.0, 5.0, -0.5) == "cluster"  # driving
+    assert auto_normalization(7.3, -1.0, 5.0, -0.5) == "both"  # poly4 over x in [0, 1]
+    assert auto_normalization(2.0, 0.9, 5.0, -0.5) == "both"  # robot-arm: groups close
+    assert auto_normalization(7.5, float("nan"), 5.0, -0.5) == "cluster"  # no labels to compare
+    assert auto_normalization(float("inf"), 0.2, 5.0, -0.5) == "cluster"
+    for sep, align in ((float("nan"), 0.0), (-1.0, 0.0), (6.0, 1.5), (6.0, -2.0)):
+        with pytest.raises(ValueError):
+            auto_normalization(sep, align, 5.0, -0.5)
