@@ -128,6 +128,60 @@ def alignment_report(seeds: tuple[int, ...] = (0, 1, 2)) -> None:
               flush=True)
 
 
+PECAN_FAMILY = ("pecan", "pecan-paper", "pecan-measured", "ours-l", "ours-x")  # train_pecan's methods
+
+
+class _Resolved(Exception):
+    """Raised in place of training once `"auto"` has resolved (`resolutions`)."""
+
+
+def resolutions(references: tuple[str, ...] = ("driving", "driving_n_demos", "driving_style_dims", "robot_arm",
+                                                 "polynomial_4", "polynomial_5", "platforms", "polynomial_6")) -> None:
+    """For every job of each reference result (`results/<name>.json`'s config) whose method trains
+    PECAN with `"auto"`: what it resolves to now and by separation alone. Each job runs as the
+    benchmark runs it (`study.benchmark.runner.run_job`) until `"auto"` resolves, then stops (no
+    training). Prints per reference and method the counts, and every job whose choice changed."""
+    import json
+    from collections import Counter
+    from unittest import mock
+
+    import pecan.training
+    from pecan.clusters import auto_normalization
+    from pecan.config import AUTO_SEPARATION
+    from study.benchmark.envs import get_env
+    from study.benchmark.runner import BenchmarkConfig, plan, run_job
+
+    seen: list[tuple[float, float, str]] = []
+
+    def record(separation: float, alignment: float, *limits: float) -> str:
+        seen.append((separation, alignment, auto_normalization(separation, alignment, *limits)))
+        raise _Resolved
+
+    for ref in references:
+        path = Path(f"results/{ref}.json")
+        cfg = (json.loads(path.read_text())["config"] if path.exists() else  # not yet run here: its default plan
+               {"env": ref.replace("_", "-"), "methods": list(PECAN_FAMILY[:2] + PECAN_FAMILY[3:]), "runs": 20})
+        provider = get_env(cfg["env"])
+        counts: Counter = Counter()
+        changed = []
+        with mock.patch.object(pecan.training, "auto_normalization", record):
+            for job in plan(BenchmarkConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})):
+                if job.method not in PECAN_FAMILY:
+                    continue
+                seen.clear()
+                run_job(provider, job)
+                if not seen:
+                    continue  # the method does not train PECAN with "auto"
+                sep, align, new = seen[0]
+                old = "cluster" if sep >= AUTO_SEPARATION else "both"
+                counts[(job.method, old, new)] += 1
+                if old != new:
+                    changed.append(f"{job} sep {sep:.2f} align {align:+.2f}: {old} -> {new}")
+        print(f"{ref}: " + "; ".join(f"{m} {o}->{n} x{c}" for (m, o, n), c in sorted(counts.items())), flush=True)
+        for line in changed:
+            print("  changed:", line)
+
+
 def _init() -> None:
     import torch
 
@@ -150,7 +204,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--verify-auto", action="store_true", help="also train 'auto' on the first seed")
     parser.add_argument("--alignment", action="store_true",
                         help="only print each env's separation ratio and label alignment (no training)")
+    parser.add_argument("--resolutions", action="store_true",
+                        help="only check what 'auto' resolves to in every job of the reference results (no training)")
     args = parser.parse_args(argv)
+    if args.resolutions:
+        resolutions()
+        return
     if args.alignment:
         alignment_report()
         return
