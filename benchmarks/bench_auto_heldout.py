@@ -58,6 +58,16 @@ N_RANDOM = {"poly4-split24": 8}  # unlabelled demos per task where a member's sp
 DEFAULT_MEMBERS = tuple(m.name for m in HELDOUT)
 
 
+SEEN_ENVS = ("robot-arm",)  # benchmark envs --members also accepts (tuning data, not held out)
+
+
+def _providers() -> dict:
+    """Name -> provider of every member and of `SEEN_ENVS`."""
+    from study.benchmark.envs import get_env
+
+    return {**{m.name: m for m in HELDOUT}, **{n: get_env(n) for n in SEEN_ENVS}}
+
+
 def n_random(member) -> int:
     """Unlabelled demos per task in `member`'s training set (its own split or the env's default)."""
     return N_RANDOM.get(member.name, getattr(member, "default_n_random_per_task", 4))
@@ -213,7 +223,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.alignment:
         alignment_report()
         return
-    by_name = {m.name: m for m in HELDOUT}
+    by_name = _providers()
     unknown = [n for n in args.members.split(",") if n not in by_name]
     if unknown:
         parser.error(f"unknown member(s) {unknown}; valid: {sorted(by_name)}")
@@ -257,7 +267,7 @@ def _choices(member: str, sep: "pd.Series") -> tuple["pd.Series", "pd.Series", "
     from pecan.clusters import auto_normalization
     from pecan.config import AUTO_ALIGNMENT, AUTO_SEPARATION
 
-    provider = {m.name: m for m in HELDOUT}[member]
+    provider = _providers()[member]
     align = pd.Series([label_alignment(provider, int(s))[1] for s in sep.index], index=sep.index)
     new = pd.Series([auto_normalization(sep[s], align[s], AUTO_SEPARATION, AUTO_ALIGNMENT) for s in sep.index],
                     index=sep.index)
@@ -283,6 +293,8 @@ def report(path: Path) -> None:
     print("|---|---|---|---|---|---|" + "---|" * len(SHOWN))
     tests = []
     for member, g in df.groupby("member", sort=False):
+        complete = g.groupby("seed")["normalization"].nunique() == len(NORMALIZATIONS)
+        g = g[g["seed"].isin(complete.index[complete])]  # seeds every normalization has finished
         sep = g.groupby("seed")["separation"].first().astype(float)
         align, choice, old = _choices(member, sep)
 
@@ -293,7 +305,7 @@ def report(path: Path) -> None:
                 for norm in NORMALIZATIONS}
         rows["auto"] = pd.DataFrame([rows[choice[s]].loc[s] for s in sep.index], index=sep.index)
         rows["auto (before)"] = pd.DataFrame([rows[old[s]].loc[s] for s in sep.index], index=sep.index)
-        kind = "tuning" if member in tuning else "fresh"
+        kind = "tuning" if member in tuning or member in SEEN_ENVS else "fresh"
         for seed, v in verified[verified["member"] == member].groupby("seed"):
             resolved = v["resolved"].iloc[0]
             same = np.allclose(v.set_index("metric")["value"], rows[resolved].loc[seed].reindex(v["metric"]))
@@ -302,8 +314,14 @@ def report(path: Path) -> None:
         for norm in ("auto", "auto (before)", *NORMALIZATIONS):
             t = rows[norm]
             cells = [f"{t[m].mean():.3f} ± {t[m].std(ddof=1) / np.sqrt(len(t)):.3f}" for m in SHOWN]
-            print(f"| {member} | {kind} | {sep.min():.2f}–{sep.max():.2f} | {align.min():+.2f}–{align.max():+.2f} | "
+            print(f"| {member} | {kind} | {sep.min():.2f}–{sep.max():.2f} | {align.min():+.2f} to {align.max():+.2f} | "
                   f"{picks(choice)} ({picks(old)}) | {norm} | " + " | ".join(cells) + " |")
+        from study.benchmark.references import reference_rows
+
+        refs = reference_rows(_providers()[member], len(sep)).pivot_table(
+            index=["method", "run"], columns="metric", values="value")
+        for kind, t in refs.groupby(level="method", sort=False):  # floor (random, corner) and ceiling
+            print(f"| {member} | {kind} | | | | | " + " | ".join(f"{t[m].mean():.3f}" for m in SHOWN) + " |")
         for metric in ("monotonicity", "decoded_agreement", "task_accuracy"):
             a = rows["auto"][metric].to_numpy()
             for other in ("auto (before)", *NORMALIZATIONS):

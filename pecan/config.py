@@ -49,10 +49,13 @@ class PecanConfig:
         decoder always reconstructs the normalised features.
       style_normalization: what the style encoder sees. "auto" (default): "cluster" when the
         k-means task groups of the training set lie at least `AUTO_SEPARATION` (5) within-group
-        RMS distances apart (`pecan.clusters.separation_ratio`; driving ~7.5), else "both"
-        (polynomial tasks ~3-4, where "cluster" collapsed monotonicity to 0.02); the trained
-        model's config holds the resolved choice. A held-out check (docs/pecan.md) found
-        polynomial variants at separation 5-7.3 where "auto" picks "cluster" and collapses.
+        RMS distances apart (`pecan.clusters.separation_ratio`; driving ~7.5, platforms ~8) and
+        the labelled styles do not mirror between the groups (`pecan.clusters.label_alignment`
+        >= `AUTO_ALIGNMENT`, -0.5; driving 0, platforms 0.24, every polynomial set ~-1), else
+        "both" (robot-arm's groups at ~2; the polynomial family, where "cluster" collapsed
+        monotonicity to 0.02-0.13 even at separation 5-7.3); `pecan.clusters.auto_normalization`.
+        The trained model's config holds the resolved choice, `info.separation` and
+        `info.alignment` the two figures (docs/pecan.md, "One default across environments").
         "cluster": each trajectory's features minus the mean trajectory of its k-means group
         (k = n_tasks, fitted on the training set without task labels; `pecan.clusters`),
         divided per state dimension by the group's RMS deviation, so the variation within a task
