@@ -37,8 +37,12 @@ def test_an_old_checkpoint_loads_and_computes_what_it_did(name: str, ref) -> Non
     # old baselines resampled with np.interp, the shared codec with a matrix: equal to rounding
     # (measured: styles identical, states within 1.2e-15)
     np.testing.assert_allclose(model.encode_styles(x), ref[f"{name}/styles"], rtol=0, atol=1e-6)
-    np.testing.assert_allclose(np.stack([model.decode(row) for row in z]), ref[f"{name}/decoded"], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(model.reconstruct(x), ref[f"{name}/reconstructed"], rtol=0, atol=1e-12)
+    # the networks compute in float32, whose matrix kernels round differently on another CPU: the
+    # same checkpoint decoded on an AMD EPYC host differs from the reference (written on another
+    # host) by up to 1.8e-7 (2.9e-5 relative); moving one weight of SeGMA's first layer by 1 % of
+    # the largest weight moves its decoded states by 1.1e-2
+    np.testing.assert_allclose(np.stack([model.decode(row) for row in z]), ref[f"{name}/decoded"], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(model.reconstruct(x), ref[f"{name}/reconstructed"], rtol=1e-5, atol=1e-5)
 
 
 def test_an_old_checkpoint_saved_again_is_the_current_format_and_the_same_model(tmp_path, ref) -> None:
