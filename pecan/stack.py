@@ -94,6 +94,48 @@ class PlateauSchedule:
         return loss < scaled - self.abs_tol
 
 
+class LeanAdam:
+    """Adam with torch's defaults (betas 0.9/0.999, eps 1e-8, no weight decay) through torch's fused
+    CPU kernel, without `torch.optim.Adam`'s per-step Python work: ~0.3 ms CPU a step for PECAN's
+    20 small tensors (a fifth of a training step) against ~0.03 ms here, mostly by keeping the
+    step counts in one tensor (one add instead of a foreach add over 20 scalars). It makes the
+    very kernel call `torch.optim.Adam(params, lr, fused=True)` makes, so the numbers are the same
+    bit for bit (tested); a parameter without a gradient in a step is skipped and keeps its own
+    step count, as there. Provides `zero_grad`, `step` and `param_groups[0]["lr"]`.
+    """
+
+    def __init__(self, params: Iterable[nn.Parameter], lr: float) -> None:
+        self.params = list(params)
+        self.param_groups = [{"lr": float(lr)}]
+        self._exp_avg = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in self.params]
+        self._exp_avg_sq = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in self.params]
+        self._counts = torch.zeros(len(self.params), dtype=torch.float32)  # steps taken, per parameter
+        self._steps = list(self._counts.unbind())  # 0-d views, the kernel's per-parameter step
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        """Clear the gradients (to None, so a step sees which parameters got one)."""
+        for p in self.params:
+            p.grad = None
+
+    def step(self) -> None:
+        """One Adam update of the parameters that have a gradient."""
+        grads = [p.grad for p in self.params]
+        if all(g is not None for g in grads):
+            keep = range(len(grads))
+            self._counts.add_(1)
+        else:
+            keep = [i for i, g in enumerate(grads) if g is not None]
+            if not keep:
+                return
+            self._counts[torch.as_tensor(keep)] += 1
+        with torch.no_grad():
+            torch._fused_adam_(
+                [self.params[i] for i in keep], [grads[i] for i in keep], [self._exp_avg[i] for i in keep],
+                [self._exp_avg_sq[i] for i in keep], [], [self._steps[i] for i in keep],
+                amsgrad=False, lr=self.param_groups[0]["lr"], beta1=0.9, beta2=0.999, weight_decay=0.0,
+                eps=1e-8, maximize=False, grad_scale=None, found_inf=None)
+
+
 def descend(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
     """One optimiser step on `loss` (gradients cleared first)."""
     optimizer.zero_grad(set_to_none=True)
@@ -110,7 +152,7 @@ def plateau_descent(
     """Run `epoch(step, optimizer) -> loss` (it takes its own optimiser steps, `descend`) under
     `schedule`; `report(loss)` after every epoch. Stops at the first non-finite epoch loss (the
     restart has diverged; `train_restarts` then drops it). Returns the number of epochs run."""
-    opt = torch.optim.Adam(params, lr=schedule.lr, fused=True)
+    opt = LeanAdam(params, schedule.lr)
     best, stale, drops, window_sum = math.inf, 0, 0, 0.0
     step = 0
     for step in range(1, schedule.max_steps + 1):

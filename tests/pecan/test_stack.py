@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from pecan.stack import (
-    PlateauSchedule, check_label_values, plateau_descent, restart_generators, train_restarts,
+    LeanAdam, PlateauSchedule, check_label_values, plateau_descent, restart_generators, train_restarts,
 )
 
 
@@ -31,6 +31,33 @@ def test_restart_generators_follow_the_seed_and_a_prefix_does_not_depend_on_the_
     assert a != [g.initial_seed() for g in restart_generators(8, 3)]
     with pytest.raises(ValueError, match="non-negative int"):
         restart_generators(-1, 2)
+
+
+def test_lean_adam_gives_torch_fused_adams_numbers_bit_for_bit() -> None:
+    """Same updates as torch.optim.Adam(fused=True): sizes off the vector width, gradients of very
+    different scales, a parameter left without a gradient in some steps, a cut learning rate."""
+    gen = torch.Generator().manual_seed(0)
+    shapes = [(64, 120), (64,), (2, 16), (2,), (4, 2), (4,), (120,), (3, 5), (1,)]
+    ref = [torch.nn.Parameter(torch.randn(s, generator=gen)) for s in shapes]
+    ours = [torch.nn.Parameter(p.detach().clone()) for p in ref]
+    torch_opt, lean = torch.optim.Adam(ref, lr=3e-3, fused=True), LeanAdam(ours, 3e-3)
+    for step in range(120):
+        for opt, params in ((torch_opt, ref), (lean, ours)):
+            opt.zero_grad(set_to_none=True)
+        for k, shape in enumerate(shapes):
+            if k == 3 and step % 7 == 3:  # no gradient this step
+                continue
+            scale = 10.0 ** float(torch.randint(-8, 3, (1,), generator=gen))
+            grad = torch.randn(shape, generator=gen) * scale
+            ref[k].grad, ours[k].grad = grad.clone(), grad.clone()
+        if step == 60:
+            for opt in (torch_opt, lean):
+                opt.param_groups[0]["lr"] *= 0.3
+        torch_opt.step()
+        lean.step()
+    for a, b in zip(ref, ours):
+        assert torch.equal(a, b)
+    assert torch.equal(torch.stack([torch_opt.state[p]["step"] for p in ref]), lean._counts)
 
 
 def test_the_plateau_cuts_the_rate_then_stops() -> None:
