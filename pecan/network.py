@@ -31,6 +31,15 @@ def mlp(sizes: list[int], activation: str) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def run_mlp(seq: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """`seq(x)`: each layer's `forward` in turn, without the module-call machinery (hooks; ~30 µs
+    a call, a tenth of a training step of these tiny networks). The same operations, so the same
+    numbers; forward hooks registered on the layers are not run."""
+    for layer in seq._modules.values():
+        x = layer.forward(x)
+    return x
+
+
 def init_linear_layers(module: nn.Module, generator: torch.Generator) -> None:
     """Xavier-uniform weights, zero biases, drawn from `generator` (deterministic, no global RNG)."""
     with torch.no_grad():
@@ -111,12 +120,12 @@ class PecanNet(nn.Module):
         return x if self.input_projection is None else x @ self.input_projection
 
     def task_logits(self, x: torch.Tensor) -> torch.Tensor:
-        return self.task_encoder(self.encoder_input(x))
+        return run_mlp(self.task_encoder, self.encoder_input(x))
 
     def style(self, x: torch.Tensor) -> torch.Tensor:
         if self.style_input_width is not None:  # already the style encoder's own input
-            return torch.tanh(self.style_encoder(x))
-        return torch.tanh(self.style_encoder(self.encoder_input(x)))
+            return torch.tanh(run_mlp(self.style_encoder, x))
+        return torch.tanh(run_mlp(self.style_encoder, self.encoder_input(x)))
 
     def task_onehot(self, x: torch.Tensor) -> torch.Tensor:
         """Deterministic hard one-hot of the most likely task (inference)."""
@@ -124,4 +133,4 @@ class PecanNet(nn.Module):
         return torch.nn.functional.one_hot(idx, self.n_tasks).to(x.dtype)
 
     def decode(self, z_task: torch.Tensor, z_style: torch.Tensor) -> torch.Tensor:
-        return self.decoder(torch.cat([z_task, z_style], dim=-1))
+        return run_mlp(self.decoder, torch.cat([z_task, z_style], dim=-1))

@@ -102,7 +102,7 @@ def _loss_terms(
     diff = net.decode(z_task, z_style) - x
     recon = torch.mean(diff**2 if weights is None else diff**2 * weights)
     if len(lab_idx) and cfg.use_labels and cfg.ce_weight > 0:
-        ce = torch.nn.functional.cross_entropy(net.classifier(z_style[lab_idx]), lab_y)
+        ce = torch.nn.functional.cross_entropy(net.classifier.forward(z_style[lab_idx]), lab_y)
     else:
         ce = torch.zeros(())
     return recon, ce
@@ -196,6 +196,12 @@ class _Measured:
         )
 
 
+def _weighted(weight: float, term: torch.Tensor) -> torch.Tensor:
+    """weight * term; a weight of 1 is skipped (exactly the same number and gradient, one
+    multiplication less forwards and backwards)."""
+    return term if weight == 1.0 else weight * term
+
+
 # Points in the interface's box the measured term is scored on when the restarts are compared.
 SCORE_MEASURE_SAMPLES = 256
 
@@ -214,34 +220,38 @@ def _fit_restart(
 ) -> int:
     """Optimise one initialisation in place; returns the number of steps taken."""
     all_idx = torch.nonzero(labels >= 0).flatten()
+    lab_y = labels[all_idx]
     lab_rows = torch.arange(len(all_idx))
     n = x.shape[0]
+    full_batch = cfg.batch_size is None or cfg.batch_size >= n
+    use_interp = cfg.interp_weight > 0 and pairs is not None and len(pairs[0]) > 0
 
     def epoch(step: int, opt: torch.optim.Optimizer) -> float:
-        if cfg.batch_size is None or cfg.batch_size >= n:
-            batches = [torch.arange(n)]
+        if full_batch:
+            batches = [None]  # every row: no index (the same numbers, one gather less a step)
         else:
             perm = torch.randperm(n, generator=generator)
             batches = list(torch.split(perm, cfg.batch_size))
         total = 0.0
         for rows in batches:
-            w = None if weights is None else weights[rows]
             encoded: dict[str, torch.Tensor] | None = None
-            if len(batches) == 1:  # full batch: one forward pass gives both terms (and the codes)
+            if rows is None:  # full batch: one forward pass gives both terms (and the codes)
                 encoded = {}
-                recon, ce = _loss_terms(net, x, x_style, all_idx, labels[all_idx], cfg, generator, weights, encoded)
+                recon, ce = _loss_terms(net, x, x_style, all_idx, lab_y, cfg, generator, weights, encoded)
             else:  # minibatch: the CE term sees every labeled trajectory (as the reference does)
+                w = None if weights is None else weights[rows]
                 recon, _ = _loss_terms(net, x[rows], x_style[rows], all_idx[:0], labels[:0], cfg, generator, w)
-                _, ce = _loss_terms(net, x[all_idx], x_style[all_idx], lab_rows, labels[all_idx], cfg, None)
-            loss = cfg.recon_weight * recon + cfg.ce_weight * ce
-            if cfg.interp_weight > 0 and pairs is not None and len(pairs[0]):
-                loss = loss + cfg.interp_weight * _interp_term(net, x, x_style, pairs, cfg, generator, weights, encoded)
+                _, ce = _loss_terms(net, x[all_idx], x_style[all_idx], lab_rows, lab_y, cfg, None)
+            loss = _weighted(cfg.recon_weight, recon) + _weighted(cfg.ce_weight, ce)
+            if use_interp:
+                loss = loss + _weighted(cfg.interp_weight, _interp_term(net, x, x_style, pairs, cfg, generator,
+                                                                       weights, encoded))
             if measured is not None and step % cfg.measure_every == 0:
                 # every measure_every-th step, weighted measure_every times: the same mean weight
                 loss = loss + cfg.measure_weight * cfg.measure_every * measured.term(
                     net, x, x_style, labels, cfg, generator, encoded)
             descend(opt, loss)
-            total += loss.item() * len(rows) / n
+            total += loss.item() * (n if rows is None else len(rows)) / n
         return total
 
     return plateau_descent(net.parameters(), schedule(cfg), epoch, report)
