@@ -129,8 +129,9 @@ def _interp_term(
         else:
             z = encoded["z_style"].detach()
             onehot = torch.nn.functional.one_hot(encoded["logits"].detach()[i].argmax(dim=-1), net.n_tasks).to(x.dtype)
-    zmix = (1 - lam) * z[i] + lam * z[j]
-    target = (1 - lam) * x[i] + lam * x[j]
+    keep = 1 - lam
+    zmix = keep * z[i] + lam * z[j]
+    target = keep * x[i] + lam * x[j]
     diff = net.decode(onehot, zmix) - target
     return torch.mean(diff**2 if weights is None else diff**2 * weights[i])
 
