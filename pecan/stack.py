@@ -101,7 +101,9 @@ class LeanAdam:
     step counts in one tensor (one add instead of a foreach add over 20 scalars). It makes the
     very kernel call `torch.optim.Adam(params, lr, fused=True)` makes, so the numbers are the same
     bit for bit (tested); a parameter without a gradient in a step is skipped and keeps its own
-    step count, as there. Provides `zero_grad`, `step` and `param_groups[0]["lr"]`.
+    step count, as there. Nor does its first step import `torch._dynamo` (the first
+    `torch.optim` step of a process costs ~1.7 s CPU for that). Provides `zero_grad`, `step` and
+    `param_groups[0]["lr"]`.
     """
 
     def __init__(self, params: Iterable[nn.Parameter], lr: float) -> None:
