@@ -63,7 +63,8 @@ class ClusterStandardizer:
 
     @classmethod
     def fit(
-        cls, features: np.ndarray, n_clusters: int, feature_scale: np.ndarray, seed: int
+        cls, features: np.ndarray, n_clusters: int, feature_scale: np.ndarray, seed: int,
+        groups: np.ndarray | None = None,
     ) -> "ClusterStandardizer":
         """Cluster (N, F) training features into `n_clusters` groups and fit each group's statistics.
 
@@ -72,11 +73,16 @@ class ClusterStandardizer:
         initialisations (10 of them; the one with the lowest within-cluster sum of squares is
         kept). When a group would hold fewer than 2 trajectories, or there are fewer than
         2 * n_clusters trajectories, all trajectories form one group and a warning says so.
+        groups: the (N,) known group of every trajectory (`check_groups`), used instead of
+        k-means (no seed drawn): e.g. the task each demonstration was recorded in, when the
+        tasks lie closer together than their styles spread (the robot-arm tasks, docs/robot.md).
         """
         feats = np.asarray(features, dtype=np.float64)
         k = int(n_clusters)
         labels = np.zeros(len(feats), dtype=int)
-        if k > 1 and len(feats) >= _MIN_MEMBERS * k:
+        if groups is not None:
+            labels = check_groups(groups, len(feats), k)
+        elif k > 1 and len(feats) >= _MIN_MEMBERS * k:
             found = _best_kmeans(feats, k, np.random.default_rng(seed))
             if found is None:
                 warnings.warn(
@@ -103,12 +109,13 @@ class ClusterStandardizer:
         d2 = ((feats[:, None, :] - self.centroids[None, :, :]) ** 2).sum(axis=2)
         return d2.argmin(axis=1)
 
-    def transform(self, features: np.ndarray) -> np.ndarray:
-        """(N, F) features -> (N, F) float32: each row minus its cluster's mean, divided by its scale."""
+    def transform(self, features: np.ndarray, groups: np.ndarray | None = None) -> np.ndarray:
+        """(N, F) features -> (N, F) float32: each row minus its cluster's mean, divided by its
+        scale; the cluster is the nearest centroid, or `groups[i]` (known groups, in training)."""
         feats = np.asarray(features, dtype=np.float64)
         if feats.ndim != 2 or feats.shape[1] != self.centroids.shape[1]:
             raise ValueError(f"features must have shape (N, {self.centroids.shape[1]}); got {feats.shape}")
-        group = self.assign(feats)
+        group = self.assign(feats) if groups is None else np.asarray(groups, dtype=int)
         return ((feats - self.centroids[group]) / self.scale[group]).astype(np.float32)
 
     def to_dict(self) -> dict[str, Any]:
@@ -120,6 +127,23 @@ class ClusterStandardizer:
             centroids=np.asarray(data["centroids"], dtype=np.float64),
             scale=np.asarray(data["scale"], dtype=np.float64),
         )
+
+
+def check_groups(groups: object, n: int, n_clusters: int) -> np.ndarray:
+    """Known groups as (n,) ints numbered 0.. by first appearance; ValueError when they are not n
+    integers or not exactly `n_clusters` distinct groups (the groups missing or in excess named)."""
+    arr = np.asarray(groups)
+    if arr.shape != (n,) or not (np.issubdtype(arr.dtype, np.integer) or arr.dtype == bool):
+        raise ValueError(f"groups must be {n} integers (one per trajectory); got shape {arr.shape}, dtype {arr.dtype}")
+    values, first = np.unique(arr, return_index=True)
+    if len(values) != n_clusters:
+        raise ValueError(
+            f"groups must hold exactly {n_clusters} distinct groups (one per task); got {len(values)}: "
+            f"{values.tolist()}"
+        )
+    by_appearance = values[np.argsort(first)]
+    relabel = {int(v): i for i, v in enumerate(by_appearance)}
+    return np.array([relabel[int(v)] for v in arr], dtype=int)
 
 
 def _best_kmeans(feats: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray | None:

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from .checkpoint import build_net
-from .clusters import ClusterStandardizer, separation_ratio
+from .clusters import ClusterStandardizer, check_groups, separation_ratio
 from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
 from .config import AUTO_SEPARATION, PecanConfig
@@ -262,6 +262,7 @@ def train_pecan(
     method: str = "pecan",
     label_corners: object | None = None,
     style_measure: StyleMeasure | None = None,
+    task_groups: object | None = None,
 ) -> PecanModel:
     """Train PECAN on demonstrations and return the fitted `PecanModel`.
 
@@ -277,6 +278,12 @@ def train_pecan(
     style_measure: an environment's differentiable style measure (`pecan.measured.StyleMeasure`,
       context per trajectory); with it and `cfg.measure_weight > 0` the loss adds the
       measured-style term, so one latent point decodes to one measured style in every task.
+    task_groups: optional (N,) ints, the known task of every trajectory (e.g. the environment task
+      it was recorded in), exactly `cfg.n_tasks` distinct values. They replace the unsupervised
+      k-means task groups wherever those are used (the style encoder's standardisation, the
+      within-task reconstruction scale, the interpolation pairs, the measured term's groups);
+      the task encoder is never given them. Use them when the tasks lie closer together than
+      their styles spread, so k-means groups by style (the robot-arm tasks, docs/robot.md).
     """
     if not isinstance(cfg, PecanConfig):
         raise ValueError(f"cfg must be a PecanConfig; got {type(cfg).__name__}")
@@ -301,15 +308,23 @@ def train_pecan(
 
     standardizer = groups = None
     separation = float("nan")
+    known = None if task_groups is None else check_groups(task_groups, n, cfg.n_tasks)
     use_measure = style_measure is not None and cfg.measure_weight > 0
     if cfg.style_normalization != "pooled" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0 or use_measure:
-        fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed))
-        groups = fitted.assign(feats)
+        fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed), known)
+        groups = fitted.assign(feats) if known is None else known  # known groups are used as given
+        if known is not None and np.any(fitted.assign(feats) != known):
+            warnings.warn(
+                f"{int(np.sum(fitted.assign(feats) != known))} of {n} trajectories lie nearer another "
+                "task group's mean than their own: the style encoder sees them standardised by their "
+                "own group in training but by the nearest one when encoded later",
+                stacklevel=2,
+            )
         separation = separation_ratio(feats, groups)
         if cfg.style_normalization == "auto":  # the model records the resolved choice
             cfg = cfg.replace(style_normalization="cluster" if separation >= AUTO_SEPARATION else "both")
         standardizer = fitted if cfg.style_normalization in ("cluster", "both") else None
-    x_style = x if standardizer is None else torch.from_numpy(standardizer.transform(feats))
+    x_style = x if standardizer is None else torch.from_numpy(standardizer.transform(feats, known))
     if cfg.style_normalization == "both":
         x_style = torch.cat([x, x_style], dim=-1)
     weights = None

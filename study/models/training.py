@@ -226,6 +226,46 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
     return {name: d / f"{name}.pt" for name in ("pecan", "segma")}
 
 
+def robot_trainers(ds: Any, progress: Optional[Progress] = None,
+                   known_tasks: bool = True) -> dict[str, Callable[[int], Any]]:
+    """seed -> trained model, per robot method, on a participant's `RobotDataset`.
+
+    PECAN trains with the measured-style term (the flange's distance to the user in torch), as
+    the driving model does, so one slider position gives one distance in all three tasks; and
+    with the demos' recorded tasks as its task groups (`train_pecan(task_groups=...)`): the three
+    tasks lie closer together than the 20-40 cm styles spread, so k-means grouped demos by style
+    for P02-P05 and the interpolation and measured terms then mixed tasks (docs/robot.md). The
+    task encoder itself is still not told the tasks. `known_tasks=False`: k-means groups, as
+    before (for the A/B in `benchmarks/bench_robot_study.py`).
+    """
+    trajs, ids, tasks = np.asarray(ds.trajectories), np.asarray(ds.task_ids), tuple(ds.tasks)
+    n = len(tasks)
+    measure = robot_style_measure([tasks[i] for i in ids], QUALITY_TOLERANCE["robot"][0])
+    return {
+        "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels), robot_study_config(n), seed=s,
+                                        label_corners=ROBOT_LABEL_CORNERS, style_measure=measure,
+                                        task_groups=ids if known_tasks else None,
+                                        progress=_report(progress, 0.05, 0.5, f"training PECAN (seed {s})"))),
+        "segma": (lambda s: train_segma(trajs, ids, SegmaConfig(n_tasks=n, style_dim=1), seed=s,
+                                        progress=_report(progress, 0.5, 0.95, f"training SeGMA (seed {s})"))),
+    }
+
+
+def train_robot_method(ds: Any, train: Callable[[int], Any], seed: int = 0,
+                       tries: int = 4) -> tuple[Any, dict[str, int], int, float, list[Any], Any]:
+    """Train one robot method as the study prepares it (`_train_separating`) and grade its slider.
+
+    Returns (model, task map, seed used, reconstruction MSE, latent box, decoded quality).
+    """
+    trajs, ids, tasks = np.asarray(ds.trajectories), np.asarray(ds.task_ids), tuple(ds.tasks)
+    model, index, used, err = _train_separating(train, trajs, ids, tasks, seed, tries)
+    box = latent_box(model, trajs, np.asarray(ds.labels))
+    loaded = LoadedModel(model, index, np.asarray(box[0]), np.asarray(box[1]))
+    lo, hi = robot_style_range(tasks[0])
+    quality = decoded_quality(loaded, tasks, lambda q, t: measure_robot_style(q, t), (lo,), (hi,), "robot")
+    return model, index, used, err, box, quality
+
+
 def _train_robot(code: str, progress: Optional[Progress], seed: int, tries: int) -> None:
     """Train and write participant `code`'s robot models (hold their store lock)."""
     if progress:
@@ -234,17 +274,7 @@ def _train_robot(code: str, progress: Optional[Progress], seed: int, tries: int)
     trajs = np.asarray(ds.trajectories)
     ids = np.asarray(ds.task_ids)
     tasks = tuple(ds.tasks)
-    n = len(tasks)
-    # PECAN trains with the measured-style term (the flange's distance to the user in torch), as
-    # the driving model does: one slider position gives one distance in all three tasks.
-    measure = robot_style_measure([tasks[i] for i in ids], QUALITY_TOLERANCE["robot"][0])
-    trainers = {
-        "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels), robot_study_config(n), seed=s,
-                                        label_corners=ROBOT_LABEL_CORNERS, style_measure=measure,
-                                        progress=_report(progress, 0.05, 0.5, f"training PECAN (seed {s})"))),
-        "segma": (lambda s: train_segma(trajs, ids, SegmaConfig(n_tasks=n, style_dim=1), seed=s,
-                                        progress=_report(progress, 0.5, 0.95, f"training SeGMA (seed {s})"))),
-    }
+    trainers = robot_trainers(ds, progress)
     d = robot_model_dir(code)
     d.mkdir(parents=True, exist_ok=True)
     meta: dict[str, Any] = {"tasks": list(tasks), "styles_cm": [float(x) for x in ds.styles_cm],
@@ -252,17 +282,14 @@ def _train_robot(code: str, progress: Optional[Progress], seed: int, tries: int)
                             "study_domain": "robot", "participant": code,
                             "dataset_hash": dataset_hash(trajs, ids), "models": {},
                             "style_measure": {"pecan": {"measure": "robot flange distance to the user (cm)",
-                                                        "scale": list(QUALITY_TOLERANCE["robot"])}}}
+                                                        "scale": list(QUALITY_TOLERANCE["robot"])}},
+                            "task_groups": {"pecan": "the recorded task of every demo"}}
     paths = {}
     for name, train in trainers.items():
-        model, index, used, err = _train_separating(train, trajs, ids, tasks, seed, tries)
+        model, index, used, err, box, quality = train_robot_method(ds, train, seed, tries)
         meta["task_index"][name], meta["seeds"][name] = index, used
         meta.setdefault("reconstruction_mse", {})[name] = err
-        box = latent_box(model, trajs, np.asarray(ds.labels))
         meta.setdefault("latent_box", {})[name] = box
-        loaded = LoadedModel(model, index, np.asarray(box[0]), np.asarray(box[1]))
-        lo, hi = robot_style_range(tasks[0])
-        quality = decoded_quality(loaded, tasks, lambda q, t: measure_robot_style(q, t), (lo,), (hi,), "robot")
         meta.setdefault("decoded_quality", {})[name] = quality_summary(quality)
         paths[name] = store.write_atomic(d / f"{name}.pt", model.save)
         meta["models"][name] = model_binding(model, paths[name])

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from pecan import CheckpointError, PecanConfig, PecanModel, train_pecan
-from pecan.clusters import ClusterStandardizer
+from pecan.clusters import ClusterStandardizer, check_groups, separation_ratio
 from pecan.codec import TrajectoryCodec
 from pecan.synthetic import make_toy_dataset, select_toy_training_set
 
@@ -191,3 +191,69 @@ def test_auto_picks_cluster_for_far_apart_tasks_and_both_for_mirrored_ones() -> 
     groups = b.standardizer.assign(feats)
     assert separation_ratio(feats, groups) == pytest.approx(b.info.separation)
     assert separation_ratio(feats, np.zeros(len(feats), dtype=int)) == 0.0
+
+
+# ------------------------------------------------------------------ known task groups (issue 14, robot P03)
+def close_tasks_wide_styles() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(8, 4, 1) trajectories of 2 tasks 1 m apart whose styles spread 10 m: each task at styles
+    0, 1, 9, 10 (m per step). Returns (trajectories, task ids, style ids 0 = low / 1 = high)."""
+    tasks = np.repeat([0, 1], 4)
+    styles = np.tile([0.0, 1.0, 9.0, 10.0], 2)
+    steps = np.arange(4.0)
+    trajs = 1.0 * tasks[:, None] + styles[:, None] * steps[None, :]
+    return trajs[:, :, None], tasks, (styles > 5).astype(int)
+
+
+def test_kmeans_groups_by_style_when_tasks_lie_closer_than_styles_spread() -> None:
+    # The robot-arm P03 cause in small: k-means finds the style, not the task.
+    trajs, tasks, style_ids = close_tasks_wide_styles()
+    codec, std = fit_on(trajs, 2)
+    np.testing.assert_array_equal(std.assign(codec.features(trajs)), style_ids)
+
+
+def test_known_groups_replace_kmeans() -> None:
+    trajs, tasks, _ = close_tasks_wide_styles()
+    codec = TrajectoryCodec.fit(trajs, None, "states", "step")
+    feats = codec.features(trajs)
+    numbered = np.where(tasks == 0, 7, 3)  # any integers: numbered by first appearance
+    std = ClusterStandardizer.fit(feats, 2, codec.std, seed=0, groups=numbered)
+    np.testing.assert_allclose(std.centroids, np.stack([feats[tasks == 0].mean(0), feats[tasks == 1].mean(0)]), atol=1e-6)
+    np.testing.assert_array_equal(std.assign(feats), tasks)
+
+
+@pytest.mark.parametrize("groups, match", [
+    (np.zeros(7, dtype=int), "8 integers"),
+    (np.linspace(0, 1, 8), "8 integers"),
+    (np.zeros(8, dtype=int), "exactly 2 distinct groups"),
+    (np.arange(8) % 3, r"exactly 2 distinct groups .*got 3: \[0, 1, 2\]"),
+])
+def test_bad_known_groups_are_refused(groups: np.ndarray, match: str) -> None:
+    trajs, _, _ = close_tasks_wide_styles()
+    with pytest.raises(ValueError, match=match):
+        check_groups(groups, 8, 2)
+    with pytest.raises(ValueError, match=match):
+        train_pecan(trajs, np.tile([0, -1, -1, 1], 2), PecanConfig(n_tasks=2, style_dim=1, max_steps=2, n_restarts=1),
+                    task_groups=groups)
+
+
+def test_train_pecan_uses_the_task_groups_it_is_given() -> None:
+    trajs, tasks, style_ids = close_tasks_wide_styles()
+    cfg = PecanConfig(n_tasks=2, style_dim=1, seq_len=None, max_steps=3, n_restarts=1)
+    labels = np.tile([0, -1, -1, 1], 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        guessed = train_pecan(trajs, labels, cfg, seed=0)
+        given = train_pecan(trajs, labels, cfg, seed=0, task_groups=tasks)
+    feats = guessed.codec.features(trajs)
+    np.testing.assert_array_equal(guessed.standardizer.assign(feats), style_ids)
+    np.testing.assert_array_equal(given.standardizer.assign(feats), tasks)
+    # the separation the "auto" style input is chosen by is measured on the given groups
+    assert given.info.separation == pytest.approx(separation_ratio(feats, tasks))
+
+
+def test_known_groups_a_trajectory_lies_nearer_another_group_of_are_warned_about() -> None:
+    trajs, tasks, _ = close_tasks_wide_styles()
+    cfg = PecanConfig(n_tasks=2, style_dim=1, max_steps=2, n_restarts=1)  # 30 resampled steps: the
+    # 1 m task offset of the first step no longer outweighs the styles, nearest means go by style
+    with pytest.warns(UserWarning, match="4 of 8 trajectories lie nearer another task group"):
+        train_pecan(trajs, np.tile([0, -1, -1, 1], 2), cfg, seed=0, task_groups=tasks)
