@@ -5,7 +5,8 @@
   `<models dir>/driving_pecan.pt` with a JSON sidecar (training indices, labels, latent-task map,
   full config, and the decoded quality a participant will meet: `study.models.quality`).
 - Robot (study `robot`): per participant, PECAN and SeGMA trained on `build_robot_dataset(code)`
-  (3 tasks, style_dim 1), cached in `<models dir>/robot/<code>/` with `meta.json`.
+  (3 tasks, style_dim 1; PECAN with the measured-style term and the demos' recorded tasks as its
+  task groups, `robot_trainers`), cached in `<models dir>/robot/<code>/` with `meta.json`.
 
 Every sidecar binds its checkpoints to their condition (`study.models.loading` checks it): study
 domain, participant (robot) or data-set hash (driving), and per checkpoint its method, full config
