@@ -19,8 +19,9 @@ def bench():
 
 
 DEFAULT_METHODS = ["pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
-# the other envs' reference comparisons (issue 15): the default methods, 20 runs each
-ENV_FILES = ("robot_arm", "polynomial_4", "polynomial_5")
+# the other envs' reference comparisons (issue 15): the default methods, 20 runs each unless listed
+ENV_FILES = ("robot_arm", "polynomial_4", "polynomial_5", "platforms")
+RUNS = {"platforms": 10}  # stopped at 10 of its 20 runs on the loaded machine (results/README.md)
 
 
 def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
@@ -34,8 +35,9 @@ def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
     for r in bench.results:
         k, methods = expected[r.comparison]
         assert r.k == k and [d.method for d in r.descriptives] == methods, r.comparison
-        assert r.anova.df_between == k - 1 and r.anova.df_within == 20 * k - k  # F(6, 133) etc.
-        assert r.friedman.k == k and r.friedman.n == 20  # 20 seeds shared by every group
+        n = RUNS.get(r.comparison, 20)
+        assert r.anova.df_between == k - 1 and r.anova.df_within == n * k - k  # F(6, 133) etc.
+        assert r.friedman.k == k and r.friedman.n == n  # n seeds shared by every group
         if not r.friedman.ok:  # task accuracy 1.0 in every run of every setting of a sweep
             assert "same value" in r.friedman.message and not r.anova.ok
         assert len(r.pairwise) == k * (k - 1) // 2

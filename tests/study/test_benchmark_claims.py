@@ -185,16 +185,22 @@ def test_missing_csv_is_not_evaluated() -> None:
     assert v.reproduced is None and v.why_not_evaluated == "no main CSV"
 
 
-def test_driving_table_is_up_to_date() -> None:
-    """results/claims/driving.md is what the generator makes of the committed CSVs."""
+# every env with a committed reference comparison: (results file stem, env name)
+COMMITTED_TABLES = (("driving", "driving"), ("robot_arm", "robot-arm"), ("polynomial_4", "polynomial-4"),
+                    ("polynomial_5", "polynomial-5"), ("platforms", "platforms"))
+
+
+@pytest.mark.parametrize("stem, env", COMMITTED_TABLES)
+def test_committed_table_is_up_to_date(stem, env) -> None:
+    """results/claims/<env>.md is what the generator makes of the committed CSVs."""
     from pathlib import Path
 
     from study.benchmark.claims import claims_markdown
 
     root = Path(__file__).resolve().parents[2]
-    results = read_env(root / "results" / "driving.csv")
+    results = read_env(root / "results" / f"{stem}.csv")
     claims = load_claims()
     md = claims_markdown(results, evaluate_env(results, claims), claims,
-                         command="python -m study.benchmark.claims results/driving.csv")
-    assert (root / "results" / "claims" / "driving.md").read_text() == md
-    assert load_results(root / "results" / "driving.csv")["env"].iloc[0] == "driving"
+                         command=f"python -m study.benchmark.claims results/{stem}.csv")
+    assert (root / "results" / "claims" / f"{env}.md").read_text() == md
+    assert load_results(root / "results" / f"{stem}.csv")["env"].iloc[0] == env
