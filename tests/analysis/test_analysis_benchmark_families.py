@@ -20,8 +20,8 @@ def bench():
 
 DEFAULT_METHODS = ["pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
 # the other envs' reference comparisons (issue 15): the default methods, 20 runs each unless listed
-ENV_FILES = ("robot_arm", "polynomial_4", "polynomial_5", "platforms")
-RUNS = {"platforms": 10}  # stopped at 10 of its 20 runs on the loaded machine (results/README.md)
+ENV_FILES = ("robot_arm", "polynomial_4", "polynomial_5", "platforms", "polynomial_6")
+RUNS = {"platforms": 10, "polynomial_6": 4}  # stopped early on the loaded machine (results/README.md)
 
 
 def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:

@@ -187,7 +187,8 @@ def test_missing_csv_is_not_evaluated() -> None:
 
 # every env with a committed reference comparison: (results file stem, env name)
 COMMITTED_TABLES = (("driving", "driving"), ("robot_arm", "robot-arm"), ("polynomial_4", "polynomial-4"),
-                    ("polynomial_5", "polynomial-5"), ("platforms", "platforms"))
+                    ("polynomial_5", "polynomial-5"), ("platforms", "platforms"),
+                    ("polynomial_6", "polynomial-6"))
 
 
 @pytest.mark.parametrize("stem, env", COMMITTED_TABLES)
