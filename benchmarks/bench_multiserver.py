@@ -335,6 +335,8 @@ def main() -> int:
     ap.add_argument("--models-dir", default=str(ROOT / "data" / "models"),
                     help="a model store holding the driving model (copied to a temporary store)")
     ap.add_argument("--fakes", action="store_true", help="serve the tests' fake models instead of the real ones")
+    ap.add_argument("--think", type=float, default=0.0, metavar="S",
+                    help="seconds between every page showing the corners and the first round (default 0)")
     ap.add_argument("--wait", choices=WAITS, default="events",
                     help="how the end of a click is seen: in-page events (default) or the earlier polling")
     ap.add_argument("--timing", metavar="DIR", help="record the servers' and browsers' timestamps of every click "
@@ -391,6 +393,7 @@ def main() -> int:
                 t0 = time.perf_counter()
                 await asyncio.gather(*(_start(pages[c], home[c], tokens[c]) for c in codes))
                 print(f"{len(codes)} participants at their first target in {time.perf_counter() - t0:.1f} s")
+                await asyncio.sleep(args.think)  # the participants look at the corners' clips first
                 for n in range(1, args.clicks + 1):
                     cpu_a, ta = cpu_by_group(str(pg.dir)), time.perf_counter()
                     await asyncio.sleep(1.0)
