@@ -6,6 +6,7 @@ the whole engine and database path in seconds; the slow test runs the real drivi
 
 from __future__ import annotations
 
+import copy
 import gzip
 import json
 import sqlite3
@@ -58,7 +59,11 @@ def pilots(tmp_path_factory) -> dict[str, tuple[object, dict[str, pd.DataFrame]]
 _UNSTABLE = {"created_at", "started_at", "ended_at", "finished_at", "shown_at", "acted_at", "decision_time_ms",
              "answered_at", "withdrawn_at", "token"}
 _TABLES = ("sessions", "blocks", "targets", "attempts", "attempt_outcomes", "questionnaire_answers", "open_answers")
-REFERENCE_ROWS = Path(__file__).with_name("data") / "pilot_rows_seed0.json.gz"
+# recorded from commit d90f90a on two hosts: APReL's acquisition scores tie on the fake grid, and
+# the CPU's rounding breaks the ties (the second file: an AMD EPYC host, 22 Dec 2026, where
+# d90f90a and the current code give the same rows; scratch script in the session's closing note)
+REFERENCE_ROWS = [Path(__file__).with_name("data") / name
+                  for name in ("pilot_rows_seed0.json.gz", "pilot_rows_seed0_host2.json.gz")]
 ADDED_ATTEMPT_COLUMNS = {"browser_shown_ms": None, "browser_acted_ms": None, "decision_time_source": "server"}
 
 
@@ -79,10 +84,22 @@ def pilot_rows(db_url: str) -> dict:
 @pytest.mark.parametrize("protocol", ["robot", "driving", "followup"])
 def test_pilot_rows_are_those_recorded_before_the_session_seam_refactor(pilots, protocol: str) -> None:
     """Issue 18: the same seed gives the same rows as the code before the refactor (recorded from
-    commit d90f90a with the same fakes: 3 participants, seed 0, follow-up practice_attempts=1)."""
-    with gzip.open(REFERENCE_ROWS, "rt", encoding="utf-8") as f:
-        before = json.load(f)[protocol]
+    commit d90f90a with the same fakes: 3 participants, seed 0, follow-up practice_attempts=1) on
+    one of the recorded hosts."""
     now = pilot_rows(pilots[protocol][0].db_url)
+    failures = []
+    for path in REFERENCE_ROWS:
+        with gzip.open(path, "rt", encoding="utf-8") as f:
+            before = json.load(f)[protocol]
+        try:
+            _same_rows(copy.deepcopy(now), before)  # it pops the added columns
+            return
+        except AssertionError as exc:
+            failures.append(f"{path.name}: {exc}")
+    raise AssertionError("the rows match no recorded host's: " + " | ".join(failures))
+
+
+def _same_rows(now: dict, before: dict) -> None:
     for table in (*_TABLES, "event_kinds"):
         assert len(now[table]) == len(before[table]), table
         for i, (a, b) in enumerate(zip(now[table], before[table])):
