@@ -61,7 +61,8 @@ _UNSTABLE = {"created_at", "started_at", "ended_at", "finished_at", "shown_at", 
 _TABLES = ("sessions", "blocks", "targets", "attempts", "attempt_outcomes", "questionnaire_answers", "open_answers")
 # recorded from commit d90f90a on two hosts: APReL's acquisition scores tie on the fake grid, and
 # the CPU's rounding breaks the ties (the second file: an AMD EPYC host, 22 Dec 2026, where
-# d90f90a and the current code give the same rows; scratch script in the session's closing note)
+# d90f90a's code, run in a worktree with this fixture's settings, and the current code give the
+# same rows)
 REFERENCE_ROWS = [Path(__file__).with_name("data") / name
                   for name in ("pilot_rows_seed0.json.gz", "pilot_rows_seed0_host2.json.gz")]
 ADDED_ATTEMPT_COLUMNS = {"browser_shown_ms": None, "browser_acted_ms": None, "decision_time_source": "server"}
