@@ -324,9 +324,10 @@ def train_pecan(
     if cfg.style_normalization != "pooled" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0 or use_measure:
         fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed), known)
         groups = fitted.assign(feats) if known is None else known  # known groups are used as given
-        if known is not None and np.any(fitted.assign(feats) != known):
+        misplaced = 0 if known is None else int(np.sum(fitted.assign(feats) != known))
+        if misplaced:
             warnings.warn(
-                f"{int(np.sum(fitted.assign(feats) != known))} of {n} trajectories lie nearer another "
+                f"{misplaced} of {n} trajectories lie nearer another "
                 "task group's mean than their own: the style encoder sees them standardised by their "
                 "own group in training but by the nearest one when encoded later",
                 stacklevel=2,
