@@ -75,13 +75,27 @@ def init_classifier(
         classifier.weight.mul_(scale)
 
 
+_EYES: dict[tuple[int, torch.dtype], torch.Tensor] = {}
+
+
+def one_hot(index: torch.Tensor, n: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """Rows of the n x n identity picked by `index`: `F.one_hot(index, n).to(dtype)` in one
+    indexing operation instead of two (a training step makes several; the values are exact 0/1)."""
+    eye = _EYES.get((n, dtype))
+    if eye is None:
+        eye = _EYES[(n, dtype)] = torch.eye(n, dtype=dtype)
+    return eye.index_select(0, index) if index.dim() == 1 else eye[index]
+
+
 def gumbel_straight_through(
     logits: torch.Tensor, temperature: float, generator: torch.Generator
 ) -> torch.Tensor:
-    """Hard one-hot sample of softmax((logits + Gumbel noise) / temperature), soft gradient."""
+    """Hard one-hot sample of softmax((logits + Gumbel noise) / temperature), soft gradient.
+    A temperature of 1 skips the division (the same numbers, one operation less each way)."""
     u = torch.rand(logits.shape, generator=generator, dtype=logits.dtype).clamp_(1e-10, 1.0 - 1e-7)
-    soft = torch.softmax((logits - torch.log(-torch.log(u))) / temperature, dim=-1)
-    hard = torch.nn.functional.one_hot(soft.argmax(dim=-1), logits.shape[-1]).to(soft.dtype)
+    noisy = logits - torch.log(-torch.log(u))
+    soft = torch.softmax(noisy if temperature == 1.0 else noisy / temperature, dim=-1)
+    hard = one_hot(soft.argmax(dim=-1), logits.shape[-1], soft.dtype)
     return hard - soft.detach() + soft
 
 
@@ -130,7 +144,7 @@ class PecanNet(nn.Module):
     def task_onehot(self, x: torch.Tensor) -> torch.Tensor:
         """Deterministic hard one-hot of the most likely task (inference)."""
         idx = self.task_logits(x).argmax(dim=-1)
-        return torch.nn.functional.one_hot(idx, self.n_tasks).to(x.dtype)
+        return one_hot(idx, self.n_tasks, x.dtype)
 
     def decode(self, z_task: torch.Tensor, z_style: torch.Tensor) -> torch.Tensor:
         return run_mlp(self.decoder, torch.cat([z_task, z_style], dim=-1))

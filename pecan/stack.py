@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -119,9 +119,10 @@ class LeanAdam:
         for p in self.params:
             p.grad = None
 
-    def step(self) -> None:
-        """One Adam update of the parameters that have a gradient."""
-        grads = [p.grad for p in self.params]
+    def step(self, grads: Sequence[torch.Tensor | None] | None = None) -> None:
+        """One Adam update of the parameters that have a gradient: `grads` (one per parameter, None
+        where a parameter got none) if given, else each parameter's `.grad`."""
+        grads = [p.grad for p in self.params] if grads is None else list(grads)
         if all(g is not None for g in grads):
             keep = range(len(grads))
             self._counts.add_(1)
@@ -138,8 +139,22 @@ class LeanAdam:
                 eps=1e-8, maximize=False, grad_scale=None, found_inf=None)
 
 
-def descend(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
-    """One optimiser step on `loss` (gradients cleared first)."""
+def descend(optimizer: "LeanAdam | torch.optim.Optimizer", loss: torch.Tensor) -> None:
+    """One optimiser step on `loss` (gradients cleared first). A `LeanAdam` is handed the
+    gradients `torch.autograd.grad` returns instead of reading `.grad`: the same numbers without
+    the graph's 20 gradient-accumulation nodes (~4 % of a PECAN step); `.grad` is left None."""
+    if isinstance(optimizer, LeanAdam):
+        params = optimizer.params
+        if all(p.requires_grad for p in params):
+            optimizer.step(torch.autograd.grad(loss, params, allow_unused=True))
+        else:  # frozen parameters get no gradient (autograd.grad refuses them)
+            trainable = [i for i, p in enumerate(params) if p.requires_grad]
+            found = torch.autograd.grad(loss, [params[i] for i in trainable], allow_unused=True)
+            grads: list[torch.Tensor | None] = [None] * len(params)
+            for i, g in zip(trainable, found):
+                grads[i] = g
+            optimizer.step(grads)
+        return
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()

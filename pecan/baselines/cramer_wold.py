@@ -27,6 +27,8 @@ import torch
 from scipy.special import roots_jacobi
 
 QUADRATURE_NODES = 64
+# Smallest exponent the quadrature evaluates (see `_Quadrature.forward`).
+EXP_FLOOR = -80.0
 
 
 def silverman_gamma(n: int) -> float:
@@ -56,7 +58,10 @@ class _Quadrature(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, s: torch.Tensor, t2: torch.Tensor, w: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
-        e = torch.exp(-s.unsqueeze(-1) * t2)
+        # exponents below EXP_FLOOR are raised to it: exp of such a number is subnormal or zero,
+        # and the vectorised exp takes a slow path for those (2.4x the time of a step's kernel
+        # on far-apart latents); exp(-80) = 1.8e-35 is below float32 resolution of any φ here
+        e = torch.exp((-s.unsqueeze(-1) * t2).clamp_(min=EXP_FLOOR))
         ctx.save_for_backward(e, t2, w)
         return e @ w
 

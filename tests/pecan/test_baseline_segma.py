@@ -44,6 +44,24 @@ def test_phi_matches_the_confluent_hypergeometric_function(dim: int) -> None:
     assert np.allclose(phi(s, dim).numpy(), hyp1f1(0.5, dim / 2, -s.numpy()), atol=1e-10)
 
 
+def test_the_exponent_floor_leaves_phi_and_its_gradient_unchanged_far_apart() -> None:
+    """Far-apart latents (s up to 1e4) send most quadrature exponents below EXP_FLOOR; raising
+    them to it must not change φ or its derivative in float32 (the values SeGMA trains with)."""
+    from pecan.baselines.cramer_wold import EXP_FLOOR, _jacobi
+
+    s = torch.tensor([0.0, 0.5, 30.0, 300.0, 3000.0, 1e4], dtype=torch.float32, requires_grad=True)
+    t2, w = (torch.as_tensor(a, dtype=torch.float32) for a in _jacobi(6))
+    e = torch.exp(-s.detach().unsqueeze(-1) * t2)  # no floor
+    assert (-s.detach().unsqueeze(-1) * t2).min() < EXP_FLOOR  # the floor is reached
+    value = phi(s, 6)
+    value.sum().backward()
+    assert torch.equal(value.detach(), e @ w)
+    assert torch.equal(s.grad, -(e @ (w * t2)))
+    # the 64-node quadrature itself is exact to 1e-6 up to s ~ 300 (beyond, it underestimates φ:
+    # 0.0148 against 0.0275 at s = 3000, with or without the floor)
+    assert np.allclose(value.detach().numpy()[:4], hyp1f1(0.5, 3.0, -s.detach().numpy()[:4]), rtol=1e-5)
+
+
 def test_cramer_wold_is_small_for_a_sample_of_the_mixture_and_grows_when_it_is_off() -> None:
     gen = torch.Generator().manual_seed(0)
     means = torch.tensor([[3.0, 0.0], [-3.0, 0.0]], dtype=torch.float64)

@@ -8,7 +8,7 @@ import torch
 
 from pecan import PecanConfig
 from pecan.codec import TrajectoryCodec
-from pecan.network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers
+from pecan.network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers, one_hot
 from pecan.preprocessing import interpolation_matrix, resample, whitening_projection
 
 
@@ -89,6 +89,23 @@ def test_whitening_projection_gives_unit_variance_directions() -> None:
     p = whitening_projection(x, rel_eps=0.0)
     assert p.shape == (6, 4)  # the two constant columns carry no direction
     np.testing.assert_allclose(((x - x.mean(0)) @ p).var(axis=0), 1.0, rtol=1e-6)
+
+
+def test_one_hot_equals_torchs_for_a_row_of_indices_and_for_one() -> None:
+    idx = torch.tensor([2, 0, 1, 2])
+    assert torch.equal(one_hot(idx, 3), torch.nn.functional.one_hot(idx, 3).float())
+    assert torch.equal(one_hot(torch.tensor(1), 3, torch.float64), torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64))
+    out = one_hot(idx, 3)
+    out[0, 0] = 5.0  # a copy: the cached identity is not changed through it
+    assert torch.equal(one_hot(idx, 3)[0], torch.tensor([0.0, 0.0, 1.0]))
+
+
+def test_gumbel_at_temperature_one_skips_only_an_exact_division() -> None:
+    logits = torch.randn(6, 3, generator=torch.Generator().manual_seed(0))
+    a = gumbel_straight_through(logits, 1.0, torch.Generator().manual_seed(4))
+    u = torch.rand(logits.shape, generator=torch.Generator().manual_seed(4)).clamp_(1e-10, 1.0 - 1e-7)
+    soft = torch.softmax((logits - torch.log(-torch.log(u))) / 1.0, dim=-1)
+    assert torch.equal(a, torch.nn.functional.one_hot(soft.argmax(-1), 3).float() - soft + soft)
 
 
 def test_gumbel_straight_through_is_hard_forward_soft_backward() -> None:

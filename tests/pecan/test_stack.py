@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from pecan.stack import (
-    LeanAdam, PlateauSchedule, check_label_values, plateau_descent, restart_generators, train_restarts,
+    LeanAdam, PlateauSchedule, check_label_values, descend, plateau_descent, restart_generators, train_restarts,
 )
 
 
@@ -58,6 +58,28 @@ def test_lean_adam_gives_torch_fused_adams_numbers_bit_for_bit() -> None:
     for a, b in zip(ref, ours):
         assert torch.equal(a, b)
     assert torch.equal(torch.stack([torch_opt.state[p]["step"] for p in ref]), lean._counts)
+
+
+def test_descend_on_lean_adam_takes_the_same_steps_as_backward() -> None:
+    """`descend` hands LeanAdam the gradients of `torch.autograd.grad`; the parameters must move
+    exactly as with `loss.backward()` and `.grad`, also with a frozen and an unused parameter."""
+    def build() -> tuple[torch.nn.Module, list[torch.nn.Parameter]]:
+        torch.manual_seed(0)
+        net = torch.nn.Sequential(torch.nn.Linear(5, 8), torch.nn.ReLU(), torch.nn.Linear(8, 2))
+        extra = [torch.nn.Parameter(torch.ones(3)), torch.nn.Parameter(torch.ones(2), requires_grad=False)]
+        return net, [*net.parameters(), *extra]
+
+    x = torch.randn(7, 5, generator=torch.Generator().manual_seed(1))
+    (net_a, params_a), (net_b, params_b) = build(), build()
+    opt_a, opt_b = LeanAdam(params_a, 1e-2), LeanAdam(params_b, 1e-2)
+    for _ in range(25):
+        descend(opt_a, (net_a(x) ** 2).mean())  # extra[0] is unused, extra[1] frozen
+        opt_b.zero_grad()
+        (net_b(x) ** 2).mean().backward()
+        opt_b.step()
+    for a, b in zip(params_a, params_b):
+        assert torch.equal(a, b)
+    assert all(p.grad is None for p in params_a)
 
 
 def test_the_plateau_cuts_the_rate_then_stops() -> None:
