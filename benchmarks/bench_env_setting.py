@@ -1,0 +1,82 @@
+"""Does an env need its own PECAN setting? The default against one `PecanConfig` override (issue #15).
+
+    SDL_VIDEODRIVER=offscreen .venv/bin/python benchmarks/bench_env_setting.py \
+        --env platforms --set recon_scale=pooled --seeds 100,101,102,103,104
+
+For each training-set seed (use seeds the benchmark does not report on: its runs use 0-19), draws
+the benchmark's training selection for the env, trains PECAN with the library default and with the
+override (the same seed, one torch thread), scores both with the benchmark's `evaluate` (encoder
+and decoded metrics on the env's full trajectory set), and prints one JSON line per model, then the
+means of each metric for both settings and the paired differences. docs/platforms.md records the
+platforms check this script makes (`recon_scale=pooled`, seeds 100-104).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+
+import numpy as np
+
+
+def parse_setting(text: str) -> tuple[str, object]:
+    """'name=value' -> (name, value): value as int, float, true/false or the plain string."""
+    if "=" not in text:
+        raise SystemExit(f"--set needs NAME=VALUE; got {text!r}")
+    name, raw = text.split("=", 1)
+    for cast in (int, float):
+        try:
+            return name, cast(raw)
+        except ValueError:
+            pass
+    return name, {"true": True, "false": False}.get(raw.lower(), raw)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", required=True)
+    parser.add_argument("--set", required=True, dest="setting", help="one PecanConfig field, NAME=VALUE")
+    parser.add_argument("--seeds", default="100,101,102,103,104")
+    parser.add_argument("--max-steps", type=int, default=None, help="cap the steps (smoke tests only)")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    import torch
+
+    from pecan import PecanConfig
+    from pecan.training import train_pecan
+    from study.benchmark.envs import get_env
+    from study.benchmark.evaluate import evaluate
+    from study.benchmark.runner import _selection_sizes, n_random_per_task
+
+    torch.set_num_threads(1)
+    name, value = parse_setting(args.setting)
+    env = get_env(args.env)
+    data = env.load()
+    k = n_random_per_task(None, data.n_tasks, *_selection_sizes(env))
+    base = PecanConfig(n_tasks=data.n_tasks, style_dim=data.style_dim)
+    if args.max_steps:
+        base = base.replace(max_steps=args.max_steps)
+    variants = {"default": base, f"{name}={value}": base.replace(**{name: value})}
+    rows: dict[str, list[dict[str, float]]] = {v: [] for v in variants}
+    for seed in (int(s) for s in args.seeds.split(",")):
+        sel = env.select(data, seed, k, "extremes")
+        for label, cfg in variants.items():
+            cpu = time.process_time()
+            model = train_pecan(data.trajectories[sel.indices], sel.labels, cfg, seed, label_corners=data.label_corners)
+            metrics = {m: float(v) for m, v in evaluate(model, data, env, sel).items()}
+            rows[label].append(metrics)
+            print(json.dumps({"env": env.name, "setting": label, "seed": seed,
+                              "cpu_seconds": round(time.process_time() - cpu, 1), **metrics}), flush=True)
+    names = list(rows["default"][0])
+    other = list(variants)[1]
+    print(f"\nmeans over {len(rows['default'])} seeds: metric, default, {other}, mean paired difference")
+    for m in names:
+        a = np.array([r[m] for r in rows["default"]])
+        b = np.array([r[m] for r in rows[other]])
+        print(f"  {m:22s} {np.nanmean(a):9.4f} {np.nanmean(b):9.4f} {np.nanmean(b - a):+9.4f}")
+
+
+if __name__ == "__main__":
+    main()
