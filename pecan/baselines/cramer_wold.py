@@ -61,7 +61,7 @@ class _Quadrature(torch.autograd.Function):
         # exponents below EXP_FLOOR are raised to it: exp of such a number is subnormal or zero,
         # and the vectorised exp takes a slow path for those (2.4x the time of a step's kernel
         # on far-apart latents); exp(-80) = 1.8e-35 is below float32 resolution of any φ here
-        e = torch.exp((-s.unsqueeze(-1) * t2).clamp_(min=EXP_FLOOR))
+        e = (-s.unsqueeze(-1) * t2).clamp_(min=EXP_FLOOR).exp_()
         ctx.save_for_backward(e, t2, w)
         return e @ w
 
@@ -96,7 +96,7 @@ def _pairs(n: int) -> tuple[torch.Tensor, torch.Tensor]:
 def _sum_phi_pairs(z: torch.Tensor, scale: float, dim: int) -> torch.Tensor:
     """Σ_{i<j} φ_D(|z_i - z_j|² / scale) over the n(n-1)/2 unordered pairs of rows of z."""
     i, j = _pairs(z.shape[0])
-    s = ((z[i] - z[j]) ** 2).sum(-1) / scale
+    s = ((z.index_select(0, i) - z.index_select(0, j)) ** 2).sum(-1) / scale
     return phi(s, dim).sum()
 
 

@@ -32,7 +32,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from pecan.baselines.base import BaselineModel, ConfigDict, check_positive, train_baseline
-from pecan.network import mlp
+from pecan.network import mlp, run_mlp
 from pecan.stack import ProgressFn
 
 MODEL_TYPE = "jointvae"
@@ -93,12 +93,14 @@ class _JointVAENet(nn.Module):
         self.task_logits = nn.Linear(width, cfg.n_tasks)
         self.decoder = mlp([cfg.n_tasks + cfg.style_dim, *reversed(cfg.hidden), flat_dim], "relu")
 
+    # layers called through `forward` (`run_mlp`): the same operations without the module-call
+    # machinery, a few per cent of a training step of these small networks
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        h = self.act(self.trunk(x))
-        return self.mu(h), self.logvar(h), self.task_logits(h)
+        h = torch.relu(run_mlp(self.trunk, x))
+        return self.mu.forward(h), self.logvar.forward(h), self.task_logits.forward(h)
 
     def decode(self, c: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        return self.decoder(torch.cat([c, z], dim=-1))
+        return run_mlp(self.decoder, torch.cat([c, z], dim=-1))
 
     def loss(self, x: torch.Tensor, cfg: JointVAEConfig, ramp: float, generator: torch.Generator | None) -> torch.Tensor:
         """The loss of the module docstring at capacity fraction `ramp`; sampled with `generator`,

@@ -41,7 +41,7 @@ from torch.nn import functional as F
 
 from pecan.baselines.base import BaselineModel, ConfigDict, train_baseline
 from pecan.baselines.cramer_wold import cramer_wold_sq, cramer_wold_sq_sampled
-from pecan.network import mlp
+from pecan.network import mlp, run_mlp
 from pecan.stack import ProgressFn, check_label_values
 
 MODEL_TYPE = "segma"
@@ -117,8 +117,8 @@ class _SegmaNet(nn.Module):
              cw_rows: torch.Tensor | None = None) -> torch.Tensor:
         """The SeGMA loss of the module docstring on features x with task labels (-1 = none); the
         Cramér–Wold term on all latents, or estimated from the rows `cw_rows` (`cw_minibatch`)."""
-        z = self.encoder(x)
-        sq = (self.decoder(z) - x) ** 2
+        z = run_mlp(self.encoder, x)  # `forward` of each layer: the same operations, no hook machinery
+        sq = (run_mlp(self.decoder, z) - x) ** 2
         loss = sq.sum(1).mean() if cfg.recon_sum else sq.mean()
         if cfg.cw_weight:
             cw = cramer_wold_sq(z, self.means) if cw_rows is None else cramer_wold_sq_sampled(z[cw_rows], self.means, len(z))
