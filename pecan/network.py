@@ -84,7 +84,9 @@ def one_hot(index: torch.Tensor, n: int, dtype: torch.dtype = torch.float32) -> 
     eye = _EYES.get((n, dtype))
     if eye is None:
         eye = _EYES[(n, dtype)] = torch.eye(n, dtype=dtype)
-    return eye.index_select(0, index) if index.dim() == 1 else eye[index]
+    if index.dim() == 1:
+        return eye.index_select(0, index)
+    return eye.index_select(0, index.reshape(-1)).reshape(*index.shape, n)  # a copy, never a view of the cache
 
 
 def gumbel_straight_through(

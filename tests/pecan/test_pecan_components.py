@@ -95,9 +95,12 @@ def test_one_hot_equals_torchs_for_a_row_of_indices_and_for_one() -> None:
     idx = torch.tensor([2, 0, 1, 2])
     assert torch.equal(one_hot(idx, 3), torch.nn.functional.one_hot(idx, 3).float())
     assert torch.equal(one_hot(torch.tensor(1), 3, torch.float64), torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64))
-    out = one_hot(idx, 3)
-    out[0, 0] = 5.0  # a copy: the cached identity is not changed through it
+    grid = torch.tensor([[0, 2], [1, 1]])
+    assert torch.equal(one_hot(grid, 3), torch.nn.functional.one_hot(grid, 3).float())
+    for out in (one_hot(idx, 3)[0], one_hot(torch.tensor(2), 3)):
+        out[0] = 5.0  # a copy: the cached identity is not changed through it
     assert torch.equal(one_hot(idx, 3)[0], torch.tensor([0.0, 0.0, 1.0]))
+    assert torch.equal(one_hot(torch.tensor(2), 3), torch.tensor([0.0, 0.0, 1.0]))
 
 
 def test_gumbel_at_temperature_one_skips_only_an_exact_division() -> None:
