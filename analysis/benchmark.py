@@ -260,6 +260,10 @@ def analyse_benchmark(directory: Path) -> Benchmark:
             env_data = part[part["env"] == env]
             for metric in ordered(set(env_data["metric"]), METRIC_ORDER):
                 rows = env_data[env_data["metric"] == metric]
+                if rows["method"].nunique() < 2:  # e.g. decoded metrics exist at the true style dimension only
+                    notes.append(f"{comparison}.csv: {metric} ({env}) has values for one group only "
+                                 f"({rows['method'].iloc[0]}); nothing to compare, left out")
+                    continue
                 results.append(analyse_metric(comparison, env, metric, rows))
     return Benchmark(files, results, notes)
 

@@ -21,15 +21,30 @@ def bench():
 DEFAULT_METHODS = ["pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
 # the other envs' reference comparisons (issue 15): the default methods, 20 runs each unless listed
 ENV_FILES = ("robot_arm", "polynomial_4", "polynomial_5", "platforms", "polynomial_6")
-RUNS = {"platforms": 10, "polynomial_6": 4}  # stopped early on the loaded machine (results/README.md)
+RUNS: dict[str, int] = {}  # every comparison has 20 runs (platforms and polynomial-6 were completed on 22 Dec)
+# each env's appendix sweeps (PECAN only, results/README.md): the settings of each
+SWEEPS = {
+    "driving_style_dims": ("style_dim", (1, 2, 3)),
+    "driving_n_demos": ("n_demos", (16, 32, 48, 64)),
+    "robot_arm_style_dims": ("style_dim", (1, 2)),
+    "robot_arm_n_demos": ("n_demos", (9, 12, 15, 18)),
+    "platforms_style_dims": ("style_dim", (2, 3, 4)),
+    "platforms_n_demos": ("n_demos", (27, 36, 45, 54)),
+    "polynomial_4_style_dims": ("style_dim", (3, 4, 5)),
+    "polynomial_4_n_demos": ("n_demos", (42, 62, 82, 102)),
+    "polynomial_5_style_dims": ("style_dim", (4, 5, 6)),
+    "polynomial_5_n_demos": ("n_demos", (124, 184, 244, 304)),
+    "polynomial_6_style_dims": ("style_dim", (5, 6, 7)),
+    "polynomial_6_n_demos": ("n_demos", (328, 528, 730, 928)),
+}
 
 
 def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
     expected = {
         "driving": (7, DEFAULT_METHODS),
         **{name: (7, DEFAULT_METHODS) for name in ENV_FILES},
-        "driving_style_dims": (3, [f"pecan (style_dim={d})" for d in (1, 2, 3)]),
-        "driving_n_demos": (4, [f"pecan (n_demos={n})" for n in (16, 32, 48, 64)]),
+        **{name: (len(values), [f"pecan ({column}={v})" for v in values])
+           for name, (column, values) in SWEEPS.items()},
     }
     assert {r.comparison for r in bench.results} == set(expected)
     for r in bench.results:
@@ -63,6 +78,21 @@ def test_primary_test_follows_the_variance_rule(bench) -> None:
 def test_sweep_settings_sort_numerically(tmp_path) -> None:
     assert ordered({"pecan (n_demos=16)", "pecan (n_demos=8)", "segma"}, ("pecan", "segma")) == [
         "pecan (n_demos=8)", "pecan (n_demos=16)", "segma"]
+
+
+def test_a_metric_with_values_for_one_group_only_is_left_out_with_a_note(tmp_path) -> None:
+    """A style-dimension sweep has decoded metrics at the true dimension only (NaN elsewhere): no
+    one-group 'comparison' is made of them, and the notes say so."""
+    rows = []
+    for dim in (1, 2):
+        for run in range(4):
+            rows.append(("toy", "pecan", run, run, dim, "monotonicity", 0.5 + 0.1 * dim + 0.01 * run))
+            rows.append(("toy", "pecan", run, run, dim, "decoded_agreement", 0.9 if dim == 2 else float("nan")))
+    pd.DataFrame(rows, columns=["env", "method", "run", "seed", "style_dim", "metric", "value"]).to_csv(
+        tmp_path / "toy_style_dims.csv", index=False)
+    result = analyse_benchmark(tmp_path)
+    assert [(r.comparison, r.metric, r.k) for r in result.results] == [("toy_style_dims", "monotonicity", 2)]
+    assert any("decoded_agreement" in n and "one group only" in n for n in result.notes)
 
 
 def test_codebook_covers_every_column_and_metric_and_is_committed() -> None:
