@@ -140,9 +140,10 @@ class LeanAdam:
 
 
 def descend(optimizer: "LeanAdam | torch.optim.Optimizer", loss: torch.Tensor) -> None:
-    """One optimiser step on `loss` (gradients cleared first). A `LeanAdam` is handed the
-    gradients `torch.autograd.grad` returns instead of reading `.grad`: the same numbers without
-    the graph's 20 gradient-accumulation nodes (~4 % of a PECAN step); `.grad` is left None."""
+    """One optimiser step on `loss`. A `LeanAdam` is handed the gradients `torch.autograd.grad`
+    returns (the same numbers without the graph's gradient-accumulation nodes, ~4 % of a PECAN
+    step; the parameters' `.grad` is not touched); any other optimiser clears `.grad`, runs
+    `backward` and steps."""
     if isinstance(optimizer, LeanAdam):
         params = optimizer.params
         if all(p.requires_grad for p in params):

@@ -21,7 +21,7 @@ def bench():
 DEFAULT_METHODS = ["pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
 # the other envs' reference comparisons (issue 15): the default methods, 20 runs each unless listed
 ENV_FILES = ("robot_arm", "polynomial_4", "polynomial_5", "platforms", "polynomial_6")
-RUNS: dict[str, int] = {}  # every comparison has 20 runs (platforms and polynomial-6 were completed on 22 Dec)
+RUNS = 20  # every comparison (platforms and polynomial-6 were completed on 22 Dec)
 # each env's appendix sweeps (PECAN only, results/README.md): the settings of each
 SWEEPS = {
     "driving_style_dims": ("style_dim", (1, 2, 3)),
@@ -50,7 +50,7 @@ def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
     for r in bench.results:
         k, methods = expected[r.comparison]
         assert r.k == k and [d.method for d in r.descriptives] == methods, r.comparison
-        n = RUNS.get(r.comparison, 20)
+        n = RUNS
         assert r.anova.df_between == k - 1 and r.anova.df_within == n * k - k  # F(6, 133) etc.
         assert r.friedman.k == k and r.friedman.n == n  # n seeds shared by every group
         if not r.friedman.ok:  # task accuracy 1.0 in every run of every setting of a sweep
