@@ -33,7 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import pdist
-from scipy.stats import spearmanr
+
+from pecan.ranks import abs_spearman
 
 Measure = Callable[[np.ndarray, int], np.ndarray]
 """measure(states (M, T, D), task k) -> (M, S) styles in their units; NaN rows = unmeasurable."""
@@ -136,7 +137,7 @@ def _axis_alignment(grid: np.ndarray, styles: np.ndarray) -> np.ndarray:
     for j in range(d):
         for k in range(s):
             if ok.sum() >= 3 and np.ptp(styles[ok, k]) > 0 and np.ptp(grid[ok, j]) > 0:
-                r[j, k] = abs(spearmanr(grid[ok, j], styles[ok, k]).statistic)
+                r[j, k] = abs_spearman(grid[ok, j], styles[ok, k])
     align = np.argmax(r, axis=1)
     if d <= s:
         rows, cols = linear_sum_assignment(np.nan_to_num(r), maximize=True)
@@ -194,7 +195,7 @@ def decoded_metrics_from_styles(
         ok = ~missing[:, k]
         if ok.sum() >= 3:
             d_lat, d_sty = pdist(z[ok]), pdist((yk[ok] - lo) / span)
-            rho = 0.0 if np.ptp(d_lat) == 0 or np.ptp(d_sty) == 0 else abs(spearmanr(d_lat, d_sty).statistic)
+            rho = 0.0 if np.ptp(d_lat) == 0 or np.ptp(d_sty) == 0 else abs_spearman(d_lat, d_sty)
         else:
             rho = 0.0
         # a miss anywhere breaks the rank comparison for that point: scale by the measured share

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import pdist
-from scipy.stats import spearmanr
+
+from pecan.ranks import abs_spearman
 
 
 def _vector(x: object, name: str) -> np.ndarray:
@@ -81,7 +82,11 @@ def inconsistency(
         raise ValueError(f"true_tasks has {len(tasks)} entries; expected {len(z)}")
     if not atol >= 0:
         raise ValueError(f"atol must be >= 0; got {atol}")
-    same_style = np.all(np.abs(theta[:, None, :] - theta[None, :, :]) <= atol, axis=2)
+    if atol == 0:  # equal rows: compare one integer label per row, not (N, N, d) differences
+        _, style_id = np.unique(theta, axis=0, return_inverse=True)
+        same_style = style_id[:, None] == style_id[None, :]
+    else:
+        same_style = np.all(np.abs(theta[:, None, :] - theta[None, :, :]) <= atol, axis=2)
     pairs = np.triu(same_style & (tasks[:, None] != tasks[None, :]), k=1)
     if not pairs.any():
         raise ValueError(
@@ -109,7 +114,7 @@ def monotonicity(latent_styles: object, true_styles: object) -> float:
     d_true, d_lat = pdist(_minmax(theta)), pdist(z)
     if np.ptp(d_true) == 0 or np.ptp(d_lat) == 0:
         return 0.0
-    return float(abs(spearmanr(d_true, d_lat).statistic))
+    return abs_spearman(d_true, d_lat)
 
 
 def monotonicity_raw(latent_styles: object, true_styles: object) -> float:
@@ -122,7 +127,7 @@ def monotonicity_raw(latent_styles: object, true_styles: object) -> float:
     d_true, d_lat = pdist(theta), pdist(z)
     if np.ptp(d_true) == 0 or np.ptp(d_lat) == 0:
         return 0.0
-    return float(abs(spearmanr(d_true, d_lat).statistic))
+    return abs_spearman(d_true, d_lat)
 
 
 def disentanglement(latent_styles: object, true_styles: object) -> float:

@@ -17,6 +17,7 @@ import numpy as np
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 _ACT = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 
@@ -32,11 +33,22 @@ def mlp(sizes: list[int], activation: str) -> nn.Sequential:
 
 
 def run_mlp(seq: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
-    """`seq(x)`: each layer's `forward` in turn, without the module-call machinery (hooks; ~30 µs
-    a call, a tenth of a training step of these tiny networks). The same operations, so the same
-    numbers; forward hooks registered on the layers are not run."""
+    """`seq(x)`: each layer's operation in turn, without the module-call machinery (hooks, ~30 µs
+    a call, a tenth of a training step of these tiny networks) and, for the layer types `mlp`
+    builds, without their Python `forward` and attribute lookups (a few µs a layer, ~3 % of a
+    step). The same ATen operations on the same tensors, so the same numbers; forward hooks
+    registered on the layers are not run."""
     for layer in seq._modules.values():
-        x = layer.forward(x)
+        kind = type(layer)
+        if kind is nn.Linear:
+            params = layer._parameters
+            x = F.linear(x, params["weight"], params["bias"])
+        elif kind is nn.ReLU and not layer.inplace:
+            x = torch.relu(x)
+        elif kind is nn.Tanh:
+            x = torch.tanh(x)
+        else:
+            x = layer.forward(x)
     return x
 
 

@@ -79,8 +79,16 @@ def phi(s: torch.Tensor, dim: int) -> torch.Tensor:
         return torch.exp(-s)
     if dim == 2:
         return torch.special.i0e(s / 2.0)
+    t2, w = _jacobi_tensors(dim, s.dtype)
+    return _Quadrature.apply(s, t2, w)
+
+
+@lru_cache(maxsize=None)
+def _jacobi_tensors(dim: int, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """`_jacobi(dim)` as tensors of `dtype`, made once (a SeGMA step evaluates φ three times).
+    Read-only: the quadrature never writes to them."""
     t2, w = _jacobi(dim)
-    return _Quadrature.apply(s, torch.as_tensor(t2, dtype=s.dtype), torch.as_tensor(w, dtype=s.dtype))
+    return torch.as_tensor(t2, dtype=dtype), torch.as_tensor(w, dtype=dtype)
 
 
 def _sq_dists(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:

@@ -83,9 +83,12 @@ def measure_coefficients(states: np.ndarray, task: int, degree: int) -> np.ndarr
         raise ValueError(f"task must be 0 (b = +1) or 1 (b = -1); got {task!r}")
     x, y = s[:, 0], s[:, 1]
     vander = np.vander(x, degree + 1, increasing=True)
-    if not np.all(np.isfinite(s)) or np.linalg.matrix_rank(vander) < degree + 1:
+    if not np.all(np.isfinite(s)):
         raise ValueError("the x values cannot determine the coefficients")
-    coef, *_ = np.linalg.lstsq(vander, TASK_SIGNS[task] * y, rcond=None)
+    # rank from the solve's own SVD (the cutoff of `matrix_rank`: eps * max(T, d) * largest)
+    coef, _, rank, _ = np.linalg.lstsq(vander, TASK_SIGNS[task] * y, rcond=None)
+    if rank < degree + 1:
+        raise ValueError("the x values cannot determine the coefficients")
     return coef
 
 

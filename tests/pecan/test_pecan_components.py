@@ -8,7 +8,9 @@ import torch
 
 from pecan import PecanConfig
 from pecan.codec import TrajectoryCodec
-from pecan.network import PecanNet, gumbel_straight_through, init_classifier, init_linear_layers, one_hot
+from pecan.network import (
+    PecanNet, gumbel_straight_through, init_classifier, init_linear_layers, mlp, one_hot, run_mlp,
+)
 from pecan.preprocessing import interpolation_matrix, resample, whitening_projection
 
 
@@ -149,3 +151,24 @@ def test_classifier_corner_init_points_each_class_at_its_declared_corner() -> No
     init_classifier(a, "corners", torch.Generator().manual_seed(3))
     init_classifier(b, "random", torch.Generator().manual_seed(3))
     assert torch.equal(a.weight, b.weight) and torch.count_nonzero(a.weight) == 8
+
+
+@pytest.mark.parametrize("activation", ["relu", "tanh", "elu"])
+def test_run_mlp_equals_calling_the_sequential_values_and_gradients(activation: str) -> None:
+    """The fast path (direct ATen calls for Linear/ReLU/Tanh, `forward` otherwise) must give the
+    bits of `seq(x)`, forward and backward."""
+    torch.manual_seed(0)
+    seq = mlp([5, 16, 16, 3], activation)
+    x = torch.randn(7, 5)
+    expected = seq(x)
+    grads_expected = torch.autograd.grad(expected.square().sum(), list(seq.parameters()))
+    got = run_mlp(seq, x)
+    grads_got = torch.autograd.grad(got.square().sum(), list(seq.parameters()))
+    assert torch.equal(got, expected)
+    assert all(torch.equal(a, b) for a, b in zip(grads_got, grads_expected))
+
+
+def test_run_mlp_runs_other_layers_through_forward() -> None:
+    seq = torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.ReLU(inplace=True), torch.nn.Sigmoid())
+    x = torch.randn(4, 2)
+    assert torch.equal(run_mlp(seq, x), seq(x))
