@@ -36,8 +36,10 @@ def parse_setting(text: str) -> tuple[str, object]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", required=True)
-    parser.add_argument("--set", required=True, dest="setting", help="one PecanConfig field, NAME=VALUE")
+    # defaults: the platforms check of docs/platforms.md (what `make bench` runs, with its 5 seeds)
+    parser.add_argument("--env", default="platforms")
+    parser.add_argument("--set", default="recon_scale=pooled", dest="setting",
+                        help="one PecanConfig field, NAME=VALUE (default recon_scale=pooled)")
     parser.add_argument("--seeds", default="100,101,102,103,104")
     parser.add_argument("--max-steps", type=int, default=None, help="cap the steps (smoke tests only)")
     args = parser.parse_args()
