@@ -103,6 +103,11 @@ class PecanConfig:
         `max_lr_drops` such drops (the loss plateau) or at `max_steps`.
       n_restarts: independent initialisations trained per call; the one with the lowest final
         training loss (no extra supervision) is returned.
+      collapse_restarts: extra initialisations allowed, one at a time, while every restart so far
+        leaves a latent task with no training demo (two tasks merged into one: seen on platforms,
+        where both default restarts merge two robots in 3 of 20 runs, and on robot-arm); with it
+        > 0 a restart that uses every latent task is preferred to one that does not, the lowest
+        loss deciding within each kind. 0 (the default) = off: restarts are chosen by loss alone.
       num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
         None leaves torch's setting alone.
     """
@@ -140,6 +145,7 @@ class PecanConfig:
     lr_decay: float = 0.3
     max_lr_drops: int = 3
     n_restarts: int = 2
+    collapse_restarts: int = 0
     num_threads: int | None = 1
 
     def __post_init__(self) -> None:
@@ -193,6 +199,7 @@ class PecanConfig:
         _check_int(self.patience, "patience", 1)
         _check_int(self.max_lr_drops, "max_lr_drops", 0)
         _check_int(self.n_restarts, "n_restarts", 1)
+        _check_int(self.collapse_restarts, "collapse_restarts", 0)
         if self.num_threads is not None:
             _check_int(self.num_threads, "num_threads", 1)
 

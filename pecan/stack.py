@@ -238,8 +238,15 @@ def train_restarts(
     score: Callable[[nn.Module], tuple[float, float, float]],
     progress: ProgressFn | None = None,
     num_threads: int | None = 1,
+    acceptable: Callable[[nn.Module], bool] | None = None,
+    extra_restarts: int = 0,
 ) -> Restarts:
     """Train `n_restarts` initialisations and keep the one with the lowest final training loss.
+
+    With `acceptable` (a test of a trained network, e.g. "uses every latent task"), a restart that
+    passes beats one that fails whatever their losses, and while none has passed up to
+    `extra_restarts` more are trained, one at a time (generators n_restarts, n_restarts + 1, ...
+    of the same seed: the first n_restarts restarts are those of a call without them).
 
     Per restart r (generator r of `restart_generators(seed, n_restarts)`): `net = build(gen)`,
     `steps = fit(net, gen, report)` (usually `plateau_descent`), then `score(net)` -> (loss,
@@ -247,26 +254,36 @@ def train_restarts(
     dropped; RuntimeError if all are. progress(step, total, loss): up to `PROGRESS_CALLS` times and
     once at the end with step == total = n_restarts * max_steps (early stopping jumps ahead).
     """
+    if extra_restarts < 0:
+        raise ValueError(f"extra_restarts must be >= 0; got {extra_restarts}")
+    if acceptable is None:
+        extra_restarts = 0
     total_steps = n_restarts * max_steps
     every = max(1, total_steps // PROGRESS_CALLS)
     best: tuple[nn.Module, float, float, float, int, int] | None = None
+    best_passed = False
     losses: list[float] = []
     with torch_threads(num_threads):
-        for r, gen in enumerate(restart_generators(seed, n_restarts)):
+        for r, gen in enumerate(restart_generators(seed, n_restarts + extra_restarts)):
+            if r >= n_restarts and best_passed:
+                break
             net = build(gen)
             counter = {"step": r * max_steps}
 
-            def report(loss: float) -> None:
-                counter["step"] += 1
-                if progress is not None and counter["step"] % every == 0:
+            def report(loss: float, extra: bool = r >= n_restarts) -> None:
+                counter["step"] += 1  # an extra restart's steps are past the announced total: not shown
+                if progress is not None and not extra and counter["step"] % every == 0:
                     progress(counter["step"], total_steps, loss)
 
             steps = fit(net, gen, report)
             with torch.no_grad():
                 loss, recon, label = (float(v) for v in score(net))
             losses.append(loss)
-            if math.isfinite(loss) and (best is None or loss < best[1]):
-                best = (net, loss, recon, label, r, steps)
+            if not math.isfinite(loss):
+                continue
+            passed = acceptable is None or bool(acceptable(net))
+            if best is None or (passed, -loss) > (best_passed, -best[1]):
+                best, best_passed = (net, loss, recon, label, r, steps), passed
     if best is None:
         raise RuntimeError(f"training diverged in every restart (losses {losses}); lower the learning rate")
     if progress is not None:

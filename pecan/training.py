@@ -369,10 +369,18 @@ def train_pecan(
                     net, x, x_style, y, cfg, torch.Generator().manual_seed(0), n_samples=SCORE_MEASURE_SAMPLES)
         return loss, recon, ce
 
+    def uses_every_task(net: PecanNet) -> bool:
+        """Whether the demos' most likely latent tasks cover all n_tasks (no two tasks merged)."""
+        with torch.no_grad():
+            return len(torch.unique(net.task_logits(x).argmax(-1))) == cfg.n_tasks
+
+    use_collapse_rule = cfg.collapse_restarts > 0 and n >= cfg.n_tasks
     best = train_restarts(
         seed, cfg.n_restarts, cfg.max_steps, build,
         lambda net, gen, report: _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured),
         score, progress, cfg.num_threads,
+        acceptable=uses_every_task if use_collapse_rule else None,
+        extra_restarts=cfg.collapse_restarts if use_collapse_rule else 0,
     )
     best_net = best.net
     if order is not None:  # the classifier's rows back in the caller's class numbering

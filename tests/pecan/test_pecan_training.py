@@ -105,3 +105,25 @@ def test_minibatch_training_is_deterministic_and_learns(toy) -> None:
     np.testing.assert_array_equal(a.encode_styles(toy.states), b.encode_styles(toy.states))
     untrained = train_pecan(toy.states[idx], labels, cfg.replace(max_steps=1), seed=1)
     assert a.info.final_loss < 0.5 * untrained.info.final_loss
+
+
+def test_collapse_restarts_train_more_only_while_a_latent_task_is_empty(toy) -> None:
+    idx, labels = select_toy_training_set(toy, seed=0)
+    cfg = PecanConfig(**FAST, max_steps=30)
+    plain = train_pecan(toy.states[idx], labels, cfg, seed=0, label_corners=toy_label_corners(2))
+    ruled = train_pecan(toy.states[idx], labels, cfg.replace(collapse_restarts=3), seed=0,
+                        label_corners=toy_label_corners(2))
+    assert len(np.unique(plain.encode_tasks(toy.states[idx]))) == 2  # no collapse: the same model
+    assert len(ruled.info.restart_losses) == 1
+    assert all(np.array_equal(a, b) for a, b in zip(plain.net.state_dict().values(), ruled.net.state_dict().values()))
+    # identical demos can only ever fill one latent task: every extra restart is trained
+    same = np.repeat(toy.states[idx][:1], 6, axis=0)
+    with pytest.warns(UserWarning, match="k-means found no 2 groups"):
+        merged = train_pecan(same, np.full(6, -1), cfg.replace(collapse_restarts=3, use_labels=False), seed=0)
+    assert len(merged.info.restart_losses) == 1 + 3
+    assert merged.info.final_loss == min(merged.info.restart_losses)
+
+
+def test_collapse_restarts_must_be_a_non_negative_int() -> None:
+    with pytest.raises(ValueError, match="collapse_restarts"):
+        PecanConfig(n_tasks=2, style_dim=2, collapse_restarts=-1)

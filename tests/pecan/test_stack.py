@@ -139,3 +139,48 @@ def test_one_label_check_names_the_problem() -> None:
                          (None, "task_labels are required")]:
         with pytest.raises(ValueError, match=message):
             check_label_values(bad, 3, 3, "task_labels")
+
+
+def _restarts_with(losses: list[float], passes: list[bool], n_restarts: int, extra: int, with_test: bool = True):
+    """train_restarts on fake restarts: restart r scores losses[r] and passes the test iff passes[r];
+    returns the result and the generator seeds of the restarts that were built."""
+    built: list[int] = []
+
+    def build(gen: torch.Generator) -> torch.nn.Module:
+        built.append(gen.initial_seed())
+        net = torch.nn.Linear(1, 1)
+        net.restart = len(built) - 1  # which restart this is, for the fake test and score
+        return net
+
+    best = train_restarts(
+        0, n_restarts, 10, build, lambda net, gen, report: 1, lambda net: (losses[net.restart], 0.0, 0.0),
+        acceptable=(lambda net: passes[net.restart]) if with_test else None, extra_restarts=extra,
+    )
+    return best, built
+
+
+def test_without_a_test_or_extras_the_lowest_loss_wins_as_before() -> None:
+    best, built = _restarts_with([2.0, 1.0, 0.5], [True] * 3, 2, 3, with_test=False)
+    assert best.info.restart == 1 and len(built) == 2  # no test: the extras are never used
+
+
+def test_a_restart_that_passes_beats_a_lower_loss_that_fails() -> None:
+    best, built = _restarts_with([0.1, 0.9], [False, True], 2, 4)
+    assert best.info.restart == 1 and best.info.final_loss == 0.9 and len(built) == 2
+
+
+def test_extra_restarts_are_trained_until_one_passes_with_the_same_first_generators() -> None:
+    best, built = _restarts_with([0.1, 0.2, 0.3, 0.8, 0.05, 0.0], [False, False, False, True, True, True], 2, 4)
+    assert best.info.restart == 3 and len(built) == 4 and best.info.restart_losses == [0.1, 0.2, 0.3, 0.8]
+    assert built == [g.initial_seed() for g in restart_generators(0, 6)][:4]
+    assert built[:2] == [g.initial_seed() for g in restart_generators(0, 2)]
+
+
+def test_when_no_restart_passes_all_extras_run_and_the_lowest_loss_wins() -> None:
+    best, built = _restarts_with([0.5, 0.4, 0.3, 0.6], [False] * 4, 2, 2)
+    assert best.info.restart == 2 and len(built) == 4
+
+
+def test_negative_extra_restarts_are_refused() -> None:
+    with pytest.raises(ValueError, match="extra_restarts must be >= 0"):
+        _restarts_with([0.1], [True], 1, -1)
