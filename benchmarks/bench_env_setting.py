@@ -8,7 +8,8 @@ the benchmark's training selection for the env, trains PECAN with the library de
 override (the same seed, one torch thread), scores both with the benchmark's `evaluate` (encoder
 and decoded metrics on the env's full trajectory set), and prints one JSON line per model, then the
 means of each metric for both settings and the paired differences. docs/platforms.md records the
-platforms check this script makes (`recon_scale=pooled`, seeds 100-104).
+platforms check this script makes (`recon_scale=pooled`, seeds 100-104). `--method ours-l` trains
+the Ours-L ablation (no labels) with and without the override instead of PECAN.
 """
 
 from __future__ import annotations
@@ -42,11 +43,13 @@ def main() -> None:
                         help="one PecanConfig field, NAME=VALUE (default recon_scale=pooled)")
     parser.add_argument("--seeds", default="100,101,102,103,104")
     parser.add_argument("--max-steps", type=int, default=None, help="cap the steps (smoke tests only)")
+    parser.add_argument("--method", choices=("pecan", "ours-l"), default="pecan")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     import torch
 
     from pecan import PecanConfig
+    from pecan.ablations import train_ours_l
     from pecan.training import train_pecan
     from study.benchmark.envs import get_env
     from study.benchmark.evaluate import evaluate
@@ -66,10 +69,14 @@ def main() -> None:
         sel = env.select(data, seed, k, "extremes")
         for label, cfg in variants.items():
             cpu = time.process_time()
-            model = train_pecan(data.trajectories[sel.indices], sel.labels, cfg, seed, label_corners=data.label_corners)
+            demos = data.trajectories[sel.indices]
+            if args.method == "ours-l":
+                model = train_ours_l(demos, None, cfg, seed)
+            else:
+                model = train_pecan(demos, sel.labels, cfg, seed, label_corners=data.label_corners)
             metrics = {m: float(v) for m, v in evaluate(model, data, env, sel).items()}
             rows[label].append(metrics)
-            print(json.dumps({"env": env.name, "setting": label, "seed": seed,
+            print(json.dumps({"env": env.name, "method": args.method, "setting": label, "seed": seed,
                               "cpu_seconds": round(time.process_time() - cpu, 1), **metrics}), flush=True)
     names = list(rows["default"][0])
     other = list(variants)[1]
