@@ -105,9 +105,10 @@ class PecanConfig:
         training loss (no extra supervision) is returned.
       collapse_restarts: extra initialisations allowed, one at a time, while every restart so far
         leaves a latent task with no training demo (two tasks merged into one: seen on platforms,
-        where both default restarts merge two robots in 3 of 20 runs, and on robot-arm); with it
-        > 0 a restart that uses every latent task is preferred to one that does not, the lowest
-        loss deciding within each kind. 0 (the default) = off: restarts are chosen by loss alone.
+        where both restarts merged two robots in 3 of 20 runs, on robot-arm and in Ours-L on the
+        polynomials); with it > 0 a restart that uses every latent task is preferred to one that
+        does not, the lowest loss deciding within each kind. Default 4 (docs/pecan.md, "Merged
+        tasks"); 0 = restarts chosen by loss alone, as before.
       num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
         None leaves torch's setting alone.
     """
@@ -145,7 +146,7 @@ class PecanConfig:
     lr_decay: float = 0.3
     max_lr_drops: int = 3
     n_restarts: int = 2
-    collapse_restarts: int = 0
+    collapse_restarts: int = 4
     num_threads: int | None = 1
 
     def __post_init__(self) -> None:

@@ -110,7 +110,8 @@ def test_minibatch_training_is_deterministic_and_learns(toy) -> None:
 def test_collapse_restarts_train_more_only_while_a_latent_task_is_empty(toy) -> None:
     idx, labels = select_toy_training_set(toy, seed=0)
     cfg = PecanConfig(**FAST, max_steps=30)
-    plain = train_pecan(toy.states[idx], labels, cfg, seed=0, label_corners=toy_label_corners(2))
+    plain = train_pecan(toy.states[idx], labels, cfg.replace(collapse_restarts=0), seed=0,
+                        label_corners=toy_label_corners(2))
     ruled = train_pecan(toy.states[idx], labels, cfg.replace(collapse_restarts=3), seed=0,
                         label_corners=toy_label_corners(2))
     assert len(np.unique(plain.encode_tasks(toy.states[idx]))) == 2  # no collapse: the same model
