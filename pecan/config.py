@@ -78,7 +78,8 @@ class PecanConfig:
       recon_scale: what the reconstruction error is measured in. "pooled" (the paper's loss): the
         codec's features; "cluster": each demo's error per step and state dimension divided by its
         k-means task group's spread there (floored at `recon_floor` × the group's largest spread
-        of that dimension), so within-task differences (the highway gap) must be reproduced
+        of that dimension, or of all its dimensions when the group moves this one by less than
+        `pecan.objectives.STILL_FRACTION` of that), so within-task differences (the highway gap) must be reproduced
         however far apart the tasks lie (`pecan.objectives`).
       interp_weight, interp_samples: weight and batch size of the latent-interpolation term: pairs
         of demos of one task group, their codes mixed with a uniform weight λ, decoded in the

@@ -33,6 +33,24 @@ def test_reconstruction_weights_are_inverse_within_group_variances_floored_and_n
     assert w.mean() == pytest.approx(1.0)
 
 
+def test_a_dimension_moved_by_a_hair_is_floored_like_a_still_one() -> None:
+    # one group, 1 step x 3 state dims: dim 0 moves by ±1, dim 1 by ±0.01 (1 % of dim 0, below
+    # STILL_FRACTION), dim 2 never moves. Dims 1 and 2 are both floored at 0.1 x the group's
+    # largest std (1): the hair no longer gets 1 / (0.1 x 0.01)² = 1e6 times dim 0's weight.
+    from pecan.objectives import STILL_FRACTION
+
+    assert STILL_FRACTION == 0.05
+    feats = np.array([[1.0, 0.01, 0.0], [-1.0, -0.01, 0.0]])
+    w = reconstruction_weights(feats, np.array([0, 0]), state_dim=3, floor_fraction=0.1)
+    raw = 1.0 / np.array([1.0, 0.1, 0.1]) ** 2
+    assert np.allclose(w, np.stack([raw, raw]) / raw.mean())
+    # a dimension at 6 % of the largest spread still counts as moving: floored at 0.1 x its own
+    feats[:, 1] = [0.06, -0.06]
+    w = reconstruction_weights(feats, np.array([0, 0]), state_dim=3, floor_fraction=0.1)
+    raw = 1.0 / np.array([1.0, 0.06, 0.1]) ** 2
+    assert np.allclose(w, np.stack([raw, raw]) / raw.mean())
+
+
 def test_interpolation_pairs_stay_within_a_group() -> None:
     first, second = _group_pairs(np.array([0, 0, 1, 1, 1]), 5)
     pairs = set(zip(first.tolist(), second.tolist()))
