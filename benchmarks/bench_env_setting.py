@@ -9,7 +9,9 @@ override (the same seed, one torch thread), scores both with the benchmark's `ev
 and decoded metrics on the env's full trajectory set), and prints one JSON line per model, then the
 means of each metric for both settings and the paired differences. docs/platforms.md records the
 platforms check this script makes (`recon_scale=pooled`, seeds 100-104). `--method ours-l` trains
-the Ours-L ablation (no labels) with and without the override instead of PECAN.
+the Ours-L ablation (no labels) with and without the override instead of PECAN. `--set ''` trains
+the default alone: run it from two checkouts (`PYTHONPATH=<worktree>`) to compare a change of the
+code on the same seeds (docs/pecan.md, "Still dimensions").
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ def main() -> None:
     # defaults: the platforms check of docs/platforms.md (what `make bench` runs, with its 5 seeds)
     parser.add_argument("--env", default="platforms")
     parser.add_argument("--set", default="recon_scale=pooled", dest="setting",
-                        help="one PecanConfig field, NAME=VALUE (default recon_scale=pooled)")
+                        help="one PecanConfig field, NAME=VALUE (default recon_scale=pooled); '' = the "
+                             "default alone (to compare two checkouts of the code on the same seeds)")
     parser.add_argument("--seeds", default="100,101,102,103,104")
     parser.add_argument("--max-steps", type=int, default=None, help="cap the steps (smoke tests only)")
     parser.add_argument("--method", choices=("pecan", "ours-l"), default="pecan")
@@ -56,14 +59,16 @@ def main() -> None:
     from study.benchmark.runner import _selection_sizes, n_random_per_task
 
     torch.set_num_threads(1)
-    name, value = parse_setting(args.setting)
     env = get_env(args.env)
     data = env.load()
     k = n_random_per_task(None, data.n_tasks, *_selection_sizes(env))
     base = PecanConfig(n_tasks=data.n_tasks, style_dim=data.style_dim)
     if args.max_steps:
         base = base.replace(max_steps=args.max_steps)
-    variants = {"default": base, f"{name}={value}": base.replace(**{name: value})}
+    variants = {"default": base}
+    if args.setting:
+        name, value = parse_setting(args.setting)
+        variants[f"{name}={value}"] = base.replace(**{name: value})
     rows: dict[str, list[dict[str, float]]] = {v: [] for v in variants}
     for seed in (int(s) for s in args.seeds.split(",")):
         sel = env.select(data, seed, k, "extremes")
@@ -79,6 +84,11 @@ def main() -> None:
             print(json.dumps({"env": env.name, "method": args.method, "setting": label, "seed": seed,
                               "cpu_seconds": round(time.process_time() - cpu, 1), **metrics}), flush=True)
     names = list(rows["default"][0])
+    if len(variants) == 1:
+        print(f"\nmeans over {len(rows['default'])} seeds: metric, default")
+        for m in names:
+            print(f"  {m:22s} {np.nanmean([r[m] for r in rows['default']]):9.4f}")
+        return
     other = list(variants)[1]
     print(f"\nmeans over {len(rows['default'])} seeds: metric, default, {other}, mean paired difference")
     for m in names:

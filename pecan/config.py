@@ -108,7 +108,7 @@ class PecanConfig:
         leaves a latent task with no training demo (two tasks merged into one: seen on platforms,
         where both restarts merged two robots in 3 of 20 runs, on robot-arm and in Ours-L on the
         polynomials); with it > 0 a restart that uses every latent task is preferred to one that
-        does not, the lowest loss deciding within each kind. Default 4 (docs/pecan.md, "Merged
+        does not, the lowest loss deciding within each kind. Default 8 (docs/pecan.md, "Merged
         tasks"); 0 = restarts chosen by loss alone, as before.
       num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
         None leaves torch's setting alone.
@@ -147,7 +147,7 @@ class PecanConfig:
     lr_decay: float = 0.3
     max_lr_drops: int = 3
     n_restarts: int = 2
-    collapse_restarts: int = 4
+    collapse_restarts: int = 8
     num_threads: int | None = 1
 
     def __post_init__(self) -> None:
