@@ -15,7 +15,10 @@ per step keeps steps where a task's demonstrations barely differ (the shared sta
 blown up to the same weight as the steps where the style shows. A group's scale is floored at
 1 % of its dimension's RMS deviation within all groups (and at 1e-4 of the dimension's RMS
 deviation over everything), so a dimension a group never moves (the highway's y) stays ~0
-instead of turning noise into signal.
+instead of turning noise into signal; and a dimension the group moves by less than
+`STILL_FRACTION` (5 %) of its largest RMS deviation, rel of it (feature units), comes out with
+an RMS of at most rel / STILL_FRACTION instead of 1 (a platforms gripper moved by a hair,
+docs/pecan.md, "Still dimensions").
 
 The task encoder and the decoder keep the codec's pooled features, so the losses and the decoded
 trajectories are PECAN's own; only the style encoder's input changes
@@ -30,6 +33,8 @@ from typing import Any
 
 import numpy as np
 from scipy.cluster.vq import kmeans2
+
+from .objectives import STILL_FRACTION
 
 _FLOOR_FRACTION = 0.01
 _ABS_FLOOR_FRACTION = 1e-4
@@ -193,7 +198,32 @@ def _group_scales(
     for g, centroid in enumerate(centroids):
         rms = np.maximum(rms_per_dim(feats[labels == g] - centroid), floor)
         rows.append((rms[None, :] / codec_scale).reshape(-1))
-    return np.stack(rows)
+    return _damp_barely_moving(np.stack(rows), feats, labels, centroids, steps, dims)
+
+
+def _damp_barely_moving(
+    scale: np.ndarray, feats: np.ndarray, labels: np.ndarray, centroids: np.ndarray, steps: int, dims: int
+) -> np.ndarray:
+    """Raise the divisors of the dimensions a group barely moves, so that none is blown up.
+
+    rel = a dimension's RMS deviation within the group (feature units) over the group's largest.
+    A dimension with rel < `STILL_FRACTION` comes out of the standardisation with an RMS of at
+    most rel / STILL_FRACTION instead of ~1: a platforms Kuka's gripper joints, moved by a hair
+    (0.1-2 % of its arm's spread), reached the style encoder at the same unit scale as its arm
+    joints. Dimensions with rel >= STILL_FRACTION (every dimension of the driving, polynomial and
+    robot-arm training sets that moves at all) keep their divisors bit for bit."""
+    out = scale.copy()
+    for g, centroid in enumerate(centroids):
+        dev = (feats[labels == g] - centroid).reshape(-1, steps, dims)
+        rms = np.sqrt((dev**2).mean(axis=(0, 1)))
+        rel = rms / max(rms.max(), 1e-12)
+        divisors = scale[g].reshape(steps, dims)
+        standardised_rms = np.sqrt(((dev / divisors) ** 2).mean(axis=(0, 1)))
+        cap = rel / STILL_FRACTION
+        factor = np.where(standardised_rms > cap, standardised_rms / np.maximum(cap, 1e-300), 1.0)
+        factor = np.where(rel > 0, factor, 1.0)
+        out[g] = (divisors * factor[None, :]).reshape(-1)
+    return out
 
 
 def separation_ratio(features: np.ndarray, groups: np.ndarray) -> float:

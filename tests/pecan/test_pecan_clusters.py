@@ -76,6 +76,20 @@ def test_a_dimension_a_group_never_moves_stays_zero() -> None:
     np.testing.assert_allclose(out[tasks == 0, :, 1], 0.0, atol=1e-4)
 
 
+def test_a_dimension_a_group_moves_by_a_hair_is_damped_not_blown_up() -> None:
+    # one group (k = 1), 4 trajectories x 1 step x 3 state dims, deviations in feature units
+    # (codec scale 1): dim 0 moves ±1, dim 1 ±0.01 (rel 1 % < STILL_FRACTION 5 %), dim 2 ±0.06.
+    from pecan.objectives import STILL_FRACTION
+
+    feats = np.array([[1.0, 0.01, 0.06], [-1.0, -0.01, -0.06], [1.0, 0.01, 0.06], [-1.0, -0.01, -0.06]])
+    std = ClusterStandardizer.fit(feats, 1, np.ones((1, 3)), seed=0)
+    out = std.transform(feats).astype(np.float64)
+    rms = np.sqrt((out**2).mean(axis=0))
+    # the hair leaves with RMS rel / STILL_FRACTION = 0.01 / 0.05 = 0.2 (it was 1, like dim 0);
+    # dim 2 (rel 6 %) still counts as moving and keeps unit scale
+    np.testing.assert_allclose(rms, [1.0, 0.01 / STILL_FRACTION, 1.0], rtol=1e-6)
+
+
 def test_same_seed_same_groups_and_json_round_trip() -> None:
     trajs, _ = two_offset_tasks(np.random.default_rng(3))
     _, a = fit_on(trajs, 2, seed=5)
