@@ -24,6 +24,17 @@ def task_index_from(model: Any, trajectories: np.ndarray, task_ids: np.ndarray, 
     return out
 
 
+def misplaced_demos(model: Any, trajectories: np.ndarray, task_ids: np.ndarray, index: dict[str, int],
+                    tasks: tuple[str, ...]) -> int:
+    """How many demos the task encoder puts in another latent task than their task's (`index`,
+    e.g. from `task_index_from`). A majority vote can map every task to its own latent task while
+    a demo still sits in another task's (robot P01, seed 0: one of task 2's two demos in task 0's
+    latent task, a tie the vote broke; that model's slider agreed at 0.41)."""
+    latent = np.asarray(model.encode_tasks(trajectories))
+    wanted = np.array([index[tasks[t]] for t in np.asarray(task_ids)])
+    return int(np.sum(latent != wanted))
+
+
 def decoder_task_index(model: Any, trajectories: np.ndarray, task_ids: np.ndarray, tasks: tuple[str, ...]) -> tuple[dict[str, int], float]:
     """The one-to-one map task -> latent task whose decoder best reconstructs that task's demos
     from their own style codes, and its mean squared error (what a participant would see)."""

@@ -47,7 +47,7 @@ from study.models.latent_box import latent_box
 from study.models.paths import driving_model_path, robot_model_dir, sidecar
 from study.models import store
 from study.models.quality import QUALITY_TOLERANCE, decoded_quality, quality_summary
-from study.models.task_map import decoder_task_index, task_index_from
+from study.models.task_map import decoder_task_index, misplaced_demos, task_index_from
 
 Progress = Callable[[float, str], None]
 
@@ -192,8 +192,9 @@ def _train_driving(path: Path, progress: Optional[Progress]) -> None:
 
 def _train_separating(train: Callable[[int], Any], trajs: np.ndarray, task_ids: np.ndarray, tasks: tuple[str, ...],
                       seed: int, tries: int) -> tuple[Any, dict[str, int], int, float]:
-    """Train with seeds seed, seed+1, … until the task encoder separates the tasks; if none does in
-    `tries` seeds, keep the model whose decoder-based task map reconstructs the demos best.
+    """Train with seeds seed, seed+1, … until the task encoder separates the tasks (every demo in
+    its own task's latent task, one latent task per task); if none does in `tries` seeds, keep the
+    model whose decoder-based task map reconstructs the demos best.
 
     Returns (model, task map, seed used, reconstruction MSE of the map).
     """
@@ -202,11 +203,13 @@ def _train_separating(train: Callable[[int], Any], trajs: np.ndarray, task_ids: 
         model = train(s)
         index, err = decoder_task_index(model, trajs, task_ids, tasks)
         try:
-            task_index_from(model, trajs, task_ids, tasks)
-            return model, index, s, err
+            voted = task_index_from(model, trajs, task_ids, tasks)
+            if misplaced_demos(model, trajs, task_ids, voted, tasks) == 0:
+                return model, index, s, err
         except ValueError:
-            if best is None or err < best[3]:
-                best = (model, index, s, err)
+            pass
+        if best is None or err < best[3]:
+            best = (model, index, s, err)
     return best
 
 
