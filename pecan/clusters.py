@@ -210,8 +210,9 @@ def _damp_barely_moving(
     A dimension with rel < `STILL_FRACTION` comes out of the standardisation with an RMS of at
     most rel / STILL_FRACTION instead of ~1: a platforms Kuka's gripper joints, moved by a hair
     (0.1-2 % of its arm's spread), reached the style encoder at the same unit scale as its arm
-    joints. Dimensions with rel >= STILL_FRACTION (every dimension of the driving, polynomial and
-    robot-arm training sets that moves at all) keep their divisors bit for bit."""
+    joints. Dimensions with rel >= STILL_FRACTION keep their divisors bit for bit: every moving
+    dimension of the driving, polynomial and robot-arm PECAN training sets and the study sets
+    (robot-arm's Ours-X sets excepted; docs/pecan.md, "Still dimensions")."""
     out = scale.copy()
     for g, centroid in enumerate(centroids):
         dev = (feats[labels == g] - centroid).reshape(-1, steps, dims)

@@ -106,10 +106,11 @@ class PecanConfig:
         training loss (no extra supervision) is returned.
       collapse_restarts: extra initialisations allowed, one at a time, while every restart so far
         leaves a latent task with no training demo (two tasks merged into one: seen on platforms,
-        where both restarts merged two robots in 3 of 20 runs, on robot-arm and in Ours-L on the
-        polynomials); with it > 0 a restart that uses every latent task is preferred to one that
-        does not, the lowest loss deciding within each kind. Default 8 (docs/pecan.md, "Merged
-        tasks"); 0 = restarts chosen by loss alone, as before.
+        on robot-arm and in Ours-L on the polynomials); with it > 0 a restart that uses every
+        latent task is preferred to one that does not, the lowest loss deciding within each kind.
+        Default 8: platforms restarts merge two robots often (held-out seeds needed up to the 8th
+        restart; docs/pecan.md, "Merged tasks" and "Still dimensions"); 0 = restarts chosen by
+        loss alone, as before.
       num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
         None leaves torch's setting alone.
     """

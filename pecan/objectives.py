@@ -24,9 +24,10 @@ import numpy as np
 # group's largest spread, as a constant dimension's does. Without it a dimension that moves by a
 # hair (a platforms gripper finger at 0.1-2 % of its group's largest spread) got weights up to
 # 1e6 times an arm joint's, and the decoder reproduced the hair instead of the joints
-# (docs/platforms.md). The smallest moving dimensions of the other environments' training sets
-# lie at >= 8 % (robot-arm, the robot study) or move with the group's largest (driving,
-# polynomials), so the rule leaves their weights as they were.
+# (docs/platforms.md). The smallest moving dimensions of the other environments' PECAN training
+# sets lie at >= 7 % (robot-arm, the robot study) or move with the group's largest (driving,
+# polynomials), so the rule leaves their weights as they were (robot-arm's Ours-X sets, with
+# intermediate styles labelled, have dimensions at 3-5 % and change; docs/pecan.md).
 STILL_FRACTION = 0.05
 
 
