@@ -221,8 +221,8 @@ def _damp_barely_moving(
         divisors = scale[g].reshape(steps, dims)
         standardised_rms = np.sqrt(((dev / divisors) ** 2).mean(axis=(0, 1)))
         cap = rel / STILL_FRACTION
+        # an unmoved dimension (rel = 0) has standardised RMS 0 and keeps its divisor
         factor = np.where(standardised_rms > cap, standardised_rms / np.maximum(cap, 1e-300), 1.0)
-        factor = np.where(rel > 0, factor, 1.0)
         out[g] = (divisors * factor[None, :]).reshape(-1)
     return out
 

@@ -370,7 +370,9 @@ def train_pecan(
         return loss, recon, ce
 
     def uses_every_task(net: PecanNet) -> bool:
-        """Whether the demos' most likely latent tasks cover all n_tasks (no two tasks merged)."""
+        """Whether the demos' most likely latent tasks cover all n_tasks. It does not check the
+        partition: a restart can fill every latent task with a demo in the wrong one (the robot
+        study's preparation checks that, `study.models.task_map.misplaced_demos`)."""
         with torch.no_grad():
             return len(torch.unique(net.task_logits(x).argmax(-1))) == cfg.n_tasks
 
