@@ -26,6 +26,7 @@ STYLE_NORMALIZATIONS = ("auto", "cluster", "pooled", "both")
 AUTO_SEPARATION = 5.0
 AUTO_ALIGNMENT = -0.5
 RECON_SCALES = ("pooled", "cluster")
+COLLAPSE_STARTS = ("groups", "random")
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,14 @@ class PecanConfig:
         Default 8: platforms restarts merge two robots often (held-out seeds needed up to the 8th
         restart; docs/pecan.md, "Merged tasks" and "Still dimensions"); 0 = restarts chosen by
         loss alone, as before.
+      collapse_start: how those extra restarts start. "groups" (default): their task encoder is
+        first fitted alone (`pecan.training.TASK_START_STEPS` full-batch Adam steps of
+        cross-entropy, no noise) to put every demo in its task group's latent task, when the groups
+        are trustworthy: given as `task_groups`, or k-means groups lying at least
+        `AUTO_SEPARATION` apart (driving, platforms); otherwise, and with "random", an extra restart
+        starts like the first ones. Then it trains as any restart, with the same losses. Why: on
+        platforms most random restarts merge two robots, and benchmark run 15 did in all ten
+        (docs/pecan.md, "Merged tasks").
       num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
         None leaves torch's setting alone.
     """
@@ -149,6 +158,7 @@ class PecanConfig:
     max_lr_drops: int = 3
     n_restarts: int = 2
     collapse_restarts: int = 8
+    collapse_start: str = "groups"
     num_threads: int | None = 1
 
     def __post_init__(self) -> None:
@@ -203,6 +213,8 @@ class PecanConfig:
         _check_int(self.max_lr_drops, "max_lr_drops", 0)
         _check_int(self.n_restarts, "n_restarts", 1)
         _check_int(self.collapse_restarts, "collapse_restarts", 0)
+        if self.collapse_start not in COLLAPSE_STARTS:
+            raise ValueError(f"collapse_start must be one of {COLLAPSE_STARTS}; got {self.collapse_start!r}")
         if self.num_threads is not None:
             _check_int(self.num_threads, "num_threads", 1)
 

@@ -240,13 +240,16 @@ def train_restarts(
     num_threads: int | None = 1,
     acceptable: Callable[[nn.Module], bool] | None = None,
     extra_restarts: int = 0,
+    build_extra: Callable[[torch.Generator], nn.Module] | None = None,
 ) -> Restarts:
     """Train `n_restarts` initialisations and keep the one with the lowest final training loss.
 
     With `acceptable` (a test of a trained network, e.g. "uses every latent task"), a restart that
     passes beats one that fails whatever their losses, and while none has passed up to
     `extra_restarts` more are trained, one at a time (generators n_restarts, n_restarts + 1, ...
-    of the same seed: the first n_restarts restarts are those of a call without them).
+    of the same seed: the first n_restarts restarts are those of a call without them). With
+    `build_extra`, those extra restarts are built by it instead of `build` (e.g. a start that avoids
+    what made the first ones fail).
 
     Per restart r (generator r of `restart_generators(seed, n_restarts)`): `net = build(gen)`,
     `steps = fit(net, gen, report)` (usually `plateau_descent`), then `score(net)` -> (loss,
@@ -267,7 +270,7 @@ def train_restarts(
         for r, gen in enumerate(restart_generators(seed, n_restarts + extra_restarts)):
             if r >= n_restarts and best_passed:
                 break
-            net = build(gen)
+            net = build(gen) if r < n_restarts or build_extra is None else build_extra(gen)
             counter = {"step": r * max_steps}
 
             def report(loss: float, extra: bool = r >= n_restarts) -> None:

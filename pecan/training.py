@@ -260,6 +260,28 @@ def _fit_restart(
     return plateau_descent(net.parameters(), schedule(cfg), epoch, report)
 
 
+# Full-batch Adam steps (at cfg.lr) that fit an extra restart's task encoder to the task groups
+# before it trains (`PecanConfig.collapse_start`). 200 at lr 3e-3 puts every demo in its group's
+# latent task with a clear margin on every platforms set that needed it (docs/pecan.md, "Merged tasks").
+TASK_START_STEPS = 200
+
+
+def start_task_encoder_at(net: PecanNet, x: torch.Tensor, groups: torch.Tensor, lr: float,
+                          steps: int = TASK_START_STEPS) -> PecanNet:
+    """Fit `net`'s task encoder alone so that demo i's most likely latent task is groups[i].
+
+    Full-batch Adam on the cross-entropy of the task logits (no Gumbel noise, so no randomness);
+    the style encoder, decoder and classifier are not touched. Returns `net` (changed in place).
+    """
+    opt = torch.optim.Adam(net.task_encoder.parameters(), lr=lr)
+    for _ in range(steps):
+        opt.zero_grad(set_to_none=True)
+        torch.nn.functional.cross_entropy(net.task_logits(x), groups).backward()
+        opt.step()
+    net.zero_grad(set_to_none=True)
+    return net
+
+
 def schedule(cfg: PecanConfig) -> PlateauSchedule:
     """PECAN's plateau schedule: the loss checked every epoch, a relative tolerance, no minimum."""
     return PlateauSchedule(lr=cfg.lr, max_steps=cfg.max_steps, patience=cfg.patience, lr_decay=cfg.lr_decay,
@@ -377,12 +399,21 @@ def train_pecan(
             return len(torch.unique(net.task_logits(x).argmax(-1))) == cfg.n_tasks
 
     use_collapse_rule = cfg.collapse_restarts > 0 and n >= cfg.n_tasks
+    # groups an extra restart may start from: given ones, or k-means ones that lie well apart
+    trusted = groups is not None and (known is not None or separation >= AUTO_SEPARATION)
+    build_extra = None
+    if use_collapse_rule and trusted and cfg.collapse_start == "groups":
+        group_targets = torch.from_numpy(np.asarray(groups, dtype=np.int64))
+
+        def build_extra(gen: torch.Generator) -> PecanNet:
+            return start_task_encoder_at(build(gen), x, group_targets, cfg.lr)
     best = train_restarts(
         seed, cfg.n_restarts, cfg.max_steps, build,
         lambda net, gen, report: _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured),
         score, progress, cfg.num_threads,
         acceptable=uses_every_task if use_collapse_rule else None,
         extra_restarts=cfg.collapse_restarts if use_collapse_rule else 0,
+        build_extra=build_extra,
     )
     best_net = best.net
     if order is not None:  # the classifier's rows back in the caller's class numbering

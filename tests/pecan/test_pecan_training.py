@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from pecan import PecanConfig, PecanModel, train_pecan
 from pecan.interface import StyleModel
@@ -128,3 +129,56 @@ def test_collapse_restarts_train_more_only_while_a_latent_task_is_empty(toy) -> 
 def test_collapse_restarts_must_be_a_non_negative_int() -> None:
     with pytest.raises(ValueError, match="collapse_restarts"):
         PecanConfig(n_tasks=2, style_dim=2, collapse_restarts=-1)
+
+
+def test_start_task_encoder_at_puts_every_demo_in_its_group_and_touches_nothing_else() -> None:
+    from pecan.checkpoint import build_net
+    from pecan.network import init_linear_layers
+    from pecan.training import start_task_encoder_at
+
+    gen = torch.Generator().manual_seed(3)
+    x = torch.randn(12, 20, generator=gen)
+    groups = torch.tensor([2, 0, 1] * 4)
+    net = build_net(PecanConfig(n_tasks=3, style_dim=2), 20, 4, None)
+    init_linear_layers(net, gen)
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    assert not torch.equal(net.task_logits(x).argmax(-1), groups)
+    start_task_encoder_at(net, x, groups, lr=3e-3)
+    assert torch.equal(net.task_logits(x).argmax(-1), groups)
+    changed = {k for k, v in net.state_dict().items() if not torch.equal(v, before[k])}
+    assert changed and all(k.startswith("task_encoder.") for k in changed)
+    assert all(p.grad is None for p in net.parameters())
+
+
+def test_collapse_start_groups_starts_extra_restarts_at_trusted_groups_only(toy) -> None:
+    """Extra restarts start their task encoder at the task groups when the groups are given, or
+    are k-means groups lying >= AUTO_SEPARATION apart; the toy's k-means groups lie 3.7 apart, so
+    there they start at random, as they do with collapse_start="random"."""
+    from unittest import mock
+
+    import pecan.training as training
+
+    idx, labels = select_toy_training_set(toy, seed=0)
+    demos, tasks = toy.states[idx], toy.task_ids[idx]
+    seen: dict[str, object] = {}
+    real = training.train_restarts
+
+    def spy(*args, **kwargs):
+        seen["build_extra"] = kwargs.get("build_extra")
+        return real(*args, **kwargs)
+
+    cfg = PecanConfig(**FAST, max_steps=2, collapse_restarts=1)
+    with mock.patch.object(training, "train_restarts", spy):
+        unsure = train_pecan(demos, labels, cfg, seed=0, label_corners=toy_label_corners(2))
+        assert unsure.info.separation < 5 and seen["build_extra"] is None
+        train_pecan(demos, labels, cfg, seed=0, label_corners=toy_label_corners(2), task_groups=tasks)
+        build_extra = seen["build_extra"]
+        assert build_extra is not None
+        net = build_extra(torch.Generator().manual_seed(5))
+        x = torch.from_numpy(unsure.codec.features(demos))
+        assert np.array_equal(net.task_logits(x).argmax(-1).numpy(), tasks)
+        train_pecan(demos, labels, cfg.replace(collapse_start="random"), seed=0,
+                    label_corners=toy_label_corners(2), task_groups=tasks)
+        assert seen["build_extra"] is None
+    with pytest.raises(ValueError, match="collapse_start"):
+        PecanConfig(n_tasks=2, style_dim=2, collapse_start="kmeans")

@@ -184,3 +184,22 @@ def test_when_no_restart_passes_all_extras_run_and_the_lowest_loss_wins() -> Non
 def test_negative_extra_restarts_are_refused() -> None:
     with pytest.raises(ValueError, match="extra_restarts must be >= 0"):
         _restarts_with([0.1], [True], 1, -1)
+
+
+def test_build_extra_builds_only_the_extra_restarts() -> None:
+    kinds: list[str] = []
+
+    def builder(kind: str):
+        def build(gen: torch.Generator) -> torch.nn.Module:
+            kinds.append(kind)
+            net = torch.nn.Linear(1, 1)
+            net.restart = len(kinds) - 1
+            return net
+        return build
+
+    losses, passes = [0.1, 0.2, 0.3, 0.05], [False, False, False, True]
+    best = train_restarts(
+        0, 2, 10, builder("first"), lambda net, gen, report: 1, lambda net: (losses[net.restart], 0.0, 0.0),
+        acceptable=lambda net: passes[net.restart], extra_restarts=3, build_extra=builder("extra"),
+    )
+    assert kinds == ["first", "first", "extra", "extra"] and best.info.restart == 3
