@@ -40,6 +40,7 @@ _FLOOR_FRACTION = 0.01
 _ABS_FLOOR_FRACTION = 1e-4
 _N_INIT = 10
 _MIN_MEMBERS = 2
+GROUP_SPACES = ("states", "features")
 
 
 @dataclass(frozen=True)
@@ -47,11 +48,15 @@ class ClusterStandardizer:
     """Nearest-centroid groups in feature space, each with its own mean trajectory and scale.
 
     centroids (the groups' mean trajectories) and scale (the divisors): (k, F) arrays in the
-    codec's feature space (F = seq_len * state_dim).
+    codec's feature space (F = seq_len * state_dim). metric: (F,) factors that turn a feature
+    difference into the units distances to the centroids are measured in (`assign`): the codec's
+    std, i.e. state units (`space="states"`), or None, feature units (`space="features"`, and
+    checkpoints written before the field existed).
     """
 
     centroids: np.ndarray
     scale: np.ndarray
+    metric: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name in ("centroids", "scale"):
@@ -61,6 +66,12 @@ class ClusterStandardizer:
             object.__setattr__(self, name, arr)
         if not (np.all(np.isfinite(self.centroids)) and np.all(self.scale > 0)):
             raise ValueError("cluster statistics must be finite with scale > 0")
+        if self.metric is not None:
+            metric = np.asarray(self.metric, dtype=np.float64)
+            if metric.shape != (self.centroids.shape[1],) or not np.all(np.isfinite(metric) & (metric > 0)):
+                raise ValueError(f"cluster metric must be {self.centroids.shape[1]} finite values > 0; "
+                                 f"got shape {metric.shape}")
+            object.__setattr__(self, "metric", metric)
 
     @property
     def n_clusters(self) -> int:
@@ -69,7 +80,7 @@ class ClusterStandardizer:
     @classmethod
     def fit(
         cls, features: np.ndarray, n_clusters: int, feature_scale: np.ndarray, seed: int,
-        groups: np.ndarray | None = None,
+        groups: np.ndarray | None = None, space: str = "states",
     ) -> "ClusterStandardizer":
         """Cluster (N, F) training features into `n_clusters` groups and fit each group's statistics.
 
@@ -81,14 +92,26 @@ class ClusterStandardizer:
         groups: the (N,) known group of every trajectory (`check_groups`), used instead of
         k-means (no seed drawn): e.g. the task each demonstration was recorded in, when the
         tasks lie closer together than their styles spread (the robot-arm tasks, docs/robot.md).
+        space: where k-means runs and `assign` measures distances. "states": the features times
+        the codec's std, back in state units (rad, m, ...), where a task's offset is as large as it
+        is physically; "features": the codec's standardised features, where every step and
+        dimension has unit spread, so the steps where the styles show can outweigh the task
+        (robot-arm: groups by style in 17 of 20 training sets; docs/pecan.md, "Task groups").
         """
+        if space not in GROUP_SPACES:
+            raise ValueError(f"space must be one of {GROUP_SPACES}; got {space!r}")
         feats = np.asarray(features, dtype=np.float64)
+        metric = None
+        if space == "states":
+            metric = np.asarray(feature_scale, dtype=np.float64).reshape(-1)
+            if metric.size != feats.shape[1]:
+                raise ValueError(f"feature_scale has {metric.size} entries; the features have {feats.shape[1]}")
         k = int(n_clusters)
         labels = np.zeros(len(feats), dtype=int)
         if groups is not None:
             labels = check_groups(groups, len(feats), k)
         elif k > 1 and len(feats) >= _MIN_MEMBERS * k:
-            found = _best_kmeans(feats, k, np.random.default_rng(seed))
+            found = _best_kmeans(feats if metric is None else feats * metric, k, np.random.default_rng(seed))
             if found is None:
                 warnings.warn(
                     f"k-means found no {k} groups of >= {_MIN_MEMBERS} trajectories; the style "
@@ -106,13 +129,15 @@ class ClusterStandardizer:
         groups = range(labels.max() + 1)
         centroids = np.stack([feats[labels == g].mean(axis=0) for g in groups])
         scale = _group_scales(feats, labels, centroids, feature_scale)
-        return cls(centroids=centroids, scale=scale)
+        return cls(centroids=centroids, scale=scale, metric=metric)
 
     def assign(self, features: np.ndarray) -> np.ndarray:
-        """(N, F) features -> (N,) index of the nearest centroid (Euclidean)."""
+        """(N, F) features -> (N,) index of the nearest centroid (Euclidean, in `metric`'s units)."""
         feats = np.asarray(features, dtype=np.float64)
-        d2 = ((feats[:, None, :] - self.centroids[None, :, :]) ** 2).sum(axis=2)
-        return d2.argmin(axis=1)
+        diff = feats[:, None, :] - self.centroids[None, :, :]
+        if self.metric is not None:
+            diff = diff * self.metric
+        return (diff**2).sum(axis=2).argmin(axis=1)
 
     def transform(self, features: np.ndarray, groups: np.ndarray | None = None) -> np.ndarray:
         """(N, F) features -> (N, F) float32: each row minus its cluster's mean, divided by its
@@ -124,13 +149,20 @@ class ClusterStandardizer:
         return ((feats - self.centroids[group]) / self.scale[group]).astype(np.float32)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"centroids": self.centroids.tolist(), "scale": self.scale.tolist()}
+        out: dict[str, Any] = {"centroids": self.centroids.tolist(), "scale": self.scale.tolist()}
+        if self.metric is not None:
+            out["metric"] = self.metric.tolist()
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "ClusterStandardizer":
+        """Inverse of `to_dict`; a dict without "metric" (written before it existed) measures in
+        feature units, as its model was trained."""
+        metric = data.get("metric")
         return cls(
             centroids=np.asarray(data["centroids"], dtype=np.float64),
             scale=np.asarray(data["scale"], dtype=np.float64),
+            metric=None if metric is None else np.asarray(metric, dtype=np.float64),
         )
 
 

@@ -27,6 +27,7 @@ AUTO_SEPARATION = 5.0
 AUTO_ALIGNMENT = -0.5
 RECON_SCALES = ("pooled", "cluster")
 COLLAPSE_STARTS = ("groups", "random")
+GROUP_SPACES = ("states", "features")  # pecan.clusters.GROUP_SPACES
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,12 @@ class PecanConfig:
         within a group removes the task's offset but not a task that mirrors or turns the
         style: in the polynomial tasks y = p(x)·b the same style deviates by +d and -d). The task encoder and the decoder always use the
         pooled features.
+      group_space: where the k-means task groups are found and a trajectory's nearest group is
+        measured. "states" (default): in the states' own units (the codec's features times its
+        std), where a task's offset is as large as it is; "features": in the codec's
+        standardised features (the behaviour until the field existed, and of checkpoints without
+        it), where the steps the styles move get as much weight as the task and the robot-arm
+        groups followed the style in 17 of 20 training sets (docs/pecan.md, "Task groups").
       encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
       activation: hidden activation, one of "tanh", "relu", "elu".
       classifier_init: "corners" starts class c's classifier weights at the corner of {-1, 1}^d
@@ -132,6 +139,7 @@ class PecanConfig:
     encoder_input: str = "features"
     whitening_eps: float = 1e-2
     style_normalization: str = "auto"
+    group_space: str = "states"
     encoder_hidden: tuple[int, ...] = (64, 16)
     decoder_hidden: tuple[int, ...] = (16, 64)
     activation: str = "relu"
@@ -180,6 +188,8 @@ class PecanConfig:
             raise ValueError(
                 f"style_normalization must be one of {STYLE_NORMALIZATIONS}; got {self.style_normalization!r}"
             )
+        if self.group_space not in GROUP_SPACES:
+            raise ValueError(f"group_space must be one of {GROUP_SPACES}; got {self.group_space!r}")
         if self.encoder_input == "whitened" and self.style_normalization != "pooled":
             raise ValueError('encoder_input="whitened" needs style_normalization="pooled"')
         if self.recon_scale not in RECON_SCALES:

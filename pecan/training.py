@@ -6,6 +6,9 @@ Schedule (`pecan.stack.plateau_descent`, the loop every method shares): Adam on 
 stalls for `patience` steps, stop after `max_lr_drops` cuts (the plateau) or `max_steps`.
 `n_restarts` independent initialisations; the restart with the lowest final training loss
 (measured deterministically, argmax task latent) is returned (`pecan.stack.train_restarts`).
+While every restart leaves a latent task empty, up to `collapse_restarts` more are trained; with
+trusted task groups they start with the task encoder fitted to the groups
+(`start_task_encoder_at`, `PecanConfig.collapse_start`).
 
 What the seed controls: one integer `seed` determines, through a `numpy.random.SeedSequence`, one
 `torch.Generator` per restart (`pecan.stack.restart_generators`, the scheme every method shares),
@@ -317,7 +320,8 @@ def train_pecan(
       it was recorded in), exactly `cfg.n_tasks` distinct values. They replace the unsupervised
       k-means task groups wherever those are used (the style encoder's standardisation, the
       within-task reconstruction scale, the interpolation pairs, the measured term's groups);
-      the task encoder is never given them. Use them when the tasks lie closer together than
+      the task encoder is not trained on them (only an extra restart, trained after the first
+      ones all left a latent task empty, starts fitted to them: `cfg.collapse_start`). Use them when the tasks lie closer together than
       their styles spread, so k-means groups by style (the robot-arm tasks, docs/robot.md).
     """
     if not isinstance(cfg, PecanConfig):
@@ -346,7 +350,7 @@ def train_pecan(
     known = None if task_groups is None else check_groups(task_groups, n, cfg.n_tasks)
     use_measure = style_measure is not None and cfg.measure_weight > 0
     if cfg.style_normalization != "pooled" or cfg.recon_scale != "pooled" or cfg.interp_weight > 0 or use_measure:
-        fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed), known)
+        fitted = ClusterStandardizer.fit(feats, cfg.n_tasks, codec.std, int(seed), known, space=cfg.group_space)
         groups = fitted.assign(feats) if known is None else known  # known groups are used as given
         misplaced = 0 if known is None else int(np.sum(fitted.assign(feats) != known))
         if misplaced:

@@ -165,7 +165,7 @@ def test_checkpoint_keeps_the_standardizer_and_reads_format_1(tmp_path, toy_data
         PecanModel.load(missing)
     wide = tmp_path / "wide.pt"
     stats = model.standardizer.to_dict()
-    stats = {key: [row + [1.0] for row in rows] for key, rows in stats.items()}
+    stats = {key: rows + [1.0] if key == "metric" else [row + [1.0] for row in rows] for key, rows in stats.items()}
     torch.save({**payload, "standardizer": stats}, wide)
     with pytest.raises(CheckpointError, match="wide.pt: .*cluster statistics have 61 features; the normaliser has 60"):
         PecanModel.load(wide)
@@ -276,9 +276,15 @@ def test_known_groups_replace_kmeans() -> None:
     codec = TrajectoryCodec.fit(trajs, None, "states", "step")
     feats = codec.features(trajs)
     numbered = np.where(tasks == 0, 7, 3)  # any integers: numbered by first appearance
-    std = ClusterStandardizer.fit(feats, 2, codec.std, seed=0, groups=numbered)
-    np.testing.assert_allclose(std.centroids, np.stack([feats[tasks == 0].mean(0), feats[tasks == 1].mean(0)]), atol=1e-6)
+    for space in ("states", "features"):
+        std = ClusterStandardizer.fit(feats, 2, codec.std, seed=0, groups=numbered, space=space)
+        np.testing.assert_allclose(std.centroids, np.stack([feats[tasks == 0].mean(0), feats[tasks == 1].mean(0)]),
+                                   atol=1e-6)
+    # nearest-centroid assignment of such data depends on the metric: in feature units the shared
+    # first step (std floored, so blown up) decides and gives the tasks; in metres the style does
     np.testing.assert_array_equal(std.assign(feats), tasks)
+    in_metres = ClusterStandardizer.fit(feats, 2, codec.std, seed=0, groups=numbered, space="states")
+    assert in_metres.assign(feats).tolist() == [0, 0, 1, 1, 0, 0, 1, 1]
 
 
 @pytest.mark.parametrize("groups, match", [
@@ -298,7 +304,8 @@ def test_bad_known_groups_are_refused(groups: np.ndarray, match: str) -> None:
 
 def test_train_pecan_uses_the_task_groups_it_is_given() -> None:
     trajs, tasks, style_ids = close_tasks_wide_styles()
-    cfg = PecanConfig(n_tasks=2, style_dim=1, seq_len=None, max_steps=3, n_restarts=1)
+    # feature units: there the nearest group mean of each trajectory is its task's (see above)
+    cfg = PecanConfig(n_tasks=2, style_dim=1, seq_len=None, max_steps=3, n_restarts=1, group_space="features")
     labels = np.tile([0, -1, -1, 1], 2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -317,3 +324,37 @@ def test_known_groups_a_trajectory_lies_nearer_another_group_of_are_warned_about
     # 1 m task offset of the first step no longer outweighs the styles, nearest means go by style
     with pytest.warns(UserWarning, match="4 of 8 trajectories lie nearer another task group"):
         train_pecan(trajs, np.tile([0, -1, -1, 1], 2), cfg, seed=0, task_groups=tasks)
+
+
+def _task_offset_against_many_style_columns(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two tasks 2 m apart in one state dimension; a style that moves two other dimensions by at
+    most 2 cm, at every step. In state units the tasks are far apart; standardised per step and
+    dimension, the style's 20 columns outweigh the task's 10. Returns features, (T, D) std, tasks."""
+    rng = np.random.default_rng(seed)
+    steps, n = 10, 24
+    tasks = np.repeat([0, 1], n // 2)
+    style = np.tile(np.linspace(0.0, 1.0, n // 2), 2)
+    t = np.arange(1, steps + 1) / steps
+    x = np.zeros((n, steps, 3))
+    x[:, :, 0] = np.where(tasks == 0, -1.0, 1.0)[:, None] + 0.01 * rng.standard_normal((n, steps))
+    x[:, :, 1] = 0.02 * style[:, None] * t
+    x[:, :, 2] = 0.02 * style[:, None] * t**2
+    mean, std = x.mean(axis=0), x.std(axis=0) + 1e-9
+    return ((x - mean) / std).reshape(n, -1), std, tasks
+
+
+def test_groups_are_found_in_state_units_where_standardised_features_group_by_style() -> None:
+    feats, std, tasks = _task_offset_against_many_style_columns()
+    by_features = ClusterStandardizer.fit(feats, 2, std, seed=0, space="features")
+    in_states = ClusterStandardizer.fit(feats, 2, std, seed=0, space="states")
+    assert by_features.metric is None and by_features.assign(feats).tolist() != tasks.tolist()
+    assert in_states.assign(feats).tolist() == tasks.tolist()
+    np.testing.assert_array_equal(in_states.metric, std.reshape(-1))
+    back = ClusterStandardizer.from_dict(in_states.to_dict())
+    np.testing.assert_array_equal(back.metric, in_states.metric)
+    legacy = {k: v for k, v in in_states.to_dict().items() if k != "metric"}  # a file from before
+    assert ClusterStandardizer.from_dict(legacy).metric is None
+    with pytest.raises(ValueError, match="space must be one of"):
+        ClusterStandardizer.fit(feats, 2, std, seed=0, space="pooled")
+    with pytest.raises(ValueError, match="cluster metric must be 30 finite values > 0"):
+        ClusterStandardizer(in_states.centroids, in_states.scale, metric=np.zeros(30))
