@@ -6,9 +6,13 @@ few late positions by at most 6 m, while the per-step spread pooled over both ta
 gap is ~0.03 standard deviations: the style encoder cannot tell it from the speed's nonlinear
 traces, and intermediate highway gaps land anywhere between the labelled corners.
 
-What: k-means (k = the number of tasks, no task labels) on the training set's codec features
-groups the demonstrations. The style encoder sees a trajectory minus the mean trajectory of its
-nearest group, divided per state dimension by that group's root-mean-square deviation from its
+What: k-means (k = the number of tasks, no task labels) on the training set's codec features,
+measured in state units (`space="states"`: each feature times the codec's std), groups the
+demonstrations. In the standardised features themselves every step and dimension has unit
+spread, so the many steps where a style moves a few joints can outweigh the task: robot-arm's
+k-means groups were its tasks in 3 of 20 training sets that way, and are in all 20 in state units
+(docs/pecan.md, "Task groups"). The style encoder sees a trajectory minus the mean trajectory of its
+nearest group (nearest in the same units), divided per state dimension by that group's root-mean-square deviation from its
 mean trajectory (over the group's trajectories and steps). Whatever a task's offset, the
 variation *within* it (the style) is then on a unit scale. One scale per dimension rather than
 per step keeps steps where a task's demonstrations barely differ (the shared start) from being
@@ -90,8 +94,9 @@ class ClusterStandardizer:
         kept). When a group would hold fewer than 2 trajectories, or there are fewer than
         2 * n_clusters trajectories, all trajectories form one group and a warning says so.
         groups: the (N,) known group of every trajectory (`check_groups`), used instead of
-        k-means (no seed drawn): e.g. the task each demonstration was recorded in, when the
-        tasks lie closer together than their styles spread (the robot-arm tasks, docs/robot.md).
+        k-means (no seed drawn): e.g. the task each demonstration was recorded in (the robot
+        study passes them, docs/robot.md), when the tasks lie closer together than their styles
+        spread.
         space: where k-means runs and `assign` measures distances. "states": the features times
         the codec's std, back in state units (rad, m, ...), where a task's offset is as large as it
         is physically; "features": the codec's standardised features, where every step and

@@ -321,8 +321,10 @@ def train_pecan(
       k-means task groups wherever those are used (the style encoder's standardisation, the
       within-task reconstruction scale, the interpolation pairs, the measured term's groups);
       the task encoder is not trained on them (only an extra restart, trained after the first
-      ones all left a latent task empty, starts fitted to them: `cfg.collapse_start`). Use them when the tasks lie closer together than
-      their styles spread, so k-means groups by style (the robot-arm tasks, docs/robot.md).
+      ones all left a latent task empty, starts fitted to them: `cfg.collapse_start`). Use them
+      when they are known: where the tasks lie closer together than their styles spread,
+      k-means may group by style (robot-arm did in feature units; the robot study passes them,
+      docs/robot.md).
     """
     if not isinstance(cfg, PecanConfig):
         raise ValueError(f"cfg must be a PecanConfig; got {type(cfg).__name__}")

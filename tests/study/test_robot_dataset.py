@@ -114,16 +114,19 @@ def test_cli_imports_pour_recordings_and_reports_bad_files(tmp_path: Path) -> No
 
 
 def test_the_robot_study_pecan_is_given_the_recorded_tasks_as_its_task_groups(monkeypatch) -> None:
-    # issue 14, P03: k-means on the 8 demos groups by style (20 vs 40 cm), not by task, so the
-    # preparation hands train_pecan the task each demo was recorded in.
+    # issue 14, P03: k-means on the 8 demos' standardised features groups by style (20 vs 40 cm),
+    # not by task, so the preparation hands train_pecan the task each demo was recorded in. In
+    # state units (radians, the default group_space since) k-means finds the tasks too.
     from pecan.clusters import ClusterStandardizer
     from pecan.codec import TrajectoryCodec
     from study.models import training
 
     ds = build_robot_dataset("P03")
     codec = TrajectoryCodec.fit(ds.trajectories, 30, "states", "step")
-    guessed = ClusterStandardizer.fit(codec.features(ds.trajectories), 3, codec.std, 0)
-    assert not np.array_equal(guessed.assign(codec.features(ds.trajectories)), ds.task_ids)
+    feats = codec.features(ds.trajectories)
+    by_features = ClusterStandardizer.fit(feats, 3, codec.std, 0, space="features")
+    assert not np.array_equal(by_features.assign(feats), ds.task_ids)
+    np.testing.assert_array_equal(ClusterStandardizer.fit(feats, 3, codec.std, 0).assign(feats), ds.task_ids)
     seen = {}
     monkeypatch.setattr(training, "train_pecan", lambda *a, **kw: seen.update(kw))
     training.robot_trainers(ds)["pecan"](0)
