@@ -11,9 +11,9 @@ measured in state units (`space="states"`: each feature times the codec's std), 
 demonstrations. In the standardised features themselves every step and dimension has unit
 spread, so the many steps where a style moves a few joints can outweigh the task: robot-arm's
 k-means groups were its tasks in 3 of 20 training sets that way, and are in all 20 in state units
-(docs/pecan.md, "Task groups"). The style encoder sees a trajectory minus the mean trajectory of its
-nearest group (nearest in the same units), divided per state dimension by that group's root-mean-square deviation from its
-mean trajectory (over the group's trajectories and steps). Whatever a task's offset, the
+(docs/pecan.md, "Task groups"). The style encoder sees a trajectory minus the mean trajectory of
+its nearest group (nearest in the same units), divided per state dimension by that group's
+root-mean-square deviation from its mean trajectory (over the group's trajectories and steps). Whatever a task's offset, the
 variation *within* it (the style) is then on a unit scale. One scale per dimension rather than
 per step keeps steps where a task's demonstrations barely differ (the shared start) from being
 blown up to the same weight as the steps where the style shows. A group's scale is floored at
@@ -38,13 +38,13 @@ from typing import Any
 import numpy as np
 from scipy.cluster.vq import kmeans2
 
+from .config import GROUP_SPACES
 from .objectives import STILL_FRACTION
 
 _FLOOR_FRACTION = 0.01
 _ABS_FLOOR_FRACTION = 1e-4
 _N_INIT = 10
 _MIN_MEMBERS = 2
-GROUP_SPACES = ("states", "features")
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ AUTO_SEPARATION = 5.0
 AUTO_ALIGNMENT = -0.5
 RECON_SCALES = ("pooled", "cluster")
 COLLAPSE_STARTS = ("groups", "random")
-GROUP_SPACES = ("states", "features")  # pecan.clusters.GROUP_SPACES
+GROUP_SPACES = ("states", "features")  # where pecan.clusters finds and assigns task groups
 
 
 @dataclass(frozen=True)
@@ -126,7 +126,7 @@ class PecanConfig:
         `AUTO_SEPARATION` apart (driving, platforms); otherwise, and with "random", an extra restart
         starts like the first ones. Then it trains as any restart, with the same losses. Why: on
         platforms most random restarts merge two robots, and benchmark run 15 did in all ten
-        (docs/pecan.md, "Merged tasks").
+        (docs/pecan.md, "Where the extra restarts start").
       num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
         None leaves torch's setting alone.
     """

@@ -264,8 +264,9 @@ def _fit_restart(
 
 
 # Full-batch Adam steps (at cfg.lr) that fit an extra restart's task encoder to the task groups
-# before it trains (`PecanConfig.collapse_start`). 200 at lr 3e-3 puts every demo in its group's
-# latent task with a clear margin on every platforms set that needed it (docs/pecan.md, "Merged tasks").
+# before it trains (`PecanConfig.collapse_start`). Set once, not tuned: with 200 at lr 3e-3 every
+# platforms model of the benchmark and its sweeps separates the three robots (docs/pecan.md,
+# "Where the extra restarts start").
 TASK_START_STEPS = 200
 
 
@@ -407,19 +408,19 @@ def train_pecan(
     use_collapse_rule = cfg.collapse_restarts > 0 and n >= cfg.n_tasks
     # groups an extra restart may start from: given ones, or k-means ones that lie well apart
     trusted = groups is not None and (known is not None or separation >= AUTO_SEPARATION)
-    build_extra = None
-    if use_collapse_rule and trusted and cfg.collapse_start == "groups":
-        group_targets = torch.from_numpy(np.asarray(groups, dtype=np.int64))
+    start_at_groups = use_collapse_rule and trusted and cfg.collapse_start == "groups"
+    group_targets = torch.from_numpy(np.asarray(groups, dtype=np.int64)) if start_at_groups else None
 
-        def build_extra(gen: torch.Generator) -> PecanNet:
-            return start_task_encoder_at(build(gen), x, group_targets, cfg.lr)
+    def build_at_groups(gen: torch.Generator) -> PecanNet:
+        return start_task_encoder_at(build(gen), x, group_targets, cfg.lr)
+
     best = train_restarts(
         seed, cfg.n_restarts, cfg.max_steps, build,
         lambda net, gen, report: _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured),
         score, progress, cfg.num_threads,
         acceptable=uses_every_task if use_collapse_rule else None,
         extra_restarts=cfg.collapse_restarts if use_collapse_rule else 0,
-        build_extra=build_extra,
+        build_extra=build_at_groups if start_at_groups else None,
     )
     best_net = best.net
     if order is not None:  # the classifier's rows back in the caller's class numbering
