@@ -276,14 +276,14 @@ def test_known_groups_replace_kmeans() -> None:
     codec = TrajectoryCodec.fit(trajs, None, "states", "step")
     feats = codec.features(trajs)
     numbered = np.where(tasks == 0, 7, 3)  # any integers: numbered by first appearance
-    for space in ("states", "features"):
-        std = ClusterStandardizer.fit(feats, 2, codec.std, seed=0, groups=numbered, space=space)
+    by_features = ClusterStandardizer.fit(feats, 2, codec.std, seed=0, groups=numbered, space="features")
+    in_metres = ClusterStandardizer.fit(feats, 2, codec.std, seed=0, groups=numbered, space="states")
+    for std in (by_features, in_metres):  # the given groups, whatever the metric
         np.testing.assert_allclose(std.centroids, np.stack([feats[tasks == 0].mean(0), feats[tasks == 1].mean(0)]),
                                    atol=1e-6)
     # nearest-centroid assignment of such data depends on the metric: in feature units the shared
     # first step (std floored, so blown up) decides and gives the tasks; in metres the style does
-    np.testing.assert_array_equal(std.assign(feats), tasks)
-    in_metres = ClusterStandardizer.fit(feats, 2, codec.std, seed=0, groups=numbered, space="states")
+    np.testing.assert_array_equal(by_features.assign(feats), tasks)
     assert in_metres.assign(feats).tolist() == [0, 0, 1, 1, 0, 0, 1, 1]
 
 

@@ -180,5 +180,9 @@ def test_collapse_start_groups_starts_extra_restarts_at_trusted_groups_only(toy)
         train_pecan(demos, labels, cfg.replace(collapse_start="random"), seed=0,
                     label_corners=toy_label_corners(2), task_groups=tasks)
         assert seen["build_extra"] is None
+        # the same demos with task 1 moved 50 units away: k-means groups far apart are trusted
+        apart = demos + np.where(tasks == 1, 50.0, 0.0)[:, None, None]
+        far = train_pecan(apart, labels, cfg, seed=0, label_corners=toy_label_corners(2))
+        assert far.info.separation >= 5 and seen["build_extra"] is not None
     with pytest.raises(ValueError, match="collapse_start"):
         PecanConfig(n_tasks=2, style_dim=2, collapse_start="kmeans")
