@@ -56,12 +56,11 @@ def main() -> None:
     from pecan.training import train_pecan
     from study.benchmark.envs import get_env
     from study.benchmark.evaluate import evaluate
-    from study.benchmark.runner import _selection_sizes, n_random_per_task
+    from study.benchmark.runner import training_selection
 
     torch.set_num_threads(1)
     env = get_env(args.env)
     data = env.load()
-    k = n_random_per_task(None, data.n_tasks, *_selection_sizes(env))
     base = PecanConfig(n_tasks=data.n_tasks, style_dim=data.style_dim)
     if args.max_steps:
         base = base.replace(max_steps=args.max_steps)
@@ -71,7 +70,7 @@ def main() -> None:
         variants[f"{name}={value}"] = base.replace(**{name: value})
     rows: dict[str, list[dict[str, float]]] = {v: [] for v in variants}
     for seed in (int(s) for s in args.seeds.split(",")):
-        sel = env.select(data, seed, k, "extremes")
+        sel = training_selection(env, data, seed)
         for label, cfg in variants.items():
             cpu = time.process_time()
             demos = data.trajectories[sel.indices]

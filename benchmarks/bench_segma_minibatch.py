@@ -40,15 +40,14 @@ def train_one(env: str, seed: int, cw_batch: int) -> tuple[int, dict[str, float]
     from pecan.methods import get_method, training_labels
     from study.benchmark.envs import get_env
     from study.benchmark.evaluate import evaluate
-    from study.benchmark.runner import _data, _selection_sizes, n_random_per_task
+    from study.benchmark.runner import _data, training_selection
 
     torch.set_num_threads(1)
     cpu, wall = time.process_time(), time.perf_counter()
     provider = get_env(env)
     data = _data(provider)
     spec = get_method("segma")
-    sel = provider.select(data, seed, n_random_per_task(None, data.n_tasks, *_selection_sizes(provider)),
-                          spec.selection)
+    sel = training_selection(provider, data, seed, label_mode=spec.selection)
     labels = training_labels(spec, sel.labels, data.task_ids[sel.indices])
     cfg = SegmaConfig(n_tasks=data.n_tasks, style_dim=data.style_dim, cw_batch=cw_batch)
     with warnings.catch_warnings():

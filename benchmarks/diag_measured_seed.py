@@ -38,12 +38,12 @@ def main() -> None:
     from pecan.training import train_pecan
     from study.benchmark.envs import get_env
     from study.benchmark.evaluate import decode_batch, decoded_grid_points, evaluate, latent_task_of_true_task
-    from study.benchmark.runner import _selection_sizes, _style_measure, n_random_per_task
+    from study.benchmark.runner import _style_measure, training_selection
     from study.models.latent_box import latent_box
 
     env = get_env("driving")
     data = env.load()
-    sel = env.select(data, args.seed, n_random_per_task(16, data.n_tasks, *_selection_sizes(env)), "extremes")
+    sel = training_selection(env, data, args.seed, 16)
     idx = sel.indices
     print("tasks", data.task_ids[idx].tolist())
     print("labels", sel.labels.tolist())

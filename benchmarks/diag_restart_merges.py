@@ -40,16 +40,15 @@ def main() -> None:
     from pecan import PecanConfig
     from pecan.codec import TrajectoryCodec
     from study.benchmark.envs import get_env
-    from study.benchmark.runner import _selection_sizes, n_random_per_task
+    from study.benchmark.runner import training_selection
 
     torch.set_num_threads(1)
     env = get_env(args.env)
     data = env.load()
-    k = n_random_per_task(None, data.n_tasks, *_selection_sizes(env))
     real = training.train_restarts
     counts = {"restarts": 0, "start merged": 0, "start merged, end merged": 0, "start apart, end merged": 0}
     for seed in (int(s) for s in args.seeds.split(",")):
-        sel = env.select(data, seed, k, "extremes")
+        sel = training_selection(env, data, seed)
         demos, tasks = data.trajectories[sel.indices], data.task_ids[sel.indices]
         cfg = PecanConfig(n_tasks=data.n_tasks, style_dim=data.style_dim)
         x = torch.from_numpy(TrajectoryCodec.fit(demos, cfg.seq_len, cfg.representation, cfg.normalization)

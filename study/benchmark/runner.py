@@ -21,7 +21,7 @@ from contextlib import closing
 from typing import Any, Callable, Iterator
 
 from study.benchmark import store
-from study.benchmark.envs import BenchmarkData, EnvProvider
+from study.benchmark.envs import BenchmarkData, EnvProvider, Selection
 from study.benchmark.evaluate import ENCODER_METRICS, METRICS, evaluate
 
 EXTREMES_PER_TASK = 4  # the 4 corners of the 2D driving style square
@@ -113,6 +113,15 @@ def _selection_sizes(provider: EnvProvider) -> tuple[int, int]:
             int(getattr(provider, "default_n_random_per_task", 4)))
 
 
+def training_selection(provider: EnvProvider, data: BenchmarkData, seed: int, n_demos: int | None = None,
+                       label_mode: str = "extremes") -> Selection:
+    """The training set a benchmark job of `seed` trains on: the env's extremes plus its default
+    (or `n_demos`-sized) random demos per task, labelled as `label_mode` asks ("extremes" for
+    PECAN; a method's `selection`). What `run_job` uses, for scripts that train outside it."""
+    k = n_random_per_task(n_demos, data.n_tasks, *_selection_sizes(provider))
+    return provider.select(data, seed, k, label_mode)
+
+
 def plan(cfg: BenchmarkConfig) -> list[Job]:
     """Every job of the benchmark, in a fixed order (runs outermost so early results cover all methods)."""
     jobs = []
@@ -148,8 +157,7 @@ def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None,
     try:
         data = _data(provider) if data is None else data
         spec = get_method(job.method)
-        k = n_random_per_task(job.n_demos, data.n_tasks, *_selection_sizes(provider))
-        sel = provider.select(data, job.seed, k, spec.selection)
+        sel = training_selection(provider, data, job.seed, job.n_demos, spec.selection)
         labels = training_labels(spec, sel.labels, data.task_ids[sel.indices])
         dim = data.style_dim if job.style_dim is None else job.style_dim
         started = time.perf_counter()
