@@ -281,6 +281,17 @@ def separation_ratio(features: np.ndarray, groups: np.ndarray) -> float:
     return float(between / within) if within > 0 else float("inf")
 
 
+def same_partition(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two labellings (N,) split the rows into the same sets, whatever the label numbers
+    (e.g. a model's latent tasks of the demos and their task groups): every set of one is a set of
+    the other. ValueError when their shapes differ."""
+    a, b = np.asarray(a).reshape(-1), np.asarray(b).reshape(-1)
+    if a.shape != b.shape:
+        raise ValueError(f"labellings must have the same length; got {a.shape} and {b.shape}")
+    pairs = np.unique(np.stack([a, b], axis=1), axis=0)
+    return len(pairs) == len(np.unique(a)) == len(np.unique(b))
+
+
 def label_alignment(standardized: np.ndarray, groups: np.ndarray, labels: np.ndarray) -> float:
     """Whether a labelled style deviates the same way from its group's mean in every group.
 

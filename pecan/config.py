@@ -127,6 +127,15 @@ class PecanConfig:
         starts like the first ones. Then it trains as any restart, with the same losses. Why: on
         platforms most random restarts merge two robots, and benchmark run 15 did in all ten
         (docs/pecan.md, "Where the extra restarts start").
+      group_challenger: when the chosen restart's latent tasks do not split the demos as the
+        task groups do (k-means, trusted or not, or given as `task_groups`), one more restart, the
+        challenger, is trained: its task encoder is first fitted to the groups as above and held
+        there while the rest trains; it is kept if it wins on the usual terms (every latent task
+        used, then the lower loss); `pecan.stack.train_restarts`'s `check_winner`. Why: on
+        robot-arm both restarts can end with demos of two tasks in one latent task at a loss of
+        4e-2 to 1e-1, where the groups' partition trains to 1e-5 (benchmark runs 9 and 13,
+        held-out seeds 102 and 104; docs/pecan.md, "The group challenger"). A winner that splits
+        the demos as the groups do is returned as before, at no cost. False: no challenger.
       num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
         None leaves torch's setting alone.
     """
@@ -167,6 +176,7 @@ class PecanConfig:
     n_restarts: int = 2
     collapse_restarts: int = 8
     collapse_start: str = "groups"
+    group_challenger: bool = True
     num_threads: int | None = 1
 
     def __post_init__(self) -> None:
@@ -225,6 +235,8 @@ class PecanConfig:
         _check_int(self.collapse_restarts, "collapse_restarts", 0)
         if self.collapse_start not in COLLAPSE_STARTS:
             raise ValueError(f"collapse_start must be one of {COLLAPSE_STARTS}; got {self.collapse_start!r}")
+        if not isinstance(self.group_challenger, bool):
+            raise ValueError(f"group_challenger must be True or False; got {self.group_challenger!r}")
         if self.num_threads is not None:
             _check_int(self.num_threads, "num_threads", 1)
 

@@ -206,8 +206,8 @@ class TrainingInfo:
     final_loss: float = float("nan")
     recon_loss: float = float("nan")
     ce_loss: float = float("nan")
-    restart: int = 0
-    restart_losses: list[float] = field(default_factory=list)
+    restart: int = 0  # the chosen restart's generator index (`restart_generators`)
+    restart_losses: list[float] = field(default_factory=list)  # every restart trained, in order
     seconds: float = 0.0
     separation: float = float("nan")  # PECAN: k-means groups' separation ratio (pecan.clusters)
     alignment: float = float("nan")  # PECAN: label alignment between the groups (pecan.clusters)
@@ -241,6 +241,8 @@ def train_restarts(
     acceptable: Callable[[nn.Module], bool] | None = None,
     extra_restarts: int = 0,
     build_extra: Callable[[torch.Generator], nn.Module] | None = None,
+    check_winner: Callable[[nn.Module], bool] | None = None,
+    build_challenger: Callable[[torch.Generator], nn.Module] | None = None,
 ) -> Restarts:
     """Train `n_restarts` initialisations and keep the one with the lowest final training loss.
 
@@ -250,6 +252,12 @@ def train_restarts(
     of the same seed: the first n_restarts restarts are those of a call without them). With
     `build_extra`, those extra restarts are built by it instead of `build` (e.g. a start that avoids
     what made the first ones fail).
+
+    With `check_winner` (a second test, e.g. "its latent tasks partition the demos as the task
+    groups do"), a chosen restart that fails it faces one challenger: one more restart, built by
+    `build_challenger` (default `build`) with generator n_restarts + extra_restarts of the seed
+    (whether or not the extra restarts ran), that competes on the same terms (passing `acceptable`
+    first, then the lower loss). A winner that passes is returned as without the test.
 
     Per restart r (generator r of `restart_generators(seed, n_restarts)`): `net = build(gen)`,
     `steps = fit(net, gen, report)` (usually `plateau_descent`), then `score(net)` -> (loss,
@@ -266,11 +274,18 @@ def train_restarts(
     best: tuple[nn.Module, float, float, float, int, int] | None = None
     best_passed = False
     losses: list[float] = []
+    generators = restart_generators(seed, n_restarts + extra_restarts + (check_winner is not None))
+    challenger = n_restarts + extra_restarts  # the index of the challenger's generator
     with torch_threads(num_threads):
-        for r, gen in enumerate(restart_generators(seed, n_restarts + extra_restarts)):
-            if r >= n_restarts and best_passed:
-                break
-            net = build(gen) if r < n_restarts or build_extra is None else build_extra(gen)
+        for r, gen in enumerate(generators):
+            if challenger > r >= n_restarts and best_passed:
+                continue  # the extra restarts are not needed
+            if r == challenger and (best is None or bool(check_winner(best[0]))):
+                break  # no challenger: nothing chosen yet (all diverged) or the winner passes
+            if r == challenger:
+                net = (build_challenger or build)(gen)
+            else:
+                net = build(gen) if r < n_restarts or build_extra is None else build_extra(gen)
             counter = {"step": r * max_steps}
 
             def report(loss: float, extra: bool = r >= n_restarts) -> None:

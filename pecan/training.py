@@ -31,7 +31,14 @@ import numpy as np
 import torch
 
 from .checkpoint import build_net
-from .clusters import ClusterStandardizer, auto_normalization, check_groups, label_alignment, separation_ratio
+from .clusters import (
+    ClusterStandardizer,
+    auto_normalization,
+    check_groups,
+    label_alignment,
+    same_partition,
+    separation_ratio,
+)
 from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
 from .config import AUTO_ALIGNMENT, AUTO_SEPARATION, PecanConfig
@@ -414,6 +421,21 @@ def train_pecan(
     def build_at_groups(gen: torch.Generator) -> PecanNet:
         return start_task_encoder_at(build(gen), x, group_targets, cfg.lr)
 
+    # the challenger (cfg.group_challenger): any fitted groups, trusted or not; the loss decides
+    use_challenger = cfg.group_challenger and groups is not None and n >= cfg.n_tasks
+    challenger_targets = torch.from_numpy(np.asarray(groups, dtype=np.int64)) if use_challenger else None
+
+    def partitions_as_groups(net: PecanNet) -> bool:
+        with torch.no_grad():
+            return same_partition(net.task_logits(x).argmax(-1).numpy(), groups)
+
+    def build_challenger(gen: torch.Generator) -> PecanNet:
+        """Task encoder fitted to the groups and held there (trained with it, robot-arm's
+        challengers drifted back to the merge: docs/pecan.md, "The group challenger")."""
+        net = start_task_encoder_at(build(gen), x, challenger_targets, cfg.lr)
+        net.task_encoder.requires_grad_(False)
+        return net
+
     best = train_restarts(
         seed, cfg.n_restarts, cfg.max_steps, build,
         lambda net, gen, report: _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured),
@@ -421,8 +443,11 @@ def train_pecan(
         acceptable=uses_every_task if use_collapse_rule else None,
         extra_restarts=cfg.collapse_restarts if use_collapse_rule else 0,
         build_extra=build_at_groups if start_at_groups else None,
+        check_winner=partitions_as_groups if use_challenger else None,
+        build_challenger=build_challenger if use_challenger else None,
     )
     best_net = best.net
+    best_net.requires_grad_(True)  # a challenger's held task encoder is a trainable network again
     if order is not None:  # the classifier's rows back in the caller's class numbering
         with torch.no_grad():
             back = torch.as_tensor(np.argsort(order))

@@ -116,7 +116,9 @@ def test_measure_every_k_measures_on_every_kth_step_only(toy) -> None:
 
     def run(every: int) -> int:
         calls.clear()
-        cfg = PecanConfig(n_tasks=2, style_dim=2, max_steps=12, n_restarts=1, patience=50, measure_every=every)
+        # no challenger: 12 steps leave demos in the wrong latent task, which would train one more
+        cfg = PecanConfig(n_tasks=2, style_dim=2, max_steps=12, n_restarts=1, patience=50, measure_every=every,
+                          group_challenger=False)
         train_pecan(ds.states[idx], lab, cfg, seed=0, label_corners=toy_label_corners(2),
                     style_measure=StyleMeasure(counting, list(ds.task_ids[idx]), [0.1, 0.1]))
         return len(calls)

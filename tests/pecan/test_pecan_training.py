@@ -82,7 +82,10 @@ def test_progress_is_reported_and_ends_at_total(toy) -> None:
     assert calls[-1][0] == calls[-1][1] == 100
     assert all(np.isfinite(loss) for _, _, loss in calls)
     assert [c[0] for c in calls] == sorted(c[0] for c in calls)
-    assert len(model.info.restart_losses) == 2 and model.info.final_loss == min(model.info.restart_losses)
+    # after 50 steps neither restart splits the demos as their groups do: a challenger (restart
+    # 10, not in the announced total) is trained too and wins here
+    assert len(model.info.restart_losses) == 3 and model.info.final_loss == min(model.info.restart_losses)
+    assert model.info.restart == 2 + cfg.collapse_restarts
 
 
 def test_training_leaves_global_rng_and_threads_alone(toy) -> None:
@@ -186,3 +189,77 @@ def test_collapse_start_groups_starts_extra_restarts_at_trusted_groups_only(toy)
         assert far.info.separation >= 5 and seen["build_extra"] is not None
     with pytest.raises(ValueError, match="collapse_start"):
         PecanConfig(n_tasks=2, style_dim=2, collapse_start="kmeans")
+
+
+def test_same_partition_ignores_label_numbers() -> None:
+    from pecan.clusters import same_partition
+
+    assert same_partition([0, 0, 1, 2], [2, 2, 0, 1])
+    assert not same_partition([0, 0, 1, 1], [0, 1, 1, 1])  # a set split or merged
+    assert not same_partition([0, 0, 1, 1], [0, 0, 0, 0])
+    with pytest.raises(ValueError, match="same length"):
+        same_partition([0, 1], [0, 1, 1])
+
+
+def test_group_challenger_replaces_a_winner_that_misplaces_demos(toy) -> None:
+    """A chosen restart whose latent tasks do not split the demos as the task groups do faces one
+    challenger, started at the groups with its task encoder held there while it trains; the lower
+    loss wins. Here the first restart is made to misplace: its task encoder is fitted to put one
+    demo of each task in the other's latent task, and it is not trained."""
+    from unittest import mock
+
+    import pecan.training as training
+
+    idx, labels = select_toy_training_set(toy, seed=0)
+    demos, tasks = toy.states[idx], toy.task_ids[idx]
+    wrong = tasks.copy()
+    wrong[[np.flatnonzero(tasks == 0)[0], np.flatnonzero(tasks == 1)[0]]] = [1, 0]
+    cfg = PecanConfig(**FAST, max_steps=60)
+    x = torch.from_numpy(train_pecan(demos, labels, cfg.replace(max_steps=1), seed=0).codec.features(demos))
+    real = training.train_restarts
+    seen: dict[str, object] = {}
+
+    def spy(seed, n_restarts, max_steps, build, fit, score, *args, **kwargs):
+        challengers: dict[int, dict] = {}
+        build_challenger = kwargs.get("build_challenger")
+        seen["check_winner"] = kwargs.get("check_winner")
+
+        def build_wrong(gen):
+            return training.start_task_encoder_at(build(gen), x, torch.from_numpy(wrong), 3e-3)
+
+        def build_marked(gen):
+            net = build_challenger(gen)
+            challengers[id(net)] = {k: v.clone() for k, v in net.task_encoder.state_dict().items()}
+            return net
+
+        def fit_challenger_only(net, gen, report):
+            if id(net) not in challengers:
+                return 0
+            steps = fit(net, gen, report)
+            held = all(torch.equal(v, challengers[id(net)][k]) for k, v in net.task_encoder.state_dict().items())
+            seen["held"] = held
+            return steps
+
+        if build_challenger is not None:
+            kwargs["build_challenger"] = build_marked
+        return real(seed, n_restarts, max_steps, build_wrong, fit_challenger_only, score, *args, **kwargs)
+
+    with mock.patch.object(training, "train_restarts", spy):
+        unchallenged = train_pecan(demos, labels, cfg.replace(group_challenger=False), seed=0,
+                                   label_corners=toy_label_corners(2))
+        assert seen["check_winner"] is None and len(unchallenged.info.restart_losses) == 1
+        assert np.array_equal(unchallenged.encode_tasks(demos), wrong)
+        challenged = train_pecan(demos, labels, cfg, seed=0, label_corners=toy_label_corners(2))
+    assert seen["held"]  # the challenger's task encoder did not move while it trained
+    assert len(challenged.info.restart_losses) == 2
+    assert challenged.info.restart == cfg.n_restarts + cfg.collapse_restarts
+    assert challenged.info.final_loss < unchallenged.info.final_loss
+    assert np.array_equal(challenged.encode_tasks(demos), tasks)
+    assert all(p.requires_grad for p in challenged.net.parameters())  # released after training
+    # trained normally, the toy's winner splits the demos as their groups do: no challenger
+    plain = train_pecan(demos, labels, cfg.replace(group_challenger=False), seed=0, label_corners=toy_label_corners(2))
+    same = train_pecan(demos, labels, cfg, seed=0, label_corners=toy_label_corners(2))
+    assert len(same.info.restart_losses) == 1
+    assert all(torch.equal(a, b) for a, b in zip(plain.net.state_dict().values(), same.net.state_dict().values()))
+    with pytest.raises(ValueError, match="group_challenger"):
+        PecanConfig(n_tasks=2, style_dim=2, group_challenger=1)

@@ -203,3 +203,49 @@ def test_build_extra_builds_only_the_extra_restarts() -> None:
         acceptable=lambda net: passes[net.restart], extra_restarts=3, build_extra=builder("extra"),
     )
     assert kinds == ["first", "first", "extra", "extra"] and best.info.restart == 3
+
+
+def _challenged(losses: list[float], winner_passes: bool, n_restarts: int = 2, extra: int = 0,
+                passes: list[bool] | None = None):
+    """train_restarts with a `check_winner` that passes iff `winner_passes`; returns (best, kinds)."""
+    kinds: list[str] = []
+
+    def builder(kind: str):
+        def build(gen: torch.Generator) -> torch.nn.Module:
+            kinds.append(kind)
+            net = torch.nn.Linear(1, 1)
+            net.restart, net.seed = len(kinds) - 1, gen.initial_seed()
+            return net
+        return build
+
+    best = train_restarts(
+        0, n_restarts, 10, builder("first"), lambda net, gen, report: 1, lambda net: (losses[net.restart], 0.0, 0.0),
+        acceptable=None if passes is None else (lambda net: passes[net.restart]), extra_restarts=extra,
+        build_extra=builder("extra"), check_winner=lambda net: winner_passes, build_challenger=builder("challenger"),
+    )
+    return best, kinds
+
+
+def test_a_winner_that_passes_the_check_faces_no_challenger() -> None:
+    best, kinds = _challenged([0.3, 0.2, 0.01], winner_passes=True)
+    assert kinds == ["first", "first"] and best.info.restart == 1 and best.info.restart_losses == [0.3, 0.2]
+
+
+def test_a_winner_that_fails_the_check_loses_to_a_challenger_with_a_lower_loss() -> None:
+    best, kinds = _challenged([0.3, 0.2, 0.01], winner_passes=False, extra=3, passes=[True, True, True])
+    assert kinds == ["first", "first", "challenger"]  # the unused extra restarts are skipped
+    # the challenger has generator n_restarts + extra_restarts, whether or not the extras ran
+    assert best.info.restart == 5 and best.net.seed == restart_generators(0, 6)[5].initial_seed()
+    assert best.info.restart_losses == [0.3, 0.2, 0.01]
+
+
+def test_a_challenger_with_a_higher_loss_or_failing_acceptable_does_not_win() -> None:
+    best, _ = _challenged([0.3, 0.2, 0.25], winner_passes=False)
+    assert best.info.restart == 1 and best.info.final_loss == 0.2
+    best, kinds = _challenged([0.3, 0.2, 0.01], winner_passes=False, passes=[True, True, False])
+    assert kinds == ["first", "first", "challenger"] and best.info.restart == 1
+
+
+def test_the_challenger_comes_after_the_extra_restarts() -> None:
+    best, kinds = _challenged([0.3, 0.2, 0.5, 0.1], winner_passes=False, extra=1, passes=[False, False, True, True])
+    assert kinds == ["first", "first", "extra", "challenger"] and best.info.restart == 3
