@@ -69,6 +69,7 @@ def read_sidecar(out: Path) -> dict[str, Any] | None:
 def write_sidecar(out: Path, data: dict[str, Any]) -> None:
     """Write the sidecar atomically."""
     path = sidecar_path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)  # --out may name a folder that does not exist yet
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
     os.replace(tmp, path)

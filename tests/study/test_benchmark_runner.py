@@ -61,6 +61,12 @@ def test_two_methods_two_runs_write_long_format_rows_and_a_sidecar(tmp_path) -> 
     assert all(0 < t["cpu_seconds"] < 10 * (t["train_seconds"] + t["eval_seconds"]) + 5 for t in side["timings"])
 
 
+def test_out_in_a_folder_that_does_not_exist_yet_is_created(tmp_path) -> None:
+    out = tmp_path / "new" / "deeper" / "r.csv"
+    outcome = run_benchmark(cfg(runs=1, methods=("segma",)), TINY, out)
+    assert not outcome.failures and out.exists() and out.with_suffix(".json").exists()
+
+
 def test_same_arguments_give_the_same_numbers(tmp_path) -> None:
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     run_benchmark(cfg(runs=1), TINY, a)
