@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import warnings
 from collections import Counter
@@ -31,20 +30,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from _group_fits import FAMILY, group_fits, reference_config
 
-FAMILY = ("pecan", "pecan-paper", "ours-l", "ours-x")
-
-
-class _Stop(Exception):
-    """Raised in place of training once the groups are compared."""
-
-
-def _config(ref: str) -> Any:
-    from study.benchmark.runner import BenchmarkConfig
-
-    cfg = json.loads(Path(f"results/{ref}.json").read_text())["config"]
-    return BenchmarkConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
 
 
 def restarts(env: str, seeds: list[int]) -> None:
@@ -96,44 +83,15 @@ def restarts(env: str, seeds: list[int]) -> None:
 
 
 def scope(references: list[str]) -> None:
-    from unittest import mock
+    from pecan.clusters import same_partition
 
-    import pecan.training as training
-    from pecan.clusters import ClusterStandardizer, same_partition
-    from study.benchmark.envs import get_env
-    from study.benchmark.runner import plan, run_job
-
-    real_fit, real_codec_fit = ClusterStandardizer.fit, training.TrajectoryCodec.fit
-    state: dict[str, Any] = {}
-
-    def codec_fit(*args, **kwargs):
-        state["codec"] = real_codec_fit(*args, **kwargs)
-        return state["codec"]
-
-    def compare(feats, k, std, seed, groups=None, space="states"):
-        fitted = real_fit(feats, k, std, seed, groups, space=space)
-        everything = state["codec"].features(state["trajectories"])
-        rows = ((feats[:, None, :] - everything[None]) ** 2).sum(-1).argmin(1)  # each demo in Ξ
-        state["out"] = same_partition(fitted.assign(feats), state["task_ids"][rows])
-        raise _Stop
+    def groups_are_tasks(fit, feats, everything, tasks) -> bool:
+        return same_partition(fit("states").assign(feats), tasks)
 
     for ref in references:
-        cfg = _config(ref)
-        provider = get_env(cfg.env)
-        data = provider.load()
-        state.update(trajectories=data.trajectories, task_ids=np.asarray(data.task_ids))
         counts: Counter = Counter()
-        with mock.patch.object(training.ClusterStandardizer, "fit", staticmethod(compare)), \
-                mock.patch.object(training.TrajectoryCodec, "fit", staticmethod(codec_fit)):
-            for job in plan(cfg):
-                if job.method not in FAMILY:
-                    continue
-                state.pop("out", None)
-                try:
-                    run_job(provider, job)
-                except _Stop:
-                    pass
-                counts[(job.method, "groups are the tasks" if state.get("out") else "groups are not the tasks")] += 1
+        for job, out in group_fits(ref, groups_are_tasks):
+            counts[(job.method, "groups are the tasks" if out else "groups are not the tasks")] += 1
         print(ref, dict(counts), flush=True)
 
 
@@ -145,7 +103,7 @@ def _run(args: tuple[str, tuple]) -> tuple[tuple, Any]:
 
     torch.set_num_threads(1)
     ref, key = args
-    cfg = _config(ref)
+    cfg = reference_config(ref)
     job = next(j for j in plan(cfg) if j.key(cfg.sweep_columns) == key)
     return key, run_job(get_env(cfg.env), job, cfg.max_steps)
 
@@ -157,7 +115,7 @@ def rows(ref: str, splice: bool) -> None:
     with path.open(newline="") as f:
         table = list(csv.DictReader(f))
     header = list(table[0])
-    cols = _config(ref).sweep_columns
+    cols = reference_config(ref).sweep_columns
 
     def key(row: dict) -> tuple:
         return (row["method"], int(row["run"]), *(int(row[c]) for c in cols))

@@ -16,18 +16,23 @@ docs/pecan.md, "Task groups", records the result: only robot-arm's jobs differ.
 from __future__ import annotations
 
 import argparse
-import json
 import warnings
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
+from _group_fits import group_fits
 
-FAMILY = ("pecan", "pecan-paper", "ours-l", "ours-x")
 
-
-class _Stop(Exception):
-    """Raised in place of training once the groups are compared."""
+def compare(fit, feats, everything, tasks) -> tuple[bool, bool, float]:
+    """(same training groups, same assignment of Ξ, share of demos whose state-unit group is their
+    true task's majority group; 0 when two tasks share one group)."""
+    by_features, in_states = fit("features"), fit("states")
+    found = in_states.assign(feats)
+    majority = {int(t): int(np.bincount(found[tasks == t]).argmax()) for t in np.unique(tasks)}
+    distinct = len(set(majority.values())) == len(majority)  # two tasks in one group: not the tasks
+    tasks_found = float(np.mean([found[i] == majority[int(t)] for i, t in enumerate(tasks)])) if distinct else 0.0
+    return (np.array_equal(by_features.assign(feats), found),
+            np.array_equal(by_features.assign(everything), in_states.assign(everything)), tasks_found)
 
 
 def main() -> None:
@@ -35,56 +40,16 @@ def main() -> None:
     parser.add_argument("references", help="comma-separated result names, e.g. robot_arm,platforms_n_demos")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
-    from unittest import mock
-
-    import pecan.training as training
-    from pecan.clusters import ClusterStandardizer
-    from study.benchmark.envs import get_env
-    from study.benchmark.runner import BenchmarkConfig, plan, run_job
-
-    real_fit, real_codec_fit = ClusterStandardizer.fit, training.TrajectoryCodec.fit
-    state: dict = {}
-
-    def codec_fit(*a, **kw):
-        state["codec"] = real_codec_fit(*a, **kw)
-        return state["codec"]
-
-    def compare(feats, k, std, seed, groups=None, space="states"):
-        by_features = real_fit(feats, k, std, seed, groups, space="features")
-        in_states = real_fit(feats, k, std, seed, groups, space="states")
-        everything = state["codec"].features(state["trajectories"])
-        demo_rows = ((feats[:, None, :] - everything[None]) ** 2).sum(-1).argmin(1)  # each demo in Ξ
-        tasks, found = state["task_ids"][demo_rows], in_states.assign(feats)
-        majority = {int(t): int(np.bincount(found[tasks == t]).argmax()) for t in np.unique(tasks)}
-        distinct = len(set(majority.values())) == len(majority)  # two tasks in one group: not the tasks
-        tasks_found = float(np.mean([found[i] == majority[int(t)] for i, t in enumerate(tasks)])) if distinct else 0.0
-        state["out"] = (np.array_equal(by_features.assign(feats), found),
-                        np.array_equal(by_features.assign(everything), in_states.assign(everything)), tasks_found)
-        raise _Stop
-
     for ref in args.references.split(","):
-        cfg = json.loads(Path(f"results/{ref}.json").read_text())["config"]
-        provider = get_env(cfg["env"])
-        data = provider.load()
-        state.update(trajectories=data.trajectories, task_ids=np.asarray(data.task_ids))
         counts: Counter = Counter()
         differ = []
-        with mock.patch.object(training.ClusterStandardizer, "fit", staticmethod(compare)), \
-                mock.patch.object(training.TrajectoryCodec, "fit", staticmethod(codec_fit)):
-            for job in plan(BenchmarkConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})):
-                if job.method not in FAMILY:
-                    continue
-                state.pop("out", None)
-                try:
-                    run_job(provider, job)
-                except _Stop:
-                    pass
-                if "out" not in state:
-                    continue  # the job fits no task groups
-                same_groups, same_assignment, tasks_found = state["out"]
-                counts[(job.method, same_groups, same_assignment)] += 1
-                if not (same_groups and same_assignment):
-                    differ.append((job.method, job.run, job.n_demos, job.style_dim, round(tasks_found, 2)))
+        for job, out in group_fits(ref, compare):
+            if out is None:
+                continue  # the job fits no task groups
+            same_groups, same_assignment, tasks_found = out
+            counts[(job.method, same_groups, same_assignment)] += 1
+            if not (same_groups and same_assignment):
+                differ.append((job.method, job.run, job.n_demos, job.style_dim, round(tasks_found, 2)))
         print(ref, dict(counts), flush=True)
         for method, run, n_demos, style_dim, tasks_found in differ:
             print(f"   differs: {method} run {run} n_demos {n_demos} style_dim {style_dim}; "

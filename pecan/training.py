@@ -416,23 +416,21 @@ def train_pecan(
     # groups an extra restart may start from: given ones, or k-means ones that lie well apart
     trusted = groups is not None and (known is not None or separation >= AUTO_SEPARATION)
     start_at_groups = use_collapse_rule and trusted and cfg.collapse_start == "groups"
-    group_targets = torch.from_numpy(np.asarray(groups, dtype=np.int64)) if start_at_groups else None
+    # the challenger (cfg.group_challenger): any fitted groups, trusted or not; the loss decides
+    use_challenger = cfg.group_challenger and groups is not None and n >= cfg.n_tasks
+    group_targets = None if groups is None else torch.from_numpy(np.asarray(groups, dtype=np.int64))
 
     def build_at_groups(gen: torch.Generator) -> PecanNet:
         return start_task_encoder_at(build(gen), x, group_targets, cfg.lr)
-
-    # the challenger (cfg.group_challenger): any fitted groups, trusted or not; the loss decides
-    use_challenger = cfg.group_challenger and groups is not None and n >= cfg.n_tasks
-    challenger_targets = torch.from_numpy(np.asarray(groups, dtype=np.int64)) if use_challenger else None
 
     def partitions_as_groups(net: PecanNet) -> bool:
         with torch.no_grad():
             return same_partition(net.task_logits(x).argmax(-1).numpy(), groups)
 
     def build_challenger(gen: torch.Generator) -> PecanNet:
-        """Task encoder fitted to the groups and held there (trained with it, robot-arm's
+        """Started at the groups and its task encoder held there (trained with it, robot-arm's
         challengers drifted back to the merge: docs/pecan.md, "The group challenger")."""
-        net = start_task_encoder_at(build(gen), x, challenger_targets, cfg.lr)
+        net = build_at_groups(gen)
         net.task_encoder.requires_grad_(False)
         return net
 

@@ -209,6 +209,7 @@ def test_group_challenger_replaces_a_winner_that_misplaces_demos(toy) -> None:
     from unittest import mock
 
     import pecan.training as training
+    from pecan.clusters import same_partition
 
     idx, labels = select_toy_training_set(toy, seed=0)
     demos, tasks = toy.states[idx], toy.task_ids[idx]
@@ -254,7 +255,7 @@ def test_group_challenger_replaces_a_winner_that_misplaces_demos(toy) -> None:
     assert len(challenged.info.restart_losses) == 2
     assert challenged.info.restart == cfg.n_restarts + cfg.collapse_restarts
     assert challenged.info.final_loss < unchallenged.info.final_loss
-    assert np.array_equal(challenged.encode_tasks(demos), tasks)
+    assert same_partition(challenged.encode_tasks(demos), tasks)
     assert all(p.requires_grad for p in challenged.net.parameters())  # released after training
     # trained normally, the toy's winner splits the demos as their groups do: no challenger
     plain = train_pecan(demos, labels, cfg.replace(group_challenger=False), seed=0, label_corners=toy_label_corners(2))
