@@ -9,7 +9,9 @@ override (the same seed, one torch thread), scores both with the benchmark's `ev
 and decoded metrics on the env's full trajectory set), and prints one JSON line per model, then the
 means of each metric for both settings and the paired differences. docs/platforms.md records the
 platforms check this script makes (`recon_scale=pooled`, seeds 100-104). `--method ours-l` trains
-the Ours-L ablation (no labels) with and without the override instead of PECAN. `--set ''` trains
+the Ours-L ablation (no labels) with and without the override instead of PECAN; `--method
+pecan-measured` trains PECAN with the env's differentiable style measure (`pecan.measured`), as the
+benchmark's `pecan-measured` and the study models do. `--set ''` trains
 the default alone: run it from two checkouts (`PYTHONPATH=<worktree>`) to compare a change of the
 code on the same seeds (docs/pecan.md, "Still dimensions").
 """
@@ -46,7 +48,7 @@ def main() -> None:
                              "default alone (to compare two checkouts of the code on the same seeds)")
     parser.add_argument("--seeds", default="100,101,102,103,104")
     parser.add_argument("--max-steps", type=int, default=None, help="cap the steps (smoke tests only)")
-    parser.add_argument("--method", choices=("pecan", "ours-l"), default="pecan")
+    parser.add_argument("--method", choices=("pecan", "pecan-measured", "ours-l"), default="pecan")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     import torch
@@ -56,7 +58,7 @@ def main() -> None:
     from pecan.training import train_pecan
     from study.benchmark.envs import get_env
     from study.benchmark.evaluate import evaluate
-    from study.benchmark.runner import training_selection
+    from study.benchmark.runner import _style_measure, training_selection
 
     torch.set_num_threads(1)
     env = get_env(args.env)
@@ -77,7 +79,9 @@ def main() -> None:
             if args.method == "ours-l":
                 model = train_ours_l(demos, None, cfg, seed)
             else:
-                model = train_pecan(demos, sel.labels, cfg, seed, label_corners=data.label_corners)
+                measure = _style_measure(env, data, sel) if args.method == "pecan-measured" else None
+                model = train_pecan(demos, sel.labels, cfg, seed, label_corners=data.label_corners,
+                                    style_measure=measure)
             metrics = {m: float(v) for m, v in evaluate(model, data, env, sel).items()}
             rows[label].append(metrics)
             print(json.dumps({"env": env.name, "method": args.method, "setting": label, "seed": seed,

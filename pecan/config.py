@@ -28,6 +28,7 @@ AUTO_ALIGNMENT = -0.5
 RECON_SCALES = ("pooled", "cluster")
 COLLAPSE_STARTS = ("groups", "random")
 GROUP_SPACES = ("states", "features")  # where pecan.clusters finds and assigns task groups
+STYLE_CENTRES = ("mean", "labelled")  # where a task group's style standardisation is centred
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,16 @@ class PecanConfig:
         within a group removes the task's offset but not a task that mirrors or turns the
         style: in the polynomial tasks y = p(x)·b the same style deviates by +d and -d). The task encoder and the decoder always use the
         pooled features.
+      style_centre: where each task group's standardisation of the style encoder's input is
+        centred (with "cluster" or "both"). "mean" (default): the mean trajectory of the group's
+        demos. "labelled": the mean of the group's labelled demos, each label class weighted
+        alike (with the extremes labelled, the centre of the demonstrated style box), in every
+        group that holds every label class of the training set, else the group's mean; the scale
+        is the RMS deviation from that centre. Why: the unlabelled demos' styles differ between
+        tasks by chance (the follow-up study's highway demos average 62 km/h, its intersection
+        demos 75), so a group's mean puts one style at different standardised inputs in different
+        tasks and the style encoder must undo the offset from a few demos (docs/pecan.md,
+        "Where a task's style input is centred").
       group_space: where the k-means task groups are found and a trajectory's nearest group is
         measured. "states" (default): in the states' own units (the codec's features times its
         std), where a task's offset is as large as it is; "features": in the codec's
@@ -99,6 +110,13 @@ class PecanConfig:
       measure_weight, measure_samples: weight of the measured-style term and its number of points
         drawn in the interface's box per step (`pecan.measured`); the term is added only when
         `train_pecan` is given a `StyleMeasure` (an environment's differentiable style measure).
+      measure_transfer_weight: weight of the term's demo-transfer part (each demo's code decoded
+        in every task must measure like the demo) relative to its agreement and range parts. 3
+        (chosen from 1 / 3 / 5 / 10 on driving's benchmark selections 0-9, reported on 100-119):
+        the transfer part is what moves a demo's code to where the decoder gives its style in
+        every task, which lowers the encoder's inconsistency (0.33 -> 0.27 on seeds 0-9) and
+        raises decoded agreement; raising the whole term instead costs decoded monotonicity
+        (docs/pecan.md, "The demo-transfer weight").
       measure_every: the term is evaluated on every `measure_every`-th step only, weighted
         `measure_every` times `measure_weight` there (the same mean weight; fewer measured steps
         make training cheaper).
@@ -149,6 +167,7 @@ class PecanConfig:
     whitening_eps: float = 1e-2
     style_normalization: str = "auto"
     group_space: str = "states"
+    style_centre: str = "mean"
     encoder_hidden: tuple[int, ...] = (64, 16)
     decoder_hidden: tuple[int, ...] = (16, 64)
     activation: str = "relu"
@@ -162,6 +181,7 @@ class PecanConfig:
     interp_weight: float = 1.0
     interp_samples: int = 64
     measure_weight: float = 1e-4
+    measure_transfer_weight: float = 3.0
     measure_samples: int = 64
     measure_every: int = 1
     use_labels: bool = True
@@ -218,7 +238,8 @@ class PecanConfig:
                 raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
         if not self.lr_decay < 1:
             raise ValueError(f"lr_decay must be < 1; got {self.lr_decay}")
-        for name in ("recon_weight", "ce_weight", "tolerance", "recon_floor", "interp_weight", "measure_weight"):
+        for name in ("recon_weight", "ce_weight", "tolerance", "recon_floor", "interp_weight", "measure_weight",
+                     "measure_transfer_weight"):
             if not float(getattr(self, name)) >= 0:
                 raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
         if self.n_label_classes is not None:
@@ -233,6 +254,8 @@ class PecanConfig:
         _check_int(self.max_lr_drops, "max_lr_drops", 0)
         _check_int(self.n_restarts, "n_restarts", 1)
         _check_int(self.collapse_restarts, "collapse_restarts", 0)
+        if self.style_centre not in STYLE_CENTRES:
+            raise ValueError(f"style_centre must be one of {STYLE_CENTRES}; got {self.style_centre!r}")
         if self.collapse_start not in COLLAPSE_STARTS:
             raise ValueError(f"collapse_start must be one of {COLLAPSE_STARTS}; got {self.collapse_start!r}")
         if not isinstance(self.group_challenger, bool):

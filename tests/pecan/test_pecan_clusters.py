@@ -358,3 +358,65 @@ def test_groups_are_found_in_state_units_where_standardised_features_group_by_st
         ClusterStandardizer.fit(feats, 2, std, seed=0, space="pooled")
     with pytest.raises(ValueError, match="cluster metric must be 30 finite values > 0"):
         ClusterStandardizer(in_states.centroids, in_states.scale, metric=np.zeros(30))
+
+
+def test_labelled_centre_is_the_class_means_mean_and_one_style_gets_one_input_in_both_tasks() -> None:
+    # Two tasks 100 m apart; in each the labelled extremes are styles 0 and 2 (deviation 0 and
+    # 2 m per step) and the unlabelled demos lie at different styles (task 0: 0.2 and 0.4, task 1:
+    # 1.6 and 1.8), so the group means differ in style (0.65 vs 1.35) but the labelled centres do
+    # not (both 1).
+    styles = np.array([0.0, 2.0, 0.2, 0.4, 0.0, 2.0, 1.6, 1.8])
+    tasks = np.repeat([0, 1], 4)
+    labels = np.array([0, 1, -1, -1, 0, 1, -1, -1])
+    trajs = (100.0 * tasks[:, None] + styles[:, None] * np.arange(3.0)[None, :])[:, :, None]
+    codec, std = fit_on(trajs, 2)
+    feats = codec.features(trajs)
+    groups = std.assign(feats)
+    np.testing.assert_array_equal(groups, tasks)
+    centred = std.recentred(feats, groups, labels, codec.std)
+    # centre = the mean of the two extremes' trajectories: style 1 in both tasks
+    for g in (0, 1):
+        expected = codec.features((100.0 * g + 1.0 * np.arange(3.0))[None, :, None])[0]
+        np.testing.assert_allclose(centred.centroids[g], expected, atol=1e-9)
+    # the same style (1.0) gets the same standardised input in both tasks with the labelled
+    # centre, not with the group means
+    same_style = (100.0 * np.array([0, 1])[:, None] + 1.0 * np.arange(3.0)[None, :])[:, :, None]
+    by_centre = centred.transform(codec.features(same_style))
+    by_mean = std.transform(codec.features(same_style))
+    np.testing.assert_allclose(by_centre[0], by_centre[1], atol=1e-5)
+    assert np.abs(by_mean[0] - by_mean[1]).max() > 0.3
+    # scale: the RMS deviation from the new centre (task 0: deviations -1, 1, -0.8, -0.6 m per step)
+    rms0 = np.sqrt(np.mean(np.square([-1.0, 1.0, -0.8, -0.6])[:, None] * np.arange(3.0)[None, :] ** 2))
+    np.testing.assert_allclose(centred.scale[0] * codec.std.reshape(-1), rms0, rtol=1e-6)
+
+
+def test_a_group_missing_a_label_class_keeps_its_mean_and_bad_shapes_are_refused() -> None:
+    trajs, tasks = two_offset_tasks(np.random.default_rng(3))
+    codec, std = fit_on(trajs, 2)
+    feats = codec.features(trajs)
+    groups = std.assign(feats)
+    labels = np.full(len(trajs), -1)
+    labels[np.nonzero(tasks == 0)[0][:2]] = [0, 1]
+    labels[np.nonzero(tasks == 1)[0][0]] = 0  # task 1 has no demo of class 1
+    centred = std.recentred(feats, groups, labels, codec.std)
+    np.testing.assert_allclose(centred.centroids[1], std.centroids[1])
+    assert not np.allclose(centred.centroids[0], std.centroids[0])
+    unlabelled = std.recentred(feats, groups, np.full(len(trajs), -1), codec.std)
+    np.testing.assert_allclose(unlabelled.centroids, std.centroids)
+    with pytest.raises(ValueError, match="same 12 trajectories"):
+        std.recentred(feats, groups, labels[:5], codec.std)
+    with pytest.raises(ValueError, match="style_centre must be one of"):
+        PecanConfig(n_tasks=2, style_dim=2, style_centre="median")
+
+
+def test_train_pecan_centres_on_the_labelled_demos_when_asked(toy_data) -> None:
+    trajs, labels = toy_data
+    cfg = QUICK.replace(style_normalization="cluster")
+    mean = train_pecan(trajs, labels, cfg, seed=0)
+    centred = train_pecan(trajs, labels, cfg.replace(style_centre="labelled"), seed=0)
+    feats = centred.codec.features(trajs)
+    groups = mean.standardizer.assign(feats)
+    expected = mean.standardizer.recentred(feats, groups, labels, centred.codec.std)
+    np.testing.assert_allclose(centred.standardizer.centroids, expected.centroids, atol=1e-9)
+    assert centred.config.style_centre == "labelled"
+    assert not np.allclose(centred.standardizer.centroids, mean.standardizer.centroids)

@@ -10,7 +10,7 @@ import torch
 
 from pecan import PecanConfig, train_pecan
 from pecan.decoded import decoded_metrics, per_point_measure
-from pecan.measured import StyleMeasure, measure_all
+from pecan.measured import StyleMeasure, measure_all, measured_term
 from pecan.synthetic import make_toy_dataset, select_toy_training_set, toy_label_corners
 
 
@@ -104,6 +104,8 @@ def test_bad_measures_are_refused_with_their_problem(toy) -> None:
         PecanConfig(n_tasks=2, style_dim=2, measure_weight=-1.0)
     with pytest.raises(ValueError, match="measure_every must be >= 1"):
         PecanConfig(n_tasks=2, style_dim=2, measure_every=0)
+    with pytest.raises(ValueError, match="measure_transfer_weight must be >= 0"):
+        PecanConfig(n_tasks=2, style_dim=2, measure_transfer_weight=-0.5)
 
 
 def test_measure_every_k_measures_on_every_kth_step_only(toy) -> None:
@@ -128,6 +130,25 @@ def test_measure_every_k_measures_on_every_kth_step_only(toy) -> None:
     assert run(1) == setup + 12 * 2  # one call per group and step
     assert run(3) == setup + 4 * 2  # steps 3, 6, 9, 12
     assert run(5) == setup + 2 * 2  # steps 5, 10
+
+
+def test_the_transfer_weight_scales_the_demo_transfer_part_alone() -> None:
+    # Two demos in two task groups, decoded by a "decoder" that returns the code as a one-step
+    # state. Demo transfer: codes (0, 1) against styles (1, 1): mean squared difference 0.5 per
+    # group. The sampled box points agree across groups and lie inside [low, high]: those parts are 0.
+    codes = torch.tensor([[0.0], [1.0]], requires_grad=True)
+    onehots = torch.eye(2)
+    measure = StyleMeasure(lambda states, _: states[:, 0, :], [0, 1], [1.0])
+
+    def term(weight: float) -> torch.Tensor:
+        return measured_term(lambda _, z: z[:, None, :], codes, onehots, [np.array([0]), np.array([1])],
+                             torch.tensor([[1.0], [1.0]]), torch.tensor([True, True]), measure,
+                             torch.tensor([1.0]), torch.tensor([-5.0]), torch.tensor([5.0]), 8,
+                             torch.Generator().manual_seed(0), transfer_weight=weight)
+
+    assert float(term(1.0)) == pytest.approx(0.5)
+    assert float(term(3.0)) == pytest.approx(1.5)
+    assert float(term(0.0)) == pytest.approx(0.0)
 
 
 def test_measure_all_keeps_row_order_across_contexts() -> None:
@@ -156,3 +177,11 @@ def test_checkpoints_keep_the_weight_and_older_ones_read_as_trained_without_the_
         warnings.simplefilter("ignore")
         older = type(model).load(path)
     assert older.config.measure_weight == 0.0
+    payload = torch.load(path, weights_only=False)
+    payload["config"]["measure_weight"] = 1e-3
+    del payload["config"]["measure_transfer_weight"]  # a file from before the transfer weight
+    torch.save(payload, path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert type(model).load(path).config.measure_transfer_weight == 1.0
+    assert model.config.measure_transfer_weight == 3.0  # today's default
