@@ -111,12 +111,11 @@ class PecanConfig:
         drawn in the interface's box per step (`pecan.measured`); the term is added only when
         `train_pecan` is given a `StyleMeasure` (an environment's differentiable style measure).
       measure_transfer_weight: weight of the term's demo-transfer part (each demo's code decoded
-        in every task must measure like the demo) relative to its agreement and range parts. 3
-        (chosen from 1 / 3 / 5 / 10 on driving's benchmark selections 0-9, reported on 100-119):
-        the transfer part is what moves a demo's code to where the decoder gives its style in
-        every task, which lowers the encoder's inconsistency (0.33 -> 0.27 on seeds 0-9) and
-        raises decoded agreement; raising the whole term instead costs decoded monotonicity
-        (docs/pecan.md, "The demo-transfer weight").
+        in every task must measure like the demo) relative to its agreement and range parts.
+        Default 1 (all three alike). 3 was chosen from 1 / 3 / 5 / 10 on driving's benchmark
+        selections 0-9 (inconsistency 0.333 -> 0.267) and not adopted: on selections 10-19 and
+        100-119 it lowered decoded monotonicity (0.917 -> 0.830, 0.912 -> 0.894) for an
+        inconsistency gain on one of the two (docs/pecan.md, "The demo-transfer weight").
       measure_every: the term is evaluated on every `measure_every`-th step only, weighted
         `measure_every` times `measure_weight` there (the same mean weight; fewer measured steps
         make training cheaper).
@@ -181,7 +180,7 @@ class PecanConfig:
     interp_weight: float = 1.0
     interp_samples: int = 64
     measure_weight: float = 1e-4
-    measure_transfer_weight: float = 3.0
+    measure_transfer_weight: float = 1.0
     measure_samples: int = 64
     measure_every: int = 1
     use_labels: bool = True

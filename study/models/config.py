@@ -14,8 +14,10 @@ from pecan import PecanConfig
 DRIVING_SEED = 0  # seed of the driving training-set selection and of the first PECAN training
 # The driving model is trained with seeds DRIVING_SEED, +1, ... until its decoded quality on the
 # study's grid meets the console's floors (study.models.quality), at most this many; else the one
-# with the best decoded agreement is kept (docs/pecan.md: one seed in five fell below them).
-DRIVING_TRIES = 4
+# with the best decoded agreement is kept. On the study's 24 demos 5 of 16 model seeds (0-15) met
+# every floor: at ~31 % a seed, 4 tries would find none 23 % of the time, 8 tries 5 %
+# (docs/pecan.md, "The demo-transfer weight").
+DRIVING_TRIES = 8
 N_RANDOM_PER_TASK = 8  # user study: 8 extremes + 16 random demos (SPEC §4)
 # PecanConfig overrides of the study models: none. The participants' models are the library
 # default trained on the study's data (issue: "one model behind the app"). The overrides they

@@ -184,4 +184,4 @@ def test_checkpoints_keep_the_weight_and_older_ones_read_as_trained_without_the_
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         assert type(model).load(path).config.measure_transfer_weight == 1.0
-    assert model.config.measure_transfer_weight == 3.0  # today's default
+    assert model.config.measure_transfer_weight == 1.0  # today's default
