@@ -183,7 +183,8 @@ def pecan_from_payload(payload: dict[str, Any], path: Path) -> PecanModel:
         # paper's losses: say so in their config rather than fill in today's defaults.
         for key, value in PAPER_LOSSES.items():
             config_data.setdefault(key, value)
-        # ... and files from before the demo-transfer weight weighted it as the other parts (1).
+        # Files from before these two fields: the measured term's parts weighted alike, the style
+        # input centred on each group's mean.
         config_data.setdefault("measure_transfer_weight", 1.0)
         config_data.setdefault("style_centre", "mean")
         config = PecanConfig.from_dict(config_data)

@@ -76,8 +76,10 @@ class PecanConfig:
         is the RMS deviation from that centre. Why: the unlabelled demos' styles differ between
         tasks by chance (the follow-up study's highway demos average 62 km/h, its intersection
         demos 75), so a group's mean puts one style at different standardised inputs in different
-        tasks and the style encoder must undo the offset from a few demos (docs/pecan.md,
-        "Where a task's style input is centred").
+        tasks and the style encoder must undo the offset from a few demos. Measured, not
+        adopted: it lowers the study set's inconsistency (0.39 -> 0.34, 8 model seeds) and raises
+        the benchmark's (0.27 -> 0.32, driving selections 0-9; docs/pecan.md, "Where a task's
+        style input is centred").
       group_space: where the k-means task groups are found and a trajectory's nearest group is
         measured. "states" (default): in the states' own units (the codec's features times its
         std), where a task's offset is as large as it is; "features": in the codec's

@@ -177,11 +177,31 @@ def test_checkpoints_keep_the_weight_and_older_ones_read_as_trained_without_the_
         warnings.simplefilter("ignore")
         older = type(model).load(path)
     assert older.config.measure_weight == 0.0
+
+
+def test_checkpoints_from_before_the_transfer_weight_and_style_centre_read_as_trained(tmp_path, toy, monkeypatch) -> None:
+    # Such a file was trained with the term's parts weighted alike and the groups centred on their
+    # means; it must load that way even once today's defaults differ (a config class whose
+    # defaults are other values stands in for a later release).
+    import dataclasses
+
+    import pecan.checkpoint
+
+    model = _train(toy, 1e-3, 0, max_steps=5)
+    path = tmp_path / "m.pt"
+    model.save(path)
     payload = torch.load(path, weights_only=False)
-    payload["config"]["measure_weight"] = 1e-3
-    del payload["config"]["measure_transfer_weight"]  # a file from before the transfer weight
+    del payload["config"]["measure_transfer_weight"], payload["config"]["style_centre"]
     torch.save(payload, path)
+
+    @dataclasses.dataclass(frozen=True)
+    class LaterConfig(PecanConfig):
+        measure_transfer_weight: float = 3.0
+        style_centre: str = "labelled"
+
+    monkeypatch.setattr(pecan.checkpoint, "PecanConfig", LaterConfig)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        assert type(model).load(path).config.measure_transfer_weight == 1.0
-    assert model.config.measure_transfer_weight == 1.0  # today's default
+        older = type(model).load(path)
+    assert older.config.measure_transfer_weight == 1.0 and older.config.style_centre == "mean"
+    assert older.config.measure_weight == pytest.approx(1e-3)
