@@ -58,10 +58,12 @@ def main() -> None:
     from pecan.training import train_pecan
     from study.benchmark.envs import get_env
     from study.benchmark.evaluate import evaluate
-    from study.benchmark.runner import _style_measure, training_selection
+    from study.benchmark.runner import training_selection
 
     torch.set_num_threads(1)
     env = get_env(args.env)
+    if args.method == "pecan-measured" and not hasattr(env, "style_measure"):
+        raise SystemExit(f"env {env.name!r} has no differentiable style measure (needed by pecan-measured)")
     data = env.load()
     base = PecanConfig(n_tasks=data.n_tasks, style_dim=data.style_dim)
     if args.max_steps:
@@ -79,7 +81,7 @@ def main() -> None:
             if args.method == "ours-l":
                 model = train_ours_l(demos, None, cfg, seed)
             else:
-                measure = _style_measure(env, data, sel) if args.method == "pecan-measured" else None
+                measure = env.style_measure(data, sel) if args.method == "pecan-measured" else None
                 model = train_pecan(demos, sel.labels, cfg, seed, label_corners=data.label_corners,
                                     style_measure=measure)
             metrics = {m: float(v) for m, v in evaluate(model, data, env, sel).items()}
