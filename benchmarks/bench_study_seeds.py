@@ -3,8 +3,9 @@
     SDL_VIDEODRIVER=offscreen .venv/bin/python benchmarks/bench_study_seeds.py --seeds 0,1,2,3 \
         [--set measure_transfer_weight=3] [--set style_centre=labelled]
 
-For each model seed, trains PECAN exactly as `study.models.training._train_driving` does for one
-try (the follow-up study's 24 demos, `driving_study_config`, the driving measured-style term),
+For each model seed, trains one try of the driving study model with the code the study uses
+(`study.models.training.train_driving_try`: the follow-up study's 24 demos, `driving_study_config`,
+the driving measured-style term),
 then prints one JSON line: the decoded quality of the study's 9 x 9 grid (agreement, out of range,
 decoded monotonicity per task; `study.models.quality.decoded_quality`), whether it meets every
 console floor (what makes `_train_driving` keep a seed), and the encoder's inconsistency and
@@ -21,8 +22,6 @@ import json
 import time
 import warnings
 
-import numpy as np
-
 from bench_env_setting import parse_setting
 
 
@@ -36,36 +35,18 @@ def main() -> None:
     import torch
 
     from pecan.metrics import inconsistency, monotonicity
-    from pecan.training import train_pecan
     from study.benchmark.envs import DrivingProvider
-    from study.datasets.driving import LABEL_CORNERS, load_or_build_driving_dataset, select_training_set
-    from study.engine.resources import LoadedModel
-    from study.envs.driving import measure_style
-    from study.envs.driving_style import driving_style_measure
-    from study.models.config import DRIVING_SEED, N_RANDOM_PER_TASK, driving_study_config
-    from study.models.latent_box import latent_box
-    from study.models.quality import QUALITY_TOLERANCE, decoded_quality, quality_summary
-    from study.models.task_map import task_index_from
+    from study.models.quality import quality_summary
+    from study.models.training import driving_training_set, train_driving_try
 
     torch.set_num_threads(1)
-    ds = load_or_build_driving_dataset()
-    sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
-    trajs = np.asarray(ds.states)[sel.indices]
-    demo_task_ids = np.asarray(ds.task_ids)[sel.indices]
-    cfg = driving_study_config(len(ds.tasks))
     overrides = dict(parse_setting(text) for text in args.settings)
+    ds, sel, trajs, cfg, measure = driving_training_set()
     cfg = cfg.replace(**overrides)
-    measure = driving_style_measure([ds.tasks[t] for t in demo_task_ids], float(ds.dt), trajs.shape[1],
-                                    QUALITY_TOLERANCE["driving"])
     everything = DrivingProvider().load()  # the benchmark's view of the same 352 trajectories
     for seed in (int(s) for s in args.seeds.split(",")):
         cpu = time.process_time()
-        model = train_pecan(trajs, sel.labels, cfg, seed=seed, label_corners=LABEL_CORNERS, style_measure=measure)
-        task_index = task_index_from(model, trajs, demo_task_ids, tuple(ds.tasks))
-        low, high = latent_box(model, trajs, sel.labels)
-        quality = decoded_quality(LoadedModel(model, task_index, np.asarray(low), np.asarray(high)), tuple(ds.tasks),
-                                  lambda states, task: measure_style(states, task, float(ds.dt)),
-                                  (40.0, 10.0), (100.0, 30.0), "driving")
+        model, _, quality = train_driving_try(ds, sel, trajs, cfg, measure, seed)
         codes = model.encode_styles(everything.trajectories)
         print(json.dumps({
             "seed": seed, "settings": overrides, "cpu_seconds": round(time.process_time() - cpu, 1),

@@ -23,7 +23,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from pecan import train_pecan
+from pecan import PecanConfig, train_pecan
 from pecan.baselines.segma import SegmaConfig, train_segma
 from study.datasets.driving import LABEL_CORNERS as DRIVING_LABEL_CORNERS
 from study.datasets.driving import load_or_build_driving_dataset, select_training_set
@@ -148,27 +148,42 @@ def ensure_driving_model(progress: Optional[Progress] = None, force: bool = Fals
     return path
 
 
+def driving_training_set(cfg: Optional[PecanConfig] = None) -> tuple[Any, Any, np.ndarray, PecanConfig, Any]:
+    """What every try of the driving study model trains on: (data set, selection, the 24 demos'
+    states, config, the driving measured-style term). `cfg`: None = `driving_study_config`."""
+    ds = load_or_build_driving_dataset()
+    sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
+    trajs = np.asarray(ds.states)[sel.indices]
+    cfg = driving_study_config(len(ds.tasks)) if cfg is None else cfg
+    demo_tasks = [ds.tasks[t] for t in np.asarray(ds.task_ids)[sel.indices]]
+    measure = driving_style_measure(demo_tasks, float(ds.dt), trajs.shape[1], QUALITY_TOLERANCE["driving"])
+    return ds, sel, trajs, cfg, measure
+
+
+def train_driving_try(ds: Any, sel: Any, trajs: np.ndarray, cfg: PecanConfig, measure: Any, seed: int,
+                      progress: Optional[Progress] = None) -> tuple[Any, dict[str, int], Any]:
+    """One try of the driving study model (`driving_training_set`'s inputs, model seed `seed`):
+    (model, task map, decoded quality of the study's 9 x 9 grid, `study.models.quality`)."""
+    model = train_pecan(trajs, sel.labels, cfg, seed=seed, label_corners=DRIVING_LABEL_CORNERS,
+                        style_measure=measure,
+                        progress=_report(progress, 0.05, 0.95, f"training PECAN on 24 driving demos (seed {seed})"))
+    task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
+    low, high = latent_box(model, trajs, sel.labels)
+    loaded = LoadedModel(model, task_index, np.asarray(low), np.asarray(high))
+    quality = decoded_quality(loaded, tuple(ds.tasks), lambda st, t: measure_driving_style(st, t, float(ds.dt)),
+                              (40.0, 10.0), (100.0, 30.0), "driving")
+    return model, task_index, quality
+
+
 def _train_driving(path: Path, progress: Optional[Progress]) -> None:
     """Train the driving model and write checkpoint and sidecar atomically (hold its lock)."""
     if progress:
         progress(0.0, "loading the driving data set")
-    ds = load_or_build_driving_dataset()
-    sel = select_training_set(ds, DRIVING_SEED, n_random_per_task=N_RANDOM_PER_TASK)
-    trajs = np.asarray(ds.states)[sel.indices]
-    cfg = driving_study_config(len(ds.tasks))
-    demo_tasks = [ds.tasks[t] for t in np.asarray(ds.task_ids)[sel.indices]]
-    measure = driving_style_measure(demo_tasks, float(ds.dt), trajs.shape[1], QUALITY_TOLERANCE["driving"])
+    ds, sel, trajs, cfg, measure = driving_training_set()
     tried: list[dict[str, Any]] = []
     best = None
     for s in range(DRIVING_SEED, DRIVING_SEED + DRIVING_TRIES):
-        model = train_pecan(trajs, sel.labels, cfg, seed=s, label_corners=DRIVING_LABEL_CORNERS,
-                            style_measure=measure,
-                            progress=_report(progress, 0.05, 0.95, f"training PECAN on 24 driving demos (seed {s})"))
-        task_index = task_index_from(model, trajs, np.asarray(ds.task_ids)[sel.indices], tuple(ds.tasks))
-        low, high = latent_box(model, trajs, sel.labels)
-        loaded = LoadedModel(model, task_index, np.asarray(low), np.asarray(high))
-        quality = decoded_quality(loaded, tuple(ds.tasks), lambda st, t: measure_driving_style(st, t, float(ds.dt)),
-                                  (40.0, 10.0), (100.0, 30.0), "driving")
+        model, task_index, quality = train_driving_try(ds, sel, trajs, cfg, measure, s, progress)
         tried.append({"seed": s, "agreement": quality.agreement, "out_of_range": quality.out_of_range,
                       "monotonicity": list(quality.monotonicity)})
         if best is None or quality.agreement > best[3].agreement:
