@@ -32,6 +32,23 @@ from aprel_baseline.belief import SamplingBelief
 
 ACQUISITIONS = ("mutual_information", "volume_removal", "random")
 _BLOCK_PAIRS = 256  # pairs scored per vectorised block (256 x 100 samples: ~0.2 MB per buffer)
+# Scores (and rewards) this close to the best, relative to max(1, |best|), count as a tie. Pairs that
+# are mirror images in a symmetric pool score the same up to the last bits, and those bits depend on
+# the CPU's BLAS kernel (OPENBLAS_CORETYPE, the CPU model): without a tolerance the "first" of two
+# tied pairs is a coin the CPU tosses. 1e-9 is far above rounding (~1e-15) and far below any score
+# difference that means something (mutual information is in bits, at most 1).
+TIE_TOLERANCE = 1e-9
+
+
+def first_best(values: np.ndarray) -> int:
+    """Index of the first entry within `TIE_TOLERANCE` (relative to max(1, |max|)) of the largest
+    finite entry: argmax with ties decided by position, not by rounding. -inf entries (masked) are
+    never chosen unless every entry is -inf (then 0, as `np.argmax`)."""
+    values = np.asarray(values, dtype=float)
+    top = float(np.max(values))
+    if not np.isfinite(top):
+        return int(np.argmax(values))
+    return int(np.argmax(values >= top - TIE_TOLERANCE * max(1.0, abs(top))))
 
 
 def all_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -181,7 +198,8 @@ def select_query(
     exclude: Iterable[tuple[int, int]] | None = None,
     rng: Any = None,
 ) -> tuple[int, int]:
-    """The pair (i, j), i < j, of pool rows maximising the acquisition; ties go to the first pair.
+    """The pair (i, j), i < j, of pool rows maximising the acquisition; ties (within
+    `TIE_TOLERANCE`) go to the first pair, so the choice does not depend on the CPU's rounding.
 
     `exclude` lists (i, j) pairs (either order) not to ask again. "random" draws from `rng`
     (default: the belief's rng); the other acquisitions use no randomness.
@@ -196,11 +214,12 @@ def select_query(
         k = int(generator.choice(np.flatnonzero(mask)))
     else:
         scores = np.where(mask, query_scores(belief, pool, acquisition), -np.inf)
-        k = int(np.argmax(scores))
+        k = first_best(scores)
     return int(first[k]), int(second[k])
 
 
 def best_trajectory(belief: SamplingBelief, pool_features: Any) -> int:
-    """Index of the pool row with the highest estimated reward mean·φ (ties: the first)."""
+    """Index of the pool row with the highest estimated reward mean·φ (ties within
+    `TIE_TOLERANCE`: the first)."""
     pool = as_pool(pool_features, belief.dim)
-    return int(np.argmax(pool @ belief.mean))
+    return first_best(pool @ belief.mean)

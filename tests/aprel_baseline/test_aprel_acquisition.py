@@ -170,3 +170,18 @@ def test_buffered_scores_are_bit_identical_to_the_allocating_functions(acquisiti
         expected = plain(pair_logits(belief.beta * (pool @ belief.samples.T), first, second))
         got = query_scores(belief, pool, acquisition)
         assert np.array_equal(got, expected), (n, dim, m, beta, np.max(np.abs(got - expected)))
+
+
+def test_near_ties_go_to_the_first_entry_whatever_the_last_bits() -> None:
+    """Scores differing only in the last bits (what another CPU's BLAS kernel gives mirror-image
+    pairs) are a tie, decided by position; a real difference still wins."""
+    from aprel_baseline.acquisition import TIE_TOLERANCE, first_best
+
+    best = 0.8
+    assert first_best(np.array([0.1, best, np.nextafter(best, 1.0), 0.3])) == 1
+    assert first_best(np.array([0.1, np.nextafter(best, 0.0), best, 0.3])) == 1
+    assert first_best(np.array([0.1, best, best + 10 * TIE_TOLERANCE, 0.3])) == 2
+    assert first_best(np.array([-np.inf, -np.inf, 0.2])) == 2
+    assert first_best(np.array([-np.inf, -np.inf])) == 0
+    # relative tolerance for large rewards: 1e6 and 1e6 + 1e-5 are a tie
+    assert first_best(np.array([1e6, 1e6 + 1e-5])) == 0

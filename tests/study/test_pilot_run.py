@@ -6,7 +6,9 @@ the whole engine and database path in seconds; the slow test runs the real drivi
 
 from __future__ import annotations
 
-import copy
+import os
+import platform
+import subprocess
 import gzip
 import json
 import sqlite3
@@ -59,13 +61,16 @@ def pilots(tmp_path_factory) -> dict[str, tuple[object, dict[str, pd.DataFrame]]
 _UNSTABLE = {"created_at", "started_at", "ended_at", "finished_at", "shown_at", "acted_at", "decision_time_ms",
              "answered_at", "withdrawn_at", "token"}
 _TABLES = ("sessions", "blocks", "targets", "attempts", "attempt_outcomes", "questionnaire_answers", "open_answers")
-# recorded from commit d90f90a on two hosts: APReL's acquisition scores tie on the fake grid, and
-# the CPU's rounding breaks the ties (the second file: an AMD EPYC host, 22 Dec 2026, where
-# d90f90a's code, run in a worktree with this fixture's settings, and the current code give the
-# same rows)
-REFERENCE_ROWS = [Path(__file__).with_name("data") / name
-                  for name in ("pilot_rows_seed0.json.gz", "pilot_rows_seed0_host2.json.gz")]
-ADDED_ATTEMPT_COLUMNS = {"browser_shown_ms": None, "browser_acted_ms": None, "decision_time_source": "server"}
+# Recorded with `PECAN_RECORD_PILOT_ROWS=1 pytest tests/study/test_pilot_run.py -k recorded`: the
+# rows of the fixture's three pilots, plus the commit and the CPU they were recorded on. The pilots'
+# decisions do not depend on the CPU: APReL's tied acquisition scores (mirror-image pairs of the
+# fake grid) are broken by position within a tolerance (`aprel_baseline.acquisition.TIE_TOLERANCE`),
+# not by the last bits a BLAS kernel leaves; only computed floats differ there, in the last bits
+# (checked with OPENBLAS_CORETYPE unset, Haswell, Sandybridge and Prescott on an AMD EPYC host:
+# the same decisions, style errors within 1e-15). So every integer, string and choice is compared
+# exactly and every float to `FLOAT_RTOL`.
+REFERENCE_ROWS = Path(__file__).with_name("data") / "pilot_rows_seed0.json.gz"
+FLOAT_RTOL = 1e-9
 
 
 def pilot_rows(db_url: str) -> dict:
@@ -83,31 +88,51 @@ def pilot_rows(db_url: str) -> dict:
 
 
 @pytest.mark.parametrize("protocol", ["robot", "driving", "followup"])
-def test_pilot_rows_are_those_recorded_before_the_session_seam_refactor(pilots, protocol: str) -> None:
-    """Issue 18: the same seed gives the same rows as the code before the refactor (recorded from
-    commit d90f90a with the same fakes: 3 participants, seed 0, follow-up practice_attempts=1) on
-    one of the recorded hosts."""
-    now = pilot_rows(pilots[protocol][0].db_url)
-    failures = []
-    for path in REFERENCE_ROWS:
-        with gzip.open(path, "rt", encoding="utf-8") as f:
-            before = json.load(f)[protocol]
-        try:
-            _same_rows(copy.deepcopy(now), before)  # it pops the added columns
-            return
-        except AssertionError as exc:
-            failures.append(f"{path.name}: {exc}")
-    raise AssertionError("the rows match no recorded host's: " + " | ".join(failures))
+def test_pilot_rows_are_the_recorded_ones_on_any_cpu(pilots, protocol: str) -> None:
+    """The same seed gives the recorded rows (3 participants, seed 0, follow-up
+    practice_attempts=1, the tests' fakes): every decision exactly, floats to FLOAT_RTOL, whatever
+    CPU the reference was recorded on (see REFERENCE_ROWS)."""
+    if os.environ.get("PECAN_RECORD_PILOT_ROWS") == "1":
+        _record(pilots)
+    with gzip.open(REFERENCE_ROWS, "rt", encoding="utf-8") as f:
+        reference = json.load(f)
+    recorded_on = reference["_recorded"]
+    try:
+        _same_rows(pilot_rows(pilots[protocol][0].db_url), reference[protocol])
+    except AssertionError as exc:
+        raise AssertionError(f"{exc} (reference recorded at {recorded_on['commit']} on {recorded_on['cpu']}; "
+                             "re-record (PECAN_RECORD_PILOT_ROWS=1) only when a change of decisions is intended)") from None
+
+
+def _record(pilots) -> None:
+    """Write REFERENCE_ROWS from this run's pilots, with the commit and the CPU model."""
+    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")), platform.processor())
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=Path(__file__).parent).stdout.strip()
+    out = {protocol: pilot_rows(result.db_url) for protocol, (result, _) in pilots.items()}
+    out["_recorded"] = {"commit": commit, "cpu": cpu}
+    tmp = REFERENCE_ROWS.with_suffix(".tmp")
+    with gzip.open(tmp, "wt", encoding="utf-8") as f:
+        json.dump(out, f)
+    tmp.replace(REFERENCE_ROWS)
+
+
+def test_the_same_seed_on_this_host_gives_the_same_bits(pilots, tmp_path) -> None:
+    """Determinism on the host the test runs on: a second driving pilot (APReL's sampling belief
+    and tie-broken queries, PECAN clicks) gives every row bit for bit, floats included."""
+    with threadpool_limits(1):
+        again = _pilot(tmp_path, "driving", name="again")
+    assert pilot_rows(again.db_url) == pilot_rows(pilots["driving"][0].db_url)
 
 
 def _same_rows(now: dict, before: dict) -> None:
     for table in (*_TABLES, "event_kinds"):
-        assert len(now[table]) == len(before[table]), table
+        assert len(now[table]) == len(before[table]), f"{table}: {len(now[table])} rows, recorded {len(before[table])}"
         for i, (a, b) in enumerate(zip(now[table], before[table])):
-            if table == "attempts":  # columns added after the reference (migration 0002, issue 17)
-                assert set(a) - set(b) == set(ADDED_ATTEMPT_COLUMNS), table
-                # simulated participants send no browser times: the server's clock, so marked
-                assert {k: a.pop(k) for k in ADDED_ATTEMPT_COLUMNS} == ADDED_ATTEMPT_COLUMNS, f"attempts row {i}"
+            if isinstance(a, dict):
+                assert a.keys() == b.keys(), f"{table} row {i}: columns {sorted(a)} != {sorted(b)}"
+                a = {k: (pytest.approx(v, rel=FLOAT_RTOL) if isinstance(v, float) else v) for k, v in a.items()}
             assert a == b, f"{table} row {i}: {a} != {b}"
 
 
@@ -395,3 +420,4 @@ def pilot_rows_with_times(db_url: str) -> dict:
                 for t in (*_TABLES, "events")}
     finally:
         con.close()
+
