@@ -6,8 +6,10 @@ first − second); `period_c` = -0.5 in period 1, +0.5 in period 2 (the period e
 period 2 − period 1). Their product is the method × period interaction (in a two-sequence crossover
 it is the sequence / carry-over contrast, estimated between participants).
 
-- `crossover_mixed_model`: statsmodels `MixedLM`, REML, a random intercept per participant;
-  validated against R's `lme4::lmer(value ~ method_c * period_c + (1 | participant))`.
+- `crossover_mixed_model`: statsmodels `MixedLM`, REML, a random intercept per participant, the
+  variance ratio then settled on the profiled REML criterion (`analysis.satterthwaite`), t tests
+  and CIs on Satterthwaite df; validated against R's
+  `lmerTest::lmer(value ~ method_c * period_c + (1 | participant))`.
 - `attempts_gee`: statsmodels `GEE`, Poisson family with log link, exchangeable working correlation
   within participant, robust (sandwich) standard errors, on per-target attempt counts; validated
   against R's `geepack::geeglm(attempts ~ method_c + period_c, id = participant,
@@ -24,12 +26,17 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from analysis.satterthwaite import fit_random_intercept
 from analysis.stats import NAN, Checked
 
 
 @dataclass(frozen=True)
 class Effect:
-    """One fixed effect: estimate, standard error, Wald z, two-sided p and 95 % Wald CI."""
+    """One fixed effect: estimate, standard error, test statistic, two-sided p and 95 % CI.
+
+    `df` finite: `z` is a t statistic on `df` (Satterthwaite) degrees of freedom and p and the CI
+    come from that t distribution; `df` infinite: a Wald z with normal p and CI.
+    """
 
     name: str
     estimate: float
@@ -38,6 +45,7 @@ class Effect:
     p: float
     ci_low: float
     ci_high: float
+    df: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -52,7 +60,7 @@ class MixedModelResult(Checked):
     message: str | None = None
     participant_variance: float = NAN
     residual_variance: float = NAN
-    singular: bool = False  # participant variance estimated at 0 (lme4: "boundary (singular) fit")
+    singular: bool = False  # lme4's isSingular(): θ = σ_participant / σ below 1e-4
 
 
 @dataclass(frozen=True)
@@ -68,13 +76,16 @@ class CountModelResult(Checked):
     message: str | None = None
 
 
-def _effect(name: str, est: float, se: float) -> Effect:
+def _effect(name: str, est: float, se: float, df: float = math.inf) -> Effect:
+    """Wald z (df infinite) or t on `df` degrees of freedom, with its two-sided p and 95 % CI."""
     from scipy import stats
 
     z = est / se if se > 0 else NAN
-    p = float(2 * stats.norm.sf(abs(z))) if math.isfinite(z) else NAN
-    q = float(stats.norm.ppf(0.975))
-    return Effect(name, float(est), float(se), float(z), p, float(est - q * se), float(est + q * se))
+    dist = stats.norm if math.isinf(df) else stats.t(df)
+    p = float(2 * dist.sf(abs(z))) if math.isfinite(z) else NAN
+    q = float(dist.ppf(0.975))
+    return Effect(name, float(est), float(se), float(z), p, float(est - q * se),
+                  float(est + q * se), float(df))
 
 
 def effect_coded(data: pd.DataFrame, first: str, second: str) -> pd.DataFrame:
@@ -136,17 +147,22 @@ def crossover_mixed_model(
         errors.append(f"{optimizer}: did not converge")
     if fit is None:
         return bad(f"the mixed model could not be fitted ({'; '.join(errors)})")
-    params, bse = fit.fe_params, fit.bse_fe
-    if not np.all(np.isfinite(bse.to_numpy(dtype=float))):
+    start = math.sqrt(max(float(np.asarray(fit.cov_re)[0, 0]), 0.0) / float(fit.scale))
+    x = np.column_stack([np.ones(n), rows["method_c"], rows["period_c"],
+                         rows["method_c"] * rows["period_c"]])
+    try:
+        ri = fit_random_intercept(rows["y"].to_numpy(float), x, rows["participant"].to_numpy(),
+                                  start)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return bad(f"the REML criterion could not be evaluated: {exc}")
+    se, df = ri.se, ri.df
+    if not np.all(np.isfinite(se)):
         return bad("the mixed model's standard errors are not finite (singular fit)")
-    variance = float(np.asarray(fit.cov_re)[0, 0])
-    singular = variance < 1e-6 * float(fit.scale)
+    effects = [_effect(name, ri.beta[k], se[k], df[k])
+               for k, name in ((1, "method"), (2, "period"), (3, "method × period"))]
     return MixedModelResult(
-        _effect("method", params["method_c"], bse["method_c"]),
-        _effect("period", params["period_c"], bse["period_c"]),
-        _effect("method × period", params["method_c:period_c"], bse["method_c:period_c"]),
-        n_p, n, participant_variance=variance, residual_variance=float(fit.scale),
-        singular=singular,
+        *effects, n_p, n, participant_variance=(ri.theta * ri.sigma) ** 2,
+        residual_variance=ri.sigma**2, singular=ri.singular,
     )
 
 

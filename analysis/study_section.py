@@ -41,8 +41,8 @@ EFFECT_COLUMNS = (
     "n for 80 % power at the CI bound nearer 0",
 )
 MODEL_COLUMNS = (
-    "Measure", "Method effect [95 % CI]", "p", "Period effect (2 − 1) [95 % CI]", "p",
-    "Method × period [95 % CI]", "p", "Participants", "Note",
+    "Measure", "Method effect [95 % CI]", "t(df), p", "Period effect (2 − 1) [95 % CI]",
+    "t(df), p", "Method × period (sequence) [95 % CI]", "t(df), p", "Participants", "Note",
 )
 
 
@@ -130,7 +130,15 @@ def _effect_text(e: Effect | None, ratio: bool = False) -> tuple[str, str]:
     if ratio:
         return (f"{num(math.exp(e.estimate))} [{num(math.exp(e.ci_low))}, {num(math.exp(e.ci_high))}]",
                 pval(e.p))
-    return (f"{num(e.estimate)} [{num(e.ci_low)}, {num(e.ci_high)}]", pval(e.p))
+    return (f"{num(e.estimate)} [{num(e.ci_low)}, {num(e.ci_high)}]", _t_text(e))
+
+
+def _t_text(e: Effect) -> str:
+    """'t(9.6) = -3.93, p = 0.003' (Satterthwaite df, one decimal), or 'z = ..., p = ...'."""
+    p = pval(e.p)
+    p = p if p.startswith("<") else f"= {p}"
+    stat = "z" if math.isinf(e.df) else f"t({num(e.df, 1)})"
+    return f"{stat} = {num(e.z)}, p {p}"
 
 
 def _participant_periods(long: pd.DataFrame, periods: pd.DataFrame) -> pd.DataFrame:
@@ -150,8 +158,8 @@ def _model_rows(measures: list[_Measure], methods: list[str],
             rows.append((m.label, _why(r.message), DASH, DASH, DASH, DASH, DASH,
                          str(r.n_participants), ""))
             continue
-        note = ("singular fit: participant variance estimated at 0 (as lme4 reports); the "
-                "estimates equal ordinary least squares") if r.singular else ""
+        note = ("singular fit (lme4's isSingular(): σ_participant / σ < 1e-4): participant "
+                "variance estimated at 0, the estimates are ordinary least squares") if r.singular else ""
         rows.append((m.label, *_effect_text(r.method), *_effect_text(r.period),
                      *_effect_text(r.interaction), str(r.n_participants), note))
     return rows
@@ -274,7 +282,8 @@ def _emit(doc: Document, measures: _Measures, adjusted: dict[int, Comparison], f
                       f"Linear mixed model value ~ method × period + (1 | participant), REML "
                       f"(statsmodels MixedLM); method effect = {methods[0]} − {methods[1]} "
                       "averaged over periods, period effect = period 2 − period 1 averaged over "
-                      "methods; Wald 95 % CI and p"))
+                      "methods; t tests, p and 95 % CIs on Satterthwaite degrees of freedom (as "
+                      "lmerTest)"))
     panels = _figure_panels(measures.items, adjusted)
     doc.add(Figure(name, paired_figure(panels, name), f"{figure_caption}; {STARS}."))
 

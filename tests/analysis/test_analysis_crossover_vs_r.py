@@ -1,13 +1,15 @@
-"""The crossover mixed model and the attempts GEE against R (lme4 1.1-31, geepack 1.3.9)."""
+"""The crossover mixed model and the attempts GEE against R (lme4 1.1-31, lmerTest 3.1-3, geepack 1.3.9)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
-from analysis.crossover import attempts_gee, crossover_mixed_model
+from analysis.crossover import attempts_gee, crossover_mixed_model, effect_coded
+from analysis.satterthwaite import fit_random_intercept
 
 HERE = Path(__file__).parent
 
@@ -29,7 +31,55 @@ def test_mixed_model_matches_lmer() -> None:
     assert r.period.se == pytest.approx(0.3006626106, abs=1e-5)
     assert r.interaction.estimate == pytest.approx(1.6883333333, abs=1e-8)
     assert r.interaction.se == pytest.approx(1.0527749899, abs=1e-5)
-    assert r.method.p < 0.001 and r.method.ci_low < r.method.estimate < r.method.ci_high
+    # lmerTest: contest(m, diag(4), joint = FALSE, confint = TRUE) (Satterthwaite df, t-based):
+    #    method_c          df 10.00000001  p 3.33763582316e-03  CI [-1.82041743, -0.48058257]
+    #    period_c          df 10.00000001  p 4.23796938353e-02
+    #    method_c:period_c df  9.99999998  p 1.39862311793e-01  CI [-0.65739288, 4.03405955]
+    #    isSingular(m) FALSE, getME(m, "theta") 1.01615792449
+    for e, p in ((r.method, 3.33763582316e-03), (r.period, 4.23796938353e-02),
+                 (r.interaction, 1.39862311793e-01)):
+        assert e.df == pytest.approx(10.0, abs=1e-4)
+        assert e.p == pytest.approx(p, abs=1e-6)
+        assert e.z == pytest.approx(e.estimate / e.se)
+    assert (r.method.ci_low, r.method.ci_high) == pytest.approx((-1.82041743, -0.48058257), abs=1e-5)
+    assert (r.interaction.ci_low, r.interaction.ci_high) == pytest.approx(
+        (-0.65739288, 4.03405955), abs=1e-5)
+    assert not r.singular
+    assert r.participant_variance == pytest.approx((1.01615792449 * 0.736469980773) ** 2, rel=1e-5)
+
+
+def test_satterthwaite_df_match_lmertest_on_unbalanced_data() -> None:
+    # participant P01 without its first observation (non-integer df):
+    # R: m3 <- lmerTest::lmer(value ~ method_c * period_c + (1 | participant), d[-3, ])
+    #    contest(m3, diag(4), joint = FALSE, confint = TRUE)
+    #      Estimate           Std. Error        df                lower             upper
+    #    1  4.263206053431  0.272082254082  10.20471033362   3.6586134276778   4.867798679185
+    #    2 -1.219745440196  0.310010321079   9.64171666695  -1.9139865891532  -0.525504291238
+    #    3  0.629921226471  0.310010321079   9.64171666693  -0.0643199224867   1.324162375429
+    #    4  1.826824213725  1.088329016328  10.20471033378  -0.5915462892838   4.245194716733
+    #    Pr(>|t|): 1.80431027287e-08 3.00383843612e-03 7.06240639280e-02 1.23552172924e-01
+    #    getME(m3, "theta") 1.05833522827; sigma(m3) 0.731916813242; REMLcrit(m3) 60.3770396088
+    d = effect_coded(pd.read_csv(HERE / "crossover_fixture.csv"), "pecan", "aprel").drop(index=2)
+    x = np.column_stack([np.ones(len(d)), d["method_c"], d["period_c"], d["method_c"] * d["period_c"]])
+    fit = fit_random_intercept(d["value"].to_numpy(), x, d["participant"].to_numpy(), 1.0)
+    assert fit.theta == pytest.approx(1.05833522827, abs=1e-5)
+    assert fit.sigma == pytest.approx(0.731916813242, abs=1e-6)
+    assert fit.reml_criterion == pytest.approx(60.3770396088, abs=1e-6)
+    assert fit.beta == pytest.approx([4.263206053431, -1.219745440196, 0.629921226471,
+                                      1.826824213725], abs=1e-6)
+    assert fit.se == pytest.approx([0.272082254082, 0.310010321079, 0.310010321079,
+                                    1.088329016328], abs=1e-6)
+    assert fit.df == pytest.approx([10.20471033362, 9.64171666695, 9.64171666693,
+                                    10.20471033378], abs=1e-4)
+    from analysis.crossover import _effect
+
+    lower = [3.6586134276778, -1.9139865891532, -0.0643199224867, -0.5915462892838]
+    upper = [4.867798679185, -0.525504291238, 1.324162375429, 4.245194716733]
+    pvals = [1.80431027287e-08, 3.00383843612e-03, 7.06240639280e-02, 1.23552172924e-01]
+    for k in range(4):
+        e = _effect(str(k), fit.beta[k], fit.se[k], fit.df[k])
+        assert (e.ci_low, e.ci_high) == pytest.approx((lower[k], upper[k]), abs=1e-4)
+        assert e.p == pytest.approx(pvals[k], abs=1e-4, rel=1e-4)
 
 
 def test_attempts_gee_matches_geepack() -> None:
@@ -74,8 +124,17 @@ def test_mixed_model_on_the_boundary_matches_lmer_singular_fit() -> None:
     period = [2, 1, 1, 2] * 5
     d = pd.DataFrame({"participant": participant, "method": method, "period": period, "value": y})
     r = crossover_mixed_model(d, "pecan", "aprel")
-    assert r.ok and r.singular
+    # lmerTest: df 16.0000000001 for every effect (the OLS residual df at theta = 0);
+    #    method_c p 1.34325462934e-04 CI [-3.028294856955, -1.221705143045];
+    #    method_c:period_c p 1.61813676935e-01 CI [-0.556589713909, 3.056589713909]
+    #    isSingular(m2) TRUE, getME(m2, "theta") 0
+    assert r.ok and r.singular and r.participant_variance == 0.0
+    assert r.method.df == pytest.approx(16.0, abs=1e-4)
+    assert r.interaction.df == pytest.approx(16.0, abs=1e-4)
+    assert r.method.p == pytest.approx(1.34325462934e-04, abs=1e-8)
+    assert r.interaction.p == pytest.approx(1.61813676935e-01, abs=1e-6)
+    assert (r.method.ci_low, r.method.ci_high) == pytest.approx((-3.028294857, -1.221705143), abs=1e-5)
     assert r.method.estimate == pytest.approx(-2.125, abs=1e-6)
-    assert r.method.se == pytest.approx(0.4261015, abs=2e-4)
+    assert r.method.se == pytest.approx(0.426101513726, abs=1e-6)
     assert r.period.estimate == pytest.approx(-1.025, abs=1e-6)
-    assert r.interaction.se == pytest.approx(0.8522030, abs=4e-4)
+    assert r.interaction.se == pytest.approx(0.852203027453, abs=1e-6)

@@ -97,13 +97,15 @@ def test_effect_size_ci_and_power_at_the_bound_match_r(crossover_md) -> None:
 
 
 def test_mixed_model_and_count_model_match_r(crossover_md) -> None:
-    # lmer: method_c -2.3333333333 (SE 0.6666666657), period_c 0.6666666667 (SE 0.667),
-    #       method_c:period_c 0.6666666667 (SE 2.9059326330); Wald CI = estimate -/+ 1.96 SE
+    # lmerTest::lmer(value ~ method_c * period_c + (1 | participant)); contest(m, diag(4),
+    #   joint = FALSE, confint = TRUE): method_c -2.333333 [-4.18429673289, -0.482369933774]
+    #   df 4.00000000733 t -3.500000004858 p 0.02489616327652; period_c 0.666667 t 1.0 p 0.3739;
+    #   method_c:period_c 0.666667 [-7.40149578077, 8.734829114098] df 4.0 t 0.2294 p 0.8298
     row = _row(crossover_md, "Attempts per target | -2.33")
-    lo, hi = -2.3333333333 - 1.959963985 * 0.6666666657, -2.3333333333 + 1.959963985 * 0.6666666657
-    assert row[1] == f"-2.33 [{lo:.2f}, {hi:.2f}]"
-    assert row[3].startswith("0.67 [") and row[5].startswith("0.67 [")
-    assert row[7] == "6"
+    assert row[1] == "-2.33 [-4.18, -0.48]" and row[2] == "t(4.0) = -3.50, p = 0.025"
+    assert row[3].startswith("0.67 [") and row[4] == "t(4.0) = 1.00, p = 0.374"
+    assert row[5] == "0.67 [-7.40, 8.73]" and row[6] == "t(4.0) = 0.23, p = 0.830"
+    assert row[7] == "6" and "singular" not in row[8]  # isSingular(m) FALSE, theta 1.3693
     # geeglm: method_c -0.5565546321 -> rate ratio exp() = 0.5731804834, p = 7.848943717e-11;
     #         period_c 0.1686219096 -> 1.1836725191, p = 0.1618768356.
     # With 6 clusters of 2 observations the working correlation's estimate differs between
