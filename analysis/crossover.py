@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.satterthwaite import fit_random_intercept
-from analysis.stats import NAN, Checked
+from analysis.stats import NAN, Checked, infinite_problem
 
 
 @dataclass(frozen=True)
@@ -100,6 +100,28 @@ def effect_coded(data: pd.DataFrame, first: str, second: str) -> pd.DataFrame:
     return rows
 
 
+def _row_labels(rows: pd.DataFrame) -> list[str]:
+    """'participant P03, period 2' per row, for messages naming bad rows."""
+    return [f"participant {p}, period {int(k) if pd.notna(k) else k}"
+            for p, k in zip(rows["participant"], rows["period"])]
+
+
+def count_problem(rows: pd.DataFrame, column: str) -> str | None:
+    """Why `rows[column]` are not counts (non-negative integers; NaN = missing), naming the rows."""
+    values = pd.to_numeric(rows[column], errors="coerce").astype(float).to_numpy()
+    labels = _row_labels(rows)
+    infinite = infinite_problem({column: values}, labels)
+    if infinite:
+        return infinite
+    finite = np.isfinite(values)
+    bad = np.flatnonzero(finite & ((values < 0) | (values != np.round(values))))
+    if bad.size == 0:
+        return None
+    shown = ", ".join(f"{labels[i]} ({column} = {values[i]:g})" for i in bad[:8])
+    more = f" and {bad.size - 8} more" if bad.size > 8 else ""
+    return f"{column} must be counts (non-negative integers): {shown}{more}"
+
+
 def _period_problem(rows: pd.DataFrame) -> str | None:
     if rows["period"].nunique() != 2:
         return f"the data have {rows['period'].nunique()} period(s); a crossover needs 2"
@@ -115,7 +137,12 @@ def crossover_mixed_model(
     import statsmodels.formula.api as smf
 
     rows = effect_coded(data, first, second)
-    rows = rows[np.isfinite(pd.to_numeric(rows[value], errors="coerce").astype(float))]
+    y = pd.to_numeric(rows[value], errors="coerce").astype(float)
+    infinite = infinite_problem({value: y.to_numpy()}, _row_labels(rows))
+    if infinite:
+        return MixedModelResult(None, None, None, int(rows["participant"].nunique()), len(rows),
+                                infinite)
+    rows = rows[np.isfinite(y)]
     both = rows.groupby("participant")["method"].nunique()
     rows = rows[rows["participant"].isin(both[both == 2].index)].rename(columns={value: "y"})
     rows["y"] = rows["y"].astype(float)
@@ -178,7 +205,8 @@ def attempts_gee(
     import statsmodels.formula.api as smf
 
     rows = effect_coded(targets, first, second)
-    rows = rows[np.isfinite(rows["attempts"].astype(float))].copy()
+    problem = count_problem(rows, "attempts")
+    rows = rows[np.isfinite(pd.to_numeric(rows["attempts"], errors="coerce").astype(float))].copy()
     rows["attempts"] = rows["attempts"].astype(float)
     rows = rows.sort_values(["participant", "period"], kind="stable").reset_index(drop=True)
     n_p, n = int(rows["participant"].nunique()), len(rows)
@@ -186,6 +214,9 @@ def attempts_gee(
 
     def bad(message: str) -> CountModelResult:
         return CountModelResult(None, None, n_p, n, at_cap, cap, message)
+
+    if problem:
+        return bad(problem)
 
     if n_p < 4:
         return bad(f"fewer than 4 participants (n = {n_p})")

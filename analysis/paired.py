@@ -94,9 +94,12 @@ class Comparison:
 
 
 def describe(values: pd.Series, method: str) -> Descriptive:
-    """Mean and SE of the finite values (SE is NaN with fewer than 2 values)."""
+    """Mean and SE of the non-missing values (SE is NaN with fewer than 2 values; both NaN when a
+    value is infinite: the paired tests name the row)."""
     v = pd.to_numeric(values, errors="coerce").dropna().astype(float)
     n = len(v)
+    if np.isinf(v.to_numpy()).any():
+        return Descriptive(method, n, math.nan, math.nan)
     mean = float(v.mean()) if n else math.nan
     se = float(v.std(ddof=1) / math.sqrt(n)) if n >= 2 else math.nan
     return Descriptive(method, n, mean, se)
@@ -115,13 +118,14 @@ def bound_power(dz: EffectSizeCI) -> PairedPower:
 
 
 def paired_comparison(a_values: np.ndarray, b_values: np.ndarray, a: str, b: str,
-                      n_unpaired: int = 0) -> Comparison:
-    """Every paired statistic of `a_values` vs `b_values` (complete pairs, same order)."""
-    test = paired_ttest(a_values, b_values)
+                      n_unpaired: int = 0, labels: list[str] | None = None) -> Comparison:
+    """Every paired statistic of `a_values` vs `b_values` (complete pairs, same order; `labels`
+    name the pairs in messages, e.g. a refused infinite value)."""
+    test = paired_ttest(a_values, b_values, labels)
     d = np.asarray(a_values, float) - np.asarray(b_values, float)
-    normality = shapiro_wilk(d)
-    wilcoxon = wilcoxon_signed_rank(a_values, b_values)
-    dz = cohen_dz_ci(d)
+    normality = shapiro_wilk(d, labels)
+    wilcoxon = wilcoxon_signed_rank(a_values, b_values, labels)
+    dz = cohen_dz_ci(d, labels=labels)
     primary = "t" if normality.ok and normality.p >= NORMALITY_ALPHA else "wilcoxon"
     return Comparison(a, b, int(d.size), n_unpaired, test, paired_sample_size(test.cohen_dz),
                       wilcoxon, normality, dz, bound_power(dz), primary)
@@ -147,8 +151,9 @@ def compare_methods(
     for a, b in itertools.combinations(present, 2):
         pair = wide[[a, b]].dropna()
         either = wide[[a, b]].notna().any(axis=1).sum()
+        labels = [f"{unit.removesuffix('_id')} {i}" for i in pair.index]
         comparisons.append(paired_comparison(pair[a].to_numpy(), pair[b].to_numpy(), a, b,
-                                             int(either - len(pair))))
+                                             int(either - len(pair)), labels))
     return descriptives, comparisons
 
 

@@ -22,8 +22,9 @@ Conventions (validated against R in tests/analysis/test_analysis_stats_vs_r.py):
 - `cohen_dz_ci(d)`: d_z = mean(d) / sd(d) with the 95 % CI from the noncentral t distribution
   (the CI of the noncentrality parameter of t = d_z sqrt(n), divided by sqrt(n)).
 
-Degenerate input (fewer than 2 observations, constant differences, unequal pairs, no variance)
-never produces a bare NaN: result objects carry `ok == False` and a `message` saying why (their
+Missing values (NaN) are dropped; an infinite value is refused with a message naming its row
+(it used to drop its pair silently). Degenerate input (fewer than 2 observations, constant
+differences, unequal pairs, no variance) never produces a bare NaN: result objects carry `ok == False` and a `message` saying why (their
 numbers are NaN then), and `tukey_hsd`, which returns a table, raises `ValueError` with the message.
 """
 
@@ -101,8 +102,29 @@ def _as_float_array(values: Sequence[float] | np.ndarray | pd.Series, name: str)
     return arr
 
 
-def paired_ttest(x: Sequence[float], y: Sequence[float]) -> PairedTTest:
-    """Two-tailed paired t-test of `x` vs `y` (same participants, same order)."""
+def infinite_problem(columns: dict[str, np.ndarray], labels: Sequence[object] | None = None
+                     ) -> str | None:
+    """A message naming the rows holding ±inf in any of `columns` (name → values), or None.
+
+    NaN is a missing value (dropped, as R's complete cases); an infinite value is an upstream
+    error that would otherwise drop its row silently, so it is refused. Rows are named by
+    `labels` (e.g. "session 12") or by their 0-based position.
+    """
+    hits = []
+    for name, values in columns.items():
+        for i in np.flatnonzero(np.isinf(values)):
+            where = str(labels[i]) if labels is not None else f"row {i}"
+            hits.append(f"{where} ({name} = {values[i]:g})")
+    if not hits:
+        return None
+    shown = ", ".join(hits[:8]) + (f" and {len(hits) - 8} more" if len(hits) > 8 else "")
+    return f"non-finite value(s) refused: {shown}"
+
+
+def paired_ttest(x: Sequence[float], y: Sequence[float],
+                 labels: Sequence[object] | None = None) -> PairedTTest:
+    """Two-tailed paired t-test of `x` vs `y` (same participants, same order); `labels` name the
+    pairs in messages (an infinite value is refused naming its pair)."""
     from scipy import stats
 
     a, b = _as_float_array(x, "x"), _as_float_array(y, "y")
@@ -112,6 +134,9 @@ def paired_ttest(x: Sequence[float], y: Sequence[float]) -> PairedTTest:
 
     if a.size != b.size:
         return bad(f"unequal pairs: x has {a.size} values, y has {b.size}", min(a.size, b.size))
+    infinite = infinite_problem({"x": a, "y": b}, labels)
+    if infinite:
+        return bad(infinite, int(a.size))
     keep = np.isfinite(a) & np.isfinite(b)
     a, b = a[keep], b[keep]
     n = int(a.size)
@@ -219,7 +244,12 @@ def cronbach_alpha(items_df: pd.DataFrame) -> CronbachAlpha:
 
     if not isinstance(items_df, pd.DataFrame):
         raise ValueError(f"expected a pandas DataFrame, got {type(items_df).__name__}")
-    data = items_df.apply(pd.to_numeric, errors="coerce").astype(float).dropna(axis=0, how="any")
+    data = items_df.apply(pd.to_numeric, errors="coerce").astype(float)
+    infinite = infinite_problem({str(c): data[c].to_numpy() for c in data.columns},
+                                [f"respondent {i}" for i in data.index])
+    if infinite:
+        return CronbachAlpha(NAN, NAN, NAN, len(data), data.shape[1], infinite)
+    data = data.dropna(axis=0, how="any")
     n, k = data.shape
 
     def bad(message: str) -> CronbachAlpha:
@@ -271,19 +301,25 @@ class WilcoxonTest(Checked):
     message: str | None = None
 
 
-def _complete_pairs(x: Sequence[float], y: Sequence[float]) -> tuple[np.ndarray, np.ndarray, str | None]:
+def _complete_pairs(x: Sequence[float], y: Sequence[float], labels: Sequence[object] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, str | None]:
     a, b = _as_float_array(x, "x"), _as_float_array(y, "y")
     if a.size != b.size:
         return a, b, f"unequal pairs: x has {a.size} values, y has {b.size}"
+    infinite = infinite_problem({"x": a, "y": b}, labels)
+    if infinite:
+        return a, b, infinite
     keep = np.isfinite(a) & np.isfinite(b)
     return a[keep], b[keep], None
 
 
-def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float]) -> WilcoxonTest:
-    """Two-sided paired Wilcoxon signed-rank test of `x` vs `y`, as R's `wilcox.test(paired=TRUE)`."""
+def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float],
+                         labels: Sequence[object] | None = None) -> WilcoxonTest:
+    """Two-sided paired Wilcoxon signed-rank test of `x` vs `y`, as R's `wilcox.test(paired=TRUE)`
+    (`labels` name the pairs in messages)."""
     from scipy import stats
 
-    a, b, problem = _complete_pairs(x, y)
+    a, b, problem = _complete_pairs(x, y, labels)
     n = int(min(a.size, b.size))
 
     def bad(message: str, nonzero: int = 0, zeros: int = 0) -> WilcoxonTest:
@@ -327,11 +363,15 @@ class ShapiroWilk(Checked):
     message: str | None = None
 
 
-def shapiro_wilk(d: Sequence[float]) -> ShapiroWilk:
-    """Shapiro-Wilk W and p of the finite values of `d` (3 to 5000 values, not all equal)."""
+def shapiro_wilk(d: Sequence[float], labels: Sequence[object] | None = None) -> ShapiroWilk:
+    """Shapiro-Wilk W and p of the non-missing values of `d` (3 to 5000 values, not all equal;
+    an infinite value is refused naming its row)."""
     from scipy import stats
 
     v = _as_float_array(d, "d")
+    infinite = infinite_problem({"d": v}, labels)
+    if infinite:
+        return ShapiroWilk(NAN, NAN, int(v.size), infinite)
     v = v[np.isfinite(v)]
     n = int(v.size)
     if n < 3:
@@ -370,11 +410,16 @@ class EffectSizeCI(Checked):
     message: str | None = None
 
 
-def cohen_dz_ci(d: Sequence[float], level: float = 0.95) -> EffectSizeCI:
-    """d_z of the paired differences `d` (missing values dropped) and its noncentral-t CI."""
+def cohen_dz_ci(d: Sequence[float], level: float = 0.95,
+                labels: Sequence[object] | None = None) -> EffectSizeCI:
+    """d_z of the paired differences `d` (missing values dropped, infinite ones refused) and its
+    noncentral-t CI."""
     from scipy import optimize, stats
 
     v = _as_float_array(d, "d")
+    infinite = infinite_problem({"d": v}, labels)
+    if infinite:
+        return EffectSizeCI(NAN, NAN, NAN, int(v.size), level, infinite)
     v = v[np.isfinite(v)]
     n = int(v.size)
     if n < 2:
