@@ -1,17 +1,20 @@
 """Within-subject comparisons of methods: descriptives per method and paired tests per pair.
 
-The test of each pair is chosen by a stated rule (`TEST_RULE`): the paired differences are checked
-for normality with Shapiro-Wilk; the paired t-test is the primary test when they pass (p ≥ .05),
-the Wilcoxon signed-rank test when they fail or cannot be checked (fewer than 3 pairs, constant).
-Both tests are always reported. `adjust_family` then Holm-corrects the primary p-values of a family
-of comparisons (the caller states which).
+Every comparison gets both a paired t-test and a Wilcoxon signed-rank test. Which one is primary
+is declared per measure before the data are seen (`analysis/primary_tests.toml`, read by
+`declared_primary_tests`), never chosen from the data; the other is a sensitivity result.
+`adjust_family` then Holm-corrects the primary p-values of a family of comparisons (the caller
+states which).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -20,22 +23,44 @@ from analysis.power import PairedPower, paired_sample_size
 from analysis.stats import (
     EffectSizeCI,
     PairedTTest,
-    ShapiroWilk,
     WilcoxonTest,
     cohen_dz_ci,
     holm,
     paired_ttest,
-    shapiro_wilk,
     wilcoxon_signed_rank,
 )
 
-NORMALITY_ALPHA = 0.05
+PRIMARY_TESTS_FILE = Path(__file__).with_name("primary_tests.toml")
+TESTS = {"t": "paired t", "wilcoxon": "Wilcoxon"}
 TEST_RULE = (
-    "Shapiro-Wilk on the paired differences: p ≥ .05 → paired t-test is the primary test; "
-    "p < .05 or normality not testable (fewer than 3 pairs, constant differences) → Wilcoxon "
-    "signed-rank test (R's rule: exact p below 50 pairs without ties or zeros, else normal "
-    "approximation with continuity correction). Both are shown."
+    "The primary test of each measure is declared before the data in analysis/primary_tests.toml "
+    "(column 'Primary test'); the other paired test is a sensitivity result. The Wilcoxon "
+    "signed-rank test follows R: exact p below 50 pairs without ties or zeros, else the normal "
+    "approximation with continuity correction."
 )
+
+
+def declared_primary_tests(path: Path = PRIMARY_TESTS_FILE) -> dict[str, str]:
+    """The declared primary test per measure key ('t' or 'wilcoxon'); ValueError naming a bad
+    entry (the file is data: a typo must not silently change the analysis)."""
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8")).get("primary")
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"cannot read the primary tests {path}: {exc}") from exc
+    if not isinstance(table, dict) or not table:
+        raise ValueError(f"{path}: no [primary] table of measure = test")
+    bad = {k: v for k, v in table.items() if v not in TESTS}
+    if bad:
+        raise ValueError(f"{path}: unknown test(s) {bad}; use one of {sorted(TESTS)}")
+    return {str(k): str(v) for k, v in table.items()}
+
+
+def primary_for(key: str, declared: Mapping[str, str]) -> str:
+    """The declared primary test of measure `key`; ValueError when it has none."""
+    if key not in declared:
+        raise ValueError(f"no primary test declared for measure {key!r} "
+                         f"(declared: {', '.join(sorted(declared))})")
+    return declared[key]
 
 
 @dataclass(frozen=True)
@@ -62,7 +87,7 @@ class Descriptive:
 class Comparison:
     """Paired tests of method_a vs method_b (difference a - b), effect size and sample sizes.
 
-    `primary` is 't' or 'wilcoxon' by `TEST_RULE`; `p_holm` is set by `adjust_family` (NaN before).
+    `primary` is 't' or 'wilcoxon', as declared for the measure; `p_holm` is set by `adjust_family` (NaN before).
     `power` is the n for 80 % power at the observed d_z, `power_bound` at the CI bound nearer 0.
     """
 
@@ -73,7 +98,6 @@ class Comparison:
     test: PairedTTest
     power: PairedPower
     wilcoxon: WilcoxonTest | None = None
-    normality: ShapiroWilk | None = None
     dz: EffectSizeCI | None = None
     power_bound: PairedPower | None = None
     primary: str = "t"
@@ -118,17 +142,18 @@ def bound_power(dz: EffectSizeCI) -> PairedPower:
 
 
 def paired_comparison(a_values: np.ndarray, b_values: np.ndarray, a: str, b: str,
-                      n_unpaired: int = 0, labels: list[str] | None = None) -> Comparison:
+                      n_unpaired: int = 0, labels: list[str] | None = None,
+                      primary: str = "t") -> Comparison:
     """Every paired statistic of `a_values` vs `b_values` (complete pairs, same order; `labels`
-    name the pairs in messages, e.g. a refused infinite value)."""
+    name the pairs in messages, e.g. a refused infinite value); `primary` is the declared test."""
+    if primary not in TESTS:
+        raise ValueError(f"unknown primary test {primary!r}; use one of {sorted(TESTS)}")
     test = paired_ttest(a_values, b_values, labels)
     d = np.asarray(a_values, float) - np.asarray(b_values, float)
-    normality = shapiro_wilk(d, labels)
     wilcoxon = wilcoxon_signed_rank(a_values, b_values, labels)
     dz = cohen_dz_ci(d, labels=labels)
-    primary = "t" if normality.ok and normality.p >= NORMALITY_ALPHA else "wilcoxon"
     return Comparison(a, b, int(d.size), n_unpaired, test, paired_sample_size(test.cohen_dz),
-                      wilcoxon, normality, dz, bound_power(dz), primary)
+                      wilcoxon, dz, bound_power(dz), primary)
 
 
 def wide_values(long: pd.DataFrame, value: str = "value", unit: str = "session_id") -> pd.DataFrame:
@@ -137,9 +162,11 @@ def wide_values(long: pd.DataFrame, value: str = "value", unit: str = "session_i
 
 
 def compare_methods(
-    long: pd.DataFrame, methods: list[str], value: str = "value", unit: str = "session_id"
+    long: pd.DataFrame, methods: list[str], value: str = "value", unit: str = "session_id",
+    primary: str = "t",
 ) -> tuple[list[Descriptive], list[Comparison]]:
-    """Descriptives per method and paired tests for every pair (in `methods` order).
+    """Descriptives per method and paired tests for every pair (in `methods` order), `primary`
+    the measure's declared primary test.
 
     `long` has one row per (unit, method) with a `value`; units missing a value for one method
     of a pair are left out of that pair's test and counted in `n_unpaired`.
@@ -153,7 +180,7 @@ def compare_methods(
         either = wide[[a, b]].notna().any(axis=1).sum()
         labels = [f"{unit.removesuffix('_id')} {i}" for i in pair.index]
         comparisons.append(paired_comparison(pair[a].to_numpy(), pair[b].to_numpy(), a, b,
-                                             int(either - len(pair)), labels))
+                                             int(either - len(pair)), labels, primary))
     return descriptives, comparisons
 
 

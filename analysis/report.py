@@ -117,11 +117,13 @@ def build_report(
                       f"(version {instrument.version}). Software: {_versions()}."))
     doc.add(Paragraph(
         "User studies: per measure, both a two-tailed paired t-test and a Wilcoxon signed-rank "
-        "test (R's wilcox.test conventions); the primary test is chosen by Shapiro-Wilk on the "
-        "paired differences; primary p-values are Holm-adjusted within each study. d_z = "
+        "test (R's wilcox.test conventions); the primary one per measure is declared before the "
+        "data (analysis/primary_tests.toml), the other is a sensitivity result; primary p-values "
+        "are Holm-adjusted within each study. d_z = "
         "mean(difference) / sd(difference) with a noncentral-t 95 % CI; 'n for 80 % power' at the "
         "observed d_z and at the CI bound nearer 0 (statsmodels TTestPower). A linear mixed model "
-        "(random intercept per participant) gives the method and the period (order) effects; "
+        "(random intercept per participant; Satterthwaite df) gives the method and the period "
+        "(order) effects; "
         "attempts are also modelled as counts (Poisson GEE) with the attempt cap stated. "
         "Benchmark: one family per result file (comparison); see its section for the tests."
     ))

@@ -1,8 +1,8 @@
 """The report section of one user study: DVs, survey scales, models, preferences, with figures.
 
 The family of tests for Holm's correction is every paired comparison of the study's task measures
-and questionnaire scales (one family per study); the primary test of each comparison is chosen by
-`analysis.paired.TEST_RULE`.
+and questionnaire scales (one family per study); the primary test of each measure is the one
+declared in `analysis/primary_tests.toml` (`analysis.paired.TEST_RULE`).
 """
 
 from __future__ import annotations
@@ -21,20 +21,23 @@ from analysis.figures import PairedPanel, paired_figure
 from analysis.formatting import DASH, NOT_COMPUTABLE, mean_se, num, pval
 from analysis.paired import (
     TEST_RULE,
+    TESTS,
     Comparison,
     Descriptive,
     adjust_family,
     compare_methods,
+    declared_primary_tests,
+    primary_for,
     wide_values,
 )
 from analysis.questionnaire import comment_counts, preference_counts, scale_data
 from analysis.stats import cronbach_alpha
 from surveys import Instrument
 
-STARS = "* p < .05, ** p < .01, *** p < .001 (primary paired test, Holm-adjusted)"
+STARS = "* p < .05, ** p < .01, *** p < .001 (declared primary paired test, Holm-adjusted)"
 TEST_COLUMNS = (
     "Measure", "Difference", "n pairs", "Mean diff [95 % CI]", "t(df)", "p (t)", "Wilcoxon V",
-    "p (Wilcoxon)", "Shapiro-Wilk W (p)", "Primary test", "p Holm", "Note",
+    "p (Wilcoxon)", "Primary test (declared)", "p Holm (primary)", "Note",
 )
 EFFECT_COLUMNS = (
     "Measure", "Difference", "d_z [95 % CI]", "n for 80 % power at d_z",
@@ -62,6 +65,7 @@ class _Measure:
     long: pd.DataFrame
     likert: bool = False
     extra: tuple[str, ...] = ()
+    key: str = ""
 
 
 @dataclass
@@ -69,23 +73,26 @@ class _Measures:
     """A set of measures of one part of the section (task performance or scales)."""
 
     methods: list[str]
+    primary: dict[str, str]  # declared primary test per measure key
     items: list[_Measure] = field(default_factory=list)
 
-    def add(self, label: str, long: pd.DataFrame, axis: str, likert: bool = False,
+    def add(self, key: str, label: str, long: pd.DataFrame, axis: str, likert: bool = False,
             extra: tuple[str, ...] = ()) -> None:
-        """Describe and compare one measure (`long`: session_id, method, value[, period])."""
-        desc, comps = compare_methods(long, self.methods)
-        self.items.append(_Measure(label, axis, desc, comps, wide_values(long), long, likert, extra))
+        """Describe and compare one measure (`key`: its DV column or 'scale'; `long`:
+        session_id, method, value[, period]) with its declared primary test."""
+        desc, comps = compare_methods(long, self.methods, primary=primary_for(key, self.primary))
+        self.items.append(_Measure(label, axis, desc, comps, wide_values(long), long, likert, extra,
+                                   key))
 
 
 def _test_row(label: str, c: Comparison) -> tuple[str, ...]:
-    t, w, s = c.test, c.wilcoxon, c.normality
+    t, w = c.test, c.wilcoxon
     head = (label, f"{c.method_a} − {c.method_b}", str(c.n_pairs))
     notes = []
     if c.n_unpaired:
         notes.append(f"{c.n_unpaired} participant(s) without both methods left out")
     if not t.ok and (w is None or not w.ok):
-        return (*head, DASH, DASH, DASH, DASH, DASH, DASH, DASH, DASH,
+        return (*head, DASH, DASH, DASH, DASH, DASH, TESTS[c.primary], DASH,
                 "; ".join([_why(t.message)] + notes))
     if w is not None and w.ok and not w.exact:
         extras = ", ".join(x for x in (
@@ -96,9 +103,7 @@ def _test_row(label: str, c: Comparison) -> tuple[str, ...]:
         notes.append(f"t-test {_why(t.message)}")
     if w is not None and not w.ok:
         notes.append(f"Wilcoxon {_why(w.message)}")
-    normality = (f"{num(s.w, 3)} ({pval(s.p)})" if s is not None and s.ok
-                 else f"not testable: {s.message}" if s is not None else DASH)
-    primary = "paired t" if c.primary == "t" else "Wilcoxon"
+    primary = TESTS[c.primary]
     return (
         *head,
         f"{num(t.mean_diff)} [{num(t.ci_low)}, {num(t.ci_high)}]" if t.ok else DASH,
@@ -106,7 +111,6 @@ def _test_row(label: str, c: Comparison) -> tuple[str, ...]:
         pval(t.p) if t.ok else DASH,
         num(w.statistic, 1) if w is not None and w.ok else DASH,
         pval(w.p) if w is not None and w.ok else DASH,
-        normality,
         primary,
         pval(c.p_holm) if math.isfinite(c.p_holm) else DASH,
         "; ".join(notes),
@@ -203,8 +207,9 @@ def _units(domain: Optional[StudyDomainLike]) -> tuple[list[tuple[str, str]], di
     return dims, {"style_error": style or None, "task_error": domain.task_error_unit}
 
 
-def _dv_measures(domain: Optional[StudyDomainLike], dvs: ParticipantDVs, methods: list[str]) -> _Measures:
-    measures = _Measures(methods)
+def _dv_measures(domain: Optional[StudyDomainLike], dvs: ParticipantDVs, methods: list[str],
+                 primary: dict[str, str]) -> _Measures:
+    measures = _Measures(methods, primary)
     dims, units = _units(domain)
     for column, label in DVS:
         values = dvs.values[["session_id", "method", column]].rename(columns={column: "value"})
@@ -225,7 +230,7 @@ def _dv_measures(domain: Optional[StudyDomainLike], dvs: ParticipantDVs, methods
             axis = "targets reached (fraction)"
         else:
             axis = "real attempts per target" if column == "attempts" else "previews per target"
-        measures.add(label, values, axis)
+        measures.add(column, label, values, axis)
     return measures
 
 
@@ -238,19 +243,20 @@ def _alpha_cell(items: pd.DataFrame, method: str) -> str:
 
 
 def _scale_measures(doc: Document, study_id: str, tables: dict, sessions: list[int],
-                    methods: list[str], instrument: Instrument) -> _Measures | None:
+                    methods: list[str], instrument: Instrument,
+                    primary: dict[str, str]) -> _Measures | None:
     data = scale_data(tables["questionnaire_answers"], instrument, study_id, sessions)
     doc.add(*[Notice(note) for note in data.notes])
     if data.scores.empty:
         doc.add(Notice("No complete questionnaire scales among the included sessions."))
         return None
-    measures = _Measures(methods)
+    measures = _Measures(methods, primary)
     for scale in data.scales:
         scores = data.scores[data.scores["scale"] == scale.id]
         if scores.empty:
             continue
         alphas = tuple(_alpha_cell(data.items[scale.id], m) for m in methods)
-        measures.add(scale.label, scores, "score (1-7, 7 = strongly agree)",
+        measures.add("scale", scale.label, scores, "score (1-7, 7 = strongly agree)",
                      likert=True, extra=(str(len(scale.items)), *alphas))
     return measures
 
@@ -270,8 +276,9 @@ def _emit(doc: Document, measures: _Measures, adjusted: dict[int, Comparison], f
     doc.add(
         Table(columns, tuple(rows), caption),
         Table(TEST_COLUMNS, tuple(_test_row(label, c) for label, c in comps),
-              "Paired tests (difference = first − second); primary test by the rule above; "
-              "p Holm = Holm-adjusted over the study's family"),
+              "Paired tests (difference = first − second); the primary test is the one declared "
+              "for the measure before the data, the other a sensitivity result; p Holm = the "
+              "primary p Holm-adjusted over the study's family"),
         Table(EFFECT_COLUMNS, tuple(_effect_row(label, c) for label, c in comps),
               "Effect size d_z = mean(d) / sd(d) with its noncentral-t 95 % CI; participants a "
               "two-tailed paired t-test at alpha = .05 needs for 80 % power"),
@@ -361,9 +368,10 @@ def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, table
         return
     periods = _periods(tables, ids)
     dvs = participant_dvs(tables, ids)
-    perf = None if dvs.values.empty else _dv_measures(domain, dvs, methods)
+    primary = declared_primary_tests()
+    perf = None if dvs.values.empty else _dv_measures(domain, dvs, methods, primary)
     scale_doc = Document("")
-    scales = _scale_measures(scale_doc, study_id, tables, ids, methods, instrument)
+    scales = _scale_measures(scale_doc, study_id, tables, ids, methods, instrument, primary)
     parts = [p for p in (perf, scales) if p is not None]
     family = [c for p in parts for m in p.items for c in m.comps]
     adjusted = {id(c): a for c, a in zip(family, adjust_family(family))}

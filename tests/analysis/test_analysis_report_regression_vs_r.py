@@ -7,8 +7,9 @@ The R script that produced the numbers (R 4.2.2, lme4 1.1-31, geepack 1.3.9, pwr
     pa <- c(2,3,4,5,2,3); aa <- c(4,4,7,9,6,3)                     # real attempts
     d1p, d2p, d1a, d2a <- the (achieved - target) offsets below, one column per task
     e1 <- rowMeans(abs(d1)); e2 <- rowMeans(abs(d2)); comb <- rowMeans(sqrt(d1^2 + d2^2))
-    per DV: shapiro.test(x - y); t.test(x, y, paired = TRUE); wilcox.test(x, y, paired = TRUE)
-    primary <- if (shapiro p >= .05) t else Wilcoxon;  p.adjust(primaries, "holm")
+    per DV: t.test(x, y, paired = TRUE); wilcox.test(x, y, paired = TRUE)
+    primary as declared in analysis/primary_tests.toml (attempts, success: Wilcoxon; errors: t);
+    p.adjust(primaries, "holm")
     lmer(value ~ method_c * period_c + (1 | participant)); geeglm(value ~ method_c + period_c,
          id = participant, family = poisson, corstr = "exchangeable")
 """
@@ -62,17 +63,20 @@ def _row(md: str, start: str) -> list[str]:
     return [c.strip() for c in lines[0].strip("|").split("|")]
 
 
-def test_paired_tests_rule_and_holm_match_r(crossover_md) -> None:
+def test_declared_primary_tests_and_holm_match_r(crossover_md) -> None:
     md = crossover_md
-    # attempts: SW W = 0.9199446806 p = 0.5049626175 -> t primary; t = -3.5, p = 0.01728443179;
+    # attempts: Wilcoxon declared primary; t = -3.5, p = 0.01728443179 (sensitivity);
     # Wilcoxon V = 0, p = 0.05790726542 (zero difference dropped, ties: normal approximation)
+    # Holm over the primaries c(0.05790726542, 7.472761419e-05, 1.080522055e-04, 1.509914576e-04):
+    #   0.0579072654173 0.0002989104568 0.0003241566166 0.0003241566166
     row = _row(md, "Attempts per target | pecan − aprel")
-    assert row[4:11] == ["t(5) = -3.50", "0.017", "0.0", "0.058", "0.920 (0.505)", "paired t",
-                         "0.017"]
-    assert "1 zero difference(s) dropped" in row[11]
-    # style error combined: t = -11.87055406 p = 7.47e-05; SW p = 0.8726; Holm 0.0002989
+    assert row[4:10] == ["t(5) = -3.50", "0.017", "0.0", "0.058", "Wilcoxon", "0.058"]
+    assert "1 zero difference(s) dropped" in row[10]
+    # style error combined: t = -11.87055406 p = 7.47e-05 (t declared primary); Holm 0.0002989
     row = _row(md, "Style error (last attempt) (km/h & ft, Euclidean) | pecan − aprel")
-    assert row[3] .startswith("-4.08 [") and row[4] == "t(5) = -11.87" and row[10] == "< 0.001"
+    assert row[3].startswith("-4.08 [") and row[4] == "t(5) = -11.87"
+    assert row[8:10] == ["paired t", "< 0.001"]
+    assert "Shapiro" not in md  # no normality pre-test picks the test
     # per dimension, in its own unit: speed M 2.50 vs 6.17 km/h (t = -11), distance 1.08 vs 2.62 ft
     assert "| Style error, max speed (last attempt) (km/h) | 2.50 (" in md
     assert "| Style error, min gap (last attempt) (ft) | 1.08 (" in md
