@@ -242,3 +242,77 @@ def attempts_gee(
         _effect("period", params["period_c"], bse["period_c"]),
         n_p, n, at_cap, cap,
     )
+
+
+@dataclass(frozen=True)
+class FirstPeriodResult(Checked):
+    """Between-participant comparison of the first period only (Welch t): free of carry-over."""
+
+    diff: float  # mean(first method) − mean(second method), period-1 values
+    ci_low: float
+    ci_high: float
+    t: float
+    df: float  # Welch-Satterthwaite
+    p: float
+    n_first: int  # participants who used the first method in period 1
+    n_second: int
+    message: str | None = None
+
+
+def first_period_comparison(
+    data: pd.DataFrame, first: str, second: str, value: str = "value"
+) -> FirstPeriodResult:
+    """Welch two-sample t-test of the period-1 values of `first` vs `second` (R's
+    `t.test(x, y)`), the carry-over-free sensitivity analysis of a two-period crossover.
+
+    `data` has participant, method, period and `value`; a participant counts once (their first
+    period), whether or not they completed the second.
+    """
+    from scipy import stats
+
+    rows = effect_coded(data, first, second)
+    y = pd.to_numeric(rows[value], errors="coerce").astype(float)
+    infinite = infinite_problem({value: y.to_numpy()}, _row_labels(rows))
+    early = rows.assign(y=y)[(rows["period_c"] < 0) & np.isfinite(y)]
+    a = early.loc[early["method"] == first, "y"].to_numpy(float)
+    b = early.loc[early["method"] == second, "y"].to_numpy(float)
+
+    def bad(message: str) -> FirstPeriodResult:
+        return FirstPeriodResult(NAN, NAN, NAN, NAN, NAN, NAN, int(a.size), int(b.size), message)
+
+    if infinite:
+        return bad(infinite)
+    if rows["period"].nunique() != 2:
+        return bad(f"the data have {rows['period'].nunique()} period(s); a crossover needs 2")
+    if a.size < 2 or b.size < 2:
+        return bad(f"fewer than 2 participants started with each method ({first}: {a.size}, "
+                   f"{second}: {b.size})")
+    if float(np.var(a)) == 0.0 and float(np.var(b)) == 0.0:
+        return bad("the first-period values have no variance within either method")
+    res = stats.ttest_ind(a, b, equal_var=False)
+    ci = res.confidence_interval(0.95)
+    return FirstPeriodResult(float(a.mean() - b.mean()), float(ci.low), float(ci.high),
+                             float(res.statistic), float(res.df), float(res.pvalue),
+                             int(a.size), int(b.size))
+
+
+def carryover_agreement(model: MixedModelResult, early: FirstPeriodResult,
+                        alpha: float = 0.05) -> str | None:
+    """A sentence when the crossover's method effect and the first-period comparison disagree (one
+    significant at `alpha` and the other not, or opposite signs), else None."""
+    if not (model.ok and early.ok and model.method is not None):
+        return None
+    m_sig, e_sig = model.method.p < alpha, early.p < alpha
+    opposite = model.method.estimate * early.diff < 0
+    if m_sig == e_sig and not opposite:
+        return None
+    what = "point in opposite directions" if opposite else (
+        "significant in the crossover only" if m_sig else "significant in the first period only")
+    seq = model.interaction
+    carry = (f"the method × period (sequence) term has p = {seq.p:.3f}, so carry-over may bias the "
+             "crossover estimate" if seq is not None and seq.p < alpha else
+             "the method × period (sequence) term is not significant, but its between-participant "
+             "test has little power")
+    return (f"The crossover method effect and the first-period comparison disagree ({what}): "
+            f"{carry}; the first-period comparison is free of carry-over but uses half the data "
+            "and between-participant variance.")

@@ -14,7 +14,15 @@ from typing import Any, Optional, Protocol
 
 import pandas as pd
 
-from analysis.crossover import Effect, attempts_gee, crossover_mixed_model
+from analysis.crossover import (
+    Effect,
+    FirstPeriodResult,
+    MixedModelResult,
+    attempts_gee,
+    carryover_agreement,
+    crossover_mixed_model,
+    first_period_comparison,
+)
 from analysis.document import Document, Figure, Heading, Notice, Paragraph, Table
 from analysis.dvs import DVS, ParticipantDVs, participant_dvs
 from analysis.figures import PairedPanel, paired_figure
@@ -46,6 +54,25 @@ EFFECT_COLUMNS = (
 MODEL_COLUMNS = (
     "Measure", "Method effect [95 % CI]", "t(df), p", "Period effect (2 − 1) [95 % CI]",
     "t(df), p", "Method × period (sequence) [95 % CI]", "t(df), p", "Participants", "Note",
+)
+
+
+CARRY_COLUMNS = (
+    "Measure", "Method × period (sequence) [95 % CI]; t(df), p", "Reading",
+    "First period only: difference [95 % CI]", "Welch t(df), p", "n per method (period 1)",
+    "Crossover method effect; t(df), p",
+)
+CARRYOVER_TEXT = (
+    "Carry-over. In a two-sequence crossover (half the participants use the methods in one "
+    "order, half in the other) the method × period interaction is the sequence contrast: it "
+    "compares the two order groups' means over both periods, so it is estimated between "
+    "participants (df near n − 2), it cannot tell carry-over (an effect of the first method that "
+    "lasts into the second period) from a difference between the two groups of people, and its "
+    "test has little power. Beside it, each measure is also compared on the first period alone "
+    "(each participant's first method, between participants), which no carry-over can reach but "
+    "which has half the observations and between-participant variance. The crossover method "
+    "effect is the primary model estimate; a sentence below names every measure where the two "
+    "disagree."
 )
 
 
@@ -150,14 +177,22 @@ def _participant_periods(long: pd.DataFrame, periods: pd.DataFrame) -> pd.DataFr
     return data.rename(columns={"session_id": "participant"})
 
 
-def _model_rows(measures: list[_Measure], methods: list[str],
-                periods: pd.DataFrame) -> list[tuple[str, ...]]:
-    rows = []
+def _model_rows(measures: list[_Measure], methods: list[str], periods: pd.DataFrame
+                ) -> tuple[list[tuple[str, ...]], list[tuple[str, ...]], list[str]]:
+    """(mixed-model rows, carry-over / first-period rows, disagreement sentences) per measure."""
+    rows: list[tuple[str, ...]] = []
+    carry: list[tuple[str, ...]] = []
+    sentences: list[str] = []
     if len(methods) != 2:
-        return rows
+        return rows, carry, sentences
     for m in measures:
         data = _participant_periods(m.long[["session_id", "method", "value"]], periods)
         r = crossover_mixed_model(data, methods[0], methods[1])
+        early = first_period_comparison(data, methods[0], methods[1])
+        carry.append(_carry_row(m.label, r, early))
+        agreement = carryover_agreement(r, early)
+        if agreement:
+            sentences.append(f"{m.label}: {agreement}")
         if not r.ok:
             rows.append((m.label, _why(r.message), DASH, DASH, DASH, DASH, DASH,
                          str(r.n_participants), ""))
@@ -166,7 +201,28 @@ def _model_rows(measures: list[_Measure], methods: list[str],
                 "variance estimated at 0, the estimates are ordinary least squares") if r.singular else ""
         rows.append((m.label, *_effect_text(r.method), *_effect_text(r.period),
                      *_effect_text(r.interaction), str(r.n_participants), note))
-    return rows
+    return rows, carry, sentences
+
+
+def _carry_row(label: str, r: MixedModelResult, early: FirstPeriodResult) -> tuple[str, ...]:
+    """Measure | sequence term | reading | first-period diff [CI] | Welch t(df), p | n | crossover."""
+    if r.ok and r.interaction is not None:
+        seq = r.interaction
+        sequence = f"{num(seq.estimate)} [{num(seq.ci_low)}, {num(seq.ci_high)}]; {_t_text(seq)}"
+        reading = (f"possible carry-over (or sequence-group difference): the crossover method "
+                   "effect may be biased; read the first-period comparison" if seq.p < 0.05 else
+                   "no evidence of carry-over (a between-participant test with little power: "
+                   "not proof of its absence)")
+        crossover = f"{num(r.method.estimate)}; {_t_text(r.method)}"
+    else:
+        sequence, reading, crossover = _why(r.message), DASH, DASH
+    if early.ok:
+        diff = f"{num(early.diff)} [{num(early.ci_low)}, {num(early.ci_high)}]"
+        p = pval(early.p)
+        welch = f"t({num(early.df, 1)}) = {num(early.t)}, p {p if p.startswith('<') else '= ' + p}"
+    else:
+        diff, welch = _why(early.message), DASH
+    return (label, sequence, reading, diff, welch, f"{early.n_first}, {early.n_second}", crossover)
 
 
 def _figure_panels(measures: list[_Measure], adjusted: dict[int, Comparison]) -> list[PairedPanel]:
@@ -283,7 +339,7 @@ def _emit(doc: Document, measures: _Measures, adjusted: dict[int, Comparison], f
               "Effect size d_z = mean(d) / sd(d) with its noncentral-t 95 % CI; participants a "
               "two-tailed paired t-test at alpha = .05 needs for 80 % power"),
     )
-    model_rows = _model_rows(measures.items, methods, periods)
+    model_rows, carry_rows, sentences = _model_rows(measures.items, methods, periods)
     if model_rows:
         doc.add(Table(MODEL_COLUMNS, tuple(model_rows),
                       f"Linear mixed model value ~ method × period + (1 | participant), REML "
@@ -291,6 +347,13 @@ def _emit(doc: Document, measures: _Measures, adjusted: dict[int, Comparison], f
                       "averaged over periods, period effect = period 2 − period 1 averaged over "
                       "methods; t tests, p and 95 % CIs on Satterthwaite degrees of freedom (as "
                       "lmerTest)"))
+    if carry_rows:
+        doc.add(Paragraph(CARRYOVER_TEXT), Table(
+            CARRY_COLUMNS, tuple(carry_rows),
+            f"Carry-over check and first-period sensitivity analysis (difference = {methods[0]} "
+            f"− {methods[1]}); first period: Welch two-sample t-test of the period-1 values "
+            "(R's t.test(x, y)), n = participants who started with each method"))
+        doc.add(*[Paragraph(text) for text in sentences])
     panels = _figure_panels(measures.items, adjusted)
     doc.add(Figure(name, paired_figure(panels, name), f"{figure_caption}; {STARS}."))
 

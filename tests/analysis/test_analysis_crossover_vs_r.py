@@ -8,7 +8,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from analysis.crossover import attempts_gee, crossover_mixed_model, effect_coded
+from analysis.crossover import (
+    attempts_gee,
+    carryover_agreement,
+    crossover_mixed_model,
+    effect_coded,
+    first_period_comparison,
+)
 from analysis.satterthwaite import fit_random_intercept
 
 HERE = Path(__file__).parent
@@ -138,3 +144,23 @@ def test_mixed_model_on_the_boundary_matches_lmer_singular_fit() -> None:
     assert r.method.se == pytest.approx(0.426101513726, abs=1e-6)
     assert r.period.estimate == pytest.approx(-1.025, abs=1e-6)
     assert r.interaction.se == pytest.approx(0.852203027453, abs=1e-6)
+
+
+def test_first_period_comparison_matches_welch_t_test() -> None:
+    # R: p1 <- d[d$period == 1, ]; t.test(p1$value[p1$method == "pecan"],
+    #                                      p1$value[p1$method == "aprel"])
+    #    t = -4.28034516301046, df = 9.84276351764052, p = 0.00166969262226,
+    #    CI [-3.03524556479629, -0.95408776853704], means 2.88166666666667 4.87633333333333
+    d = pd.read_csv(HERE / "crossover_fixture.csv")
+    r = first_period_comparison(d, "pecan", "aprel")
+    assert r.ok and (r.n_first, r.n_second) == (6, 6)
+    assert r.diff == pytest.approx(2.88166666666667 - 4.87633333333333, abs=1e-10)
+    assert (r.t, r.df, r.p) == pytest.approx((-4.28034516301046, 9.84276351764052,
+                                              0.00166969262226), abs=1e-9)
+    assert (r.ci_low, r.ci_high) == pytest.approx((-3.03524556479629, -0.95408776853704), abs=1e-9)
+    # both significant, same sign: no disagreement sentence
+    assert carryover_agreement(crossover_mixed_model(d, "pecan", "aprel"), r) is None
+    one = d[~((d["period"] == 1) & (d["method"] == "aprel"))].iloc[:-2]
+    assert "fewer than 2 participants started with each method" in first_period_comparison(
+        d[d["method"] == "pecan"], "pecan", "aprel").message
+    assert first_period_comparison(one, "pecan", "aprel").n_second == 0

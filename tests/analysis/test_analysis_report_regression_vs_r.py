@@ -120,3 +120,20 @@ def test_mixed_model_and_count_model_match_r(crossover_md) -> None:
     assert "| method (pecan / aprel) | 0.57 [" in crossover_md and "| < 0.001 |" in crossover_md
     assert "| period (2 / 1) | 1.19 [" in crossover_md and "| 0.137 |" in crossover_md
     assert "no attempt limit; 0 of 12 targets ended at the cap" in crossover_md
+
+
+def test_carryover_and_first_period_sensitivity_match_r(crossover_md) -> None:
+    # sequence term = lmerTest's method_c:period_c (above): 0.67 [-7.40, 8.73], t(4.0) = 0.23,
+    # p = 0.830. First period only: pecan started P1, P3, P5 (2, 4, 2 attempts), aprel P2, P4, P6
+    # (4, 9, 3): R: t.test(c(2, 4, 2), c(4, 9, 3)): t = -1.3522468076, df = 2.5076765609,
+    # p = 0.2853052333, CI [-9.7005656917, 4.3672323583]
+    md = crossover_md
+    assert "Carry-over. In a two-sequence crossover" in md
+    row = _row(md, "Attempts per target | 0.67 [")
+    assert row[1] == "0.67 [-7.40, 8.73]; t(4.0) = 0.23, p = 0.830"
+    assert row[2].startswith("no evidence of carry-over")
+    assert row[3:6] == ["-2.67 [-9.70, 4.37]", "t(2.5) = -1.35, p = 0.285", "3, 3"]
+    assert row[6] == "-2.33; t(4.0) = -3.50, p = 0.025"
+    # the crossover says p = .025, the first period p = .285: the report says they disagree
+    assert ("Attempts per target: The crossover method effect and the first-period comparison "
+            "disagree (significant in the crossover only)") in md
