@@ -1,8 +1,8 @@
 """The report section of one user study: DVs, survey scales, models, preferences, with figures.
 
 The family of tests for Holm's correction is every paired comparison of the study's task measures
-and questionnaire scales (one family per study); the primary test of each comparison is chosen by
-`analysis.paired.TEST_RULE`.
+and questionnaire scales (one family per study); the primary test of each measure is the one
+declared in `analysis/primary_tests.toml` (`analysis.paired.TEST_RULE`).
 """
 
 from __future__ import annotations
@@ -14,35 +14,65 @@ from typing import Any, Optional, Protocol
 
 import pandas as pd
 
-from analysis.crossover import Effect, attempts_gee, crossover_mixed_model
+from analysis.crossover import (
+    Effect,
+    FirstPeriodResult,
+    MixedModelResult,
+    attempts_gee,
+    carryover_agreement,
+    crossover_mixed_model,
+    first_period_comparison,
+)
 from analysis.document import Document, Figure, Heading, Notice, Paragraph, Table
 from analysis.dvs import DVS, ParticipantDVs, participant_dvs
 from analysis.figures import PairedPanel, paired_figure
 from analysis.formatting import DASH, NOT_COMPUTABLE, mean_se, num, pval
 from analysis.paired import (
     TEST_RULE,
+    TESTS,
     Comparison,
     Descriptive,
     adjust_family,
     compare_methods,
+    declared_primary_tests,
+    primary_for,
     wide_values,
 )
 from analysis.questionnaire import comment_counts, preference_counts, scale_data
 from analysis.stats import cronbach_alpha
 from surveys import Instrument
 
-STARS = "* p < .05, ** p < .01, *** p < .001 (primary paired test, Holm-adjusted)"
+STARS = "* p < .05, ** p < .01, *** p < .001 (declared primary paired test, Holm-adjusted)"
 TEST_COLUMNS = (
     "Measure", "Difference", "n pairs", "Mean diff [95 % CI]", "t(df)", "p (t)", "Wilcoxon V",
-    "p (Wilcoxon)", "Shapiro-Wilk W (p)", "Primary test", "p Holm", "Note",
+    "p (Wilcoxon)", "Primary test (declared)", "p Holm (primary)", "Note",
 )
 EFFECT_COLUMNS = (
     "Measure", "Difference", "d_z [95 % CI]", "n for 80 % power at d_z",
     "n for 80 % power at the CI bound nearer 0",
 )
 MODEL_COLUMNS = (
-    "Measure", "Method effect [95 % CI]", "p", "Period effect (2 − 1) [95 % CI]", "p",
-    "Method × period [95 % CI]", "p", "Participants", "Note",
+    "Measure", "Method effect [95 % CI]", "t(df), p", "Period effect (2 − 1) [95 % CI]",
+    "t(df), p", "Method × period (sequence) [95 % CI]", "t(df), p", "Participants", "Note",
+)
+
+
+CARRY_COLUMNS = (
+    "Measure", "Method × period (sequence) [95 % CI]; t(df), p", "Reading",
+    "First period only: difference [95 % CI]", "Welch t(df), p", "n per method (period 1)",
+    "Crossover method effect; t(df), p",
+)
+CARRYOVER_TEXT = (
+    "Carry-over. In a two-sequence crossover (half the participants use the methods in one "
+    "order, half in the other) the method × period interaction is the sequence contrast: it "
+    "compares the two order groups' means over both periods, so it is estimated between "
+    "participants (df near n − 2), it cannot tell carry-over (an effect of the first method that "
+    "lasts into the second period) from a difference between the two groups of people, and its "
+    "test has little power. Beside it, each measure is also compared on the first period alone "
+    "(each participant's first method, between participants), which no carry-over can reach but "
+    "which has half the observations and between-participant variance. The crossover method "
+    "effect is the primary model estimate; a sentence below names every measure where the two "
+    "disagree."
 )
 
 
@@ -62,6 +92,7 @@ class _Measure:
     long: pd.DataFrame
     likert: bool = False
     extra: tuple[str, ...] = ()
+    key: str = ""
 
 
 @dataclass
@@ -69,23 +100,26 @@ class _Measures:
     """A set of measures of one part of the section (task performance or scales)."""
 
     methods: list[str]
+    primary: dict[str, str]  # declared primary test per measure key
     items: list[_Measure] = field(default_factory=list)
 
-    def add(self, label: str, long: pd.DataFrame, axis: str, likert: bool = False,
+    def add(self, key: str, label: str, long: pd.DataFrame, axis: str, likert: bool = False,
             extra: tuple[str, ...] = ()) -> None:
-        """Describe and compare one measure (`long`: session_id, method, value[, period])."""
-        desc, comps = compare_methods(long, self.methods)
-        self.items.append(_Measure(label, axis, desc, comps, wide_values(long), long, likert, extra))
+        """Describe and compare one measure (`key`: its DV column or 'scale'; `long`:
+        session_id, method, value[, period]) with its declared primary test."""
+        desc, comps = compare_methods(long, self.methods, primary=primary_for(key, self.primary))
+        self.items.append(_Measure(label, axis, desc, comps, wide_values(long), long, likert, extra,
+                                   key))
 
 
 def _test_row(label: str, c: Comparison) -> tuple[str, ...]:
-    t, w, s = c.test, c.wilcoxon, c.normality
+    t, w = c.test, c.wilcoxon
     head = (label, f"{c.method_a} − {c.method_b}", str(c.n_pairs))
     notes = []
     if c.n_unpaired:
         notes.append(f"{c.n_unpaired} participant(s) without both methods left out")
     if not t.ok and (w is None or not w.ok):
-        return (*head, DASH, DASH, DASH, DASH, DASH, DASH, DASH, DASH,
+        return (*head, DASH, DASH, DASH, DASH, DASH, TESTS[c.primary], DASH,
                 "; ".join([_why(t.message)] + notes))
     if w is not None and w.ok and not w.exact:
         extras = ", ".join(x for x in (
@@ -96,9 +130,7 @@ def _test_row(label: str, c: Comparison) -> tuple[str, ...]:
         notes.append(f"t-test {_why(t.message)}")
     if w is not None and not w.ok:
         notes.append(f"Wilcoxon {_why(w.message)}")
-    normality = (f"{num(s.w, 3)} ({pval(s.p)})" if s is not None and s.ok
-                 else f"not testable: {s.message}" if s is not None else DASH)
-    primary = "paired t" if c.primary == "t" else "Wilcoxon"
+    primary = TESTS[c.primary]
     return (
         *head,
         f"{num(t.mean_diff)} [{num(t.ci_low)}, {num(t.ci_high)}]" if t.ok else DASH,
@@ -106,7 +138,6 @@ def _test_row(label: str, c: Comparison) -> tuple[str, ...]:
         pval(t.p) if t.ok else DASH,
         num(w.statistic, 1) if w is not None and w.ok else DASH,
         pval(w.p) if w is not None and w.ok else DASH,
-        normality,
         primary,
         pval(c.p_holm) if math.isfinite(c.p_holm) else DASH,
         "; ".join(notes),
@@ -130,7 +161,15 @@ def _effect_text(e: Effect | None, ratio: bool = False) -> tuple[str, str]:
     if ratio:
         return (f"{num(math.exp(e.estimate))} [{num(math.exp(e.ci_low))}, {num(math.exp(e.ci_high))}]",
                 pval(e.p))
-    return (f"{num(e.estimate)} [{num(e.ci_low)}, {num(e.ci_high)}]", pval(e.p))
+    return (f"{num(e.estimate)} [{num(e.ci_low)}, {num(e.ci_high)}]", _t_text(e))
+
+
+def _t_text(e: Effect) -> str:
+    """'t(9.6) = -3.93, p = 0.003' (Satterthwaite df, one decimal), or 'z = ..., p = ...'."""
+    p = pval(e.p)
+    p = p if p.startswith("<") else f"= {p}"
+    stat = "z" if math.isinf(e.df) else f"t({num(e.df, 1)})"
+    return f"{stat} = {num(e.z)}, p {p}"
 
 
 def _participant_periods(long: pd.DataFrame, periods: pd.DataFrame) -> pd.DataFrame:
@@ -138,23 +177,52 @@ def _participant_periods(long: pd.DataFrame, periods: pd.DataFrame) -> pd.DataFr
     return data.rename(columns={"session_id": "participant"})
 
 
-def _model_rows(measures: list[_Measure], methods: list[str],
-                periods: pd.DataFrame) -> list[tuple[str, ...]]:
-    rows = []
+def _model_rows(measures: list[_Measure], methods: list[str], periods: pd.DataFrame
+                ) -> tuple[list[tuple[str, ...]], list[tuple[str, ...]], list[str]]:
+    """(mixed-model rows, carry-over / first-period rows, disagreement sentences) per measure."""
+    rows: list[tuple[str, ...]] = []
+    carry: list[tuple[str, ...]] = []
+    sentences: list[str] = []
     if len(methods) != 2:
-        return rows
+        return rows, carry, sentences
     for m in measures:
         data = _participant_periods(m.long[["session_id", "method", "value"]], periods)
         r = crossover_mixed_model(data, methods[0], methods[1])
+        early = first_period_comparison(data, methods[0], methods[1])
+        carry.append(_carry_row(m.label, r, early))
+        agreement = carryover_agreement(r, early)
+        if agreement:
+            sentences.append(f"{m.label}: {agreement}")
         if not r.ok:
             rows.append((m.label, _why(r.message), DASH, DASH, DASH, DASH, DASH,
                          str(r.n_participants), ""))
             continue
-        note = ("singular fit: participant variance estimated at 0 (as lme4 reports); the "
-                "estimates equal ordinary least squares") if r.singular else ""
+        note = ("singular fit (lme4's isSingular(): σ_participant / σ < 1e-4): participant "
+                "variance estimated at 0, the estimates are ordinary least squares") if r.singular else ""
         rows.append((m.label, *_effect_text(r.method), *_effect_text(r.period),
                      *_effect_text(r.interaction), str(r.n_participants), note))
-    return rows
+    return rows, carry, sentences
+
+
+def _carry_row(label: str, r: MixedModelResult, early: FirstPeriodResult) -> tuple[str, ...]:
+    """Measure | sequence term | reading | first-period diff [CI] | Welch t(df), p | n | crossover."""
+    if r.ok and r.interaction is not None:
+        seq = r.interaction
+        sequence = f"{num(seq.estimate)} [{num(seq.ci_low)}, {num(seq.ci_high)}]; {_t_text(seq)}"
+        reading = (f"possible carry-over (or sequence-group difference): the crossover method "
+                   "effect may be biased; read the first-period comparison" if seq.p < 0.05 else
+                   "no evidence of carry-over (a between-participant test with little power: "
+                   "not proof of its absence)")
+        crossover = f"{num(r.method.estimate)}; {_t_text(r.method)}"
+    else:
+        sequence, reading, crossover = _why(r.message), DASH, DASH
+    if early.ok:
+        diff = f"{num(early.diff)} [{num(early.ci_low)}, {num(early.ci_high)}]"
+        p = pval(early.p)
+        welch = f"t({num(early.df, 1)}) = {num(early.t)}, p {p if p.startswith('<') else '= ' + p}"
+    else:
+        diff, welch = _why(early.message), DASH
+    return (label, sequence, reading, diff, welch, f"{early.n_first}, {early.n_second}", crossover)
 
 
 def _figure_panels(measures: list[_Measure], adjusted: dict[int, Comparison]) -> list[PairedPanel]:
@@ -195,8 +263,9 @@ def _units(domain: Optional[StudyDomainLike]) -> tuple[list[tuple[str, str]], di
     return dims, {"style_error": style or None, "task_error": domain.task_error_unit}
 
 
-def _dv_measures(domain: Optional[StudyDomainLike], dvs: ParticipantDVs, methods: list[str]) -> _Measures:
-    measures = _Measures(methods)
+def _dv_measures(domain: Optional[StudyDomainLike], dvs: ParticipantDVs, methods: list[str],
+                 primary: dict[str, str]) -> _Measures:
+    measures = _Measures(methods, primary)
     dims, units = _units(domain)
     for column, label in DVS:
         values = dvs.values[["session_id", "method", column]].rename(columns={column: "value"})
@@ -217,7 +286,7 @@ def _dv_measures(domain: Optional[StudyDomainLike], dvs: ParticipantDVs, methods
             axis = "targets reached (fraction)"
         else:
             axis = "real attempts per target" if column == "attempts" else "previews per target"
-        measures.add(label, values, axis)
+        measures.add(column, label, values, axis)
     return measures
 
 
@@ -230,19 +299,20 @@ def _alpha_cell(items: pd.DataFrame, method: str) -> str:
 
 
 def _scale_measures(doc: Document, study_id: str, tables: dict, sessions: list[int],
-                    methods: list[str], instrument: Instrument) -> _Measures | None:
+                    methods: list[str], instrument: Instrument,
+                    primary: dict[str, str]) -> _Measures | None:
     data = scale_data(tables["questionnaire_answers"], instrument, study_id, sessions)
     doc.add(*[Notice(note) for note in data.notes])
     if data.scores.empty:
         doc.add(Notice("No complete questionnaire scales among the included sessions."))
         return None
-    measures = _Measures(methods)
+    measures = _Measures(methods, primary)
     for scale in data.scales:
         scores = data.scores[data.scores["scale"] == scale.id]
         if scores.empty:
             continue
         alphas = tuple(_alpha_cell(data.items[scale.id], m) for m in methods)
-        measures.add(scale.label, scores, "score (1-7, 7 = strongly agree)",
+        measures.add("scale", scale.label, scores, "score (1-7, 7 = strongly agree)",
                      likert=True, extra=(str(len(scale.items)), *alphas))
     return measures
 
@@ -262,19 +332,28 @@ def _emit(doc: Document, measures: _Measures, adjusted: dict[int, Comparison], f
     doc.add(
         Table(columns, tuple(rows), caption),
         Table(TEST_COLUMNS, tuple(_test_row(label, c) for label, c in comps),
-              "Paired tests (difference = first − second); primary test by the rule above; "
-              "p Holm = Holm-adjusted over the study's family"),
+              "Paired tests (difference = first − second); the primary test is the one declared "
+              "for the measure before the data, the other a sensitivity result; p Holm = the "
+              "primary p Holm-adjusted over the study's family"),
         Table(EFFECT_COLUMNS, tuple(_effect_row(label, c) for label, c in comps),
               "Effect size d_z = mean(d) / sd(d) with its noncentral-t 95 % CI; participants a "
               "two-tailed paired t-test at alpha = .05 needs for 80 % power"),
     )
-    model_rows = _model_rows(measures.items, methods, periods)
+    model_rows, carry_rows, sentences = _model_rows(measures.items, methods, periods)
     if model_rows:
         doc.add(Table(MODEL_COLUMNS, tuple(model_rows),
                       f"Linear mixed model value ~ method × period + (1 | participant), REML "
                       f"(statsmodels MixedLM); method effect = {methods[0]} − {methods[1]} "
                       "averaged over periods, period effect = period 2 − period 1 averaged over "
-                      "methods; Wald 95 % CI and p"))
+                      "methods; t tests, p and 95 % CIs on Satterthwaite degrees of freedom (as "
+                      "lmerTest)"))
+    if carry_rows:
+        doc.add(Paragraph(CARRYOVER_TEXT), Table(
+            CARRY_COLUMNS, tuple(carry_rows),
+            f"Carry-over check and first-period sensitivity analysis (difference = {methods[0]} "
+            f"− {methods[1]}); first period: Welch two-sample t-test of the period-1 values "
+            "(R's t.test(x, y)), n = participants who started with each method"))
+        doc.add(*[Paragraph(text) for text in sentences])
     panels = _figure_panels(measures.items, adjusted)
     doc.add(Figure(name, paired_figure(panels, name), f"{figure_caption}; {STARS}."))
 
@@ -352,9 +431,10 @@ def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, table
         return
     periods = _periods(tables, ids)
     dvs = participant_dvs(tables, ids)
-    perf = None if dvs.values.empty else _dv_measures(domain, dvs, methods)
+    primary = declared_primary_tests()
+    perf = None if dvs.values.empty else _dv_measures(domain, dvs, methods, primary)
     scale_doc = Document("")
-    scales = _scale_measures(scale_doc, study_id, tables, ids, methods, instrument)
+    scales = _scale_measures(scale_doc, study_id, tables, ids, methods, instrument, primary)
     parts = [p for p in (perf, scales) if p is not None]
     family = [c for p in parts for m in p.items for c in m.comps]
     adjusted = {id(c): a for c, a in zip(family, adjust_family(family))}

@@ -7,8 +7,9 @@ The R script that produced the numbers (R 4.2.2, lme4 1.1-31, geepack 1.3.9, pwr
     pa <- c(2,3,4,5,2,3); aa <- c(4,4,7,9,6,3)                     # real attempts
     d1p, d2p, d1a, d2a <- the (achieved - target) offsets below, one column per task
     e1 <- rowMeans(abs(d1)); e2 <- rowMeans(abs(d2)); comb <- rowMeans(sqrt(d1^2 + d2^2))
-    per DV: shapiro.test(x - y); t.test(x, y, paired = TRUE); wilcox.test(x, y, paired = TRUE)
-    primary <- if (shapiro p >= .05) t else Wilcoxon;  p.adjust(primaries, "holm")
+    per DV: t.test(x, y, paired = TRUE); wilcox.test(x, y, paired = TRUE)
+    primary as declared in analysis/primary_tests.toml (attempts, success: Wilcoxon; errors: t);
+    p.adjust(primaries, "holm")
     lmer(value ~ method_c * period_c + (1 | participant)); geeglm(value ~ method_c + period_c,
          id = participant, family = poisson, corstr = "exchangeable")
 """
@@ -62,17 +63,20 @@ def _row(md: str, start: str) -> list[str]:
     return [c.strip() for c in lines[0].strip("|").split("|")]
 
 
-def test_paired_tests_rule_and_holm_match_r(crossover_md) -> None:
+def test_declared_primary_tests_and_holm_match_r(crossover_md) -> None:
     md = crossover_md
-    # attempts: SW W = 0.9199446806 p = 0.5049626175 -> t primary; t = -3.5, p = 0.01728443179;
+    # attempts: Wilcoxon declared primary; t = -3.5, p = 0.01728443179 (sensitivity);
     # Wilcoxon V = 0, p = 0.05790726542 (zero difference dropped, ties: normal approximation)
+    # Holm over the primaries c(0.05790726542, 7.472761419e-05, 1.080522055e-04, 1.509914576e-04):
+    #   0.0579072654173 0.0002989104568 0.0003241566166 0.0003241566166
     row = _row(md, "Attempts per target | pecan − aprel")
-    assert row[4:11] == ["t(5) = -3.50", "0.017", "0.0", "0.058", "0.920 (0.505)", "paired t",
-                         "0.017"]
-    assert "1 zero difference(s) dropped" in row[11]
-    # style error combined: t = -11.87055406 p = 7.47e-05; SW p = 0.8726; Holm 0.0002989
+    assert row[4:10] == ["t(5) = -3.50", "0.017", "0.0", "0.058", "Wilcoxon", "0.058"]
+    assert "1 zero difference(s) dropped" in row[10]
+    # style error combined: t = -11.87055406 p = 7.47e-05 (t declared primary); Holm 0.0002989
     row = _row(md, "Style error (last attempt) (km/h & ft, Euclidean) | pecan − aprel")
-    assert row[3] .startswith("-4.08 [") and row[4] == "t(5) = -11.87" and row[10] == "< 0.001"
+    assert row[3].startswith("-4.08 [") and row[4] == "t(5) = -11.87"
+    assert row[8:10] == ["paired t", "< 0.001"]
+    assert "Shapiro" not in md  # no normality pre-test picks the test
     # per dimension, in its own unit: speed M 2.50 vs 6.17 km/h (t = -11), distance 1.08 vs 2.62 ft
     assert "| Style error, max speed (last attempt) (km/h) | 2.50 (" in md
     assert "| Style error, min gap (last attempt) (ft) | 1.08 (" in md
@@ -97,13 +101,15 @@ def test_effect_size_ci_and_power_at_the_bound_match_r(crossover_md) -> None:
 
 
 def test_mixed_model_and_count_model_match_r(crossover_md) -> None:
-    # lmer: method_c -2.3333333333 (SE 0.6666666657), period_c 0.6666666667 (SE 0.667),
-    #       method_c:period_c 0.6666666667 (SE 2.9059326330); Wald CI = estimate -/+ 1.96 SE
+    # lmerTest::lmer(value ~ method_c * period_c + (1 | participant)); contest(m, diag(4),
+    #   joint = FALSE, confint = TRUE): method_c -2.333333 [-4.18429673289, -0.482369933774]
+    #   df 4.00000000733 t -3.500000004858 p 0.02489616327652; period_c 0.666667 t 1.0 p 0.3739;
+    #   method_c:period_c 0.666667 [-7.40149578077, 8.734829114098] df 4.0 t 0.2294 p 0.8298
     row = _row(crossover_md, "Attempts per target | -2.33")
-    lo, hi = -2.3333333333 - 1.959963985 * 0.6666666657, -2.3333333333 + 1.959963985 * 0.6666666657
-    assert row[1] == f"-2.33 [{lo:.2f}, {hi:.2f}]"
-    assert row[3].startswith("0.67 [") and row[5].startswith("0.67 [")
-    assert row[7] == "6"
+    assert row[1] == "-2.33 [-4.18, -0.48]" and row[2] == "t(4.0) = -3.50, p = 0.025"
+    assert row[3].startswith("0.67 [") and row[4] == "t(4.0) = 1.00, p = 0.374"
+    assert row[5] == "0.67 [-7.40, 8.73]" and row[6] == "t(4.0) = 0.23, p = 0.830"
+    assert row[7] == "6" and "singular" not in row[8]  # isSingular(m) FALSE, theta 1.3693
     # geeglm: method_c -0.5565546321 -> rate ratio exp() = 0.5731804834, p = 7.848943717e-11;
     #         period_c 0.1686219096 -> 1.1836725191, p = 0.1618768356.
     # With 6 clusters of 2 observations the working correlation's estimate differs between
@@ -114,3 +120,20 @@ def test_mixed_model_and_count_model_match_r(crossover_md) -> None:
     assert "| method (pecan / aprel) | 0.57 [" in crossover_md and "| < 0.001 |" in crossover_md
     assert "| period (2 / 1) | 1.19 [" in crossover_md and "| 0.137 |" in crossover_md
     assert "no attempt limit; 0 of 12 targets ended at the cap" in crossover_md
+
+
+def test_carryover_and_first_period_sensitivity_match_r(crossover_md) -> None:
+    # sequence term = lmerTest's method_c:period_c (above): 0.67 [-7.40, 8.73], t(4.0) = 0.23,
+    # p = 0.830. First period only: pecan started P1, P3, P5 (2, 4, 2 attempts), aprel P2, P4, P6
+    # (4, 9, 3): R: t.test(c(2, 4, 2), c(4, 9, 3)): t = -1.3522468076, df = 2.5076765609,
+    # p = 0.2853052333, CI [-9.7005656917, 4.3672323583]
+    md = crossover_md
+    assert "Carry-over. In a two-sequence crossover" in md
+    row = _row(md, "Attempts per target | 0.67 [")
+    assert row[1] == "0.67 [-7.40, 8.73]; t(4.0) = 0.23, p = 0.830"
+    assert row[2].startswith("no evidence of carry-over")
+    assert row[3:6] == ["-2.67 [-9.70, 4.37]", "t(2.5) = -1.35, p = 0.285", "3, 3"]
+    assert row[6] == "-2.33; t(4.0) = -3.50, p = 0.025"
+    # the crossover says p = .025, the first period p = .285: the report says they disagree
+    assert ("Attempts per target: The crossover method effect and the first-period comparison "
+            "disagree (significant in the crossover only)") in md
