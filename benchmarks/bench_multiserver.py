@@ -365,6 +365,8 @@ def main() -> int:
         for name in ("driving_pecan.pt", "driving_pecan.json"):
             shutil.copy2(src / name, store / name)
     pg = rs.start_postgres()
+    if not (os.environ.get("PECAN_STUDY_TOKEN_KEY") or os.environ.get("PECAN_STUDY_TOKEN_KEY_FILE")):
+        env["PECAN_STUDY_TOKEN_KEY_FILE"] = os.environ["PECAN_STUDY_TOKEN_KEY_FILE"] = str(tmp / "token.key")
     servers = []
     try:
         engine = init_db(pg.url)

@@ -346,3 +346,23 @@ class StudyLink(Base):
     changed_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
     # participants registered through the link so far
     joined: Mapped[int] = mapped_column(Integer, default=0)
+
+
+class DeploymentBase(DeclarativeBase):
+    """Tables about the deployment, not the study: kept in the same database (and migrated with
+    it) but neither exported nor analysed, so `Base.metadata` stays the study's data."""
+
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
+
+
+class Setting(DeploymentBase):
+    """A deployment setting kept with the data, e.g. `token_key_fingerprint` (`db.tokens`)."""
+
+    __tablename__ = "settings"
+
+    name: Mapped[str] = mapped_column(String(64), primary_key=True)
+    value: Mapped[str] = mapped_column(Text)
+
+
+# every table the migrations make: the study's data, then the deployment's
+ALL_METADATA = (Base.metadata, DeploymentBase.metadata)

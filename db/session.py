@@ -367,7 +367,23 @@ def init_db(url: str | URL, *, synchronous: str = "FULL") -> Engine:
     with _unreachable_as_value_error(url, engine):
         check_revision_known(engine, url)
         command.upgrade(alembic_config(engine), "head")
+        _record_token_key(engine)
     return engine
+
+
+def _record_token_key(engine: Engine) -> None:
+    """Make (SQLite: beside the file) and record the link-token key now, or refuse a key that is
+    not the database's (`db.tokens.TokenKeyMismatch`); a PostgreSQL database with no key
+    configured is left for the first command that needs one to refuse."""
+    from db import tokens
+
+    try:
+        tokens.token_key(engine)
+    except tokens.TokenKeyMismatch:
+        engine.dispose()
+        raise
+    except tokens.TokenKeyError:
+        pass
 
 
 def known_revisions() -> set[str]:

@@ -14,10 +14,21 @@ The key (`token_key(engine)`), first match wins:
    `python -c "import secrets; print(secrets.token_hex(32))"`). Every server of one database
    must share it (PostgreSQL with several app servers: set it on all of them).
 2. `PECAN_STUDY_TOKEN_KEY_FILE`: a file holding the key (created 0600 if missing).
-3. A SQLite file database: `<database file>.token-key` beside it, created 0600 on first use.
-4. PostgreSQL without 1 or 2: `data/token.key` (relative to the working directory), created
-   0600 on first use.
-5. An in-memory SQLite database: a random key for this process (the database dies with it).
+3. A SQLite file database: `<database file>.token-key` beside it, created 0600 on first use (the
+   key follows the database, whatever the working directory).
+4. An in-memory SQLite database: a random key for this process (the database dies with it).
+
+A PostgreSQL database without 1 or 2 is refused (`TokenKeyError`, naming both variables): a
+key made in each working directory (the old `data/token.key`) silently broke links between
+hosts or between a server and a `participants add` run elsewhere.
+
+The database remembers which key its links were issued under: the `settings` row
+`token_key_fingerprint` holds HMAC-SHA256(key, FINGERPRINT_LABEL), written by the first process
+that uses a key on it. Every later process compares its key's fingerprint before hashing any
+token and refuses (`TokenKeyMismatch`) with another key, saying which variable to set; so a
+second host with a forgotten or different key fails at start (`python -m study.app.auth`, run by
+`scripts/run_app.sh`) instead of turning every link into "not valid". A key deliberately
+replaced (every link then has to be re-issued): `pecan-study db forget-token-key`.
 
 Losing the key invalidates every link (re-issue them); a database copied without its key file
 opens no session.
@@ -37,14 +48,24 @@ from typing import Any, Optional
 ENV_KEY = "PECAN_STUDY_TOKEN_KEY"
 ENV_KEY_FILE = "PECAN_STUDY_TOKEN_KEY_FILE"
 KEY_SUFFIX = ".token-key"
-SERVER_KEY_FILE = Path("data") / "token.key"
 MIN_KEY_CHARS = 32
 TOKEN_BYTES = 24  # 192 bits of randomness per link
 HASH_CHARS = 64  # hex digest length: what `sessions.token` holds
+FINGERPRINT_SETTING = "token_key_fingerprint"  # `settings.name` of the key's fingerprint
+FINGERPRINT_LABEL = b"pecan-study token key fingerprint v1"
 
 _LOCK = threading.Lock()
 _FILE_KEYS: dict[str, bytes] = {}
+_VERIFIED: set[tuple[str, str]] = set()  # (database URL, fingerprint) checked in this process
 _MEMORY_KEY = secrets.token_bytes(32)
+
+
+class TokenKeyError(ValueError):
+    """No usable token key for this database (PostgreSQL without a configured key, a bad key)."""
+
+
+class TokenKeyMismatch(TokenKeyError):
+    """This process's token key is not the one the database's links were issued under."""
 
 
 @dataclass(frozen=True)
@@ -64,15 +85,29 @@ def _database_file(url: Any) -> Optional[Path]:
 
 def key_path(url: Any) -> Optional[Path]:
     """Where the key of the database at `url` (a SQLAlchemy URL) is kept: None when it comes from
-    `PECAN_STUDY_TOKEN_KEY` or the database is in memory (a per-process key)."""
+    `PECAN_STUDY_TOKEN_KEY` or the database is in memory (a per-process key). TokenKeyError for
+    PostgreSQL without either variable."""
     if os.environ.get(ENV_KEY):
         return None
     if os.environ.get(ENV_KEY_FILE):
-        return Path(os.environ[ENV_KEY_FILE])
+        return Path(os.environ[ENV_KEY_FILE]).expanduser().absolute()
     if url.get_backend_name() == "sqlite":
         db_file = _database_file(url)
-        return None if db_file is None else Path(f"{db_file}{KEY_SUFFIX}")
-    return SERVER_KEY_FILE
+        return None if db_file is None else Path(f"{db_file}{KEY_SUFFIX}").absolute()
+    raise TokenKeyError(
+        f"a PostgreSQL study database needs its link-token key configured: set {ENV_KEY} (the same "
+        f"secret on every server and for every pecan-study command; e.g. "
+        f"`python -c \"import secrets; print(secrets.token_hex(32))\"`) or {ENV_KEY_FILE} (a file "
+        "every process reads; created 0600 if missing). See docs/deploy.md."
+    )
+
+
+def key_source(url: Any) -> str:
+    """Where this process takes the key of `url` from, for messages."""
+    if os.environ.get(ENV_KEY):
+        return f"${ENV_KEY}"
+    path = key_path(url)
+    return "a per-process key (in-memory database)" if path is None else f"the key file {path}"
 
 
 def _read_or_create(path: Path) -> bytes:
@@ -82,7 +117,7 @@ def _read_or_create(path: Path) -> bytes:
     except FileNotFoundError:
         text = ""
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read the token key file {path}: {exc}") from None
+        raise TokenKeyError(f"cannot read the token key file {path}: {exc}") from None
     if not text:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}")
@@ -100,18 +135,19 @@ def _read_or_create(path: Path) -> bytes:
             tmp.unlink(missing_ok=True)
         text = path.read_text(encoding="ascii").strip()
     if len(text) < MIN_KEY_CHARS:
-        raise ValueError(f"the token key in {path} is shorter than {MIN_KEY_CHARS} characters")
+        raise TokenKeyError(f"the token key in {path} is shorter than {MIN_KEY_CHARS} characters")
     return text.encode()
 
 
-def token_key(engine: Any) -> bytes:
-    """The secret key link tokens of `engine`'s database are hashed with (see the module doc)."""
+def resolve_key(url: Any) -> bytes:
+    """The key for the database at `url` (see the module doc), without checking it against the
+    database (`token_key` does; the migration that first hashed tokens uses this)."""
     env = os.environ.get(ENV_KEY)
     if env:
         if len(env.strip()) < MIN_KEY_CHARS:
-            raise ValueError(f"{ENV_KEY} must be at least {MIN_KEY_CHARS} characters long")
+            raise TokenKeyError(f"{ENV_KEY} must be at least {MIN_KEY_CHARS} characters long")
         return env.strip().encode()
-    path = key_path(engine.url)
+    path = key_path(url)
     if path is None:
         return _MEMORY_KEY
     cache = str(path.resolve())
@@ -121,10 +157,81 @@ def token_key(engine: Any) -> bytes:
         return _FILE_KEYS[cache]
 
 
+def fingerprint(key: bytes) -> str:
+    """What the database stores about `key`: HMAC-SHA256(key, FINGERPRINT_LABEL), hex (reveals
+    nothing of the key, and differs for every other key)."""
+    return hmac.new(key, FINGERPRINT_LABEL, hashlib.sha256).hexdigest()
+
+
+def _stored_fingerprint(engine: Any, mine: str) -> Optional[str]:
+    """The database's fingerprint, recording `mine` if it has none; None when the database has
+    no `settings` table yet (not migrated: nothing to compare with)."""
+    from sqlalchemy import inspect, text
+
+    from db.session import run_write
+
+    if "settings" not in inspect(engine).get_table_names():
+        return None
+
+    def record(s: Any) -> str:
+        row = s.execute(text("SELECT value FROM settings WHERE name = :n"), {"n": FINGERPRINT_SETTING}).first()
+        if row is not None:
+            return str(row[0])
+        s.execute(text("INSERT INTO settings (name, value) VALUES (:n, :v)"), {"n": FINGERPRINT_SETTING, "v": mine})
+        return mine
+
+    return run_write(engine, record)  # a unique race between two first processes: re-read
+
+
+def verify_key(engine: Any, key: bytes) -> None:
+    """Refuse (`TokenKeyMismatch`, naming the variable to set) when the database's links were
+    issued under another key; the first use records this key's fingerprint. Checked once per
+    process, database and key."""
+    mine = fingerprint(key)
+    done = (engine.url.render_as_string(hide_password=False), mine)
+    if done in _VERIFIED:
+        return
+    stored = _stored_fingerprint(engine, mine)
+    if stored is not None and not hmac.compare_digest(stored, mine):
+        raise TokenKeyMismatch(
+            f"this process's link-token key ({key_source(engine.url)}) is not the key this database's "
+            f"participant links were issued under: with it every link would be refused. Set {ENV_KEY} "
+            f"(or {ENV_KEY_FILE}) to the key the other servers and commands use. To replace the key on "
+            "purpose (every link must then be re-issued): `pecan-study db forget-token-key`."
+        )
+    with _LOCK:
+        _VERIFIED.add(done)
+
+
+def token_key(engine: Any) -> bytes:
+    """The secret key link tokens of `engine`'s database are hashed with (see the module doc),
+    checked against the fingerprint the database holds (TokenKeyMismatch for another key)."""
+    key = resolve_key(engine.url)
+    verify_key(engine, key)
+    return key
+
+
+def forget_fingerprint(engine: Any) -> bool:
+    """Delete the database's key fingerprint (the key was replaced on purpose); True if one was
+    there. The next process to use a key records that one."""
+    from sqlalchemy import text
+
+    from db.session import run_write
+
+    def drop(s: Any) -> bool:
+        return s.execute(text("DELETE FROM settings WHERE name = :n"), {"n": FINGERPRINT_SETTING}).rowcount > 0
+
+    gone = run_write(engine, drop)
+    with _LOCK:
+        _VERIFIED.clear()
+    return gone
+
+
 def forget_cached_keys() -> None:
     """Drop the keys read from files (tests that delete or replace a key file)."""
     with _LOCK:
         _FILE_KEYS.clear()
+        _VERIFIED.clear()
 
 
 def hash_with(key: bytes, token: str) -> str:

@@ -262,11 +262,41 @@ def participant_link_ok(token: Any) -> bool:
     return True
 
 
+def token_key_problem() -> Optional[str]:
+    """Why this process must not serve the configured database's links (`db.tokens`): no key
+    configured for a PostgreSQL database, or a key other than the one its links were issued
+    under (the message names the variable to set); None when the key is right or nothing can
+    be checked yet (a SQLite file not created, an unreachable database: the pages report that)."""
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from db import tokens
+    from db.session import default_url, make_engine, sqlite_path
+
+    url = default_url()
+    try:
+        path = sqlite_path(url)
+    except ValueError as exc:
+        return str(exc)
+    if path is not None and not path.is_file():
+        return None  # `make app` on a fresh checkout: the key is made beside the new database
+    engine = make_engine(url)
+    try:
+        tokens.token_key(engine)
+    except tokens.TokenKeyError as exc:
+        return str(exc)
+    except SQLAlchemyError:
+        return None
+    finally:
+        engine.dispose()
+    return None
+
+
 def startup_problems() -> list[str]:
-    """What must be fixed before the app may start: a too-short password, a bad protocol file."""
+    """What must be fixed before the app may start: a too-short password, a bad protocol file,
+    a link-token key that is missing or not the database's."""
     from study.protocols import check_all_protocols
 
-    problems = [p for p in [password_problem()] if p]
+    problems = [p for p in [password_problem(), token_key_problem()] if p]
     return problems + check_all_protocols()
 
 

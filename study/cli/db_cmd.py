@@ -185,6 +185,24 @@ def add_attempt(
     typer.echo(f"recorded attempt {rec.number} on target {rec.target_id} (id {rec.id})")
 
 
+def forget_token_key(
+    url: UrlOption = None,
+    yes: bool = typer.Option(False, "--yes", help="Confirm: every participant link must then be re-issued."),
+) -> None:
+    """Forget which link-token key the database's links were issued under, so that a new key
+    (PECAN_STUDY_TOKEN_KEY / PECAN_STUDY_TOKEN_KEY_FILE) is accepted; links issued under the old
+    key stop working (`pecan-study participants reissue CODE`)."""
+    from db import tokens
+
+    if not yes:
+        fail("this makes every existing participant link invalid once another key is used; "
+             "add --yes to go ahead")
+    with existing_engine(url) as engine, db_errors():
+        gone = tokens.forget_fingerprint(engine)
+    typer.echo("forgot the database's token key fingerprint; the next process records its key"
+               if gone else "the database had no token key fingerprint")
+
+
 def register(app: typer.Typer) -> None:
     """Add the `db` command group to the main app."""
     group = typer.Typer(
@@ -195,4 +213,5 @@ def register(app: typer.Typer) -> None:
     group.command("info")(info)
     group.command("export")(export)
     group.command("add-attempt")(add_attempt)
+    group.command("forget-token-key")(forget_token_key)
     app.add_typer(group, name="db")

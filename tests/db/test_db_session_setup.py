@@ -7,7 +7,7 @@ from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from sqlalchemy import inspect, text
 
-from db.models import Base
+from db.models import ALL_METADATA
 from db.session import (
     current_revision,
     default_url,
@@ -49,9 +49,10 @@ def test_migrations_match_the_models(engine) -> None:
     assert current_revision(engine) == head_revision()
     with engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn, opts={"compare_type": True}),
-                                Base.metadata)
+                                list(ALL_METADATA))
     assert diff == []
-    assert set(inspect(engine).get_table_names()) >= {t.name for t in Base.metadata.sorted_tables}
+    tables = {t.name for md in ALL_METADATA for t in md.sorted_tables}
+    assert set(inspect(engine).get_table_names()) >= tables >= {"participants", "settings"}
 
 
 def test_init_db_is_idempotent_and_works_from_any_cwd(db_url, tmp_path, monkeypatch) -> None:

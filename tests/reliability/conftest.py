@@ -54,3 +54,45 @@ def one_line_error() -> Callable[[Result, str], str]:
 @pytest.fixture()
 def sqlite_url(tmp_path: Path) -> str:
     return f"sqlite:///{tmp_path / 'study.sqlite'}"
+
+
+def _load_by_path(name: str, path: Path):  # noqa: ANN202 - a module
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+ROOT = Path(__file__).resolve().parents[2]
+PG = _load_by_path("pecan_db_pg_fixture", ROOT / "tests" / "db" / "conftest.py")  # the throwaway cluster
+
+
+@pytest.fixture(scope="module")
+def deploy_pg():  # noqa: ANN201 - the PgServer
+    """A PostgreSQL server for the deployment tests (PECAN_TEST_PG_URL, else a throwaway
+    cluster); tests make their own databases on it with `create_database()`."""
+    import os
+
+    external = os.environ.get("PECAN_TEST_PG_URL")
+    if external:
+        yield PG.PgServer(external)
+        return
+    bin_dir = PG.find_pg_bin()
+    if bin_dir is None:
+        PG.postgres_missing()
+    cluster = PG.PgCluster(bin_dir)
+    try:
+        yield cluster
+    finally:
+        cluster.stop()
+
+
+@pytest.fixture()
+def clean_env(monkeypatch: pytest.MonkeyPatch) -> dict:
+    """os.environ without any PECAN_STUDY_* variable (for subprocesses that configure their own)."""
+    import os
+
+    return {k: v for k, v in os.environ.items() if not k.startswith("PECAN_STUDY_")}

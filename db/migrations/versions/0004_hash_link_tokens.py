@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-from db.tokens import hash_with, token_key
+from db.tokens import hash_with, resolve_key
 
 revision: str = '0004'
 down_revision: str | None = '0003'
@@ -27,8 +27,10 @@ depends_on: str | Sequence[str] | None = None
 def upgrade() -> None:
     """Hash every clear token in place (run once, inside the migration's transaction)."""
     bind = op.get_bind()
-    key = token_key(bind.engine)
     rows = bind.execute(sa.text("SELECT id, token FROM sessions WHERE token IS NOT NULL")).all()
+    if not rows:
+        return  # a new database needs no key yet (PostgreSQL: none may be configured at `db init`)
+    key = resolve_key(bind.engine.url)  # the fingerprint table comes in 0005
     for sid, token in rows:
         bind.execute(sa.text("UPDATE sessions SET token = :t WHERE id = :i"), {"t": hash_with(key, token), "i": sid})
 
