@@ -70,11 +70,25 @@ def _load_path_modules(modules: tuple[tuple[str, str], ...]) -> None:
         spec.loader.exec_module(module)
 
 
+PARENT_POLL_S = 0.5  # how often a worker checks that its server still lives
+
+
+def _exit_with_parent(parent: int, poll_s: float = PARENT_POLL_S) -> None:
+    """In a worker: end this process once `parent` (the server) is gone. A server killed with
+    SIGKILL (the OOM killer, a crash) runs no clean-up, and its workers (~430 MB each) used to
+    stay; the kernel then re-parents them, which `os.getppid()` shows."""
+    while os.getppid() == parent:
+        time.sleep(poll_s)
+    os._exit(0)
+
+
 def _init_worker() -> None:
-    """Worker start: offscreen SDL, one torch/BLAS thread (the pool is the parallelism)."""
+    """Worker start: offscreen SDL, one torch/BLAS thread (the pool is the parallelism); a thread
+    that ends the worker when its server dies."""
     os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name="exit-with-server", daemon=True).start()
 
 
 def _run(modules: tuple[tuple[str, str], ...], payload: bytes) -> Any:

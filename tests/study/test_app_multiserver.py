@@ -48,7 +48,7 @@ pg_mod = _load("pecan_db_pg_fixture", ROOT / "tests" / "db" / "conftest.py")  # 
 
 
 @pytest.fixture(scope="module")
-def pg_url():
+def pg_server():  # noqa: ANN201
     external = os.environ.get("PECAN_TEST_PG_URL")
     if external:
         server = pg_mod.PgServer(external)
@@ -57,13 +57,20 @@ def pg_url():
         if bin_dir is None:
             pg_mod.postgres_missing()
         server = pg_mod.PgCluster(bin_dir)
-    url = server.create_database()
+    try:
+        yield server
+    finally:
+        if isinstance(server, pg_mod.PgCluster):
+            server.stop()
+
+
+@pytest.fixture()
+def pg_url(pg_server):  # noqa: ANN001, ANN201 - a fresh database per test (its own token key)
+    url = pg_server.create_database()
     try:
         yield url
     finally:
-        server.drop_database(url)
-        if isinstance(server, pg_mod.PgCluster):
-            server.stop()
+        pg_server.drop_database(url)
 
 
 def _attempts(engine, code: str) -> list[int]:
@@ -135,9 +142,22 @@ async def _move(page, url: str, token: str, last: int) -> None:
         raise
 
 
-def test_participants_move_between_servers_and_survive_a_killed_one(pg_url: str, tmp_path: Path) -> None:
-    from playwright.async_api import async_playwright
+def _two_free_ports() -> int:
+    """A port that is free with the next one (run_servers.py uses base and base + 1)."""
+    import socket
 
+    for _ in range(50):
+        base = servers_mod.free_port()
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", base + 1))
+                return base
+            except OSError:
+                continue
+    raise RuntimeError("no two consecutive free ports")
+
+
+def _enrol(pg_url: str):  # noqa: ANN202 - (engine, codes, tokens)
     engine = init_db(pg_url)  # migrated once, before the servers start
     p = load_protocol("driving")
     repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
@@ -146,33 +166,107 @@ def test_participants_move_between_servers_and_survive_a_killed_one(pg_url: str,
     for i, c in enumerate(codes):  # orders alternate (least used first): a filler takes each APReL-first order
         tokens[c] = repo.register_participant(engine, c, "driving", now=utcnow()).token
         repo.register_participant(engine, f"X{i:02d}", "driving", now=utcnow())
+    return engine, codes, tokens
+
+
+def _session(engine, codes: list[str], tokens: dict[str, str], a_url: str, b_url: str, kill_a) -> None:  # noqa: ANN001
+    """M01, M02 on A and M03 on B click; M03 moves to A and clicks; `kill_a()`; all three go on on B."""
+    from playwright.async_api import async_playwright
+
+    async def run() -> None:
+        async with async_playwright() as pw:
+            browser = await pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+            pages = {c: await browser.new_page() for c in codes}
+            # M01 and M02 on server A, M03 on server B, all at once
+            home = {"M01": a_url, "M02": a_url, "M03": b_url}
+            await asyncio.gather(*(_start(pages[c], home[c], tokens[c]) for c in codes))
+            await asyncio.gather(*(_click(pages[c], 1, _miss(engine, c, 0.5)) for c in codes))
+            # M03's connection moves to server A (a proxy re-routes it): resumes, clicks again
+            await _move(pages["M03"], a_url, tokens["M03"], 1)
+            await _click(pages["M03"], 2, _miss(engine, "M03", -0.5))
+            kill_a()  # server A dies with three participants on it; every click was acknowledged
+            await asyncio.gather(*(_move(pages[c], b_url, tokens[c], 2 if c == "M03" else 1) for c in codes))
+            await asyncio.gather(*(_click(pages[c], 3 if c == "M03" else 2, _miss(engine, c, 0.0)) for c in codes))
+            await browser.close()
+
+    asyncio.run(run())
+
+
+def _check(engine, codes: list[str]) -> None:  # noqa: ANN001
+    assert {c: _attempts(engine, c) for c in codes} == {"M01": [1, 2], "M02": [1, 2], "M03": [1, 2, 3]}
+    steps = _steps(engine)
+    assert {steps[c] for c in codes} == {"pecan/test/0"}  # everyone still at the same step
+
+
+def test_participants_move_between_servers_and_survive_a_killed_one(pg_url: str, tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PECAN_STUDY_TOKEN_KEY_FILE", str(tmp_path / "token.key"))  # this test and its servers
+    engine, codes, tokens = _enrol(pg_url)
     env = dict(os.environ, PECAN_STUDY_RESOURCES=FAKES_APP, PECAN_STUDY_ADMIN_PASSWORD="multiserver-test-pw",
                PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"), PECAN_STUDY_WORKERS="1")
     a, b = (servers_mod.start_server(servers_mod.free_port(), pg_url, str(tmp_path / "models"), env,
                                      log=tmp_path / f"server{i}.log") for i in range(2))
     try:
         a.wait(), b.wait()
-
-        async def run() -> None:
-            async with async_playwright() as pw:
-                browser = await pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-                pages = {c: await browser.new_page() for c in codes}
-                # M01 and M02 on server A, M03 on server B, all at once
-                home = {"M01": a.url, "M02": a.url, "M03": b.url}
-                await asyncio.gather(*(_start(pages[c], home[c], tokens[c]) for c in codes))
-                await asyncio.gather(*(_click(pages[c], 1, _miss(engine, c, 0.5)) for c in codes))
-                # M03's connection moves to server A (a proxy re-routes it): resumes, clicks again
-                await _move(pages["M03"], a.url, tokens["M03"], 1)
-                await _click(pages["M03"], 2, _miss(engine, "M03", -0.5))
-                a.kill()  # server A dies with three participants on it; every click was acknowledged
-                await asyncio.gather(*(_move(pages[c], b.url, tokens[c], 2 if c == "M03" else 1) for c in codes))
-                await asyncio.gather(*(_click(pages[c], 3 if c == "M03" else 2, _miss(engine, c, 0.0)) for c in codes))
-                await browser.close()
-
-        asyncio.run(run())
+        _session(engine, codes, tokens, a.url, b.url, a.kill)
     finally:
         a.kill(), b.kill()
-    assert {c: _attempts(engine, c) for c in codes} == {"M01": [1, 2], "M02": [1, 2], "M03": [1, 2, 3]}
-    steps = _steps(engine)
-    assert {steps[c] for c in codes} == {"pecan/test/0"}  # everyone still at the same step
+    _check(engine, codes)
+    engine.dispose()
+
+
+def test_run_servers_keeps_serving_when_one_of_two_is_killed(pg_url: str, tmp_path: Path,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """The same session on `scripts/run_servers.py` itself: server A's main process is SIGKILLed (a
+    crash: no clean-up, its worker left to notice), B serves everyone on, the supervisor reports
+    and restarts A, and on SIGTERM stops both and exits 0, the database untouched."""
+    import re
+    import signal
+    import subprocess
+    import threading
+
+    import psutil
+
+    monkeypatch.setenv("PECAN_STUDY_TOKEN_KEY_FILE", str(tmp_path / "token.key"))
+    engine, codes, tokens = _enrol(pg_url)
+    env = dict(os.environ, PECAN_STUDY_RESOURCES=FAKES_APP, PECAN_STUDY_ADMIN_PASSWORD="multiserver-test-pw",
+               PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"), PECAN_STUDY_WORKERS="1", PYTHONPATH=str(ROOT))
+    base = _two_free_ports()
+    sup = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "run_servers.py"), "--servers", "2",
+                            "--base-port", str(base), "--db-url", pg_url, "--models-dir", str(tmp_path / "models"),
+                            "--log-dir", str(tmp_path / "logs")], env=env, cwd=tmp_path, text=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    lines: list[str] = []
+    cond = threading.Condition()
+
+    def read() -> None:
+        for line in sup.stdout:
+            with cond:
+                lines.append(line.rstrip())
+                cond.notify_all()
+
+    threading.Thread(target=read, daemon=True).start()
+
+    def wait_for(pattern: str, timeout: float = 180.0) -> re.Match:
+        with cond:
+            ok = cond.wait_for(lambda: any(re.search(pattern, x) for x in lines) or sup.poll() is not None, timeout)
+            found = next((m for x in lines if (m := re.search(pattern, x))), None)
+        assert ok and found, f"no {pattern!r} in:\n" + "\n".join(lines)
+        return found
+
+    try:
+        a_pid = int(wait_for(rf"server http://127.0.0.1:{base} pid (\d+)").group(1))
+        wait_for("Ctrl-C stops everything")
+        a = psutil.Process(a_pid)
+        a_url, b_url = f"http://127.0.0.1:{base}", f"http://127.0.0.1:{base + 1}"
+        _session(engine, codes, tokens, a_url, b_url, lambda: a.send_signal(signal.SIGKILL))
+        wait_for(rf"port {base} \(pid {a_pid}\) exited with code -9; restarting it \(still serving: {base + 1}\)")
+        wait_for(rf"server {a_url} is back")
+        assert sup.poll() is None
+        sup.send_signal(signal.SIGTERM)
+        assert sup.wait(60) == 0, "\n".join(lines)
+    finally:
+        if sup.poll() is None:
+            os.killpg(sup.pid, signal.SIGKILL)
+    _check(engine, codes)
     engine.dispose()

@@ -132,3 +132,52 @@ def test_offload_keeps_a_real_arm_in_the_server_and_driving_unchanged(monkeypatc
     monkeypatch.setenv(workers.ENV, "0")
     res = fake_robot_resources()
     assert workers.offload(res) is res
+
+
+_SERVER_WITH_WORKERS = """
+import os, sys, time
+os.environ["PECAN_STUDY_WORKERS"] = "2"
+from study.app import workers
+pool = workers.pool()
+futures = [pool.submit(time.sleep, 0.5) for _ in range(2)]
+[f.result(120) for f in futures]
+import psutil
+print(" ".join(str(c.pid) for c in psutil.Process().children()), flush=True)
+time.sleep(600)
+"""
+
+
+def test_workers_of_a_server_killed_with_sigkill_end_too(tmp_path: Path) -> None:
+    """A server killed outright (SIGKILL: the OOM killer, a crash) runs no clean-up; its workers
+    notice they lost their parent and exit instead of holding ~430 MB each (issue 33)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    import psutil
+
+    root = Path(__file__).resolve().parents[2]
+    server = subprocess.Popen([sys.executable, "-c", _SERVER_WITH_WORKERS], stdout=subprocess.PIPE, text=True,
+                              env=dict(os.environ, PYTHONPATH=str(root)), cwd=tmp_path)
+    try:
+        pids = [int(p) for p in server.stdout.readline().split()]
+        assert len(pids) >= 2, pids
+        procs = [psutil.Process(p) for p in pids]
+        os.kill(server.pid, signal.SIGKILL)
+        server.wait()
+
+        def alive(p: psutil.Process) -> bool:
+            try:
+                return p.is_running() and p.status() != psutil.STATUS_ZOMBIE
+            except psutil.NoSuchProcess:
+                return False
+
+        _, still = psutil.wait_procs(procs, timeout=60)  # waits for the exits, bounded for a loaded machine
+        assert not [p.pid for p in still if alive(p)]
+    finally:
+        if server.poll() is None:
+            server.kill()
+        for p in procs if "procs" in locals() else []:
+            if alive(p):
+                p.kill()  # the test's own leftovers, by pid
