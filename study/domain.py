@@ -59,12 +59,19 @@ class StyleDim:
 class StudyDomain:
     """A domain's tasks and style dimensions (`id`: "driving" or "robot"); `task_error_unit`: the
     unit of an attempt's task error (robot: the end position's distance from the goal), None
-    where the domain has none."""
+    where the domain has none; `agent`: what the participant teaches, as the instructions and
+    the questionnaire items name it ("robot", "car")."""
 
     id: str
     tasks: tuple[TaskInfo, ...]
     dims: tuple[StyleDim, ...]
     task_error_unit: Optional[str] = None
+    agent: str = "robot"
+
+    @property
+    def words(self) -> dict[str, str]:
+        """The words that fill the instrument's placeholders (`{agent}`) in this domain."""
+        return {"agent": self.agent}
 
     @property
     def task_ids(self) -> tuple[str, ...]:
@@ -120,12 +127,13 @@ DOMAINS: dict[str, StudyDomain] = {
         "driving", tuple(TaskInfo(t, _NAMES[t]) for t in DRIVING_TASKS),
         (StyleDim("speed", "maximum speed", "max speed", "km/h", *SPEED_RANGE_KMH, decimals=0),
          StyleDim("gap", "minimum distance to the other car", "min gap", "ft", *GAP_RANGE_FT, decimals=0)),
+        agent="car",
     ),
     "robot": StudyDomain(
         "robot", tuple(TaskInfo(t, _NAMES[t]) for t in ROBOT_TASKS),
         (StyleDim("distance", "closest the robot comes to you", "closest to you", "cm", *STYLE_RANGE_CM,
                   decimals=1),),
-        task_error_unit="cm",
+        task_error_unit="cm", agent="robot",
     ),
 }
 

@@ -2,11 +2,16 @@
 
 `load_instrument()` rejects a malformed file with an `InstrumentError` (a `ValueError`) whose
 message starts with the file path and names the offending key, scale or item.
+
+An item text may hold placeholders such as `{agent}` (what the participant teaches: a robot, a
+car): `Item.worded(words)` fills them; which words exist is the caller's (the study's) business,
+`placeholders(text)` lists the ones a text uses.
 """
 
 from __future__ import annotations
 
 import hashlib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -25,6 +30,20 @@ _STUDY_KEYS = {"scales"}
 _QUESTION_KEYS = {"id", "text"}
 
 
+_PLACEHOLDER = re.compile(r"\{([^{}]*)\}")
+_WORD = re.compile(r"^[a-z][a-z0-9_]*$")
+
+
+def placeholders(text: str) -> tuple[str, ...]:
+    """The `{name}` placeholders of an item text, in order of first use."""
+    return tuple(dict.fromkeys(_PLACEHOLDER.findall(text)))
+
+
+def fill(text: str, words: dict[str, str]) -> str:
+    """`text` with each `{name}` replaced by `words[name]` (KeyError naming a missing word)."""
+    return _PLACEHOLDER.sub(lambda m: words[m.group(1)], text)
+
+
 class InstrumentError(ValueError):
     """The instrument file is malformed; the message names the file and the problem."""
 
@@ -37,6 +56,10 @@ class Item:
     text: str
     scale: str
     reverse: bool = False
+
+    def worded(self, words: dict[str, str]) -> str:
+        """The text as a participant reads it, its placeholders filled from `words`."""
+        return fill(self.text, words)
 
 
 @dataclass(frozen=True)
@@ -231,6 +254,9 @@ def _parse_scales(file: Path, raw: Any) -> dict[str, Scale]:
             if not isinstance(reverse, bool):
                 raise _fail(file, f"item {item_id!r}: reverse must be true or false, got {reverse!r}")
             text = _text(file, f"item {item_id!r} text", item["text"])
+            bad = [p for p in placeholders(text) if not _WORD.match(p)]
+            if bad or text.count("{") != text.count("}"):
+                raise _fail(file, f"item {item_id!r}: placeholders must look like {{agent}}, got {text!r}")
             items.append(Item(item_id, text, str(scale_id), reverse))
         if not any(i.reverse for i in items) or all(i.reverse for i in items):
             raise _fail(

@@ -5,6 +5,10 @@
 # worded item: it is stored as given and scored as 8 - x. Each scale needs at least one positively
 # and one negatively worded item. Item ids are stored in the database: never reuse an id for a
 # different wording.
+#
+# `{agent}` in an item's text is what the participant teaches, filled in per study domain by the
+# app (the robot studies: "robot", the driving studies: "car"; `study.domain`), so the car study's
+# items speak of the car; the stored item id is the same. Placeholders are {lowercase_words} only.
 version: 1
 
 anchors:
@@ -21,7 +25,7 @@ scales:
     label: Easy
     items:
       - id: easy_pos_1
-        text: It was easy to get the robot to do what I wanted with this interface.
+        text: It was easy to get the {agent} to do what I wanted with this interface.
       - id: easy_pos_2
         text: Using this interface took little effort.
       - id: easy_neg_1
@@ -34,24 +38,24 @@ scales:
     label: Intuitive
     items:
       - id: intuitive_pos_1
-        text: I quickly understood how this interface changes the robot's behaviour.
+        text: I quickly understood how this interface changes the {agent}'s behaviour.
       - id: intuitive_pos_2
         text: The way this interface worked made sense to me.
       - id: intuitive_neg_1
-        text: I was often surprised by what the robot did after I used this interface.
+        text: I was often surprised by what the {agent} did after I used this interface.
         reverse: true
       - id: intuitive_neg_2
-        text: I could not tell how my inputs to this interface affected the robot.
+        text: I could not tell how my inputs to this interface affected the {agent}.
         reverse: true
   accurate:
     label: Accurate
     items:
       - id: accurate_pos_1
-        text: With this interface the robot ended up behaving the way I wanted.
+        text: With this interface the {agent} ended up behaving the way I wanted.
       - id: accurate_pos_2
         text: This interface let me match the target behaviour closely.
       - id: accurate_neg_1
-        text: The robot's final behaviour was far from what I was aiming for.
+        text: The {agent}'s final behaviour was far from what I was aiming for.
         reverse: true
       - id: accurate_neg_2
         text: With this interface I had to settle for behaviour that was not quite right.
@@ -60,27 +64,27 @@ scales:
     label: Easy without visuals
     items:
       - id: novisual_pos_1
-        text: I could choose the robot's behaviour with this interface even without seeing it first.
+        text: I could choose the {agent}'s behaviour with this interface even without seeing it first.
       - id: novisual_pos_2
-        text: Once I knew this interface, I could predict what the robot would do before it moved.
+        text: Once I knew this interface, I could predict what the {agent} would do before it moved.
       - id: novisual_neg_1
-        text: Without watching the robot move, I would not know what to choose in this interface.
+        text: Without watching the {agent} move, I would not know what to choose in this interface.
         reverse: true
       - id: novisual_neg_2
-        text: I relied on trial and error to see what the robot would do with this interface.
+        text: I relied on trial and error to see what the {agent} would do with this interface.
         reverse: true
   prefer:
     label: Prefer
     items:
       - id: prefer_pos_1
-        text: I would like to use this interface again to teach the robot.
+        text: I would like to use this interface again to teach the {agent}.
       - id: prefer_pos_2
-        text: I would recommend this interface to a friend who has a robot.
+        text: I would recommend this interface to a friend who has a {agent}.
       - id: prefer_neg_1
         text: I would rather not use this interface again.
         reverse: true
       - id: prefer_neg_2
-        text: If I had to teach the robot again, I would avoid this interface.
+        text: If I had to teach the {agent} again, I would avoid this interface.
         reverse: true
   learn:
     label: Learn

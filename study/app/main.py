@@ -28,7 +28,7 @@ def _first_start() -> bool:
 
 
 def main() -> None:
-    st.set_page_config(page_title="Robot behaviour study", layout="wide")
+    st.set_page_config(page_title="Behaviour study", layout="wide")
     _first_start()
     token = st.query_params.get("token")
     if token:

@@ -5,16 +5,23 @@ from __future__ import annotations
 import streamlit as st
 
 from study.app import results
+from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
 
+# per interface; "{agent}" is what the participant teaches in the study's domain (robot, car)
 INSTRUCTIONS = {
-    "square": "**Square:** click anywhere in the square. Each point is a behaviour; the robot performs it "
+    "square": "**Square:** click anywhere in the square. Each point is a behaviour; the {agent} performs it "
               "in every task at once. Dots show where you clicked before.",
     "slider": "**Slider:** choose a position on the slider; *Preview* shows the motion in simulation "
-              "(where allowed), *Execute* runs it on the robot and shows the distance it kept from you.",
+              "(where allowed), *Execute* runs it on the {agent} and shows the distance it kept from you.",
     "queries": "**Comparisons:** watch two behaviours and say which one you prefer. After each answer the "
                "system shows the behaviour it has learned.",
 }
+
+
+def instruction(domain: StudyDomain, interface: str) -> str:
+    """The instruction of one interface in the domain's words ("the car performs it ...")."""
+    return INSTRUCTIONS[interface].format_map(domain.words)
 
 
 def consent(eng: SessionEngine, step: Step) -> None:
@@ -45,7 +52,7 @@ def instructions(eng: SessionEngine, step: Step) -> None:
     if p.practice is not None:
         st.markdown(f"Before each interface you can practise for {p.practice.minutes:.0f} minutes.")
     for kind in dict.fromkeys(p.interfaces[m] for m in eng.state.condition_order):
-        st.markdown(INSTRUCTIONS[kind])
+        st.markdown(instruction(eng.domain, kind))
     st.markdown("You cannot go back to change an answer. After each interface there is a short questionnaire.")
     if st.button("Start", type="primary", key="instructions_go"):
         eng.finish_instructions()

@@ -7,6 +7,9 @@ libraries (torch, highway-env, pybullet) are imported inside the commands so `--
 from __future__ import annotations
 
 import importlib
+import os
+from pathlib import Path
+from typing import Optional
 
 import typer
 
@@ -28,7 +31,22 @@ COMMAND_MODULES = (
     "study.cli.report_cmd",
     "study.cli.pilot_cmd",
     "study.cli.app_cmd",
+    "study.cli.protocol_cmd",
 )
+
+
+@app.callback()
+def _options(
+    protocols: Optional[Path] = typer.Option(
+        None, "--protocols", metavar="DIR", file_okay=False, dir_okay=True, exists=True,
+        help="The folder of protocol YAML files to use (sets $PECAN_STUDY_PROTOCOLS for this command and the app it "
+        "starts); default: $PECAN_STUDY_PROTOCOLS, else the shipped study/protocols."),
+) -> None:
+    """Options of every command."""
+    if protocols is not None:
+        from study.protocols import PROTOCOLS_ENV
+
+        os.environ[PROTOCOLS_ENV] = str(protocols.resolve())
 
 for _name in COMMAND_MODULES:
     importlib.import_module(_name).register(app)

@@ -182,7 +182,12 @@ def _questionnaire_step(state: SessionState, protocol: Protocol, inst: Any, pos:
             f"{protocol.path}: questionnaire.{method} lists scales {list(wanted)} but the "
             f"instrument {inst.path} asks {list(asked)} in study {protocol.id!r}"
         )
-    items = tuple((it.id, it.text, sc) for sc in wanted for it in inst.scales[sc].items)
+    words = protocol.study_domain.words  # "{agent}" -> "car" in the driving studies
+    try:
+        items = tuple((it.id, it.worded(words), sc) for sc in wanted for it in inst.scales[sc].items)
+    except KeyError as exc:
+        raise ProtocolMismatch(f"{inst.path}: an item of study {protocol.id!r} uses the placeholder {{{exc.args[0]}}}, "
+                               f"which the {protocol.domain} domain does not define") from None
     opens = tuple((q.id, q.text) for q in inst.open_questions_for(protocol.id, method)) if protocol.comments else ()
     return Step("questionnaire", f"questionnaire/{method}", method, pos, label(state, method),
                 items=items, open_questions=opens)

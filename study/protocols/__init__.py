@@ -1,16 +1,21 @@
-"""Study protocols as data: one YAML file per study in this folder.
+"""Study protocols as data: one YAML file per study in the protocols directory.
 
-An experimenter edits the YAML files; code reads them through `load_protocol_data`. The session
-engine (`study.engine`) turns a protocol into the steps a participant goes through.
+The directory is the experimenter's: `$PECAN_STUDY_PROTOCOLS` (or the CLI's `--protocols DIR`,
+which sets it) names it; unset, the protocols shipped in this folder are used. Code reads the files
+through `load_protocol_data` / `load_protocol`; the session engine (`study.engine`) turns a
+protocol into the steps a participant goes through.
 
 A file is checked when it is read: a YAML syntax error, a repeated key or text that is not UTF-8
 raises ValueError naming the file, line and column; `parse_protocol` then checks every field
-(every number finite). `check_all_protocols()` validates every shipped file at app start.
+(every number finite, no unknown key at any level) and `load_protocol` the questionnaire against
+the instrument (`study.protocols.check`). `check_all_protocols()` validates every file of the
+directory at app start; `pecan-study protocol check PATH` does the same for any file or folder.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 from typing import Any
 
@@ -18,12 +23,13 @@ import yaml
 
 from study.protocols.schema import Protocol, parse_protocol
 
-PROTOCOL_DIR = Path(__file__).resolve().parent
+PROTOCOL_DIR = Path(__file__).resolve().parent  # the shipped protocols
+PROTOCOLS_ENV = "PECAN_STUDY_PROTOCOLS"  # the experimenter's protocols directory, if set
 MAX_PROTOCOL_BYTES = 1_000_000  # a protocol is a few kB; anything this big is not one
 
 __all__ = [
-    "PROTOCOL_DIR", "Protocol", "available_protocols", "check_all_protocols", "load_protocol",
-    "load_protocol_data", "read_protocol_file", "study_domains",
+    "PROTOCOL_DIR", "PROTOCOLS_ENV", "Protocol", "available_protocols", "check_all_protocols", "load_protocol",
+    "load_protocol_data", "protocol_dir", "read_protocol_file", "study_domains",
 ]
 
 
@@ -78,14 +84,26 @@ def read_protocol_file(path: str | Path) -> dict[str, Any]:
     return data
 
 
+def protocol_dir() -> Path:
+    """The protocols directory: `$PECAN_STUDY_PROTOCOLS` if set, else the shipped one
+    (ValueError if the variable names no directory)."""
+    raw = os.environ.get(PROTOCOLS_ENV, "").strip()
+    if not raw:
+        return PROTOCOL_DIR
+    folder = Path(raw).expanduser()
+    if not folder.is_dir():
+        raise ValueError(f"{PROTOCOLS_ENV}={raw}: not a directory (it should hold the protocol YAML files)")
+    return folder.resolve()
+
+
 def available_protocols() -> list[str]:
-    """Ids of the protocols shipped in this folder (file stems), sorted."""
-    return sorted(p.stem for p in PROTOCOL_DIR.glob("*.yaml"))
+    """Ids of the protocols in the protocols directory (file stems), sorted."""
+    return sorted(p.stem for p in protocol_dir().glob("*.yaml"))
 
 
 def load_protocol_data(study_id: str) -> dict[str, Any]:
     """The raw protocol mapping of `study_id`; ValueError listing the valid ids if unknown."""
-    path = PROTOCOL_DIR / f"{study_id}.yaml"
+    path = protocol_dir() / f"{study_id}.yaml"
     if not isinstance(study_id, str) or "/" in study_id or not path.is_file():
         raise ValueError(
             f"unknown study {study_id!r}; valid studies: {', '.join(available_protocols())}"
@@ -101,8 +119,9 @@ _PARSED: dict[tuple[Path, bytes], Protocol] = {}
 def load_protocol(study_id: str) -> Protocol:
     """The validated, typed protocol of `study_id` (ValueError naming the file and the field).
 
-    A file whose bytes were parsed before gives the same (frozen) `Protocol` object again."""
-    path = PROTOCOL_DIR / f"{study_id}.yaml"
+    Its questionnaire is checked against the instrument (`study.protocols.check`). A file whose
+    bytes were parsed before gives the same (frozen) `Protocol` object again."""
+    path = protocol_dir() / f"{study_id}.yaml"
     try:
         key = (path, hashlib.sha256(path.read_bytes()).digest()) if isinstance(study_id, str) and "/" not in study_id else None
     except OSError:
@@ -110,6 +129,11 @@ def load_protocol(study_id: str) -> Protocol:
     if key is not None and key in _PARSED:
         return _PARSED[key]
     protocol = parse_protocol(path, load_protocol_data(study_id))
+    from study.protocols.check import instrument_problems  # (imports surveys)
+
+    problems = instrument_problems(protocol)
+    if problems:
+        raise ValueError(problems[0])
     if key is not None:
         _PARSED[key] = protocol
     return protocol
@@ -117,7 +141,7 @@ def load_protocol(study_id: str) -> Protocol:
 
 def study_domains() -> dict[str, Any]:
     """The study domain (`study.domain.StudyDomain`: tasks, style names, units, tolerances) of
-    every shipped protocol that loads, by study id: what the report reads for its labels."""
+    every protocol of the directory that loads, by study id: what the report reads for its labels."""
     out = {}
     for study_id in available_protocols():
         try:
@@ -128,9 +152,16 @@ def study_domains() -> dict[str, Any]:
 
 
 def check_all_protocols() -> list[str]:
-    """Validate every shipped protocol; the one-line problem of each bad file (empty: all good)."""
+    """Validate every protocol of the directory; the one-line problem of each bad file (empty:
+    all good; an unusable directory or one without protocols is a problem too)."""
+    try:
+        ids = available_protocols()
+    except ValueError as exc:
+        return [str(exc)]
+    if not ids:
+        return [f"the protocols directory {protocol_dir()} holds no protocol (*.yaml) file"]
     problems = []
-    for study_id in available_protocols():
+    for study_id in ids:
         try:
             load_protocol(study_id)
         except ValueError as exc:

@@ -21,6 +21,7 @@ is accepted but listed in `Texts.unfilled`: the console warns until the experime
 
 from __future__ import annotations
 
+import difflib
 import re
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
@@ -102,7 +103,9 @@ def _mapping(fail: Fail, raw: Any, field: str) -> dict[str, Any]:
 def _unknown(fail: Fail, raw: dict[str, Any], field: str, allowed: tuple[str, ...]) -> None:
     extra = sorted(str(k) for k in raw if k not in allowed)
     if extra:
-        raise fail(f"{field}.{extra[0]}", f"is not a known field (allowed: {', '.join(allowed)})")
+        close = difflib.get_close_matches(extra[0], list(allowed), n=1, cutoff=0.6)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise fail(f"{field}.{extra[0]}", f"is not a known field{hint} (allowed: {', '.join(allowed)})")
 
 
 def _contact(fail: Fail, raw: Any, field: str, board: bool) -> Contact:

@@ -1,12 +1,19 @@
 """Typed, validated view of a protocol file (`load_protocol`).
 
 Every field is checked when the file is read, so a typo in an experimenter's edit fails at start-up
-with a message naming the file and the field, never in the middle of a session.
+with a message naming the file and the field, never in the middle of a session. A key the schema
+does not know, at any level, is an error with the closest known key suggested (`attempt_limt`:
+"did you mean 'attempt_limit'?"): the known keys are the fields of the dataclasses below
+(`Protocol` and the sections it holds), so a section added to them is accepted without a list to
+keep in step.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import math
+import typing
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,14 +153,76 @@ def _non_finite(value: Any, field: str) -> Iterator[tuple[str, float]]:
             yield from _non_finite(x, f"{field}[{i}]")
 
 
+# top-level keys that are not fields of Protocol: the participant texts (study.protocols.consent)
+TEXT_KEYS = ("consent", "debrief", "completion")
+_NOT_IN_FILE = ("path", "texts")  # Protocol fields the loader fills, never written in a file
+
+
+def did_you_mean(name: object, known: typing.Sequence[str]) -> str:
+    """"; did you mean 'x'?" for the known key closest to `name` (empty if none is close)."""
+    close = difflib.get_close_matches(str(name), list(known), n=1, cutoff=0.6)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _section_class(hint: Any) -> Optional[type]:
+    """The dataclass a field's type holds (`Optional[Practice]`, `tuple[TargetSpec, ...]`), or None."""
+    if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+        return hint
+    for arg in typing.get_args(hint):
+        found = _section_class(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def known_keys(cls: type) -> tuple[str, ...]:
+    """The keys a file may give for dataclass `cls` (for `Protocol`: its fields and TEXT_KEYS)."""
+    names = tuple(f.name for f in dataclasses.fields(cls) if f.name not in _NOT_IN_FILE)
+    return names + TEXT_KEYS if cls is Protocol else names
+
+
+def unknown_keys(data: Any, cls: type = Protocol, where: str = "") -> Iterator[tuple[str, str]]:
+    """(field, problem) for every key of `data` that the schema of `cls` does not know, at every
+    level of the sections that are dataclasses (mappings, and lists of mappings such as targets)."""
+    if not isinstance(data, dict):
+        return
+    known = known_keys(cls)
+    hints = typing.get_type_hints(cls)
+    for key, value in data.items():
+        field = f"{where}.{key}" if where else str(key)
+        if key not in known:
+            section = f"the '{where}' section" if where else "a protocol"
+            yield field, f"is not a known field of {section}{did_you_mean(key, known)} (known: {', '.join(known)})"
+            continue
+        sub = _section_class(hints.get(key))
+        if sub is None:
+            continue
+        if isinstance(value, dict):
+            yield from unknown_keys(value, sub, field)
+        elif isinstance(value, list):
+            for i, item in enumerate(value):
+                yield from unknown_keys(item, sub, f"{field}[{i}]")
+
+
+def _method_keys(r: "_Reader", field: str, raw: dict[str, Any], conditions: tuple[str, ...]) -> None:
+    """A per-method mapping (interfaces, questionnaire) may only name the protocol's conditions."""
+    for key in raw:
+        if key not in conditions:
+            raise r.fail(f"{field}.{key}", f"is not one of the conditions {list(conditions)}"
+                         f"{did_you_mean(key, conditions)}")
+
+
 def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
     """Validate the raw mapping of `path` into a Protocol (ValueError naming file and field).
 
-    Every number anywhere in the file must be finite (no `.nan`, `.inf`).
+    Every number anywhere in the file must be finite (no `.nan`, `.inf`); every key must be one the
+    schema knows (`unknown_keys`).
     """
     r = _Reader(path, data)
     for field, value in _non_finite(data, ""):
         raise r.fail(field, f"must be a finite number, got {value!r}")
+    for field, problem in unknown_keys(data):
+        raise r.fail(field, problem)
     pid = r.get("id", str)
     if pid != path.stem:
         raise r.fail("id", f"must equal the file name {path.stem!r}, got {pid!r}")
@@ -164,12 +233,17 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
     if domain not in DOMAINS:
         raise r.fail("domain", f"must be one of {sorted(DOMAINS)}, got {domain!r}")
     interfaces = r.get("interfaces", dict)
+    _method_keys(r, "interfaces", interfaces, conditions)
     for m in conditions:
         if interfaces.get(m) not in INTERFACES:
             raise r.fail(f"interfaces.{m}", f"must be one of {list(INTERFACES)}, got {interfaces.get(m)!r}")
     tasks = tuple(r.get("tasks", list))
     if not tasks or any(t not in DOMAINS[domain] for t in tasks):
-        raise r.fail("tasks", f"must be tasks of the {domain} domain {list(DOMAINS[domain])}, got {list(tasks)}")
+        bad = next((t for t in tasks if t not in DOMAINS[domain]), None)
+        hint = did_you_mean(bad, DOMAINS[domain]) if isinstance(bad, str) else ""
+        raise r.fail("tasks", f"must be tasks of the {domain} domain {list(DOMAINS[domain])}, got {list(tasks)}{hint}")
+    if len(set(tasks)) != len(tasks):
+        raise r.fail("tasks", f"lists a task twice: {list(tasks)}")
     targets = []
     for i, raw in enumerate(r.get("targets", list)):
         f = f"targets[{i}]"
@@ -177,7 +251,7 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
             raise r.fail(f, f"must be a mapping, got {raw!r}")
         task = r.get(f"{f}.task", str, raw, optional=True)
         if task is not None and task not in tasks:
-            raise r.fail(f"{f}.task", f"must be one of {list(tasks)} or null, got {task!r}")
+            raise r.fail(f"{f}.task", f"must be one of {list(tasks)} or null, got {task!r}{did_you_mean(task, tasks)}")
         count = r.get(f"{f}.count", int, raw)
         if count < 1:
             raise r.fail(f"{f}.count", f"must be >= 1, got {count}")
@@ -213,7 +287,7 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
         raw_a = r.get("aprel", dict)
         qt = r.get("aprel.query_task", str, raw_a)
         if qt not in tasks:
-            raise r.fail("aprel.query_task", f"must be one of {list(tasks)}, got {qt!r}")
+            raise r.fail("aprel.query_task", f"must be one of {list(tasks)}, got {qt!r}{did_you_mean(qt, tasks)}")
         acq = r.get("aprel.acquisition", str, raw_a)
         if acq not in ACQUISITIONS:
             raise r.fail("aprel.acquisition", f"must be one of {list(ACQUISITIONS)}, got {acq!r}")
@@ -224,6 +298,7 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
             raise r.fail("aprel.features", f"must be one of {list(FEATURE_MAPS)}, got {feats!r}")
         aprel = AprelSettings(qt, acq, feats)
     raw_q = r.get("questionnaire", dict)
+    _method_keys(r, "questionnaire", raw_q, conditions)
     questionnaire = {}
     for m in conditions:
         scales = raw_q.get(m, [])

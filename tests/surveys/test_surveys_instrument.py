@@ -46,9 +46,9 @@ def test_learn_is_asked_only_in_the_driving_studies(inst) -> None:
     assert scales("robot") == set(SCALES) - {"learn"}
 
 
-def test_items_mention_the_interface_or_robot(inst) -> None:
+def test_items_mention_the_interface_or_what_is_taught(inst) -> None:
     for item in inst.items.values():
-        assert "interface" in item.text or "robot" in item.text, item.id
+        assert "interface" in item.text or "{agent}" in item.text, item.id
 
 
 def test_final_question_choices_are_the_methods(inst) -> None:
@@ -146,3 +146,17 @@ def test_score_rejects_partial_scale_and_unknown_item(inst) -> None:
         score(inst, {"zzz": 3})
     with pytest.raises(ValueError, match="not an integer 1-7"):
         score(inst, {"easy_pos_1": 0, "easy_pos_2": 6, "easy_neg_1": 1, "easy_neg_2": 2})
+
+
+def test_placeholders_are_filled_and_malformed_ones_refused(inst, tmp_path) -> None:
+    from surveys.instrument import placeholders
+
+    item = inst.items["prefer_pos_2"]
+    assert placeholders(item.text) == ("agent",)
+    assert item.worded({"agent": "car"}) == "I would recommend this interface to a friend who has a car."
+    with pytest.raises(KeyError):
+        item.worded({})
+    bad = tmp_path / "instrument.yaml"
+    bad.write_text(DEFAULT_PATH.read_text().replace("teach the {agent}.", "teach the {Agent Name}."))
+    with pytest.raises(InstrumentError, match="prefer_pos_1.*placeholders must look like"):
+        load_instrument(bad)
