@@ -39,26 +39,38 @@ def mark(within: bool) -> str:
     return ":green[**✓**]" if within else ":red[**✗**]"
 
 
-def display_value(dim: StyleDim, value: float, target: float, tolerance: float, within: bool) -> str:
-    """`value` rounded for display only after the verdict `within` (computed unrounded): with the
-    dimension's decimals, or as many more as it takes for the shown value, checked against the
-    shown target, to give the same verdict (e.g. 18.96 ft against 24 ± 5 ft shows "18.96 ft", not
-    "19 ft")."""
-    shown_target = round(float(target), dim.decimals)
+def display_pair(dim: StyleDim, value: float, target: float, tolerance: float, within: bool) -> tuple[str, str]:
+    """(value with its unit, target) rounded for display only after the verdict `within` (computed
+    unrounded), so that the shown value checked against the shown target gives the same verdict:
+    with the dimension's decimals, or as many more as that takes. A target that the dimension's
+    decimals show exactly stays as it is ("18.96 ft" against "24 ± 5"); one they round gets the
+    same decimals as the value (17.2156 ft against 22.28 ± 5 shows "17.2 ft (target 22.3 ± 5)",
+    not "17.215633864128595 ft (target 22 ± 5)", which looks within)."""
+    value, target = float(value), float(target)
+    target_exact = round(target, dim.decimals) == target
     for decimals in range(dim.decimals, dim.decimals + MAX_EXTRA_DECIMALS + 1):
-        if within_dim(round(float(value), decimals), shown_target, tolerance) == within:
-            return f"{value:.{decimals}f} {dim.unit}"
-    return f"{value!r} {dim.unit}"  # a value closer to the edge than a millionth: its full digits
+        t_dec = dim.decimals if target_exact else decimals
+        if within_dim(round(value, decimals), round(target, t_dec), tolerance) == within:
+            return f"{value:.{decimals}f} {dim.unit}", f"{target:.{t_dec}f}"
+    return f"{value!r} {dim.unit}", repr(target)  # closer to the edge than a millionth: full digits
+
+
+def display_value(dim: StyleDim, value: float, target: float, tolerance: float, within: bool) -> str:
+    """The value part of `display_pair` (e.g. "18.96 ft")."""
+    return display_pair(dim, value, target, tolerance, within)[0]
 
 
 def dimensions_text(domain: StudyDomain, style: Sequence[float], target: Sequence[float], tolerance: Sequence[float]) -> str:
     """Per style dimension the measured value, the target and ✓/✗, e.g.
-    "max speed **71 km/h** (target 70 ± 15) ✓ · min gap **18.96 ft** (target 24 ± 5) ✗"; the
-    marks come from the unrounded values (`study.engine.scoring.dimension_checks`)."""
+    "max speed **71 km/h** (target 70 ± 15) ✓ · min gap **17.2 ft** (target 22.3 ± 5) ✗"; the
+    marks come from the unrounded values (`study.engine.scoring.dimension_checks`), the shown
+    numbers agree with them (`display_pair`)."""
     checks = dimension_checks(style, target, tolerance)
-    return " · ".join(
-        f"{d.short} **{display_value(d, v, t, tol, ok)}** (target {t:.{d.decimals}f} ± {tol:g}) {mark(ok)}"
-        for d, v, t, tol, ok in zip(domain.dims, style, target, tolerance, checks))
+    parts = []
+    for d, v, t, tol, ok in zip(domain.dims, style, target, tolerance, checks):
+        shown_v, shown_t = display_pair(d, v, t, tol, ok)
+        parts.append(f"{d.short} **{shown_v}** (target {shown_t} ± {tol:g}) {mark(ok)}")
+    return " · ".join(parts)
 
 
 def outcome_text(domain: StudyDomain, o: Outcome, target: Sequence[float], tolerance: Sequence[float]) -> str:

@@ -55,3 +55,15 @@ def test_robot_line_names_the_distance_to_the_participant() -> None:
 def test_dimension_checks_reject_mismatched_lengths() -> None:
     with pytest.raises(ValueError, match="differ in length"):
         dimension_checks((70.0,), (70.0, 24.0), (15.0, 5.0))
+
+
+def test_a_rounded_target_gets_the_decimals_of_the_value() -> None:
+    # issue 33: "min gap 17.215633864128595 ft (target 22 ± 5) ✗": the target 22.28 shown as 22, so
+    # no rounding of the value could agree with the ✗; value and target now share their decimals
+    o = score_style("highway", (70.0, 17.215633864128595), (70.0, 22.28), (15.0, 5.0))
+    assert not o.within
+    text = dimensions_text(DRIVING, o.style, (70.0, 22.28), (15.0, 5.0))
+    assert text.endswith("min gap **17.2 ft** (target 22.3 ± 5) :red[**✗**]"), text
+    # far from the edge: the dimension's own decimals for both
+    assert dimensions_text(DRIVING, (70.0, 21.4), (70.0, 22.28), (15.0, 5.0)).endswith(
+        "min gap **21 ft** (target 22 ± 5) :green[**✓**]")
