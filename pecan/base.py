@@ -62,8 +62,9 @@ class MethodModel:
         """(N, T, D) states (or a list of (T_i, D)) -> (N, F) float32 network features."""
         return torch.from_numpy(self.codec.features(trajectories))
 
-    def _states(self, features: torch.Tensor) -> np.ndarray:
-        """(..., F) network outputs -> (..., T, D) states in the input's units and length."""
+    def _states(self, features: torch.Tensor, tasks: list[int] | None = None) -> np.ndarray:
+        """(..., F) network outputs -> (..., T, D) states in the input's units and length;
+        `tasks`: the latent task of each column of (M, k, F) outputs (unused here)."""
         return self.codec.states(features.detach().numpy())
 
     def _style_tensor(self, z: np.ndarray) -> torch.Tensor:
@@ -96,7 +97,7 @@ class MethodModel:
         tasks = self._tasks(task)
         with one_thread():
             feats = decode(zt.reshape(-1, self.style_dim), tasks)
-        states = self._states(feats)
+        states = self._states(feats, tasks)
         if task is not None:
             states = states[:, 0]
         return states[0] if single else states

@@ -68,6 +68,7 @@ def build_net(
             activation=config.activation,
             n_encoder_inputs=n_encoder_inputs,
             n_style_inputs=2 * n_features if config.style_normalization == "both" else None,
+            task_activations=config.task_activations,
         )
 
 
@@ -204,11 +205,16 @@ def pecan_from_payload(payload: dict[str, Any], path: Path) -> PecanModel:
         n_classes = int(payload["n_label_classes"])
         n_in = payload.get("n_encoder_inputs")
         n_in = None if n_in is None else int(n_in)
+        starts = payload.get("task_starts")
+        starts = None if starts is None else torch.as_tensor(starts, dtype=torch.float64).numpy()
+        if (starts is None) != (config.representation != "actions"):
+            raise ValueError(f"representation={config.representation!r} but the task start states are "
+                             f"{'missing' if starts is None else 'present'}")
     except (ValueError, KeyError, TypeError) as exc:
         raise CheckpointError(f"{path}: invalid config or normaliser ({exc})") from exc
     net = load_weights(build_net(config, codec.n_features, n_classes, n_in), payload["state_dict"], path)
     return PecanModel(
         net, config, codec, n_classes, method=str(payload.get("method", "pecan")),
         info=TrainingInfo.from_dict(payload.get("info")),
-        standardizer=standardizer,
+        standardizer=standardizer, task_starts=starts,
     )

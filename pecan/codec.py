@@ -106,6 +106,8 @@ class TrajectoryCodec:
         d = resampled.shape[2]
         if representation not in REPRESENTATIONS:
             raise ValueError(f"representation must be one of {REPRESENTATIONS}; got {representation!r}")
+        if representation == "actions":
+            raise ValueError('representation="actions" is fitted by ActionCodec.fit (the reference loop)')
         rep = _to_deltas(resampled) if representation == "deltas" else resampled
         if normalization == "step":
             groups = [slice(i, i + 1) for i in range(length)]
@@ -177,6 +179,9 @@ class TrajectoryCodec:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "TrajectoryCodec":
+        """Inverse of `to_dict` (an `ActionCodec`'s dict gives an `ActionCodec`)."""
+        if data.get("representation") == "actions":
+            return ActionCodec.from_dict(data)  # type: ignore[return-value]
         return cls(
             representation=str(data["representation"]),
             seq_len=int(data["seq_len"]),
@@ -208,3 +213,106 @@ class TrajectoryCodec:
 def _to_deltas(states: np.ndarray) -> np.ndarray:
     """(N, L, D) states -> first state followed by the L-1 per-step differences."""
     return np.concatenate([states[:, :1], np.diff(states, axis=1)], axis=1)
+
+
+def pick_indices(length: int, n_states: int) -> np.ndarray:
+    """The reference code's resampling: the states at `np.linspace(0, length - 1, n_states,
+    dtype=int)` (positions truncated to integers, so states are picked, never interpolated)."""
+    return np.linspace(0, length - 1, num=n_states, dtype=int)
+
+
+@dataclass(frozen=True)
+class ActionCodec:
+    """The reference code's input (VT-Collab/PECAN `carlo_study/train_model.py`): every trajectory's
+    states picked at `seq_len` indices (`pick_indices`), the `seq_len - 1` per-step differences
+    flattened, no scaling. Features are (N, (seq_len - 1) * state_dim) float32.
+
+    Decoding needs a start state (the deltas hold none): `states(features, starts)` adds the
+    cumulative sum of the deltas to `starts` (default `start`, the training set's mean first
+    state), then resamples the `seq_len` states to `out_len` by linear interpolation between the
+    picked positions. The reference rebuilds states from its task's start state the same way.
+    Trajectories are picked on their own length (the reference first pads shorter demos with their
+    last state to the longest one: the same for demonstrations of one length).
+    """
+
+    seq_len: int
+    out_len: int
+    state_dim: int
+    start: np.ndarray  # (state_dim,)
+    representation: str = "actions"
+    _w_out: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", np.asarray(self.start, dtype=np.float64).reshape(self.state_dim))
+        if self.seq_len < 2 or self.out_len < 1:
+            raise ValueError(f"ActionCodec needs seq_len >= 2 and out_len >= 1; got {self.seq_len}, {self.out_len}")
+        picked = pick_indices(self.out_len, self.seq_len).astype(np.float64)
+        eye = np.eye(self.seq_len)
+        w = np.stack([np.interp(np.arange(self.out_len, dtype=np.float64), picked, eye[j])
+                      for j in range(self.seq_len)], axis=1)
+        object.__setattr__(self, "_w_out", w)
+
+    @property
+    def n_features(self) -> int:
+        return (self.seq_len - 1) * self.state_dim
+
+    @classmethod
+    def fit(cls, trajectories: object, seq_len: int) -> "ActionCodec":
+        """Lengths and mean first state of the training trajectories (nothing is scaled)."""
+        states, lengths = _picked(trajectories, seq_len)
+        out_len = lengths[0] if len(set(lengths)) == 1 else seq_len
+        return cls(int(seq_len), int(out_len), int(states.shape[2]), states[:, 0].mean(axis=0))
+
+    def first_states(self, trajectories: object) -> np.ndarray:
+        """(N, state_dim) first state of each trajectory."""
+        return _picked(trajectories, self.seq_len)[0][:, 0]
+
+    def features(self, trajectories: object, name: str = "trajectories") -> np.ndarray:
+        """States -> (N, (seq_len - 1) * state_dim) float32 per-step deltas."""
+        states, _ = _picked(trajectories, self.seq_len, name)
+        if states.shape[2] != self.state_dim:
+            raise ValueError(
+                f"{name} have {states.shape[2]} state dimensions; the model was trained on {self.state_dim}"
+            )
+        return np.diff(states, axis=1).reshape(len(states), -1).astype(np.float32)
+
+    def states(self, features: np.ndarray, starts: np.ndarray | None = None) -> np.ndarray:
+        """(..., n_features) deltas -> (..., out_len, state_dim) states from `starts` (broadcast to
+        (..., state_dim); default `start`)."""
+        feats = np.asarray(features, dtype=np.float64)
+        deltas = feats.reshape(*feats.shape[:-1], self.seq_len - 1, self.state_dim)
+        first = np.broadcast_to(self.start if starts is None else np.asarray(starts, dtype=np.float64),
+                                (*feats.shape[:-1], self.state_dim))
+        rep = np.concatenate([first[..., None, :], first[..., None, :] + np.cumsum(deltas, axis=-2)], axis=-2)
+        if self.out_len == self.seq_len:
+            return rep
+        return np.einsum("ol,...ld->...od", self._w_out, rep)
+
+    def states_torch(self, features: "torch.Tensor", resample: bool = True) -> "torch.Tensor":
+        raise NotImplementedError("the reference input has no differentiable state decoding (no measured term)")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"representation": "actions", "seq_len": self.seq_len, "out_len": self.out_len,
+                "state_dim": self.state_dim, "start": self.start.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "ActionCodec":
+        return cls(int(data["seq_len"]), int(data["out_len"]), int(data["state_dim"]),
+                   np.asarray(data["start"], dtype=np.float64))
+
+
+def _picked(trajectories: object, n_states: int, name: str = "trajectories") -> tuple[np.ndarray, list[int]]:
+    """(N, n_states, D) states picked by `pick_indices` from an array or a list of (T_i, D)."""
+    if isinstance(trajectories, np.ndarray) or not isinstance(trajectories, Sequence):
+        arr = validate_trajectories(trajectories, name)
+        return arr[:, pick_indices(arr.shape[1], n_states)], [arr.shape[1]] * arr.shape[0]
+    if len(trajectories) == 0:
+        raise ValueError(f"{name} is empty")
+    out, lengths = [], []
+    for i, traj in enumerate(trajectories):
+        one = validate_trajectories(traj, f"{name}[{i}]")[0]
+        lengths.append(one.shape[0])
+        out.append(one[pick_indices(one.shape[0], n_states)])
+    if len({o.shape[1] for o in out}) != 1:
+        raise ValueError(f"{name} have different state dimensions")
+    return np.stack(out), lengths

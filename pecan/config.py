@@ -16,7 +16,8 @@ from typing import Any
 
 ACTIVATIONS = ("tanh", "relu", "elu")
 CLASSIFIER_INITS = ("corners", "zero", "random")
-REPRESENTATIONS = ("states", "deltas")
+REPRESENTATIONS = ("states", "deltas", "actions")
+LOOPS = ("ours", "reference")
 NORMALIZATIONS = ("step", "dim")
 ENCODER_INPUTS = ("whitened", "features")
 STYLE_NORMALIZATIONS = ("auto", "cluster", "pooled", "both")
@@ -40,8 +41,10 @@ class PecanConfig:
       style_dim: dimension d of the canonical style space [-1, 1]^d, >= 1.
       seq_len: trajectories are linearly resampled to this many steps inside (None: keep the
         training length). Decoded trajectories are resampled back to the training length.
-      representation: "states" (normalised absolute states) or "deltas" (first state followed by
-        per-step differences, as the reference encodes them); decoding always returns states.
+      representation: "states" (normalised absolute states), "deltas" (first state followed by
+        normalised per-step differences) or "actions" (the reference code's input: states picked
+        at `seq_len` indices, only the `seq_len - 1` per-step differences, unscaled; needs
+        loop="reference", `pecan.codec.ActionCodec`); decoding always returns states.
       normalization: "step" standardises every resampled step and dimension on its own (so the
         differences between demonstrations weigh the same at every step), "dim" one mean/std per
         state dimension.
@@ -88,6 +91,9 @@ class PecanConfig:
         groups followed the style in 17 of 20 training sets (docs/pecan.md, "Task groups").
       encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
       activation: hidden activation, one of "tanh", "relu", "elu".
+      task_activations: the task encoder's activation after each hidden layer (one per
+        `encoder_hidden` entry; None: `activation` everywhere). The reference code's task encoder
+        is ReLU then tanh (`PecanConfig.paper`).
       classifier_init: "corners" starts class c's classifier weights at the corner of {-1, 1}^d
         the data declares for it (`train_pecan(..., label_corners=...)`, `pecan.corners`), so the
         cross-entropy pulls each label towards its own corner and the label square is not
@@ -157,6 +163,12 @@ class PecanConfig:
         the demos as the groups do is returned as before, at no cost. False: no challenger.
       num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
         None leaves torch's setting alone.
+      loop: "ours" (the schedule above, `pecan.training`) or "reference" (the reference code's
+        loop, `pecan.reference`: one initialisation from `torch.manual_seed(seed)`'s stream,
+        `max_steps` epochs of shuffled `batch_size` minibatches, torch's Adam at `lr`, no early
+        stopping, so patience, tolerance, lr_decay and max_lr_drops are unused). It refuses the
+        settings only our loop has (restarts, task groups, decoder-side terms, declared corners).
+        `PecanConfig.paper` is the preset.
     """
 
     n_tasks: int
@@ -172,6 +184,7 @@ class PecanConfig:
     encoder_hidden: tuple[int, ...] = (64, 16)
     decoder_hidden: tuple[int, ...] = (16, 64)
     activation: str = "relu"
+    task_activations: tuple[str, ...] | None = None
     classifier_init: str = "corners"
     classifier_scale: float = 8.0
     gumbel_temperature: float = 1.0
@@ -199,10 +212,13 @@ class PecanConfig:
     collapse_start: str = "groups"
     group_challenger: bool = True
     num_threads: int | None = 1
+    loop: str = "ours"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
         object.__setattr__(self, "decoder_hidden", tuple(int(h) for h in self.decoder_hidden))
+        if self.task_activations is not None:
+            object.__setattr__(self, "task_activations", tuple(str(a) for a in self.task_activations))
         _check_int(self.n_tasks, "n_tasks", 1)
         _check_int(self.style_dim, "style_dim", 1)
         if self.seq_len is not None:
@@ -263,6 +279,65 @@ class PecanConfig:
             raise ValueError(f"group_challenger must be True or False; got {self.group_challenger!r}")
         if self.num_threads is not None:
             _check_int(self.num_threads, "num_threads", 1)
+        if self.task_activations is not None:
+            bad = [a for a in self.task_activations if a not in ACTIVATIONS]
+            if bad or len(self.task_activations) != len(self.encoder_hidden):
+                raise ValueError(
+                    f"task_activations needs one of {ACTIVATIONS} per hidden layer of the task encoder "
+                    f"({len(self.encoder_hidden)}); got {self.task_activations}"
+                )
+        if self.loop not in LOOPS:
+            raise ValueError(f"loop must be one of {LOOPS}; got {self.loop!r}")
+        if self.loop == "reference":
+            self._check_reference_loop()
+        elif self.representation == "actions":
+            raise ValueError('representation="actions" needs loop="reference" (PecanConfig.paper)')
+
+    def _check_reference_loop(self) -> None:
+        """loop="reference" trains one initialisation with the paper's two losses on the pooled
+        input: settings that only our loop knows must be off, so a preset cannot claim them."""
+        required = {
+            "n_restarts": 1, "collapse_restarts": 0, "group_challenger": False, "style_normalization": "pooled",
+            "recon_scale": "pooled", "interp_weight": 0.0, "measure_weight": 0.0, "encoder_input": "features",
+            "classifier_init": "random", "classifier_scale": 1.0,
+        }
+        wrong = [f"{k}={getattr(self, k)!r} (needs {v!r})" for k, v in required.items() if getattr(self, k) != v]
+        if self.batch_size is None:
+            wrong.append("batch_size=None (needs a minibatch size)")
+        if wrong:
+            raise ValueError('loop="reference" does not support ' + "; ".join(wrong))
+
+    @classmethod
+    def paper(cls, n_tasks: int, style_dim: int, **overrides: Any) -> "PecanConfig":
+        """The paper's PECAN as its reference code runs it (VT-Collab/PECAN, `carlo_study/
+        train_model.py` and `models.py`; SPEC §2), trained by `train_pecan` like any config.
+
+        Input: each trajectory's states picked at 31 indices `np.linspace(0, T - 1, 31, dtype=int)`
+        (the code picks states, it does not interpolate), the 30 per-step deltas flattened, no
+        scaling (`pecan.codec.ActionCodec`). Networks: task encoder in->64 ReLU->16 tanh->|T|
+        with a hard Gumbel-softmax (temperature 1), style encoder in->64 tanh->16 tanh->d tanh,
+        decoder (|T|+d)->16 tanh->64 tanh->in (linear output), classifier Linear(d, m) into the
+        cross-entropy; every layer Xavier-uniform (gain 1), biases 0, drawn from the stream
+        `torch.manual_seed(seed)` gives the code. Loop (`pecan.reference`): Adam lr 8e-4, 6000
+        epochs of shuffled minibatches of 8, each step the MSE (mean) of the batch plus the
+        cross-entropy over all labelled demos, equal weights; one initialisation, no early
+        stopping, no task groups, no restarts, no challenger, no declared corners.
+
+        Where the paper and the code differ the code is followed: the paper's text gives the
+        reconstruction as a sum of squared errors (SPEC §2: L_trajectory = Σ ‖ξ − φ(·)‖²) and
+        ReLU/Tanh layers without saying where; the code takes the mean over the batch and the
+        features, and uses ReLU only in the task encoder's first layer. `overrides` replace
+        fields (e.g. max_steps for smoke tests; use_labels=False is Ours-L).
+        """
+        base: dict[str, Any] = dict(
+            seq_len=31, representation="actions", encoder_hidden=(64, 16), decoder_hidden=(16, 64),
+            activation="tanh", task_activations=("relu", "tanh"), classifier_init="random", classifier_scale=1.0,
+            gumbel_temperature=1.0, recon_weight=1.0, ce_weight=1.0, recon_scale="pooled", interp_weight=0.0,
+            measure_weight=0.0, style_normalization="pooled", encoder_input="features", lr=8e-4, batch_size=8,
+            max_steps=6000, n_restarts=1, collapse_restarts=0, group_challenger=False, loop="reference",
+        )
+        base.update(overrides)
+        return cls(n_tasks=n_tasks, style_dim=style_dim, **base)
 
     def replace(self, **changes: Any) -> "PecanConfig":
         """A copy with some fields changed (validated again)."""
@@ -273,6 +348,8 @@ class PecanConfig:
         out = dataclasses.asdict(self)
         out["encoder_hidden"] = list(self.encoder_hidden)
         out["decoder_hidden"] = list(self.decoder_hidden)
+        if self.task_activations is not None:
+            out["task_activations"] = list(self.task_activations)
         return out
 
     @classmethod
@@ -286,7 +363,9 @@ class PecanConfig:
 
 
 # The paper's losses and supervision (SPEC §2): plain reconstruction MSE + label cross-entropy,
-# no decoder-side terms. PecanConfig(..., **PAPER_LOSSES) is the `pecan-paper` benchmark method.
+# no decoder-side terms. PecanConfig(..., **PAPER_LOSSES) is the `pecan-paper` benchmark method:
+# the paper's losses on *our* schedule (input, task groups, restarts, corners). The paper's method
+# as its code runs it is `PecanConfig.paper` (the `paper` benchmark profile's `pecan`).
 PAPER_LOSSES: dict[str, Any] = {"recon_scale": "pooled", "interp_weight": 0.0, "measure_weight": 0.0}
 
 

@@ -22,7 +22,9 @@ class PecanModel(MethodModel):
     Attributes: `n_tasks`, `style_dim`, `n_label_classes`, `config`, `codec`, `method` (a name for
     checkpoints and reports: "pecan", "ours-l", ...), `info` (a `TrainingInfo`), `standardizer`
     (the style encoder's per-cluster standardisation, a `ClusterStandardizer`; None when the
-    style encoder sees the pooled features).
+    style encoder sees the pooled features), `task_starts` ((n_tasks, D) start state a decoded
+    trajectory of each latent task begins at, for the reference input of per-step deltas,
+    `pecan.codec.ActionCodec`; None otherwise).
     """
 
     def __init__(
@@ -34,10 +36,19 @@ class PecanModel(MethodModel):
         method: str = "pecan",
         info: TrainingInfo | None = None,
         standardizer: ClusterStandardizer | None = None,
+        task_starts: np.ndarray | None = None,
     ) -> None:
         super().__init__(net, config, codec, method, info)
         self.n_label_classes = int(n_label_classes)
         self.standardizer = standardizer
+        self.task_starts = None if task_starts is None else np.asarray(task_starts, dtype=np.float64)
+
+    def _states(self, features: torch.Tensor, tasks: list[int] | None = None) -> np.ndarray:
+        """As `MethodModel._states`; with `task_starts`, each column of (M, k, F) outputs starts at
+        its latent task's start state."""
+        if self.task_starts is None or tasks is None:
+            return super()._states(features, tasks)
+        return self.codec.states(features.detach().numpy(), starts=self.task_starts[tasks])
 
     family = "pecan"
 
@@ -87,6 +98,8 @@ class PecanModel(MethodModel):
         feats = self._features(trajectories)
         with one_thread():
             out = self.net.decode(self.net.task_onehot(feats), self.net.style(self._style_input(feats)))
+        if self.task_starts is not None:  # deltas: each reconstruction starts where its input does
+            return self.codec.states(out.numpy(), starts=self.codec.first_states(trajectories))
         return self.codec.states(out.numpy())
 
     # ---- checkpoints ----------------------------------------------------------------------
@@ -95,6 +108,7 @@ class PecanModel(MethodModel):
             "n_label_classes": self.n_label_classes,
             "n_encoder_inputs": None if self.net.input_projection is None else self.net.input_projection.shape[1],
             "standardizer": None if self.standardizer is None else self.standardizer.to_dict(),
+            "task_starts": None if self.task_starts is None else self.task_starts.tolist(),
         }
 
     @classmethod

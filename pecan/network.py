@@ -22,13 +22,15 @@ from torch.nn import functional as F
 _ACT = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 
 
-def mlp(sizes: list[int], activation: str) -> nn.Sequential:
-    """Fully connected layers with `activation` between them and none after the last."""
+def mlp(sizes: list[int], activation: "str | tuple[str, ...]") -> nn.Sequential:
+    """Fully connected layers with `activation` between them and none after the last; a tuple
+    gives each hidden layer its own (one entry per hidden layer)."""
     layers: list[nn.Module] = []
+    acts = (activation,) * (len(sizes) - 2) if isinstance(activation, str) else tuple(activation)
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
         layers.append(nn.Linear(a, b))
         if i < len(sizes) - 2:
-            layers.append(_ACT[activation]())
+            layers.append(_ACT[acts[i]]())
     return nn.Sequential(*layers)
 
 
@@ -127,6 +129,7 @@ class PecanNet(nn.Module):
         activation: str,
         n_encoder_inputs: int | None = None,
         n_style_inputs: int | None = None,
+        task_activations: tuple[str, ...] | None = None,
     ) -> None:
         super().__init__()
         self.n_tasks = n_tasks
@@ -136,7 +139,7 @@ class PecanNet(nn.Module):
             self.register_buffer("input_projection", torch.zeros(n_features, n_in))
         else:
             self.input_projection = None
-        self.task_encoder = mlp([n_in, *encoder_hidden, n_tasks], activation)
+        self.task_encoder = mlp([n_in, *encoder_hidden, n_tasks], task_activations or activation)
         # the style encoder may see a wider input (pooled and cluster-standardised features)
         self.style_encoder = mlp([n_in if n_style_inputs is None else n_style_inputs, *encoder_hidden, style_dim],
                                  activation)

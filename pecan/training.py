@@ -294,6 +294,22 @@ def start_task_encoder_at(net: PecanNet, x: torch.Tensor, groups: torch.Tensor, 
     return net
 
 
+def _train_reference(trajectories: object, labels: object, cfg: PecanConfig, seed: int,
+                     progress: ProgressFn | None, method: str, style_measure: object | None,
+                     task_groups: object | None) -> PecanModel:
+    """`train_pecan` with loop="reference": the labels checked as usual, declared corners unused
+    (the reference's classifier starts at random); a style measure or task groups are refused
+    (the reference has neither)."""
+    from .reference import train_reference
+
+    if style_measure is not None or task_groups is not None:
+        raise ValueError('loop="reference" (the reference code) uses neither a style measure nor task groups')
+    if isinstance(trajectories, np.ndarray) and trajectories.ndim == 2:
+        trajectories = trajectories[None]
+    y_np, n_classes = check_labels(labels, len(trajectories), cfg)  # type: ignore[arg-type]
+    return train_reference(trajectories, y_np, n_classes, cfg, seed, progress, method)
+
+
 def schedule(cfg: PecanConfig) -> PlateauSchedule:
     """PECAN's plateau schedule: the loss checked every epoch, a relative tolerance, no minimum."""
     return PlateauSchedule(lr=cfg.lr, max_steps=cfg.max_steps, patience=cfg.patience, lr_decay=cfg.lr_decay,
@@ -338,6 +354,8 @@ def train_pecan(
     if not isinstance(cfg, PecanConfig):
         raise ValueError(f"cfg must be a PecanConfig; got {type(cfg).__name__}")
     seed = check_seed(seed)
+    if cfg.loop == "reference":  # the reference code's loop (`pecan.reference`, PecanConfig.paper)
+        return _train_reference(trajectories, labels, cfg, seed, progress, method, style_measure, task_groups)
     started = time.perf_counter()
     codec = TrajectoryCodec.fit(trajectories, cfg.seq_len, cfg.representation, cfg.normalization)
     feats = codec.features(trajectories)
