@@ -1,4 +1,8 @@
-"""The benchmark is analysed one family per result file: the group count is each comparison's."""
+"""The benchmark is analysed one family per result file: the group count is each comparison's.
+
+The default tests read a small copy of the committed results (`small_results`: a few metrics of
+one main file and two sweep files, seconds to analyse); the whole of results/ is analysed by the
+`slow` test only (minutes on one core)."""
 
 from __future__ import annotations
 
@@ -13,9 +17,23 @@ from analysis.benchmark_codebook import codebook, described, metric_unit
 RESULTS = Path(__file__).resolve().parents[2] / "results"
 
 
+SMALL_FILES = ("driving", "driving_style_dims", "robot_arm_n_demos")
+SMALL_METRICS = ("task_accuracy", "trajectory_error", "monotonicity")
+
+
 @pytest.fixture(scope="module")
-def bench():
-    return analyse_benchmark(RESULTS)
+def small_results(tmp_path_factory) -> Path:
+    """Three committed result files cut to three metrics: the same groups and seeds, ~1/5 the work."""
+    out = tmp_path_factory.mktemp("results")
+    for name in SMALL_FILES:
+        df = pd.read_csv(RESULTS / f"{name}.csv")
+        df[df["metric"].isin(SMALL_METRICS)].to_csv(out / f"{name}.csv", index=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def bench(small_results):
+    return analyse_benchmark(small_results)
 
 
 DEFAULT_METHODS = ["pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
@@ -39,13 +57,17 @@ SWEEPS = {
 }
 
 
-def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
-    expected = {
+def _expected_groups() -> dict[str, tuple[int, list[str]]]:
+    return {
         "driving": (7, DEFAULT_METHODS),
         **{name: (7, DEFAULT_METHODS) for name in ENV_FILES},
         **{name: (len(values), [f"pecan ({column}={v})" for v in values])
            for name, (column, values) in SWEEPS.items()},
     }
+
+
+def _check_families(bench, files: tuple[str, ...]) -> None:
+    expected = {k: v for k, v in _expected_groups().items() if k in files}
     assert {r.comparison for r in bench.results} == set(expected)
     for r in bench.results:
         k, methods = expected[r.comparison]
@@ -58,6 +80,18 @@ def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
         assert len(r.pairwise) == k * (k - 1) // 2
     # the ANOVA that pooled all files had 13 groups, F(12, 247): never again
     assert max(r.k for r in bench.results) == 7
+
+
+def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
+    _check_families(bench, SMALL_FILES)
+    assert {r.metric for r in bench.results} == set(SMALL_METRICS)
+
+
+@pytest.mark.slow
+def test_every_committed_result_file_is_its_own_family() -> None:
+    """The whole of results/ (every file, every metric): the same checks as on the small copy."""
+    files = ("driving", *ENV_FILES, *SWEEPS)
+    _check_families(analyse_benchmark(RESULTS), files)
 
 
 def test_primary_test_follows_the_variance_rule(bench) -> None:
