@@ -33,15 +33,20 @@ METRICS: tuple[tuple[str, str, str, str], ...] = (
      "mean latent distance between trajectories of the same commanded style in different tasks "
      "(PECAN's space is [-1, 1]^d; baselines' latents are unbounded)"),
     ("monotonicity", "|Spearman rho|, 0-1", "higher is better",
-     "|Spearman| between pairwise measured-style distances (km/h, ft; min-max normalised) and "
-     "pairwise latent distances"),
+     "the paper's definition: |Spearman| between pairwise measured-style distances in the styles' "
+     "own units (km/h, ft) and pairwise latent distances. Files without monotonicity_scaled were "
+     "written before the rename: there `monotonicity` is the scaled one and `monotonicity_raw` this "
+     "one, and the analysis reads them so"),
+    ("monotonicity_scaled", "|Spearman rho|, 0-1", "higher is better",
+     "ours, not the paper's: as monotonicity with each style dimension min-max normalised before "
+     "the distances"),
     ("disentanglement", "mean |Pearson r|, 0-1", "higher is better",
      "mean |Pearson r| of latent with style dimensions under the best one-to-one alignment"),
     ("inconsistency_rel", "ratio, 1 = chance", "lower is better",
      "inconsistency / mean latent distance over all pairs: scale-free consistency"),
     # written by the benchmark runner from main's commit f5de189 on (pecan.metrics, pecan.decoded)
     ("monotonicity_raw", "|Spearman rho|, 0-1", "higher is better",
-     "as monotonicity, with raw style distances in the styles' own units (the paper's definition)"),
+     "old files only (before the rename): the paper's monotonicity; read as `monotonicity`"),
     ("decoded_agreement", "fraction, 0-1", "higher is better",
      "share of latent grid points whose decoded styles agree across tasks within the study's "
      "tolerance on every style dimension"),

@@ -1,8 +1,9 @@
 """The report section of the simulation benchmark: one family per comparison (result file).
 
 Per comparison and env: a table of M (SE) with methods as rows (in method order), a table of the
-tests per metric (Levene, the primary between-groups test, the classic ANOVA for reference, and
-Friedman on the seeds), the significant pairs summarised, and one dot-plot figure per metric.
+tests per metric (the primary blocked test, Friedman on the seeds, with its family's Holm p; the
+paper's one-way ANOVA beside it, and whether the two agree at α), the significant pairs
+summarised, and one dot-plot figure per metric.
 The full pairwise tables go to `benchmark_pairwise.csv` beside the report (`PAIRWISE_FILE`).
 """
 
@@ -11,15 +12,14 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from analysis.benchmark import TEST_RULE, Benchmark, MetricResult, analyse_benchmark, axis_label
+from analysis.benchmark import ALPHA, TEST_RULE, Benchmark, MetricResult, analyse_benchmark, axis_label
 from analysis.benchmark_codebook import described
 from analysis.document import BulletList, Document, Figure, Heading, Notice, Paragraph, Table
 from analysis.figures import DotPanel, dot_figure, stars
 from analysis.formatting import DASH, NOT_COMPUTABLE, mean_se, num, pval
 
 PAIRWISE_FILE = "benchmark_pairwise.csv"
-PRIMARY_NAMES = {"anova": "ANOVA + Tukey HSD", "welch": "Welch ANOVA + Games-Howell",
-                 "kruskal": "Kruskal-Wallis + Dunn (Holm)"}
+PRIMARY_NAME = "Friedman + Wilcoxon signed-rank by seed (Holm over the family)"
 
 
 def _test_cell(t) -> str:  # noqa: ANN001 (GroupTest or Anova)
@@ -35,6 +35,16 @@ def _test_cell(t) -> str:  # noqa: ANN001 (GroupTest or Anova)
     return f"χ²({num(t.df1, 0)}) = {num(t.statistic)}, p {_p(t.p)}{extra}"
 
 
+def _agreement(r: MetricResult) -> str:
+    """Whether the primary (Friedman, family-adjusted) and the paper's ANOVA agree at α."""
+    if not (r.friedman.ok and r.anova.ok) or not math.isfinite(r.friedman_p_adj):
+        return DASH
+    primary, paper = r.friedman_p_adj < ALPHA, r.anova.p < ALPHA
+    if primary == paper:
+        return "agree (" + ("both significant" if primary else "neither significant") + ")"
+    return "DISAGREE: " + ("Friedman significant, ANOVA not" if primary else "ANOVA significant, Friedman not")
+
+
 def _p(p: float) -> str:
     text = pval(p)
     return text if text.startswith("<") else f"= {text}"
@@ -43,22 +53,21 @@ def _p(p: float) -> str:
 def _pairs_summary(r: MetricResult) -> str:
     if r.pairwise is None or r.pairwise.empty:
         return f"{r.metric}: no pairs"
-    sig = r.pairwise[r.pairwise["primary_p_adj"] < 0.05]
-    test = r.pairwise["primary_test"].iloc[0]
+    family = f"family {r.family}" if r.family != r.metric else "own family, exploratory"
+    sig = r.pairwise[r.pairwise["primary_p_adj"] < ALPHA]
     if sig.empty:
-        head = f"{r.metric} ({test}): no significant pair"
+        head = f"{r.metric} ({family}): no significant pair"
     else:
         parts = []
         for row in sig.itertuples(index=False):
             sign = "<" if row.mean1 < row.mean2 else ">"
-            seed = (f"by seed {pval(row.wilcoxon_p_holm)}" if math.isfinite(row.wilcoxon_p_holm)
-                    else "by seed n/a")
-            parts.append(f"{row.group1} {sign} {row.group2} ({pval(row.primary_p_adj)}; {seed})")
-        head = f"{r.metric} ({test}, {len(sig)} of {len(r.pairwise)} pairs): " + "; ".join(parts)
-    disagree = r.pairwise[(r.pairwise["primary_p_adj"] < 0.05) != (r.pairwise["wilcoxon_p_holm"] < 0.05)]
-    if len(disagree):
-        head += (f". Seed-paired Wilcoxon (Holm) disagrees on {len(disagree)} pair(s): "
-                 + ", ".join(f"{x.group1}–{x.group2}" for x in disagree.itertuples(index=False)))
+            parts.append(f"{row.group1} {sign} {row.group2} ({pval(row.primary_p_adj)}, "
+                         f"{row.seed_pairs} seeds)")
+        head = f"{r.metric} ({family}, {len(sig)} of {len(r.pairwise)} pairs): " + "; ".join(parts)
+    blocked = r.pairwise[r.pairwise["note"] != ""]
+    if len(blocked):
+        head += f". {len(blocked)} pair(s) without a p: " + "; ".join(
+            f"{x.group1}–{x.group2} {x.note}" for x in blocked.itertuples(index=False))
     return head
 
 
@@ -70,7 +79,7 @@ def _marks(r: MetricResult) -> list[str]:
     marks = [""]
     for d in r.descriptives[1:]:
         row = r.pairwise[(r.pairwise["group1"] == ref) & (r.pairwise["group2"] == d.method)]
-        p = float(row["primary_p_adj"].iloc[0]) if len(row) else math.nan
+        p = float(row["primary_p_adj"].iloc[0]) if len(row) else math.nan  # Holm over the family
         marks.append(stars(p))
     return marks
 
@@ -90,15 +99,16 @@ def _env_part(doc: Document, comparison: str, env: str, results: list[MetricResu
     doc.add(Table(("Method", "runs", *[axis_label(r.metric) for r in results]), tuple(rows),
                   f"{comparison} / {env}: mean (SE) over runs, methods in the comparison's order"))
     test_rows = tuple(
-        (r.metric, str(r.k), _test_cell(r.levene), PRIMARY_NAMES[r.primary], _test_cell(r.omnibus),
-         _test_cell(r.anova), _test_cell(r.friedman))
+        (r.metric, r.family if r.family != r.metric else "own (exploratory)", str(r.k),
+         _test_cell(r.friedman) + (f"; left out (one run): {', '.join(r.excluded)}" if r.excluded else ""),
+         pval(r.friedman_p_adj), _test_cell(r.anova), _agreement(r))
         for r in results
     )
-    doc.add(Table(("Metric", "groups", "Levene", "Primary test", "Primary omnibus",
-                   "Classic ANOVA (reference)", "Friedman (blocked by seed)"), test_rows,
-                  f"{comparison} / {env}: tests per metric (family: this comparison only)"))
-    doc.add(Paragraph("Significant pairs (adjusted p < .05 by the primary pairwise test; 'by seed' "
-                      "= the seed-paired Wilcoxon signed-rank test, Holm over the metric's pairs):"),
+    doc.add(Table(("Metric", "family", "groups", "Primary: Friedman (blocked by seed)", "p (Holm, family)",
+                   "Paper's test: one-way ANOVA", "at α = .05"), test_rows,
+                  f"{comparison} / {env}: tests per metric (groups: this comparison only)"))
+    doc.add(Paragraph("Significant pairs (seed-paired Wilcoxon signed-rank, p Holm-adjusted over every "
+                      "pair of every metric of the family):"),
             BulletList(tuple(_pairs_summary(r) for r in results)))
     for r in results:
         ref = r.descriptives[0].method if r.descriptives else DASH
@@ -112,13 +122,14 @@ def _env_part(doc: Document, comparison: str, env: str, results: list[MetricResu
         name = f"benchmark_{comparison}_{env}_{r.metric}"
         doc.add(Figure(name, dot_figure(panel, name),
                        f"{comparison} / {env} / {r.metric}: each dot one run, diamond and bar the "
-                       f"mean and its 95 % CI; asterisks after a label: {PRIMARY_NAMES[r.primary]} "
+                       f"mean and its 95 % CI; asterisks after a label: {PRIMARY_NAME} "
                        f"pairwise difference from {ref} (* p < .05, ** p < .01, *** p < .001)."))
 
 
-def benchmark_section(doc: Document, directory: Path) -> Benchmark:
-    """Append the benchmark section for the CSVs in `directory`; returns the analysis."""
-    bench = analyse_benchmark(directory)
+def benchmark_section(doc: Document, directory: Path, cache_dir: Path | None = None) -> Benchmark:
+    """Append the benchmark section for the CSVs in `directory`; returns the analysis
+    (`cache_dir`: the per-file analysis cache, see `analysis.benchmark_cache`)."""
+    bench = analyse_benchmark(directory, cache_dir)
     doc.add(Heading(2, "Simulation benchmark"))
     doc.add(Paragraph(
         f"Long-format results (env, method, run, seed, metric, value; codebook: "

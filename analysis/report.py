@@ -93,6 +93,7 @@ def build_report(
     instrument_path: str | Path | None = None,
     study: str | None = None,
     domains: Mapping[str, StudyDomainLike] | None = None,
+    cache_dir: str | Path | None = None,
 ) -> Path:
     """Write report.html (self-contained), report.md and figures/*.svg to `out_dir` (with a
     benchmark: also benchmark_pairwise.csv, the full pairwise tables, and benchmark_codebook.csv).
@@ -101,6 +102,8 @@ def build_report(
     `domains`: per study id, its domain (`study.protocols.study_domains()`): the names and units
     of the style dimensions and of the task error in the labels; a study without one is reported
     without units (this package knows no study's units itself).
+    `cache_dir`: the benchmark analysis cache per result file (`analysis.benchmark_cache`; None:
+    $PECAN_ANALYSIS_CACHE, else none).
 
     Returns the HTML path. ValueError (one line) when nothing is given or an input is unusable.
     """
@@ -127,7 +130,7 @@ def build_report(
     ))
     if db_url is not None:
         _studies_part(doc, db_url, instrument, domains or {}, study)
-    bench = benchmark_section(doc, Path(benchmark_dir)) if benchmark_dir is not None else None
+    bench = benchmark_section(doc, Path(benchmark_dir), cache_dir) if benchmark_dir is not None else None
     html = write_report(doc, Path(out_dir))
     if bench is not None:
         bench.pairwise_table().to_csv(Path(out_dir) / PAIRWISE_FILE, index=False,

@@ -18,7 +18,7 @@ RESULTS = Path(__file__).resolve().parents[2] / "results"
 
 
 SMALL_FILES = ("driving", "driving_style_dims", "robot_arm_n_demos")
-SMALL_METRICS = ("task_accuracy", "trajectory_error", "monotonicity")
+SMALL_METRICS = ("task_accuracy", "trajectory_error", "inconsistency")  # all three in the paper family
 
 
 @pytest.fixture(scope="module")
@@ -94,19 +94,25 @@ def test_every_committed_result_file_is_its_own_family() -> None:
     _check_families(analyse_benchmark(RESULTS), files)
 
 
-def test_primary_test_follows_the_variance_rule(bench) -> None:
+def test_primary_test_is_blocked_by_seed_and_corrected_over_the_family(bench) -> None:
+    import numpy as np
+
+    from analysis.benchmark import holm_adjust
+
     for r in bench.results:
-        flat = any(min(v) == max(v) for v in r.values.values())
-        if flat:
-            assert r.primary == "kruskal"
-        elif r.levene.p < 0.05:
-            assert r.primary == "welch" and r.welch.ok
-        else:
-            assert r.primary == "anova"
-    traj = next(r for r in bench.results if r.comparison == "driving" and r.metric == "trajectory_error")
-    assert traj.primary == "welch"  # Levene fails: F(5, 114) = 8.05
-    accuracy = next(r for r in bench.results if r.comparison == "driving" and r.metric == "task_accuracy")
-    assert accuracy.primary == "kruskal"  # pecan, ours-l, ours-x, segma: 1.0 in every run
+        assert r.friedman.name == "Friedman" and r.family == "paper"
+        assert set(r.pairwise["primary_test"]) == {"Wilcoxon signed-rank, paired by seed"}
+        assert (r.pairwise["seed_pairs"] == RUNS).all()
+    for comparison in SMALL_FILES:  # Holm over every pair of the family's three metrics
+        members = [r for r in bench.results if r.comparison == comparison]
+        raw = np.concatenate([r.pairwise["wilcoxon_p"].to_numpy(float) for r in members])
+        adjusted = np.concatenate([r.pairwise["primary_p_adj"].to_numpy(float) for r in members])
+        np.testing.assert_allclose(adjusted, holm_adjust(raw), equal_nan=True)
+        np.testing.assert_allclose([r.friedman_p_adj for r in members],
+                                   holm_adjust([r.friedman.p for r in members]), equal_nan=True)
+    accuracy = bench.result("driving", "driving", "task_accuracy")
+    tied = accuracy.pairwise.set_index(["group1", "group2"]).loc[("pecan", "segma")]
+    assert tied["note"] == "no difference: equal in all 20 seeds" and np.isnan(tied["primary_p_adj"])
 
 
 def test_sweep_settings_sort_numerically(tmp_path) -> None:
@@ -120,19 +126,20 @@ def test_a_metric_with_values_for_one_group_only_is_left_out_with_a_note(tmp_pat
     rows = []
     for dim in (1, 2):
         for run in range(4):
-            rows.append(("toy", "pecan", run, run, dim, "monotonicity", 0.5 + 0.1 * dim + 0.01 * run))
+            rows.append(("toy", "pecan", run, run, dim, "disentanglement", 0.5 + 0.1 * dim + 0.01 * run))
             rows.append(("toy", "pecan", run, run, dim, "decoded_agreement", 0.9 if dim == 2 else float("nan")))
     pd.DataFrame(rows, columns=["env", "method", "run", "seed", "style_dim", "metric", "value"]).to_csv(
         tmp_path / "toy_style_dims.csv", index=False)
     result = analyse_benchmark(tmp_path)
-    assert [(r.comparison, r.metric, r.k) for r in result.results] == [("toy_style_dims", "monotonicity", 2)]
+    assert [(r.comparison, r.metric, r.k) for r in result.results] == [("toy_style_dims", "disentanglement", 2)]
     assert any("decoded_agreement" in n and "one group only" in n for n in result.notes)
 
 
 def test_codebook_covers_every_column_and_metric_and_is_committed() -> None:
     book = codebook()
     data, files, notes = read_results(RESULTS)
-    assert files and not notes  # codebook.csv itself is not read as a result file
+    # codebook.csv itself is not read as a result file; the only notes are the old files' renames
+    assert files and all("written before the rename" in n for n in notes)
     columns = set()
     for name in files:
         columns |= set(pd.read_csv(RESULTS / name, nrows=1).columns)

@@ -129,29 +129,32 @@ def test_degenerate_study_gives_messages_not_crashes(make_db, kit, tmp_path) -> 
     assert "nan" not in md.lower()
 
 
-def test_benchmark_anova_and_tukey_in_report(tmp_path) -> None:
-    # PlantGrowth as a fake benchmark metric; R: summary(aov(...)) F(2, 27) = 4.846, p = 0.01591;
-    # TukeyHSD trt2-trt1 diff 0.865, p adj 0.0120064
+def test_benchmark_blocked_tests_and_the_papers_anova_in_report(tmp_path) -> None:
+    # PlantGrowth as a fake benchmark metric, d$seed <- rep(0:9, 3) the blocks; R:
+    # summary(aov(weight ~ group, d)) F(2, 27) = 4.846, p = 0.01591;
+    # friedman.test(weight ~ group | seed, d): chi-squared = 4.2, df = 2, p-value = 0.1224564
     weights = [4.17, 5.58, 5.18, 6.11, 4.50, 4.61, 5.17, 4.53, 5.33, 5.14,
                4.81, 4.17, 4.41, 3.59, 5.87, 3.83, 6.03, 4.89, 4.32, 4.69,
                6.31, 5.12, 5.54, 5.50, 5.37, 5.29, 4.92, 6.15, 5.80, 5.26]  # fmt: skip
     groups = ["ctrl"] * 10 + ["trt1"] * 10 + ["trt2"] * 10
     bench = tmp_path / "results"
     bench.mkdir()
-    pd.DataFrame({"env": "toy", "method": groups, "run": list(range(10)) * 3, "seed": 0,
+    pd.DataFrame({"env": "toy", "method": groups, "run": list(range(10)) * 3, "seed": list(range(10)) * 3,
                   "metric": "weight", "value": weights}).to_csv(bench / "toy.csv", index=False)
     (bench / "broken.csv").write_text("a,b\n1,2\n", encoding="utf-8")
     md = _report_md(tmp_path / "out", benchmark_dir=bench)
-    assert "F(2, 27) = 4.85, p = 0.016, η² = 0.264" in md
-    # Levene passes (car::leveneTest p = 0.34123) -> ANOVA + Tukey is the primary test
-    assert "| weight | 3 | F(2, 27) = 1.12, p = 0.341 | ANOVA + Tukey HSD |" in md
-    assert "trt1 < trt2 (0.012; by seed" in md  # the one significant Tukey pair, summarised
+    # the blocked primary disagrees with the paper's ANOVA here: shown, not hidden
+    assert ("| weight | own (exploratory) | 3 | χ²(2) = 4.20, p = 0.122, 10 seeds | 0.122 | "
+            "F(2, 27) = 4.85, p = 0.016, η² = 0.264 | DISAGREE: ANOVA significant, Friedman not |") in md
+    assert "weight (own family, exploratory): no significant pair" in md
     pairs = pd.read_csv(tmp_path / "out" / "benchmark_pairwise.csv")
     row = pairs[(pairs["group1"] == "trt1") & (pairs["group2"] == "trt2")].iloc[0]
-    assert row["diff"] == pytest.approx(0.865) and row["tukey_p_adj"] == pytest.approx(0.0120064, abs=1e-6)
-    # only the primary pairwise test is computed (and Dunn's, cheap): Games-Howell stays empty
-    assert np.isnan(row["games_howell_p_adj"]) and row["dunn_p_adj"] == pytest.approx(0.01500087111)
-    assert row["primary_test"] == "Tukey HSD" and row["primary_p_adj"] == row["tukey_p_adj"]
+    assert row["diff"] == pytest.approx(0.865) and row["seed_pairs"] == 10
+    # R: wilcox.test(w[g=="trt2"], w[g=="trt1"], paired=TRUE): V = 50, p = 0.01953125; Holm over the
+    # metric's 3 pairs (its own family): p.adjust(c(0.375, 0.130859375, 0.01953125), "holm")[3] = 0.05859375
+    assert row["wilcoxon_V"] == 50 and row["wilcoxon_p"] == pytest.approx(0.01953125)
+    assert row["primary_p_adj"] == pytest.approx(0.05859375)
+    assert row["primary_test"] == "Wilcoxon signed-rank, paired by seed"
     ctrl = pairs[(pairs["group1"] == "ctrl") & (pairs["group2"] == "trt1")].iloc[0]
     assert ctrl["diff"] == pytest.approx(-0.371)
     assert "broken.csv: missing column(s)" in md
