@@ -1,4 +1,8 @@
-"""The benchmark is analysed one family per result file: the group count is each comparison's."""
+"""The benchmark is analysed one family per result file: the group count is each comparison's.
+
+The default tests read a small copy of the committed results (`small_results`: a few metrics of
+one main file and two sweep files, seconds to analyse); the whole of results/ is analysed by the
+`slow` test only (minutes on one core)."""
 
 from __future__ import annotations
 
@@ -13,9 +17,23 @@ from analysis.benchmark_codebook import codebook, described, metric_unit
 RESULTS = Path(__file__).resolve().parents[2] / "results"
 
 
+SMALL_FILES = ("driving", "driving_style_dims", "robot_arm_n_demos")
+SMALL_METRICS = ("task_accuracy", "trajectory_error", "inconsistency")  # all three in the paper family
+
+
 @pytest.fixture(scope="module")
-def bench():
-    return analyse_benchmark(RESULTS)
+def small_results(tmp_path_factory) -> Path:
+    """Three committed result files cut to three metrics: the same groups and seeds, ~1/5 the work."""
+    out = tmp_path_factory.mktemp("results")
+    for name in SMALL_FILES:
+        df = pd.read_csv(RESULTS / f"{name}.csv")
+        df[df["metric"].isin(SMALL_METRICS)].to_csv(out / f"{name}.csv", index=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def bench(small_results):
+    return analyse_benchmark(small_results)
 
 
 DEFAULT_METHODS = ["pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
@@ -39,13 +57,17 @@ SWEEPS = {
 }
 
 
-def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
-    expected = {
+def _expected_groups() -> dict[str, tuple[int, list[str]]]:
+    return {
         "driving": (7, DEFAULT_METHODS),
         **{name: (7, DEFAULT_METHODS) for name in ENV_FILES},
         **{name: (len(values), [f"pecan ({column}={v})" for v in values])
            for name, (column, values) in SWEEPS.items()},
     }
+
+
+def _check_families(bench, files: tuple[str, ...]) -> None:
+    expected = {k: v for k, v in _expected_groups().items() if k in files}
     assert {r.comparison for r in bench.results} == set(expected)
     for r in bench.results:
         k, methods = expected[r.comparison]
@@ -60,19 +82,37 @@ def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
     assert max(r.k for r in bench.results) == 7
 
 
-def test_primary_test_follows_the_variance_rule(bench) -> None:
+def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
+    _check_families(bench, SMALL_FILES)
+    assert {r.metric for r in bench.results} == set(SMALL_METRICS)
+
+
+@pytest.mark.slow
+def test_every_committed_result_file_is_its_own_family() -> None:
+    """The whole of results/ (every file, every metric): the same checks as on the small copy."""
+    files = ("driving", *ENV_FILES, *SWEEPS)
+    _check_families(analyse_benchmark(RESULTS), files)
+
+
+def test_primary_test_is_blocked_by_seed_and_corrected_over_the_family(bench) -> None:
+    import numpy as np
+
+    from analysis.benchmark import holm_adjust
+
     for r in bench.results:
-        flat = any(min(v) == max(v) for v in r.values.values())
-        if flat:
-            assert r.primary == "kruskal"
-        elif r.levene.p < 0.05:
-            assert r.primary == "welch" and r.welch.ok
-        else:
-            assert r.primary == "anova"
-    traj = next(r for r in bench.results if r.comparison == "driving" and r.metric == "trajectory_error")
-    assert traj.primary == "welch"  # Levene fails: F(5, 114) = 8.05
-    accuracy = next(r for r in bench.results if r.comparison == "driving" and r.metric == "task_accuracy")
-    assert accuracy.primary == "kruskal"  # pecan, ours-l, ours-x, segma: 1.0 in every run
+        assert r.friedman.name == "Friedman" and r.family == "paper"
+        assert set(r.pairwise["primary_test"]) == {"Wilcoxon signed-rank, paired by seed"}
+        assert (r.pairwise["seed_pairs"] == RUNS).all()
+    for comparison in SMALL_FILES:  # Holm over every pair of the family's three metrics
+        members = [r for r in bench.results if r.comparison == comparison]
+        raw = np.concatenate([r.pairwise["wilcoxon_p"].to_numpy(float) for r in members])
+        adjusted = np.concatenate([r.pairwise["primary_p_adj"].to_numpy(float) for r in members])
+        np.testing.assert_allclose(adjusted, holm_adjust(raw), equal_nan=True)
+        np.testing.assert_allclose([r.friedman_p_adj for r in members],
+                                   holm_adjust([r.friedman.p for r in members]), equal_nan=True)
+    accuracy = bench.result("driving", "driving", "task_accuracy")
+    tied = accuracy.pairwise.set_index(["group1", "group2"]).loc[("pecan", "segma")]
+    assert tied["note"] == "no difference: equal in all 20 seeds" and np.isnan(tied["primary_p_adj"])
 
 
 def test_sweep_settings_sort_numerically(tmp_path) -> None:
@@ -86,19 +126,20 @@ def test_a_metric_with_values_for_one_group_only_is_left_out_with_a_note(tmp_pat
     rows = []
     for dim in (1, 2):
         for run in range(4):
-            rows.append(("toy", "pecan", run, run, dim, "monotonicity", 0.5 + 0.1 * dim + 0.01 * run))
+            rows.append(("toy", "pecan", run, run, dim, "disentanglement", 0.5 + 0.1 * dim + 0.01 * run))
             rows.append(("toy", "pecan", run, run, dim, "decoded_agreement", 0.9 if dim == 2 else float("nan")))
     pd.DataFrame(rows, columns=["env", "method", "run", "seed", "style_dim", "metric", "value"]).to_csv(
         tmp_path / "toy_style_dims.csv", index=False)
     result = analyse_benchmark(tmp_path)
-    assert [(r.comparison, r.metric, r.k) for r in result.results] == [("toy_style_dims", "monotonicity", 2)]
+    assert [(r.comparison, r.metric, r.k) for r in result.results] == [("toy_style_dims", "disentanglement", 2)]
     assert any("decoded_agreement" in n and "one group only" in n for n in result.notes)
 
 
 def test_codebook_covers_every_column_and_metric_and_is_committed() -> None:
     book = codebook()
     data, files, notes = read_results(RESULTS)
-    assert files and not notes  # codebook.csv itself is not read as a result file
+    # codebook.csv itself is not read as a result file; the only notes are the old files' renames
+    assert files and all("written before the rename" in n for n in notes)
     columns = set()
     for name in files:
         columns |= set(pd.read_csv(RESULTS / name, nrows=1).columns)
