@@ -57,6 +57,8 @@ class JointVAEConfig(ConfigDict):
     disc_capacity: float | None = None  # None: log K
     temperature: float = 0.67
     n_restarts: int = 2  # initialisations trained; the lowest final training loss is kept (as PECAN)
+    collapse_restarts: int = 0  # extra restarts while every restart leaves a task empty (as PECAN's)
+    batch_size: int | None = None  # minibatch epochs; None (or >= the set): full batch
 
     def validate(self) -> None:
         self.validate_common()
@@ -185,7 +187,8 @@ def train_jointvae(
     method = f"jointvae-{cfg.preset}" if cfg.preset in PRESETS else MODEL_TYPE
     return train_baseline(
         JointVAEModel, method, trajectories, cfg, seed,
-        lambda net, x, gen, step: net.loss(x, cfg, min(1.0, step / cfg.capacity_steps), gen),
+        lambda net, x, gen, step, rows=None: net.loss(x, cfg, min(1.0, step / cfg.capacity_steps), gen),
         lambda net, x: net.loss(x, cfg, 1.0, None),
         min_steps=min(cfg.capacity_steps, cfg.max_steps), progress=progress,
+        latent_tasks=lambda net, x: net.encode(x)[2].argmax(1),
     )

@@ -65,11 +65,17 @@ class SegmaConfig(ConfigDict):
     recon_sum: bool = True  # reconstruction: squared error summed over features (else averaged)
     n_restarts: int = 2  # initialisations trained; the lowest final training loss is kept (as PECAN)
     cw_batch: int = 128  # Cramér–Wold minibatch on sets larger than this (module docstring); 0: full batch
+    activation: str = "relu"  # hidden activation of encoder and decoder ("tanh": the authors' code)
+    init: str = "torch"  # "torch" default layer init, or "xavier" (Xavier-uniform, zero bias: the authors')
+    batch_size: int | None = None  # minibatch epochs (all terms on the batch); None: full batch
+    collapse_restarts: int = 0  # extra restarts while every restart leaves a task empty (as PECAN's)
 
     def validate(self) -> None:
         self.validate_common()
         if self.cw_weight < 0 or self.ce_weight < 0:
             raise ValueError("the loss weights must be >= 0")
+        if self.activation not in ("relu", "tanh", "elu"):
+            raise ValueError(f"activation must be relu, tanh or elu; got {self.activation!r}")
         if int(self.cw_batch) != self.cw_batch or self.cw_batch == 1 or self.cw_batch < 0:
             raise ValueError(f"cw_batch must be 0 (full batch) or an integer >= 2; got {self.cw_batch!r}")
 
@@ -105,8 +111,8 @@ def initial_means(n_tasks: int, dim: int, radius: float) -> torch.Tensor:
 class _SegmaNet(nn.Module):
     def __init__(self, cfg: SegmaConfig, flat_dim: int) -> None:
         super().__init__()
-        self.encoder = mlp([flat_dim, *cfg.hidden, cfg.style_dim], "relu")
-        self.decoder = mlp([cfg.style_dim, *reversed(cfg.hidden), flat_dim], "relu")
+        self.encoder = mlp([flat_dim, *cfg.hidden, cfg.style_dim], cfg.activation)
+        self.decoder = mlp([cfg.style_dim, *reversed(cfg.hidden), flat_dim], cfg.activation)
         self.means = nn.Parameter(initial_means(cfg.n_tasks, cfg.style_dim, cfg.mean_init_radius))
 
     def logits(self, z: torch.Tensor) -> torch.Tensor:
@@ -178,9 +184,14 @@ def train_segma(
     """Train SeGMA on (N, T, D) trajectories with task labels (N,) (-1 = unlabeled)."""
     cfg.validate()
     labels = torch.as_tensor(check_label_values(task_labels, len(trajectories), cfg.n_tasks, "task_labels"))
+    def loss(net: _SegmaNet, x: torch.Tensor, gen: torch.Generator, step: int,
+             rows: torch.Tensor | None) -> torch.Tensor:
+        y = labels if rows is None else labels[rows]
+        return net.loss(x, y, cfg, cw_minibatch(len(x), cfg.cw_batch, gen))
+
     return train_baseline(
-        SegmaModel, MODEL_TYPE, trajectories, cfg, seed,
-        lambda net, x, gen, step: net.loss(x, labels, cfg, cw_minibatch(len(x), cfg.cw_batch, gen)),
+        SegmaModel, MODEL_TYPE, trajectories, cfg, seed, loss,
         lambda net, x: net.loss(x, labels, cfg),
         min_steps=cfg.min_steps, progress=progress,
+        latent_tasks=lambda net, x: net.logits(run_mlp(net.encoder, x)).argmax(1),
     )

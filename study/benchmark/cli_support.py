@@ -38,6 +38,13 @@ def summary_table(out: Path, title: str) -> Table:
     return table
 
 
+def default_out(env: str, profile: str) -> Path:
+    """results/<env>.csv for the `ours` profile, results/<profile>/<env>.csv for another (a folder
+    of its own, so the sweep files beside it keep their `<stem>_style_dims.csv` names and the
+    report's reader of results/*.csv meets one profile)."""
+    return Path("results") / (f"{env}.csv" if profile == "ours" else f"{profile}/{env}.csv")
+
+
 def run_from_cli(
     env: str,
     methods: tuple[str, ...],
@@ -52,6 +59,7 @@ def run_from_cli(
     data: Path | None,
     console: Console | None = None,
     scheduler: str | None = None,
+    profile: str = "ours",
 ) -> int:
     """Run the benchmark with a progress bar and print the summary; return the exit code."""
     console = console or Console(stderr=True)
@@ -60,8 +68,8 @@ def run_from_cli(
         if not Path(data).is_file():
             raise ValueError(f"data-set file {data} does not exist")
         provider = dataclasses.replace(provider, path=str(data))
-    out = Path(out) if out is not None else Path("results") / f"{env}.csv"
-    cfg = BenchmarkConfig(env, methods, runs, seed, style_dims, n_demos, max_steps)
+    out = Path(out) if out is not None else default_out(env, profile)
+    cfg = BenchmarkConfig(env, methods, runs, seed, style_dims, n_demos, max_steps, profile)
     cfg.validate()
     if out.exists() and not force:
         from study.benchmark.runner import check_resumable
@@ -73,7 +81,7 @@ def run_from_cli(
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console) as bar:
-        task = bar.add_task(f"benchmark {env}", total=None)
+        task = bar.add_task(f"benchmark {env} (profile {profile})", total=None)
 
         def on_result(res: JobResult, done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
@@ -86,7 +94,7 @@ def run_from_cli(
     console.print(f"{len(outcome.results)} models trained ({outcome.skipped} already done) in "
                   f"{outcome.wall_seconds:.1f} s -> {out}")
     if out.exists():
-        Console().print(summary_table(out, f"{env}: mean ± SE over runs"))
+        Console().print(summary_table(out, f"{env}, profile {profile}: mean ± SE over runs"))
     if outcome.failures:
         seeds = ", ".join(f"{r.job.method}/seed {r.job.seed}" for r in outcome.failures)
         console.print(f"[red]{len(outcome.failures)} run(s) failed[/red] ({seeds}); details in "

@@ -7,9 +7,12 @@ grid point they were generated from) in different tasks. Trajectory error is the
 trajectory and its reconstruction (encode, then decode in the model's own latent task), in the
 data's units (driving: m²).
 
-Monotonicity comes twice: `monotonicity` with each style dimension min-max scaled to [0, 1]
-before distances (comparable across dimensions of different units), `monotonicity_raw` with the
-raw ‖Δθ‖ in the data's units, as the paper writes it (driving: km/h and ft added).
+Monotonicity comes twice: `monotonicity` as the paper defines it, on the raw ‖Δθ‖ in the data's
+units (driving: km/h and ft added; `pecan.metrics.monotonicity_raw`), the primary column; and
+ours, `monotonicity_scaled`, with each style dimension min-max scaled to [0, 1] before distances
+(comparable across dimensions of different units; `pecan.metrics.monotonicity`). Files written
+before this naming called the scaled one `monotonicity` and the paper's `monotonicity_raw`; the
+readers rename them (`study.benchmark.store.upgrade_rows`).
 
 One extra, scale-free metric: `inconsistency_rel` = inconsistency / the mean latent distance over
 all pairs of Ξ (1 for a collapsed space). Raw inconsistency depends on the latent scale, which
@@ -34,7 +37,7 @@ from pecan.interface import StyleModel
 from study.benchmark.envs import BenchmarkData, EnvProvider, Selection
 
 ENCODER_METRICS = (
-    "task_accuracy", "trajectory_error", "inconsistency", "monotonicity", "monotonicity_raw",
+    "task_accuracy", "trajectory_error", "inconsistency", "monotonicity", "monotonicity_scaled",
     "disentanglement", "inconsistency_rel",
 )
 DECODED_METRICS = (
@@ -129,8 +132,8 @@ def evaluate(model: StyleModel, data: BenchmarkData, provider: EnvProvider | Non
         "task_accuracy": task_accuracy(latent_tasks, data.task_ids),
         "trajectory_error": trajectory_error(x, reconstruct(model, x)),
         "inconsistency": incons,
-        "monotonicity": monotonicity(styles, data.measured),
-        "monotonicity_raw": monotonicity_raw(styles, data.measured),
+        "monotonicity": monotonicity_raw(styles, data.measured),  # the paper's definition
+        "monotonicity_scaled": monotonicity(styles, data.measured),  # ours: dimensions min-max scaled
         "disentanglement": disentanglement(styles, data.measured),
         "inconsistency_rel": incons / spread if spread > 0 else 1.0,  # collapsed space: chance
     }

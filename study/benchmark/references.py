@@ -56,8 +56,8 @@ def reference_metrics(kind: str, data: BenchmarkData, provider: EnvProvider, see
     out = {
         "task_accuracy": task_accuracy(tasks, data.task_ids),
         "inconsistency": incons,
-        "monotonicity": monotonicity(z, data.measured),
-        "monotonicity_raw": monotonicity_raw(z, data.measured),
+        "monotonicity": monotonicity_raw(z, data.measured),  # the paper's definition
+        "monotonicity_scaled": monotonicity(z, data.measured),  # ours
         "disentanglement": disentanglement(z, data.measured),
         "inconsistency_rel": incons / spread if spread > 0 else 1.0,
     }

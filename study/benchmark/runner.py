@@ -1,5 +1,9 @@
 """Run the simulation benchmark: methods x runs (x sweep settings), results appended as runs finish.
 
+Profiles (`BenchmarkConfig.profile`, `pecan.methods.PROFILES`): "ours" trains today's methods,
+"paper" every method as its paper or reference code trains it; every row carries its profile and a
+file is resumed only under the profile that made it.
+
 Seeds: run r uses seed = base_seed + r for every method (a paired design). The seed picks the random
 unlabeled demos (and Ours-X's intermediate labelled ones) of the training set and initialises the
 model (weights, sampling noise). Jobs are independent, so `jobs` changes only the speed: the same
@@ -38,12 +42,13 @@ class BenchmarkConfig:
     style_dims: tuple[int, ...] | None = None  # canonical-space dimensionality sweep
     n_demos: tuple[int, ...] | None = None  # training-set size sweep (8 extremes + random)
     max_steps: int | None = None  # cap on optimiser steps (smoke tests); None = tuned defaults
+    profile: str = "ours"  # which settings the methods train with (`pecan.methods.PROFILES`)
 
     def validate(self) -> None:
         from pecan.methods import get_method
 
         for name in self.methods:
-            get_method(name)
+            get_method(name, self.profile)
         if not self.methods:
             raise ValueError("no methods given")
         if len(set(self.methods)) != len(self.methods):
@@ -76,9 +81,10 @@ class Job:
     seed: int
     style_dim: int | None = None  # None: the environment's true style dimension
     n_demos: int | None = None  # None: the default 16
+    profile: str = "ours"  # the benchmark profile whose settings the method trains with
 
     def key(self, sweep_columns: list[str]) -> tuple:
-        return (self.method, self.run, *(getattr(self, c) for c in sweep_columns))
+        return (self.profile, self.method, self.run, *(getattr(self, c) for c in sweep_columns))
 
 
 @dataclass
@@ -129,7 +135,7 @@ def plan(cfg: BenchmarkConfig) -> list[Job]:
         for dim in cfg.style_dims or (None,):
             for n in cfg.n_demos or (None,):
                 for method in cfg.methods:
-                    jobs.append(Job(method, run, cfg.base_seed + run, dim, n))
+                    jobs.append(Job(method, run, cfg.base_seed + run, dim, n, cfg.profile))
     return jobs
 
 
@@ -156,7 +162,7 @@ def run_job(provider: EnvProvider, job: Job, max_steps: int | None = None,
     cpu = time.process_time()
     try:
         data = _data(provider) if data is None else data
-        spec = get_method(job.method)
+        spec = get_method(job.method, job.profile)
         sel = training_selection(provider, data, job.seed, job.n_demos, spec.selection)
         labels = training_labels(spec, sel.labels, data.task_ids[sel.indices])
         dim = data.style_dim if job.style_dim is None else job.style_dim
@@ -196,10 +202,11 @@ def init_worker() -> None:
 
 
 def finished_keys(out: Path, sweep_columns: list[str]) -> set[tuple]:
-    """Keys of the jobs whose every metric row is already in `out`."""
+    """Keys (profile, method, run, sweep settings) of the jobs whose every metric row is already in
+    `out` (a row of another profile never counts as a job of this one)."""
     seen: dict[tuple, set[str]] = {}
     for row in store.read_rows(out):
-        key = (row["method"], int(row["run"]), *(int(row[c]) for c in sweep_columns))
+        key = (row["profile"], row["method"], int(row["run"]), *(int(row[c]) for c in sweep_columns))
         seen.setdefault(key, set()).add(row["metric"])
     return {k for k, m in seen.items() if set(ENCODER_METRICS) <= m}
 
@@ -261,7 +268,7 @@ def _pool_results(provider: EnvProvider, todo: list[Job], max_steps: int | None,
 
 def _rows(env: str, res: JobResult, sweep_columns: list[str]) -> list[dict[str, Any]]:
     job = res.job
-    base = {"env": env, "method": job.method, "run": job.run, "seed": job.seed}
+    base = {"env": env, "profile": job.profile, "method": job.method, "run": job.run, "seed": job.seed}
     base.update({c: getattr(job, c) for c in sweep_columns})
     # a metric that does not apply to a job (decoded metrics in a style-dimension sweep) is NaN
     # and gets no row

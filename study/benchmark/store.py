@@ -1,10 +1,17 @@
 """The results file of a benchmark: a long-format CSV appended run by run, and its JSON sidecar.
 
-CSV columns: env, method, run, seed, [style_dim,] [n_demos,] metric, value — the sweep columns only
-when that sweep is on. One row per (run, metric); a run's rows are written together and flushed, so a
-crash loses at most the run in progress. The sidecar `<out>.json` holds the arguments that identify
-the benchmark (a rerun with other arguments is refused), library versions, per-run timings and
-failures.
+CSV columns: env, profile, method, run, seed, [style_dim,] [n_demos,] metric, value — the sweep
+columns only when that sweep is on; `profile` is the benchmark profile ("ours" or "paper",
+docs/benchmark.md) the rows were trained under. One row per (run, metric); a run's rows are
+written together and flushed, so a crash loses at most the run in progress. The sidecar
+`<out>.json` holds the arguments that identify the benchmark (a rerun with other arguments,
+another profile included, is refused), library versions, per-run timings and failures.
+
+Older files: written before the profile column (every one of them under today's `ours` methods)
+and before the metric names changed. Until then `monotonicity` was the min-max scaled variant and
+`monotonicity_raw` the paper's; now `monotonicity` is the paper's (raw ‖Δθ‖) and
+`monotonicity_scaled` ours. `read_rows` and `upgrade_rows` give old files the new names and the
+profile "ours", so readers see one vocabulary.
 """
 
 from __future__ import annotations
@@ -18,7 +25,10 @@ import sys
 from pathlib import Path
 from typing import Any, Iterable
 
-BASE_COLUMNS = ("env", "method", "run", "seed")
+BASE_COLUMNS = ("env", "profile", "method", "run", "seed")
+DEFAULT_PROFILE = "ours"  # what a file without the profile column was trained under
+# old metric name -> new one, for files written before the rename (`is_old_naming`)
+OLD_METRIC_NAMES = {"monotonicity": "monotonicity_scaled", "monotonicity_raw": "monotonicity"}
 TAIL_COLUMNS = ("metric", "value")
 
 
@@ -33,9 +43,42 @@ def sidecar_path(out: Path) -> Path:
 
 
 def read_rows(out: Path) -> list[dict[str, str]]:
-    """Rows of an existing results CSV (as strings)."""
+    """Rows of an existing results CSV (as strings), in today's vocabulary (`upgrade_rows`)."""
     with out.open(newline="") as fh:
-        return list(csv.DictReader(fh))
+        return upgrade_rows(list(csv.DictReader(fh)))
+
+
+def is_old_naming(metrics: Iterable[str]) -> bool:
+    """Whether a file's metric names are those of before the rename: it has `monotonicity` but no
+    `monotonicity_scaled` (files from before commit f5de189 have no `monotonicity_raw` either; their
+    `monotonicity` is still the scaled one). The rule of `analysis.benchmark.normalise_metric_names`."""
+    names = set(metrics)
+    return "monotonicity" in names and "monotonicity_scaled" not in names
+
+
+def upgrade_rows(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    """Rows of one file with the profile filled in ("ours" where the file has no profile column)
+    and old metric names renamed (module docstring); rows already new are returned as they are."""
+    old = is_old_naming(r.get("metric", "") for r in rows)
+    for r in rows:
+        if not r.get("profile"):
+            r["profile"] = DEFAULT_PROFILE
+        if old:
+            r["metric"] = OLD_METRIC_NAMES.get(r["metric"], r["metric"])
+    return rows
+
+
+def upgrade_frame(df: "Any") -> "Any":
+    """`upgrade_rows` for a pandas DataFrame of one results file (a copy)."""
+    df = df.copy()
+    if "profile" not in df.columns:
+        df.insert(1 if "env" in df.columns else 0, "profile", DEFAULT_PROFILE)
+    df["profile"] = df["profile"].fillna(DEFAULT_PROFILE)
+    if "metric" in df.columns:
+        from analysis.benchmark import normalise_metric_names
+
+        df, _ = normalise_metric_names(df)
+    return df
 
 
 def read_header(out: Path) -> list[str]:

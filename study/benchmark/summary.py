@@ -23,11 +23,16 @@ ALPHA = 0.05
 
 
 def load_results(path: str | Path) -> pd.DataFrame:
-    """The long-format results CSV as a DataFrame (value as float)."""
+    """The long-format results CSV as a DataFrame (value as float), in today's vocabulary: a
+    `profile` column ("ours" for files written before it) and the paper's monotonicity as
+    `monotonicity`, ours as `monotonicity_scaled`, however old the file (`store.upgrade_frame`)."""
+    from study.benchmark.store import upgrade_frame
+
     df = pd.read_csv(path)
     missing = {"env", "method", "run", "seed", "metric", "value"} - set(df.columns)
     if missing:
         raise ValueError(f"{path} is not a benchmark results file (missing columns {sorted(missing)})")
+    df = upgrade_frame(df)
     df["value"] = df["value"].astype(float)
     sweep = [c for c in ("style_dim", "n_demos") if c in df.columns]
     if sweep:  # a sweep: each (method, setting) is its own group

@@ -10,6 +10,7 @@ import typer
 from study.cli.common import fail
 
 DEFAULT_METHODS = "pecan,pecan-paper,ours-l,ours-x,segma,jointvae-low,jointvae-high"
+PROFILE_METHODS = {"ours": DEFAULT_METHODS, "paper": "pecan,ours-l,ours-x,segma,jointvae-low,jointvae-high"}
 MAX_RUNS = 10_000  # training runs per method (the paper: 20); a typo must not start years of work
 MAX_JOBS = 256
 
@@ -30,10 +31,17 @@ def benchmark(
     env: str = typer.Option(
         "driving", help="Environment: driving, platforms, polynomial-4, polynomial-5, polynomial-6 or robot-arm."
     ),
-    methods: str = typer.Option(DEFAULT_METHODS, help="Comma-separated method names."),
+    methods: Optional[str] = typer.Option(
+        None, help=f"Comma-separated method names (default: the profile's; ours: {DEFAULT_METHODS})."),
+    profile: str = typer.Option(
+        "ours", help="Settings the methods train with: 'ours' (today's methods, baselines given PECAN's generic "
+                     "restart help) or 'paper' (each method as its paper / reference code trains it; "
+                     "default output results/paper/<env>.csv). See docs/benchmark.md."),
     runs: int = typer.Option(20, min=1, help="Training runs per method; run r uses seed SEED + r."),
     jobs: int = typer.Option(1, min=1, help="Parallel worker processes (one torch thread each)."),
-    out: Optional[Path] = typer.Option(None, help="Results CSV (default results/<env>.csv); sidecar <out>.json."),
+    out: Optional[Path] = typer.Option(
+        None, help="Results CSV (default results/<env>.csv, results/paper/<env>.csv for --profile paper); "
+                   "sidecar <out>.json."),
     seed: int = typer.Option(0, min=0, help="Base seed."),
     force: bool = typer.Option(False, "--force", help="Delete an existing results file and start over."),
     style_dims: Optional[str] = typer.Option(None, help="Sweep the canonical-space dimension, e.g. 1,2,3."),
@@ -55,7 +63,9 @@ def benchmark(
         fail(f"--runs must be <= {MAX_RUNS}, got {runs}")
     if jobs > MAX_JOBS:
         fail(f"--jobs must be <= {MAX_JOBS}, got {jobs}")
-    method_names = tuple(m.strip() for m in methods.split(",") if m.strip())
+    if profile not in PROFILE_METHODS:
+        fail(f"--profile must be one of {', '.join(PROFILE_METHODS)}; got {profile!r}")
+    method_names = tuple(m.strip() for m in (methods or PROFILE_METHODS[profile]).split(",") if m.strip())
     if scheduler is not None:
         from study.benchmark.dask_backend import check_address
 
@@ -67,7 +77,7 @@ def benchmark(
         code = run_from_cli(
             env=env, methods=method_names, runs=runs, jobs=jobs, out=out, seed=seed, force=force,
             style_dims=_int_list(style_dims, "--style-dims"), n_demos=_int_list(n_demos, "--n-demos"),
-            max_steps=max_steps, data=data, scheduler=scheduler,
+            max_steps=max_steps, data=data, scheduler=scheduler, profile=profile,
         )
     except (ValueError, ConnectionError) as exc:
         fail(str(exc))

@@ -35,3 +35,19 @@ def test_existing_file_from_other_arguments_is_refused_without_force(tmp_path) -
 def test_bad_sweep_lists_are_named(tmp_path) -> None:
     res = _run("--style-dims", "1,x", "--out", str(tmp_path / "x.csv"))
     assert res.exit_code == 1 and "--style-dims must be comma-separated integers" in res.output
+
+
+def test_unknown_profile_and_a_method_outside_the_paper_profile_are_named(tmp_path) -> None:
+    res = _run("--profile", "mine", "--out", str(tmp_path / "x.csv"))
+    assert res.exit_code == 1 and "--profile must be one of ours, paper; got 'mine'" in res.output
+    res = _run("--profile", "paper", "--methods", "pecan,pecan-paper", "--out", str(tmp_path / "x.csv"))
+    assert res.exit_code == 1
+    assert "unknown method 'pecan-paper'; valid methods: pecan, ours-l, ours-x, segma, jointvae-low, " \
+           "jointvae-high (profile paper)" in res.output
+
+
+def test_paper_profile_writes_to_its_own_folder_by_default() -> None:
+    from study.benchmark.cli_support import default_out
+
+    assert str(default_out("driving", "paper")) == "results/paper/driving.csv"
+    assert str(default_out("driving", "ours")) == "results/driving.csv"

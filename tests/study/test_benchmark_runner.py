@@ -47,7 +47,8 @@ def test_two_methods_two_runs_write_long_format_rows_and_a_sidecar(tmp_path) -> 
     outcome = run_benchmark(cfg(), TINY, out)
     assert not outcome.failures and len(outcome.results) == 4
     table = rows(out)
-    assert list(table[0]) == ["env", "method", "run", "seed", "metric", "value"]
+    assert list(table[0]) == ["env", "profile", "method", "run", "seed", "metric", "value"]
+    assert {r["profile"] for r in table} == {"ours"}
     assert len(table) == 2 * 2 * len(METRICS)
     assert {(r["method"], r["run"], r["seed"]) for r in table} == {
         (m, str(r), str(r)) for m in METHODS for r in (0, 1)
@@ -138,7 +139,7 @@ def test_sweeps_add_their_columns_and_validate_sizes(tmp_path) -> None:
     out = tmp_path / "sweep.csv"
     run_benchmark(cfg(methods=("segma",), runs=1, style_dims=(1, 3), n_demos=(10,)), TINY, out)
     table = rows(out)
-    assert list(table[0])[4:6] == ["style_dim", "n_demos"]
+    assert list(table[0])[5:7] == ["style_dim", "n_demos"]
     assert {r["style_dim"] for r in table} == {"1", "3"} and {r["n_demos"] for r in table} == {"10"}
     assert n_random_per_task(16, 2) == 4 and n_random_per_task(64, 2) == 28
     with pytest.raises(ValueError, match="8 extremes plus a multiple of 2"):
@@ -158,3 +159,58 @@ def test_parallel_workers_give_the_same_numbers_as_one_process(tmp_path) -> None
     run_benchmark(cfg(), TINY, b, jobs=2)
     key = lambda r: (r["method"], r["run"], r["metric"])  # noqa: E731
     assert sorted(rows(a), key=key) == sorted(rows(b), key=key)
+
+
+def test_paper_profile_rows_carry_their_profile_and_a_file_is_resumed_only_under_it(tmp_path) -> None:
+    out = tmp_path / "paper.csv"
+    outcome = run_benchmark(cfg(runs=1, methods=("pecan", "segma"), max_steps=3, profile="paper"), TINY, out)
+    assert not outcome.failures
+    table = rows(out)
+    assert {r["profile"] for r in table} == {"paper"} and {r["method"] for r in table} == {"pecan", "segma"}
+    side = json.loads(out.with_suffix(".json").read_text())
+    assert side["config"]["profile"] == "paper"
+    again = run_benchmark(cfg(runs=1, methods=("pecan", "segma"), max_steps=3, profile="paper"), TINY, out)
+    assert again.skipped == 2 and not again.results
+    with pytest.raises(ValueError, match="profile: 'paper' -> 'ours'"):
+        run_benchmark(cfg(runs=1, methods=("pecan", "segma"), max_steps=3), TINY, out)
+
+
+def test_the_paper_profile_trains_pecan_with_the_reference_preset() -> None:
+    from pecan.methods import get_method
+    from study.benchmark.runner import Job, run_job
+
+    data = TINY.load()
+    sel = TINY.select(data, 0, 1, "extremes")
+    model = get_method("pecan", "paper")(data.trajectories[sel.indices], sel.labels, data.n_tasks, data.style_dim,
+                                         seed=0, max_steps=2)
+    assert model.config.loop == "reference" and model.config.representation == "actions"
+    assert get_method("pecan")(data.trajectories[sel.indices], sel.labels, data.n_tasks, data.style_dim,
+                               seed=0, max_steps=2).config.loop == "ours"
+    with pytest.raises(ValueError, match=r"unknown method 'pecan-paper'.*\(profile paper\)"):
+        get_method("pecan-paper", "paper")
+    res = run_job(TINY, Job("ours-l", 0, 0, profile="paper"), max_steps=2)
+    assert res.error is None and 0 <= res.metrics["monotonicity"] <= 1
+
+
+def test_old_files_are_read_with_todays_names_and_profile(tmp_path) -> None:
+    from study.benchmark.store import read_rows
+    from study.benchmark.summary import load_results
+
+    old = tmp_path / "old.csv"
+    old.write_text("env,method,run,seed,metric,value\n"
+                   "driving,pecan,0,0,monotonicity,0.8\n"
+                   "driving,pecan,0,0,monotonicity_raw,0.6\n"
+                   "driving,pecan,0,0,task_accuracy,1.0\n")
+    df = load_results(old)
+    got = dict(zip(df["metric"], df["value"]))
+    assert got == {"monotonicity_scaled": 0.8, "monotonicity": 0.6, "task_accuracy": 1.0}
+    assert set(df["profile"]) == {"ours"}
+    assert {r["metric"]: r["value"] for r in read_rows(old)} == {
+        "monotonicity_scaled": "0.8", "monotonicity": "0.6", "task_accuracy": "1.0"}
+    new = tmp_path / "new.csv"  # a file in today's names is read as it is
+    new.write_text("env,profile,method,run,seed,metric,value\n"
+                   "driving,paper,pecan,0,0,monotonicity,0.6\n"
+                   "driving,paper,pecan,0,0,monotonicity_scaled,0.8\n")
+    df = load_results(new)
+    assert dict(zip(df["metric"], df["value"])) == {"monotonicity": 0.6, "monotonicity_scaled": 0.8}
+    assert set(df["profile"]) == {"paper"}
