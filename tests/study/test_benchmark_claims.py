@@ -1,58 +1,45 @@
-"""The claims tables: verdicts on small made-up CSVs against p-values computed independently with
-scipy (scipy.stats.tukey_hsd, scipy.stats.f_oneway), and clear errors on a bad claims file."""
+"""The claims tables: the paper's claims judged by the report's own analysis (so claims and
+report agree on every verdict), the paper's test (ANOVA, Tukey HSD) beside it checked against
+scipy, the paper-profile column, and clear errors on a bad claims file."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pandas as pd
 import pytest
 from scipy import stats
 
-from study.benchmark.claims import (
-    Claim,
-    evaluate_claim,
-    evaluate_env,
-    load_claims,
-    main,
-    parse_claims,
-    read_env,
-)
-from study.benchmark.summary import load_results
+from analysis.benchmark import analyse_benchmark
+from study.benchmark.claims import PAPER_ENVS, judge_all, load_claims, main, parse_claims, write_tables
 
-# Means per (method, metric) of the made-up main CSV; 6 runs each, noise sd 0.05 (seeded).
+# Means per (method, metric) of a made-up driving.csv; 12 runs each (seed = run), noise sd 0.05.
 CENTRES = {
-    "pecan": {"monotonicity": 0.80, "trajectory_error": 0.50},
-    "ours-l": {"monotonicity": 0.79, "trajectory_error": 0.20},
-    "ours-x": {"monotonicity": 0.50, "trajectory_error": 0.60},
-    "segma": {"monotonicity": 0.30, "trajectory_error": 0.55},
+    "pecan": {"monotonicity": 0.80, "trajectory_error": 0.50, "inconsistency": 0.30},
+    "ours-l": {"monotonicity": 0.79, "trajectory_error": 0.20, "inconsistency": 0.90},
+    "ours-x": {"monotonicity": 0.50, "trajectory_error": 0.60, "inconsistency": 0.31},
+    "segma": {"monotonicity": 0.30, "trajectory_error": 0.55, "inconsistency": 0.80},
 }
-RUNS = 6
+RUNS = 12  # 12 seeds: the exact seed-paired p can reach 2 / 4096, under Holm over 18 pairs
+SECTION5 = ["pecan", "ours-l", "ours-x", "segma"]
 
 
 def _write(path, rows, extra=()):
     pd.DataFrame(rows, columns=["env", "method", "run", "seed", *extra, "metric", "value"]).to_csv(path, index=False)
-    return path
 
 
-def _main_csv(tmp_path):
+def _results(tmp_path, stem="driving", shift=0.0):
     rng = np.random.default_rng(1)
     rows = []
     for method, metrics in CENTRES.items():
         for run in range(RUNS):
             for metric, mu in metrics.items():
-                rows.append(("driving", method, run, run, metric, mu + 0.05 * rng.standard_normal()))
+                rows.append(("driving", method, run, run, metric, mu + shift + 0.05 * rng.standard_normal()))
+            rows.append(("driving", method, run, run, "monotonicity_scaled", 0.5))
             rows.append(("driving", method, run, run, "task_accuracy", 1.0))
-    return _write(tmp_path / "toy.csv", rows)
-
-
-def _n_demos_csv(tmp_path):
-    rng = np.random.default_rng(2)
-    rows = []
-    for n, traj in ((16, 1.0), (32, 0.5), (48, 0.3)):
-        for run in range(RUNS):
-            rows.append(("driving", "pecan", run, run, n, "trajectory_error", traj + 0.05 * rng.standard_normal()))
-            rows.append(("driving", "pecan", run, run, n, "monotonicity", 0.7 + 0.05 * rng.standard_normal()))
-    return _write(tmp_path / "toy_n_demos.csv", rows, extra=("n_demos",))
+    _write(tmp_path / f"{stem}.csv", rows)
+    return tmp_path
 
 
 def _values(path, method, metric):
@@ -60,148 +47,136 @@ def _values(path, method, metric):
     return df[(df.method == method) & (df.metric == metric)].sort_values("run")["value"].to_numpy()
 
 
-def _scipy_tukey_p(path, metric, methods, a, b):
-    res = stats.tukey_hsd(*[_values(path, m, metric) for m in methods])
-    return float(res.pvalue[methods.index(a), methods.index(b)])
+def _by_id(verdicts):
+    return {v.claim.id: v for v in verdicts}
 
 
-def test_verdicts_and_p_match_scipy(tmp_path) -> None:
-    path = _main_csv(tmp_path)
-    _n_demos_csv(tmp_path)
+def test_pair_verdicts_are_the_reports_rows_and_the_papers_tukey_matches_scipy(tmp_path) -> None:
+    results = _results(tmp_path)
     claims = load_claims()
-    by_id = {v.claim.id: v for v in evaluate_env(read_env(path), claims)}
-    family = ["pecan", "ours-l", "ours-x", "segma"]  # the §5 family of claims.toml
-
-    v = by_id["5-mono-oursx"]  # PECAN more monotonic than Ours-X: 0.80 vs 0.50
-    assert v.reproduced is True
-    assert v.p == pytest.approx(_scipy_tukey_p(path, "monotonicity", family, "pecan", "ours-x"), rel=1e-3, abs=1e-6)
-    v = by_id["5-mono-oursl"]  # Ours-L ≈ PECAN: 0.79 vs 0.80, not significant
-    assert v.reproduced is True and v.p >= 0.05
-    assert v.p == pytest.approx(_scipy_tukey_p(path, "monotonicity", family, "ours-l", "pecan"), rel=1e-3)
-    v = by_id["5-traj-oursl"]  # Ours-L lowest: p is the largest of its three pairs
-    expected = max(_scipy_tukey_p(path, "trajectory_error", family, "ours-l", m) for m in ("pecan", "ours-x", "segma"))
-    assert v.reproduced is True and v.p == pytest.approx(expected, rel=1e-3, abs=1e-6)
-    v = by_id["5-task-oursl"]  # every task accuracy is 1.0: no variance, equal means -> not higher
-    assert v.reproduced is False and v.p == 1.0 and "no variance" in v.test
-    assert "pecan higher than ours-l in 0 / 6 runs (6 ties)" in v.detail
-    for cid in ("A-task-jvl", "A-mono-jvh", "A-traj-jvl"):  # Joint VAE not in the CSV
-        assert by_id[cid].reproduced is None and "not run: jointvae" in by_id[cid].why_not_evaluated
-    for cid in ("B-task-extra", "B-mono-extra"):  # no style_dims CSV beside it
-        assert by_id[cid].reproduced is None and by_id[cid].why_not_evaluated == "no style_dims CSV"
-
-    # appendix C from the sweep file found beside the main CSV
-    sweep = tmp_path / "toy_n_demos.csv"
-    df = pd.read_csv(sweep)
-    groups = [df[(df.n_demos == n) & (df.metric == "monotonicity")]["value"].to_numpy() for n in (16, 32, 48)]
-    v = by_id["C-mono"]
-    assert v.p == pytest.approx(stats.f_oneway(*groups).pvalue, rel=1e-6)
-    assert v.reproduced is (v.p >= 0.05)
-    assert v.test.startswith("one-way ANOVA F(2, 15)")
-    v = by_id["C-traj"]  # 32 and 48 demos each below 16
-    assert v.groups == ("pecan (n_demos=32)", "pecan (n_demos=48)", "pecan (n_demos=16)")
-    assert v.reproduced is True
-    traj = [df[(df.n_demos == n) & (df.metric == "trajectory_error")]["value"].to_numpy() for n in (16, 32, 48)]
-    p_ref = stats.tukey_hsd(*traj).pvalue
-    assert v.p == pytest.approx(max(p_ref[0, 1], p_ref[0, 2]), rel=1e-3, abs=1e-6)
+    out = judge_all(results, claims)
+    ours = _by_id(out["paper"]["driving"]["ours"])
+    pairs = analyse_benchmark(results).pairwise_table().set_index(["metric", "group1", "group2"])
+    for cid, metric, a, b in (("5-mono-oursx", "monotonicity", "pecan", "ours-x"),
+                              ("5-incons-oursl", "inconsistency", "pecan", "ours-l"),
+                              ("5-incons-oursx", "inconsistency", "pecan", "ours-x")):
+        v = ours[cid]
+        assert v.p == pairs.loc[(metric, a, b), "primary_p_adj"], cid  # the report's own row
+        tukey = stats.tukey_hsd(*[_values(results / "driving.csv", m, metric) for m in SECTION5])
+        expected = tukey.pvalue[SECTION5.index(a), SECTION5.index(b)]
+        assert v.paper_p == pytest.approx(expected, rel=1e-3, abs=1e-6), cid
+    assert ours["5-mono-oursx"].reproduced is True  # 0.50 vs 0.80 in every seed
+    assert ours["5-incons-oursx"].reproduced is True  # 0.31 vs 0.30: not different
+    assert ours["5-mono-oursl"].reproduced is True  # 0.79 vs 0.80
+    assert ours["5-traj-oursl-lowest"].reproduced is True and "means only" in ours["5-traj-oursl-lowest"].test
+    # every task accuracy is 1.0: "PECAN higher than Ours-L" fails, "not different from SeGMA" holds
+    assert ours["5-task-oursl"].reproduced is False and ours["5-task-segma-driving"].reproduced is True
+    for cid in ("A-task-jv", "A-mono-jvh"):  # Joint VAE not in the file
+        assert ours[cid].reproduced is None and "not run: jointvae" in ours[cid].why
+    assert ours["B-task-extra"].reproduced is None and ours["B-task-extra"].why == "no style_dims results file"
 
 
-def test_style_dim_true_resolves_to_the_envs_dimension(tmp_path) -> None:
-    rng = np.random.default_rng(3)
-    rows = [("driving", "pecan", run, run, dim, "monotonicity", mu + 0.02 * rng.standard_normal())
-            for dim, mu in ((1, 0.4), (2, 0.8), (3, 0.5)) for run in range(RUNS)]
-    rows += [("driving", "pecan", run, run, dim, "task_accuracy", 1.0) for dim in (1, 2, 3) for run in range(RUNS)]
-    _write(tmp_path / "toy_style_dims.csv", rows, extra=("style_dim",))
-    main_path = _main_csv(tmp_path)
-    by_id = {v.claim.id: v for v in evaluate_env(read_env(main_path), load_claims())}
-    assert by_id["B-mono-fewer"].groups == ("pecan (style_dim=1)", "pecan (style_dim=2)")  # driving: 2-D style
-    assert by_id["B-mono-fewer"].reproduced is True
-    assert by_id["B-mono-extra"].reproduced is False  # 0.5 vs 0.8: the extra dimension hurts here
-    assert by_id["B-incons-extra"].why_not_evaluated == "no inconsistency rows"
+def test_omnibus_claims_use_friedman_on_the_papers_groups_with_the_anova_beside(tmp_path) -> None:
+    results = _results(tmp_path)
+    ours = _by_id(judge_all(results, load_claims())["paper"]["driving"]["ours"])
+    v = ours["5-mono-effect"]
+    groups = [_values(results / "driving.csv", m, "monotonicity") for m in SECTION5]
+    assert v.paper_p == pytest.approx(stats.f_oneway(*groups).pvalue, rel=1e-9)
+    assert v.paper_test.startswith("ANOVA F(3, 44)")
+    friedman = stats.friedmanchisquare(*groups)
+    # Holm over the paper family's metrics of the 4-method comparison: p_adj >= the raw p
+    assert v.p >= friedman.pvalue and v.test.startswith(f"Friedman χ²(3) = {friedman.statistic:.3f}")
+    assert v.reproduced is True and v.agree is True
+
+
+def test_appendix_d_compares_pecan_across_the_polynomial_files(tmp_path) -> None:
+    rng = np.random.default_rng(4)
+    for d, mono in ((4, 0.85), (5, 0.80), (6, 0.60)):
+        rows = [(f"polynomial-{d}", "pecan", run, run, "monotonicity", mono + 0.02 * rng.standard_normal())
+                for run in range(RUNS)]
+        rows += [(f"polynomial-{d}", "segma", run, run, "monotonicity", 0.3) for run in range(RUNS)]
+        _write(tmp_path / f"polynomial_{d}.csv", rows)
+    out = judge_all(tmp_path, load_claims())
+    v = _by_id(out["paper"]["polynomial"]["ours"])["D-mono"]
+    assert v.groups == ("pecan (d=4)", "pecan (d=5)", "pecan (d=6)")
+    assert v.reproduced is False  # monotonicity falls with d here: "unaffected" does not hold
+    groups = [_values(tmp_path / f"polynomial_{d}.csv", "pecan", "monotonicity") for d in (4, 5, 6)]
+    assert v.paper_p == pytest.approx(stats.f_oneway(*groups).pvalue, rel=1e-9)
+    # the polynomial files are beyond the paper for §5's claims: a table of their own
+    assert "polynomial-4" in out["beyond"] and all(not c.startswith("D-") for c in
+                                                    (x.claim.id for x in out["beyond"]["polynomial-4"]))
+
+
+def test_a_paper_profile_file_adds_its_column_and_headline(tmp_path) -> None:
+    _results(tmp_path)
+    without = write_tables(tmp_path, tmp_path / "claims")["driving.md"]
+    assert "No paper-profile results yet" in without and "| profile paper |" not in without
+    (tmp_path / "paper").mkdir()
+    _results(tmp_path / "paper", shift=0.0)  # where `pecan-study benchmark --profile paper` writes
+    written = write_tables(tmp_path, tmp_path / "claims")
+    md = written["driving.md"]
+    assert "profile ours:" in md and "**Profile paper:" in md and "| profile paper |" in md
+    assert "`paper/driving.csv`" in md
+    assert "beyond-the-paper.md" in written and "never counted as reproductions" in written["beyond-the-paper.md"]
+
+
+def test_old_files_monotonicity_is_read_as_scaled_and_the_table_says_so(tmp_path) -> None:
+    rows = [("driving", m, run, run, "monotonicity", mu["monotonicity"]) for m, mu in CENTRES.items()
+            for run in range(RUNS)]  # an old sweep-like file: only the scaled monotonicity
+    _write(tmp_path / "driving.csv", rows)
+    md = write_tables(tmp_path, tmp_path / "claims")["driving.md"]
+    assert "scaled monotonicity: the file has no paper definition" in md
 
 
 def _claim(**kw):
-    base = dict(id="x", section="§5", text="t", source="s", file="main", metric="monotonicity", a="pecan",
-                relation="higher", b="segma")
+    base = {"id": "x", "section": "§5", "quote": "q", "direction": "d", "envs": ["driving"], "file": "main",
+            "metric": "monotonicity", "relation": "higher", "a": "pecan", "b": ["segma"]}
     base.update(kw)
     return {"claim": [base]}
 
 
-@pytest.mark.parametrize(
-    ("fields", "message"),
-    [
-        (dict(metric="monotonicty"), "claim 'x': unknown metric 'monotonicty' (valid: task_accuracy"),
-        (dict(a="pecann"), "claim 'x': unknown method 'pecann' (valid: pecan"),
-        (dict(b=["pecan", "bogus"], relation="lowest"), "unknown method 'bogus'"),
-        (dict(relation="bigger"), "relation 'bigger' is not one of"),
-        (dict(file="main", a="pecan@style_dim=3"), "names a sweep setting but the claim reads the main CSV"),
-        (dict(file="n_demos", a="pecan@n_demos=most", b="pecan@n_demos=min"), "setting 'most'"),
-        (dict(b=["ours-l", "segma"]), "compares a with one method"),
-        (dict(section="E"), "section 'E' is not one of"),
-        (dict(colour="red"), "unknown field(s) ['colour']"),
-    ],
-)
+@pytest.mark.parametrize("fields, message", [
+    ({"section": "Z"}, "section 'Z'"),
+    ({"file": "other"}, "file 'other'"),
+    ({"relation": "bigger"}, "relation 'bigger'"),
+    ({"a": "nobody"}, "'nobody' is not a method"),
+    ({"a": "pecan@style_dim=true"}, "plain method names"),
+    ({"envs": ["robot-arm"]}, "not environments the paper ran"),
+    ({"family": "Q"}, "family 'Q'"),
+    ({"colour": "red"}, "unknown field(s) ['colour']"),
+])
 def test_bad_claims_are_refused_clearly(fields, message) -> None:
     with pytest.raises(ValueError) as info:
         parse_claims(_claim(**fields))
-    assert message in str(info.value)
+    assert message in str(info.value) and "claim 'x'" in str(info.value)
 
 
-def test_note_for_unknown_claim_and_duplicate_ids_are_refused() -> None:
-    with pytest.raises(ValueError, match="note for unknown claim 'nope'"):
-        parse_claims({**_claim(), "note": [{"claim": "nope", "env": "driving", "text": "t"}]})
-    with pytest.raises(ValueError, match="duplicate id"):
-        parse_claims({"claim": _claim()["claim"] * 2})
+def test_the_shipped_claims_carry_the_papers_words_and_statistics() -> None:
+    claims = {c.id: c for c in load_claims()}
+    assert len(claims) == len(set(claims)) >= 50
+    assert set().union(*(c.envs for c in claims.values())) == set(PAPER_ENVS)
+    assert claims["5-task-effect-driving"].paper == "F(3, 76) = 58.7, p < 0.01"
+    assert claims["5-task-segma-driving"].paper == "Tukey p = 0.57"
+    assert claims["5-traj-oursl-robot"].envs == ("platforms",) and claims["5-traj-oursl-robot"].relation == "higher"
+    assert claims["A-traj-jv"].relation == "lower" and claims["A-traj-jv"].b == ("jointvae-low", "jointvae-high")
+    assert claims["D-mono"].paper == "F(2, 57) = 2.0, p > 0.05" and claims["D-mono"].relation == "no-effect"
+    assert all(c.quote and c.direction for c in claims.values())
 
 
-def test_the_shipped_claims_file_parses_and_covers_the_issue() -> None:
-    claims = load_claims()
-    ids = {c.id for c in claims.claims}
-    # the claims issue #15 names as missing from the direction table
-    assert {"5-mono-oursl", "5-traj-oursl", "A-traj-jvl", "A-incons-jvl", "B-mono-extra"} <= ids
-    assert {c.section for c in claims.claims} >= {"§5", "A", "B", "C"}
-    assert set(claims.families) == {"§5", "A"}
+def test_cli_writes_the_tables(tmp_path, capsys) -> None:
+    _results(tmp_path)
+    main(["--results", str(tmp_path), "--out-dir", str(tmp_path / "out")])
+    assert (tmp_path / "out" / "driving.md").is_file() and (tmp_path / "out" / "beyond-the-paper.md").is_file()
+    assert "driving.md: **" in capsys.readouterr().out
 
 
-def test_cli_writes_one_table_per_env(tmp_path, capsys) -> None:
-    path = _main_csv(tmp_path)
-    main([str(path), "--out-dir", str(tmp_path / "claims")])
-    md = (tmp_path / "claims" / "driving.md").read_text()
-    assert "| 5-mono-oursx | §5 |" in md and "no figure found" in md
-    assert "not evaluated: no style_dims CSV" in md
-    assert "driving.md:" in capsys.readouterr().out
-
-
-def test_a_sweep_file_as_main_or_a_missing_file_is_refused(tmp_path) -> None:
-    sweep = _n_demos_csv(tmp_path)
-    with pytest.raises(ValueError, match="is a sweep file"):
-        read_env(sweep)
-    with pytest.raises(FileNotFoundError, match="no results file"):
-        read_env(tmp_path / "absent.csv")
-
-
-def test_missing_csv_is_not_evaluated() -> None:
-    claim = Claim("x", "§5", "t", "s", "main", "monotonicity", "pecan", "higher", ("segma",))
-    v = evaluate_claim(claim, None, 2, {})
-    assert v.reproduced is None and v.why_not_evaluated == "no main CSV"
-
-
-# every env with a committed reference comparison: (results file stem, env name)
-COMMITTED_TABLES = (("driving", "driving"), ("robot_arm", "robot-arm"), ("polynomial_4", "polynomial-4"),
-                    ("polynomial_5", "polynomial-5"), ("platforms", "platforms"),
-                    ("polynomial_6", "polynomial-6"))
-
-
-@pytest.mark.parametrize("stem, env", COMMITTED_TABLES)
-def test_committed_table_is_up_to_date(stem, env) -> None:
-    """results/claims/<env>.md is what the generator makes of the committed CSVs."""
+@pytest.mark.slow
+def test_committed_tables_are_up_to_date(tmp_path) -> None:
+    """results/claims/ is what the generator makes of the committed results (minutes on one core)."""
     from pathlib import Path
 
-    from study.benchmark.claims import claims_markdown
-
-    root = Path(__file__).resolve().parents[2]
-    results = read_env(root / "results" / f"{stem}.csv")
-    claims = load_claims()
-    md = claims_markdown(results, evaluate_env(results, claims), claims,
-                         command=f"python -m study.benchmark.claims results/{stem}.csv")
-    assert (root / "results" / "claims" / f"{env}.md").read_text() == md
-    assert load_results(root / "results" / f"{stem}.csv")["env"].iloc[0] == env
+    results = Path(__file__).resolve().parents[2] / "results"
+    written = write_tables(results, tmp_path)
+    for name, md in written.items():
+        assert (results / "claims" / name).read_text(encoding="utf-8") == md, name
+    assert not math.isnan(len(written))
