@@ -14,7 +14,9 @@ def _csv(tmp_path):
     centre = {"pecan": (1.0, 0.8), "ours-l": (0.6, 0.3), "segma": (1.0, 0.3)}
     for method, (acc, mono) in centre.items():
         for run in range(10):
-            for metric, mu in (("task_accuracy", acc), ("monotonicity", mono)):
+            # today's names: the paper's monotonicity and ours, scaled (a file with `monotonicity`
+            # alone is read as one written before the rename, its monotonicity the scaled one)
+            for metric, mu in (("task_accuracy", acc), ("monotonicity", mono), ("monotonicity_scaled", mono)):
                 value = mu if metric == "task_accuracy" and mu == 1.0 else mu + 0.05 * rng.standard_normal()
                 rows.append(dict(env="driving", method=method, run=run, seed=run, metric=metric, value=value))
     path = tmp_path / "r.csv"
