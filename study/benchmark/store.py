@@ -139,8 +139,21 @@ def code_fingerprint(root: Path | None = None) -> str:
     return digest.hexdigest()
 
 
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo on Linux; `platform.processor()` elsewhere): float
+    results may differ in the last bits between CPU models, so a result file records it."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def versions() -> dict[str, str]:
-    """Python, platform, key libraries and the git commit of the tree, for the sidecar."""
+    """Python, platform, CPU model and BLAS kernel choice, key libraries and the git commit of the
+    tree, for the sidecar."""
     import numpy
     import scipy
     import torch
@@ -148,6 +161,9 @@ def versions() -> dict[str, str]:
     info = {
         "python": sys.version.split()[0],
         "platform": platform.platform(),
+        "cpu": cpu_model(),
+        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", ""),
+        "torch_cpu_capability": str(torch.backends.cpu.get_cpu_capability()),
         "torch": torch.__version__,
         "numpy": numpy.__version__,
         "scipy": scipy.__version__,

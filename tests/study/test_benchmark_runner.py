@@ -58,6 +58,8 @@ def test_two_methods_two_runs_write_long_format_rows_and_a_sidecar(tmp_path) -> 
     side = json.loads(out.with_suffix(".json").read_text())
     assert side["config"]["methods"] == list(METHODS)
     assert len(side["timings"]) == 4 and "torch" in side["versions"]
+    # the CPU model and BLAS kernel choice, since last bits may differ between them
+    assert side["versions"]["cpu"] and side["versions"]["cpu"] != "unknown" and "openblas_coretype" in side["versions"]
     # each job's CPU seconds (training + scoring in its worker) beside its wall seconds
     assert all(0 < t["cpu_seconds"] < 10 * (t["train_seconds"] + t["eval_seconds"]) + 5 for t in side["timings"])
 
