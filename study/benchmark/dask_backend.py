@@ -13,8 +13,9 @@ process dies is rerun once on another (or the restarted) worker; a second death 
 scheduler applies its own `distributed.scheduler.allowed-failures` (Dask's default is 3).
 
 Only as many jobs as the cluster has worker threads are on it at a time (more are handed out as
-threads free up): Dask counts a worker's death against every task queued on that worker, so a
-queue would let one crashing run use up its neighbours' retry.
+threads free up), and the local scheduler gives each worker one task at a time
+(worker-saturation 1.0): Dask counts a worker's death against every task queued on that worker,
+so a queue would let one crashing run use up its neighbours' retry.
 
 Data: the client builds the data set once (`provider.load()`, from its cached file) and registers
 it as a worker plugin (`SharedData`); the scheduler keeps it and gives it to every worker that
@@ -98,6 +99,7 @@ def run_on_worker(provider: EnvProvider, job: Job, max_steps: int | None,
 def connect(scheduler: str, n_workers: int = 1, timeout: float = CONNECT_TIMEOUT_S) -> Iterator["Client"]:
     """A Dask client for `scheduler` ("local": a new LocalCluster of `n_workers` processes, closed
     on exit). ConnectionError naming the address when the scheduler does not answer in `timeout` s."""
+    import dask
     from distributed import Client, LocalCluster
 
     scheduler = check_address(scheduler)
@@ -106,10 +108,16 @@ def connect(scheduler: str, n_workers: int = 1, timeout: float = CONNECT_TIMEOUT
         with warnings.catch_warnings():
             # the scheduler's HTTP endpoint (health checks) takes another port when 8787 is busy
             warnings.filterwarnings("ignore", message="Port .* is already in use")
-            cluster = LocalCluster(
-                n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                scheduler_kwargs={"allowed_failures": ALLOWED_FAILURES},
-            )
+            # worker-saturation 1.0: the scheduler gives a 1-thread worker one task at a time and
+            # keeps the rest in its own queue. Dask's default (1.1) gives it two, so while one worker
+            # restarts after a crash the other holds a running and a waiting task, and a second
+            # crash there is blamed on the waiting one too: an innocent job could then reach
+            # KilledWorker (a timing-dependent failure, seen under load).
+            with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+                cluster = LocalCluster(
+                    n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                    scheduler_kwargs={"allowed_failures": ALLOWED_FAILURES},
+                )
         client = Client(cluster, timeout=timeout)
     else:
         try:

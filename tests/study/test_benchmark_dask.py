@@ -113,6 +113,14 @@ def _closed_port() -> int:
         return s.getsockname()[1]
 
 
+def test_the_local_scheduler_gives_each_worker_one_job_at_a_time() -> None:
+    """Dask's default saturation (1.1) queues a second task on a 1-thread worker, and a crash of
+    that worker is then blamed on the queued job too; the local cluster sets 1.0."""
+    with dask_backend.connect("local", 1) as client:
+        assert client.cluster.scheduler.WORKER_SATURATION == 1.0
+        assert client.cluster.scheduler.allowed_failures == dask_backend.ALLOWED_FAILURES
+
+
 def test_an_unreachable_scheduler_fails_fast_with_its_address_and_keeps_the_file(tmp_path) -> None:
     address = f"tcp://127.0.0.1:{_closed_port()}"
     out = tmp_path / "kept.csv"
