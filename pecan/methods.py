@@ -7,6 +7,9 @@
 `labels` is what `spec.labels` names, on the same demos for every method:
   pecan         "extremes"     style labels on the extreme corners (SPEC §2), library defaults
   pecan-paper   "extremes"     the same with the paper's two losses only (`PAPER_LOSSES`)
+  pecan-no-corners "extremes"  the defaults without the declared corners (the classifier starts at
+                               random, as the paper's: the paper's method does not know which
+                               extremes are opposite ends of a dimension)
   pecan-measured "extremes"    PECAN plus the measured-style term (`pecan.measured`): needs the
                                environment's differentiable style measure (`style_measure=`)
   ours-l        "none"         PECAN without labels (labels ignored)
@@ -98,7 +101,7 @@ def _pecan(method: str) -> Trainer:
             return train_ours_l(trajs, None, cfg, seed)
         if method == "ours-x":
             return train_ours_x(trajs, _labels(labels, len(trajs)), cfg, seed)
-        corners = label_corners
+        corners = None if method == "pecan-no-corners" else label_corners
         if corners is not None and np.shape(corners)[1:] != (style_dim,):
             corners = None  # a style-dimension sweep: the declared corners are of another cube
         return train_pecan(trajs, _labels(labels, len(trajs)), cfg, seed, label_corners=corners, method=method,
@@ -190,6 +193,9 @@ METHODS: dict[str, MethodSpec] = {
     for spec in (
         MethodSpec("pecan", "extremes", "PECAN with style labels on the extremes", _pecan("pecan")),
         MethodSpec("pecan-paper", "extremes", "PECAN with the paper's two losses only", _pecan("pecan-paper")),
+        MethodSpec("pecan-no-corners", "extremes",
+                   "PECAN without the declared corners (classifier started at random, as the paper's)",
+                   _pecan("pecan-no-corners")),
         MethodSpec("pecan-measured", "extremes", "PECAN plus the measured-style term (the env's style measure)",
                    _pecan("pecan-measured"), uses_measure=True),
         MethodSpec("ours-l", "none", "PECAN without labels (reconstruction only)", _pecan("ours-l")),

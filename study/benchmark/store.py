@@ -121,18 +121,27 @@ def write_sidecar(out: Path, data: dict[str, Any]) -> None:
 # The sources whose change can change a benchmark number: the methods, the data sets and
 # environments they are trained on, and the benchmark itself.
 FINGERPRINT_PACKAGES = ("pecan", "study/benchmark", "study/datasets", "study/envs")
+# Modules of those packages that read, judge, schedule or rebuild result files but never compute a
+# row (the Dask and pool backends give the same rows: tests/study/test_benchmark_dask.py): a change
+# to them leaves every committed result fresh.
+FINGERPRINT_EXCLUDED = frozenset({
+    "study/benchmark/claims.py", "study/benchmark/summary.py", "study/benchmark/cli_support.py",
+    "study/benchmark/dask_backend.py", "study/benchmark/rebuild.py",
+})
 
 
 def code_fingerprint(root: Path | None = None) -> str:
-    """SHA-256 over the Python sources of FINGERPRINT_PACKAGES (paths and contents, sorted), so a
-    results file is never resumed by code that would compute other numbers. Documentation,
-    the app and the tests do not enter it."""
+    """SHA-256 over the Python sources of FINGERPRINT_PACKAGES but FINGERPRINT_EXCLUDED (paths and
+    contents, sorted), so a results file is never resumed by code that would compute other
+    numbers. Documentation, the app, the tests and the readers of result files do not enter it."""
     import hashlib
 
     root = root or Path(__file__).resolve().parents[2]
     digest = hashlib.sha256()
     for package in FINGERPRINT_PACKAGES:
         for path in sorted((root / package).rglob("*.py")):
+            if path.relative_to(root).as_posix() in FINGERPRINT_EXCLUDED:
+                continue
             digest.update(str(path.relative_to(root)).encode())
             digest.update(b"\0")
             digest.update(path.read_bytes())

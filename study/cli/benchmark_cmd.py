@@ -9,7 +9,7 @@ import typer
 
 from study.cli.common import fail
 
-DEFAULT_METHODS = "pecan,pecan-paper,ours-l,ours-x,segma,jointvae-low,jointvae-high"
+DEFAULT_METHODS = "pecan,pecan-no-corners,pecan-paper,ours-l,ours-x,segma,jointvae-low,jointvae-high"
 PROFILE_METHODS = {"ours": DEFAULT_METHODS, "paper": "pecan,ours-l,ours-x,segma,jointvae-low,jointvae-high"}
 MAX_RUNS = 10_000  # training runs per method (the paper: 20); a typo must not start years of work
 MAX_JOBS = 256

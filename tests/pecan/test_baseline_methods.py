@@ -23,17 +23,18 @@ def _toy(n_per_task: int = 4, length: int = 10) -> tuple[np.ndarray, np.ndarray,
 
 
 def test_registry_names_and_supervision() -> None:
-    assert list(METHODS) == ["pecan", "pecan-paper", "pecan-measured", "ours-l", "ours-x", "segma", "jointvae-low",
-                             "jointvae-high"]
+    assert list(METHODS) == ["pecan", "pecan-paper", "pecan-no-corners", "pecan-measured", "ours-l", "ours-x", "segma",
+                             "jointvae-low", "jointvae-high"]
     kinds = {name: spec.labels for name, spec in METHODS.items()}
-    assert kinds == {"pecan": "extremes", "pecan-paper": "extremes", "pecan-measured": "extremes", "ours-l": "none", "ours-x": "intermediate", "segma": "tasks",
+    assert kinds == {"pecan": "extremes", "pecan-paper": "extremes", "pecan-no-corners": "extremes",
+                     "pecan-measured": "extremes", "ours-l": "none", "ours-x": "intermediate", "segma": "tasks",
                      "jointvae-low": "none", "jointvae-high": "none"}
     assert [n for n, s in METHODS.items() if s.selection == "intermediate"] == ["ours-x"]
     style, tasks = np.array([0, 1, -1, 3]), np.array([0, 0, 1, 1])
     assert training_labels(METHODS["segma"], style, tasks).tolist() == [0, 0, 1, 1]
     assert training_labels(METHODS["ours-l"], style, tasks).tolist() == [-1] * 4
     assert training_labels(METHODS["pecan"], style, tasks).tolist() == [0, 1, -1, 3]
-    with pytest.raises(ValueError, match="unknown method 'segmaa'; valid methods: pecan, pecan-paper, pecan-measured, ours-l"):
+    with pytest.raises(ValueError, match="unknown method 'segmaa'; valid methods: pecan, pecan-paper, pecan-no-corners, pecan-measured, ours-l"):
         get_method("segmaa")
 
 
@@ -53,6 +54,18 @@ def test_every_method_trains_saves_and_loads_back_through_load_model(name: str, 
     assert type(loaded) is type(model)
     assert np.allclose(loaded.encode_styles(x), model.encode_styles(x))
     assert loaded.decode(np.zeros(2)).shape == (2, *x.shape[1:])
+
+
+def test_pecan_no_corners_ignores_the_declared_corners() -> None:
+    """pecan-no-corners given the corners trains as pecan without them (a random classifier start),
+    and differs from pecan given them."""
+    x, _, style_labels = _toy()
+    corners = np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]][: style_labels.max() + 1], dtype=float)
+    kw = dict(n_tasks=2, style_dim=2, seed=0, max_steps=5)
+    blind = METHODS["pecan-no-corners"](x, style_labels, label_corners=corners, **kw).encode_styles(x)
+    without = METHODS["pecan"](x, style_labels, **kw).encode_styles(x)
+    told = METHODS["pecan"](x, style_labels, label_corners=corners, **kw).encode_styles(x)
+    assert np.array_equal(blind, without) and not np.allclose(blind, told)
 
 
 def test_a_method_that_needs_the_measure_says_so_without_one() -> None:

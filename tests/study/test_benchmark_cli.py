@@ -20,7 +20,7 @@ def test_unknown_env_lists_the_valid_ones(tmp_path) -> None:
 def test_unknown_method_lists_the_valid_ones(tmp_path) -> None:
     res = _run("--methods", "pecan,foo", "--out", str(tmp_path / "x.csv"))
     assert res.exit_code == 1
-    assert "unknown method 'foo'; valid methods: pecan, pecan-paper, pecan-measured, ours-l, ours-x, segma, jointvae-low, jointvae-high" in res.output
+    assert "unknown method 'foo'; valid methods: pecan, pecan-paper, pecan-no-corners, pecan-measured, ours-l, ours-x, segma, jointvae-low, jointvae-high" in res.output
 
 
 def test_existing_file_from_other_arguments_is_refused_without_force(tmp_path) -> None:

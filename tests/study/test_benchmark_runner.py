@@ -135,6 +135,12 @@ def test_code_fingerprint_follows_the_method_sources(tmp_path) -> None:
     assert code_fingerprint(tmp_path) == first
     (tmp_path / "pecan" / "a.py").write_text("x = 2\n")
     assert code_fingerprint(tmp_path) != first
+    second = code_fingerprint(tmp_path)
+    (tmp_path / "study" / "benchmark").mkdir(parents=True)
+    (tmp_path / "study" / "benchmark" / "claims.py").write_text("judges files, computes no row\n")
+    assert code_fingerprint(tmp_path) == second
+    (tmp_path / "study" / "benchmark" / "evaluate.py").write_text("computes rows\n")
+    assert code_fingerprint(tmp_path) != second
 
 
 def test_sweeps_add_their_columns_and_validate_sizes(tmp_path) -> None:
@@ -150,7 +156,7 @@ def test_sweeps_add_their_columns_and_validate_sizes(tmp_path) -> None:
 
 
 def test_unknown_methods_list_the_valid_ones() -> None:
-    with pytest.raises(ValueError, match="unknown method 'pecan2'; valid methods: pecan, pecan-paper, pecan-measured, ours-l, ours-x, segma"):
+    with pytest.raises(ValueError, match="unknown method 'pecan2'; valid methods: pecan, pecan-paper, pecan-no-corners, pecan-measured, ours-l, ours-x, segma"):
         cfg(methods=("pecan2",)).validate()
 
 
