@@ -14,13 +14,14 @@ ROBOSUITE := robosuite==1.5.2
 export SDL_VIDEODRIVER ?= offscreen
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: help install sysdeps app test test-all bench clean
+.PHONY: help install sysdeps app test test-all bench results clean
 
 help:
 	@echo "make app    - start the study app on http://localhost:$(PORT) (PORT=NNNN to change)"
 	@echo "make test   - install everything on first use, then run the default (fast) test suite"
 	@echo "make test-all - also run the tests marked slow"
 	@echo "make bench  - run the speed benchmarks in benchmarks/"
+	@echo "make results - rebuild every committed benchmark result from today's code (hours), then results/claims/"
 	@echo "make clean  - remove .venv and caches"
 
 $(STAMP): pyproject.toml
@@ -49,6 +50,11 @@ test-all: $(STAMP) sysdeps
 
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+# Every committed result rerun with its own sidecar's arguments (study/benchmark/rebuild.py);
+# `$(PY) -m study.benchmark.rebuild status` lists the stale ones first.
+results: $(STAMP)
+	$(PY) -m study.benchmark.rebuild rebuild --jobs 2
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info
