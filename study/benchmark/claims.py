@@ -15,6 +15,7 @@ ours.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import re
 import tomllib
@@ -117,6 +118,19 @@ def _true_dim(env: str) -> int | None:
 
 
 PROFILE_DIRS = {"ours": ".", "paper": "paper"}  # where each profile's result files lie, under --results
+# The `ours` PECAN knows which extreme stands for which corner of the style cube (declared
+# corners); the paper's method does not. Where the file has the method trained without them, the
+# paper's claims are judged once more with it in PECAN's place: this column.
+NO_CORNERS, NO_CORNERS_METHOD = "ours without corners", "pecan-no-corners"
+
+
+def without_corners(claim: Claim) -> Claim:
+    """`claim` with PECAN replaced by PECAN trained without the declared corners."""
+    def swap(ref: str) -> str:
+        return NO_CORNERS_METHOD + ref[len("pecan"):] if ref == "pecan" or ref.startswith("pecan@") else ref
+
+    return dataclasses.replace(claim, a=swap(claim.a), b=tuple(swap(r) for r in claim.b),
+                               family=tuple(swap(r) for r in claim.family))
 
 
 def _comparisons(stem: str, comparisons: set[str]) -> dict[str, str]:
@@ -168,6 +182,11 @@ def judge_all(results_dir: Path, claims: list[Claim], cache_dir: Path | None = N
                 data = data_for(paper_env)
             if data is not None:
                 out["paper"][paper_env][profile] = [judge.judge(c, data) for c in mine]
+                main = data.comparisons.get("main")
+                if profile == "ours" and main and any(
+                        NO_CORNERS_METHOD in r.values for r in bench.results if r.comparison == main):
+                    out["paper"][paper_env][NO_CORNERS] = [
+                        dataclasses.replace(judge.judge(without_corners(c), data), profile=NO_CORNERS) for c in mine]
         if profile != "ours":
             continue
         for stem in stems:
@@ -237,7 +256,7 @@ def write_tables(results_dir: Path, out_dir: Path, claims_path: Path = CLAIMS_PA
         if not by_profile:
             continue
         files = []
-        for profile in by_profile:
+        for profile in (p for p in by_profile if p in verdicts["benches"]):
             prefix = "" if PROFILE_DIRS[profile] == "." else f"{PROFILE_DIRS[profile]}/"
             stems = [Path(f).stem for f in verdicts["benches"][profile].files]
             files += [prefix + s for s in stems

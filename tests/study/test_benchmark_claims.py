@@ -120,6 +120,21 @@ def test_a_paper_profile_file_adds_its_column_and_headline(tmp_path) -> None:
     assert "beyond-the-paper.md" in written and "never counted as reproductions" in written["beyond-the-paper.md"]
 
 
+def test_pecan_without_corners_gets_its_own_column_with_pecan_swapped_for_it(tmp_path) -> None:
+    _results(tmp_path)
+    assert "ours without corners" not in judge_all(tmp_path, load_claims())["paper"]["driving"]
+    df = pd.read_csv(tmp_path / "driving.csv")
+    blind = df[df.method == "pecan"].assign(method="pecan-no-corners")
+    blind.loc[blind.metric == "monotonicity", "value"] -= 0.55  # below segma's 0.30
+    pd.concat([df, blind]).to_csv(tmp_path / "driving.csv", index=False)
+    out = judge_all(tmp_path, load_claims())["paper"]["driving"]
+    ours, blind_v = _by_id(out["ours"]), _by_id(out["ours without corners"])
+    assert ours["5-mono-segma"].reproduced is True and blind_v["5-mono-segma"].reproduced is False
+    assert blind_v["5-mono-segma"].claim.b == ("pecan-no-corners",) and "pecan-no-corners" in blind_v["5-mono-segma"].ours
+    md = write_tables(tmp_path, tmp_path / "claims")["driving.md"]
+    assert "**Profile ours without corners:" in md and "| profile ours without corners |" in md
+
+
 def test_old_files_monotonicity_is_read_as_scaled_and_the_table_says_so(tmp_path) -> None:
     rows = [("driving", m, run, run, "monotonicity", mu["monotonicity"]) for m, mu in CENTRES.items()
             for run in range(RUNS)]  # an old sweep-like file: only the scaled monotonicity
