@@ -34,6 +34,9 @@ from analysis.paired import Descriptive, describe
 from analysis.stats import Anova, tukey_hsd
 
 COLUMNS = ("env", "method", "run", "seed", "metric", "value")
+# Columns that say what made the rows but are not a setting swept within the file: a file holds
+# one benchmark profile (the runner resumes a file only under the profile that made it).
+IDENTITY_COLUMNS = ("profile",)
 CODEBOOK_FILE = "codebook.csv"  # results/codebook.csv describes the CSVs; it is not a result file
 # display order (others follow alphabetically)
 METHOD_ORDER = ("pecan", "pecan-paper", "pecan-measured", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high")
@@ -215,7 +218,8 @@ def read_result_file(path: Path) -> tuple[pd.DataFrame | None, list[str]]:
     missing = [c for c in COLUMNS if c not in df.columns]
     if missing:
         return None, [f"{path.name}: missing column(s) {', '.join(missing)}; skipped"]
-    sweep = [c for c in df.columns if c not in COLUMNS]
+    sweep = [c for c in df.columns if c not in COLUMNS and c not in IDENTITY_COLUMNS]
+    sweep += [c for c in IDENTITY_COLUMNS if c in df.columns and df[c].nunique(dropna=True) > 1]
     df = df.copy()
     if sweep:  # a sweep (e.g. style_dim, n_demos): each (method, setting) is its own group
         df["method"] = df["method"].astype(str) + _sweep_labels(df, sweep)

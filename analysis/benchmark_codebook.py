@@ -13,7 +13,11 @@ CODEBOOK_COLUMNS = ["kind", "name", "type", "unit", "direction", "description"]
 
 COLUMNS: tuple[tuple[str, str, str, str], ...] = (
     ("env", "text", "", "environment: driving (highway-env) or robot (pybullet)"),
-    ("method", "text", "", "pecan, ours-l, ours-x (ablations), segma, jointvae-low, jointvae-high"),
+    ("profile", "text", "", "benchmark profile the rows were trained under: ours (today's methods, the "
+     "default) or paper (each method as its paper or reference code trains it); files without the "
+     "column: ours"),
+    ("method", "text", "", "pecan, pecan-no-corners (without the declared corners), pecan-paper (the "
+     "paper's losses on our schedule), ours-l, ours-x (ablations), segma, jointvae-low, jointvae-high"),
     ("run", "integer", "", "0-based run index; with --runs R the runs are 0..R-1"),
     ("seed", "integer", "", "seed of the run (= run index): random demos of the training set and "
      "model initialisation; the same seeds for every method, so runs are paired (blocked) by seed"),

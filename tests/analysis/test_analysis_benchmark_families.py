@@ -149,3 +149,18 @@ def test_codebook_covers_every_column_and_metric_and_is_committed() -> None:
     assert not described("decoded_spread_p90_x") and not described("made_up")
     committed = pd.read_csv(RESULTS / "codebook.csv", keep_default_na=False)
     pd.testing.assert_frame_equal(committed, book.fillna(""), check_dtype=False)
+
+
+def test_the_profile_column_names_what_made_the_rows_and_is_no_sweep(tmp_path) -> None:
+    from analysis.benchmark import read_result_file
+
+    rows = [("driving", "ours", m, r, r, "task_accuracy", 1.0) for m in ("pecan", "segma") for r in range(2)]
+    df = pd.DataFrame(rows, columns=["env", "profile", "method", "run", "seed", "metric", "value"])
+    df.to_csv(tmp_path / "driving.csv", index=False)
+    data, _ = read_result_file(tmp_path / "driving.csv")
+    assert sorted(set(data["method"])) == ["pecan", "segma"]
+    # a file that somehow mixes profiles keeps them apart as groups
+    df.loc[df.method == "segma", "profile"] = "paper"
+    df.to_csv(tmp_path / "mixed.csv", index=False)
+    data, _ = read_result_file(tmp_path / "mixed.csv")
+    assert sorted(set(data["method"])) == ["pecan (profile=ours)", "segma (profile=paper)"]
