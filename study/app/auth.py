@@ -6,19 +6,31 @@ MIN_PASSWORD_LENGTH (12) characters (a shorter one keeps the console locked and 
 neither is set, generated at first start, printed once on the terminal, and only its bcrypt hash
 kept (default `data/admin_password.hash`, override with `PECAN_STUDY_ADMIN_HASH_FILE`).
 
-Console login (`console_login`): per client (browser IP address) the first 3 wrong passwords are
-free, then each costs a growing wait (1, 2, 4, ... s, at most 60 s) before the next try is even
-checked, and the 10th wrong password in a row locks the client out for 15 minutes with a
-`console_lockout` event. Participant links (`participant_link_ok`): a token that opens no session
-is refused with a message; such visits are counted, not logged one row each: one
-`bad_token_visits` event (visits, distinct clients, refused) at most once a minute, and a client
-with more than 10 bad links in a minute is refused before any database lookup. See
+The client (`client_id`): the browser's address. Behind a reverse proxy Streamlit sees only the
+proxy's, so a connection from a trusted proxy (`PECAN_STUDY_TRUSTED_PROXIES`: addresses or
+networks, comma-separated; default `127.0.0.1,::1`, a proxy on the same host; empty: none) is
+keyed on the address that proxy put in `X-Forwarded-For` (the rightmost entry that is not itself a
+trusted proxy); from any other address the header is ignored, so a client cannot choose its key.
+
+Console login (`console_login`): per client the first 3 wrong passwords are free, then each
+costs a growing wait (1, 2, 4, ... s, at most 60 s) before the next try is even checked, and the
+10th wrong password in a row locks the client out for 15 minutes with a `console_lockout` event.
+Over all clients together at most LOGIN_GLOBAL_FAILURES (50) wrong passwords per
+LOGIN_GLOBAL_WINDOW_S (15 min) are checked; beyond that every login waits for the window
+(`console_global_lockout` event): many addresses cannot multiply the guesses. Participant links
+(`participant_link_ok`): a token that opens no session is refused with a message; such visits
+are counted, not logged one row each: one `bad_token_visits` event (visits, distinct clients,
+refused) at most once a minute, and a client with more than 10 bad links in a minute is refused
+before any database lookup. A study's anonymous link registers at most JOINS_PER_WINDOW (30)
+participants per JOIN_WINDOW_S (10 min) from one client: an online panel's participants each
+come from their own address; 30 leaves room for a lab or a household behind one NAT. See
 `study.app.ratelimit`; the limits live in this process (a restart clears them).
 """
 
 from __future__ import annotations
 
 import hmac
+import ipaddress
 import math
 import os
 import secrets
@@ -37,6 +49,13 @@ ENV_PASSWORD = "PECAN_STUDY_ADMIN_PASSWORD"
 LOCAL_CLIENT = "local"  # Streamlit gives no IP address for some connections (e.g. tests)
 
 LOGIN_THROTTLE = Throttle(free=3, base_s=1.0, max_delay_s=60.0, lockout_after=10, lockout_s=900.0)
+# wrong console passwords over every client together
+LOGIN_GLOBAL_FAILURES, LOGIN_GLOBAL_WINDOW_S = 50, 900.0
+LOGIN_GLOBAL = VisitCounter(per_window=LOGIN_GLOBAL_FAILURES, window_s=LOGIN_GLOBAL_WINDOW_S,
+                            flush_s=LOGIN_GLOBAL_WINDOW_S)
+ALL_CLIENTS = "*"  # LOGIN_GLOBAL's one key
+ENV_TRUSTED_PROXIES = "PECAN_STUDY_TRUSTED_PROXIES"
+DEFAULT_TRUSTED_PROXIES = "127.0.0.1,::1"
 BAD_TOKENS = VisitCounter(per_window=10, window_s=60.0, flush_s=60.0)
 INVALID_LINK = ("This participant link is not valid (unknown or expired token). "
                 "Please ask the experimenter for a new link.")
@@ -101,18 +120,75 @@ def check_password(candidate: str) -> bool:
 
 
 # ------------------------------------------------------------------- the doors (Streamlit side)
-def client_id() -> str:
-    """The key the rate limits count under: the browser's IP address as Streamlit sees it.
+Network = ipaddress.IPv4Network | ipaddress.IPv6Network
 
-    Behind a reverse proxy every client has the proxy's address and shares one limit.
-    """
+
+def trusted_proxies(raw: Optional[str] = None) -> list[Network]:
+    """The proxies whose `X-Forwarded-For` is believed: `raw`, else `$PECAN_STUDY_TRUSTED_PROXIES`
+    (default 127.0.0.1,::1). ValueError names an entry that is no address or network."""
+    text = os.environ.get(ENV_TRUSTED_PROXIES, DEFAULT_TRUSTED_PROXIES) if raw is None else raw
+    nets = []
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        try:
+            nets.append(ipaddress.ip_network(part, strict=False))
+        except ValueError:
+            raise ValueError(f"{ENV_TRUSTED_PROXIES}: {part!r} is not an IP address or network "
+                             "(e.g. 127.0.0.1 or 10.0.0.0/24)") from None
+    return nets
+
+
+def _address(text: str) -> Optional[ipaddress.IPv4Address | ipaddress.IPv6Address]:
+    text = text.strip()
+    if text.startswith("[") and "]" in text:  # [v6]:port
+        text = text[1:text.index("]")]
+    elif text.count(":") == 1:  # v4:port
+        text = text.split(":")[0]
+    try:
+        addr = ipaddress.ip_address(text)
+    except ValueError:
+        return None
+    return addr.ipv4_mapped or addr if isinstance(addr, ipaddress.IPv6Address) else addr
+
+
+def real_client(peer: Optional[str], forwarded_for: list[str], trusted: list[Network]) -> str:
+    """The client a connection from `peer` stands for: `peer` itself unless it is a trusted proxy;
+    then the rightmost address of the `X-Forwarded-For` values that is not a trusted proxy (each
+    proxy appends the address it saw; what a client wrote itself is further left and ignored).
+    An unparsable entry where the client should be: `peer`."""
+    if not peer:
+        return LOCAL_CLIENT
+    peer_addr = _address(peer)
+    if peer_addr is None or not any(peer_addr in n for n in trusted):
+        return peer
+    hops = [h for value in forwarded_for for h in value.split(",") if h.strip()]
+    for hop in reversed(hops):
+        addr = _address(hop)
+        if addr is None:
+            return peer
+        if not any(addr in n for n in trusted):
+            return str(addr)
+    return str(_address(hops[0])) if hops else peer
+
+
+def client_id() -> str:
+    """The key the rate limits count under: the browser's address (`real_client`: through a
+    trusted proxy, the address it forwarded)."""
     try:
         import streamlit as st
 
-        ip = st.context.ip_address
+        ctx = st.context
+        ip = ctx.ip_address  # None for a loopback connection (Streamlit hides it) and for no connection
+        headers = ctx.headers
+        forwarded = list(headers.get_all("X-Forwarded-For")) if headers is not None else []
     except Exception:
         return LOCAL_CLIENT
-    return ip if isinstance(ip, str) and ip else LOCAL_CLIENT  # None for some connections
+    if not isinstance(ip, str) or not ip:
+        if headers is None or not len(headers):
+            return LOCAL_CLIENT  # no browser connection (AppTest)
+        ip = "127.0.0.1"  # Streamlit reports loopback peers as None
+    return real_client(ip, forwarded, trusted_proxies())
 
 
 def _log(kind: str, message: Optional[str], payload: dict[str, Any]) -> None:
@@ -135,6 +211,10 @@ def login_attempt(candidate: str, client: str, log: Callable[[str, Optional[str]
     problem = password_problem()
     if problem:
         return False, f"The console is locked: {problem}. Set a longer one and restart the app."
+    if not LOGIN_GLOBAL.allowed(ALL_CLIENTS):
+        return False, ("Too many wrong passwords from many computers: the console is locked for "
+                       f"everyone for up to {math.ceil(LOGIN_GLOBAL_WINDOW_S / 60)} minutes. "
+                       "Restarting the app server clears it.")
     wait = LOGIN_THROTTLE.wait_s(client)
     if wait > 0:
         if LOGIN_THROTTLE.locked(client):
@@ -144,6 +224,10 @@ def login_attempt(candidate: str, client: str, log: Callable[[str, Optional[str]
     if check_password(candidate):
         LOGIN_THROTTLE.success(client)
         return True, None
+    LOGIN_GLOBAL.visit(ALL_CLIENTS)
+    if not LOGIN_GLOBAL.allowed(ALL_CLIENTS):
+        log("console_global_lockout", "console login locked for every client after many wrong passwords",
+            {"failures": LOGIN_GLOBAL_FAILURES, "seconds": LOGIN_GLOBAL_WINDOW_S})
     if LOGIN_THROTTLE.failure(client):
         log("console_lockout", "console login locked out after repeated wrong passwords",
             {"client": client, "failures": LOGIN_THROTTLE.failures(client),
@@ -190,7 +274,7 @@ def token_check(token: Any, client: str, exists: Callable[[str], bool],
 
 BAD_STUDY_LINKS = VisitCounter(per_window=10, window_s=60.0, flush_s=60.0)
 # registrations through a study link per client: at most JOINS_PER_WINDOW per JOIN_WINDOW_S
-JOINS_PER_WINDOW, JOIN_WINDOW_S = 10, 600.0
+JOINS_PER_WINDOW, JOIN_WINDOW_S = 30, 600.0
 JOINS = VisitCounter(per_window=JOINS_PER_WINDOW, window_s=JOIN_WINDOW_S, flush_s=JOIN_WINDOW_S)
 INVALID_STUDY_LINK = "This study link is not valid. Please check the address you were given."
 CLOSED_STUDY = ("This study is closed: it is not taking new participants at the moment. "
@@ -291,12 +375,20 @@ def token_key_problem() -> Optional[str]:
     return None
 
 
+def _proxies_problem() -> Optional[str]:
+    try:
+        trusted_proxies()
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def startup_problems() -> list[str]:
     """What must be fixed before the app may start: a too-short password, a bad protocol file,
-    a link-token key that is missing or not the database's."""
+    a link-token key that is missing or not the database's, a malformed trusted-proxy list."""
     from study.protocols import check_all_protocols
 
-    problems = [p for p in [password_problem(), token_key_problem()] if p]
+    problems = [p for p in [password_problem(), token_key_problem(), _proxies_problem()] if p]
     return problems + check_all_protocols()
 
 

@@ -229,3 +229,57 @@ def test_bad_token_pages_write_no_row_each(app_db, clock: Clock) -> None:
         assert not at.exception and any("not valid" in e.value for e in at.error)
     with session_scope(app_db, read_only=True) as s:
         assert s.scalar(select(func.count()).select_from(m.Event)) <= 1
+
+
+# ------------------------------------------------ the real client behind a proxy (issue 33, item 2)
+TRUSTED = auth.trusted_proxies("127.0.0.1,::1,10.0.0.0/24")
+
+
+@pytest.mark.parametrize("peer, forwarded, client", [
+    ("127.0.0.1", ["198.51.100.7"], "198.51.100.7"),  # nginx on the host appended the client
+    ("127.0.0.1", ["6.6.6.6, 198.51.100.7"], "198.51.100.7"),  # what the client wrote itself is ignored
+    ("127.0.0.1", ["198.51.100.7, 10.0.0.3"], "198.51.100.7"),  # two proxies: the rightmost untrusted
+    ("127.0.0.1", ["6.6.6.6", "198.51.100.7"], "198.51.100.7"),  # the header repeated
+    ("127.0.0.1", [], "127.0.0.1"),  # a local browser, no proxy
+    ("127.0.0.1", ["not-an-address"], "127.0.0.1"),
+    ("::ffff:127.0.0.1", ["2001:db8::5"], "2001:db8::5"),
+    ("203.0.113.9", ["198.51.100.7"], "203.0.113.9"),  # not a trusted proxy: its header counts for nothing
+    (None, ["198.51.100.7"], auth.LOCAL_CLIENT),
+])
+def test_real_client_believes_forwarded_for_only_from_a_trusted_proxy(peer, forwarded, client) -> None:
+    assert auth.real_client(peer, forwarded, TRUSTED) == client
+
+
+def test_trusted_proxies_from_the_environment(monkeypatch) -> None:
+    monkeypatch.delenv(auth.ENV_TRUSTED_PROXIES, raising=False)
+    assert [str(n) for n in auth.trusted_proxies()] == ["127.0.0.1/32", "::1/128"]
+    monkeypatch.setenv(auth.ENV_TRUSTED_PROXIES, "")
+    assert auth.trusted_proxies() == [] and auth.real_client("127.0.0.1", ["1.2.3.4"], []) == "127.0.0.1"
+    monkeypatch.setenv(auth.ENV_TRUSTED_PROXIES, "10.0.0.0/8, nginx.lab")
+    with pytest.raises(ValueError, match="PECAN_STUDY_TRUSTED_PROXIES: 'nginx.lab' is not an IP address"):
+        auth.trusted_proxies()
+    assert any("nginx.lab" in p for p in auth.startup_problems())
+
+
+def test_many_clients_cannot_multiply_the_console_guesses(clock: Clock, monkeypatch) -> None:
+    g = auth.LOGIN_GLOBAL
+    monkeypatch.setattr(auth, "LOGIN_GLOBAL", VisitCounter(per_window=g.per_window, window_s=g.window_s,
+                                                           flush_s=g.flush_s, clock=clock))
+    log, checked = Log(), 0
+    real = auth.check_password
+
+    def counting(candidate: str) -> bool:
+        nonlocal checked
+        checked += 1
+        return real(candidate)
+
+    monkeypatch.setattr(auth, "check_password", counting)
+    for i in range(200):  # 200 addresses, 2 guesses each (free: under every per-client limit)
+        for _ in range(2):
+            auth.login_attempt(f"guess-{i}", f"198.51.100.{i % 250}.{i}", log=log)
+    assert checked == auth.LOGIN_GLOBAL_FAILURES  # was 400: the per-client limits never bit
+    assert log.kinds() == ["console_global_lockout"]
+    ok, message = auth.login_attempt(GOOD, "10.1.1.1", log=log)
+    assert not ok and "locked for everyone" in message
+    clock.now += auth.LOGIN_GLOBAL_WINDOW_S
+    assert auth.login_attempt(GOOD, "10.1.1.1", log=log) == (True, None)
