@@ -53,3 +53,51 @@ def test_sysdeps_gives_up_with_apts_message_after_the_wait(tmp_path: Path) -> No
     done, calls = _apt_get(tmp_path, locked=1000, wait_s=0)
     assert done.returncode == 100 and len(calls) == 1
     assert "Could not get lock" in done.stderr
+
+
+# ------------------------------------------------------------- scripts/run_app.sh binds to localhost
+def _servers_module():  # noqa: ANN202
+    import importlib.util
+
+    if "pecan_run_servers" in sys.modules:
+        return sys.modules["pecan_run_servers"]
+    spec = importlib.util.spec_from_file_location("pecan_run_servers", ROOT / "scripts" / "run_servers.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["pecan_run_servers"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def listening_addresses(port: int) -> set[str]:
+    """The local addresses a socket LISTENs on at `port` (from /proc/net/tcp and tcp6)."""
+    import ipaddress
+
+    found = set()
+    for name, size in (("tcp", 4), ("tcp6", 16)):
+        for line in Path(f"/proc/net/{name}").read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            hex_addr, hex_port = local.split(":")
+            if state != "0A" or int(hex_port, 16) != port:
+                continue
+            raw = bytes.fromhex(hex_addr)
+            raw = b"".join(raw[i:i + 4][::-1] for i in range(0, size, 4))  # per-word little-endian
+            found.add(str(ipaddress.ip_address(raw)))
+    return found
+
+
+@pytest.mark.slow  # two Streamlit starts, ~15 s each
+def test_run_app_listens_on_localhost_unless_told(tmp_path: Path, clean_env: dict) -> None:
+    from study_fakes import FAKES_APP
+
+    rs = _servers_module()
+    env = dict(clean_env, PECAN_STUDY_RESOURCES=FAKES_APP, PECAN_STUDY_ADMIN_PASSWORD="doors-test-password",
+               PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"), PECAN_STUDY_WORKERS="0", PYTHONPATH=str(ROOT))
+    url = f"sqlite:///{tmp_path / 'study.sqlite'}"
+    for told, expected in ((None, {"127.0.0.1"}), ("0.0.0.0", {"0.0.0.0"})):
+        e = dict(env, PECAN_STUDY_ADDRESS=told) if told else env
+        server = rs.start_server(rs.free_port(), url, str(tmp_path / "models"), e, log=tmp_path / "app.log")
+        try:
+            server.wait(180)
+            assert listening_addresses(server.port) == expected  # before: {'::'} (every interface)
+        finally:
+            server.stop()
