@@ -5,7 +5,8 @@
 - `make_engine(url)` — an engine; SQLite gets WAL, foreign keys ON, a 30 s busy timeout,
   `synchronous=FULL` (a commit survives a crash of the process and of the machine) and write
   transactions that start with `BEGIN IMMEDIATE` (the write lock is taken up front, so concurrent
-  writers queue on the busy timeout instead of failing with "database is locked").
+  writers queue on the busy timeout instead of failing with "database is locked"). PostgreSQL gets
+  a connect timeout (10 s) and a statement timeout (60 s), `pg_connect_args`.
 - `session_scope(engine)` — one short transaction: commit on exit, rollback on error.
 - `run_write(engine, fn)` — `fn(session)` in its own write transaction with a bounded retry on lock
   contention, serialization failures and unique-constraint races. `synced=False` (SQLite) commits
@@ -46,6 +47,12 @@ _BACKOFF_S = 0.02
 _READ_ONLY = "pecan_read_only"
 # PostgreSQL SQLSTATEs worth retrying: serialization failure, deadlock, lock not available
 _PG_RETRY_STATES = {"40001", "40P01", "55P03"}
+
+# PostgreSQL: how long a connection attempt, and one statement, may take before it fails (seconds)
+ENV_PG_CONNECT_TIMEOUT = "PECAN_STUDY_PG_CONNECT_TIMEOUT_S"
+ENV_PG_STATEMENT_TIMEOUT = "PECAN_STUDY_PG_STATEMENT_TIMEOUT_S"
+PG_CONNECT_TIMEOUT_S = 10
+PG_STATEMENT_TIMEOUT_S = 60
 
 T = TypeVar("T")
 
@@ -139,7 +146,7 @@ def make_engine(url: str | URL, *, synchronous: str = "FULL") -> Engine:
         raise ValueError(f"synchronous must be one of {SYNC_MODES}, got {synchronous!r}")
     parsed = parse_url(url)
     if parsed.get_backend_name() == "postgresql":
-        return create_engine(parsed, pool_pre_ping=True)
+        return create_engine(parsed, pool_pre_ping=True, connect_args=pg_connect_args(parsed))
     in_memory = sqlite_path(parsed) is None
     kwargs: dict = {"connect_args": {"timeout": BUSY_TIMEOUT_S, "check_same_thread": False}}
     if in_memory:
@@ -154,6 +161,33 @@ def make_engine(url: str | URL, *, synchronous: str = "FULL") -> Engine:
             create_private_file(path)
 
     return engine
+
+
+def _seconds(env: str, default: int) -> int:
+    raw = os.environ.get(env, "").strip()
+    if not raw:
+        return default
+    try:
+        value = int(raw)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise ValueError(f"{env} must be a whole number of seconds >= 0, got {raw!r}")
+    return value
+
+
+def pg_connect_args(url: URL) -> dict:
+    """psycopg connection arguments: `connect_timeout` (s, `$PECAN_STUDY_PG_CONNECT_TIMEOUT_S`,
+    default 10; 0 = none) so an unreachable server fails instead of hanging a page, and `statement_timeout`
+    (`$PECAN_STUDY_PG_STATEMENT_TIMEOUT_S`, default 60 s; 0 = none) so a stuck statement or lock
+    wait ends in an error the caller reports. A `connect_timeout` or `options` in the URL wins."""
+    args: dict = {}
+    connect_s = _seconds(ENV_PG_CONNECT_TIMEOUT, PG_CONNECT_TIMEOUT_S)
+    if "connect_timeout" not in url.query and connect_s:
+        args["connect_timeout"] = max(2, connect_s)  # libpq's minimum
+    if "options" not in url.query:
+        args["options"] = f"-c statement_timeout={_seconds(ENV_PG_STATEMENT_TIMEOUT, PG_STATEMENT_TIMEOUT_S) * 1000}"
+    return args
 
 
 def create_private_file(path: Path) -> None:

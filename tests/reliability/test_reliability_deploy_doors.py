@@ -6,6 +6,7 @@ import os
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -101,3 +102,64 @@ def test_run_app_listens_on_localhost_unless_told(tmp_path: Path, clean_env: dic
             assert listening_addresses(server.port) == expected  # before: {'::'} (every interface)
         finally:
             server.stop()
+
+
+# ------------------------------------------------------------------------ PostgreSQL timeouts
+def test_a_postgres_that_never_answers_fails_within_the_connect_timeout(monkeypatch) -> None:
+    """A server that accepts the TCP connection and says nothing (a hung host, a firewall that
+    half-opens): before, connect() waited forever and so did the page."""
+    import socket
+    import threading
+
+    from db.session import ENV_PG_CONNECT_TIMEOUT, make_engine
+
+    monkeypatch.setenv(ENV_PG_CONNECT_TIMEOUT, "2")
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(8)
+    port = listener.getsockname()[1]
+    outcome: list = []
+
+    def connect() -> None:
+        started = time.monotonic()
+        try:
+            make_engine(f"postgresql+psycopg://pecan@127.0.0.1:{port}/pecan").connect()
+            outcome.append(("connected", time.monotonic() - started))
+        except Exception as exc:  # noqa: BLE001 - the error is the outcome
+            outcome.append((type(exc).__name__, time.monotonic() - started))
+
+    thread = threading.Thread(target=connect, daemon=True)
+    thread.start()
+    thread.join(20)
+    listener.close()
+    assert outcome, "connect() still waiting after 20 s"
+    kind, seconds = outcome[0]
+    assert kind == "OperationalError" and seconds < 10, outcome
+
+
+@pytest.mark.postgres
+def test_a_stuck_statement_ends_at_the_statement_timeout(deploy_pg, monkeypatch) -> None:  # noqa: ANN001
+    from sqlalchemy import text
+    from sqlalchemy.exc import OperationalError
+
+    from db.session import ENV_PG_STATEMENT_TIMEOUT, make_engine
+
+    url = deploy_pg.create_database()
+    try:
+        default = make_engine(url)
+        with default.connect() as conn:
+            assert conn.execute(text("SHOW statement_timeout")).scalar() == "1min"  # before: 0 (none)
+        default.dispose()
+        monkeypatch.setenv(ENV_PG_STATEMENT_TIMEOUT, "1")
+        engine = make_engine(url)
+        with engine.connect() as conn:
+            started = time.monotonic()
+            with pytest.raises(OperationalError, match="statement timeout"):
+                conn.execute(text("SELECT pg_sleep(5)"))
+            assert time.monotonic() - started < 4
+        engine.dispose()
+        monkeypatch.setenv(ENV_PG_STATEMENT_TIMEOUT, "soon")
+        with pytest.raises(ValueError, match="PECAN_STUDY_PG_STATEMENT_TIMEOUT_S must be a whole number"):
+            make_engine(url)
+    finally:
+        deploy_pg.drop_database(url)
