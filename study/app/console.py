@@ -101,7 +101,7 @@ def progress_table(study_id: str) -> pd.DataFrame:
 
 def base_url() -> Optional[str]:
     """This server's public address: `$PECAN_STUDY_BASE_URL`, else the address this browser
-    reached the console at (None: http://localhost:8501)."""
+    reached the console at (None: `links.base_url()`)."""
     base = os.environ.get(links.BASE_URL_ENV) or ""
     if not base:
         try:

@@ -1,5 +1,6 @@
 """Participant links `<base>/?token=<token>` and anonymous study links
-`<base>/?study=<id>&join=<key>`, the base from `PECAN_STUDY_BASE_URL`.
+`<base>/?study=<id>&join=<key>`, the base from `PECAN_STUDY_BASE_URL`, else the app's own port
+(`PORT`, as `scripts/run_app.sh` and `make app PORT=...` read it) on localhost.
 
 No Streamlit here: the CLI (`pecan-study participants add|list`) prints the same links as the
 console.
@@ -12,12 +13,19 @@ from typing import Optional
 from urllib.parse import urlencode
 
 BASE_URL_ENV = "PECAN_STUDY_BASE_URL"
-DEFAULT_BASE_URL = "http://localhost:8501"
+PORT_ENV = "PORT"  # the app's port (scripts/run_app.sh)
+DEFAULT_PORT = 8501
+DEFAULT_BASE_URL = f"http://localhost:{DEFAULT_PORT}"
 
 
 def base_url() -> str:
-    """The app's public address: `$PECAN_STUDY_BASE_URL`, else http://localhost:8501 (`make app`)."""
-    return (os.environ.get(BASE_URL_ENV) or DEFAULT_BASE_URL).strip()
+    """The app's public address: `$PECAN_STUDY_BASE_URL`, else http://localhost:$PORT (the port
+    `scripts/run_app.sh` serves on; 8501 when PORT is unset or not a port number)."""
+    base = (os.environ.get(BASE_URL_ENV) or "").strip()
+    if base:
+        return base
+    port = (os.environ.get(PORT_ENV) or "").strip()
+    return f"http://localhost:{port}" if port.isdigit() and 1 <= int(port) <= 65535 else DEFAULT_BASE_URL
 
 
 def participant_link(token: str, base: Optional[str] = None) -> str:

@@ -28,8 +28,8 @@ def add(
     """Register a participant in a study; print the counterbalanced condition order and the link.
 
     The link is shown only now (the database keeps a keyed hash of its token); a lost link is
-    replaced with `participants reissue CODE`. Its base is $PECAN_STUDY_BASE_URL (default
-    http://localhost:8501, `make app`).
+    replaced with `participants reissue CODE`. Its base is $PECAN_STUDY_BASE_URL, else
+    http://localhost:$PORT (the app's port, default 8501).
     """
     from db.models import utcnow
     from db.repository import ensure_study, register_participant

@@ -163,3 +163,30 @@ def test_a_stuck_statement_ends_at_the_statement_timeout(deploy_pg, monkeypatch)
             make_engine(url)
     finally:
         deploy_pg.drop_database(url)
+
+
+# ------------------------------------------------------------------ the CLI's printed participant link
+CLI = ("-c", "from study.cli import main; main()")  # `pecan-study ...` from this checkout
+
+
+def _cli(tmp_path: Path, env: dict, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([PY, *CLI, *args], cwd=tmp_path, env=dict(env, PYTHONPATH=str(ROOT)),
+                          capture_output=True, text=True, timeout=120)
+
+
+def _link(out: str) -> str:
+    return next(line.split(": ", 1)[1] for line in out.splitlines() if line.startswith("participant link: "))
+
+
+def test_the_printed_link_uses_the_base_url_or_the_apps_port(tmp_path: Path, clean_env: dict) -> None:
+    url = f"sqlite:///{tmp_path / 'study.sqlite'}"
+    env = dict(clean_env, PORT="8601")  # the app runs as `make app PORT=8601`
+    done = _cli(tmp_path, env, "participants", "add", "P01", "--study", "driving", "--url", url)
+    assert done.returncode == 0, done.stderr
+    assert _link(done.stdout).startswith("http://localhost:8601/?token=")  # before: :8501
+    env = dict(env, PECAN_STUDY_BASE_URL="https://study.lab.example/")
+    done = _cli(tmp_path, env, "participants", "reissue", "P01", "--url", url)
+    assert done.returncode == 0, done.stderr
+    assert "https://study.lab.example/?token=" in done.stdout
+    done = _cli(tmp_path, dict(clean_env), "participants", "add", "P02", "--study", "driving", "--url", url)
+    assert _link(done.stdout).startswith("http://localhost:8501/?token=")
