@@ -5,7 +5,8 @@ task, one questionnaire item answered, ...). Column dtypes: integers `Int64`, fl
 booleans `boolean`, text `string`, timestamps `datetime64[us, UTC]`, JSON columns Python objects.
 In the CSV files an empty cell is a missing value, booleans are `true`/`false`, timestamps ISO 8601
 with offset, JSON columns JSON text. `load_csv_export` reads such a folder back to the same frames.
-Session tokens (secrets) are never exported (`db.dictionary.NOT_EXPORTED`).
+Session tokens (secrets) are never exported (`db.dictionary.NOT_EXPORTED`). The files are study
+data like the database: written 0600 (owner only, whatever the umask), a new export folder 0700.
 
 Spreadsheet formulas are neutralised: a text cell that begins with `=`, `+`, `-`, `@`, a tab or a
 carriage return (what Excel, LibreOffice and Google Sheets read as the start of a formula) is
@@ -19,6 +20,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -173,6 +175,30 @@ def study_tables(frames: dict[str, pd.DataFrame], study_id: str) -> dict[str, pd
     return {name: out[name] for name in frames}
 
 
+EXPORT_FILE_MODE = 0o600  # as the database file (db.session.DB_FILE_MODE)
+EXPORT_DIR_MODE = 0o700
+
+
+def make_export_dir(out: Path) -> None:
+    """Create `out` (0700 for folders this call makes; an existing folder is left as it is).
+    ValueError when it cannot be made."""
+    try:
+        out.mkdir(mode=EXPORT_DIR_MODE, parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"cannot create export folder {out}: {exc.strerror or exc}") from None
+
+
+def open_private(path: Path):  # noqa: ANN201 - a text file object
+    """`path` opened for writing (truncated) as a text file readable by its owner only (0600,
+    also when it existed with wider permissions)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, EXPORT_FILE_MODE)
+    try:
+        os.fchmod(fd, EXPORT_FILE_MODE)
+    except OSError:
+        pass  # a file of another owner, or a file system without modes: written as it is
+    return os.fdopen(fd, "w", newline="", encoding="utf-8")
+
+
 def export_csv(url: str | URL | Engine, out_dir: str | Path, study: str | None = None) -> list[Path]:
     """Write `<table>.csv` for every table plus `data_dictionary.csv` into `out_dir`; returns the
     paths. With `study`, only that study's rows (`study_tables`)."""
@@ -181,15 +207,12 @@ def export_csv(url: str | URL | Engine, out_dir: str | Path, study: str | None =
         frames = study_tables(frames, study)
     dictionary = data_dictionary()
     out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"cannot create export folder {out}: {exc.strerror or exc}") from None
+    make_export_dir(out)
     paths = []
     kinds = {(t, c): k for t, c, k in zip(dictionary["table"], dictionary["column"], dictionary["type"])}
     for name, frame in frames.items():
         path = out / f"{name}.csv"
-        with path.open("w", newline="", encoding="utf-8") as fh:
+        with open_private(path) as fh:
             writer = csv.writer(fh)
             writer.writerow(frame.columns)
             fmts = [_formatter(kinds[(name, c)]) for c in frame.columns]
@@ -197,9 +220,10 @@ def export_csv(url: str | URL | Engine, out_dir: str | Path, study: str | None =
                 writer.writerow([f(x) for f, x in zip(fmts, row)])
         paths.append(path)
     dict_path = out / DICTIONARY_FILE
-    dictionary.assign(nullable=dictionary["nullable"].map({True: "true", False: "false"})).to_csv(
-        dict_path, index=False
-    )
+    with open_private(dict_path) as fh:
+        dictionary.assign(nullable=dictionary["nullable"].map({True: "true", False: "false"})).to_csv(
+            fh, index=False
+        )
     return paths + [dict_path]
 
 

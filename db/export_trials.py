@@ -19,6 +19,7 @@ from typing import Any
 import pandas as pd
 
 from db.dictionary import DV_COLUMNS, dv_definitions
+from db.export import make_export_dir, open_private
 
 TRIALS_FILE = "trials.csv"
 TRIALS_DICTIONARY_FILE = "trials_dictionary.csv"
@@ -156,7 +157,7 @@ def _cell(x: Any, kind: str) -> str:
 
 
 def _write_rows(path: Path, columns: list[str], rows: list[list[str]]) -> Path:
-    with path.open("w", newline="", encoding="utf-8") as fh:
+    with open_private(path) as fh:  # 0600, as the database
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(columns)
         writer.writerows(rows)
@@ -202,5 +203,5 @@ def export_analysis_files(tables: dict[str, pd.DataFrame], out_dir: str | Path,
     """trials.csv, trials_dictionary.csv, dv_definitions.csv and instrument.csv in `out_dir`
     (`instrument_rows`: `surveys.load_instrument().rows()`, passed in by the caller)."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    make_export_dir(out)
     return [*write_trials(tables, out), write_dv_definitions(out), write_instrument(out, instrument_rows)]

@@ -190,3 +190,27 @@ def test_the_printed_link_uses_the_base_url_or_the_apps_port(tmp_path: Path, cle
     assert "https://study.lab.example/?token=" in done.stdout
     done = _cli(tmp_path, dict(clean_env), "participants", "add", "P02", "--study", "driving", "--url", url)
     assert _link(done.stdout).startswith("http://localhost:8501/?token=")
+
+
+# ------------------------------------------------------------------------- export files are 0600
+def test_export_files_are_owner_only_like_the_database(tmp_path: Path, clean_env: dict) -> None:
+    url = f"sqlite:///{tmp_path / 'study.sqlite'}"
+    assert _cli(tmp_path, clean_env, "participants", "add", "P01", "--study", "driving", "--url", url).returncode == 0
+    stale = tmp_path / "out" / "trials.csv"  # an earlier export's file, made world-readable
+    stale.parent.mkdir()
+    stale.write_text("old")
+    stale.chmod(0o644)
+    old_umask = os.umask(0o022)
+    try:
+        done = _cli(tmp_path, clean_env, "db", "export", "--url", url, "--out", str(tmp_path / "out"),
+                    "--study", "driving")
+        fresh = _cli(tmp_path, clean_env, "db", "export", "--url", url, "--out", str(tmp_path / "new" / "dir"))
+    finally:
+        os.umask(old_umask)
+    assert done.returncode == 0 and fresh.returncode == 0, done.stderr + fresh.stderr
+    files = sorted((tmp_path / "out").iterdir()) + sorted((tmp_path / "new" / "dir").iterdir())
+    assert len(files) > 20 and {"sessions.csv", "trials.csv", "data_dictionary.csv"} <= {f.name for f in files}
+    modes = {f.name: stat.S_IMODE(f.stat().st_mode) for f in files}
+    assert set(modes.values()) == {0o600}, modes  # before: 0644 (the umask's)
+    assert stat.S_IMODE((tmp_path / "new" / "dir").stat().st_mode) == 0o700
+    assert stat.S_IMODE((tmp_path / "study.sqlite").stat().st_mode) == 0o600
