@@ -3,8 +3,10 @@
 Password: from `PECAN_STUDY_ADMIN_PASSWORD` or Streamlit secrets (`admin_password`), at least
 MIN_PASSWORD_LENGTH (12) characters (a shorter one keeps the console locked and stops
 `python -m study.app.auth`, which `scripts/run_app.sh` runs before starting the server); if
-neither is set, generated at first start, printed once on the terminal, and only its bcrypt hash
-kept (default `data/admin_password.hash`, override with `PECAN_STUDY_ADMIN_HASH_FILE`).
+neither is set, generated at first start and written to a 0600 file beside the hash for the
+experimenter to read (`data/admin_password.txt`; never printed: under systemd the terminal is the
+journal), and only its bcrypt hash kept (default `data/admin_password.hash`, override with
+`PECAN_STUDY_ADMIN_HASH_FILE`).
 
 The client (`client_id`): the browser's address. Behind a reverse proxy Streamlit sees only the
 proxy's, so a connection from a trusted proxy (`PECAN_STUDY_TRUSTED_PROXIES`: addresses or
@@ -90,17 +92,36 @@ def password_problem() -> Optional[str]:
     return None
 
 
+def password_file() -> Path:
+    """Where a generated password is written for the experimenter to read: beside the hash file,
+    with the suffix `.txt` (default `data/admin_password.txt`)."""
+    return hash_path().with_suffix(".txt")
+
+
+def _write_private(path: Path, data: bytes) -> None:
+    """`data` into a new file `path` readable by its owner only (0600); an old file is replaced."""
+    path.unlink(missing_ok=True)  # O_EXCL below: never through a planted symlink
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+
+
 def ensure_password(echo=print) -> Optional[str]:
-    """Make sure a password exists. Returns (and echoes once) a newly generated one, else None."""
+    """Make sure a password exists. Returns a newly generated one, else None. The new password goes
+    to `password_file()` (0600), never to the terminal (which systemd keeps in the journal);
+    `echo` says where it is."""
     if configured_password() or hash_path().is_file():
         return None
     password = secrets.token_urlsafe(12)
     path = hash_path()
     path.parent.mkdir(parents=True, exist_ok=True)
+    shown = password_file()
+    _write_private(shown, f"{password}\n".encode())
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     with os.fdopen(fd, "wb") as f:
         f.write(bcrypt.hashpw(password.encode(), bcrypt.gensalt()))
-    echo(f"\n  Experimenter console password (shown once; only its hash is stored in {path}):\n\n      {password}\n")
+    echo(f"\n  Experimenter console password generated: it is in {shown} (readable by this user only;\n"
+         f"  delete that file once you have it: the app keeps only the hash, {path}).\n")
     return password
 
 

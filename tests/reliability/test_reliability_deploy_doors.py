@@ -214,3 +214,28 @@ def test_export_files_are_owner_only_like_the_database(tmp_path: Path, clean_env
     assert set(modes.values()) == {0o600}, modes  # before: 0644 (the umask's)
     assert stat.S_IMODE((tmp_path / "new" / "dir").stat().st_mode) == 0o700
     assert stat.S_IMODE((tmp_path / "study.sqlite").stat().st_mode) == 0o600
+
+
+# ------------------------------------------------ the generated console password: a 0600 file, not stdout
+def test_a_generated_password_goes_to_a_private_file_not_to_the_terminal(tmp_path: Path, clean_env: dict) -> None:
+    import bcrypt
+
+    hash_file = tmp_path / "secrets" / "admin_password.hash"
+    env = dict(clean_env, PECAN_STUDY_ADMIN_HASH_FILE=str(hash_file), PYTHONPATH=str(ROOT),
+               PECAN_STUDY_DB_URL=f"sqlite:///{tmp_path / 'study.sqlite'}")
+    old_umask = os.umask(0o022)
+    try:  # what scripts/run_app.sh runs first; under systemd its output is the journal
+        done = subprocess.run([PY, "-m", "study.app.auth"], env=env, cwd=tmp_path, capture_output=True,
+                              text=True, timeout=120)
+    finally:
+        os.umask(old_umask)
+    assert done.returncode == 0, done.stderr
+    shown = tmp_path / "secrets" / "admin_password.txt"
+    password = shown.read_text().strip()
+    assert len(password) >= 12 and bcrypt.checkpw(password.encode(), hash_file.read_bytes().strip())
+    assert password not in done.stdout + done.stderr  # before: printed on stdout
+    assert str(shown) in done.stdout
+    assert stat.S_IMODE(shown.stat().st_mode) == 0o600 and stat.S_IMODE(hash_file.stat().st_mode) == 0o600
+    again = subprocess.run([PY, "-m", "study.app.auth"], env=env, cwd=tmp_path, capture_output=True, text=True,
+                           timeout=120)
+    assert again.returncode == 0 and again.stdout == "" and shown.read_text().strip() == password
