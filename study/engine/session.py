@@ -153,9 +153,10 @@ class SessionEngine:
             _log_failure(engine, error, None, clock(), action="open")
             raise error from exc
         if sid is None:
-            shown = token[:6] + "…" if isinstance(token, str) and token else repr(token)
+            # no part of the token: a mistyped link shares most of its characters with a valid one
+            length = len(token) if isinstance(token, str) else None
             msg = "This participant link is not valid (unknown or expired token). Please ask the experimenter for a new link."
-            repo.log_event(engine, "error", msg, payload={"reason": "bad_token", "token_prefix": shown}, now=clock())
+            repo.log_event(engine, "error", msg, payload={"reason": "bad_token", "token_length": length}, now=clock())
             raise EngineError(msg, "bad_token")
         return cls.for_session(engine, sid, resources=resources, clock=clock, instrument=instrument)
 

@@ -239,3 +239,28 @@ def test_a_generated_password_goes_to_a_private_file_not_to_the_terminal(tmp_pat
     again = subprocess.run([PY, "-m", "study.app.auth"], env=env, cwd=tmp_path, capture_output=True, text=True,
                            timeout=120)
     assert again.returncode == 0 and again.stdout == "" and shown.read_text().strip() == password
+
+
+# ---------------------------------------------------------------- no token in the app's own logs
+def test_a_mistyped_link_leaves_no_part_of_the_token_in_the_events(tmp_path: Path) -> None:
+    from sqlalchemy import select
+
+    from db import models as m
+    from db import repository as repo
+    from db.models import utcnow
+    from db.session import init_db, session_scope
+    from study.engine.session import EngineError, SessionEngine
+    from study_fakes import fake_driving_resources
+
+    engine = init_db(f"sqlite:///{tmp_path / 'study.sqlite'}")
+    repo.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
+    token = repo.register_participant(engine, "P01", "driving", now=utcnow()).token
+    typo = token[:-1] + ("A" if token[-1] != "A" else "B")  # one character off a valid link
+    with pytest.raises(EngineError):
+        SessionEngine.open(engine, typo, resources=fake_driving_resources())
+    with session_scope(engine, read_only=True) as s:
+        rows = s.execute(select(m.Event.kind, m.Event.message, m.Event.payload)).all()
+    engine.dispose()
+    assert any(p and p.get("reason") == "bad_token" for _, _, p in rows)
+    logged = repr(rows)
+    assert token[:6] not in logged and typo[-6:] not in logged  # before: "token_prefix": token[:6] + "…"
