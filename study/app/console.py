@@ -28,7 +28,8 @@ def login() -> bool:
     (`study.app.console_session`) logs this browser in again after a reload."""
     if st.session_state.get("admin"):
         return True
-    if not st.session_state.get("logged_out") and console_session.valid(console_session.from_browser()):
+    if not st.session_state.get("logged_out") and console_session.logged_in(context.db_engine(),
+                                                                            console_session.from_browser()):
         st.session_state["admin"] = True
         return True
     st.title("Experimenter console")
@@ -39,7 +40,7 @@ def login() -> bool:
         if auth.console_login(pw):  # rate-limited, locks out (study.app.auth)
             st.session_state["admin"] = True
             st.session_state["logged_out"] = False
-            st.session_state["set_cookie"] = console_session.issue()
+            st.session_state["set_cookie"] = st.session_state["console_cookie"] = console_session.issue()
             repo.log_event(context.db_engine(), "console_login", now=context.now())
             st.rerun()
         st.error("Wrong password.")
@@ -49,10 +50,14 @@ def login() -> bool:
 
 
 def logout_button() -> None:
-    """Set the cookie a login asked for; a Log out button that clears it."""
+    """Set the cookie a login asked for; a Log out button that clears it and revokes it."""
     if "set_cookie" in st.session_state:
         console_session.write_cookie(st.session_state.pop("set_cookie"))
     if st.sidebar.button("Log out", key="logout"):
+        # revoked on the server: a copy of the cookie (another browser, a proxy's log) opens nothing
+        for value in {console_session.from_browser(), st.session_state.pop("console_cookie", None)} - {None}:
+            console_session.revoke(context.db_engine(), value)
+        repo.log_event(context.db_engine(), "console_logout", now=context.now())
         st.session_state["admin"] = False
         st.session_state["logged_out"] = True  # the browser still sends the old cookie this session
         st.session_state["clear_cookie"] = True

@@ -3,12 +3,15 @@
 Choice: after a successful login the console sets the cookie `pecan_console` (a session cookie:
 no Max-Age, so the browser drops it when it closes; `SameSite=Strict`; `Secure` on https) through
 an empty same-origin iframe (`st.iframe`), and every page run reads it from `st.context.cookies`. Its value is
-`<expiry>.<signature>`: the expiry (Unix seconds, CONSOLE_SESSION_S = 12 h after the login) and
-HMAC-SHA256 over the expiry and a fingerprint of the experimenter password (its bcrypt hash or
-the configured password), keyed by a secret: `PECAN_STUDY_SESSION_KEY`, else a random key file
-created 0600 beside the password hash (`data/console_session.key`; `PECAN_STUDY_SESSION_KEY_FILE`).
-So a cookie stops working after 12 h, when the password changes, or when the key file is
-deleted (which logs out every browser); *Log out* clears it. It opens the console only: it is
+`<expiry>.<nonce>.<signature>`: the expiry (Unix seconds, CONSOLE_SESSION_S = 12 h after the
+login), a random nonce (one per login) and HMAC-SHA256 over both and a fingerprint of the
+experimenter password (its bcrypt hash or the configured password), keyed by a secret:
+`PECAN_STUDY_SESSION_KEY`, else a random key file created 0600 beside the password hash
+(`data/console_session.key`; `PECAN_STUDY_SESSION_KEY_FILE`). So a cookie stops working after
+12 h, when the password changes, or when the key file is deleted (which logs out every browser).
+*Log out* clears it in the browser and revokes it on the server (`revoke`: a `settings` row
+`console_logout:<hash of the cookie>` in the database every server shares, deleted once the
+cookie has expired), so a copy of the cookie opens nothing either. It opens the console only: it is
 never accepted as a participant token. Not HttpOnly (a script sets it): the app renders no
 untrusted HTML; an attacker who can run script in the console's page could also use it directly.
 """
@@ -21,7 +24,7 @@ import os
 import secrets
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 from study.app import auth
 
@@ -67,28 +70,83 @@ def _password_fingerprint() -> bytes:
         return b"no-password"
 
 
-def _sign(expiry: int) -> str:
-    msg = f"console:{expiry}:".encode() + _password_fingerprint()
+def _sign(expiry: int, nonce: str) -> str:
+    msg = f"console:{expiry}:{nonce}:".encode() + _password_fingerprint()
     return hmac.new(signing_key(), msg, hashlib.sha256).hexdigest()
 
 
 def issue(now: Optional[float] = None) -> str:
     """A cookie value for a console login at `now` (Unix seconds; default: the time now)."""
     expiry = int((time.time() if now is None else now) + CONSOLE_SESSION_S)
-    return f"{expiry}.{_sign(expiry)}"
+    nonce = secrets.token_hex(8)
+    return f"{expiry}.{nonce}.{_sign(expiry, nonce)}"
 
 
 def valid(value: object, now: Optional[float] = None) -> bool:
-    """Whether `value` is a console cookie this server issued, not expired, for today's password."""
-    if not isinstance(value, str) or value.count(".") != 1 or len(value) > 200:
+    """Whether `value` is a console cookie this server issued, not expired, for today's password
+    (signature and expiry only: `revoked` says whether it was logged out)."""
+    if not isinstance(value, str) or value.count(".") != 2 or len(value) > 200:
         return False
-    expiry_text, signature = value.split(".")
-    if not expiry_text.isdigit():
+    expiry_text, nonce, signature = value.split(".")
+    if not expiry_text.isdigit() or not nonce.isalnum():
         return False
     expiry = int(expiry_text)
     if expiry < (time.time() if now is None else now):
         return False
-    return hmac.compare_digest(signature, _sign(expiry))
+    return hmac.compare_digest(signature, _sign(expiry, nonce))
+
+
+REVOKED_PREFIX = "console_logout:"  # settings rows of logged-out cookies
+
+
+def _revocation_name(value: str) -> str:
+    return REVOKED_PREFIX + hashlib.sha256(value.encode()).hexdigest()[:40]
+
+
+def revoke(engine: Any, value: object, now: Optional[float] = None) -> bool:
+    """Log `value` out on every server of `engine`'s database: from now on `revoked` is true for
+    it. Rows of cookies that have expired meanwhile are deleted. False for a value that is no valid
+    cookie (nothing to revoke)."""
+    from sqlalchemy import delete, select
+
+    from db.models import Setting
+    from db.session import run_write
+
+    t = time.time() if now is None else now
+    if not valid(value, now=t):
+        return False
+    name, expiry = _revocation_name(str(value)), str(value).split(".")[0]
+
+    def write(s: Any) -> None:
+        rows = s.execute(select(Setting.name, Setting.value).where(Setting.name.startswith(REVOKED_PREFIX))).all()
+        gone = [n for n, v in rows if not v.isdigit() or int(v) < t]
+        if gone:
+            s.execute(delete(Setting).where(Setting.name.in_(gone)))
+        if name not in {n for n, _ in rows}:
+            s.add(Setting(name=name, value=expiry))
+
+    run_write(engine, write)
+    return True
+
+
+def revoked(engine: Any, value: object) -> bool:
+    """Whether `value` was logged out (`revoke`). True also when the database cannot say (the
+    console then asks for the password instead of trusting the cookie)."""
+    from sqlalchemy import select
+
+    from db.models import Setting
+    from db.session import session_scope
+
+    try:
+        with session_scope(engine, read_only=True) as s:
+            return s.scalar(select(Setting.name).where(Setting.name == _revocation_name(str(value)))) is not None
+    except Exception:  # noqa: BLE001 - fail closed
+        return True
+
+
+def logged_in(engine: Any, value: object, now: Optional[float] = None) -> bool:
+    """Whether the cookie `value` opens the console: valid and not logged out."""
+    return valid(value, now=now) and not revoked(engine, value)
 
 
 def cookie_script(value: Optional[str]) -> str:

@@ -264,3 +264,50 @@ def test_a_mistyped_link_leaves_no_part_of_the_token_in_the_events(tmp_path: Pat
     assert any(p and p.get("reason") == "bad_token" for _, _, p in rows)
     logged = repr(rows)
     assert token[:6] not in logged and typo[-6:] not in logged  # before: "token_prefix": token[:6] + "…"
+
+
+# ---------------------------------------------------------------- logout revokes the console cookie
+def test_logout_revokes_a_copied_console_cookie(tmp_path: Path, monkeypatch) -> None:
+    from streamlit.testing.v1 import AppTest
+
+    from db.session import init_db
+    from study.app import console_session, dev
+    from study_fakes import FAKES_APP
+
+    url = f"sqlite:///{tmp_path / 'app.sqlite'}"
+    for k, v in {"PECAN_STUDY_DB_URL": url, dev.ENV: FAKES_APP, "PECAN_STUDY_ADMIN_PASSWORD": "doors-test-password",
+                 "PECAN_STUDY_ADMIN_HASH_FILE": str(tmp_path / "h"),
+                 console_session.ENV_KEY_FILE: str(tmp_path / "session.key")}.items():
+        monkeypatch.setenv(k, v)
+    dev.clear_cache()
+    engine = init_db(url)
+    main = str(ROOT / "study" / "app" / "main.py")
+    sent: dict[str, str | None] = {"cookie": None}  # what the next browser sends
+    monkeypatch.setattr(console_session, "from_browser", lambda: sent["cookie"])
+
+    def console_open() -> bool:
+        at = AppTest.from_file(main, default_timeout=60).run()
+        assert not at.exception
+        return "Password" not in [t.label for t in at.text_input]
+
+    at = AppTest.from_file(main, default_timeout=60).run()
+    at.text_input(key="admin_pw").input("doors-test-password")
+    next(b for b in at.button if b.label == "Log in").click().run()
+    import re
+
+    frame = next(f.proto.srcdoc for f in at.get("iframe") if console_session.COOKIE in f.proto.srcdoc)
+    cookie = re.search(rf"{console_session.COOKIE}=([A-Za-z0-9.]+);", frame).group(1)  # what the browser keeps
+    sent["cookie"] = cookie  # copied to another browser (or a second tab)
+    assert console_open()
+    next(b for b in at.sidebar.button if b.key == "logout").click().run()
+    assert not console_open()  # before: the copy still opened the console for 12 h
+    assert console_session.revoked(engine, cookie)
+    # a new login is not affected, and expired revocations are cleaned up when the next is written
+    fresh = console_session.issue()
+    assert console_session.logged_in(engine, fresh)
+    later = console_session.issue(now=time.time() + console_session.CONSOLE_SESSION_S + 60)
+    assert console_session.revoke(engine, later, now=time.time() + console_session.CONSOLE_SESSION_S + 60)
+    assert not console_session.revoked(engine, cookie)  # its row is gone: it has expired anyway
+    assert not console_session.revoke(engine, "forged.cookie.value")
+    dev.clear_cache()
+    engine.dispose()

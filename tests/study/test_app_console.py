@@ -291,8 +291,9 @@ def test_console_cookie_round_trip_and_refusals(app_env, monkeypatch) -> None:
     value = console_session.issue(now=1_000_000.0)
     assert console_session.valid(value, now=1_000_000.0 + 3600)
     assert not console_session.valid(value, now=1_000_000.0 + console_session.CONSOLE_SESSION_S + 1)  # expired
-    expiry, sig = value.split(".")
-    assert not console_session.valid(f"{int(expiry) + 10**6}.{sig}", now=1_000_000.0)  # longer life: forged
+    expiry, nonce, sig = value.split(".")
+    assert not console_session.valid(f"{int(expiry) + 10**6}.{nonce}.{sig}", now=1_000_000.0)  # longer life: forged
+    assert not console_session.valid(f"{expiry}.{'0' * 16}.{sig}", now=1_000_000.0)  # another login's nonce
     assert not console_session.valid("x", now=0) and not console_session.valid(None, now=0)
     monkeypatch.setenv("PECAN_STUDY_ADMIN_PASSWORD", "another-password-456")
     assert not console_session.valid(value, now=1_000_000.0)  # a new password logs every browser out
