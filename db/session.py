@@ -12,7 +12,10 @@
   contention, serialization failures and unique-constraint races. `synced=False` (SQLite) commits
   that one transaction with `synchronous=NORMAL`: for data derived from what is already stored
   (the participant's current step), which a machine crash may lose and the next read recomputes.
-- `init_db(url)` — Alembic upgrade to the latest revision; returns an engine.
+- `init_db(url)` — Alembic upgrade to the latest revision; returns an engine. It refuses a
+  SQLite file of another program (tables, no schema version) and, after migrating, a database
+  missing a table or column of `db.models` or failing SQLite's `PRAGMA quick_check`
+  (`SchemaError`); `open_existing` runs the same check on a database at the latest revision.
 - `check_revision_known(engine, url)` — ValueError when the database was made by a newer version
   of this software (its Alembic revision is not one this code ships); `init_db` and
   `open_existing` call it, so every command refuses such a database before touching it.
@@ -396,13 +399,92 @@ def init_db(url: str | URL, *, synchronous: str = "FULL") -> Engine:
     check_sqlite_location(url, create=True)
     path = sqlite_path(url)
     if path is not None and path.is_file():
+        check_not_foreign(path, url)  # before anything (WAL mode, permissions) touches the file
         restrict_permissions(path)
     engine = make_engine(url, synchronous=synchronous)
     with _unreachable_as_value_error(url, engine):
         check_revision_known(engine, url)
         command.upgrade(alembic_config(engine), "head")
+        check_schema(engine, url)
         _record_token_key(engine)
     return engine
+
+
+class SchemaError(ValueError):
+    """The database is not (or no longer) what the migrations made: another program's file,
+    missing tables or columns, or SQLite's `quick_check` reports damage."""
+
+
+def check_not_foreign(path: Path, url: str | URL | None = None) -> None:
+    """Refuse the SQLite file `path` when it holds tables but no schema version (another program's
+    database, which `init_db` would otherwise fill with the study's tables) or is no SQLite
+    database at all. Read through a read-only connection: nothing is changed."""
+    import sqlite3
+
+    if path.stat().st_size == 0:
+        return  # a new, empty database
+    where = f" {describe_url(url)}" if url is not None else f" {path}"
+    try:
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            names = [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        finally:
+            conn.close()
+    except sqlite3.DatabaseError as exc:
+        if "not a database" in str(exc):
+            raise SchemaError(f"the file{where} is not a SQLite database ({exc}); nothing was changed") from None
+        return  # locked, unreadable, damaged: the engine reports it (check_schema)
+    names = [n for n in names if not n.startswith("sqlite_")]
+    if names and "alembic_version" not in names:
+        shown = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
+        raise SchemaError(
+            f"the file{where} is not a pecan-study database (it has the tables {shown} and no schema "
+            "version); nothing was changed: give a new file, or this study's database"
+        )
+
+
+def schema_problems(engine: Engine) -> list[str]:
+    """What is wrong with the migrated schema: every table and column of `db.models` must be
+    there, and on SQLite `PRAGMA quick_check` must say ok. Empty: nothing found."""
+    from db.models import ALL_METADATA
+
+    problems = []
+    inspector = inspect(engine)
+    present = set(inspector.get_table_names())
+    missing = [t.name for md in ALL_METADATA for t in md.sorted_tables if t.name not in present]
+    if missing:
+        problems.append(f"missing tables: {', '.join(missing)}")
+    for md in ALL_METADATA:
+        for table in md.sorted_tables:
+            if table.name not in present:
+                continue
+            have = {c["name"] for c in inspector.get_columns(table.name)}
+            gone = [c.name for c in table.columns if c.name not in have]
+            if gone:
+                problems.append(f"table {table.name} lacks the columns {', '.join(gone)}")
+    if engine.dialect.name == "sqlite":
+        from sqlalchemy import text
+
+        with engine.connect() as conn:
+            report = [str(r[0]) for r in conn.execute(text("PRAGMA quick_check(5)"))]
+        if report != ["ok"]:
+            problems.append(f"SQLite quick_check: {'; '.join(report)}")
+    return problems
+
+
+def check_schema(engine: Engine, url: str | URL | None = None) -> None:
+    """SchemaError (one line, naming what is missing or damaged) unless `schema_problems` is empty."""
+    try:
+        problems = schema_problems(engine)
+    except DBAPIError as exc:  # a file so damaged that SQLite cannot even read its catalogue
+        problems = [f"cannot read its schema: {one_line(exc.orig)}"]
+    if problems:
+        engine.dispose()
+        where = f" {describe_url(url)}" if url is not None else ""
+        raise SchemaError(
+            f"database{where} is damaged ({'; '.join(problems)}); nothing was changed: restore it from a "
+            "backup (pecan-study db init does not repair it)"
+        )
 
 
 def _record_token_key(engine: Engine) -> None:
@@ -469,6 +551,8 @@ def open_existing(url: str | URL) -> Engine:
         raise ValueError(
             f"database {describe_url(url)} has no study schema; run `pecan-study db init`"
         )
+    if rev == head_revision():  # an older revision's tables differ: `db init` migrates, then checks
+        check_schema(engine, url)
     return engine
 
 

@@ -64,7 +64,8 @@ def existing_engine(url: Optional[str]) -> Iterator[Engine]:
 
 
 def init(url: UrlOption = None) -> None:
-    """Create the database, or migrate it to the latest schema version."""
+    """Create the database, or migrate it to the latest schema version, then check it (every table
+    and column; SQLite: quick_check). Refuses another program's SQLite file."""
     from db.session import current_revision, describe_url, init_db
 
     target = resolve_url(url)
@@ -76,7 +77,8 @@ def init(url: UrlOption = None) -> None:
 
 
 def info(url: UrlOption = None) -> None:
-    """Show the schema version (Alembic revision) and the row count of every table."""
+    """Show the schema version (Alembic revision), the schema check and the row count of every table.
+    A database missing a table or column, or failing SQLite's quick_check, is refused."""
     from sqlalchemy import func, select
 
     from db.models import Base
@@ -92,6 +94,9 @@ def info(url: UrlOption = None) -> None:
     typer.echo(f"database: {describe_url(resolve_url(url))}")
     note = "latest" if revision == head else f"latest is {head}: run `pecan-study db init`"
     typer.echo(f"schema version: {revision} ({note})")
+    if revision == head:  # open_existing checked it: every table and column, SQLite's quick_check
+        typer.echo("schema check: ok (every table and column present" +
+                   (", quick_check ok)" if engine.dialect.name == "sqlite" else ")"))
     typer.echo("rows:")
     width = max(map(len, counts))
     for name, n in counts.items():

@@ -311,3 +311,85 @@ def test_logout_revokes_a_copied_console_cookie(tmp_path: Path, monkeypatch) -> 
     assert not console_session.revoke(engine, "forged.cookie.value")
     dev.clear_cache()
     engine.dispose()
+
+
+# ------------------------------------------------------- db init / db info check the schema
+def _digest(path: Path) -> str:
+    """The database file and its WAL, if any."""
+    import hashlib
+
+    wal = Path(f"{path}-wal")
+    return hashlib.sha256(path.read_bytes() + (wal.read_bytes() if wal.exists() else b"")).hexdigest()
+
+
+def _sql(path: Path, *statements: str) -> None:
+    import sqlite3
+
+    conn = sqlite3.connect(path)
+    try:
+        for s in statements:
+            conn.execute(s)
+        conn.commit()
+    finally:
+        conn.close()
+
+
+def _study_db(tmp_path: Path, clean_env: dict) -> tuple[Path, str]:
+    path = tmp_path / "study.sqlite"
+    url = f"sqlite:///{path}"
+    done = _cli(tmp_path, clean_env, "participants", "add", "P01", "--study", "driving", "--url", url)
+    assert done.returncode == 0, done.stderr
+    return path, url
+
+
+def _one_line_error(done: subprocess.CompletedProcess, *needles: str) -> None:
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    for needle in needles:
+        assert needle in done.stderr, done.stderr
+
+
+def test_db_init_and_info_refuse_a_database_missing_a_table(tmp_path: Path, clean_env: dict) -> None:
+    path, url = _study_db(tmp_path, clean_env)
+    ok = _cli(tmp_path, clean_env, "db", "info", "--url", url)
+    assert ok.returncode == 0 and "schema check: ok" in ok.stdout, ok.stderr
+    _sql(path, "DROP TABLE attempt_outcomes", "DROP TABLE attempts")
+    before = _digest(path)
+    for command in ("init", "info"):  # before: "is at schema version 0005", and a row count table
+        done = _cli(tmp_path, clean_env, "db", command, "--url", url)
+        _one_line_error(done, "is damaged", "missing tables: attempts, attempt_outcomes")
+    assert _digest(path) == before
+
+
+def test_db_info_reports_a_damaged_sqlite_file(tmp_path: Path, clean_env: dict) -> None:
+    import sqlite3
+
+    path, url = _study_db(tmp_path, clean_env)
+    conn = sqlite3.connect(path)  # enough rows for the events table to span many pages
+    conn.executemany("INSERT INTO events (kind, message, created_at) VALUES ('note', ?, '2026-01-01 00:00:00')",
+                     [("x" * 200,) for _ in range(2000)])
+    conn.commit()
+    conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    page = conn.execute("PRAGMA page_size").fetchone()[0]
+    pages = conn.execute("PRAGMA page_count").fetchone()[0]
+    conn.close()
+    with path.open("r+b") as fh:  # a torn write in the middle of the file
+        fh.seek(page * (pages // 2))
+        fh.write(b"\xff" * page)
+    for command in ("info", "init"):
+        done = _cli(tmp_path, clean_env, "db", command, "--url", url)
+        _one_line_error(done, "is damaged")
+        assert "quick_check" in done.stderr or "malformed" in done.stderr
+
+
+def test_a_foreign_sqlite_file_is_refused_and_left_unchanged(tmp_path: Path, clean_env: dict) -> None:
+    path = tmp_path / "notes.sqlite"
+    _sql(path, "CREATE TABLE notes (id INTEGER PRIMARY KEY, body TEXT)", "INSERT INTO notes (body) VALUES ('my thesis notes')")
+    path.chmod(0o644)
+    before = _digest(path)
+    url = f"sqlite:///{path}"
+    for args in (("db", "init"), ("participants", "add", "P01", "--study", "driving")):
+        done = _cli(tmp_path, clean_env, *args, "--url", url)  # before: the study's tables were added
+        _one_line_error(done, "is not a pecan-study database", "notes")
+    assert _digest(path) == before
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644 and not Path(f"{path}-wal").exists()
