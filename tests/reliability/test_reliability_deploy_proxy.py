@@ -180,3 +180,5 @@ def test_behind_nginx_each_client_has_its_own_limits_and_no_token_is_logged(tmp_
     assert "GET /" in access and "203.0.113.66" in access  # the site's log is the one in use
     written = access + (logs / "pecan.error.log").read_text() + (work / "default-access.log").read_text()
     assert token not in written and "token=" not in written and link.join_key not in written
+    app_log = (tmp_path / "app.log").read_text()  # the app server's own output
+    assert "Traceback" not in app_log and token not in app_log and link.join_key not in app_log
