@@ -5,13 +5,17 @@
 - `make_engine(url)` — an engine; SQLite gets WAL, foreign keys ON, a 30 s busy timeout,
   `synchronous=FULL` (a commit survives a crash of the process and of the machine) and write
   transactions that start with `BEGIN IMMEDIATE` (the write lock is taken up front, so concurrent
-  writers queue on the busy timeout instead of failing with "database is locked").
+  writers queue on the busy timeout instead of failing with "database is locked"). PostgreSQL gets
+  a connect timeout (10 s) and a statement timeout (60 s), `pg_connect_args`.
 - `session_scope(engine)` — one short transaction: commit on exit, rollback on error.
 - `run_write(engine, fn)` — `fn(session)` in its own write transaction with a bounded retry on lock
   contention, serialization failures and unique-constraint races. `synced=False` (SQLite) commits
   that one transaction with `synchronous=NORMAL`: for data derived from what is already stored
   (the participant's current step), which a machine crash may lose and the next read recomputes.
-- `init_db(url)` — Alembic upgrade to the latest revision; returns an engine.
+- `init_db(url)` — Alembic upgrade to the latest revision; returns an engine. It refuses a
+  SQLite file of another program (tables, no schema version) and, after migrating, a database
+  missing a table or column of `db.models` or failing SQLite's `PRAGMA quick_check`
+  (`SchemaError`); `open_existing` runs the same check on a database at the latest revision.
 - `check_revision_known(engine, url)` — ValueError when the database was made by a newer version
   of this software (its Alembic revision is not one this code ships); `init_db` and
   `open_existing` call it, so every command refuses such a database before touching it.
@@ -46,6 +50,12 @@ _BACKOFF_S = 0.02
 _READ_ONLY = "pecan_read_only"
 # PostgreSQL SQLSTATEs worth retrying: serialization failure, deadlock, lock not available
 _PG_RETRY_STATES = {"40001", "40P01", "55P03"}
+
+# PostgreSQL: how long a connection attempt, and one statement, may take before it fails (seconds)
+ENV_PG_CONNECT_TIMEOUT = "PECAN_STUDY_PG_CONNECT_TIMEOUT_S"
+ENV_PG_STATEMENT_TIMEOUT = "PECAN_STUDY_PG_STATEMENT_TIMEOUT_S"
+PG_CONNECT_TIMEOUT_S = 10
+PG_STATEMENT_TIMEOUT_S = 60
 
 T = TypeVar("T")
 
@@ -139,7 +149,7 @@ def make_engine(url: str | URL, *, synchronous: str = "FULL") -> Engine:
         raise ValueError(f"synchronous must be one of {SYNC_MODES}, got {synchronous!r}")
     parsed = parse_url(url)
     if parsed.get_backend_name() == "postgresql":
-        return create_engine(parsed, pool_pre_ping=True)
+        return create_engine(parsed, pool_pre_ping=True, connect_args=pg_connect_args(parsed))
     in_memory = sqlite_path(parsed) is None
     kwargs: dict = {"connect_args": {"timeout": BUSY_TIMEOUT_S, "check_same_thread": False}}
     if in_memory:
@@ -154,6 +164,33 @@ def make_engine(url: str | URL, *, synchronous: str = "FULL") -> Engine:
             create_private_file(path)
 
     return engine
+
+
+def _seconds(env: str, default: int) -> int:
+    raw = os.environ.get(env, "").strip()
+    if not raw:
+        return default
+    try:
+        value = int(raw)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise ValueError(f"{env} must be a whole number of seconds >= 0, got {raw!r}")
+    return value
+
+
+def pg_connect_args(url: URL) -> dict:
+    """psycopg connection arguments: `connect_timeout` (s, `$PECAN_STUDY_PG_CONNECT_TIMEOUT_S`,
+    default 10; 0 = none) so an unreachable server fails instead of hanging a page, and `statement_timeout`
+    (`$PECAN_STUDY_PG_STATEMENT_TIMEOUT_S`, default 60 s; 0 = none) so a stuck statement or lock
+    wait ends in an error the caller reports. A `connect_timeout` or `options` in the URL wins."""
+    args: dict = {}
+    connect_s = _seconds(ENV_PG_CONNECT_TIMEOUT, PG_CONNECT_TIMEOUT_S)
+    if "connect_timeout" not in url.query and connect_s:
+        args["connect_timeout"] = max(2, connect_s)  # libpq's minimum
+    if "options" not in url.query:
+        args["options"] = f"-c statement_timeout={_seconds(ENV_PG_STATEMENT_TIMEOUT, PG_STATEMENT_TIMEOUT_S) * 1000}"
+    return args
 
 
 def create_private_file(path: Path) -> None:
@@ -362,13 +399,92 @@ def init_db(url: str | URL, *, synchronous: str = "FULL") -> Engine:
     check_sqlite_location(url, create=True)
     path = sqlite_path(url)
     if path is not None and path.is_file():
+        check_not_foreign(path, url)  # before anything (WAL mode, permissions) touches the file
         restrict_permissions(path)
     engine = make_engine(url, synchronous=synchronous)
     with _unreachable_as_value_error(url, engine):
         check_revision_known(engine, url)
         command.upgrade(alembic_config(engine), "head")
+        check_schema(engine, url)
         _record_token_key(engine)
     return engine
+
+
+class SchemaError(ValueError):
+    """The database is not (or no longer) what the migrations made: another program's file,
+    missing tables or columns, or SQLite's `quick_check` reports damage."""
+
+
+def check_not_foreign(path: Path, url: str | URL | None = None) -> None:
+    """Refuse the SQLite file `path` when it holds tables but no schema version (another program's
+    database, which `init_db` would otherwise fill with the study's tables) or is no SQLite
+    database at all. Read through a read-only connection: nothing is changed."""
+    import sqlite3
+
+    if path.stat().st_size == 0:
+        return  # a new, empty database
+    where = f" {describe_url(url)}" if url is not None else f" {path}"
+    try:
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            names = [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        finally:
+            conn.close()
+    except sqlite3.DatabaseError as exc:
+        if "not a database" in str(exc):
+            raise SchemaError(f"the file{where} is not a SQLite database ({exc}); nothing was changed") from None
+        return  # locked, unreadable, damaged: the engine reports it (check_schema)
+    names = [n for n in names if not n.startswith("sqlite_")]
+    if names and "alembic_version" not in names:
+        shown = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
+        raise SchemaError(
+            f"the file{where} is not a pecan-study database (it has the tables {shown} and no schema "
+            "version); nothing was changed: give a new file, or this study's database"
+        )
+
+
+def schema_problems(engine: Engine) -> list[str]:
+    """What is wrong with the migrated schema: every table and column of `db.models` must be
+    there, and on SQLite `PRAGMA quick_check` must say ok. Empty: nothing found."""
+    from db.models import ALL_METADATA
+
+    problems = []
+    inspector = inspect(engine)
+    present = set(inspector.get_table_names())
+    missing = [t.name for md in ALL_METADATA for t in md.sorted_tables if t.name not in present]
+    if missing:
+        problems.append(f"missing tables: {', '.join(missing)}")
+    for md in ALL_METADATA:
+        for table in md.sorted_tables:
+            if table.name not in present:
+                continue
+            have = {c["name"] for c in inspector.get_columns(table.name)}
+            gone = [c.name for c in table.columns if c.name not in have]
+            if gone:
+                problems.append(f"table {table.name} lacks the columns {', '.join(gone)}")
+    if engine.dialect.name == "sqlite":
+        from sqlalchemy import text
+
+        with engine.connect() as conn:
+            report = [str(r[0]) for r in conn.execute(text("PRAGMA quick_check(5)"))]
+        if report != ["ok"]:
+            problems.append(f"SQLite quick_check: {'; '.join(report)}")
+    return problems
+
+
+def check_schema(engine: Engine, url: str | URL | None = None) -> None:
+    """SchemaError (one line, naming what is missing or damaged) unless `schema_problems` is empty."""
+    try:
+        problems = schema_problems(engine)
+    except DBAPIError as exc:  # a file so damaged that SQLite cannot even read its catalogue
+        problems = [f"cannot read its schema: {one_line(exc.orig)}"]
+    if problems:
+        engine.dispose()
+        where = f" {describe_url(url)}" if url is not None else ""
+        raise SchemaError(
+            f"database{where} is damaged ({'; '.join(problems)}); nothing was changed: restore it from a "
+            "backup (pecan-study db init does not repair it)"
+        )
 
 
 def _record_token_key(engine: Engine) -> None:
@@ -435,6 +551,8 @@ def open_existing(url: str | URL) -> Engine:
         raise ValueError(
             f"database {describe_url(url)} has no study schema; run `pecan-study db init`"
         )
+    if rev == head_revision():  # an older revision's tables differ: `db init` migrates, then checks
+        check_schema(engine, url)
     return engine
 
 
