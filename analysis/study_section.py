@@ -23,6 +23,13 @@ from analysis.crossover import (
     crossover_mixed_model,
     first_period_comparison,
 )
+from analysis.counts import (
+    attempts_negbin,
+    attempts_survival,
+    censored_worst_rank,
+    poisson_dispersion,
+    success_gee,
+)
 from analysis.document import Document, Figure, Heading, Notice, Paragraph, Table
 from analysis.dvs import DVS, ParticipantDVs, participant_dvs
 from analysis.figures import PairedPanel, paired_figure
@@ -199,6 +206,10 @@ def _model_rows(measures: list[_Measure], methods: list[str], periods: pd.DataFr
             continue
         note = ("singular fit (lme4's isSingular(): σ_participant / σ < 1e-4): participant "
                 "variance estimated at 0, the estimates are ordinary least squares") if r.singular else ""
+        if m.key == "success":
+            note = "; ".join(filter(None, (
+                "a proportion of few targets in a linear model (approximate): the binomial "
+                "model of per-target success below models it as binary", note)))
         rows.append((m.label, *_effect_text(r.method), *_effect_text(r.period),
                      *_effect_text(r.interaction), str(r.n_participants), note))
     return rows, carry, sentences
@@ -319,7 +330,7 @@ def _scale_measures(doc: Document, study_id: str, tables: dict, sessions: list[i
 
 def _emit(doc: Document, measures: _Measures, adjusted: dict[int, Comparison], first: str,
           extra_columns: tuple[str, ...], caption: str, name: str, figure_caption: str,
-          periods: pd.DataFrame) -> None:
+          periods: pd.DataFrame, explain: bool = True) -> None:
     methods = measures.methods
     rows = []
     for m in measures.items:
@@ -348,7 +359,9 @@ def _emit(doc: Document, measures: _Measures, adjusted: dict[int, Comparison], f
                       "methods; t tests, p and 95 % CIs on Satterthwaite degrees of freedom (as "
                       "lmerTest)"))
     if carry_rows:
-        doc.add(Paragraph(CARRYOVER_TEXT), Table(
+        if explain:
+            doc.add(Paragraph(CARRYOVER_TEXT))
+        doc.add(Table(
             CARRY_COLUMNS, tuple(carry_rows),
             f"Carry-over check and first-period sensitivity analysis (difference = {methods[0]} "
             f"− {methods[1]}); first period: Welch two-sample t-test of the period-1 values "
@@ -359,31 +372,85 @@ def _emit(doc: Document, measures: _Measures, adjusted: dict[int, Comparison], f
 
 
 def _count_model(doc: Document, dvs: ParticipantDVs, methods: list[str]) -> None:
+    """Attempts as capped counts and success as binary outcomes, per target (sensitivity models)."""
     if len(methods) != 2 or dvs.targets.empty:
         return
     t = dvs.targets.rename(columns={"session_id": "participant"})
     limits = sorted({int(x) for x in pd.to_numeric(t["attempt_limit"], errors="coerce").dropna()})
     cap = (f"at most {', '.join(map(str, limits))} real attempts per target" if limits
            else "no attempt limit")
-    r = attempts_gee(t, methods[0], methods[1], cap)
-    head = (f"Attempts per target as counts (Poisson GEE, log link, exchangeable correlation "
-            f"within participant, robust SE; {cap}; {r.at_cap} of {r.n_targets} targets ended at "
-            "the cap without success: right-censored counts entered as observed, so the rate "
-            "ratio is conservative toward 1 when one method hits the cap more often).")
+    first, second = methods
+    r = attempts_gee(t, first, second, cap)
+    dispersion = poisson_dispersion(t, first, second)
+    doc.add(Heading(4, "Attempts and success as counts and proportions"))
+    doc.add(Paragraph(
+        f"Sensitivity analyses on the per-target rows (the primary analysis of every measure is "
+        f"its declared paired test above). {cap.capitalize()}; {r.at_cap} of {r.n_targets} "
+        "targets ended at the cap without success: their attempt counts are right-censored. The "
+        "Poisson GEE (log link, exchangeable correlation within participant, robust SE) enters "
+        "them as observed, so its rate ratio is conservative toward 1 when one method hits the "
+        "cap more often; the discrete-time survival model treats them as censored. "
+        + _dispersion_text(dispersion)
+        + " Success (a target reached or not) is modelled as binary, not as a per-participant "
+        "proportion in a t-test or linear model."))
     if not r.ok:
-        doc.add(Paragraph(head), Notice(f"Attempts count model {_why(r.message)}"))
-        return
+        doc.add(Notice(f"Attempts count model {_why(r.message)}"))
+    ratio = f"{first} / {second}"
+    rows = []
+    if r.ok:
+        rows += [
+            ("Poisson GEE", f"method ({ratio})", *_effect_text(r.method, ratio=True), "rate ratio"),
+            ("Poisson GEE", "period (2 / 1)", *_effect_text(r.period, ratio=True), "rate ratio"),
+        ]
+    for model, label, unit in (
+        (attempts_negbin(t, first, second), "Negative binomial GLM, participant-clustered SE",
+         "rate ratio"),
+        (attempts_survival(t, first, second), "Discrete-time survival (logit hazard of success "
+         "at attempt k, ~ log k; censored at the cap; independence GEE)",
+         "odds ratio of success per attempt (> 1: fewer attempts)"),
+        (success_gee(t, first, second), "Binomial GEE of success (exchangeable)",
+         "odds ratio of success"),
+    ):
+        if not model.ok:
+            rows.append((label, DASH, _why(model.message), DASH, ""))
+            continue
+        if model.note:
+            label = (f"{label.split(' (')[0]}: Firth's bias-reduced logistic regression instead "
+                     f"({model.note}; targets treated as independent, Wald CI)")
+        extra = f"; θ = {num(model.extra)}" if model.model == "negative binomial" else (
+            f"; {int(model.extra)} successes in {model.n_rows} attempts"
+            if model.model == "discrete-time survival" else "")
+        rows += [
+            (label, f"method ({ratio})", *_effect_text(model.method, ratio=True), unit + extra),
+            (label, "period (2 / 1)", *_effect_text(model.period, ratio=True), unit),
+        ]
+    worst = censored_worst_rank(t, first, second)
+    w = worst.test
+    rows.append((
+        "Paired Wilcoxon, a target at the cap scored limit + 1 (worst rank: attempts with the "
+        "cap as censoring)", f"{first} − {second}",
+        f"V = {num(w.statistic, 1)}" if worst.ok else _why(worst.message),
+        pval(w.p) if worst.ok else DASH,
+        f"per-participant mean score; {worst.n_censored} censored target(s)",
+    ))
     caps = t.groupby("method")["at_cap"].agg(lambda v: int(v.fillna(False).astype(bool).sum()))
     n_t = t.groupby("method").size()
-    rows = (
-        (f"method ({methods[0]} / {methods[1]})", *_effect_text(r.method, ratio=True)),
-        ("period (2 / 1)", *_effect_text(r.period, ratio=True)),
-    )
-    doc.add(Paragraph(head), Table(
-        ("Effect", "Rate ratio [95 % CI]", "p"), rows,
-        "Attempts per target, rate ratio from the GEE; targets at the cap per method: "
+    doc.add(Table(
+        ("Model", "Effect", "Ratio [95 % CI] or statistic", "p", "Scale"), tuple(rows),
+        "Per-target models of attempts and success (Wald 95 % CIs on the log scale, "
+        "exponentiated); targets at the cap per method: "
         + ", ".join(f"{m} {int(caps.get(m, 0))} of {int(n_t.get(m, 0))}" for m in methods),
     ))
+
+
+def _dispersion_text(dispersion: float) -> str:
+    if not math.isfinite(dispersion):
+        return "The Poisson dispersion could not be computed."
+    verdict = ("overdispersed: the GEE's robust SE and the negative binomial model allow for it"
+               if dispersion > 1.5 else "no marked overdispersion" if dispersion >= 0.67 else
+               "underdispersed (the cap and the floor of 1 bound the counts)")
+    return (f"Overdispersion check: Pearson χ² / df of the Poisson GLM = {num(dispersion)} "
+            f"({verdict}).")
 
 
 def _preference_part(doc: Document, tables: dict, sessions: list[int], methods: list[str],
@@ -462,5 +529,6 @@ def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, table
               "Scale score = mean of its items on 1-7 (negative items as 8 − x); Cronbach's alpha "
               "per method (one questionnaire per participant), Feldt 95 % CI",
               f"{study_id}_scales", f"{study_id}: questionnaire scales per method (1-7): each "
-              "line one participant, points and bars the mean and its 95 % CI", periods)
+              "line one participant, points and bars the mean and its 95 % CI", periods,
+              explain=perf is None)
     _preference_part(doc, tables, ids, methods, instrument)

@@ -119,7 +119,7 @@ def test_mixed_model_and_count_model_match_r(crossover_md) -> None:
     # agree to 1e-4 (tests/analysis/test_analysis_crossover_vs_r.py).
     assert "| method (pecan / aprel) | 0.57 [" in crossover_md and "| < 0.001 |" in crossover_md
     assert "| period (2 / 1) | 1.19 [" in crossover_md and "| 0.137 |" in crossover_md
-    assert "no attempt limit; 0 of 12 targets ended at the cap" in crossover_md
+    assert "No attempt limit; 0 of 12 targets ended at the cap" in crossover_md
 
 
 def test_carryover_and_first_period_sensitivity_match_r(crossover_md) -> None:
