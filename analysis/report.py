@@ -83,7 +83,9 @@ def _studies_part(doc: Document, db_url: str, instrument: Instrument,
         seen = blocks.loc[blocks["session_id"].isin(sessions["session_id"]), "method"].astype(str)
         study = study.copy()
         study["conditions"] = study["conditions"] + sorted(set(seen) - set(study["conditions"]))
-        study_section(doc, study, sessions, tables, instrument, domains.get(str(study["id"])))
+        counts = selection.counts[selection.counts["study_id"].astype(str) == str(study["id"])]
+        study_section(doc, study, sessions, tables, instrument, domains.get(str(study["id"])),
+                      None if counts.empty else counts.iloc[0])
 
 
 def build_report(
@@ -127,7 +129,10 @@ def build_report(
         "observed d_z and at the CI bound nearer 0 (statsmodels TTestPower). A linear mixed model "
         "(random intercept per participant; Satterthwaite df) gives the method and the period "
         "(order) effects; "
-        "attempts are also modelled as counts (Poisson GEE) with the attempt cap stated. "
+        "attempts and success are also modelled as counts and binary outcomes (Poisson GEE, "
+        "negative binomial, discrete-time survival censored at the attempt cap, binomial GEE). "
+        "A study with a registered analysis plan opens with its confirmatory tests as planned "
+        "and the deviations from the plan; everything after them is exploratory. "
         "Benchmark: one family per result file (comparison); see its section for the tests."
     ))
     if db_url is not None:

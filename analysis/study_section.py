@@ -45,6 +45,7 @@ from analysis.paired import (
     primary_for,
     wide_values,
 )
+from analysis.plan_section import plan_part, study_plan
 from analysis.questionnaire import comment_counts, preference_counts, scale_data
 from analysis.stats import cronbach_alpha
 from surveys import Instrument
@@ -100,6 +101,7 @@ class _Measure:
     likert: bool = False
     extra: tuple[str, ...] = ()
     key: str = ""
+    dv: str = ""  # the DV name a registered plan uses: the DV column, or scale:<id>
 
 
 @dataclass
@@ -111,12 +113,12 @@ class _Measures:
     items: list[_Measure] = field(default_factory=list)
 
     def add(self, key: str, label: str, long: pd.DataFrame, axis: str, likert: bool = False,
-            extra: tuple[str, ...] = ()) -> None:
+            extra: tuple[str, ...] = (), dv: str = "") -> None:
         """Describe and compare one measure (`key`: its DV column or 'scale'; `long`:
         session_id, method, value[, period]) with its declared primary test."""
         desc, comps = compare_methods(long, self.methods, primary=primary_for(key, self.primary))
         self.items.append(_Measure(label, axis, desc, comps, wide_values(long), long, likert, extra,
-                                   key))
+                                   key, dv or key))
 
 
 def _test_row(label: str, c: Comparison) -> tuple[str, ...]:
@@ -324,7 +326,7 @@ def _scale_measures(doc: Document, study_id: str, tables: dict, sessions: list[i
             continue
         alphas = tuple(_alpha_cell(data.items[scale.id], m) for m in methods)
         measures.add("scale", scale.label, scores, "score (1-7, 7 = strongly agree)",
-                     likert=True, extra=(str(len(scale.items)), *alphas))
+                     likert=True, extra=(str(len(scale.items)), *alphas), dv=f"scale:{scale.id}")
     return measures
 
 
@@ -480,9 +482,13 @@ def _periods(tables: dict, sessions: list[int]) -> pd.DataFrame:
 
 
 def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, tables: dict,
-                  instrument: Instrument, domain: Optional[StudyDomainLike] = None) -> None:
+                  instrument: Instrument, domain: Optional[StudyDomainLike] = None,
+                  counts: Optional[pd.Series] = None) -> None:
     """Append the section of one study (`study`: a row of the studies table, conditions a list);
-    `domain` names the style dimensions and their units (labels without units if None)."""
+    `domain` names the style dimensions and their units (labels without units if None);
+    `counts`: the study's row of `Selection.counts` (exclusions, for the plan's deviations).
+    A study with a registered analysis plan opens with its confirmatory analysis
+    (`analysis.plan_section`); everything after it is marked exploratory."""
     study_id = str(study["id"])
     methods = [str(m) for m in study["conditions"]]
     ids = [int(s) for s in sessions["session_id"]]
@@ -493,7 +499,10 @@ def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, table
     if n_sim:
         doc.add(Notice(f"{n_sim} of the {len(ids)} included sessions are SIMULATED participants, "
                        "not human data."))
+    plan = study_plan(tables, study_id)
     if not ids:
+        if plan is not None:
+            plan_part(doc, plan, {}, tables, study_id, counts)
         doc.add(Notice("No included sessions: nothing to analyse for this study."))
         return
     periods = _periods(tables, ids)
@@ -506,6 +515,9 @@ def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, table
     family = [c for p in parts for m in p.items for c in m.comps]
     adjusted = {id(c): a for c, a in zip(family, adjust_family(family))}
     n_family = sum(1 for c in adjusted.values() if math.isfinite(c.p_holm))
+    if plan is not None:
+        by_dv = {m.dv: m.comps[0] for p in parts for m in p.items if m.comps}
+        plan_part(doc, plan, by_dv, tables, study_id, counts)
     doc.add(Paragraph(
         f"Tests: {TEST_RULE} Family for Holm's correction: all {len(family)} paired comparisons "
         f"of this study's task measures and questionnaire scales ({n_family} computable)."

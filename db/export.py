@@ -139,6 +139,7 @@ _STUDY_KEYS = {
     "participants": ("id", "sessions.participant_id"), "blocks": ("session_id", "sessions.id"),
     "targets": ("block_id", "blocks.id"), "attempts": ("target_id", "targets.id"),
     "attempt_outcomes": ("attempt_id", "attempts.id"),
+    "analysis_plans": ("study_id", None), "plan_amendments": ("study_id", None),
 }
 
 
@@ -156,8 +157,8 @@ def study_tables(frames: dict[str, pd.DataFrame], study_id: str) -> dict[str, pd
         table, column = ref.split(".")
         return set(out[table][column].dropna())
 
-    for name in ("studies", "study_links", "sessions", "participants", "blocks", "targets", "attempts",
-                 "attempt_outcomes"):
+    for name in ("studies", "study_links", "analysis_plans", "plan_amendments", "sessions",
+                 "participants", "blocks", "targets", "attempts", "attempt_outcomes"):
         if name not in frames:
             continue
         column, ref = _STUDY_KEYS[name]

@@ -348,6 +348,41 @@ class StudyLink(Base):
     joined: Mapped[int] = mapped_column(Integer, default=0)
 
 
+class RegisteredPlan(Base):
+    """A study's registered analysis plan (`pecan-study plan`): the plan as Markdown with its
+    SHA-256, the protocol file's hash, and `frozen_at`, set when the first participant enrolls
+    (`db.repository.register_participant`). After that a change of the protocol is refused or
+    recorded as a `PlanAmendment`; `plan_hash` / `protocol_hash` / `markdown` / `plan` are then
+    the amended version's."""
+
+    __tablename__ = "analysis_plans"
+
+    study_id: Mapped[str] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), primary_key=True)
+    plan: Mapped[dict[str, Any]] = mapped_column(JSON)  # the protocol's plan section, parsed
+    protocol: Mapped[dict[str, Any]] = mapped_column(JSON)  # the whole protocol file's content
+    markdown: Mapped[str] = mapped_column(Text)
+    plan_hash: Mapped[str] = mapped_column(String(64))  # SHA-256 of `markdown` (hex)
+    protocol_hash: Mapped[str] = mapped_column(String(64))  # SHA-256 of the protocol's content
+    registered_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    frozen_at: Mapped[Optional[dt.datetime]] = mapped_column(UTCDateTime())
+
+
+class PlanAmendment(Base):
+    """A dated change of a frozen plan or protocol, with its reason (listed by the report)."""
+
+    __tablename__ = "plan_amendments"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    study_id: Mapped[str] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
+    amended_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    reason: Mapped[str] = mapped_column(Text)
+    changes: Mapped[list[Any]] = mapped_column(JSON)  # the protocol fields that changed
+    old_plan_hash: Mapped[str] = mapped_column(String(64))
+    new_plan_hash: Mapped[str] = mapped_column(String(64))
+    old_protocol_hash: Mapped[str] = mapped_column(String(64))
+    new_protocol_hash: Mapped[str] = mapped_column(String(64))
+
+
 class DeploymentBase(DeclarativeBase):
     """Tables about the deployment, not the study: kept in the same database (and migrated with
     it) but neither exported nor analysed, so `Base.metadata` stays the study's data."""

@@ -29,6 +29,7 @@ from db.models import (
     OpenAnswer,
     Participant,
     QuestionnaireAnswer,
+    RegisteredPlan,
     Session,
     Study,
     Target,
@@ -148,7 +149,8 @@ def register_participant(
     order is the one least used among participants still taking part (`db.counterbalance`).
     `seed` defaults to `derive_seed(study_id, code)`. The link token is issued by
     `db.tokens.issue_token`: the session stores its keyed hash, the clear token is returned once
-    (`RegisteredSession.token`).
+    (`RegisteredSession.token`). The first enrollment freezes the study's registered analysis
+    plan, if it has one (`analysis_plans.frozen_at`; `study.plan`).
     """
     v.participant_code(code)
     v.identifier(study_id, "study id")
@@ -207,6 +209,9 @@ def register_participant(
             created_at=now,
         )
         s.add_all([participant, session])
+        plan = s.get(RegisteredPlan, study_id)
+        if plan is not None and plan.frozen_at is None:
+            plan.frozen_at = now  # the first enrollment freezes the registered analysis plan
         s.flush()
         return RegisteredSession(
             participant_id=participant.id,

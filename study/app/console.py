@@ -122,6 +122,13 @@ def register(study_id: str) -> None:
         ok = st.form_submit_button("Register")
     if ok:
         try:
+            from study.plan import ensure_plan
+            from study.protocols import load_protocol, load_protocol_data
+
+            # registers a declared analysis plan (this enrollment freezes it); refuses a
+            # protocol changed after the freeze (db.plans.PlanFrozen is a ValueError)
+            ensure_plan(context.db_engine(), load_protocol(study_id), load_protocol_data(study_id),
+                        now=context.now())
             reg = repo.register_participant(context.db_engine(), code.strip(), study_id, now=context.now())
         except ValueError as exc:
             st.error(str(exc))

@@ -7,6 +7,7 @@ from typing import Optional
 import streamlit as st
 
 from db import enrollment
+from db.plans import PlanFrozen
 from db import repository as repo
 from study.app import auth, context, timing, page_queries, page_questionnaire, page_slider, page_square, pages_fixed, results
 from study.domain import StudyDomain
@@ -40,10 +41,26 @@ def join(study_id: object, join_key: object) -> None:
     joined = st.session_state.get("joined_token")
     if joined is None:
         eng = context.db_engine()
-        outcome = auth.study_link_visit(
-            study_id, join_key, auth.client_id(),
-            join=lambda: enrollment.join_study(eng, study_id, join_key, now=context.now()).token,
-            check=lambda: enrollment.check_study_link(eng, study_id, join_key))
+
+        def register() -> str:
+            # a declared analysis plan is registered (this enrollment freezes it); a protocol
+            # changed after the freeze refuses every enrollment until amended
+            from study.plan import ensure_plan
+            from study.protocols import load_protocol, load_protocol_data
+
+            ensure_plan(eng, load_protocol(str(study_id)), load_protocol_data(str(study_id)),
+                        now=context.now())
+            return enrollment.join_study(eng, study_id, join_key, now=context.now()).token
+
+        try:
+            outcome = auth.study_link_visit(
+                study_id, join_key, auth.client_id(), join=register,
+                check=lambda: enrollment.check_study_link(eng, study_id, join_key))
+        except PlanFrozen as exc:
+            repo.log_event(eng, "error", str(exc), payload={"reason": "join"}, now=context.now())
+            st.error("This study cannot take new participants right now. Please contact the "
+                     "investigator.")
+            return
         if outcome.token is None:
             if outcome.closed:
                 st.title("This study is closed")

@@ -32,6 +32,7 @@ COMMAND_MODULES = (
     "study.cli.pilot_cmd",
     "study.cli.app_cmd",
     "study.cli.protocol_cmd",
+    "study.cli.plan_cmd",
 )
 
 

@@ -34,7 +34,8 @@ def add(
     from db.models import utcnow
     from db.repository import ensure_study, register_participant
     from db.session import init_db
-    from study.protocols import load_protocol_data
+    from study.plan import ensure_plan
+    from study.protocols import load_protocol, load_protocol_data
 
     from db import validation as v
 
@@ -46,10 +47,15 @@ def add(
         try:
             now = utcnow()
             ensure_study(engine, study, str(protocol.get("title") or study), protocol["conditions"], now=now)
+            # a declared analysis plan is registered now if it is not yet (this enrollment
+            # freezes it); a protocol changed after the freeze is refused
+            plan = ensure_plan(engine, load_protocol(study), protocol, now=now)
             reg = register_participant(engine, code, study, seed=seed, now=now)
         finally:
             engine.dispose()
     order = " -> ".join(reg.condition_order)
+    if plan is not None and plan.frozen_at is None:
+        typer.echo(f"analysis plan {plan.status} and now frozen (content hash {plan.plan_hash})")
     typer.echo(f"registered {reg.code} in {reg.study_id} (session {reg.session_id}, seed {reg.seed})")
     typer.echo(f"condition order {reg.order_index}: {order}")
     from study.app.links import participant_link

@@ -77,6 +77,66 @@ class FinalQuestions:
     comments: bool
 
 
+PLAN_TESTS = ("t", "wilcoxon")  # as analysis/primary_tests.toml: paired t, Wilcoxon signed-rank
+PLAN_CORRECTIONS = ("holm", "bonferroni", "none")
+PLAN_BASES = ("estimate", "ci_bound")
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """A confirmatory hypothesis: `dv` (a DV column of `analysis.dvs.DVS`, or `scale:<id>`) is
+    lower (or higher) under one method: `direction` "pecan < aprel"; tested two-tailed by `test`
+    and supported when the corrected p < alpha and the difference has the predicted sign."""
+
+    id: str
+    statement: str
+    dv: str
+    direction: str
+    test: str
+
+    @property
+    def lower(self) -> str:
+        """The method predicted lower (`direction` is normalised to "lower < higher")."""
+        return self.direction.split("<")[0].strip()
+
+    @property
+    def higher(self) -> str:
+        """The method predicted higher."""
+        return self.direction.split("<")[1].strip()
+
+
+@dataclass(frozen=True)
+class PilotEffect:
+    """The pilot estimate the power analysis uses: d_z of `hypothesis` with its 95 % CI."""
+
+    source: str
+    hypothesis: str
+    dz: float
+    ci: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class SampleSize:
+    """Planned participants (completing both methods) and the power analysis that gives them:
+    `power` at the pilot's d_z (`basis: estimate`) or at its CI bound nearer 0 (`ci_bound`)."""
+
+    planned: int
+    power: float
+    basis: str
+    pilot: PilotEffect
+
+
+@dataclass(frozen=True)
+class AnalysisPlan:
+    """The registered analysis plan of a study (`pecan-study plan`), frozen at first enrollment."""
+
+    hypotheses: tuple[Hypothesis, ...]
+    alpha: float
+    correction: str  # over the hypotheses (the confirmatory family)
+    sample_size: SampleSize
+    stopping_rule: str
+
+
 @dataclass(frozen=True)
 class Protocol:
     """A study protocol: what a participant does, in which order, and how it is scored."""
@@ -98,6 +158,7 @@ class Protocol:
     final: FinalQuestions
     path: Path
     texts: Optional[Texts] = None  # consent, contacts, decline, debrief, completion (always set by parse_protocol)
+    plan: Optional[AnalysisPlan] = None  # the registered analysis plan (`study.plan`)
 
     @property
     def style_dim(self) -> int:
@@ -308,10 +369,96 @@ def parse_protocol(path: Path, data: dict[str, Any]) -> Protocol:
     raw_f = r.get("final", dict)
     final = FinalQuestions(bool(r.get("final.preferred", bool, raw_f)), bool(r.get("final.comments", bool, raw_f)))
     texts = parse_texts(r.fail, data)
+    raw_plan = r.get("plan", dict, optional=True)
+    plan = None if raw_plan is None else _parse_plan(r, raw_plan, conditions, questionnaire)
     return Protocol(
         id=pid, title=r.get("title", str), conditions=conditions, domain=domain,
         interfaces={m: interfaces[m] for m in conditions}, tasks=tasks, targets=tuple(targets),
         sampling=Sampling(margin, min_dist), tolerance=tol, attempt_limit=limit, practice=practice,
         aprel=aprel, questionnaire=questionnaire, comments=bool(r.get("comments", bool)), final=final,
-        path=path, texts=texts,
+        path=path, texts=texts, plan=plan,
     )
+
+
+def _dv_names(questionnaire: dict[str, tuple[str, ...]]) -> tuple[str, ...]:
+    from analysis.dvs import DVS
+
+    scales = sorted({x for scales in questionnaire.values() for x in scales})
+    return tuple(c for c, _ in DVS) + tuple(f"scale:{x}" for x in scales)
+
+
+def _text(r: "_Reader", field: str, raw: dict[str, Any]) -> str:
+    value = r.get(field, str, raw)
+    if not value.strip():
+        raise r.fail(field, "must not be empty")
+    return value.strip()
+
+
+def _parse_plan(r: "_Reader", raw: dict[str, Any], conditions: tuple[str, ...],
+                questionnaire: dict[str, tuple[str, ...]]) -> AnalysisPlan:
+    """The `plan` section: hypotheses, alpha, correction, sample size, stopping rule."""
+    dvs = _dv_names(questionnaire)
+    hypotheses = []
+    raw_h = r.get("plan.hypotheses", list, raw)
+    if not raw_h:
+        raise r.fail("plan.hypotheses", "must list at least one hypothesis")
+    for i, h in enumerate(raw_h):
+        f = f"plan.hypotheses[{i}]"
+        if not isinstance(h, dict):
+            raise r.fail(f, f"must be a mapping, got {h!r}")
+        hid = _text(r, f"{f}.id", h)
+        if hid in {x.id for x in hypotheses}:
+            raise r.fail(f"{f}.id", f"repeats the hypothesis id {hid!r}")
+        dv = r.get(f"{f}.dv", str, h)
+        if dv not in dvs:
+            raise r.fail(f"{f}.dv", f"must be one of {list(dvs)}, got {dv!r}{did_you_mean(dv, dvs)}")
+        if dv in {x.dv for x in hypotheses}:
+            raise r.fail(f"{f}.dv", f"{dv!r} is already the DV of another hypothesis")
+        direction = r.get(f"{f}.direction", str, h)
+        sides = [x.strip() for x in direction.replace(">", "<").split("<")]
+        if len(sides) != 2 or set(sides) - set(conditions) or sides[0] == sides[1] or (
+                len(conditions) != 2):
+            raise r.fail(f"{f}.direction", "must compare the two conditions, e.g. "
+                         f"'{conditions[0]} < {conditions[-1]}', got {direction!r}")
+        lower, higher = sides if "<" in direction else sides[::-1]
+        test = r.get(f"{f}.test", str, h)
+        if test not in PLAN_TESTS:
+            raise r.fail(f"{f}.test", f"must be one of {list(PLAN_TESTS)}, got {test!r}")
+        hypotheses.append(Hypothesis(hid, _text(r, f"{f}.statement", h), dv,
+                                     f"{lower} < {higher}", test))
+    alpha = float(r.get("plan.alpha", (int, float), raw))
+    if not 0 < alpha < 0.5:
+        raise r.fail("plan.alpha", f"must be in (0, 0.5), got {alpha}")
+    correction = r.get("plan.correction", str, raw)
+    if correction not in PLAN_CORRECTIONS:
+        raise r.fail("plan.correction", f"must be one of {list(PLAN_CORRECTIONS)}, got {correction!r}")
+    ss = r.get("plan.sample_size", dict, raw)
+    planned = r.get("plan.sample_size.planned", int, ss)
+    if planned < 2:
+        raise r.fail("plan.sample_size.planned", f"must be >= 2, got {planned}")
+    power = float(r.get("plan.sample_size.power", (int, float), ss))
+    if not 0.5 <= power < 1:
+        raise r.fail("plan.sample_size.power", f"must be in [0.5, 1), got {power}")
+    basis = r.get("plan.sample_size.basis", str, ss)
+    if basis not in PLAN_BASES:
+        raise r.fail("plan.sample_size.basis", f"must be one of {list(PLAN_BASES)}, got {basis!r}")
+    rp = r.get("plan.sample_size.pilot", dict, ss)
+    f = "plan.sample_size.pilot"
+    on = r.get(f"{f}.hypothesis", str, rp)
+    if on not in {x.id for x in hypotheses}:
+        raise r.fail(f"{f}.hypothesis", f"must be one of the hypothesis ids "
+                     f"{[x.id for x in hypotheses]}, got {on!r}")
+    dz = r.get(f"{f}.dz", (int, float), rp)
+    ci = r.get(f"{f}.ci", list, rp)
+    if (len(ci) != 2 or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in ci)
+            or not ci[0] <= dz <= ci[1]):
+        raise r.fail(f"{f}.ci", f"must be [low, high] around dz = {dz}, got {ci!r}")
+    if dz == 0:
+        raise r.fail(f"{f}.dz", "must not be 0 (no sample size powers a zero effect)")
+    if basis == "ci_bound" and ci[0] <= 0 <= ci[1]:
+        raise r.fail("plan.sample_size.basis", f"is ci_bound but the pilot's CI {ci} includes 0: "
+                     "no bound gives a sample size")
+    pilot = PilotEffect(_text(r, f"{f}.source", rp), on, float(dz), (float(ci[0]), float(ci[1])))
+    return AnalysisPlan(tuple(hypotheses), alpha, correction,
+                        SampleSize(planned, power, basis, pilot),
+                        _text(r, "plan.stopping_rule", raw))

@@ -114,6 +114,11 @@ def _prepare_db(url: str, protocol: Any, allow_live: bool, fresh: bool, now: dt.
             "pilot file over, or another --url"
         )
     repo.ensure_study(engine, protocol.id, protocol.title, list(protocol.conditions), now=now)
+    if protocol.plan is not None:  # the report's confirmatory section follows the plan
+        from study.plan import ensure_plan
+        from study.protocols import read_protocol_file
+
+        ensure_plan(engine, protocol, read_protocol_file(protocol.path), now=now)
     return engine
 
 

@@ -70,7 +70,7 @@ def test_init_info_add_list_export(cli, db_url: str, tmp_path: Path) -> None:
     counts = dict(line.split() for line in out.splitlines() if line.startswith("  "))
     assert counts["participants"] == "4" and counts["sessions"] == "4" and counts["studies"] == "1"
     code, out, _ = run(cli, "db", "export", "--out", str(tmp_path / "exp"), "--url", db_url)
-    assert code == 0 and "wrote 16 files" in out and "trials.csv" in out  # 11 tables + dictionary + 4 analysis files
+    assert code == 0 and "wrote 18 files" in out and "trials.csv" in out  # 13 tables + dictionary + 4 analysis files
     assert list(load_csv_export(tmp_path / "exp")["participants"]["code"]) == ["P01", "P02", "P03", "P04"]
 
 
