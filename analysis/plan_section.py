@@ -221,3 +221,35 @@ def _when(value: Any) -> str:
 def _correction_text(correction: str) -> str:
     return {"holm": "Holm's correction", "bonferroni": "Bonferroni's correction"}.get(
         correction, "no correction")
+
+
+def pilot_comparisons(db_url: str, study_id: str, methods: Sequence[str],
+                      instrument_path: Optional[str] = None) -> dict[str, Comparison]:
+    """Per DV name (`attempts`, ..., `scale:<id>`) the first − second paired comparison of a
+    pilot database's included sessions of `study_id`, computed as the report computes it (so a
+    plan's pilot d_z and CI can be checked against the data they came from)."""
+    from analysis.dvs import DVS, participant_dvs
+    from analysis.paired import compare_methods
+    from analysis.questionnaire import scale_data
+    from analysis.selection import select_sessions
+    from analysis.tables import load_tables
+    from surveys import load_instrument
+
+    tables = load_tables(db_url)
+    ids = [int(s) for s in select_sessions(tables).study_sessions(study_id)["session_id"]]
+    if not ids:
+        raise ValueError(f"the pilot database has no included session of study {study_id!r}")
+    out: dict[str, Comparison] = {}
+    dvs = participant_dvs(tables, ids)
+    for column, _ in DVS:
+        if dvs.values.empty or dvs.values[column].notna().sum() == 0:
+            continue
+        long = dvs.values[["session_id", "method", column]].rename(columns={column: "value"})
+        out[column] = compare_methods(long, list(methods))[1][0]
+    data = scale_data(tables["questionnaire_answers"], load_instrument(instrument_path),
+                      study_id, ids)
+    for scale in data.scales:
+        scores = data.scores[data.scores["scale"] == scale.id] if not data.scores.empty else None
+        if scores is not None and not scores.empty:
+            out[f"scale:{scale.id}"] = compare_methods(scores, list(methods))[1][0]
+    return out

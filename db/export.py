@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-from sqlalchemy import JSON, Boolean, Engine, Float, Integer, String, Table, select
+from sqlalchemy import JSON, Boolean, Engine, Float, Integer, String, Table, inspect, select
 from sqlalchemy.engine import URL
 
 from db.dictionary import NOT_EXPORTED, describe
@@ -75,14 +75,18 @@ def _engine(url_or_engine: str | URL | Engine) -> tuple[Engine, bool]:
 
 
 def read_tables(url_or_engine: str | URL | Engine) -> dict[str, pd.DataFrame]:
-    """Every table as a DataFrame (rows ordered by primary key), keyed by table name."""
+    """Every table as a DataFrame (rows ordered by primary key), keyed by table name. A table a
+    later migration added (e.g. `analysis_plans`, 0006) that an older database lacks is read as
+    empty, so a database made before it still exports and reports (`db init` migrates it)."""
     engine, owned = _engine(url_or_engine)
     frames: dict[str, pd.DataFrame] = {}
     try:
         with engine.connect() as conn:
+            present = set(inspect(conn).get_table_names())
             for table in Base.metadata.sorted_tables:
                 cols = exported_columns(table)
-                rows = conn.execute(select(*cols).order_by(*table.primary_key.columns)).all()
+                rows = (conn.execute(select(*cols).order_by(*table.primary_key.columns)).all()
+                        if table.name in present else [])
                 frames[table.name] = pd.DataFrame(
                     {c.name: _to_series([r[i] for r in rows], column_kind(c))
                      for i, c in enumerate(cols)}

@@ -268,3 +268,33 @@ def ensure_plan(engine: Engine, protocol: Protocol, data: dict[str, Any], *,
             raise plans.PlanFrozen(_frozen_message(protocol, stored.frozen_at, changes))
         return Registration("unchanged", stored.plan_hash, (), stored.frozen_at)
     return register_plan(engine, protocol, data, now=now)
+
+
+PILOT_TOLERANCE = 0.005  # the plan gives d_z and its CI to 2 decimals
+
+
+def check_pilot(protocol: Protocol, db_url: str) -> str:
+    """Check the plan's pilot d_z and 95 % CI against the pilot database they came from (the
+    report's computation: first − second condition, noncentral-t CI); ValueError naming both
+    when they differ by more than 0.005. Returns a one-line confirmation."""
+    from analysis.plan_section import pilot_comparisons
+
+    plan = protocol.plan
+    if plan is None:
+        raise ValueError(f"protocol {protocol.id!r} has no plan section ({protocol.path})")
+    pilot = plan.sample_size.pilot
+    h = next(x for x in plan.hypotheses if x.id == pilot.hypothesis)
+    comparison = pilot_comparisons(db_url, protocol.id, protocol.conditions).get(h.dv)
+    if comparison is None or comparison.dz is None or not comparison.dz.ok:
+        why = "no data" if comparison is None or comparison.dz is None else comparison.dz.message
+        raise ValueError(f"the pilot database gives no d_z for {h.dv} ({h.id}): {why}")
+    dz = comparison.dz
+    found = (dz.dz, dz.ci_low, dz.ci_high)
+    declared = (pilot.dz, *pilot.ci)
+    text = (f"d_z = {dz.dz:.2f} [{dz.ci_low:.2f}, {dz.ci_high:.2f}] "
+            f"({protocol.conditions[0]} − {protocol.conditions[1]}, n = {comparison.n_pairs})")
+    if any(abs(a - b) > PILOT_TOLERANCE for a, b in zip(found, declared)):
+        raise ValueError(f"protocol {protocol.path}: field 'plan.sample_size.pilot' declares d_z = "
+                         f"{pilot.dz:g} [{pilot.ci[0]:g}, {pilot.ci[1]:g}] for {h.dv}, but the "
+                         f"pilot database gives {text}")
+    return f"pilot estimate of {h.id} ({h.dv}) matches the pilot database: {text}"

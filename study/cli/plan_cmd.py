@@ -20,6 +20,9 @@ def plan(
         show_default=False)] = None,
     no_register: Annotated[bool, typer.Option(
         "--no-register", help="Only write the Markdown file; do not touch a database.")] = False,
+    pilot: Annotated[Optional[str], typer.Option(
+        "--pilot", metavar="URL", help="Check the plan's pilot d_z and CI against this pilot "
+        "database (as the report computes them); refuse if they differ by more than 0.005.")] = None,
     amend: Annotated[Optional[str], typer.Option(
         "--amend", metavar="REASON", help="The plan is frozen (a participant enrolled) and the "
         "protocol changed: record the change as a dated amendment with this reason.")] = None,
@@ -31,13 +34,14 @@ def plan(
     --amend REASON (the report lists amendments). Exits 1 with one line on any problem."""
     from db.models import utcnow
     from db.session import init_db
-    from study.plan import markdown_hash, plan_markdown, register_plan
+    from study.plan import check_pilot, markdown_hash, plan_markdown, register_plan
     from study.protocols import load_protocol, load_protocol_data
 
     with db_errors():
         protocol = load_protocol(study)
         data = load_protocol_data(study)
         markdown = plan_markdown(protocol, data)
+        checked = check_pilot(protocol, pilot) if pilot is not None else None
         if amend is not None and no_register:
             raise ValueError("--amend records the amendment in the database: drop --no-register")
         registration = None
@@ -51,6 +55,8 @@ def plan(
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_text(markdown, encoding="utf-8")
     digest = markdown_hash(markdown)
+    if checked is not None:
+        typer.echo(checked)
     typer.echo(f"wrote {target} (content hash {digest})")
     if registration is not None:
         frozen = (f"; frozen since {registration.frozen_at:%Y-%m-%d %H:%M} UTC"

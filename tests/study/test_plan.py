@@ -235,3 +235,18 @@ def test_pilot_registers_and_freezes_the_plan(protocols, tmp_path) -> None:
     code, out, err = run(app, "plan", "--study", "followup", "--url", url, "--out",
                          str(tmp_path / "p.md"))
     assert code == 0 and "plan unchanged in the database; frozen since" in out, err
+    # --pilot: the declared d_z [CI] must be the pilot database's (as the report computes them)
+    code, out, err = run(app, "plan", "--study", "followup", "--no-register", "--out",
+                         str(tmp_path / "p.md"), "--pilot", url)
+    assert code == 1 and "declares d_z = 0.43 [-0.23, 1.07] for scale:intuitive, but the pilot " \
+        "database gives d_z = " in err and "(pecan − aprel, n = 2)" in err
+    from analysis.plan_section import pilot_comparisons
+
+    dz = pilot_comparisons(url, "followup", ["pecan", "aprel"])["scale:intuitive"].dz
+    _edit(protocols, "dz: 0.43,\n            ci: [-0.23, 1.07]",
+          f"dz: {dz.dz:.2f},\n            ci: [{dz.ci_low:.2f}, {dz.ci_high:.2f}]")
+    _edit(protocols, "planned: 64", "planned: 4000")  # whatever n two pilot participants imply
+    _edit(protocols, "Enroll until 64", "Enroll until 4000")
+    code, out, err = run(app, "plan", "--study", "followup", "--no-register", "--out",
+                         str(tmp_path / "p.md"), "--pilot", url)
+    assert code == 0 and "pilot estimate of H3 (scale:intuitive) matches the pilot database" in out, err
