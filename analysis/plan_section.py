@@ -166,8 +166,13 @@ def _deviations(doc: Document, plan: Mapping[str, Any], plan_row: pd.Series,
                 counts: Optional[pd.Series]) -> None:
     items: list[str] = []
     if not _present(plan_row.get("frozen_at")):
-        items.append("The plan was not frozen by an enrollment (registered after the data, or no "
-                     "participant enrolled through the platform).")
+        items.append("The plan was not frozen by an enrollment (no participant enrolled through "
+                     "the platform since it was registered).")
+    before = _enrolled_before(tables, study_id, plan_row.get("registered_at"))
+    if before:
+        items.append(f"The plan was registered {_when(plan_row.get('registered_at'))}, after "
+                     f"{before[0]} session(s) of this study had been enrolled (the first "
+                     f"{before[1]}): it was not fixed before the data.")
     planned = int(plan["sample_size"]["planned"])
     analysed = [t.comparison.n_pairs for t in tests if t.comparison is not None]
     n = max(analysed) if analysed else 0
@@ -205,6 +210,23 @@ def _deviations(doc: Document, plan: Mapping[str, Any], plan_row: pd.Series,
     doc.add(*[Notice(x) for x in items])
 
 
+def _enrolled_before(tables: Mapping[str, pd.DataFrame], study_id: str,
+                     registered: Any) -> Optional[tuple[int, str]]:
+    """(sessions created before the plan was registered, the first one's time), or None."""
+    sessions = tables.get("sessions")
+    if sessions is None or sessions.empty or not _present(registered):
+        return None
+    mine = sessions[sessions["study_id"].astype(str) == study_id]
+    created = pd.to_datetime(mine["created_at"], utc=True, errors="coerce").dropna()
+    early = created[created < _stamp(registered)]
+    return (len(early), _when(early.min())) if len(early) else None
+
+
+def _stamp(value: Any) -> pd.Timestamp:
+    stamp = pd.Timestamp(value)
+    return stamp.tz_localize("UTC") if stamp.tzinfo is None else stamp.tz_convert("UTC")
+
+
 def _present(value: Any) -> bool:
     return value is not None and not (isinstance(value, float) and math.isnan(value)) and not (
         value is pd.NaT) and str(value) not in ("", "NaT", "None")
@@ -213,9 +235,7 @@ def _present(value: Any) -> bool:
 def _when(value: Any) -> str:
     if not _present(value):
         return DASH
-    stamp = pd.Timestamp(value)
-    stamp = stamp.tz_localize("UTC") if stamp.tzinfo is None else stamp.tz_convert("UTC")
-    return f"{stamp:%Y-%m-%d %H:%M} UTC"
+    return f"{_stamp(value):%Y-%m-%d %H:%M} UTC"
 
 
 def _correction_text(correction: str) -> str:

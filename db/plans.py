@@ -12,10 +12,10 @@ import datetime as dt
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from sqlalchemy import Engine, select
+from sqlalchemy import Engine, func, select
 
 from db import validation as v
-from db.models import PlanAmendment, RegisteredPlan, Study, as_utc
+from db.models import PlanAmendment, RegisteredPlan, Session, Study, as_utc
 from db.session import run_write, session_scope
 
 
@@ -59,7 +59,8 @@ def stored_plan(engine: Engine, study_id: str) -> Optional[StoredPlan]:
 def save_plan(engine: Engine, study_id: str, plan: dict[str, Any], protocol: dict[str, Any],
               markdown: str, plan_hash: str, protocol_hash: str, *, now: dt.datetime) -> None:
     """Register (or, before the first enrollment, replace) the plan of an existing study.
-    `PlanFrozen` once a participant has enrolled and the hashes differ."""
+    `PlanFrozen` once a participant has enrolled and the hashes differ. A plan first registered
+    when the study already has sessions is frozen at once."""
     v.identifier(study_id, "study id")
     now = _utc(now)
 
@@ -68,9 +69,11 @@ def save_plan(engine: Engine, study_id: str, plan: dict[str, Any], protocol: dic
             raise ValueError(f"unknown study {study_id!r}")
         row = s.get(RegisteredPlan, study_id, with_for_update=True)
         if row is None:
+            # registered after participants enrolled: frozen at once (the report lists it)
+            enrolled = s.scalar(select(func.count()).where(Session.study_id == study_id))
             s.add(RegisteredPlan(study_id=study_id, plan=plan, protocol=protocol, markdown=markdown,
                                  plan_hash=plan_hash, protocol_hash=protocol_hash,
-                                 registered_at=now))
+                                 registered_at=now, frozen_at=now if enrolled else None))
             return
         if (row.plan_hash, row.protocol_hash) == (plan_hash, protocol_hash):
             return

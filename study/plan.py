@@ -238,7 +238,8 @@ def register_plan(engine: Engine, protocol: Protocol, data: dict[str, Any], *, n
     plans.save_plan(engine, protocol.id, record, data, markdown, digest, proto, now=now)
     status = ("registered" if stored is None else "unchanged" if not changes and
               stored.plan_hash == digest else "replaced")
-    return Registration(status, digest, changes, None if stored is None else stored.frozen_at)
+    after = plans.stored_plan(engine, protocol.id)  # frozen at once if sessions already exist
+    return Registration(status, digest, changes, None if after is None else after.frozen_at)
 
 
 def _frozen_message(protocol: Protocol, frozen_at: dt.datetime, changes: tuple[str, ...]) -> str:

@@ -58,13 +58,13 @@ def _plan(correction: str, planned: int) -> dict:
 
 
 def _report(make_db, kit, tmp_path, correction: str, planned: int, frozen: bool,
-            amend: bool = False) -> str:
+            amend: bool = False, when: dt.datetime | None = None) -> str:
     people = [kit.Person(code=f"P{k + 1}", order=["pecan", "aprel"] if k % 2 == 0
                          else ["aprel", "pecan"],
                          targets={m: [_target(kit, m, k)] for m in ("pecan", "aprel")})
               for k in range(6)]
     url = make_db("driving", ["pecan", "aprel"], people)
-    when = dt.datetime(2026, 12, 1, 9, 30, tzinfo=dt.timezone.utc)
+    when = when or dt.datetime(2026, 12, 1, 9, 30, tzinfo=dt.timezone.utc)
     engine = create_engine(url)
     with OrmSession(engine) as s:
         s.add(models.RegisteredPlan(
@@ -116,6 +116,7 @@ def test_confirmatory_section_opens_the_study_as_planned(make_db, kit, tmp_path)
     assert h3[-1].startswith("not testable: no data") and h3[8] == "—"
     assert "H3 could not be tested as planned" in md
     assert "Sample size:" not in md  # 6 analysed = 6 planned
+    assert "not fixed before the data" not in md  # registered before the sessions were made
 
 
 def test_bonferroni_unfrozen_plan_amendment_and_sample_size_are_deviations(
@@ -134,3 +135,13 @@ def test_study_without_plan_has_no_confirmatory_section(make_db, kit, tmp_path) 
     build_report(db_url=url, out_dir=tmp_path / "o")
     md = (tmp_path / "o" / "report.md").read_text(encoding="utf-8")
     assert "Confirmatory analysis" not in md and "Exploratory analyses" not in md
+
+
+
+def test_plan_registered_after_the_data_is_a_deviation(make_db, kit, tmp_path) -> None:
+    # the fixture's sessions are created at the real clock's now; a plan registered a year
+    # later came after the data
+    later = dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=365)
+    md = _report(make_db, kit, tmp_path, "holm", 6, frozen=True, when=later)
+    assert f"The plan was registered {later:%Y-%m-%d %H:%M} UTC, after 6 session(s)" in md
+    assert "it was not fixed before the data." in md

@@ -66,3 +66,10 @@ def test_database_before_migration_0006_still_reads(tmp_path) -> None:
         eng.dispose()
     assert frames["analysis_plans"].empty and "plan_hash" in frames["analysis_plans"]
     assert frames["plan_amendments"].empty
+
+
+def test_plan_registered_after_enrollment_is_frozen_at_once(engine) -> None:
+    repo.register_participant(engine, "P01", "followup", now=NOW)
+    later = NOW + dt.timedelta(days=2)
+    plans.save_plan(engine, "followup", {}, {}, "# p\n", "a" * 64, "b" * 64, now=later)
+    assert plans.stored_plan(engine, "followup").frozen_at == later
