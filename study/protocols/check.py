@@ -68,7 +68,8 @@ def instrument_problems(protocol: Protocol, instrument: Any = None) -> list[str]
 
 def check_file(path: str | Path, instrument: Any = None) -> CheckReport:
     """Every problem of the protocol file at `path`: YAML, unknown keys (all of them, each with a
-    did-you-mean), fields, tasks, the questionnaire against the instrument; FILL IN as warnings."""
+    did-you-mean), fields, tasks, the questionnaire against the instrument, a plan whose power
+    analysis needs more participants than it plans; FILL IN as warnings."""
     from study.protocols import read_protocol_file
 
     path = Path(path)
@@ -89,6 +90,13 @@ def check_file(path: str | Path, instrument: Any = None) -> CheckReport:
         return report
     report.protocol = protocol
     report.errors.extend(instrument_problems(protocol, instrument))
+    if protocol.plan is not None:  # the plan's power analysis must give its planned n
+        from study.plan import plan_markdown
+
+        try:
+            plan_markdown(protocol, data)
+        except ValueError as exc:
+            report.errors.append(str(exc))
     if protocol.texts is not None:
         report.warnings.extend(f"protocol file {path}: field '{f}' still starts with FILL IN: replace it before "
                                "a real session" for f in protocol.texts.unfilled)

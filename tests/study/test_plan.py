@@ -250,3 +250,12 @@ def test_pilot_registers_and_freezes_the_plan(protocols, tmp_path) -> None:
     code, out, err = run(app, "plan", "--study", "followup", "--no-register", "--out",
                          str(tmp_path / "p.md"), "--pilot", url)
     assert code == 0 and "pilot estimate of H3 (scale:intuitive) matches the pilot database" in out, err
+
+
+def test_protocol_check_reports_an_underpowered_plan(protocols) -> None:
+    from study.protocols.check import check_file
+
+    assert check_file(protocols / "followup.yaml").errors == []
+    _edit(protocols, "planned: 64", "planned: 30")
+    errors = check_file(protocols / "followup.yaml").errors
+    assert len(errors) == 1 and "'plan.sample_size.planned' is 30, below the 60" in errors[0]
