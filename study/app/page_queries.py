@@ -50,11 +50,13 @@ def clock_key(target_id: int) -> str:
     return f"clock-{target_id}"
 
 
-def _answer(eng: SessionEngine, target: TargetView, choice: int, action_key: str, shown_at: dt.datetime, page: str) -> None:
+def _answer(eng: SessionEngine, target: TargetView, choice: int, action_key: str, shown_at: dt.datetime, page: str,
+            pair: tuple[int, int]) -> None:
+    """A button's callback: the answer, recorded against the pair this page showed."""
     times = browser_clock.times(st.session_state.get(clock_key(target.target_id)), page)
     try:
         result = eng.answer_query(choice, action_key=action_key, shown_at=shown_at, target_id=target.target_id,
-                                  browser_times=times)
+                                  browser_times=times, pair=pair)
     except Exception as exc:  # EngineError: logged by the engine
         if not results.refused_as_stale(exc):
             st.session_state["query_error"] = str(from_exception(exc))  # the participant's message
@@ -74,7 +76,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
         with col:
             media.show(lambda s=states: media.driving_gif(eng.resources, s, q.task), f"Behaviour {name}", eng)
             st.button(f"I prefer {name}", key=f"pref-{t.target_id}-{n}-{name}", type="primary",
-                      on_click=_answer, args=(eng, t, choice, base, shown_at, page))
+                      on_click=_answer, args=(eng, t, choice, base, shown_at, page, (q.a, q.b)))
     err = st.session_state.pop("query_error", None)
     if err:
         st.error(err)

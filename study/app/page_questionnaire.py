@@ -13,7 +13,7 @@ from typing import Any
 import streamlit as st
 
 from db import repository as repo
-from study.app import pages_fixed
+from study.app import pages_fixed, results
 from study.engine import EngineError, SessionEngine, Step
 
 DRAFT_EVENT = "answer_draft"
@@ -82,14 +82,31 @@ def final(eng: SessionEngine, step: Step) -> None:
     page = "final"
     labels = list(step.labels)
     _restore(eng, page, {"preferred": "final_pref", "comments": "final_comments"}, {"preferred": labels, "comments": str})
-    label = st.radio("Overall, which interface did you prefer?", labels, index=None, key="final_pref",
-                     on_change=_save, args=(eng, page, "preferred", "final_pref"))
-    comments = st.text_area("Any other comments?", key="final_comments",
-                            on_change=_save, args=(eng, page, "comments", "final_comments"))
-    if st.button("Finish", type="primary", key="final-submit"):
-        if label is None:
-            st.error("Please choose the interface you preferred.")
-            eng.log("error", "final preference missing", reason="bad_answers")
-            return
-        eng.submit_final(step.choices[labels.index(label)], comments)
-        st.rerun()
+    st.radio("Overall, which interface did you prefer?", labels, index=None, key="final_pref",
+             on_change=_save, args=(eng, page, "preferred", "final_pref"))
+    st.text_area("Any other comments?", key="final_comments",
+                 on_change=_save, args=(eng, page, "comments", "final_comments"))
+    # a callback, run before the next page run: a Finish from a window whose session another window
+    # already finished gets "this session continues in another window" above the thank-you page
+    st.button("Finish", type="primary", key="final-submit", on_click=_finish, args=(eng, step))
+    error = st.session_state.pop(FINAL_ERROR, None)
+    if error:
+        st.error(error)
+
+
+FINAL_ERROR = "final_error"  # session-state key: what the Finish callback met
+
+
+def _finish(eng: SessionEngine, step: Step) -> None:
+    """The Finish button's callback: the preferred interface and the comments, submitted once."""
+    label = st.session_state.get("final_pref")
+    labels = list(step.labels)
+    if label not in labels:
+        st.session_state[FINAL_ERROR] = "Please choose the interface you preferred."
+        eng.log("error", "final preference missing", reason="bad_answers")
+        return
+    try:
+        eng.submit_final(step.choices[labels.index(label)], st.session_state.get("final_comments") or "")
+    except EngineError as exc:
+        if not results.refused_as_stale(exc):  # another view finished first: its page + the notice
+            st.session_state[FINAL_ERROR] = str(exc)

@@ -58,6 +58,15 @@ def _browser(times: BrowserTimes) -> dict[str, Optional[float]]:
     return {"browser_shown_ms": shown, "browser_acted_ms": acted}
 
 
+def _asked_latent(values: Any) -> dict[str, Any]:
+    """{"latent": (floats)} of the position a page sent, for the duplicate comparison; {} when it
+    is not a list of numbers (the action itself refuses it)."""
+    try:
+        return {"latent": tuple(float(x) for x in values)}
+    except (TypeError, ValueError):
+        return {}
+
+
 LOG = logging.getLogger("study.engine")
 
 
@@ -361,19 +370,40 @@ class SessionEngine:
             return None
         return AttemptResult(rec.attempt, rec.target_status, {}, duplicate=True)
 
-    def _read_for_action(self, action_key: Optional[str]) -> tuple[SessionState, Optional[AttemptResult]]:
+    def _read_for_action(self, action_key: Optional[str], target_id: Optional[int] = None,
+                         **asked: Any) -> tuple[SessionState, Optional[AttemptResult]]:
         """The action's one read of the session, and the recorded result of `action_key` if this
-        session already holds it (a repeated action: returned as it was, nothing recomputed)."""
+        session already holds it (a repeated action: returned as it was, nothing recomputed). A
+        recorded action under the same key that differs from this one (`asked`: the attempt fields
+        the page sent, e.g. choice=1, latent=(0.2, -0.4)) is another view's: this one is refused as
+        stale, nothing recorded."""
         state = self._reload()
         if action_key:
             for block in state.blocks:
                 for target in block.targets:
                     for a in target.attempts:
                         if a.action_key == action_key:
-                            return state, AttemptResult(a, target.status, {}, duplicate=True)
+                            return state, self._same_or_stale(
+                                AttemptResult(a, target.status, {}, duplicate=True), target_id, asked)
         return state, None
 
-    def _record(self, step: Step, attempt: Attempt, trajectories: dict[str, np.ndarray], now: dt.datetime) -> AttemptResult:
+    def _same_or_stale(self, dup: AttemptResult, target_id: Optional[int], asked: dict[str, Any]) -> AttemptResult:
+        """`dup` if the recorded attempt is the action `asked` describes, else the stale refusal."""
+        recorded = dup.attempt
+        for name, want in asked.items():
+            have = getattr(recorded, name)
+            if isinstance(want, tuple):
+                same = len(have) >= len(want) and all(
+                    (w is None and h is None) or (w is not None and h is not None and abs(float(h) - float(w)) <= 1e-9)
+                    for h, w in zip(have, want))
+            else:
+                same = have == want
+            if not same:
+                raise self._stale(target_id if target_id is not None else recorded.target_id)
+        return dup
+
+    def _record(self, step: Step, attempt: Attempt, trajectories: dict[str, np.ndarray], now: dt.datetime,
+                **asked: Any) -> AttemptResult:
         """Commit one attempt on the current target at `now`; `db` closes the target if it ended."""
         attempt = replace(
             attempt, action_key=attempt.action_key or uuid.uuid4().hex,
@@ -386,14 +416,15 @@ class SessionEngine:
             # recorded (return that result), or the target ended (this action is stale)
             dup = self._duplicate(attempt.action_key)
             if dup is not None:
-                return dup
+                return self._same_or_stale(dup, step.target.target_id, asked)
             state = self._reload()
             target = next((t for b in state.blocks for t in b.targets if t.id == step.target.target_id), None)
             if target is not None and (target.status != "open" or "real attempts" in str(exc)):
                 raise self._stale(step.target.target_id) from exc
             raise
-        return AttemptResult(rec.attempt, rec.target_status, {} if rec.duplicate else trajectories,
-                             duplicate=rec.duplicate)
+        result = AttemptResult(rec.attempt, rec.target_status, {} if rec.duplicate else trajectories,
+                               duplicate=rec.duplicate)
+        return self._same_or_stale(result, step.target.target_id, asked) if rec.duplicate else result
 
     def _score_driving(self, step: Step, trajectories: dict[str, np.ndarray]) -> tuple[list[Outcome], dict[str, str]]:
         res = self.resources
@@ -415,8 +446,9 @@ class SessionEngine:
 
         `target_id`: the target the page showed (refused as stale if it is no longer current);
         `browser_times`: (stimulus on screen, press) in the browser's epoch ms, the decision time's
-        source when given (see `db.values.Attempt`)."""
-        state, dup = self._read_for_action(action_key)
+        source when given (see `db.values.Attempt`). A click recorded under the same `action_key`
+        at another point (another view's) refuses this one as stale."""
+        state, dup = self._read_for_action(action_key, target_id, **_asked_latent(z))
         if dup is not None:
             return dup
         now = self.clock()
@@ -436,7 +468,7 @@ class SessionEngine:
             success=success, shown_at=shown_at, action_key=action_key,
             details={"measure_errors": problems} if problems else None, **_browser(browser_times),
         )
-        return self._record(step, attempt, trajectories, now)
+        return self._record(step, attempt, trajectories, now, latent=attempt.latent)
 
     def _model(self, method: str):
         try:
@@ -451,8 +483,11 @@ class SessionEngine:
     ) -> AttemptResult:
         """Robot 1D: preview (sim attempt, measured from the decoded path) or execute (real attempt).
 
-        `target_id`: the target the page showed (refused as stale if it is no longer current)."""
-        state, dup = self._read_for_action(action_key)
+        `target_id`: the target the page showed (refused as stale if it is no longer current); an
+        action recorded under the same `action_key` with another position, task or kind (another
+        view's) refuses this one as stale."""
+        asked = {"kind": "preview" if preview else "slider", "task": task, **_asked_latent([value])}
+        state, dup = self._read_for_action(action_key, target_id, **asked)
         if dup is not None:
             return dup
         now = self.clock()
@@ -481,14 +516,14 @@ class SessionEngine:
                 path, style, task_err = executed.executed_path, float(executed.style_cm), float(executed.task_error_cm)
         except ValueError as exc:  # e.g. a decoded path outside the joint limits: refused, recorded
             refused = replace(base, success=None if preview else False, details={"refused": str(exc)})
-            return self._record(step, refused, {}, now)
+            return self._record(step, refused, {}, now, **asked)
         outcome = score_style(task, (style,), t.style, t.tolerance, task_err)
         # What the executed motion touched (the backend reports it; a real arm's driver may stop):
         # kept with the attempt so an experimenter can audit every contact with the participant.
         touched = [] if preview else list(getattr(executed, "contact_details", ()) or getattr(executed, "contacts", ()))
         attempt = replace(base, outcomes=(outcome,), success=None if preview else outcome.within,
                           details={"contacts": touched} if touched else None)
-        return self._record(step, attempt, {task: np.asarray(path)}, now)
+        return self._record(step, attempt, {task: np.asarray(path)}, now, **asked)
 
     # ---------------------------------------------------------------- APReL
     def _aprel_state(self) -> AprelState:
@@ -514,11 +549,18 @@ class SessionEngine:
 
     @participant_action
     def answer_query(self, choice: int, action_key: Optional[str] = None, shown_at: Optional[dt.datetime] = None,
-                     *, target_id: Optional[int] = None, browser_times: BrowserTimes = None) -> AttemptResult:
+                     *, target_id: Optional[int] = None, browser_times: BrowserTimes = None,
+                     pair: Optional[tuple[int, int]] = None) -> AttemptResult:
         """Record that A (0) or B (1) of the current query was preferred; score the learned behaviour.
 
-        `target_id`: the target the page showed (refused as stale if it is no longer current)."""
-        state, dup = self._read_for_action(action_key)
+        `target_id`: the target the page showed and `pair`: the (a, b) pool indices it showed (the
+        answer is recorded against that pair; refused as stale if the target or the pair is no
+        longer current). An answer recorded under the same `action_key` with another choice or
+        pair (another view's) refuses this one as stale."""
+        asked: dict[str, Any] = {"choice": choice} if choice in (0, 1) and not isinstance(choice, bool) else {}
+        if pair is not None:
+            asked["query"] = tuple(int(x) for x in pair)
+        state, dup = self._read_for_action(action_key, target_id, **asked)
         if dup is not None:
             return dup
         now = self.clock()
@@ -528,6 +570,8 @@ class SessionEngine:
         answers, key = self._query_context(step)
         aprel = self._aprel_state()
         q = aprel.query(step.target.target_id, key, answers)
+        if pair is not None and (int(pair[0]), int(pair[1])) != (q.a, q.b):
+            raise self._stale(step.target.target_id, step)  # the page showed another pair than the current one
         learned = aprel.learned_after(step.target.target_id, key, answers, (q.a, q.b), choice)
         res = self.resources
         outcomes = tuple(score_style(task, tuple(res.dataset_styles[i]), step.target.style, step.target.tolerance)
@@ -538,7 +582,7 @@ class SessionEngine:
             details={"learned": {k: int(v) for k, v in learned.items()}}, **_browser(browser_times),
         )
         trajectories = {task: res.dataset_states[i] for task, i in learned.items()}
-        return self._record(step, attempt, trajectories, now)
+        return self._record(step, attempt, trajectories, now, **asked)
 
     # ---------------------------------------------------------------- square helpers
     @participant_action
@@ -596,10 +640,13 @@ class SessionEngine:
     @participant_action
     def submit_final(self, preferred: Optional[str], comments: str = "") -> Step:
         """Save the preferred method and the final comments and complete the session, in one
-        transaction (the first submission wins; a later one from another view changes nothing)."""
+        transaction. The first submission wins: the same answers again (a double submit) are
+        ignored; other answers after the session completed (another view) are refused with
+        EngineError kind "already_submitted", nothing changed."""
         now = self.clock()
         step = self._step(now)
         if step.kind == "done":
+            self._refuse_other_final(preferred, comments)
             return step
         if step.kind != "final":
             raise self._fail("wrong_step", f"The final questions are not shown now (the current step is {step.id!r}).")
@@ -613,5 +660,16 @@ class SessionEngine:
         if preferred is not None:
             final[qid] = preferred
         # answers + "completed" in one transaction; a second view's later submission writes nothing
-        repo.complete_session(self.engine, self.session_id, final, now=now)
+        if not repo.complete_session(self.engine, self.session_id, final, now=now):
+            self._refuse_other_final(preferred, comments)
         return self._step(now)
+
+    def _refuse_other_final(self, preferred: Optional[str], comments: Any) -> None:
+        """After completion: the already_submitted refusal if these final answers are not the
+        stored ones (another view submitted first); nothing if they are (a double submit)."""
+        _, stored = repo.questionnaire_answers(self.engine, self.session_id, "final")
+        qid = self.instrument.final_question.id
+        text = strip_nul(comments).strip() if isinstance(comments, str) else ""
+        if stored.get(qid) != preferred or stored.get("comments", "") != text:
+            raise self._fail("already_submitted", "The last questions were already answered (this session continues "
+                             "in another window); the answers on this page were not saved.")

@@ -139,7 +139,10 @@ def test_final_answers_and_completion_are_one_transaction(db, needles) -> None:
         sess = s.scalars(select(m.Session)).one()
         assert (sess.status, sess.ended_at) == ("in_progress", None)
     assert eng.submit_final("pecan", "thanks").kind == "done"  # the retry completes it once
-    assert eng.submit_final("aprel", "changed my mind").kind == "done"  # a later submission: nothing
+    assert eng.submit_final("pecan", "thanks").kind == "done"  # the same again (a double submit): nothing
+    with pytest.raises(EngineError) as info:  # other answers later (another view): refused, nothing changed
+        eng.submit_final("aprel", "changed my mind")
+    assert info.value.kind == "already_submitted"
     with session_scope(db, read_only=True) as s:
         finals = dict(s.execute(select(m.OpenAnswer.question_id, m.OpenAnswer.text).where(m.OpenAnswer.method == "final")).all())
         assert "thanks" in finals.values() and "pecan" in finals.values() and len(finals) == 2

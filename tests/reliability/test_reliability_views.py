@@ -135,8 +135,11 @@ def test_a_stale_page_is_refused_and_recorded_nowhere(db) -> None:
     assert info.value.kind == "stale_step"
     assert repo.find_attempt(db, "a1") is None and b.step().target.history == ()
     # the same key again (a repeated event of b's page) returns the recorded result, not a new one
-    again = a.click((-1.0, 1.0), action_key="b1", target_id=old.target_id)
+    again = a.click(_hit(old.style), action_key="b1", target_id=old.target_id)
     assert again.duplicate and again.success and again.attempt.target_id == old.target_id
+    # the same key at another point is another view's click: refused as stale, nothing recorded
+    with pytest.raises(EngineError, match="continues there"):
+        a.click((-1.0, 1.0), action_key="b1", target_id=old.target_id)
 
 
 def test_a_write_that_loses_the_race_is_refused_as_stale(db, monkeypatch) -> None:

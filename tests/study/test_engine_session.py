@@ -262,8 +262,10 @@ def test_a_fake_clock_gives_exact_decision_times_and_timestamps(db) -> None:
         kinds = dict(s.execute(select(m.Event.kind, m.Event.created_at).where(m.Event.session_id == sess.id)).all())
         assert kinds == {"consent_accepted": t0, "instructions_finished": t0 + dt.timedelta(seconds=30)}
     # the experimenter-facing duplicate: same key, nothing new, the recorded times
-    again = eng.click((0.0, 0.0), action_key="exact-1")
+    again = eng.click(_z_for(step.target.style), action_key="exact-1")
     assert again.duplicate and again.attempt == res.attempt
+    with pytest.raises(EngineError, match="out of date"):  # the same key at another point: another view's
+        eng.click((0.0, 0.0), action_key="exact-1")
 
 
 def test_bad_input_is_refused_with_an_event_and_progress_untouched(db, monkeypatch) -> None:

@@ -1,0 +1,53 @@
+"""Pages that cannot lie (issue 33 item 5) in Chromium (real server, fake models): the robot's
+slider comes back where the clip shown was made after a reload, a click's result is scrolled into
+view on a phone, and the query page shows the last recorded answer after a fast double-click."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+from sqlalchemy import select
+
+from db import models as m
+from db import repository as repo
+from db.models import utcnow
+from db.session import session_scope
+from study.engine import SessionEngine
+from study_fakes import fake_driving_resources
+
+# the fixtures and helpers of the browser page tests (the tests are not a package: loaded by path)
+_spec = importlib.util.spec_from_file_location("pecan_browser_pages", Path(__file__).with_name("test_app_browser_pages.py"))
+_pages = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_pages)
+server, browser, pytestmark = _pages.server, _pages.browser, _pages.pytestmark
+_participant, _square_box, _stimulus_on_screen, _wait = (_pages._participant, _pages._square_box,
+                                                         _pages._stimulus_on_screen, _pages._wait)
+
+def _queries_participant(engine) -> tuple[SessionEngine, str]:
+    for i in range(10):
+        reg = repo.register_participant(engine, f"Q{i:02d}", "driving", now=utcnow())
+        obs = SessionEngine.open(engine, reg.token, resources=fake_driving_resources())
+        obs.accept_consent(); obs.finish_instructions()
+        if obs.step().target.interface == "queries":
+            return obs, reg.token
+    raise AssertionError("no participant starting with the queries")
+
+
+def test_a_fast_double_click_shows_the_last_recorded_answer(server, browser) -> None:
+    engine, base = server
+    obs, token = _queries_participant(engine)
+    page = browser.new_page()
+    page.goto(f"{base}/?token={token}")
+    page.get_by_role("button", name="I prefer B").wait_for(timeout=120000)  # both clips rendered (a loaded machine)
+    _stimulus_on_screen(page, 2)
+    page.get_by_role("button", name="I prefer A").dblclick()
+    _wait(lambda: obs.step().target.history)
+    page.wait_for_load_state("networkidle")
+    page.get_by_text("Your previous answers").wait_for(timeout=60000)  # main: never, until a reload
+    _wait(lambda: page.locator("[data-testid='stStatusWidget']").count() == 0, 30)
+    history = obs.step().target.history
+    listed = page.locator("li", has_text="you preferred").count()  # "1. you preferred …": a list item
+    assert listed == len(history) == 1, (listed, len(history))
+    assert page.get_by_text(f"Attempts used: {len(history)} of").count() == 1
