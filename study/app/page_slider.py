@@ -7,6 +7,7 @@ names it.
 from __future__ import annotations
 
 import datetime as dt
+import math
 
 import numpy as np
 import streamlit as st
@@ -44,6 +45,15 @@ def end_labels(eng: SessionEngine, method: str, task: str) -> tuple[str, str]:
 BUTTONS = ("Preview", "Execute")
 
 
+def restored_position(target: TargetView) -> float:
+    """Where the slider starts in a new browser session: the position of the target's last
+    recorded Preview or Execute (the one whose clip the page shows), else 0."""
+    for a in reversed(target.history):
+        if a.latent and a.latent[0] is not None and math.isfinite(float(a.latent[0])):
+            return round(max(-1.0, min(1.0, float(a.latent[0]))), 2)
+    return 0.0
+
+
 def clock_key(target_id: int) -> str:
     """Session-state key of a target's browser timer (its value names the attempt page it timed)."""
     return f"clock-{target_id}"
@@ -70,7 +80,9 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> None:
     st.selectbox("Task", tasks, index=tasks.index(t.task), format_func=eng.domain.task_name,
                  disabled=True, key=f"task-{t.target_id}", help="Tasks come in a fixed order.")
     slider_key = f"slider-{t.target_id}"
-    st.slider("Robot behaviour", -1.0, 1.0, 0.0, 0.01, key=slider_key, label_visibility="collapsed")
+    # a reload starts a new browser session: the slider comes back where the last Preview/Execute
+    # of this target was made (the clip shown below is that position's), not at 0
+    st.slider("Robot behaviour", -1.0, 1.0, restored_position(t), 0.01, key=slider_key, label_visibility="collapsed")
     left, right = end_labels(eng, step.method, t.task)
     if left:
         e1, e2 = st.columns(2)

@@ -25,6 +25,43 @@ server, browser, pytestmark = _pages.server, _pages.browser, _pages.pytestmark
 _participant, _square_box, _stimulus_on_screen, _wait = (_pages._participant, _pages._square_box,
                                                          _pages._stimulus_on_screen, _pages._wait)
 
+
+def _slider_latents(engine) -> list:
+    with session_scope(engine, read_only=True) as s:
+        return [(a.kind, a.latent_1) for a in s.scalars(select(m.Attempt).order_by(m.Attempt.id))]
+
+
+def _value(thumb) -> float:
+    """The slider's position (Streamlit's slider is an <input type="range">)."""
+    return float(thumb.input_value())
+
+
+def test_the_slider_comes_back_where_the_preview_was_made(server, browser) -> None:
+    engine, base = server
+    _, token = _participant(engine, "robot")
+    page = browser.new_page()
+    page.goto(f"{base}/?token={token}")
+    thumb = page.get_by_role("slider")
+    thumb.wait_for(timeout=30000)
+    thumb.focus()
+    for _ in range(20):  # 20 steps of 0.01 to the left: -0.20
+        thumb.press("ArrowLeft")
+    for _ in range(100):
+        if _value(thumb) == pytest.approx(-0.2):
+            break
+        page.wait_for_timeout(100)
+    assert _value(thumb) == pytest.approx(-0.2), thumb.evaluate("e => e.outerHTML")
+    page.get_by_role("button", name="Preview").click()
+    page.get_by_text("Preview (simulation)").first.wait_for(timeout=30000)
+    assert _wait(lambda: _slider_latents(engine)) == [("preview", pytest.approx(-0.2))]
+    page.reload()
+    page.get_by_text("Preview (simulation)").first.wait_for(timeout=30000)  # the clip of -0.20 ...
+    thumb = page.get_by_role("slider")
+    assert _value(thumb) == pytest.approx(-0.2)  # ... and the slider at -0.20 (main: 0.00)
+    page.get_by_role("button", name="Execute").click()
+    rows = _wait(lambda: len(_slider_latents(engine)) == 2 and _slider_latents(engine))
+    assert rows[1] == ("slider", pytest.approx(-0.2))  # the real attempt runs the position previewed
+
 def _queries_participant(engine) -> tuple[SessionEngine, str]:
     for i in range(10):
         reg = repo.register_participant(engine, f"Q{i:02d}", "driving", now=utcnow())
