@@ -58,7 +58,11 @@ def join(study_id: object, join_key: object) -> None:
 
 
 def shown_at(step: Step) -> object:
-    """When the current page (step + attempts so far) was first displayed: the decision-time origin."""
+    """When the current page (step + attempts so far) was first displayed: the decision-time origin.
+
+    Stamped by the run that draws the page: at its start, or (a square click, which is handled
+    and followed by the next page in the same run) at the end of the run that drew the page after
+    the click, never by the later run that brings the next action."""
     n = len(step.target.history) if step.target else 0
     key = f"shown:{step.id}:{n}"
     if key not in st.session_state:
@@ -154,6 +158,8 @@ def page(eng: SessionEngine) -> None:
         now = after if isinstance(after, Step) else eng.step()
         with top:
             header(eng, now if now.kind == "target" else step)
+        if now.kind == "target":
+            shown_at(now)  # the page this run drew after an action: shown now, not at the next action
     else:
         pages[step.kind](eng, step)
 

@@ -58,6 +58,32 @@ def _observer(engine, token: str, study: str) -> SessionEngine:
     res = fake_robot_resources() if study == "robot" else fake_driving_resources()
     return SessionEngine.open(engine, token, resources=res)
 
+
+def test_server_shown_at_is_when_the_next_square_was_drawn(app_env, monkeypatch) -> None:
+    # main stamped the page after a click when the *next* click arrived: shown_at 6-30 ms before acted_at
+    t0 = dt.datetime(2026, 6, 1, 9, 0, tzinfo=dt.timezone.utc)
+    clock = [t0]
+    monkeypatch.setattr(context, "now", lambda: clock[0])
+    reg = repo.register_participant(app_env, "S01", "driving", now=utcnow())  # first enrollment: the square first
+    obs = _observer(app_env, reg.token, "driving")
+    obs.accept_consent(); obs.finish_instructions()
+    at = _app(reg.token)
+    t = obs.step().target
+    assert t.interface == "square"
+    clock[0] = t0 + dt.timedelta(seconds=4)
+    at.session_state[f"sq-{t.target_id}-0-inject"] = (0.95, -0.95)  # the first click, 4 s after the page
+    at.run()
+    clock[0] = t0 + dt.timedelta(seconds=11)
+    at.session_state[f"sq-{t.target_id}-1-inject"] = (0.9, -0.9)  # the second, 7 s after its page was drawn
+    at.run()
+    assert not at.exception
+    with session_scope(app_env, read_only=True) as s:
+        rows = s.execute(select(m.Attempt.number, m.Attempt.shown_at, m.Attempt.acted_at)
+                         .order_by(m.Attempt.number)).all()
+    stamps = [(n, shown.replace(tzinfo=dt.timezone.utc), acted.replace(tzinfo=dt.timezone.utc)) for n, shown, acted in rows]
+    assert stamps == [(1, t0, t0 + dt.timedelta(seconds=4)),
+                      (2, t0 + dt.timedelta(seconds=4), t0 + dt.timedelta(seconds=11))]
+
 def test_a_second_views_final_answers_get_the_notice(app_env) -> None:
     reg = repo.register_participant(app_env, "S04", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
