@@ -7,6 +7,7 @@ from typing import Any, Optional
 
 import numpy as np
 import streamlit as st
+import streamlit.components.v1 as components
 
 from study.app import browser_clock, media, results, timing
 from study.app.square import GRID, axis_hints
@@ -115,6 +116,27 @@ def _picked(key: str, page: str, n_key: str) -> tuple[Optional[tuple[float, floa
     return st.session_state.pop(f"{n_key}-inject", None), None
 
 
+PHONE_MAX_PX = 640  # narrower than this, the square and the result are stacked (Streamlit's columns)
+RESULT_ANCHOR = "pecan-result"
+
+
+def scroll_to_result(target_id: int, n: int) -> None:
+    """On a narrow screen (the columns stacked: the result below the square, below the fold),
+    scroll the result just produced into view; on a wide one it is already beside the square.
+    A zero-height script frame of this run (same origin as the page) finds the anchor."""
+    st.markdown(f"<div id='{RESULT_ANCHOR}-{target_id}-{n}'></div>", unsafe_allow_html=True)
+    script = f"""<script>
+      const doc = window.parent.document, id = "{RESULT_ANCHOR}-{target_id}-{n}";
+      function go(tries) {{
+        const el = doc.getElementById(id);
+        if (el && window.parent.innerWidth < {PHONE_MAX_PX}) {{ el.scrollIntoView({{block: "start"}}); return; }}
+        if (!el && tries > 0) setTimeout(() => go(tries - 1), 100);
+      }}
+      go(50);
+    </script>"""
+    components.html(script, height=0)
+
+
 def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> Step:
     """The square page of `step`; handles a click that arrived with this run first. Returns the
     step as of the end of the run (read again after a click, else `step`), for the page's header:
@@ -126,6 +148,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> Step:
     # the click arrives as the component's value: handle it before drawing, so the page shows the
     # new dot and the result in this same run (one script run per click)
     z, times = _picked(key, page, n_key)
+    clicked = False  # a click handled in this run: its result is scrolled into view on a phone
     if z is not None and not st.session_state.get(f"{n_key}-done"):
         st.session_state[f"{n_key}-done"] = True
         try:
@@ -148,6 +171,7 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> Step:
         t = now.target
         n = len(t.history)
         page = browser_clock.page_id(t.target_id, n)
+        clicked = True
     left, right = st.columns([1, 1.2])
     with left:
         st.session_state[SHOWN] = (t.target_id, n)
@@ -157,6 +181,8 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> Step:
         if t.earlier:
             st.caption("Grey dots: your clicks for the earlier targets.")
     with right:
+        if clicked:
+            scroll_to_result(t.target_id, n)
         last = results.current(t.target_id) or results.restored(eng, t, step.method)
         if not t.history:
             st.markdown("**What the corners of the square do**")

@@ -62,6 +62,25 @@ def test_the_slider_comes_back_where_the_preview_was_made(server, browser) -> No
     rows = _wait(lambda: len(_slider_latents(engine)) == 2 and _slider_latents(engine))
     assert rows[1] == ("slider", pytest.approx(-0.2))  # the real attempt runs the position previewed
 
+
+def _in_view(page, text: str) -> bool:
+    box = page.get_by_text(text).first.bounding_box()
+    return box is not None and box["y"] >= 0 and box["y"] + box["height"] <= 740
+
+
+def test_a_click_result_is_scrolled_into_view_on_a_phone(server, browser) -> None:
+    engine, base = server
+    _, token = _participant(engine, "driving", avoid_corners=True)
+    page = browser.new_page(viewport={"width": 360, "height": 740})
+    page.goto(f"{base}/?token={token}")
+    _stimulus_on_screen(page, 8)
+    box = _square_box(page)
+    page.mouse.click(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
+    page.get_by_text("Your click 1").wait_for(timeout=30000)
+    # the first task's line with its ✓/✗ on screen without scrolling (main: below the fold)
+    _wait(lambda: _in_view(page, "Highway: max speed"))
+
+
 def _queries_participant(engine) -> tuple[SessionEngine, str]:
     for i in range(10):
         reg = repo.register_participant(engine, f"Q{i:02d}", "driving", now=utcnow())
