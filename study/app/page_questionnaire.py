@@ -59,10 +59,13 @@ def questionnaire(eng: SessionEngine, step: Step) -> None:
     open_keys = {qid: f"o-{step.method}-{qid}" for qid, _ in step.open_questions}
     _restore(eng, page, {**likert_keys, **open_keys},
              {**{q: LIKERT for q in likert_keys}, **{q: str for q in open_keys}})
-    for item_id, text, _scale in step.items:
+    missing = set(st.session_state.get(pages_fixed.missing_key(step.method), ()))
+    for number, (item_id, text, _scale) in enumerate(step.items, start=1):
         k = likert_keys[item_id]
-        st.radio(text, LIKERT, index=None, horizontal=True, key=k,
-                                    on_change=_save, args=(eng, page, item_id, k))
+        st.radio(f"{number}. {text}", LIKERT, index=None, horizontal=True, key=k,
+                 on_change=_save, args=(eng, page, item_id, k))
+        if item_id in missing and st.session_state.get(k) is None:  # after a Submit that left it out
+            st.markdown(f":red[**Statement {number} is not answered yet.**]")
     for qid, text in step.open_questions:
         k = open_keys[qid]
         st.text_area(text, key=k, on_change=_save, args=(eng, page, qid, k))

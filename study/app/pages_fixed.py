@@ -62,6 +62,11 @@ def instructions(eng: SessionEngine, step: Step) -> None:
 QUESTIONNAIRE_ERROR = "questionnaire_error"  # session-state key: what the Submit callback met
 
 
+def missing_key(method: str) -> str:
+    """Session-state key: the items a Submit of `method`'s questionnaire found unanswered."""
+    return f"q-missing:{method}"
+
+
 def submit_questionnaire(eng: SessionEngine, step: Step) -> None:
     """The Submit button's callback: runs before the page, so a submission from a window whose
     questionnaire another window already submitted is refused with "this session continues in
@@ -70,9 +75,15 @@ def submit_questionnaire(eng: SessionEngine, step: Step) -> None:
     opens = {qid: st.session_state.get(f"o-{step.method}-{qid}") or "" for qid, _ in step.open_questions}
     missing = [i for i, v in answers.items() if v is None]
     if missing and step.method not in eng.state.questionnaires:
-        st.session_state[QUESTIONNAIRE_ERROR] = f"Please answer every statement ({len(missing)} left)."
+        numbers = [n for n, (item_id, _, _) in enumerate(step.items, start=1) if item_id in missing]
+        listed = ", ".join(map(str, numbers))
+        st.session_state[QUESTIONNAIRE_ERROR] = (
+            f"Please answer every statement: {len(missing)} of {len(step.items)} are not answered yet "
+            f"(statement{'s' if len(numbers) > 1 else ''} {listed}, marked in red above).")
+        st.session_state[missing_key(step.method)] = missing
         eng.log("error", "questionnaire incomplete", reason="bad_answers", missing=missing)
         return
+    st.session_state.pop(missing_key(step.method), None)
     try:
         eng.submit_questionnaire(step.method, answers, opens)
     except EngineError as exc:

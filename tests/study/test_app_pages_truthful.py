@@ -84,6 +84,35 @@ def test_server_shown_at_is_when_the_next_square_was_drawn(app_env, monkeypatch)
     assert stamps == [(1, t0, t0 + dt.timedelta(seconds=4)),
                       (2, t0 + dt.timedelta(seconds=4), t0 + dt.timedelta(seconds=11))]
 
+
+def _to_questionnaire(obs: SessionEngine):
+    while (step := obs.step()).kind != "questionnaire":
+        t = step.target
+        obs.slider(1.0, t.task, False, action_key=f"x{t.target_id}-{t.real_attempts}", target_id=t.target_id)
+    return step
+
+
+def test_missing_answers_are_marked_not_only_counted(app_env) -> None:
+    reg = repo.register_participant(app_env, "S02", "robot", now=utcnow())
+    obs = _observer(app_env, reg.token, "robot")
+    obs.accept_consent(); obs.finish_instructions()
+    step = _to_questionnaire(obs)
+    at = _app(reg.token)
+    while go := [b for b in at.button if b.key and b.key.startswith("ended_go_")]:
+        go[0].click().run()
+    skip = {2, 7}  # statements left out (1-based)
+    for number, (item, _, _) in enumerate(step.items, start=1):
+        if number not in skip:
+            at.radio(key=f"q-{step.method}-{item}").set_value(5)
+    next(b for b in at.button if b.label == "Submit").click().run()
+    marks = [md.value for md in at.markdown if "is not answered yet" in md.value]
+    assert marks == [":red[**Statement 2 is not answered yet.**]", ":red[**Statement 7 is not answered yet.**]"]
+    assert any("2 of 20 are not answered yet (statements 2, 7, marked in red above)" in e.value for e in at.error)
+    assert at.radio(key=f"q-{step.method}-{step.items[1][0]}").label.startswith("2. ")
+    at.radio(key=f"q-{step.method}-{step.items[1][0]}").set_value(3).run()  # answered: its mark goes
+    assert [md.value for md in at.markdown if "is not answered yet" in md.value] == [
+        ":red[**Statement 7 is not answered yet.**]"]
+
 def test_a_second_views_final_answers_get_the_notice(app_env) -> None:
     reg = repo.register_participant(app_env, "S04", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
