@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import streamlit as st
 
+from db.enrollment import JOIN_EVENT
 from study.app import results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
@@ -118,6 +119,24 @@ def declined(eng: SessionEngine, step: Step) -> None:
     st.markdown(texts.contacts_markdown())
 
 
+WITHDRAWN_LAB = "This session has ended. Please speak to the experimenter."
+WITHDRAWN_ONLINE = ("This session has ended; nothing more will be recorded, and you can close this page. "
+                    "If you have questions, please write to the investigator below and quote your participant code.")
+
+
+def online(eng: SessionEngine) -> bool:
+    """Whether the participant takes part remotely: joined through the study's anonymous link, or
+    the protocol is set up for an online panel (a completion code or return address)."""
+    return JOIN_EVENT in eng.state.events or (eng.protocol.texts is not None and eng.protocol.texts.completion is not None)
+
+
 def withdrawn(eng: SessionEngine, step: Step) -> None:
+    """The page of a withdrawn session: in the lab "speak to the experimenter"; online (nobody to
+    speak to) the contacts and the participant's code."""
     st.title("Session ended")
-    st.markdown("This session has ended. Please speak to the experimenter.")
+    if not online(eng):
+        st.markdown(WITHDRAWN_LAB)
+        return
+    st.markdown(WITHDRAWN_ONLINE)
+    st.markdown(eng.protocol.texts.contacts_markdown())
+    st.caption(f"Your participant code: {eng.participant_code}")

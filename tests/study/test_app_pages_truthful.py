@@ -113,6 +113,26 @@ def test_missing_answers_are_marked_not_only_counted(app_env) -> None:
     assert [md.value for md in at.markdown if "is not answered yet" in md.value] == [
         ":red[**Statement 7 is not answered yet.**]"]
 
+
+@pytest.mark.parametrize("online", [False, True])
+def test_the_withdrawn_page_speaks_to_online_participants(app_env, online) -> None:
+    if online:
+        link = en.open_study_link(app_env, "driving", now=utcnow())
+        reg = en.join_study(app_env, "driving", link.join_key, now=utcnow())
+    else:
+        reg = repo.register_participant(app_env, "S03", "driving", now=utcnow())
+    code = repo.session_progress(app_env, "driving")[0].code
+    repo.withdraw_participant(app_env, code, now=utcnow())
+    at = _app(reg.token)
+    text = _texts(at)
+    assert [t.value for t in at.title] == ["Session ended"]
+    if online:  # main: "Please speak to the experimenter." to someone at home
+        assert pages_fixed.WITHDRAWN_LAB not in text and "write to the investigator" in text
+        assert "**Investigator:**" in text and code in text
+    else:
+        assert pages_fixed.WITHDRAWN_LAB in text
+
+
 def test_a_second_views_final_answers_get_the_notice(app_env) -> None:
     reg = repo.register_participant(app_env, "S04", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
