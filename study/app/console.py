@@ -18,7 +18,7 @@ from db import repository as repo
 from db.export import export_csv
 from db.values import SessionProgress
 from study import models
-from study.app import auth, console_session, context, links, workers
+from study.app import auth, console_session, console_state, context, links, workers
 from study.engine import EngineError, SessionEngine
 from study.protocols import available_protocols, load_protocol, study_domains
 
@@ -28,8 +28,10 @@ def login() -> bool:
     (`study.app.console_session`) logs this browser in again after a reload."""
     if st.session_state.get("admin"):
         return True
-    if not st.session_state.get("logged_out") and console_session.valid(console_session.from_browser()):
+    cookie = console_session.from_browser()
+    if not st.session_state.get("logged_out") and console_session.valid(cookie):
         st.session_state["admin"] = True
+        console_state.set_login(cookie)  # a reload of this login: its issued links are kept
         return True
     st.title("Experimenter console")
     with st.form("login"):
@@ -40,6 +42,7 @@ def login() -> bool:
             st.session_state["admin"] = True
             st.session_state["logged_out"] = False
             st.session_state["set_cookie"] = console_session.issue()
+            console_state.set_login(st.session_state["set_cookie"])
             repo.log_event(context.db_engine(), "console_login", now=context.now())
             st.rerun()
         st.error("Wrong password.")
@@ -56,6 +59,7 @@ def logout_button() -> None:
         st.session_state["admin"] = False
         st.session_state["logged_out"] = True  # the browser still sends the old cookie this session
         st.session_state["clear_cookie"] = True
+        console_state.forget_login()
         st.rerun()
 
 
@@ -132,22 +136,19 @@ def register(study_id: str) -> None:
         st.success(f"Registered {reg.code}: order {' → '.join(reg.condition_order)}")
 
 
-ISSUED_LINKS = "issued_links"  # session-state key: code -> link issued in this browser session
-
-
 def remember_link(code: str, token: str) -> None:
-    """Keep a just-issued link for this browser session only: the database keeps a keyed hash of
-    its token (`db.tokens`), so the console can show a link only right after issuing it."""
-    st.session_state.setdefault(ISSUED_LINKS, {})[code] = participant_link(token)
+    """Keep a just-issued link for this console login (`console_state`): the database keeps a
+    keyed hash of its token (`db.tokens`), so the console can show a link only after issuing it."""
+    console_state.remember_link(code, participant_link(token))
 
 
 def link_panel(study_id: str, code: str) -> None:
-    """The participant's link if it was issued in this browser session, and "Issue a new link"
-    (which invalidates the old one: the participant must get the new link)."""
-    link = st.session_state.get(ISSUED_LINKS, {}).get(code)
+    """The participant's link if it was issued in this console login (a reload keeps it), and
+    "Issue a new link" (which invalidates the old one: the participant must get the new link)."""
+    link = console_state.issued_link(code)
     if link:
-        st.markdown("Participant link (open it on the participant's screen; it is shown only in this browser "
-                    "session, the database keeps only a hash of it):")
+        st.markdown("Participant link (open it on the participant's screen; it is shown only in this console "
+                    "login, the database keeps only a hash of it):")
         st.code(link, language=None)
         st.link_button("Start the session (open participant view)", link)
     else:
@@ -233,8 +234,7 @@ def participant_panel(study_id: str, code: str) -> None:
         st.warning(f"{code} is not registered in this study.")
         return
     show_flash()
-    st.markdown(f"**{code}** — order: {' → '.join(sess.condition_order)} · status: **{status_text(sess)}** · "
-                f"step: {step_text(sess)} · real attempts (test): {sess.real_attempts}")
+    live_status(study_id, code, panel_shape(sess))
     ended = sess.withdrawn or sess.status in ("withdrawn", "declined", "completed")
     if sess.withdrawn or sess.status == "withdrawn":
         st.info(f"{code} is withdrawn: kept, excluded from analysis and from the order balance; their link "
@@ -270,10 +270,39 @@ def participant_panel(study_id: str, code: str) -> None:
         try:
             repo.delete_participant(eng, code, now=context.now())  # logs participant_deleted, no code
             flash("success", f"All data of {code} deleted.")
+            console_state.forget_link(code)
         except ValueError as exc:
             flash("error", str(exc))
         st.session_state["pick_next"] = None  # the deleted participant's panel is gone
         st.rerun()
+
+
+LIVE_S = 5  # s between refreshes of the participant's status line (and of the Live progress tab)
+
+
+def status_line(sess: SessionProgress) -> str:
+    """The participant panel's first line: code, order, status, step, real attempts."""
+    return (f"**{sess.code}** — order: {' → '.join(sess.condition_order)} · status: **{status_text(sess)}** · "
+            f"step: {step_text(sess)} · real attempts (test): {sess.real_attempts}")
+
+
+def panel_shape(sess: Optional[SessionProgress]) -> tuple[Any, ...]:
+    """What decides the panel's buttons (status; in a practice block or not): the panel is drawn
+    again when it changes."""
+    if sess is None:
+        return ("gone",)
+    return (status_text(sess), sess.status, "/practice/" in (sess.current_step or ""))
+
+
+@st.fragment(run_every=LIVE_S)
+def live_status(study_id: str, code: str, drawn: tuple[Any, ...]) -> None:
+    """The status line, read again every LIVE_S seconds while the panel is open (the participant
+    moves on meanwhile); the whole page is redrawn when the buttons must change (`panel_shape`),
+    e.g. Skip practice enabled once they reach the practice, Mark withdrawn gone once they finish."""
+    sess = next((s for s in repo.session_progress(context.db_engine(), study_id) if s.code == code), None)
+    if panel_shape(sess) != drawn:
+        st.rerun(scope="app")
+    st.markdown(status_line(sess))
 
 
 def protocol_has_practice(study_id: str) -> bool:
@@ -371,7 +400,8 @@ def render() -> None:
         return
     logout_button()
     st.title("Experimenter console")
-    study_id = st.selectbox("Study", available_protocols(), key="study")
+    studies = available_protocols()
+    study_id = st.selectbox("Study", studies, index=console_state.picked_study(studies), key="study")
     protocol = load_protocol(study_id)
     if st.session_state.get("ensured") != study_id:
         repo.ensure_study(context.db_engine(), protocol.id, protocol.title, protocol.conditions, now=context.now())
@@ -387,9 +417,11 @@ def render() -> None:
             st.session_state["pick"] = st.session_state.pop("pick_next")  # None: no panel
         table = progress_table(study_id)
         codes = list(table["code"]) if len(table) else []
+        console_state.restore_participant(codes)  # a reload: the participant in the address bar
         if st.session_state.get("pick") not in codes + [None]:
             st.session_state.pop("pick", None)
         code: Optional[str] = st.selectbox("Participant", codes, index=len(codes) - 1 if codes else None, key="pick")
+        console_state.keep_picks(study_id, code)
         if code:
             participant_panel(study_id, code)
         else:
@@ -402,7 +434,7 @@ def render() -> None:
         data_tools(study_id)
 
 
-@st.fragment(run_every=5)
+@st.fragment(run_every=LIVE_S)
 def live(study_id: str) -> None:
     """Sessions of the study, refreshed every 5 s."""
     table = progress_table(study_id)

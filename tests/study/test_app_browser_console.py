@@ -181,3 +181,42 @@ def test_console_after_prepare_shows_ready_only(world) -> None:
         expect(page.get_by_text("Models: not prepared")).to_have_count(0)
         expect(page.get_by_role("button", name="Retrain models")).to_have_count(1)
         browser.close()
+
+
+def test_console_panel_is_live_and_survives_a_reload(world) -> None:
+    """Issue 33: the panel's status follows the participant without a click (main: "not started"
+    until the experimenter clicked something), and a reload keeps the study picked, the
+    participant and the link issued (main: the first study, no participant, no link)."""
+    from playwright.sync_api import expect, sync_playwright
+
+    from study.engine import SessionEngine
+    from study_fakes import fake_driving_resources
+
+    engine, server = world
+    with sync_playwright() as pw:
+        browser = _browser(pw)
+        page = browser.new_page()
+        _log_in(page, server.port)
+        page.get_by_role("combobox", name="Study").click()
+        page.get_by_role("option", name="followup", exact=True).click()  # not the first study
+        page.get_by_text(load_protocol("followup").title, exact=True).wait_for(timeout=30000)
+        page.get_by_label("New participant code").fill("L01")
+        page.get_by_role("button", name="Register").click()
+        page.get_by_text("L01 —").wait_for(timeout=30000)
+        link = page.locator("code", has_text="?token=").first.inner_text()
+        token = link.split("token=", 1)[1].strip()
+        page.get_by_text("status: registered").wait_for(timeout=30000)
+        expect(page.get_by_role("button", name="Skip practice")).to_be_disabled()
+
+        eng = SessionEngine.open(engine, token, resources=fake_driving_resources())
+        eng.accept_consent(); eng.finish_instructions()  # the participant reaches the practice
+        assert "/practice/" in eng.step().id
+        page.get_by_text("status: in_progress").wait_for(timeout=20000)  # within the 5 s refresh
+        expect(page.get_by_role("button", name="Skip practice")).to_be_enabled(timeout=20000)
+
+        page.reload()
+        page.get_by_text("L01 —").wait_for(timeout=30000)  # the study and the participant kept
+        page.get_by_text(load_protocol("followup").title, exact=True).wait_for(timeout=30000)
+        expect(page.locator("code", has_text="?token=")).to_have_text(link)  # the link kept
+        assert "study=followup" in page.url and "participant=L01" in page.url and "token" not in page.url
+        browser.close()
