@@ -1180,6 +1180,14 @@ def log_event(
     return run_write(engine, write)
 
 
+def recent_event_payloads(engine: Engine, kind: str, limit: int = 50) -> list[dict[str, Any]]:
+    """The payloads of the newest `limit` events of `kind` (any session or none), newest first."""
+    v.identifier(kind, "event kind")
+    with session_scope(engine, read_only=True) as s:
+        rows = s.scalars(select(Event.payload).where(Event.kind == kind).order_by(Event.id.desc()).limit(int(limit)))
+        return [dict(p or {}) for p in rows]
+
+
 def session_event_payloads(engine: Engine, session_id: int, kind: str) -> list[dict[str, Any]]:
     """The payloads of a session's events of `kind`, oldest first (an event without one gives {}):
     what the app reads back to restore a page (e.g. a result already acknowledged, a

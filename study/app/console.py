@@ -18,7 +18,7 @@ from db import repository as repo
 from db.export import export_csv
 from db.values import SessionProgress
 from study import models
-from study.app import auth, console_session, console_state, context, links, workers
+from study.app import auth, console_session, console_state, context, links, prepare_eta, workers
 from study.engine import EngineError, SessionEngine
 from study.protocols import available_protocols, load_protocol, study_domains
 
@@ -203,25 +203,32 @@ def prepare_models(study_id: str, code: str) -> None:
     if not ready and protocol.domain == "robot":
         st.warning("Prepare this participant's models before they reach the first target.")
     if st.button("Prepare models" if not ready else "Retrain models", key=f"prep-{code}"):
-        bar = st.progress(0.0, text="starting")
-
-        def progress(frac: float, msg: str) -> None:
-            bar.progress(max(0.0, min(1.0, frac)), text=msg)
-
         asked = time.time()  # Prepare clicked on two servers at once: trained once (study.models.store)
+        expected = prepare_eta.expected_s(protocol.domain, repo.recent_event_payloads(context.db_engine(), "models_prepared"))
+        bar = prepare_eta.MonotoneBar(st.progress(0.0))
+        last = ["starting"]
+
+        def progress(frac: Optional[float] = None, msg: Optional[str] = None) -> None:
+            last[0] = msg or last[0]
+            bar.update(frac, prepare_eta.bar_text(last[0], time.time() - asked, expected))
+
+        progress(0.0)
         try:  # trained in a worker process: this server's other sessions go on meanwhile
             if protocol.domain == "robot":
-                workers.call_with_progress(models.prepare_robot_models, code, progress=progress, requested_at=asked)
+                workers.call_with_progress(models.prepare_robot_models, code, progress=progress, tick=progress,
+                                           requested_at=asked)
                 models.forget_robot(code)
             else:
-                workers.call_with_progress(models.ensure_driving_model, progress=progress, force=ready, requested_at=asked)
+                workers.call_with_progress(models.ensure_driving_model, progress=progress, tick=progress, force=ready,
+                                           requested_at=asked)
                 models.clear_cache()
         except Exception as exc:
             flash("error", f"Model preparation failed: {exc}")
             repo.log_event(context.db_engine(), "error", f"model preparation failed: {exc}",
                            payload={"reason": "models", "code": code}, now=context.now())
             st.rerun()
-        repo.log_event(context.db_engine(), "models_prepared", code, now=context.now())
+        repo.log_event(context.db_engine(), "models_prepared", code, now=context.now(),
+                       payload={"domain": protocol.domain, "seconds": round(time.time() - asked, 1)})
         flash("success", "Models ready.")
         st.rerun()
 

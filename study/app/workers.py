@@ -188,9 +188,10 @@ def _with_progress(fn: Callable[..., Any], where: str, args: tuple, kwargs: dict
 
 
 def call_with_progress(fn: Callable[..., Any], *args: Any, progress: Optional[Callable[[float, str], None]] = None,
-                       poll_s: float = 0.5, **kwargs: Any) -> Any:
+                       poll_s: float = 0.5, tick: Optional[Callable[[], None]] = None, **kwargs: Any) -> Any:
     """`fn(*args, progress, **kwargs)` in a worker (model preparation), relaying its progress
-    reports (fraction, message) to `progress` in this thread every `poll_s` seconds."""
+    reports (fraction, message) to `progress` in this thread every `poll_s` seconds; `tick` is
+    called at every poll without a new report (e.g. to refresh a time elapsed)."""
     with tempfile.TemporaryDirectory(prefix="pecan-progress-") as d:
         where = os.path.join(d, "progress.json")
         fut = submit(_with_progress, fn, where, args, kwargs)
@@ -208,6 +209,8 @@ def call_with_progress(fn: Callable[..., Any], *args: Any, progress: Optional[Ca
                 if progress is not None and now is not None and now != last:
                     progress(now[0], now[1])
                     last = now
+                elif tick is not None:
+                    tick()
 
 
 # ------------------------------------------------------------------ resources whose heavy parts run in workers

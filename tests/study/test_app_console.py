@@ -444,3 +444,59 @@ def test_console_action_on_a_participant_deleted_elsewhere_shows_them_gone(app_e
     at.button(key="wd-C09").click().run()
     assert not at.exception and "**C09**" not in _texts(at) and not any(b.key == "wd-C09" for b in at.button)
     assert _count(app_env, m.Participant) == 0
+
+
+def test_console_prepare_shows_an_estimate_and_keeps_the_time_taken(app_env, monkeypatch, tmp_path) -> None:
+    """Issue 33 item 7: the bar says the time elapsed and left (the documented 2-core time first,
+    then how long the last preparation here took), never goes back when a seed is retried, and
+    the models_prepared event keeps the seconds (main: the trainer's message only)."""
+    from types import SimpleNamespace
+
+    from study.app import console, prepare_eta
+
+    monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path / "models"))
+    clock = [1000.0]
+    monkeypatch.setattr(console, "time", SimpleNamespace(time=lambda: clock[0]))
+    shown: list[tuple[float, str]] = []
+
+    class Recording(prepare_eta.MonotoneBar):
+        def update(self, fraction, text):
+            super().update(fraction, text)
+            shown.append((self.value, text))
+
+    monkeypatch.setattr(prepare_eta, "MonotoneBar", Recording)
+
+    def relay(fn, *args, progress=None, tick=None, **kw):  # every report relayed (workers: tested apart)
+        clock[0] += 5.0
+        tick()  # a poll without a report: the time elapsed moves on
+        return fn(*args, progress=progress, **kw)
+
+    monkeypatch.setattr(console.workers, "call_with_progress", relay)
+    prepared = []
+
+    def fake_prepare(code, progress=None, **kw):
+        clock[0] += 55.0
+        progress(0.5, "training PECAN (seed 0)")
+        clock[0] += 30.0
+        progress(0.1, "training PECAN (seed 1)")  # a retried seed reports from the start again
+        clock[0] += 30.0
+        progress(1.0, "models ready")
+        prepared.append(code)
+
+    monkeypatch.setattr(models, "prepare_robot_models", fake_prepare)
+    monkeypatch.setattr(models, "robot_models_ready", lambda code: code in prepared)
+    for code in ("C10", "C11"):
+        repo.register_participant(app_env, code, "robot", now=utcnow())
+    at = _console("robot", "C10")
+    at.button(key="prep-C10").click().run()
+    assert shown[0] == (0.0, "starting · 0:00 elapsed · about 6:00 left (typically 6:00 on 2 cores)")
+    assert shown[1] == (0.0, "starting · 0:05 elapsed · about 5:55 left (typically 6:00 on 2 cores)")
+    assert shown[2] == (0.5, "training PECAN (seed 0) · 1:00 elapsed · about 5:00 left (typically 6:00 on 2 cores)")
+    assert shown[3][0] == 0.5  # not back to 0.1
+    assert shown[-1] == (1.0, "models ready · 2:00 elapsed · about 4:00 left (typically 6:00 on 2 cores)")
+    assert repo.recent_event_payloads(app_env, "models_prepared") == [{"domain": "robot", "seconds": 120.0}]
+    shown.clear()
+    at.selectbox(key="pick").set_value("C11").run()
+    at.button(key="prep-C11").click().run()
+    assert shown[0][1] == "starting · 0:00 elapsed · about 2:00 left (the last one here took 2:00)"
+    assert "Models ready." in _texts(at)
