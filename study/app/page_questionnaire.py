@@ -13,7 +13,7 @@ from typing import Any
 import streamlit as st
 
 from db import repository as repo
-from study.app import pages_fixed
+from study.app import pages_fixed, results
 from study.engine import EngineError, SessionEngine, Step
 
 DRAFT_EVENT = "answer_draft"
@@ -59,10 +59,13 @@ def questionnaire(eng: SessionEngine, step: Step) -> None:
     open_keys = {qid: f"o-{step.method}-{qid}" for qid, _ in step.open_questions}
     _restore(eng, page, {**likert_keys, **open_keys},
              {**{q: LIKERT for q in likert_keys}, **{q: str for q in open_keys}})
-    for item_id, text, _scale in step.items:
+    missing = set(st.session_state.get(pages_fixed.missing_key(step.method), ()))
+    for number, (item_id, text, _scale) in enumerate(step.items, start=1):
         k = likert_keys[item_id]
-        st.radio(text, LIKERT, index=None, horizontal=True, key=k,
-                                    on_change=_save, args=(eng, page, item_id, k))
+        st.radio(f"{number}. {text}", LIKERT, index=None, horizontal=True, key=k,
+                 on_change=_save, args=(eng, page, item_id, k))
+        if item_id in missing and st.session_state.get(k) is None:  # after a Submit that left it out
+            st.markdown(f":red[**Statement {number} is not answered yet.**]")
     for qid, text in step.open_questions:
         k = open_keys[qid]
         st.text_area(text, key=k, on_change=_save, args=(eng, page, qid, k))
@@ -82,14 +85,31 @@ def final(eng: SessionEngine, step: Step) -> None:
     page = "final"
     labels = list(step.labels)
     _restore(eng, page, {"preferred": "final_pref", "comments": "final_comments"}, {"preferred": labels, "comments": str})
-    label = st.radio("Overall, which interface did you prefer?", labels, index=None, key="final_pref",
-                     on_change=_save, args=(eng, page, "preferred", "final_pref"))
-    comments = st.text_area("Any other comments?", key="final_comments",
-                            on_change=_save, args=(eng, page, "comments", "final_comments"))
-    if st.button("Finish", type="primary", key="final-submit"):
-        if label is None:
-            st.error("Please choose the interface you preferred.")
-            eng.log("error", "final preference missing", reason="bad_answers")
-            return
-        eng.submit_final(step.choices[labels.index(label)], comments)
-        st.rerun()
+    st.radio("Overall, which interface did you prefer?", labels, index=None, key="final_pref",
+             on_change=_save, args=(eng, page, "preferred", "final_pref"))
+    st.text_area("Any other comments?", key="final_comments",
+                 on_change=_save, args=(eng, page, "comments", "final_comments"))
+    # a callback, run before the next page run: a Finish from a window whose session another window
+    # already finished gets "this session continues in another window" above the thank-you page
+    st.button("Finish", type="primary", key="final-submit", on_click=_finish, args=(eng, step))
+    error = st.session_state.pop(FINAL_ERROR, None)
+    if error:
+        st.error(error)
+
+
+FINAL_ERROR = "final_error"  # session-state key: what the Finish callback met
+
+
+def _finish(eng: SessionEngine, step: Step) -> None:
+    """The Finish button's callback: the preferred interface and the comments, submitted once."""
+    label = st.session_state.get("final_pref")
+    labels = list(step.labels)
+    if label not in labels:
+        st.session_state[FINAL_ERROR] = "Please choose the interface you preferred."
+        eng.log("error", "final preference missing", reason="bad_answers")
+        return
+    try:
+        eng.submit_final(step.choices[labels.index(label)], st.session_state.get("final_comments") or "")
+    except EngineError as exc:
+        if not results.refused_as_stale(exc):  # another view finished first: its page + the notice
+            st.session_state[FINAL_ERROR] = str(exc)

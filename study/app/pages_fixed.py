@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import streamlit as st
 
+from db.enrollment import JOIN_EVENT
 from study.app import results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
@@ -62,6 +63,11 @@ def instructions(eng: SessionEngine, step: Step) -> None:
 QUESTIONNAIRE_ERROR = "questionnaire_error"  # session-state key: what the Submit callback met
 
 
+def missing_key(method: str) -> str:
+    """Session-state key: the items a Submit of `method`'s questionnaire found unanswered."""
+    return f"q-missing:{method}"
+
+
 def submit_questionnaire(eng: SessionEngine, step: Step) -> None:
     """The Submit button's callback: runs before the page, so a submission from a window whose
     questionnaire another window already submitted is refused with "this session continues in
@@ -70,9 +76,15 @@ def submit_questionnaire(eng: SessionEngine, step: Step) -> None:
     opens = {qid: st.session_state.get(f"o-{step.method}-{qid}") or "" for qid, _ in step.open_questions}
     missing = [i for i, v in answers.items() if v is None]
     if missing and step.method not in eng.state.questionnaires:
-        st.session_state[QUESTIONNAIRE_ERROR] = f"Please answer every statement ({len(missing)} left)."
+        numbers = [n for n, (item_id, _, _) in enumerate(step.items, start=1) if item_id in missing]
+        listed = ", ".join(map(str, numbers))
+        st.session_state[QUESTIONNAIRE_ERROR] = (
+            f"Please answer every statement: {len(missing)} of {len(step.items)} are not answered yet "
+            f"(statement{'s' if len(numbers) > 1 else ''} {listed}, marked in red above).")
+        st.session_state[missing_key(step.method)] = missing
         eng.log("error", "questionnaire incomplete", reason="bad_answers", missing=missing)
         return
+    st.session_state.pop(missing_key(step.method), None)
     try:
         eng.submit_questionnaire(step.method, answers, opens)
     except EngineError as exc:
@@ -107,6 +119,24 @@ def declined(eng: SessionEngine, step: Step) -> None:
     st.markdown(texts.contacts_markdown())
 
 
+WITHDRAWN_LAB = "This session has ended. Please speak to the experimenter."
+WITHDRAWN_ONLINE = ("This session has ended; nothing more will be recorded, and you can close this page. "
+                    "If you have questions, please write to the investigator below and quote your participant code.")
+
+
+def online(eng: SessionEngine) -> bool:
+    """Whether the participant takes part remotely: joined through the study's anonymous link, or
+    the protocol is set up for an online panel (a completion code or return address)."""
+    return JOIN_EVENT in eng.state.events or (eng.protocol.texts is not None and eng.protocol.texts.completion is not None)
+
+
 def withdrawn(eng: SessionEngine, step: Step) -> None:
+    """The page of a withdrawn session: in the lab "speak to the experimenter"; online (nobody to
+    speak to) the contacts and the participant's code."""
     st.title("Session ended")
-    st.markdown("This session has ended. Please speak to the experimenter.")
+    if not online(eng):
+        st.markdown(WITHDRAWN_LAB)
+        return
+    st.markdown(WITHDRAWN_ONLINE)
+    st.markdown(eng.protocol.texts.contacts_markdown())
+    st.caption(f"Your participant code: {eng.participant_code}")
