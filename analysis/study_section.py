@@ -88,6 +88,9 @@ def _why(message: str | None) -> str:
     return f"{NOT_COMPUTABLE}: {message}"
 
 
+COMPONENT_PREFIX = "style_error_"  # DVs that are components of another DV (analysis.dvs.DVS)
+
+
 @dataclass
 class _Measure:
     """One measure: its label, axis label, descriptives, comparisons and per-participant values."""
@@ -512,15 +515,20 @@ def study_section(doc: Document, study: pd.Series, sessions: pd.DataFrame, table
     scale_doc = Document("")
     scales = _scale_measures(scale_doc, study_id, tables, ids, methods, instrument, primary)
     parts = [p for p in (perf, scales) if p is not None]
-    family = [c for p in parts for m in p.items for c in m.comps]
-    adjusted = {id(c): a for c, a in zip(family, adjust_family(family))}
-    n_family = sum(1 for c in adjusted.values() if math.isfinite(c.p_holm))
+    # The per-dimension style errors restate the combined one: they are Holm-corrected as a
+    # family of their own, never beside the measure they are the components of.
+    family = [c for p in parts for m in p.items if not m.dv.startswith(COMPONENT_PREFIX) for c in m.comps]
+    components = [c for p in parts for m in p.items if m.dv.startswith(COMPONENT_PREFIX) for c in m.comps]
+    adjusted = {id(c): a for fam in (family, components) for c, a in zip(fam, adjust_family(fam))}
+    n_family = sum(1 for c in family if math.isfinite(adjusted[id(c)].p_holm))
     if plan is not None:
         by_dv = {m.dv: m.comps[0] for p in parts for m in p.items if m.comps}
         plan_part(doc, plan, by_dv, tables, study_id, counts)
     doc.add(Paragraph(
         f"Tests: {TEST_RULE} Family for Holm's correction: all {len(family)} paired comparisons "
-        f"of this study's task measures and questionnaire scales ({n_family} computable)."
+        f"of this study's task measures and questionnaire scales ({n_family} computable)"
+        + (f"; the {len(components)} per-dimension style errors, components of the combined one, "
+           "are corrected as a family of their own." if components else ".")
     ))
     doc.add(Heading(3, "Task performance"))
     if dvs.open_targets:

@@ -67,12 +67,14 @@ def test_declared_primary_tests_and_holm_match_r(crossover_md) -> None:
     md = crossover_md
     # attempts: Wilcoxon declared primary; t = -3.5, p = 0.01728443179 (sensitivity);
     # Wilcoxon V = 0, p = 0.05790726542 (zero difference dropped, ties: normal approximation)
-    # Holm over the primaries c(0.05790726542, 7.472761419e-05, 1.080522055e-04, 1.509914576e-04):
-    #   0.0579072654173 0.0002989104568 0.0003241566166 0.0003241566166
+    # Holm over the primaries of the family (attempts, combined style error; success is not
+    # computable): p.adjust(c(0.05790726542, 7.472761419e-05), "holm") = 0.05790726542 0.0001494552284;
+    # the per-dimension style errors, the combined one's components, a family of their own:
+    # p.adjust(c(1.080522055e-04, 1.509914576e-04), "holm") = 0.000216104411 0.000216104411
     row = _row(md, "Attempts per target | pecan − aprel")
     assert row[4:10] == ["t(5) = -3.50", "0.017", "0.0", "0.058", "Wilcoxon", "0.058"]
     assert "1 zero difference(s) dropped" in row[10]
-    # style error combined: t = -11.87055406 p = 7.47e-05 (t declared primary); Holm 0.0002989
+    # style error combined: t = -11.87055406 p = 7.47e-05 (t declared primary); Holm 0.0001495
     row = _row(md, "Style error (last attempt) (km/h & ft, Euclidean) | pecan − aprel")
     assert row[3].startswith("-4.08 [") and row[4] == "t(5) = -11.87"
     assert row[8:10] == ["paired t", "< 0.001"]
@@ -85,7 +87,7 @@ def test_declared_primary_tests_and_holm_match_r(crossover_md) -> None:
     # success: every target succeeded -> all differences zero -> not computable, not in the family
     row = _row(md, "Success rate | pecan − aprel")
     assert "not computable: the differences are constant (all 0)" in row[-1]
-    assert "all 5 paired comparisons" in md and "(4 computable)" in md
+    assert "all 3 paired comparisons" in md and "(2 computable); the 2 per-dimension style errors" in md
     assert "nan" not in md.lower()
 
 
