@@ -39,7 +39,7 @@ COLUMNS = ("env", "method", "run", "seed", "metric", "value")
 IDENTITY_COLUMNS = ("profile",)
 CODEBOOK_FILE = "codebook.csv"  # results/codebook.csv describes the CSVs; it is not a result file
 # display order (others follow alphabetically)
-METHOD_ORDER = ("pecan", "pecan-paper", "pecan-measured", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high")
+METHOD_ORDER = ("pecan", "pecan-paper", "pecan-no-corners", "pecan-measured", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high")
 METRIC_ORDER = ("task_accuracy", "trajectory_error", "inconsistency", "monotonicity", "disentanglement",
                 "monotonicity_scaled")
 ALPHA = 0.05

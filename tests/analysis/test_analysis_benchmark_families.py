@@ -37,6 +37,8 @@ def bench(small_results):
 
 
 DEFAULT_METHODS = ["pecan", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high"]
+# driving.csv was rebuilt with today's default comparison, which adds PECAN without the corners
+DRIVING_METHODS = ["pecan", "pecan-paper", "pecan-no-corners", *DEFAULT_METHODS[2:]]
 # the other envs' reference comparisons (issue 15): the default methods, 20 runs each unless listed
 ENV_FILES = ("robot_arm", "polynomial_4", "polynomial_5", "platforms", "polynomial_6")
 RUNS = 20  # every comparison (platforms and polynomial-6 were completed on 22 Dec)
@@ -59,7 +61,7 @@ SWEEPS = {
 
 def _expected_groups() -> dict[str, tuple[int, list[str]]]:
     return {
-        "driving": (7, DEFAULT_METHODS),
+        "driving": (8, DRIVING_METHODS),
         **{name: (7, DEFAULT_METHODS) for name in ENV_FILES},
         **{name: (len(values), [f"pecan ({column}={v})" for v in values])
            for name, (column, values) in SWEEPS.items()},
@@ -79,7 +81,7 @@ def _check_families(bench, files: tuple[str, ...]) -> None:
             assert "same value" in r.friedman.message and not r.anova.ok
         assert len(r.pairwise) == k * (k - 1) // 2
     # the ANOVA that pooled all files had 13 groups, F(12, 247): never again
-    assert max(r.k for r in bench.results) == 7
+    assert max(r.k for r in bench.results) <= 8
 
 
 def test_each_result_file_is_its_own_family_with_its_own_groups(bench) -> None:
@@ -111,7 +113,7 @@ def test_primary_test_is_blocked_by_seed_and_corrected_over_the_family(bench) ->
         np.testing.assert_allclose([r.friedman_p_adj for r in members],
                                    holm_adjust([r.friedman.p for r in members]), equal_nan=True)
     accuracy = bench.result("driving", "driving", "task_accuracy")
-    tied = accuracy.pairwise.set_index(["group1", "group2"]).loc[("pecan", "segma")]
+    tied = accuracy.pairwise.set_index(["group1", "group2"]).loc[("pecan", "ours-l")]  # 1.0 in every run
     assert tied["note"] == "no difference: equal in all 20 seeds" and np.isnan(tied["primary_p_adj"])
 
 
