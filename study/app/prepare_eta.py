@@ -10,9 +10,11 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Optional
 
-# measured in issue 33's trial on a 2-core machine: driving 183 s (first use: the data set is built
-# too), robot ~6 min per participant (PECAN and SeGMA, with retried seeds)
-TYPICAL_S = {"driving": 183.0, "robot": 360.0}
+# benchmarks/bench_prepare.py on 2 idle cores (AMD EPYC, 24 Dec 2026; cold model store, data sets
+# cached): driving 52 s, robot 69 s per participant (PECAN and SeGMA). Issue 33's trial on the same
+# machine loaded by other work took 183 s (data set built too) and ~6 min: a loaded server's own
+# last preparation (the events) replaces these.
+TYPICAL_S = {"driving": 52.0, "robot": 69.0}
 MIN_MEASURED_S = 5.0  # shorter: models another server had just prepared, not a measurement
 
 

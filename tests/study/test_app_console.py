@@ -486,6 +486,7 @@ def test_console_prepare_shows_an_estimate_and_keeps_the_time_taken(app_env, mon
 
     monkeypatch.setattr(models, "prepare_robot_models", fake_prepare)
     monkeypatch.setattr(models, "robot_models_ready", lambda code: code in prepared)
+    monkeypatch.setitem(console.prepare_eta.TYPICAL_S, "robot", 360.0)  # the arithmetic below
     for code in ("C10", "C11"):
         repo.register_participant(app_env, code, "robot", now=utcnow())
     at = _console("robot", "C10")

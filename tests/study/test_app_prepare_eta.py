@@ -13,7 +13,7 @@ def test_the_newest_measurement_of_the_same_domain_wins() -> None:
               {"domain": "robot", "seconds": 300.0}, {}]
     assert pe.expected_s("robot", events) == (400.4, "the last one here took 6:40")
     assert pe.expected_s("driving", events) == (150.0, "the last one here took 2:30")
-    assert pe.expected_s("robot", []) == (360.0, "typically 6:00 on 2 cores")
+    assert pe.expected_s("robot", []) == (69.0, "typically 1:09 on 2 cores")
     assert pe.expected_s("other", []) == (None, "no estimate")
 
 
@@ -22,7 +22,8 @@ def test_the_newest_measurement_of_the_same_domain_wins() -> None:
     (62.6, "m · 1:03 elapsed · about 2:00 left (typically 3:03 on 2 cores)"),
     (200.0, "m · 3:20 elapsed · longer than expected (typically 3:03 on 2 cores)"),
 ])
-def test_bar_text(elapsed: float, text: str) -> None:
+def test_bar_text(elapsed: float, text: str, monkeypatch) -> None:
+    monkeypatch.setitem(pe.TYPICAL_S, "driving", 183.0)  # the figures below
     assert pe.bar_text("m", elapsed, pe.expected_s("driving", [])) == text
     assert pe.bar_text("m", elapsed, (None, "no estimate")) == text.split(" · about")[0].split(" · longer")[0]
 
