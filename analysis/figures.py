@@ -128,7 +128,13 @@ def dot_figure(panel: DotPanel, name: str) -> str:
     n = len(panel.labels)
     width = max(len(label) for label in panel.labels) if panel.labels else 5
     with matplotlib.rc_context({"svg.hashsalt": f"pecan-report-{name}", "svg.fonttype": "none"}):
-        fig = Figure(figsize=(4.2 + 0.07 * width, 0.9 + 0.42 * n), layout="constrained")
+        # Fixed margins from the longest label (8 pt: ~0.065 in per character) instead of
+        # matplotlib's constrained layout, which measured every tick label again and took half of
+        # the benchmark report's time (190 figures).
+        fig_w, fig_h = 4.2 + 0.07 * (width + 4), 0.9 + 0.42 * n  # + room for " ***"
+        fig = Figure(figsize=(fig_w, fig_h))
+        fig.subplots_adjust(left=(0.2 + 0.065 * (width + 4)) / fig_w, right=1 - 0.15 / fig_w,
+                            bottom=0.5 / fig_h, top=1 - 0.3 / fig_h)
         ax = fig.subplots()
         for k in range(n):
             y = n - 1 - k
