@@ -71,6 +71,14 @@ PAIRWISE_COLUMNS = [
 # one is `monotonicity_scaled`. Files written before the rename call the scaled one `monotonicity`
 # and the raw one `monotonicity_raw`: `normalise_metric_names` reads them so.
 OLD_RAW, SCALED = "monotonicity_raw", "monotonicity_scaled"
+# old name -> today's, for a file written before the rename (`is_old_naming`)
+METRIC_RENAMES = {"monotonicity": SCALED, OLD_RAW: "monotonicity"}
+
+
+def is_old_naming(metrics: set[str]) -> bool:
+    """Whether a file's metric names are those of before the rename: `monotonicity` without
+    `monotonicity_scaled` (files before commit f5de189 lack `monotonicity_raw` too)."""
+    return "monotonicity" in metrics and SCALED not in metrics
 
 
 def _natural(text: str) -> tuple:
@@ -122,10 +130,9 @@ def normalise_metric_names(df: pd.DataFrame) -> tuple[pd.DataFrame, str | None]:
     `monotonicity` (and, from commit f5de189 on, the raw one as `monotonicity_raw`): renamed, with a
     note. Returns (data, note or None)."""
     metrics = set(df["metric"].astype(str))
-    if SCALED in metrics or "monotonicity" not in metrics:
+    if not is_old_naming(metrics):
         return df, None
-    renames = {"monotonicity": SCALED, OLD_RAW: "monotonicity"}
-    out = df.assign(metric=df["metric"].astype(str).replace(renames))
+    out = df.assign(metric=df["metric"].astype(str).replace(METRIC_RENAMES))
     if OLD_RAW in metrics:
         return out, "written before the rename: its monotonicity is read as monotonicity_scaled, its monotonicity_raw as monotonicity (the paper's definition)"
     return out, "written before the rename, without the paper's monotonicity: its monotonicity is read as monotonicity_scaled"
