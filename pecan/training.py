@@ -148,6 +148,43 @@ def _interp_term(
     return torch.mean(diff**2 if weights is None else diff**2 * weights.index_select(0, i))
 
 
+def _full_batch_terms(
+    net: PecanNet, x: torch.Tensor, x_style: torch.Tensor, lab_idx: torch.Tensor, lab_y: torch.Tensor,
+    cfg: PecanConfig, generator: torch.Generator, weights: torch.Tensor | None,
+    pairs: tuple[torch.Tensor, torch.Tensor], encoded: dict[str, torch.Tensor],
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """`_loss_terms` and `_interp_term` of one full-batch step in one pass of the decoder: the
+    demos' latents and the interpolation term's mixed codes are decoded as one batch (the same
+    random draws in the same order, the same losses; one decoder pass forwards and backwards
+    instead of two, about a fifth of a step). Returns (reconstruction, label CE, interpolation)."""
+    z_style = net.style(x_style)
+    logits = net.task_logits(x)
+    z_task = gumbel_straight_through(logits, cfg.gumbel_temperature, generator)
+    encoded["z_style"], encoded["logits"] = z_style, logits
+    first, second = pairs
+    pick = torch.randint(len(first), (cfg.interp_samples,), generator=generator)
+    i, j = first.index_select(0, pick), second.index_select(0, pick)
+    lam = torch.rand((len(i), 1), generator=generator)
+    with torch.no_grad():
+        z = z_style.detach()
+        onehot = one_hot(logits.detach().argmax(dim=-1).index_select(0, i), net.n_tasks, x.dtype)
+    keep = 1 - lam
+    zmix = keep * z.index_select(0, i) + lam * z.index_select(0, j)
+    target = keep * x.index_select(0, i) + lam * x.index_select(0, j)
+    n = x.shape[0]
+    decoded = net.decode(torch.cat([z_task, onehot]), torch.cat([z_style, zmix]))
+    diff, diff_mix = decoded[:n] - x, decoded[n:] - target
+    if weights is None:
+        recon, interp = torch.mean(diff**2), torch.mean(diff_mix**2)
+    else:
+        recon, interp = torch.mean(diff**2 * weights), torch.mean(diff_mix**2 * weights.index_select(0, i))
+    if len(lab_idx) and cfg.use_labels and cfg.ce_weight > 0:
+        ce = torch.nn.functional.cross_entropy(net.classifier.forward(z_style[lab_idx]), lab_y)
+    else:
+        ce = torch.zeros(())
+    return recon, ce, interp
+
+
 def _group_pairs(groups: np.ndarray | None, n: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Every ordered pair (i, j), i != j, of training demos in one group (all demos if no groups)."""
     g = np.zeros(n, dtype=int) if groups is None else np.asarray(groups)
@@ -249,7 +286,12 @@ def _fit_restart(
         total = 0.0
         for rows in batches:
             encoded: dict[str, torch.Tensor] | None = None
-            if rows is None:  # full batch: one forward pass gives both terms (and the codes)
+            interp = None
+            if rows is None and use_interp:  # full batch: one pass gives every term (and the codes)
+                encoded = {}
+                recon, ce, interp = _full_batch_terms(net, x, x_style, all_idx, lab_y, cfg, generator, weights,
+                                                      pairs, encoded)
+            elif rows is None:
                 encoded = {}
                 recon, ce = _loss_terms(net, x, x_style, all_idx, lab_y, cfg, generator, weights, encoded)
             else:  # minibatch: the CE term sees every labeled trajectory (as the reference does)
@@ -258,8 +300,9 @@ def _fit_restart(
                 _, ce = _loss_terms(net, x[all_idx], x_style[all_idx], lab_rows, lab_y, cfg, None)
             loss = _weighted(cfg.recon_weight, recon) + _weighted(cfg.ce_weight, ce)
             if use_interp:
-                loss = loss + _weighted(cfg.interp_weight, _interp_term(net, x, x_style, pairs, cfg, generator,
-                                                                       weights, encoded))
+                if interp is None:
+                    interp = _interp_term(net, x, x_style, pairs, cfg, generator, weights, encoded)
+                loss = loss + _weighted(cfg.interp_weight, interp)
             if measured is not None and step % cfg.measure_every == 0:
                 # every measure_every-th step, weighted measure_every times: the same mean weight
                 loss = loss + cfg.measure_weight * cfg.measure_every * measured.term(

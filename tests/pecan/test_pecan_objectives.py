@@ -11,7 +11,9 @@ from pecan import PecanConfig, PecanModel, train_pecan
 from pecan.config import PAPER_LOSSES
 from pecan.objectives import reconstruction_weights
 from pecan.synthetic import make_toy_dataset, select_toy_training_set, toy_label_corners
-from pecan.training import _group_pairs
+from pecan.checkpoint import build_net
+from pecan.network import init_linear_layers
+from pecan.training import _full_batch_terms, _group_pairs, _interp_term, _loss_terms
 
 
 def test_reconstruction_weights_are_inverse_within_group_variances_floored_and_normalised() -> None:
@@ -55,6 +57,30 @@ def test_interpolation_pairs_stay_within_a_group() -> None:
     first, second = _group_pairs(np.array([0, 0, 1, 1, 1]), 5)
     pairs = set(zip(first.tolist(), second.tolist()))
     assert pairs == {(0, 1), (1, 0), (2, 3), (2, 4), (3, 2), (3, 4), (4, 2), (4, 3)}
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_the_one_pass_step_gives_the_two_pass_terms_and_draws(weighted: bool) -> None:
+    """The full-batch step decodes the demos and the interpolation mixes in one decoder pass: the
+    same three losses (up to float rounding of the larger matrix product) and the same random
+    draws as `_loss_terms` followed by `_interp_term`."""
+    rng = np.random.default_rng(0)
+    n, feats = 10, 12
+    x = torch.from_numpy(rng.normal(size=(n, feats)).astype(np.float32))
+    weights = torch.from_numpy(rng.uniform(0.5, 2, size=(n, feats)).astype(np.float32)) if weighted else None
+    cfg = PecanConfig(n_tasks=2, style_dim=2, interp_samples=16)
+    net = build_net(cfg, feats, 4)
+    init_linear_layers(net, torch.Generator().manual_seed(1))
+    lab_idx, lab_y = torch.tensor([0, 1, 5, 6]), torch.tensor([0, 1, 2, 3])
+    pairs = _group_pairs(np.array([0] * 5 + [1] * 5), n)
+    one, two = torch.Generator().manual_seed(7), torch.Generator().manual_seed(7)
+    recon, ce, interp = _full_batch_terms(net, x, x, lab_idx, lab_y, cfg, one, weights, pairs, {})
+    encoded: dict[str, torch.Tensor] = {}
+    recon2, ce2 = _loss_terms(net, x, x, lab_idx, lab_y, cfg, two, weights, encoded)
+    interp2 = _interp_term(net, x, x, pairs, cfg, two, weights, encoded)
+    for a, b in ((recon, recon2), (ce, ce2), (interp, interp2)):
+        assert float(a) == pytest.approx(float(b), rel=1e-5)
+    assert torch.equal(torch.rand(3, generator=one), torch.rand(3, generator=two))  # same draws taken
 
 
 @pytest.fixture(scope="module")
