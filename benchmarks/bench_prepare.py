@@ -6,7 +6,8 @@ Each repeat trains in a fresh, empty `PECAN_STUDY_MODELS_DIR` (a temporary folde
 the console's button runs (`study.models.ensure_driving_model`, `prepare_robot_models` for one
 participant code), in this process with the machine's cores. The data sets (driving
 trajectories, robot demonstrations) are the cached ones of this checkout, built first if missing:
-that first build is reported on its own line. Prints seconds per repeat and the median.
+that first build is reported on its own line. Prints seconds per repeat and the median, and
+the decoded quality each prepared model records (what the console shows, with its warnings).
 """
 
 from __future__ import annotations
@@ -16,6 +17,15 @@ import os
 import statistics
 import tempfile
 import time
+
+
+def _sidecar(path) -> dict:
+    """A prepared model's sidecar (the driving checkpoint's .json, or a robot participant's meta.json)."""
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    return json.loads((path if path.suffix == ".json" else path.with_suffix(".json")).read_text())
 
 
 def _timed(fn, *args, **kwargs) -> float:
@@ -42,9 +52,14 @@ def main() -> None:
                 models.clear_cache()
                 if domain == "driving":
                     seconds.append(_timed(models.ensure_driving_model, force=True))
+                    quality = {"pecan": _sidecar(models.driving_model_path())["decoded_quality"]}
                 else:
                     seconds.append(_timed(models.prepare_robot_models, f"BENCH{i}"))
+                    quality = _sidecar(models.robot_model_dir(f"BENCH{i}") / "meta.json")["decoded_quality"]
             print(f"{domain}: repeat {i + 1}: {seconds[-1]:.1f} s (cold model store)")
+            for method, q in quality.items():  # what the console then shows (no model is chosen on it)
+                print(f"  {method}: agreement {q['agreement']:.2f}, out of range {q['out_of_range']:.2f}, "
+                      f"warnings: {'; '.join(q['warnings']) or 'none'}")
         print(f"{domain}: median {statistics.median(seconds):.1f} s over {len(seconds)} "
               f"(goal: driving <= 30 s, robot <= 60 s on 2 idle cores)")
 

@@ -35,10 +35,12 @@ __all__ = [
 
 
 def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0, tries: int = 4,
-                         requested_at: Optional[float] = None) -> dict[str, Path]:
+                         requested_at: Optional[float] = None, workers: Optional[int] = None,
+                         max_steps: Optional[int] = None) -> dict[str, Path]:
     """Train participant `code`'s robot PECAN and SeGMA (`study.models.training.prepare_robot_models`;
     skipped if a preparation finished at or after `requested_at`) and drop their stale copy from
-    the process cache."""
-    paths = training.prepare_robot_models(code, progress, seed=seed, tries=tries, requested_at=requested_at)
+    the process cache. `workers`, `max_steps`: as there."""
+    paths = training.prepare_robot_models(code, progress, seed=seed, tries=tries, requested_at=requested_at,
+                                          workers=workers, max_steps=max_steps)
     forget_robot(code)
     return paths

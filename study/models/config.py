@@ -11,13 +11,12 @@ from typing import Any
 
 from pecan import PecanConfig
 
-DRIVING_SEED = 0  # seed of the driving training-set selection and of the first PECAN training
-# The driving model is trained with seeds DRIVING_SEED, +1, ... until its decoded quality on the
-# study's grid meets the console's floors (study.models.quality), at most this many; else the one
-# with the best decoded agreement is kept. On the study's 24 demos 5 of 16 model seeds (0-15) met
-# every floor: at ~31 % a seed, 4 tries would find none 23 % of the time, 8 tries 5 %
-# (docs/pecan.md, "The demo-transfer weight").
-DRIVING_TRIES = 8
+DRIVING_SEED = 0  # seed of the driving training-set selection and of the one PECAN training
+# The driving model is trained once, with model seed DRIVING_SEED; its restarts are picked by their
+# training loss inside `train_pecan`. It is not chosen on the decoded quality of the study's grid
+# (what the console then reports): until issue 32 it was retrained with seeds 0, 1, ... (up to 8)
+# until the grid met the console's floors, which selected on the figure it reported. The console
+# shows the model's figures as they are and warns below a floor (`study.models.quality`).
 N_RANDOM_PER_TASK = 8  # user study: 8 extremes + 16 random demos (SPEC §4)
 # PecanConfig overrides of the study models: none. The participants' models are the library
 # default trained on the study's data (issue: "one model behind the app"). The overrides they

@@ -15,8 +15,10 @@ and file SHA-256 (`model_binding`).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -31,9 +33,9 @@ from study.datasets.robot import LABEL_CORNERS as ROBOT_LABEL_CORNERS
 from study.datasets.robot import build_robot_dataset
 from study.models.config import (
     DRIVING_SEED,
-    DRIVING_TRIES,
     DRIVING_STUDY_CONFIG,
     N_RANDOM_PER_TASK,
+    ROBOT_METHODS,
     driving_study_config,
     robot_study_config,
 )
@@ -180,24 +182,16 @@ def _train_driving(path: Path, progress: Optional[Progress]) -> None:
     if progress:
         progress(0.0, "loading the driving data set")
     ds, sel, trajs, cfg, measure = driving_training_set()
-    tried: list[dict[str, Any]] = []
-    best = None
-    for s in range(DRIVING_SEED, DRIVING_SEED + DRIVING_TRIES):
-        model, task_index, quality = train_driving_try(ds, sel, trajs, cfg, measure, s, progress)
-        tried.append({"seed": s, "agreement": quality.agreement, "out_of_range": quality.out_of_range,
-                      "monotonicity": list(quality.monotonicity)})
-        if best is None or quality.agreement > best[3].agreement:
-            best = (s, model, task_index, quality)
-        if not quality_summary(quality)["warnings"]:  # meets the floors: no participant is warned about
-            best = (s, model, task_index, quality)
-            break
-    used, model, task_index, quality = best
+    used = DRIVING_SEED
+    model, task_index, quality = train_driving_try(ds, sel, trajs, cfg, measure, used, progress)
     store.write_atomic(path, model.save)
     store.write_text_atomic(sidecar(path), json.dumps({
         **model_binding(model, path), "study_domain": "driving", "prepared_at": time.time(),
         "dataset_hash": dataset_hash(trajs, sel.labels),
         "training_indices": [int(i) for i in sel.indices], "labels": [int(x) for x in sel.labels],
-        "task_index": task_index, "seed": used, "seeds_tried": tried, "config_overrides": DRIVING_STUDY_CONFIG,
+        "task_index": task_index, "seed": used,
+        "model_choice": "one training with the model seed above; not chosen on its decoded quality",
+        "config_overrides": DRIVING_STUDY_CONFIG,
         "config": cfg.to_dict(), "decoded_quality": quality_summary(quality),
         "style_measure": {"measure": "driving max speed (km/h) and min gap (ft)", "scale": list(QUALITY_TOLERANCE["driving"])},
     }, indent=1))
@@ -229,7 +223,8 @@ def _train_separating(train: Callable[[int], Any], trajs: np.ndarray, task_ids: 
 
 
 def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: int = 0, tries: int = 4,
-                         requested_at: Optional[float] = None) -> dict[str, Path]:
+                         requested_at: Optional[float] = None, workers: Optional[int] = None,
+                         max_steps: Optional[int] = None) -> dict[str, Path]:
     """Train participant `code`'s PECAN and SeGMA on the shared demos + their Pour Coffee extremes.
 
     A model whose task encoder merges two tasks is retrained with the next seed (up to `tries`);
@@ -237,16 +232,20 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
     `study.models.prepare_robot_models`, which also drops the stale copy from the process cache.)
     Runs under the store's exclusive lock of the participant; skipped (the paths returned) when a
     concurrent request's preparation finished at or after `requested_at` (epoch s). Every file is
-    written atomically, meta.json last.
+    written atomically, meta.json last. `workers`: processes training the two methods side by side
+    (None: one per method up to the machine's cores; 1: in this process, one after the other; the
+    models are the same either way). `max_steps`: cap the training steps (smoke tests only).
     """
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers must be an integer >= 1 (or None: one per method); got {workers!r}")
     d = robot_model_dir(code)
     store.ensure(robot_lock(code), lambda: _prepared_since(d / "meta.json", requested_at),
-                 lambda: _train_robot(code, progress, seed, tries))
+                 lambda: _train_robot(code, progress, seed, tries, workers, max_steps))
     return {name: d / f"{name}.pt" for name in ("pecan", "segma")}
 
 
-def robot_trainers(ds: Any, progress: Optional[Progress] = None,
-                   known_tasks: bool = True) -> dict[str, Callable[[int], Any]]:
+def robot_trainers(ds: Any, progress: Optional[Progress] = None, known_tasks: bool = True,
+                   max_steps: Optional[int] = None) -> dict[str, Callable[[int], Any]]:
     """seed -> trained model, per robot method, on a participant's `RobotDataset`.
 
     PECAN trains with the measured-style term (the flange's distance to the user in torch), as
@@ -255,17 +254,23 @@ def robot_trainers(ds: Any, progress: Optional[Progress] = None,
     tasks lie closer together than the 20-40 cm styles spread, so k-means grouped demos by style
     for P02-P05 and the interpolation and measured terms then mixed tasks (docs/robot.md). The
     task encoder itself is still not told the tasks. `known_tasks=False`: k-means groups, as
-    before (for the A/B in `benchmarks/bench_robot_study.py`).
+    before (for the A/B in `benchmarks/bench_robot_study.py`). `max_steps`: cap both methods'
+    training steps (smoke tests only).
     """
     trajs, ids, tasks = np.asarray(ds.trajectories), np.asarray(ds.task_ids), tuple(ds.tasks)
     n = len(tasks)
+    pecan_cfg = robot_study_config(n)
+    segma_cfg = SegmaConfig(n_tasks=n, style_dim=1)
+    if max_steps is not None:
+        pecan_cfg = pecan_cfg.replace(max_steps=max_steps)
+        segma_cfg = dataclasses.replace(segma_cfg, max_steps=max_steps, min_steps=min(segma_cfg.min_steps, max_steps))
     measure = robot_style_measure([tasks[i] for i in ids], QUALITY_TOLERANCE["robot"][0])
     return {
-        "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels), robot_study_config(n), seed=s,
+        "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels), pecan_cfg, seed=s,
                                         label_corners=ROBOT_LABEL_CORNERS, style_measure=measure,
                                         task_groups=ids if known_tasks else None,
                                         progress=_report(progress, 0.05, 0.5, f"training PECAN (seed {s})"))),
-        "segma": (lambda s: train_segma(trajs, ids, SegmaConfig(n_tasks=n, style_dim=1), seed=s,
+        "segma": (lambda s: train_segma(trajs, ids, segma_cfg, seed=s,
                                         progress=_report(progress, 0.5, 0.95, f"training SeGMA (seed {s})"))),
     }
 
@@ -285,7 +290,75 @@ def train_robot_method(ds: Any, train: Callable[[int], Any], seed: int = 0,
     return model, index, used, err, box, quality
 
 
-def _train_robot(code: str, progress: Optional[Progress], seed: int, tries: int) -> None:
+def _method_result(ds: Any, train: Callable[[int], Any], seed: int, tries: int, path: Path) -> dict[str, Any]:
+    """Train one robot method (`train_robot_method`), write its checkpoint atomically to `path`,
+    and return what meta.json records of it."""
+    model, index, used, err, box, quality = train_robot_method(ds, train, seed, tries)
+    store.write_atomic(path, model.save)
+    return {"task_index": index, "seed": used, "reconstruction_mse": err, "latent_box": box,
+            "decoded_quality": quality_summary(quality), "binding": model_binding(model, path)}
+
+
+_JOB_QUEUE: Any = None  # a worker process's progress queue (`_init_worker`)
+
+
+def _init_worker(queue: Any) -> None:
+    global _JOB_QUEUE
+    _JOB_QUEUE = queue
+
+
+def _method_job(code: str, name: str, seed: int, tries: int, path: str, max_steps: Optional[int]) -> dict[str, Any]:
+    """One method's preparation in a worker process: the participant's demos rebuilt (deterministic
+    from the code), progress sent to the parent as (method, fraction, message)."""
+    def progress(fraction: float, message: str) -> None:
+        _JOB_QUEUE.put((name, fraction, message))
+
+    ds = build_robot_dataset(code)
+    train = robot_trainers(ds, progress, max_steps=max_steps)[name]
+    return _method_result(ds, train, seed, tries, Path(path))
+
+
+# Each method's share of the progress bar in `robot_trainers` (PECAN 0.05-0.5, SeGMA 0.5-0.95).
+_BANDS = {"pecan": (0.05, 0.5), "segma": (0.5, 0.95)}
+
+
+def _train_side_by_side(code: str, names: tuple[str, ...], d: Path, progress: Optional[Progress], seed: int,
+                        tries: int, max_steps: Optional[int]) -> dict[str, dict[str, Any]]:
+    """Every method in its own spawned process (the networks are too small for torch's threads to
+    use two cores; two processes do). Progress: the mean of the methods' fractions."""
+    import concurrent.futures
+    import multiprocessing
+    import queue as queue_module
+
+    ctx = multiprocessing.get_context("spawn")
+    messages = ctx.Queue()
+    done = {name: 0.0 for name in names}
+    latest = {name: "starting" for name in names}
+    with concurrent.futures.ProcessPoolExecutor(len(names), mp_context=ctx, initializer=_init_worker,
+                                                initargs=(messages,)) as pool:
+        futures = {name: pool.submit(_method_job, code, name, seed, tries, str(d / f"{name}.pt"), max_steps)
+                   for name in names}
+        pending = set(futures.values())
+        while pending:
+            finished, pending = concurrent.futures.wait(pending, timeout=0.5)
+            try:
+                while True:
+                    name, fraction, message = messages.get_nowait()
+                    lo, hi = _BANDS.get(name, (0.0, 1.0))
+                    done[name], latest[name] = min(1.0, max(0.0, (fraction - lo) / (hi - lo))), message
+            except queue_module.Empty:
+                pass
+            if progress is not None:
+                progress(0.05 + 0.9 * sum(done.values()) / len(done), " · ".join(latest.values()))
+        try:
+            return {name: future.result() for name, future in futures.items()}
+        except concurrent.futures.process.BrokenProcessPool as exc:
+            raise RuntimeError(f"a model-training process for participant {code} died (killed or out of "
+                               "memory); nothing was saved for them: prepare again") from exc
+
+
+def _train_robot(code: str, progress: Optional[Progress], seed: int, tries: int, workers: Optional[int] = None,
+                 max_steps: Optional[int] = None) -> None:
     """Train and write participant `code`'s robot models (hold their store lock)."""
     if progress:
         progress(0.0, "building the demonstrations")
@@ -293,25 +366,24 @@ def _train_robot(code: str, progress: Optional[Progress], seed: int, tries: int)
     trajs = np.asarray(ds.trajectories)
     ids = np.asarray(ds.task_ids)
     tasks = tuple(ds.tasks)
-    trainers = robot_trainers(ds, progress)
     d = robot_model_dir(code)
     d.mkdir(parents=True, exist_ok=True)
+    names = tuple(ROBOT_METHODS)
+    workers = min(len(names), os.cpu_count() or 1) if workers is None else int(workers)
+    if workers >= 2:
+        results = _train_side_by_side(code, names, d, progress, seed, tries, max_steps)
+    else:
+        trainers = robot_trainers(ds, progress, max_steps=max_steps)
+        results = {name: _method_result(ds, trainers[name], seed, tries, d / f"{name}.pt") for name in names}
     meta: dict[str, Any] = {"tasks": list(tasks), "styles_cm": [float(x) for x in ds.styles_cm],
-                            "task_ids": [int(x) for x in ids], "task_index": {}, "seeds": {},
-                            "study_domain": "robot", "participant": code,
-                            "dataset_hash": dataset_hash(trajs, ids), "models": {},
+                            "task_ids": [int(x) for x in ids], "study_domain": "robot", "participant": code,
+                            "dataset_hash": dataset_hash(trajs, ids),
                             "style_measure": {"pecan": {"measure": "robot flange distance to the user (cm)",
                                                         "scale": list(QUALITY_TOLERANCE["robot"])}},
                             "task_groups": {"pecan": "the recorded task of every demo"}}
-    paths = {}
-    for name, train in trainers.items():
-        model, index, used, err, box, quality = train_robot_method(ds, train, seed, tries)
-        meta["task_index"][name], meta["seeds"][name] = index, used
-        meta.setdefault("reconstruction_mse", {})[name] = err
-        meta.setdefault("latent_box", {})[name] = box
-        meta.setdefault("decoded_quality", {})[name] = quality_summary(quality)
-        paths[name] = store.write_atomic(d / f"{name}.pt", model.save)
-        meta["models"][name] = model_binding(model, paths[name])
+    for key in ("task_index", "seed", "reconstruction_mse", "latent_box", "decoded_quality"):
+        meta["seeds" if key == "seed" else key] = {name: results[name][key] for name in names}
+    meta["models"] = {name: results[name]["binding"] for name in names}
     meta["prepared_at"] = time.time()
     store.write_text_atomic(d / "meta.json", json.dumps(meta, indent=1))
     if progress:

@@ -14,7 +14,7 @@ from pecan import PecanConfig, train_pecan
 from pecan.baselines.segma import SegmaConfig
 from study import models as ms
 from study.models import loading, training
-from study.models.config import DRIVING_TRIES
+from study.models.config import DRIVING_SEED
 from study.models.loading import ModelMismatch
 
 
@@ -27,7 +27,7 @@ def tiny_robot(tmp_path: Path, monkeypatch) -> Path:
     monkeypatch.setattr(training, "SegmaConfig", lambda **kw: SegmaConfig(max_steps=5, min_steps=1, **kw))
     ms.clear_cache()
     for code in ("R01", "R02"):
-        ms.prepare_robot_models(code, tries=1)
+        ms.prepare_robot_models(code, tries=1, workers=1)  # in this process: the patches apply
     yield tmp_path / "models" / "robot"
     ms.clear_cache()
 
@@ -118,11 +118,10 @@ def test_driving_model_trained_by_the_study_loads_and_a_swap_is_refused(tmp_path
     assert set(res.models) == {"pecan"}
     meta = json.loads(ms.driving_model_path().with_suffix(".json").read_text())
     assert meta["study_domain"] == "driving" and meta["method"] == "pecan" and len(meta["dataset_hash"]) == 64
-    # 5 steps never meet the quality floors: every seed is tried and the best agreement is kept
-    tried = meta["seeds_tried"]
-    assert [t["seed"] for t in tried] == list(range(DRIVING_TRIES))
-    assert meta["seed"] == max(tried, key=lambda t: t["agreement"])["seed"]
-    assert meta["decoded_quality"]["agreement"] == max(t["agreement"] for t in tried)
+    # 5 steps never meet the quality floors: the one training is kept as it is, with its figures
+    # and the console's warnings recorded (issue 32 item 5: no selection on decoded quality)
+    assert meta["seed"] == DRIVING_SEED and "seeds_tried" not in meta
+    assert meta["decoded_quality"]["warnings"]
     _, _, other = _tiny_driving(3)
     other.save(ms.driving_model_path())
     with pytest.raises(ModelMismatch, match="driving_pecan.pt"):

@@ -111,7 +111,7 @@ def test_robot_preparation_requested_twice_at_once_trains_once(tmp_path: Path, m
     monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", str(tmp_path))
     calls = []
 
-    def fake_train(code: str, progress, seed: int, tries: int) -> None:
+    def fake_train(code: str, progress, seed: int, tries: int, workers=None, max_steps=None) -> None:
         calls.append(code)
         time.sleep(0.3)
         d = robot_model_dir(code)
