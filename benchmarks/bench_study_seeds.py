@@ -1,7 +1,7 @@
 """The driving study model over many model seeds: how often it meets the console's floors, and its encoder metrics.
 
     SDL_VIDEODRIVER=offscreen .venv/bin/python benchmarks/bench_study_seeds.py --seeds 0,1,2,3 \
-        [--set measure_transfer_weight=3] [--set style_centre=labelled]
+        [--set measure_every=2]
 
 For each model seed, trains one try of the driving study model with the code the study uses
 (`study.models.training.train_driving_try`: the follow-up study's 24 demos, `driving_study_config`,
@@ -11,8 +11,8 @@ decoded monotonicity per task; `study.models.quality.decoded_quality`), whether 
 console floor (what makes `_train_driving` keep a seed), and the encoder's inconsistency and
 monotonicity on all 352 driving trajectories (`pecan.metrics`, commanded styles). The study keeps
 the first seed that meets the floors; this script shows the distribution that rule draws from
-(docs/pecan.md, "The demo-transfer weight"). `--set NAME=VALUE` (repeatable) overrides one
-`PecanConfig` field. ~25 s CPU per seed on one torch thread.
+(docs/pecan.md, "The demo-transfer weight"; docs/decisions.md). `--set NAME=VALUE` (repeatable)
+overrides one `PecanConfig` setting by its flat name. ~25 s CPU per seed on one torch thread.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 Layout (a dict, loaded with `torch.load(weights_only=True)`, so no pickled code is executed):
   format: "pecan-model", format_version: 3, family: "pecan" | "segma" | "jointvae" (which model
   class reads it), method: the benchmark name ("pecan", "ours-l", "segma", "jointvae-high", ...),
-  config: the method's config `to_dict()`, codec: `TrajectoryCodec.to_dict()`, info:
+  config: the method's config `to_dict()` (PECAN: grouped since the config's groups; files with
+  the flat form load unchanged), codec: `TrajectoryCodec.to_dict()`, info:
   `TrainingInfo.to_dict()`, state_dict: the network's tensors, and the family's own entries
   (PECAN: n_label_classes, n_encoder_inputs, standardizer).
 Older files load unchanged (`read_payload` converts them in memory; the file is never rewritten):
@@ -28,7 +29,7 @@ from torch import nn
 
 from .clusters import ClusterStandardizer
 from .codec import TrajectoryCodec
-from .config import PAPER_LOSSES, PecanConfig
+from .config import PAPER_LOSSES, PecanConfig, canonical_dict
 from .model import PecanModel
 from .network import PecanNet
 from .stack import TrainingInfo
@@ -177,17 +178,15 @@ def load_weights(net: nn.Module, stored: object, path: str | Path) -> nn.Module:
 def pecan_from_payload(payload: dict[str, Any], path: Path) -> PecanModel:
     """Rebuild a `PecanModel` from a checked payload; shape mismatches are listed in the error."""
     try:
-        config_data = dict(payload["config"])
+        # the flat form of files from before the config's groups, or the grouped form; the removed
+        # options load at the value they had before their removal and are refused otherwise
+        config_data = canonical_dict(payload["config"])
         if payload["format_version"] == 1:  # written before cluster standardisation existed
             config_data.setdefault("style_normalization", "pooled")
         # Files written before the decoder-side training terms existed were trained with the
         # paper's losses: say so in their config rather than fill in today's defaults.
         for key, value in PAPER_LOSSES.items():
             config_data.setdefault(key, value)
-        # Files from before these two fields: the measured term's parts weighted alike, the style
-        # input centred on each group's mean.
-        config_data.setdefault("measure_transfer_weight", 1.0)
-        config_data.setdefault("style_centre", "mean")
         config = PecanConfig.from_dict(config_data)
         codec = TrajectoryCodec.from_dict(payload["codec"])
         stored_std = payload.get("standardizer")

@@ -136,30 +136,6 @@ class ClusterStandardizer:
         scale = _group_scales(feats, labels, centroids, feature_scale)
         return cls(centroids=centroids, scale=scale, metric=metric)
 
-    def recentred(self, features: np.ndarray, groups: np.ndarray, labels: np.ndarray,
-                  feature_scale: np.ndarray) -> "ClusterStandardizer":
-        """A copy centred on the labelled demos (`PecanConfig.style_centre="labelled"`).
-
-        features (N, F) the training features, groups (N,) their group, labels (N,) their label
-        class (-1 = unlabelled). A group that holds every label class found in `labels` is centred
-        on the mean of its per-class mean trajectories (each class weighted alike); any other
-        group keeps its mean. The scales are refitted around the new centres (`_group_scales`).
-        """
-        feats = np.asarray(features, dtype=np.float64)
-        groups = np.asarray(groups, dtype=int)
-        labels = np.asarray(labels, dtype=int)
-        if feats.shape != (len(groups), self.centroids.shape[1]) or labels.shape != groups.shape:
-            raise ValueError(f"features {feats.shape}, groups {groups.shape} and labels {labels.shape} "
-                             f"must describe the same {len(groups)} trajectories of {self.centroids.shape[1]} features")
-        classes = np.unique(labels[labels >= 0])
-        centroids = self.centroids.copy()
-        for g in range(self.n_clusters):
-            in_group = groups == g
-            if classes.size and all(np.any(in_group & (labels == c)) for c in classes):
-                centroids[g] = np.mean([feats[in_group & (labels == c)].mean(axis=0) for c in classes], axis=0)
-        scale = _group_scales(feats, groups, centroids, feature_scale)
-        return ClusterStandardizer(centroids=centroids, scale=scale, metric=self.metric)
-
     def assign(self, features: np.ndarray) -> np.ndarray:
         """(N, F) features -> (N,) index of the nearest centroid (Euclidean, in `metric`'s units)."""
         feats = np.asarray(features, dtype=np.float64)

@@ -1,17 +1,16 @@
 """`PecanConfig`: every setting of a PECAN model and of its training, with checked defaults.
 
-Defaults follow the reference (SPEC §2: 30 resampled steps, encoders in->64->16->out, decoder
-(|T|+d)->16->64->out, Gumbel temperature 1, equal loss weights) except where measurement showed a
-cheaper or more robust choice (full-batch Adam with a plateau LR schedule and early stopping instead
-of 6000 epochs at batch 8; per-step input normalisation; the style encoder's input standardised
-within unsupervised task clusters; restarts picking the lowest training loss). See docs/pecan.md
-for the measurements behind the defaults.
+The settings come in four groups: `ModelSettings` (the networks and their input), `LossSettings`
+(the paper's two losses), `Additions` (what this library adds to the paper's method) and
+`Optimisation` (the training schedule). Defaults follow the reference (SPEC §2) except where
+docs/decisions.md records a measured reason; `PecanConfig.paper` is the paper's method as its code
+runs it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 ACTIVATIONS = ("tanh", "relu", "elu")
@@ -29,256 +28,58 @@ AUTO_ALIGNMENT = -0.5
 RECON_SCALES = ("pooled", "cluster")
 COLLAPSE_STARTS = ("groups", "random")
 GROUP_SPACES = ("states", "features")  # where pecan.clusters finds and assigns task groups
-STYLE_CENTRES = ("mean", "labelled")  # where a task group's style standardisation is centred
+
+# Options measured and rejected, then removed: name -> the value every model was trained with
+# unless asked otherwise. A stored config holding that value loads (the key is dropped); any
+# other value is refused, since no code trains or runs it any more (docs/decisions.md).
+RETIRED: dict[str, Any] = {"style_centre": "mean", "measure_transfer_weight": 1.0}
+
+
+def _doc(default: Any, doc: str) -> Any:
+    """A dataclass field with a default and its one- or two-line description (`metadata["doc"]`)."""
+    return field(default=default, metadata={"doc": doc})
 
 
 @dataclass(frozen=True)
-class PecanConfig:
-    """Settings of a PECAN model and its training. Only `n_tasks` and `style_dim` are required.
+class ModelSettings:
+    """The networks and their input (SPEC §2's architecture unless the field says otherwise)."""
 
-    Model
-      n_tasks: number of tasks |T| (size of the one-hot task latent), >= 1.
-      style_dim: dimension d of the canonical style space [-1, 1]^d, >= 1.
-      seq_len: trajectories are linearly resampled to this many steps inside (None: keep the
-        training length). Decoded trajectories are resampled back to the training length.
-      representation: "states" (normalised absolute states), "deltas" (first state followed by
-        normalised per-step differences) or "actions" (the reference code's input: states picked
-        at `seq_len` indices, only the `seq_len - 1` per-step differences, unscaled; needs
-        loop="reference", `pecan.codec.ActionCodec`); decoding always returns states.
-      normalization: "step" standardises every resampled step and dimension on its own (so the
-        differences between demonstrations weigh the same at every step), "dim" one mean/std per
-        state dimension.
-      encoder_input: "whitened" feeds the encoders the features after regularised PCA whitening
-        fitted on the training set (`preprocessing.whitening_projection`, with `whitening_eps`),
-        so a style that changes few states by little (the highway gap) is as visible to the
-        encoders as the task or the speed; "features" feeds them the normalised features. The
-        decoder always reconstructs the normalised features.
-      style_normalization: what the style encoder sees. "auto" (default): "cluster" when the
-        k-means task groups of the training set lie at least `AUTO_SEPARATION` (5) within-group
-        RMS distances apart (`pecan.clusters.separation_ratio`; driving ~7.5, platforms ~8) and
-        the labelled styles do not mirror between the groups (`pecan.clusters.label_alignment`
-        >= `AUTO_ALIGNMENT`, -0.5; driving 0, platforms 0.24, every polynomial set ~-1), else
-        "both" (robot-arm's groups at ~2; the polynomial family, where "cluster" collapsed
-        monotonicity to 0.02-0.13 even at separation 5-7.3); `pecan.clusters.auto_normalization`.
-        The trained model's config holds the resolved choice, `info.separation` and
-        `info.alignment` the two figures (docs/pecan.md, "One default across environments").
-        "cluster": each trajectory's features minus the mean trajectory of its k-means group
-        (k = n_tasks, fitted on the training set without task labels; `pecan.clusters`),
-        divided per state dimension by the group's RMS deviation, so the variation within a task
-        is on a unit scale however far apart the tasks lie; "pooled": the same features as the
-        task encoder (the codec's statistics pooled over all tasks); "both": the two side by side,
-        so the encoder sees the within-task variation on a unit scale and still knows the task (standardising
-        within a group removes the task's offset but not a task that mirrors or turns the
-        style: in the polynomial tasks y = p(x)·b the same style deviates by +d and -d). The task encoder and the decoder always use the
-        pooled features.
-      style_centre: where each task group's standardisation of the style encoder's input is
-        centred (with "cluster" or "both"). "mean" (default): the mean trajectory of the group's
-        demos. "labelled": the mean of the group's labelled demos, each label class weighted
-        alike (with the extremes labelled, the centre of the demonstrated style box), in every
-        group that holds every label class of the training set, else the group's mean; the scale
-        is the RMS deviation from that centre. Why: the unlabelled demos' styles differ between
-        tasks by chance (the follow-up study's highway demos average 62 km/h, its intersection
-        demos 75), so a group's mean puts one style at different standardised inputs in different
-        tasks and the style encoder must undo the offset from a few demos. Measured, not
-        adopted: it lowers the study set's inconsistency (0.39 -> 0.34, 8 model seeds) and raises
-        the benchmark's (0.27 -> 0.32, driving selections 0-9; docs/pecan.md, "Where a task's
-        style input is centred").
-      group_space: where the k-means task groups are found and a trajectory's nearest group is
-        measured. "states" (default): in the states' own units (the codec's features times its
-        std), where a task's offset is as large as it is; "features": in the codec's
-        standardised features (the behaviour until the field existed, and of checkpoints without
-        it), where the steps the styles move get as much weight as the task and the robot-arm
-        groups followed the style in 17 of 20 training sets (docs/pecan.md, "Task groups").
-      encoder_hidden / decoder_hidden: hidden layer widths of the encoders / the decoder.
-      activation: hidden activation, one of "tanh", "relu", "elu".
-      task_activations: the task encoder's activation after each hidden layer (one per
-        `encoder_hidden` entry; None: `activation` everywhere). The reference code's task encoder
-        is ReLU then tanh (`PecanConfig.paper`).
-      classifier_init: "corners" starts class c's classifier weights at the corner of {-1, 1}^d
-        the data declares for it (`train_pecan(..., label_corners=...)`, `pecan.corners`), so the
-        cross-entropy pulls each label towards its own corner and the label square is not
-        twisted; without declared corners it is "random", as in the paper. "zero": zero
-        weights. "random": Xavier-uniform.
-      gumbel_temperature: temperature of the straight-through Gumbel-softmax task latent.
-    Loss
-      recon_weight, ce_weight: weights of the reconstruction MSE and of the label cross-entropy.
-      recon_scale: what the reconstruction error is measured in. "pooled" (the paper's loss): the
-        codec's features; "cluster": each demo's error per step and state dimension divided by its
-        k-means task group's spread there (floored at `recon_floor` × the group's largest spread
-        of that dimension, or of all its dimensions when the group moves this one by less than
-        `pecan.objectives.STILL_FRACTION` of that), so within-task differences (the highway gap) must be reproduced
-        however far apart the tasks lie (`pecan.objectives`).
-      interp_weight, interp_samples: weight and batch size of the latent-interpolation term: pairs
-        of demos of one task group, their codes mixed with a uniform weight λ, decoded in the
-        pair's latent task and compared with the same mix of the two demos' features, so the
-        decoder interpolates between demonstrations instead of extrapolating (0 = off, the paper).
-        recon_scale="cluster" and interp_weight=1 are the defaults because they make the decoded
-        space, what a participant clicks, agree across tasks (docs/pecan.md, "Where users click");
-        `PAPER_LOSSES` restores the paper's two losses (the `pecan-paper` method).
-      measure_weight, measure_samples: weight of the measured-style term and its number of points
-        drawn in the interface's box per step (`pecan.measured`); the term is added only when
-        `train_pecan` is given a `StyleMeasure` (an environment's differentiable style measure).
-      measure_transfer_weight: weight of the term's demo-transfer part (each demo's code decoded
-        in every task must measure like the demo) relative to its agreement and range parts.
-        Default 1 (all three alike). 3 was chosen from 1 / 3 / 5 / 10 on driving's benchmark
-        selections 0-9 (inconsistency 0.333 -> 0.267) and not adopted: on selections 10-19 and
-        100-119 it lowered decoded monotonicity (0.917 -> 0.830, 0.912 -> 0.894) for an
-        inconsistency gain on one of the two (docs/pecan.md, "The demo-transfer weight").
-      measure_every: the term is evaluated on every `measure_every`-th step only, weighted
-        `measure_every` times `measure_weight` there (the same mean weight; fewer measured steps
-        make training cheaper).
-      use_labels: False trains without the classifier loss (the Ours-L ablation).
-      n_label_classes: number of label classes m (None: 1 + the largest label given).
-    Optimisation
-      lr: Adam learning rate; batch_size: None = full batch (one step = one epoch).
-      max_steps: hard cap on optimiser steps per restart.
-      patience, tolerance: the learning rate is multiplied by `lr_decay` when the training loss has
-        not improved by a relative `tolerance` for `patience` steps; training stops after
-        `max_lr_drops` such drops (the loss plateau) or at `max_steps`.
-      n_restarts: independent initialisations trained per call; the one with the lowest final
-        training loss (no extra supervision) is returned.
-      collapse_restarts: extra initialisations allowed, one at a time, while every restart so far
-        leaves a latent task with no training demo (two tasks merged into one: seen on platforms,
-        on robot-arm and in Ours-L on the polynomials); with it > 0 a restart that uses every
-        latent task is preferred to one that does not, the lowest loss deciding within each kind.
-        Default 8: platforms restarts merge two robots often (held-out seeds needed up to the 8th
-        restart; docs/pecan.md, "Merged tasks" and "Still dimensions"); 0 = restarts chosen by
-        loss alone, as before.
-      collapse_start: how those extra restarts start. "groups" (default): their task encoder is
-        first fitted alone (`pecan.training.TASK_START_STEPS` full-batch Adam steps of
-        cross-entropy, no noise) to put every demo in its task group's latent task, when the groups
-        are trustworthy: given as `task_groups`, or k-means groups lying at least
-        `AUTO_SEPARATION` apart (driving, platforms); otherwise, and with "random", an extra restart
-        starts like the first ones. Then it trains as any restart, with the same losses. Why: on
-        platforms most random restarts merge two robots, and benchmark run 15 did in all ten
-        (docs/pecan.md, "Where the extra restarts start").
-      group_challenger: when the chosen restart's latent tasks do not split the demos as the
-        task groups do (k-means, trusted or not, or given as `task_groups`), one more restart, the
-        challenger, is trained: its task encoder is first fitted to the groups as above and held
-        there while the rest trains; it is kept if it wins on the usual terms (every latent task
-        used, then the lower loss); `pecan.stack.train_restarts`'s `check_winner`. Why: on
-        robot-arm both restarts can end with demos of two tasks in one latent task at a loss of
-        4e-2 to 1e-1, where the groups' partition trains to 1e-5 (benchmark runs 9 and 13,
-        held-out seeds 102 and 104; docs/pecan.md, "The group challenger"). A winner that splits
-        the demos as the groups do is returned as before, at no cost. False: no challenger.
-      num_threads: torch intra-op threads during training (1 is fastest for these tiny networks);
-        None leaves torch's setting alone.
-      loop: "ours" (the schedule above, `pecan.training`) or "reference" (the reference code's
-        loop, `pecan.reference`: one initialisation from `torch.manual_seed(seed)`'s stream,
-        `max_steps` epochs of shuffled `batch_size` minibatches, torch's Adam at `lr`, no early
-        stopping, so patience, tolerance, lr_decay and max_lr_drops are unused). It refuses the
-        settings only our loop has (restarts, task groups, decoder-side terms, declared corners).
-        `PecanConfig.paper` is the preset.
-    """
-
-    n_tasks: int
-    style_dim: int
-    seq_len: int | None = 30
-    representation: str = "states"
-    normalization: str = "step"
-    encoder_input: str = "features"
-    whitening_eps: float = 1e-2
-    style_normalization: str = "auto"
-    group_space: str = "states"
-    style_centre: str = "mean"
-    encoder_hidden: tuple[int, ...] = (64, 16)
-    decoder_hidden: tuple[int, ...] = (16, 64)
-    activation: str = "relu"
-    task_activations: tuple[str, ...] | None = None
-    classifier_init: str = "corners"
-    classifier_scale: float = 8.0
-    gumbel_temperature: float = 1.0
-    recon_weight: float = 1.0
-    ce_weight: float = 1.0
-    recon_scale: str = "cluster"
-    recon_floor: float = 0.1
-    interp_weight: float = 1.0
-    interp_samples: int = 64
-    measure_weight: float = 1e-4
-    measure_transfer_weight: float = 1.0
-    measure_samples: int = 64
-    measure_every: int = 1
-    use_labels: bool = True
-    n_label_classes: int | None = None
-    lr: float = 3e-3
-    batch_size: int | None = None
-    max_steps: int = 1500
-    patience: int = 100
-    tolerance: float = 1e-3
-    lr_decay: float = 0.3
-    max_lr_drops: int = 3
-    n_restarts: int = 2
-    collapse_restarts: int = 8
-    collapse_start: str = "groups"
-    group_challenger: bool = True
-    num_threads: int | None = 1
-    loop: str = "ours"
+    seq_len: int | None = _doc(30, "Steps every trajectory is linearly resampled to inside (None: the training "
+                                   "length); decoded trajectories are resampled back.")
+    representation: str = _doc("states", '"states" (normalised states), "deltas" (first state + normalised '
+                                         'steps) or "actions" (the reference code\'s raw deltas; loop="reference").')
+    normalization: str = _doc("step", '"step": mean/std per resampled step and dimension; "dim": one mean/std '
+                                      'per state dimension.')
+    encoder_input: str = _doc("features", '"features": the encoders see the normalised features; "whitened": '
+                                          'after regularised PCA whitening (needs style_normalization="pooled").')
+    whitening_eps: float = _doc(1e-2, "Regularisation of the PCA whitening (encoder_input=\"whitened\"), > 0.")
+    encoder_hidden: tuple[int, ...] = _doc((64, 16), "Hidden layer widths of the task and style encoders.")
+    decoder_hidden: tuple[int, ...] = _doc((16, 64), "Hidden layer widths of the decoder.")
+    activation: str = _doc("relu", 'Hidden activation: "tanh", "relu" or "elu".')
+    task_activations: tuple[str, ...] | None = _doc(None, "The task encoder's activation per hidden layer (None: "
+                                                          "`activation`); the reference code's is relu, tanh.")
+    classifier_init: str = _doc("corners", '"corners": class c starts at the corner of {-1,1}^d the data declares '
+                                           '(an addition; "random" without corners); "zero"; "random" (Xavier).')
+    classifier_scale: float = _doc(8.0, "Factor the classifier's starting weights are multiplied by (every init), > 0.")
+    gumbel_temperature: float = _doc(1.0, "Temperature of the straight-through Gumbel-softmax task latent, > 0.")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
         object.__setattr__(self, "decoder_hidden", tuple(int(h) for h in self.decoder_hidden))
         if self.task_activations is not None:
             object.__setattr__(self, "task_activations", tuple(str(a) for a in self.task_activations))
-        _check_int(self.n_tasks, "n_tasks", 1)
-        _check_int(self.style_dim, "style_dim", 1)
         if self.seq_len is not None:
             _check_int(self.seq_len, "seq_len", 2)
-        if self.representation not in REPRESENTATIONS:
-            raise ValueError(
-                f"representation must be one of {REPRESENTATIONS}; got {self.representation!r}"
-            )
-        if self.normalization not in NORMALIZATIONS:
-            raise ValueError(f"normalization must be one of {NORMALIZATIONS}; got {self.normalization!r}")
-        if self.encoder_input not in ENCODER_INPUTS:
-            raise ValueError(f"encoder_input must be one of {ENCODER_INPUTS}; got {self.encoder_input!r}")
-        if self.style_normalization not in STYLE_NORMALIZATIONS:
-            raise ValueError(
-                f"style_normalization must be one of {STYLE_NORMALIZATIONS}; got {self.style_normalization!r}"
-            )
-        if self.group_space not in GROUP_SPACES:
-            raise ValueError(f"group_space must be one of {GROUP_SPACES}; got {self.group_space!r}")
-        if self.encoder_input == "whitened" and self.style_normalization != "pooled":
-            raise ValueError('encoder_input="whitened" needs style_normalization="pooled"')
-        if self.recon_scale not in RECON_SCALES:
-            raise ValueError(f"recon_scale must be one of {RECON_SCALES}; got {self.recon_scale!r}")
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(f"activation must be one of {ACTIVATIONS}; got {self.activation!r}")
-        if self.classifier_init not in CLASSIFIER_INITS:
-            raise ValueError(
-                f"classifier_init must be one of {CLASSIFIER_INITS}; got {self.classifier_init!r}"
-            )
+        _check_choice(self.representation, "representation", REPRESENTATIONS)
+        _check_choice(self.normalization, "normalization", NORMALIZATIONS)
+        _check_choice(self.encoder_input, "encoder_input", ENCODER_INPUTS)
+        _check_choice(self.activation, "activation", ACTIVATIONS)
+        _check_choice(self.classifier_init, "classifier_init", CLASSIFIER_INITS)
         for name in ("encoder_hidden", "decoder_hidden"):
             if any(h < 1 for h in getattr(self, name)):
                 raise ValueError(f"{name} widths must be >= 1; got {getattr(self, name)}")
-        for name in ("gumbel_temperature", "lr", "lr_decay", "whitening_eps", "classifier_scale"):
-            if not float(getattr(self, name)) > 0:
-                raise ValueError(f"{name} must be > 0; got {getattr(self, name)}")
-        if not self.lr_decay < 1:
-            raise ValueError(f"lr_decay must be < 1; got {self.lr_decay}")
-        for name in ("recon_weight", "ce_weight", "tolerance", "recon_floor", "interp_weight", "measure_weight",
-                     "measure_transfer_weight"):
-            if not float(getattr(self, name)) >= 0:
-                raise ValueError(f"{name} must be >= 0; got {getattr(self, name)}")
-        if self.n_label_classes is not None:
-            _check_int(self.n_label_classes, "n_label_classes", 2)
-        if self.batch_size is not None:
-            _check_int(self.batch_size, "batch_size", 1)
-        _check_int(self.max_steps, "max_steps", 1)
-        _check_int(self.interp_samples, "interp_samples", 1)
-        _check_int(self.measure_samples, "measure_samples", 1)
-        _check_int(self.measure_every, "measure_every", 1)
-        _check_int(self.patience, "patience", 1)
-        _check_int(self.max_lr_drops, "max_lr_drops", 0)
-        _check_int(self.n_restarts, "n_restarts", 1)
-        _check_int(self.collapse_restarts, "collapse_restarts", 0)
-        if self.style_centre not in STYLE_CENTRES:
-            raise ValueError(f"style_centre must be one of {STYLE_CENTRES}; got {self.style_centre!r}")
-        if self.collapse_start not in COLLAPSE_STARTS:
-            raise ValueError(f"collapse_start must be one of {COLLAPSE_STARTS}; got {self.collapse_start!r}")
-        if not isinstance(self.group_challenger, bool):
-            raise ValueError(f"group_challenger must be True or False; got {self.group_challenger!r}")
-        if self.num_threads is not None:
-            _check_int(self.num_threads, "num_threads", 1)
+        for name in ("gumbel_temperature", "whitening_eps", "classifier_scale"):
+            _check_positive(getattr(self, name), name)
         if self.task_activations is not None:
             bad = [a for a in self.task_activations if a not in ACTIVATIONS]
             if bad or len(self.task_activations) != len(self.encoder_hidden):
@@ -286,8 +87,178 @@ class PecanConfig:
                     f"task_activations needs one of {ACTIVATIONS} per hidden layer of the task encoder "
                     f"({len(self.encoder_hidden)}); got {self.task_activations}"
                 )
-        if self.loop not in LOOPS:
-            raise ValueError(f"loop must be one of {LOOPS}; got {self.loop!r}")
+
+
+@dataclass(frozen=True)
+class LossSettings:
+    """The paper's two losses (SPEC §2)."""
+
+    recon_weight: float = _doc(1.0, "Weight of the reconstruction MSE, >= 0.")
+    ce_weight: float = _doc(1.0, "Weight of the label cross-entropy, >= 0.")
+
+    def __post_init__(self) -> None:
+        for name in ("recon_weight", "ce_weight"):
+            _check_non_negative(getattr(self, name), name)
+
+
+@dataclass(frozen=True)
+class Additions:
+    """What this library adds to the paper's method; each default's evidence is in docs/decisions.md.
+    `PAPER_LOSSES` switches the decoder-side terms off."""
+
+    style_normalization: str = _doc("auto", 'The style encoder\'s input: "pooled" (the paper), "cluster" (within '
+                                            'k-means task groups), "both", or "auto" (chosen from the data).')
+    group_space: str = _doc("states", 'Where the k-means task groups are found: "states" (state units) or '
+                                      '"features" (the codec\'s standardised features).')
+    recon_scale: str = _doc("cluster", 'Units of the reconstruction error: "pooled" (the paper\'s features) or '
+                                       '"cluster" (divided by the demo\'s task group\'s spread per step).')
+    recon_floor: float = _doc(0.1, 'Floor of recon_scale="cluster"\'s spread, as a fraction of the group\'s '
+                                   'largest spread, >= 0.')
+    interp_weight: float = _doc(1.0, "Weight of the latent-interpolation term (mixes of two demos of a task "
+                                     "decode to the mix of their features); 0 = off, >= 0.")
+    interp_samples: int = _doc(64, "Demo pairs drawn per step for the interpolation term, >= 1.")
+    measure_weight: float = _doc(1e-4, "Weight of the measured-style term (`pecan.measured`; only with a "
+                                       "`StyleMeasure` given to `train_pecan`), >= 0.")
+    measure_samples: int = _doc(64, "Points drawn in the interface's box per measured step, >= 1.")
+    measure_every: int = _doc(1, "The measured term runs every this many steps, weighted that many times "
+                                 "(same mean weight, cheaper), >= 1.")
+    collapse_restarts: int = _doc(8, "Extra restarts allowed, one at a time, while every restart leaves a latent "
+                                     "task without a demo (merged tasks), >= 0.")
+    collapse_start: str = _doc("groups", 'How those extra restarts start: "groups" (task encoder first fitted to '
+                                         'trusted task groups) or "random".')
+    group_challenger: bool = _doc(True, "Train one more restart held to the task groups when the winner splits "
+                                        "the demos otherwise; kept if it wins on the usual terms.")
+
+    def __post_init__(self) -> None:
+        _check_choice(self.style_normalization, "style_normalization", STYLE_NORMALIZATIONS)
+        _check_choice(self.group_space, "group_space", GROUP_SPACES)
+        _check_choice(self.recon_scale, "recon_scale", RECON_SCALES)
+        for name in ("recon_floor", "interp_weight", "measure_weight"):
+            _check_non_negative(getattr(self, name), name)
+        _check_int(self.interp_samples, "interp_samples", 1)
+        _check_int(self.measure_samples, "measure_samples", 1)
+        _check_int(self.measure_every, "measure_every", 1)
+        _check_int(self.collapse_restarts, "collapse_restarts", 0)
+        _check_choice(self.collapse_start, "collapse_start", COLLAPSE_STARTS)
+        if not isinstance(self.group_challenger, bool):
+            raise ValueError(f"group_challenger must be True or False; got {self.group_challenger!r}")
+
+
+@dataclass(frozen=True)
+class Optimisation:
+    """The training schedule of `loop="ours"` (full-batch Adam, plateau LR drops, restarts)."""
+
+    lr: float = _doc(3e-3, "Adam learning rate, > 0.")
+    batch_size: int | None = _doc(None, "Minibatch size (None: full batch, one step = one epoch).")
+    max_steps: int = _doc(1500, "Hard cap on optimiser steps per restart (epochs with loop=\"reference\").")
+    patience: int = _doc(100, "Steps without a relative improvement of `tolerance` before the LR drops.")
+    tolerance: float = _doc(1e-3, "Relative improvement of the training loss that counts as progress, >= 0.")
+    lr_decay: float = _doc(0.3, "Factor applied to the LR at each drop, in (0, 1).")
+    max_lr_drops: int = _doc(3, "Training stops after this many LR drops (the loss plateau), >= 0.")
+    n_restarts: int = _doc(2, "Initialisations trained per call; the lowest final training loss wins.")
+
+    def __post_init__(self) -> None:
+        _check_positive(self.lr, "lr")
+        _check_positive(self.lr_decay, "lr_decay")
+        if not self.lr_decay < 1:
+            raise ValueError(f"lr_decay must be < 1; got {self.lr_decay}")
+        _check_non_negative(self.tolerance, "tolerance")
+        if self.batch_size is not None:
+            _check_int(self.batch_size, "batch_size", 1)
+        _check_int(self.max_steps, "max_steps", 1)
+        _check_int(self.patience, "patience", 1)
+        _check_int(self.max_lr_drops, "max_lr_drops", 0)
+        _check_int(self.n_restarts, "n_restarts", 1)
+
+
+GROUPS: dict[str, type] = {"model": ModelSettings, "losses": LossSettings, "additions": Additions,
+                           "optim": Optimisation}
+# flat setting name -> its group
+GROUP_OF: dict[str, str] = {f.name: g for g, cls in GROUPS.items() for f in dataclasses.fields(cls)}
+
+
+@dataclass(frozen=True, init=False)
+class PecanConfig:
+    """Settings of a PECAN model and its training. Only `n_tasks` and `style_dim` are required.
+
+    Ten fields: the two sizes, four groups (`model`, `losses`, `additions`, `optim`; each field's
+    description is its `metadata["doc"]`, `PecanConfig.describe()` lists them all) and four settings
+    of the whole run. Every grouped setting also works flat, which is how the library is used:
+    `PecanConfig(n_tasks=2, style_dim=2, max_steps=5, interp_weight=0.0)` builds the groups,
+    `cfg.replace(max_steps=50)` changes one, and `cfg.max_steps` reads it (a read-only property,
+    not a field). A group passed whole (`model=ModelSettings(...)`) is overridden by flat names
+    given with it. `to_dict()` writes the grouped form; `from_dict()` reads it and the flat form
+    of files written before the groups (dropping the removed options at the value they had).
+    """
+
+    n_tasks: int = field(metadata={"doc": "Number of tasks |T| (size of the one-hot task latent), >= 1."})
+    style_dim: int = field(metadata={"doc": "Dimension d of the canonical style space [-1, 1]^d, >= 1."})
+    model: ModelSettings = field(default_factory=ModelSettings,
+                                 metadata={"doc": "The networks and their input (`ModelSettings`)."})
+    losses: LossSettings = field(default_factory=LossSettings,
+                                 metadata={"doc": "The paper's reconstruction and cross-entropy weights."})
+    additions: Additions = field(default_factory=Additions,
+                                 metadata={"doc": "Terms and safeguards beyond the paper (`Additions`)."})
+    optim: Optimisation = field(default_factory=Optimisation,
+                                metadata={"doc": "The training schedule (`Optimisation`)."})
+    use_labels: bool = field(default=True, metadata={"doc": "False trains without the classifier loss (the "
+                                                            "Ours-L ablation)."})
+    n_label_classes: int | None = field(default=None, metadata={"doc": "Number of label classes m, >= 2 (None: "
+                                                                       "1 + the largest label given)."})
+    loop: str = field(default="ours", metadata={"doc": '"ours" (`pecan.training`) or "reference" (the reference '
+                                                       'code\'s loop, `pecan.reference`; `PecanConfig.paper`).'})
+    num_threads: int | None = field(default=1, metadata={"doc": "torch intra-op threads while training (None: "
+                                                                "leave torch's setting alone)."})
+
+    def __init__(
+        self,
+        n_tasks: int,
+        style_dim: int,
+        model: ModelSettings | None = None,
+        losses: LossSettings | None = None,
+        additions: Additions | None = None,
+        optim: Optimisation | None = None,
+        use_labels: bool = True,
+        n_label_classes: int | None = None,
+        loop: str = "ours",
+        num_threads: int | None = 1,
+        **settings: Any,
+    ) -> None:
+        given = {"model": model, "losses": losses, "additions": additions, "optim": optim}
+        groups: dict[str, Any] = {}
+        for name, cls in GROUPS.items():
+            value = given[name]
+            if value is None:
+                value = cls()
+            elif not isinstance(value, cls):
+                raise TypeError(f"PecanConfig's {name} must be of type {cls.__name__}; got {type(value).__name__}")
+            groups[name] = value
+        changes: dict[str, dict[str, Any]] = {}
+        for name, value in settings.items():
+            if name in RETIRED:
+                raise TypeError(f"PecanConfig has no setting {name!r}: it was measured, rejected and removed "
+                                "(docs/decisions.md)")
+            if name not in GROUP_OF:
+                raise TypeError(f"PecanConfig got an unexpected setting {name!r}")
+            changes.setdefault(GROUP_OF[name], {})[name] = value
+        for name, group_changes in changes.items():
+            groups[name] = dataclasses.replace(groups[name], **group_changes)
+        top = dict(n_tasks=n_tasks, style_dim=style_dim, use_labels=use_labels, n_label_classes=n_label_classes,
+                   loop=loop, num_threads=num_threads, **groups)
+        for name, value in top.items():
+            object.__setattr__(self, name, value)
+        self.__post_init__()
+
+    def __post_init__(self) -> None:
+        _check_int(self.n_tasks, "n_tasks", 1)
+        _check_int(self.style_dim, "style_dim", 1)
+        if self.n_label_classes is not None:
+            _check_int(self.n_label_classes, "n_label_classes", 2)
+        if self.num_threads is not None:
+            _check_int(self.num_threads, "num_threads", 1)
+        if self.encoder_input == "whitened" and self.style_normalization != "pooled":
+            raise ValueError('encoder_input="whitened" needs style_normalization="pooled"')
+        _check_choice(self.loop, "loop", LOOPS)
         if self.loop == "reference":
             self._check_reference_loop()
         elif self.representation == "actions":
@@ -327,7 +298,7 @@ class PecanConfig:
         reconstruction as a sum of squared errors (SPEC §2: L_trajectory = Σ ‖ξ − φ(·)‖²) and
         ReLU/Tanh layers without saying where; the code takes the mean over the batch and the
         features, and uses ReLU only in the task encoder's first layer. `overrides` replace
-        fields (e.g. max_steps for smoke tests; use_labels=False is Ours-L).
+        settings by their flat names (e.g. max_steps for smoke tests; use_labels=False is Ours-L).
         """
         base: dict[str, Any] = dict(
             seq_len=31, representation="actions", encoder_hidden=(64, 16), decoder_hidden=(16, 64),
@@ -340,26 +311,89 @@ class PecanConfig:
         return cls(n_tasks=n_tasks, style_dim=style_dim, **base)
 
     def replace(self, **changes: Any) -> "PecanConfig":
-        """A copy with some fields changed (validated again)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some settings changed, by flat name or whole group (validated again)."""
+        current = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        top = {k: changes.pop(k) for k in list(changes) if k in current}  # groups and whole-run settings
+        current.update(top)
+        return PecanConfig(**current, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-able dict (tuples become lists)."""
-        out = dataclasses.asdict(self)
-        out["encoder_hidden"] = list(self.encoder_hidden)
-        out["decoder_hidden"] = list(self.decoder_hidden)
-        if self.task_activations is not None:
-            out["task_activations"] = list(self.task_activations)
-        return out
+        """Plain JSON-able dict in the grouped form (tuples become lists)."""
+        return _jsonable(dataclasses.asdict(self))
+
+    def flat_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict with every setting at the top level (the form files had before the
+        groups); what `canonical_dict` turns any stored config into, for comparisons."""
+        return canonical_dict(self.to_dict())
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "PecanConfig":
-        """Inverse of `to_dict`; unknown keys raise ValueError naming them."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown PecanConfig fields: {unknown}")
-        return cls(**data)
+        """Inverse of `to_dict`, also reading the flat form; unknown keys raise ValueError naming
+        them, a removed option at another value than it had raises ValueError saying what to do."""
+        return cls(**canonical_dict(data))
+
+    @classmethod
+    def describe(cls) -> str:
+        """Every setting, group by group, with its default and description (one line each)."""
+        lines = []
+        for f in dataclasses.fields(cls):
+            if f.name in GROUPS:
+                lines.append(f"{f.name} ({GROUPS[f.name].__name__}): {f.metadata['doc']}")
+                lines += [f"    {g.name} = {g.default!r}: {g.metadata['doc']}" for g in dataclasses.fields(GROUPS[f.name])]
+            else:
+                default = "required" if f.default is dataclasses.MISSING else repr(f.default)
+                lines.append(f"{f.name} = {default}: {f.metadata['doc']}")
+        return "\n".join(lines)
+
+
+def _settings_property(group: str, name: str, doc: str) -> property:
+    return property(lambda self: getattr(getattr(self, group), name), doc=doc)
+
+
+for _name, _group in GROUP_OF.items():  # cfg.max_steps reads cfg.optim.max_steps
+    _meta = next(f for f in dataclasses.fields(GROUPS[_group]) if f.name == _name).metadata
+    setattr(PecanConfig, _name, _settings_property(_group, _name, _meta["doc"]))
+
+
+def canonical_dict(data: dict[str, Any]) -> dict[str, Any]:
+    """A stored config (grouped, flat, or mixed) as one flat dict of today's setting names.
+
+    The options in `RETIRED` are dropped when they hold the value every model had before their
+    removal; any other value raises ValueError naming the option, its value and what to do.
+    Unknown names raise ValueError naming them. Missing names stay missing (no default is filled
+    in, so callers that compare configs see what was recorded)."""
+    if not isinstance(data, dict):
+        raise ValueError(f"a PecanConfig dict must be a dict; got {type(data).__name__}")
+    flat: dict[str, Any] = {}
+    unknown: list[str] = []
+    for key, value in data.items():
+        if key in GROUPS and isinstance(value, dict):
+            for name, setting in value.items():
+                if GROUP_OF.get(name) != key:
+                    unknown.append(f"{key}.{name}")
+                flat[name] = setting
+        else:
+            flat[key] = value
+    for name, old in RETIRED.items():
+        value = flat.pop(name, old)
+        if value != old:
+            raise ValueError(
+                f"this config sets {name}={value!r}: retrain; this option was removed (measured and rejected; "
+                f"only {name}={old!r} can still be read), see docs/decisions.md"
+            )
+    top = {f.name for f in dataclasses.fields(PecanConfig)} - set(GROUPS)
+    unknown += sorted(k for k in flat if k not in top and k not in GROUP_OF)
+    if unknown:
+        raise ValueError(f"unknown PecanConfig fields: {unknown}")
+    return flat
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
 
 
 # The paper's losses and supervision (SPEC §2): plain reconstruction MSE + label cross-entropy,
@@ -374,3 +408,18 @@ def _check_int(value: object, name: str, minimum: int) -> None:
         raise ValueError(f"{name} must be an integer; got {value!r}")
     if value < minimum:
         raise ValueError(f"{name} must be >= {minimum}; got {value}")
+
+
+def _check_choice(value: object, name: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}; got {value!r}")
+
+
+def _check_positive(value: Any, name: str) -> None:
+    if not float(value) > 0:
+        raise ValueError(f"{name} must be > 0; got {value}")
+
+
+def _check_non_negative(value: Any, name: str) -> None:
+    if not float(value) >= 0:
+        raise ValueError(f"{name} must be >= 0; got {value}")

@@ -14,8 +14,8 @@ can pass a `StyleMeasure` to `train_pecan`; the training loss then adds, weighte
 - **range**: those decoded styles must stay inside the range the demonstrations span.
 
 Each is a mean of squared differences in units of `StyleMeasure.scale` (e.g. the study's
-tolerance per style dimension); the demo-transfer part is weighted `PecanConfig.measure_transfer_weight`
-times the other two. The measure is information the paper's PECAN is not given (it is
+tolerance per style dimension), the three weighted alike (a heavier demo-transfer part was measured
+and rejected: docs/decisions.md). The measure is information the paper's PECAN is not given (it is
 an environment's feature function, as APReL's features are); models trained without one are
 unchanged, and `pecan-paper` keeps the paper's losses.
 """
@@ -90,9 +90,8 @@ def measured_term(
     high: torch.Tensor,
     n_samples: int,
     generator: torch.Generator,
-    transfer_weight: float = 1.0,
 ) -> torch.Tensor:
-    """transfer_weight * demo transfer + agreement + range (see the module docstring), each in
+    """demo transfer + agreement + range (see the module docstring), each in
     units of `scale`.
 
     decode_states(onehot (B, K), z (B, d)) -> states (B, T, D); codes (N, d) the demos' style
@@ -125,6 +124,4 @@ def measured_term(
     agreement = torch.mean((stacked - stacked.mean(dim=0, keepdim=True)) ** 2) if len(reps) > 1 else torch.zeros(())
     lo, hi = low / scale, high / scale
     out_of_range = torch.mean(torch.relu(stacked - hi) ** 2 + torch.relu(lo - stacked) ** 2)
-    if transfer_weight != 1.0:  # a weight of 1 is not multiplied (the same bits as before the weight)
-        transfer = transfer_weight * transfer
     return transfer + agreement + out_of_range

@@ -243,7 +243,6 @@ class _Measured:
         return measured_term(
             decode_states, codes, onehots, self.group_rows, self.demo_styles, labels >= 0,
             self.measure, self.scale, self.low, self.high, n_samples or cfg.measure_samples, generator,
-            cfg.measure_transfer_weight,
         )
 
 
@@ -438,8 +437,6 @@ def train_pecan(
             resolved = auto_normalization(separation, alignment, AUTO_SEPARATION, AUTO_ALIGNMENT)
             cfg = cfg.replace(style_normalization=resolved)
         standardizer = fitted if cfg.style_normalization in ("cluster", "both") else None
-        if standardizer is not None and cfg.style_centre == "labelled":
-            standardizer = standardizer.recentred(feats, groups, y_np, codec.std)
     # each demo standardised by its own group (k-means' or the known one), not the nearest centre
     x_style = x if standardizer is None else torch.from_numpy(standardizer.transform(feats, groups))
     if cfg.style_normalization == "both":

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from pecan.config import PecanConfig, canonical_dict
 from pecan.methods import load_model
 from study.datasets.driving import load_or_build_driving_dataset
 from study.engine.resources import DrivingResources, LoadedModel, RobotResources
@@ -32,6 +33,14 @@ def _json(value: Any) -> Any:
     return json.loads(json.dumps(value))
 
 
+def _comparable(config: Any, stored: Any) -> tuple[Any, Any]:
+    """A model's config and a recorded one in one form: PECAN's flat (sidecars written before the
+    config's groups hold the flat form, later ones the grouped form), other families' as stored."""
+    if isinstance(config, PecanConfig):
+        return config.flat_dict(), canonical_dict(stored)
+    return _json(config.to_dict()), stored
+
+
 def check_binding(path: Path, model: Any, recorded: Any, method: str, where: str) -> None:
     """Refuse (ModelMismatch) a checkpoint whose stored method, config or file hash differs from
     what its sidecar recorded for `method`; ValueError if the sidecar predates the binding."""
@@ -42,7 +51,7 @@ def check_binding(path: Path, model: Any, recorded: Any, method: str, where: str
     if recorded["method"] != method or found != method:
         raise ModelMismatch(f"{path} holds a {found!r} model but is loaded as the {method!r} model "
                             f"({where} records {recorded['method']!r}); refusing to run it")
-    config, stored = _json(model.config.to_dict()), recorded["model_config"]
+    config, stored = _comparable(model.config, recorded["model_config"])
     # a setting the sidecar lacks was added to the software after it was written: the checkpoint
     # loader filled it in (with the value that training had, e.g. PAPER_LOSSES), nothing to compare
     config = {k: v for k, v in config.items() if k in stored}

@@ -26,6 +26,7 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from pecan import PecanConfig, train_pecan
+from pecan.config import canonical_dict
 from pecan.baselines.segma import SegmaConfig, train_segma
 from study.datasets.driving import LABEL_CORNERS as DRIVING_LABEL_CORNERS
 from study.datasets.driving import load_or_build_driving_dataset, select_training_set
@@ -107,7 +108,8 @@ def cached_driving_model_is_current(path: Path) -> bool:
     try:
         meta = json.loads(sidecar(path).read_text())
         stored = meta["config"]
-        return stored == driving_study_config(int(stored["n_tasks"])).to_dict()
+        # flat (before the config's groups) or grouped, the removed options at their old value dropped
+        return canonical_dict(stored) == driving_study_config(int(stored["n_tasks"])).flat_dict()
     except (OSError, ValueError, KeyError, TypeError):
         return False
 

@@ -10,7 +10,7 @@ import torch
 
 from pecan import PecanConfig, train_pecan
 from pecan.decoded import decoded_metrics, per_point_measure
-from pecan.measured import StyleMeasure, measure_all, measured_term
+from pecan.measured import StyleMeasure, measure_all
 from pecan.synthetic import make_toy_dataset, select_toy_training_set, toy_label_corners
 
 
@@ -104,8 +104,6 @@ def test_bad_measures_are_refused_with_their_problem(toy) -> None:
         PecanConfig(n_tasks=2, style_dim=2, measure_weight=-1.0)
     with pytest.raises(ValueError, match="measure_every must be >= 1"):
         PecanConfig(n_tasks=2, style_dim=2, measure_every=0)
-    with pytest.raises(ValueError, match="measure_transfer_weight must be >= 0"):
-        PecanConfig(n_tasks=2, style_dim=2, measure_transfer_weight=-0.5)
 
 
 def test_measure_every_k_measures_on_every_kth_step_only(toy) -> None:
@@ -132,25 +130,6 @@ def test_measure_every_k_measures_on_every_kth_step_only(toy) -> None:
     assert run(5) == setup + 2 * 2  # steps 5, 10
 
 
-def test_the_transfer_weight_scales_the_demo_transfer_part_alone() -> None:
-    # Two demos in two task groups, decoded by a "decoder" that returns the code as a one-step
-    # state. Demo transfer: codes (0, 1) against styles (1, 1): mean squared difference 0.5 per
-    # group. The sampled box points agree across groups and lie inside [low, high]: those parts are 0.
-    codes = torch.tensor([[0.0], [1.0]], requires_grad=True)
-    onehots = torch.eye(2)
-    measure = StyleMeasure(lambda states, _: states[:, 0, :], [0, 1], [1.0])
-
-    def term(weight: float) -> torch.Tensor:
-        return measured_term(lambda _, z: z[:, None, :], codes, onehots, [np.array([0]), np.array([1])],
-                             torch.tensor([[1.0], [1.0]]), torch.tensor([True, True]), measure,
-                             torch.tensor([1.0]), torch.tensor([-5.0]), torch.tensor([5.0]), 8,
-                             torch.Generator().manual_seed(0), transfer_weight=weight)
-
-    assert float(term(1.0)) == pytest.approx(0.5)
-    assert float(term(3.0)) == pytest.approx(1.5)
-    assert float(term(0.0)) == pytest.approx(0.0)
-
-
 def test_measure_all_keeps_row_order_across_contexts() -> None:
     states = torch.arange(5 * 3 * 1, dtype=torch.float32).reshape(5, 3, 1)
     calls: list[str] = []
@@ -171,7 +150,8 @@ def test_checkpoints_keep_the_weight_and_older_ones_read_as_trained_without_the_
     model.save(path)
     assert type(model).load(path).config.measure_weight == pytest.approx(1e-3)
     payload = torch.load(path, weights_only=False)
-    del payload["config"]["measure_weight"], payload["config"]["measure_samples"]  # a file from before the term
+    payload["config"] = model.config.flat_dict()  # a file from before the term held the flat form
+    del payload["config"]["measure_weight"], payload["config"]["measure_samples"]
     torch.save(payload, path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -179,29 +159,33 @@ def test_checkpoints_keep_the_weight_and_older_ones_read_as_trained_without_the_
     assert older.config.measure_weight == 0.0
 
 
-def test_checkpoints_from_before_the_transfer_weight_and_style_centre_read_as_trained(tmp_path, toy, monkeypatch) -> None:
-    # Such a file was trained with the term's parts weighted alike and the groups centred on their
-    # means; it must load that way even once today's defaults differ (a config class whose
-    # defaults are other values stands in for a later release).
-    import dataclasses
-
-    import pecan.checkpoint
+def test_checkpoints_holding_the_removed_options_at_their_old_value_load_and_others_are_refused(tmp_path, toy) -> None:
+    # Files written before style_centre and measure_transfer_weight were removed hold them in the
+    # flat config; at the value every model was trained with they load as before, otherwise the
+    # model cannot be run by this code and the error says which option, its value and what to do.
+    from pecan.checkpoint import CheckpointError
 
     model = _train(toy, 1e-3, 0, max_steps=5)
     path = tmp_path / "m.pt"
     model.save(path)
     payload = torch.load(path, weights_only=False)
-    del payload["config"]["measure_transfer_weight"], payload["config"]["style_centre"]
-    torch.save(payload, path)
-
-    @dataclasses.dataclass(frozen=True)
-    class LaterConfig(PecanConfig):
-        measure_transfer_weight: float = 3.0
-        style_centre: str = "labelled"
-
-    monkeypatch.setattr(pecan.checkpoint, "PecanConfig", LaterConfig)
+    old = {**model.config.flat_dict(), "measure_transfer_weight": 1.0, "style_centre": "mean"}
+    torch.save({**payload, "config": old}, path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         older = type(model).load(path)
-    assert older.config.measure_transfer_weight == 1.0 and older.config.style_centre == "mean"
-    assert older.config.measure_weight == pytest.approx(1e-3)
+    assert older.config == model.config and older.config.measure_weight == pytest.approx(1e-3)
+    assert "style_centre" not in older.config.flat_dict()
+    ds, idx, _ = toy
+    np.testing.assert_array_equal(older.encode_styles(ds.states[idx]), model.encode_styles(ds.states[idx]))
+    for name, value in (("measure_transfer_weight", 3.0), ("style_centre", "labelled")):
+        torch.save({**payload, "config": {**old, name: value}}, path)
+        with pytest.raises(CheckpointError, match=rf"{name}={value!r}: retrain; this option was removed.*docs/decisions.md"):
+            type(model).load(path)
+
+
+def test_the_removed_options_are_no_settings_any_more() -> None:
+    for name, value in (("measure_transfer_weight", 1.0), ("style_centre", "mean")):
+        with pytest.raises(TypeError, match=f"no setting '{name}'.*removed"):
+            PecanConfig(n_tasks=2, style_dim=2, **{name: value})
+        assert not hasattr(PecanConfig(n_tasks=2, style_dim=2), name)

@@ -108,6 +108,7 @@ def test_a_checkpoint_from_before_the_terms_loads_with_the_paper_losses(toy_set,
     path = tmp_path / "old.pt"
     model.save(path)
     payload = torch.load(path, weights_only=True)
+    payload["config"] = model.config.flat_dict()  # such files held the flat form
     for key in ("recon_scale", "recon_floor", "interp_weight", "interp_samples"):
         payload["config"].pop(key)
     torch.save(payload, path)

@@ -12,6 +12,7 @@ import pytest
 
 from pecan import PecanConfig, train_pecan
 from pecan.baselines.segma import SegmaConfig
+from pecan.config import canonical_dict
 from study import models as ms
 from study.models import loading, training
 from study.models.config import DRIVING_SEED
@@ -36,7 +37,7 @@ def test_prepared_robot_models_record_their_binding_and_load(tiny_robot: Path) -
     meta = json.loads((tiny_robot / "R01" / "meta.json").read_text())
     assert meta["study_domain"] == "robot" and meta["participant"] == "R01" and len(meta["dataset_hash"]) == 64
     assert {m: b["method"] for m, b in meta["models"].items()} == {"pecan": "pecan", "segma": "segma"}
-    assert meta["models"]["pecan"]["model_config"]["max_steps"] == 5
+    assert meta["models"]["pecan"]["model_config"]["optim"]["max_steps"] == 5  # the grouped form
     # PECAN trains with the robot's measured-style term, in units of the 2 cm tolerance
     assert meta["style_measure"] == {"pecan": {"measure": "robot flange distance to the user (cm)", "scale": [2.0]}}
     res = ms.load_robot_resources("R01")
@@ -130,9 +131,13 @@ def test_driving_model_trained_by_the_study_loads_and_a_swap_is_refused(tmp_path
 
 def test_a_sidecar_written_before_a_setting_existed_still_loads_and_a_changed_one_is_refused(tiny_robot: Path) -> None:
     # participants' models prepared before `measure_weight` existed: their sidecars lack it (the
-    # checkpoint loader fills it in), which is no mismatch; a recorded setting that differs is one
+    # checkpoint loader fills it in), which is no mismatch; a recorded setting that differs is one.
+    # Such sidecars hold the flat config of before the groups, with the removed options at the
+    # value they had (dropped when compared).
     path = tiny_robot / "R01" / "meta.json"
     meta = json.loads(path.read_text())
+    flat = canonical_dict(meta["models"]["pecan"]["model_config"])
+    meta["models"]["pecan"]["model_config"] = {**flat, "style_centre": "mean", "measure_transfer_weight": 1.0}
     for key in ("measure_weight", "measure_samples"):
         del meta["models"]["pecan"]["model_config"][key]
     path.write_text(json.dumps(meta))

@@ -61,12 +61,24 @@ def test_cached_driving_model_is_retrained_when_its_settings_changed(tmp_path: P
     assert not ms.cached_driving_model_is_current(path)
     sidecar.write_text(json.dumps({"config_overrides": ms.DRIVING_STUDY_CONFIG}))  # no full config
     assert not ms.cached_driving_model_is_current(path)
-    current = ms.driving_study_config(2).to_dict()
+    current = ms.driving_study_config(2).flat_dict()  # the form sidecars had before the config's groups
     sidecar.write_text(json.dumps({"config": {**current, "activation": "tanh"}}))  # other overrides
     assert not ms.cached_driving_model_is_current(path)
     sidecar.write_text(json.dumps({"config": {**current, "seq_len": 15}}))  # another library default
     assert not ms.cached_driving_model_is_current(path)
     sidecar.write_text(json.dumps({"config": current}))
     assert ms.cached_driving_model_is_current(path)
+    # a model prepared before the removed options went: they are recorded at the value it had
+    old = {**current, "style_centre": "mean", "measure_transfer_weight": 1.0}
+    sidecar.write_text(json.dumps({"config": old}))
+    assert ms.cached_driving_model_is_current(path)
+    sidecar.write_text(json.dumps({"config": {**old, "style_centre": "labelled"}}))  # cannot run: retrained
+    assert not ms.cached_driving_model_is_current(path)
+    grouped = ms.driving_study_config(2).to_dict()  # what the study writes now
+    sidecar.write_text(json.dumps({"config": grouped}))
+    assert ms.cached_driving_model_is_current(path)
+    grouped["optim"]["max_steps"] = 500
+    sidecar.write_text(json.dumps({"config": grouped}))
+    assert not ms.cached_driving_model_is_current(path)
     sidecar.write_text("{not json")
     assert not ms.cached_driving_model_is_current(path)
