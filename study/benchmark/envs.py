@@ -134,8 +134,10 @@ class DrivingProvider:
 
 def available_envs() -> dict[str, EnvProvider]:
     """Environment name -> provider, for the environments whose data code exists in this tree
-    (`platforms` needs robosuite and mujoco installed)."""
+    (`platforms` needs robosuite and mujoco installed; `reach-3` and `reach-2` are the held-out
+    planar-reach family of docs/heldout.md)."""
     from study.benchmark.env_polynomial import PolynomialProvider
+    from study.benchmark.env_reach import VARIANTS, ReachProvider
     from study.benchmark.env_robot_arm import RobotArmProvider
 
     envs: dict[str, EnvProvider] = {"driving": DrivingProvider()}
@@ -146,6 +148,8 @@ def available_envs() -> dict[str, EnvProvider]:
     for d in (4, 5, 6):
         envs[f"polynomial-{d}"] = PolynomialProvider(dim=d, name=f"polynomial-{d}")
     envs["robot-arm"] = RobotArmProvider()
+    for name in VARIANTS:
+        envs[name] = ReachProvider(name=name)
     return envs
 
 

@@ -29,7 +29,8 @@ def _int_list(text: Optional[str], name: str) -> tuple[int, ...] | None:
 
 def benchmark(
     env: str = typer.Option(
-        "driving", help="Environment: driving, platforms, polynomial-4, polynomial-5, polynomial-6 or robot-arm."
+        "driving", help="Environment: driving, platforms, polynomial-4, polynomial-5, polynomial-6, robot-arm, or the "
+                    "held-out planar-reach family reach-3 / reach-2 (docs/heldout.md)."
     ),
     methods: Optional[str] = typer.Option(
         None, help=f"Comma-separated method names (default: the profile's; ours: {DEFAULT_METHODS})."),

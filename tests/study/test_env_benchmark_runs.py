@@ -13,7 +13,7 @@ from study.benchmark.evaluate import DECODED_METRICS, ENCODER_METRICS
 from study.benchmark.runner import BenchmarkConfig, run_benchmark
 
 COMMITTED = Path(__file__).resolve().parents[2] / "data" / "platforms_dataset.npz"
-ENVS = ["polynomial-4", "polynomial-5", "robot-arm",
+ENVS = ["polynomial-4", "polynomial-5", "robot-arm", "reach-3", "reach-2",
         # ~50 s: SeGMA trains its minimum 600 steps on the 730-demo training set whatever max_steps
         pytest.param("polynomial-6", marks=pytest.mark.slow),
         pytest.param("platforms", marks=pytest.mark.skipif(
@@ -22,12 +22,12 @@ ENVS = ["polynomial-4", "polynomial-5", "robot-arm",
 
 def test_every_env_of_the_paper_is_offered() -> None:
     assert set(available_envs()) == {"driving", "platforms", "polynomial-4", "polynomial-5", "polynomial-6",
-                                     "robot-arm"}
+                                     "robot-arm", "reach-3", "reach-2"}
 
 
 def test_an_unknown_env_lists_the_valid_ones() -> None:
     with pytest.raises(ValueError, match="unknown env 'polynomial-7'; valid envs: driving, platforms, "
-                                         "polynomial-4, polynomial-5, polynomial-6, robot-arm"):
+                                         "polynomial-4, polynomial-5, polynomial-6, reach-2, reach-3, robot-arm"):
         get_env("polynomial-7")
 
 
@@ -58,7 +58,8 @@ def test_the_cli_lists_every_env_and_refuses_a_data_file_for_a_computed_one(tmp_
 
     res = CliRunner().invoke(app, ["benchmark", "--env", "mars", "--out", str(tmp_path / "x.csv")])
     assert res.exit_code == 1
-    assert "valid envs: driving, platforms, polynomial-4, polynomial-5, polynomial-6, robot-arm" in res.output
+    assert ("valid envs: driving, platforms, polynomial-4, polynomial-5, polynomial-6, reach-2, reach-3, robot-arm"
+            in res.output)
     data = tmp_path / "d.npz"
     data.write_bytes(b"")
     res = CliRunner().invoke(app, ["benchmark", "--env", "polynomial-4", "--data", str(data), "--runs", "1",
@@ -73,6 +74,8 @@ def test_training_set_sizes_follow_each_envs_extremes() -> None:
     assert _selection_sizes(get_env("platforms")) == (8, 1)
     assert _selection_sizes(get_env("robot-arm")) == (2, 1)
     assert _selection_sizes(get_env("polynomial-4")) == (16, 25)
+    assert _selection_sizes(get_env("reach-3")) == (4, 2)
+    assert _selection_sizes(get_env("reach-2")) == (8, 4)
     assert n_random_per_task(None, 3, 8, 1) == 1
     assert n_random_per_task(30, 3, 8, 1) == 2  # 24 corners + 2 random per robot
     with pytest.raises(ValueError, match="24 extremes plus a multiple of 3"):
