@@ -126,7 +126,7 @@ FINGERPRINT_PACKAGES = ("pecan", "study/benchmark", "study/datasets", "study/env
 # to them leaves every committed result fresh.
 FINGERPRINT_EXCLUDED = frozenset({
     "study/benchmark/claims.py", "study/benchmark/summary.py", "study/benchmark/cli_support.py",
-    "study/benchmark/dask_backend.py", "study/benchmark/rebuild.py",
+    "study/benchmark/dask_backend.py", "study/benchmark/rebuild.py", "study/benchmark/heldout.py",
 })
 
 
