@@ -107,26 +107,35 @@ def set_file(directory: Path, name: str, profile: str) -> Path:
     return Path(directory) / stem if profile == "ours" else Path(directory) / profile / stem
 
 
-def _sync_runs(out: Path, cfg: Any) -> None:
-    """Let a held-out file grow or shrink in runs: a sidecar that differs from `cfg` only in
-    `runs` is given `cfg`'s runs (the rows are kept; the table reads the first `runs`)."""
+def _held_runs(out: Path, cfg: Any) -> int | None:
+    """The runs of an existing held-out file whose sidecar differs from `cfg` only in `runs`
+    (None: no such file; the runner then checks or starts it as usual)."""
     from study.benchmark import store
 
     side = store.read_sidecar(out) if out.exists() else None
     if not side or "config" not in side:
-        return
+        return None
     old, new = dict(side["config"]), cfg.to_dict()
-    if old.get("runs") != new["runs"] and {k: v for k, v in old.items() if k != "runs"} == \
-            {k: v for k, v in new.items() if k != "runs"}:
-        side["config"]["runs"] = new["runs"]
-        store.write_sidecar(out, side)
+    same = {k: v for k, v in old.items() if k != "runs"} == {k: v for k, v in new.items() if k != "runs"}
+    return int(old["runs"]) if same and old.get("runs") is not None else None
+
+
+def _grow(out: Path, runs: int) -> None:
+    """Record `runs` in the sidecar of a held-out file that is to grow to it (rows are kept)."""
+    from study.benchmark import store
+
+    side = store.read_sidecar(out) or {}
+    side["config"]["runs"] = runs
+    store.write_sidecar(out, side)
 
 
 def run_heldout(sets: tuple[str, ...], methods: tuple[str, ...], runs: int, directory: Path = DEFAULT_DIR,
                 jobs: int = 1, max_steps: int | None = None, force: bool = False,
                 on_result: Callable[[str, Any, int, int], None] | None = None,
                 envs: dict[str, Any] | None = None) -> list[Any]:
-    """Train (or resume) every set × profile file; the failed `JobResult`s."""
+    """Train (or resume) every set × profile file; the failed `JobResult`s. A file may grow in
+    runs; one that holds more runs than `runs` is left as it is (the table reads its first
+    `runs`; a missing one among them is retried by asking for the file's own number of runs)."""
     from study.benchmark.envs import available_envs
     from study.benchmark.runner import BenchmarkConfig, run_benchmark
 
@@ -139,8 +148,11 @@ def run_heldout(sets: tuple[str, ...], methods: tuple[str, ...], runs: int, dire
         for profile, names in split_methods(methods).items():
             cfg = BenchmarkConfig(hs.env, names, runs, HELDOUT_SEED, max_steps=max_steps, profile=profile)
             out = set_file(directory, name, profile)
-            if not force:
-                _sync_runs(out, cfg)
+            held = None if force else _held_runs(out, cfg)
+            if held is not None and held > runs:
+                continue
+            if held is not None and held < runs:
+                _grow(out, runs)
             callback = None if on_result is None else (lambda r, d, t, n=name: on_result(n, r, d, t))
             outcome = run_benchmark(cfg, envs[hs.env], out, jobs=jobs, force=force, on_result=callback)
             failures += outcome.failures

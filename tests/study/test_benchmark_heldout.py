@@ -94,6 +94,19 @@ def test_the_command_trains_reads_and_marks_the_goals(tmp_path) -> None:
     assert res.exit_code == 0, res.output
     assert "| reach-3 (held-out family) | pecan | 2 |" in res.output
     assert "| reach-3 (held-out family) | paper:pecan | 2 |" in res.output
+    # fewer runs than a file holds: nothing is trained, the first run is read
+    before = ho.set_file(tmp_path, "reach-3", "ours").read_text()
+    res = _invoke(*base, "--runs", "1", "--markdown")
+    assert res.exit_code == 0 and "| reach-3 (held-out family) | pecan | 1 |" in res.output
+    assert ho.set_file(tmp_path, "reach-3", "ours").read_text() == before
+    assert json.loads(ho.set_file(tmp_path, "reach-3", "ours").with_suffix(".json").read_text())["config"]["runs"] == 2
+
+
+def test_a_set_without_files_is_shown_not_run(tmp_path) -> None:
+    frame = ho.heldout_frame(("reach-2",), 20, tmp_path, ("pecan", "paper:pecan"))
+    assert frame["n"].tolist() == [0, 0] and frame["goals"].tolist() == ["not run", "not run"]
+    assert frame["task_accuracy_floor"].between(0.4, 0.7).all()  # the floor is there without runs
+    assert "| reach-2 (held-out family) | pecan | 0 | — | — | — | — | — | not run |" in ho.markdown(frame)
 
 
 def test_options_that_do_not_apply_are_refused(tmp_path) -> None:
