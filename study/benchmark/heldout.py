@@ -24,14 +24,15 @@ from typing import Any, Callable
 import numpy as np
 import pandas as pd
 
+from study.benchmark.defaults import DEFAULT_COMPARISON
+
 HELDOUT_SEED = 100
 HELDOUT_RUNS = 20
 FLOOR_DRAWS = 5
 PAPER_PREFIX = "paper:"
 DEFAULT_DIR = Path("results") / "heldout"
 # the default comparison of `pecan-study benchmark` (profile ours) and the paper preset
-OURS_METHODS = ("pecan", "pecan-no-corners", "pecan-paper", "ours-l", "ours-x", "segma", "jointvae-low",
-                "jointvae-high")
+OURS_METHODS = DEFAULT_COMPARISON["ours"]
 DEFAULT_METHODS = OURS_METHODS + (PAPER_PREFIX + "pecan",)
 DEFAULT_METHOD = "pecan"  # the row the goals are for
 PRESET = PAPER_PREFIX + "pecan"  # the row it must beat

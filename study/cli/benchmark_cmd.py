@@ -7,10 +7,11 @@ from typing import Optional
 
 import typer
 
+from study.benchmark.defaults import DEFAULT_COMPARISON
 from study.cli.common import fail
 
-DEFAULT_METHODS = "pecan,pecan-no-corners,pecan-paper,ours-l,ours-x,segma,jointvae-low,jointvae-high"
-PROFILE_METHODS = {"ours": DEFAULT_METHODS, "paper": "pecan,ours-l,ours-x,segma,jointvae-low,jointvae-high"}
+PROFILE_METHODS = {profile: ",".join(names) for profile, names in DEFAULT_COMPARISON.items()}
+DEFAULT_METHODS = PROFILE_METHODS["ours"]
 MAX_RUNS = 10_000  # training runs per method (the paper: 20); a typo must not start years of work
 MAX_JOBS = 256
 

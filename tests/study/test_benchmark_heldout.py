@@ -116,3 +116,17 @@ def test_options_that_do_not_apply_are_refused(tmp_path) -> None:
     assert res.exit_code == 1 and "valid sets: driving" in res.output
     res = CliRunner().invoke(app, ["benchmark", "--sets", "reach-3", "--no-train"])
     assert res.exit_code == 1 and "--sets, --no-train only apply with --heldout" in res.output
+
+
+def test_the_default_comparisons_name_methods_of_their_profile() -> None:
+    """The one list the CLI and the held-out table train by default (study.benchmark.defaults)
+    names only methods that exist in that profile, and the held-out table adds the paper preset."""
+    from pecan.methods import PROFILES
+    from study.benchmark import heldout
+    from study.benchmark.defaults import DEFAULT_COMPARISON
+    from study.cli.benchmark_cmd import PROFILE_METHODS
+
+    for profile, names in DEFAULT_COMPARISON.items():
+        assert set(names) <= set(PROFILES[profile]), profile
+        assert PROFILE_METHODS[profile].split(",") == list(names)
+    assert heldout.DEFAULT_METHODS == DEFAULT_COMPARISON["ours"] + ("paper:pecan",)
