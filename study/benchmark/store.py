@@ -127,6 +127,7 @@ FINGERPRINT_PACKAGES = ("pecan", "study/benchmark", "study/datasets", "study/env
 FINGERPRINT_EXCLUDED = frozenset({
     "study/benchmark/claims.py", "study/benchmark/summary.py", "study/benchmark/cli_support.py",
     "study/benchmark/dask_backend.py", "study/benchmark/rebuild.py", "study/benchmark/heldout.py",
+    "study/benchmark/defaults.py",
 })
 
 
