@@ -87,8 +87,13 @@ def bench_queries(eng: SessionEngine, runs: int, rng: np.random.Generator) -> di
     return times
 
 
-def bench_browser(runs: int) -> list[float]:
-    """Click → result on screen (server + Streamlit + Chromium), seconds per click."""
+def bench_browser(runs: int) -> tuple[list[float], float]:
+    """Click → result on screen (server + Streamlit + Chromium), seconds per click; and the seconds
+    from the square on screen to the end of the page's first run (the eight corner clips drawn).
+
+    The first click is made once that run ended: a click made earlier waits for it (with
+    `runner.fastReruns = false` a browser event is handled after the current run), which measured
+    the page's drawing, not the click (5.7 s for the first click at load 5 with a fixed 3 s wait)."""
     import socket
     import subprocess
     import sys
@@ -98,6 +103,7 @@ def bench_browser(runs: int) -> list[float]:
 
     root = Path(__file__).resolve().parents[1]
     times: list[float] = []
+    drawn = float("nan")
     with tempfile.TemporaryDirectory() as tmp:
         url = f"sqlite:///{Path(tmp) / 'browser.sqlite'}"
         engine = init_db(url)
@@ -127,7 +133,11 @@ def bench_browser(runs: int) -> list[float]:
                 page.goto(f"http://127.0.0.1:{port}/?token={reg.token}")
                 square = page.frame_locator("iframe[title*='browser_clock']").first.locator("rect[data-role='square']")
                 square.wait_for(timeout=120000)
-                page.wait_for_timeout(3000)
+                t0 = time.perf_counter()
+                page.wait_for_function("() => !document.querySelector(\"[data-testid='stStatusWidget']\") && "
+                                       "[...document.images].length >= 8 && [...document.images].every(i => i.complete)",
+                                       timeout=120000)
+                drawn = time.perf_counter() - t0
                 for i in range(runs):
                     box = square.bounding_box()
                     t0 = time.perf_counter()
@@ -143,7 +153,7 @@ def bench_browser(runs: int) -> list[float]:
         finally:
             os.killpg(proc.pid, 9)
             engine.dispose()
-    return times
+    return times, drawn
 
 
 def main() -> None:
@@ -164,9 +174,12 @@ def main() -> None:
     for name, values in {**click, **query}.items():
         print(f"  {name:34s} {statistics.median(values) * 1000:7.0f} ms   ({min(values) * 1000:.0f}–{max(values) * 1000:.0f})")
     if args.browser:
-        shown = bench_browser(min(args.runs, 10))
+        shown, drawn = bench_browser(min(args.runs, 10))
+        print(f"  {'browser: square → page run done':34s} {drawn * 1000:7.0f} ms   (the 8 corner clips; once)")
         print(f"  {'browser: click → result on screen':34s} {statistics.median(shown) * 1000:7.0f} ms   "
               f"({min(shown) * 1000:.0f}–{max(shown) * 1000:.0f}, {len(shown)} clicks)")
+        print("    per click, in order (s): " + " ".join(f"{x:.2f}" for x in shown))  # which click an outlier was
+    print(f"load average (1 min) at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     ok_click = statistics.median(click["total"]) <= 1.5
     ok_query = statistics.median(query["next query"]) <= 1.0
     print(f"click → result ≤ 1.5 s: {'yes' if ok_click else 'NO'};  next query ≤ 1 s: {'yes' if ok_query else 'NO'}")
