@@ -398,7 +398,9 @@ def _session(app: FreshClone, browser, console, page, link: str, password: str, 
     phone = phone_ctx.new_page()
     phone.goto(link)
     phone.get_by_text("Your click 1").first.wait_for(timeout=120_000)
+    clips_loaded(phone, 2)
     phone.evaluate("window.scrollTo(0, 0)")
+    assert not in_view(phone, "Highway: max speed", 740)  # the result is below the square, off screen
     click_square(phone, (miss(style)[0], 0.5), 2, tap=True)  # a miss too: the practice target stays open
     clicks["pecan/practice"] += 1
     _wait(lambda: in_view(phone, "Highway: max speed", 740), timeout=60, what="the result scrolled into view")
@@ -420,6 +422,7 @@ def _session(app: FreshClone, browser, console, page, link: str, password: str, 
             click_square(page, miss(style), 1)
             text = check_page(page, "square target 1, a miss")
             assert "✗" in text and "Attempts used: 1 of 10" in text, text
+            assert len(VERDICT.findall(text)) == 4, text  # both tasks' two values were checked above
             page.reload()
             page.get_by_text("Your click 1").first.wait_for(timeout=120_000)
             page.get_by_text("Attempts used: 1 of 10").wait_for(timeout=60_000)
