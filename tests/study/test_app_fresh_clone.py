@@ -38,6 +38,7 @@ About 5-8 min on a loaded 2-core machine (most of it Streamlit's page runs).
 from __future__ import annotations
 
 import csv
+import datetime as dt
 import os
 import re
 import shutil
@@ -411,6 +412,9 @@ def _session(app: FreshClone, browser, console, page, link: str, password: str, 
     page.get_by_text("Your click 2").first.wait_for(timeout=120_000)
     check_page(page, "square practice after a reload")
     skip_practice(console, "pecan")
+    console.reload()  # the console keeps the study and the participant picked
+    console.get_by_text(f"{CODE} —").wait_for(timeout=60_000)
+    console.get_by_text(re.compile(r"status: in_progress · step: pecan/test/")).wait_for(timeout=60_000)
 
     # ---- interface 1: four targets; the first one missed, reloaded, then reached
     for i in range(N_TARGETS):
@@ -573,6 +577,14 @@ def test_fresh_clone_make_app_and_a_whole_followup_session(app: FreshClone, tmp_
         by_target.setdefault(a["target_id"], []).append(int(a["number"]))
     assert all(sorted(v) == list(range(1, len(v) + 1)) for v in by_target.values()), by_target
     assert len({a["action_key"] for a in attempts}) == len(attempts)
+    # decision times from the browser's clock; the server's shown_at of each page after the
+    # previous answer was recorded (issue 33: stamped 6-30 ms before it for back-to-back clicks)
+    assert {a["decision_time_source"] for a in attempts} == {"browser"}, attempts
+    when = {(a["id"], k): dt.datetime.fromisoformat(a[k]) for a in attempts for k in ("shown_at", "acted_at")}
+    for target_id in by_target:
+        rows = sorted((a["id"] for a in attempts if a["target_id"] == target_id), key=int)
+        assert all(when[a, "shown_at"] <= when[a, "acted_at"] for a in rows), target_id
+        assert all(when[b, "shown_at"] >= when[a, "acted_at"] for a, b in zip(rows, rows[1:])), target_id
     test_targets = [t for t in targets.values() if blocks[t["block_id"]].endswith("/test")]
     assert len(test_targets) == 2 * N_TARGETS and all(t["status"] != "open" for t in test_targets), test_targets
     assert all(t["status"] == "succeeded" for t in test_targets if blocks[t["block_id"]] == "pecan/test")
