@@ -32,7 +32,12 @@ page: no "robot" (the car study), no long float, every value with ✓/✗ agrees
 shown; a reload keeps each page's state; missing questionnaire and final answers are marked; the
 console's panel follows the participant without a click.
 
-About 5-8 min on a loaded 2-core machine (most of it Streamlit's page runs).
+Checked against two of the findings put back into a scratch clone: unrounded feedback (the old
+`display_pair`) fails at the first ✓/✗ that contradicts its numbers; `runner.fastReruns = true`
+fails after the double click with "recorded, but the page still lists 0 answer(s), not 1".
+
+1.7-3 min at load average 4-6 on the shared 2-core machine (most of it Streamlit's page runs);
+`.venv/bin/python -m pytest -m slow tests/study/test_app_fresh_clone.py`.
 """
 
 from __future__ import annotations
@@ -341,20 +346,38 @@ def shown_learned(text: str) -> dict[str, tuple[float, float]]:
     return {name.lower(): (float(v), float(g)) for name, v, g in found}
 
 
-def answer(page, choice: str, n: int, double: bool = False) -> str:
+def answer(page, app: FreshClone, choice: str, n: int, double: bool = False) -> str:
     """Press "I prefer A|B" (double-clicked if asked) on the n-th query page; the text of the page
     that follows (the next query with `n + 1` answers used, or the target's ended page)."""
     button = page.get_by_role("button", name=f"I prefer {choice}")
     button.wait_for(timeout=120_000)
     clips_loaded(page, 2)
+    before = recorded_queries(app)
     button.dblclick() if double else button.click()
+    _wait(lambda: recorded_queries(app) > before, timeout=120, what="the answer recorded")
+    try:
+        wait_for_next_query(page, n)
+    except Exception as exc:  # playwright's TimeoutError
+        raise AssertionError(f"recorded, but the page still lists {listed_answers(page)} answer(s), not {n + 1} "
+                             f"(issue 33: one answer behind after a {'double ' if double else ''}click):\n"
+                             f"{page.inner_text('body')}") from exc
+    idle(page)
+    return page.inner_text("body")
+
+
+def recorded_queries(app: FreshClone) -> int:
+    with app.db() as con:
+        return con.execute("SELECT count(*) FROM attempts WHERE kind = 'query'").fetchone()[0]
+
+
+def wait_for_next_query(page, n: int) -> None:
+    """The page after the n-th answer: the target's ended page, or n + 1 answers listed (n + 2
+    when a double click's second click met the next page)."""
     page.wait_for_function(
         """n => { const t = document.body.innerText;
                   const listed = [...document.querySelectorAll("li")].filter(e => e.innerText.includes("you preferred"));
                   return t.includes("Target reached!") || t.includes("No attempts left for this target")
-                         || listed.length === n + 1 }""", arg=n, timeout=120_000)
-    idle(page)
-    return page.inner_text("body")
+                         || listed.length >= n + 1 }""", arg=n, timeout=60_000)
 
 
 # ------------------------------------------------------------------ export
@@ -447,7 +470,7 @@ def _session(app: FreshClone, browser, console, page, link: str, password: str, 
     # ---- interface 2 (comparisons): practice with one answer, then four targets
     page.get_by_text("Interface 2: practice").wait_for(timeout=120_000)
     check_page(page, "comparisons practice")
-    text = answer(page, "A", 0)
+    text = answer(page, app, "A", 0)
     queries["aprel/practice"] += 1
     assert "Your previous answers" in text, text
     skip_practice(console, "aprel")
@@ -459,12 +482,11 @@ def _session(app: FreshClone, browser, console, page, link: str, password: str, 
         assert n == 0, text
         if i == 0:
             # a fast double click: one answer recorded, and the page shows that one
-            text = answer(page, "B", 0, double=True)
+            text = answer(page, app, "B", 0, double=True)
             page.get_by_text("Your previous answers").wait_for(timeout=60_000)
             idle(page)
             text = check_page(page, "after a double click")
-            with app.db() as con:
-                recorded = con.execute("SELECT count(*) FROM attempts WHERE kind = 'query'").fetchone()[0] - 1
+            recorded = recorded_queries(app) - 1  # the practice's answer
             assert recorded in (1, 2), recorded  # 2 only if the second click met the next page
             assert listed_answers(page) == recorded == attempts_used(text), text
             learned, db_learned = shown_learned(text), last_query_outcomes(app)
@@ -482,7 +504,7 @@ def _session(app: FreshClone, browser, console, page, link: str, password: str, 
             ended = "Target reached!" in text or "No attempts left for this target" in text
             if ended:
                 break
-            text = answer(page, "AB"[n % 2], n)
+            text = answer(page, app, "AB"[n % 2], n)
             check_page(page, f"comparison target {i + 1}, answer {n + 1}")
             n += 1
         queries["aprel/test"] += n
