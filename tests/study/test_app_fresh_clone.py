@@ -36,10 +36,11 @@ Checked against two of the findings put back into a scratch clone: unrounded fee
 `display_pair`) fails at the first ✓/✗ that contradicts its numbers; `runner.fastReruns = true`
 fails after the double click with "recorded, but the page still lists 0 answer(s), not 1".
 
-One thing this run met that is not among issue 33's findings: about once in six runs a press of
-"I prefer A/B" recorded nothing (page idle, no error, no notice; once on the first comparison
-target just after its practice was skipped). The walkthrough then presses once more, as a
-participant would, warns, and prints the presses it repeated; a second lost press fails it.
+One thing this run met that is not among issue 33's findings: in one of seven runs the double
+click on the first comparison target, just after its practice was skipped, recorded nothing (page
+idle, no error, no notice, no event). Not reproduced by 20 single presses in a practice; cause not
+found. The walkthrough now presses once more after 30 s, as a participant would, warns, and prints
+the presses it repeated; a second lost press fails it.
 
 1.7-3 min at load average 4-6 on the shared 2-core machine (most of it Streamlit's page runs);
 `.venv/bin/python -m pytest -m slow tests/study/test_app_fresh_clone.py`.
@@ -370,7 +371,7 @@ def answer(page, app: FreshClone, choice: str, n: int, double: bool = False) -> 
         except AssertionError:
             if again:
                 raise
-            # seen about once in six runs (the page idle, no error shown, nothing recorded): a
+            # seen once in seven runs (the page idle, no error shown, nothing recorded): a
             # participant presses again; reported, not hidden
             LOST_CLICKS.append(f"query {n + 1}: '{button.inner_text()}' pressed, nothing recorded in 30 s")
             warnings.warn(f"lost click: {LOST_CLICKS[-1]}")
