@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from study.cli.common import fail
+from study.cli.common import fail, stdout_to_stderr
 
 DEFAULT_METHODS = "pecan,pecan-no-corners,pecan-paper,ours-l,ours-x,segma,jointvae-low,jointvae-high"
 PROFILE_METHODS = {"ours": DEFAULT_METHODS, "paper": "pecan,ours-l,ours-x,segma,jointvae-low,jointvae-high"}
@@ -126,13 +126,16 @@ def _heldout(runs: int, jobs: int, out: Optional[Path], methods: Optional[str], 
         folder = Path(out) if out is not None else ho.DEFAULT_DIR
         console = Console(stderr=True)
         failures = []
-        if not no_train:
-            def progress(name: str, res, done: int, total: int) -> None:
-                state = "[red]FAILED[/red] " if res.error else ""
-                console.print(f"{state}{name}: {res.job.profile}/{res.job.method} seed {res.job.seed} ({done}/{total})")
+        def progress(name: str, res, done: int, total: int) -> None:
+            state = "[red]FAILED[/red] " if res.error else ""
+            console.print(f"{state}{name}: {res.job.profile}/{res.job.method} seed {res.job.seed} ({done}/{total})")
 
-            failures = ho.run_heldout(names, method_names, runs, folder, jobs, max_steps, force, progress)
-        frame = ho.heldout_frame(names, runs, folder, method_names)
+        # stdout holds only the table: what the envs' libraries print on import (pybullet's
+        # build-time banner, from C) goes to stderr with the progress
+        with stdout_to_stderr():
+            if not no_train:
+                failures = ho.run_heldout(names, method_names, runs, folder, jobs, max_steps, force, progress)
+            frame = ho.heldout_frame(names, runs, folder, method_names)
     except (ValueError, ConnectionError) as exc:
         fail(str(exc))
     if as_markdown:

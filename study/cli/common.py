@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import os
+import sys
 from collections.abc import Iterator
 from typing import NoReturn, Optional
 
@@ -40,3 +43,39 @@ def url_or_deprecated_db(url: Optional[str], db: Optional[str]) -> Optional[str]
         fail(f"--url {url} and the deprecated --db {db} name different databases; pass only --url")
     typer.echo("warning: --db is deprecated; use --url (the same option as `db` and `participants`)", err=True)
     return db
+
+
+def _flush_c_stdio() -> None:
+    """Flush the C library's stdio buffers (a C extension's printf sits there until exit)."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # no C library to reach (not Linux/macOS)
+        pass
+
+
+@contextlib.contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """Everything written to stdout meanwhile, by Python or by C code on file descriptor 1 (e.g.
+    an extension's import banner), goes to stderr instead, so that stdout holds only what the
+    command prints after it (a table meant to be piped). A stdout without a descriptor (a test
+    runner's buffer) is left alone."""
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = None
+    if fd is None:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+        return
+    saved = os.dup(fd)
+    try:
+        _flush_c_stdio()
+        os.dup2(sys.stderr.fileno(), fd)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        sys.stdout.flush()
+        _flush_c_stdio()
+        os.dup2(saved, fd)
+        os.close(saved)

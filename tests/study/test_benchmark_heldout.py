@@ -116,3 +116,38 @@ def test_options_that_do_not_apply_are_refused(tmp_path) -> None:
     assert res.exit_code == 1 and "valid sets: driving" in res.output
     res = CliRunner().invoke(app, ["benchmark", "--sets", "reach-3", "--no-train"])
     assert res.exit_code == 1 and "--sets, --no-train only apply with --heldout" in res.output
+
+
+_C_BANNER = (
+    "import ctypes, sys\n"
+    "from study.cli.common import stdout_to_stderr\n"
+    "with stdout_to_stderr():\n"
+    "    ctypes.CDLL(None).printf(b'C banner\\n')\n"
+    "    print('python chatter')\n"
+    "print('| table |')\n"
+)
+
+
+def test_stdout_to_stderr_moves_c_and_python_output_off_stdout() -> None:
+    import subprocess
+    import sys
+
+    # a pipe, as when the markdown is redirected: the C printf is buffered until flushed
+    res = subprocess.run([sys.executable, "-c", _C_BANNER], capture_output=True, text=True, timeout=60, check=True)
+    assert res.stdout == "| table |\n"
+    assert "C banner" in res.stderr and "python chatter" in res.stderr
+
+
+@pytest.mark.slow
+def test_markdown_on_stdout_is_only_the_table_with_pybullet_loaded(tmp_path) -> None:
+    """robot-arm's floors build its demos with pybullet (its build-time banner): stdout is the table."""
+    import subprocess
+    import sys
+
+    res = subprocess.run(
+        [sys.executable, "-c", "from study.cli import main; main()", "benchmark", "--heldout", "--sets", "robot-arm",
+         "--methods", "pecan", "--runs", "1", "--no-train", "--markdown", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=240, check=True)
+    lines = res.stdout.splitlines()
+    assert lines[0].startswith("| set | method | n |") and all(line.startswith("|") for line in lines)
+    assert "| robot-arm (seen) | pecan | 0 |" in res.stdout
