@@ -1,5 +1,6 @@
-"""Why does decoded agreement fail on a held-out set? (docs/heldout.md, issue 32 item 2; made for the
-reach family, usable on any benchmark env with a measure)
+"""Why does decoded agreement fail on a held-out set? (docs/heldout.md, issue 32 item 2)
+
+Made for the planar-reach family; any benchmark env with a style measure works (--env).
 
 A measurement, not a tuning: it retrains exactly the held-out table's models (`run_job`'s
 selection, method spec and seed; the library defaults) and prints per run what the table's one
