@@ -10,11 +10,10 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Optional
 
-# benchmarks/bench_prepare.py on 2 idle cores (AMD EPYC, 24 Dec 2026; cold model store, data sets
-# cached): driving 52 s, robot 69 s per participant (PECAN and SeGMA). Issue 33's trial on the same
-# machine loaded by other work took 183 s (data set built too) and ~6 min: a loaded server's own
-# last preparation (the events) replaces these.
-TYPICAL_S = {"driving": 52.0, "robot": 69.0}
+# benchmarks/bench_prepare.py --repeats 2 on 2 idle cores (AMD EPYC, 25 Dec 2026; cold model store,
+# data sets cached): driving 12 s, robot 26 s per participant (PECAN and SeGMA side by side). A
+# loaded server's own last preparation (the events) replaces these.
+TYPICAL_S = {"driving": 12.0, "robot": 26.0}
 MIN_MEASURED_S = 5.0  # shorter: models another server had just prepared, not a measurement
 
 

@@ -13,7 +13,7 @@ def test_the_newest_measurement_of_the_same_domain_wins() -> None:
               {"domain": "robot", "seconds": 300.0}, {}]
     assert pe.expected_s("robot", events) == (400.4, "the last one here took 6:40")
     assert pe.expected_s("driving", events) == (150.0, "the last one here took 2:30")
-    assert pe.expected_s("robot", []) == (69.0, "typically 1:09 on 2 cores")
+    assert pe.expected_s("robot", []) == (26.0, "typically 0:26 on 2 cores")
     assert pe.expected_s("other", []) == (None, "no estimate")
 
 
