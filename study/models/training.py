@@ -304,9 +304,14 @@ def _method_result(ds: Any, train: Callable[[int], Any], seed: int, tries: int, 
 _JOB_QUEUE: Any = None  # a worker process's progress queue (`_init_worker`)
 
 
-def _init_worker(queue: Any) -> None:
+def _init_worker(queue: Any, torch_threads: int) -> None:
+    """A worker's progress queue, and the parent's torch thread count: the figures computed outside
+    training (latent box, decoded quality) then come out as they would in the parent, bit for bit."""
     global _JOB_QUEUE
     _JOB_QUEUE = queue
+    import torch
+
+    torch.set_num_threads(torch_threads)
 
 
 def _method_job(code: str, name: str, seed: int, tries: int, path: str, max_steps: Optional[int]) -> dict[str, Any]:
@@ -336,8 +341,10 @@ def _train_side_by_side(code: str, names: tuple[str, ...], d: Path, progress: Op
     messages = ctx.Queue()
     done = {name: 0.0 for name in names}
     latest = {name: "starting" for name in names}
+    import torch
+
     with concurrent.futures.ProcessPoolExecutor(len(names), mp_context=ctx, initializer=_init_worker,
-                                                initargs=(messages,)) as pool:
+                                                initargs=(messages, torch.get_num_threads())) as pool:
         futures = {name: pool.submit(_method_job, code, name, seed, tries, str(d / f"{name}.pt"), max_steps)
                    for name in names}
         pending = set(futures.values())
