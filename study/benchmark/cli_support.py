@@ -39,10 +39,12 @@ def summary_table(out: Path, title: str) -> Table:
 
 
 def default_out(env: str, profile: str) -> Path:
-    """results/<env>.csv for the `ours` profile, results/<profile>/<env>.csv for another (a folder
-    of its own, so the sweep files beside it keep their `<stem>_style_dims.csv` names and the
-    report's reader of results/*.csv meets one profile)."""
-    return Path("results") / (f"{env}.csv" if profile == "ours" else f"{profile}/{env}.csv")
+    """results/<stem>.csv for the `ours` profile, results/<profile>/<stem>.csv for another (a
+    folder of its own, so the sweep files beside it keep their `<stem>_style_dims.csv` names and
+    the report's reader of results/*.csv meets one profile). The stem is the env's name with "_"
+    for "-" (robot_arm, polynomial_4), as the committed files and the claims' reader name them."""
+    stem = env.replace("-", "_")
+    return Path("results") / (f"{stem}.csv" if profile == "ours" else f"{profile}/{stem}.csv")
 
 
 def run_from_cli(

@@ -51,3 +51,6 @@ def test_paper_profile_writes_to_its_own_folder_by_default() -> None:
 
     assert str(default_out("driving", "paper")) == "results/paper/driving.csv"
     assert str(default_out("driving", "ours")) == "results/driving.csv"
+    # the committed files' stems, which the claims' reader matches (polynomial_4, robot_arm)
+    assert str(default_out("polynomial-4", "paper")) == "results/paper/polynomial_4.csv"
+    assert str(default_out("robot-arm", "ours")) == "results/robot_arm.csv"
