@@ -337,19 +337,19 @@ def _train_side_by_side(code: str, names: tuple[str, ...], d: Path, progress: Op
     import multiprocessing
     import queue as queue_module
 
+    import torch
+
     ctx = multiprocessing.get_context("spawn")
     messages = ctx.Queue()
     done = {name: 0.0 for name in names}
     latest = {name: "starting" for name in names}
-    import torch
-
     with concurrent.futures.ProcessPoolExecutor(len(names), mp_context=ctx, initializer=_init_worker,
                                                 initargs=(messages, torch.get_num_threads())) as pool:
         futures = {name: pool.submit(_method_job, code, name, seed, tries, str(d / f"{name}.pt"), max_steps)
                    for name in names}
         pending = set(futures.values())
         while pending:
-            finished, pending = concurrent.futures.wait(pending, timeout=0.5)
+            _, pending = concurrent.futures.wait(pending, timeout=0.5)
             try:
                 while True:
                     name, fraction, message = messages.get_nowait()
@@ -363,7 +363,7 @@ def _train_side_by_side(code: str, names: tuple[str, ...], d: Path, progress: Op
             return {name: future.result() for name, future in futures.items()}
         except concurrent.futures.process.BrokenProcessPool as exc:
             raise RuntimeError(f"a model-training process for participant {code} died (killed or out of "
-                               "memory); nothing was saved for them: prepare again") from exc
+                               "memory); their models are not ready (no meta.json written): prepare again") from exc
 
 
 def _train_robot(code: str, progress: Optional[Progress], seed: int, tries: int, workers: Optional[int] = None,
