@@ -246,6 +246,11 @@ def prepare_robot_models(code: str, progress: Optional[Progress] = None, seed: i
     return {name: d / f"{name}.pt" for name in ("pecan", "segma")}
 
 
+# Each robot method's share of the preparation's progress bar (`robot_trainers`; the side-by-side
+# preparation maps each worker's fraction back out of its band).
+PROGRESS_BANDS = {"pecan": (0.05, 0.5), "segma": (0.5, 0.95)}
+
+
 def robot_trainers(ds: Any, progress: Optional[Progress] = None, known_tasks: bool = True,
                    max_steps: Optional[int] = None) -> dict[str, Callable[[int], Any]]:
     """seed -> trained model, per robot method, on a participant's `RobotDataset`.
@@ -271,9 +276,9 @@ def robot_trainers(ds: Any, progress: Optional[Progress] = None, known_tasks: bo
         "pecan": (lambda s: train_pecan(trajs, np.asarray(ds.labels), pecan_cfg, seed=s,
                                         label_corners=ROBOT_LABEL_CORNERS, style_measure=measure,
                                         task_groups=ids if known_tasks else None,
-                                        progress=_report(progress, 0.05, 0.5, f"training PECAN (seed {s})"))),
+                                        progress=_report(progress, *PROGRESS_BANDS["pecan"], f"training PECAN (seed {s})"))),
         "segma": (lambda s: train_segma(trajs, ids, segma_cfg, seed=s,
-                                        progress=_report(progress, 0.5, 0.95, f"training SeGMA (seed {s})"))),
+                                        progress=_report(progress, *PROGRESS_BANDS["segma"], f"training SeGMA (seed {s})"))),
     }
 
 
@@ -325,10 +330,6 @@ def _method_job(code: str, name: str, seed: int, tries: int, path: str, max_step
     return _method_result(ds, train, seed, tries, Path(path))
 
 
-# Each method's share of the progress bar in `robot_trainers` (PECAN 0.05-0.5, SeGMA 0.5-0.95).
-_BANDS = {"pecan": (0.05, 0.5), "segma": (0.5, 0.95)}
-
-
 def _train_side_by_side(code: str, names: tuple[str, ...], d: Path, progress: Optional[Progress], seed: int,
                         tries: int, max_steps: Optional[int]) -> dict[str, dict[str, Any]]:
     """Every method in its own spawned process (the networks are too small for torch's threads to
@@ -353,7 +354,7 @@ def _train_side_by_side(code: str, names: tuple[str, ...], d: Path, progress: Op
             try:
                 while True:
                     name, fraction, message = messages.get_nowait()
-                    lo, hi = _BANDS.get(name, (0.0, 1.0))
+                    lo, hi = PROGRESS_BANDS.get(name, (0.0, 1.0))
                     done[name], latest[name] = min(1.0, max(0.0, (fraction - lo) / (hi - lo))), message
             except queue_module.Empty:
                 pass
