@@ -54,21 +54,21 @@ def _jacobi(dim: int) -> tuple[np.ndarray, np.ndarray]:
 
 class _Quadrature(torch.autograd.Function):
     """φ_D(s) = Σ_k w_k exp(-s t²_k) with its derivative -Σ_k w_k t²_k exp(-s t²_k) computed from
-    the same exponentials (one matrix product each way, no per-node intermediate gradients)."""
+    the same exponentials (one matrix product each way, no per-node intermediate gradients).
+    `wt2` is w·t², made once with the nodes (`_jacobi_tensors`)."""
 
     @staticmethod
-    def forward(ctx, s: torch.Tensor, t2: torch.Tensor, w: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
+    def forward(ctx, s: torch.Tensor, t2: torch.Tensor, w: torch.Tensor, wt2: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
         # exponents below EXP_FLOOR are raised to it: exp of such a number is subnormal or zero,
         # and the vectorised exp takes a slow path for those (2.4x the time of a step's kernel
         # on far-apart latents); exp(-80) = 1.8e-35 is below float32 resolution of any φ here
         e = (-s.unsqueeze(-1) * t2).clamp_(min=EXP_FLOOR).exp_()
-        ctx.save_for_backward(e, t2, w)
+        ctx.e, ctx.wt2 = e, wt2  # not save_for_backward: e is no input or output, wt2 a constant
         return e @ w
 
     @staticmethod
-    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None, None]:  # type: ignore[override]
-        e, t2, w = ctx.saved_tensors
-        return -grad * (e @ (w * t2)), None, None
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None, None, None]:  # type: ignore[override]
+        return -grad * (ctx.e @ ctx.wt2), None, None, None
 
 
 def phi(s: torch.Tensor, dim: int) -> torch.Tensor:
@@ -79,16 +79,16 @@ def phi(s: torch.Tensor, dim: int) -> torch.Tensor:
         return torch.exp(-s)
     if dim == 2:
         return torch.special.i0e(s / 2.0)
-    t2, w = _jacobi_tensors(dim, s.dtype)
-    return _Quadrature.apply(s, t2, w)
+    return _Quadrature.apply(s, *_jacobi_tensors(dim, s.dtype))
 
 
 @lru_cache(maxsize=None)
-def _jacobi_tensors(dim: int, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
-    """`_jacobi(dim)` as tensors of `dtype`, made once (a SeGMA step evaluates φ three times).
-    Read-only: the quadrature never writes to them."""
+def _jacobi_tensors(dim: int, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """`_jacobi(dim)` as tensors t², w of `dtype`, and w·t² (the derivative's weights), made once
+    (a SeGMA step evaluates φ three times). Read-only: the quadrature never writes to them."""
     t2, w = _jacobi(dim)
-    return torch.as_tensor(t2, dtype=dtype), torch.as_tensor(w, dtype=dtype)
+    t2, w = torch.as_tensor(t2, dtype=dtype), torch.as_tensor(w, dtype=dtype)
+    return t2, w, w * t2
 
 
 def _sq_dists(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -115,16 +115,42 @@ def _mean_phi_within(z: torch.Tensor, scale: float, dim: int) -> torch.Tensor:
     return (n + 2.0 * _sum_phi_pairs(z, scale, dim)) / (n * n)
 
 
+class CramerWold:
+    """`cramer_wold_sq` and `cramer_wold_sq_sampled` for a sample of `n` points in R^dim, with the
+    bandwidth and every constant of the formula worked out once (a training step calls it with
+    the same n and dim thousands of times). The same operations on the same numbers as the
+    functions, so the same values bit for bit; no shape checks (the functions make them)."""
+
+    def __init__(self, n: int, dim: int, gamma: float | None = None) -> None:
+        g = silverman_gamma(n) if gamma is None else float(gamma)
+        self.n, self.dim = n, dim
+        self.zz_scale, self.zz_norm = 4 * g, 2 * math.sqrt(math.pi * g)
+        self.mm_scale, self.mm_norm = 4 * (1 + g), 2 * math.sqrt(math.pi * (1 + g))
+        self.zm_scale, self.zm_norm = 2 * (1 + 2 * g), math.sqrt(2 * math.pi * (1 + 2 * g))
+
+    def _rest(self, zz: torch.Tensor, z: torch.Tensor, means: torch.Tensor) -> torch.Tensor:
+        mm = _mean_phi_within(means, self.mm_scale, self.dim) / self.mm_norm
+        zm = phi(_sq_dists(z, means) / self.zm_scale, self.dim).mean() / self.zm_norm
+        return zz + mm - 2 * zm
+
+    def full(self, z: torch.Tensor, means: torch.Tensor) -> torch.Tensor:
+        """d²(Z, M) of all n rows of z (n, dim): `cramer_wold_sq(z, means, gamma)`."""
+        return self._rest(_mean_phi_within(z, self.zz_scale, self.dim) / self.zz_norm, z, means)
+
+    def sampled(self, z_batch: torch.Tensor, means: torch.Tensor) -> torch.Tensor:
+        """The minibatch estimate of `cramer_wold_sq_sampled(z_batch, means, n)` (the full
+        sample's bandwidth, not `gamma`'s)."""
+        n, b = self.n, z_batch.shape[0]
+        off_diagonal = 2.0 * _sum_phi_pairs(z_batch, self.zz_scale, self.dim) / (b * (b - 1))
+        zz = (1.0 / n + (n - 1.0) / n * off_diagonal) / self.zz_norm
+        return self._rest(zz, z_batch, means)
+
+
 def cramer_wold_sq(z: torch.Tensor, means: torch.Tensor, gamma: float | None = None) -> torch.Tensor:
     """Squared Cramér–Wold distance between sample z (n, D) and the mixture (1/K) Σ N(means_k, I)."""
     if z.ndim != 2 or means.ndim != 2 or z.shape[1] != means.shape[1]:
         raise ValueError(f"need z (n, D) and means (K, D); got {tuple(z.shape)}, {tuple(means.shape)}")
-    dim = z.shape[1]
-    g = silverman_gamma(z.shape[0]) if gamma is None else float(gamma)
-    zz = _mean_phi_within(z, 4 * g, dim) / (2 * math.sqrt(math.pi * g))
-    mm = _mean_phi_within(means, 4 * (1 + g), dim) / (2 * math.sqrt(math.pi * (1 + g)))
-    zm = phi(_sq_dists(z, means) / (2 * (1 + 2 * g)), dim).mean() / math.sqrt(2 * math.pi * (1 + 2 * g))
-    return zz + mm - 2 * zm
+    return CramerWold(z.shape[0], z.shape[1], gamma).full(z, means)
 
 
 def cramer_wold_sq_sampled(z_batch: torch.Tensor, means: torch.Tensor, n: int) -> torch.Tensor:
@@ -145,9 +171,4 @@ def cramer_wold_sq_sampled(z_batch: torch.Tensor, means: torch.Tensor, n: int) -
     b, dim = z_batch.shape
     if not 2 <= b <= n:
         raise ValueError(f"the batch must hold between 2 and n={n} points; got {b}")
-    g = silverman_gamma(n)
-    off_diagonal = 2.0 * _sum_phi_pairs(z_batch, 4 * g, dim) / (b * (b - 1))
-    zz = (1.0 / n + (n - 1.0) / n * off_diagonal) / (2 * math.sqrt(math.pi * g))
-    mm = _mean_phi_within(means, 4 * (1 + g), dim) / (2 * math.sqrt(math.pi * (1 + g)))
-    zm = phi(_sq_dists(z_batch, means) / (2 * (1 + 2 * g)), dim).mean() / math.sqrt(2 * math.pi * (1 + 2 * g))
-    return zz + mm - 2 * zm
+    return CramerWold(n, dim).sampled(z_batch, means)

@@ -40,7 +40,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from pecan.baselines.base import BaselineModel, ConfigDict, train_baseline
-from pecan.baselines.cramer_wold import cramer_wold_sq, cramer_wold_sq_sampled
+from pecan.baselines.cramer_wold import CramerWold
 from pecan.network import mlp, run_mlp
 from pecan.stack import ProgressFn, check_label_values
 
@@ -120,19 +120,37 @@ class _SegmaNet(nn.Module):
         return -0.5 * ((z.unsqueeze(1) - self.means.unsqueeze(0)) ** 2).sum(-1)
 
     def loss(self, x: torch.Tensor, labels: torch.Tensor, cfg: SegmaConfig,
-             cw_rows: torch.Tensor | None = None) -> torch.Tensor:
+             cw_rows: torch.Tensor | None = None, cw: CramerWold | None = None,
+             labelled: torch.Tensor | bool | None = None) -> torch.Tensor:
         """The SeGMA loss of the module docstring on features x with task labels (-1 = none); the
-        Cramér–Wold term on all latents, or estimated from the rows `cw_rows` (`cw_minibatch`)."""
+        Cramér–Wold term on all latents, or estimated from the rows `cw_rows` (`cw_minibatch`).
+        A training loop may hand in what does not change between its steps: `cw`, the
+        `CramerWold` of len(x) points, and `labelled`, `labelled_rows(labels)`."""
         z = run_mlp(self.encoder, x)  # `forward` of each layer: the same operations, no hook machinery
         sq = (run_mlp(self.decoder, z) - x) ** 2
         loss = sq.sum(1).mean() if cfg.recon_sum else sq.mean()
         if cfg.cw_weight:
-            cw = cramer_wold_sq(z, self.means) if cw_rows is None else cramer_wold_sq_sampled(z[cw_rows], self.means, len(z))
-            loss = loss + cfg.cw_weight * torch.log(cw)
-        mask = labels >= 0
-        if cfg.ce_weight and mask.any():
+            if cw is None:
+                cw = CramerWold(len(z), z.shape[1])
+            d2 = cw.full(z, self.means) if cw_rows is None else cw.sampled(z[cw_rows], self.means)
+            loss = loss + cfg.cw_weight * torch.log(d2)
+        if not cfg.ce_weight:
+            return loss
+        mask = labelled_rows(labels) if labelled is None else labelled
+        if mask is True:  # every demo labelled: the mask would select all rows, in order
+            return loss + cfg.ce_weight * F.cross_entropy(self.logits(z), labels)
+        if mask is not False:
             loss = loss + cfg.ce_weight * F.cross_entropy(self.logits(z[mask]), labels[mask])
         return loss
+
+
+def labelled_rows(labels: torch.Tensor) -> torch.Tensor | bool:
+    """The rows the label term uses: True when every label is >= 0, False when none is, else the
+    boolean mask labels >= 0."""
+    mask = labels >= 0
+    if bool(mask.all()):
+        return True
+    return mask if bool(mask.any()) else False
 
 
 class SegmaModel(BaselineModel):
@@ -184,14 +202,17 @@ def train_segma(
     """Train SeGMA on (N, T, D) trajectories with task labels (N,) (-1 = unlabeled)."""
     cfg.validate()
     labels = torch.as_tensor(check_label_values(task_labels, len(trajectories), cfg.n_tasks, "task_labels"))
+    full = (CramerWold(len(labels), cfg.style_dim), labelled_rows(labels))  # constant over the steps
+
     def loss(net: _SegmaNet, x: torch.Tensor, gen: torch.Generator, step: int,
              rows: torch.Tensor | None) -> torch.Tensor:
-        y = labels if rows is None else labels[rows]
-        return net.loss(x, y, cfg, cw_minibatch(len(x), cfg.cw_batch, gen))
+        if rows is None:
+            return net.loss(x, labels, cfg, cw_minibatch(len(x), cfg.cw_batch, gen), *full)
+        return net.loss(x, labels[rows], cfg, cw_minibatch(len(x), cfg.cw_batch, gen))
 
     return train_baseline(
         SegmaModel, MODEL_TYPE, trajectories, cfg, seed, loss,
-        lambda net, x: net.loss(x, labels, cfg),
+        lambda net, x: net.loss(x, labels, cfg, None, *full),
         min_steps=cfg.min_steps, progress=progress,
         latent_tasks=lambda net, x: net.logits(run_mlp(net.encoder, x)).argmax(1),
     )

@@ -226,3 +226,56 @@ def test_segma_full_batch_when_the_set_fits_in_the_batch_and_seeded_when_it_does
     assert not np.array_equal(mini, full)  # 5 of 12 latents per step: a different path
     assert np.array_equal(styles(0, 5), mini)  # ... drawn by the seed's generators: reproducible
     assert not np.array_equal(styles(1, 5), mini)
+
+
+# ------------------------------------------------------------------ the training loop's precomputed terms
+def test_the_prepared_cramer_wold_terms_give_the_functions_values_and_gradients_bit_for_bit() -> None:
+    """`CramerWold` (constants worked out once per training) against `cramer_wold_sq` and
+    `cramer_wold_sq_sampled` in this process: the same values and gradients, exactly."""
+    from pecan.baselines.cramer_wold import CramerWold, cramer_wold_sq_sampled
+
+    gen = torch.Generator().manual_seed(3)
+    z0, m0 = 2 * torch.randn(30, 4, generator=gen), 3 * torch.randn(3, 4, generator=gen)
+    rows = torch.randperm(30, generator=gen)[:12]
+    prepared = CramerWold(30, 4)
+    pairs = [(lambda z, m: cramer_wold_sq(z, m), prepared.full),
+             (lambda z, m: cramer_wold_sq_sampled(z[rows], m, 30), lambda z, m: prepared.sampled(z[rows], m))]
+    for reference, fast in pairs:
+        out = []
+        for f in (reference, fast):
+            z, m = z0.clone().requires_grad_(), m0.clone().requires_grad_()
+            v = torch.log(f(z, m))
+            v.backward()
+            out.append((v.detach(), z.grad, m.grad))
+        for a, b in zip(*out):
+            assert torch.equal(a, b)
+    assert float(CramerWold(30, 4, gamma=0.5).full(z0, m0)) == float(cramer_wold_sq(z0, m0, gamma=0.5))
+
+
+def test_labelled_rows_and_the_loss_given_them_match_the_mask_the_loss_makes() -> None:
+    from pecan.baselines.cramer_wold import CramerWold
+    from pecan.baselines.segma import _SegmaNet, labelled_rows
+
+    assert labelled_rows(torch.tensor([0, 1, 1])) is True
+    assert labelled_rows(torch.tensor([-1, -1])) is False
+    assert torch.equal(labelled_rows(torch.tensor([0, -1, 1])), torch.tensor([True, False, True]))
+    cfg = SegmaConfig(n_tasks=2, style_dim=2)
+    torch.manual_seed(0)
+    net = _SegmaNet(cfg, 6)
+    x = torch.randn(5, 6)
+    for labels in (torch.tensor([0, 1, 1, 0, 1]), torch.tensor([0, -1, 1, -1, -1]), torch.full((5,), -1)):
+        plain = net.loss(x, labels, cfg)
+        prepared = net.loss(x, labels, cfg, None, CramerWold(5, 2), labelled_rows(labels))
+        assert torch.equal(plain, prepared)
+        g1 = torch.autograd.grad(plain, list(net.parameters()))
+        g2 = torch.autograd.grad(prepared, list(net.parameters()))
+        assert all(torch.equal(a, b) for a, b in zip(g1, g2))
+    # every demo labelled: the loss skips the mask; the masked rows would give the same gradients
+    from torch.nn import functional as F
+
+    labels = torch.tensor([0, 1, 1, 0, 1])
+    z = torch.randn(5, 2, requires_grad=True)
+    mask = labels >= 0
+    masked = torch.autograd.grad(F.cross_entropy(net.logits(z[mask]), labels[mask]), [z, net.means])
+    direct = torch.autograd.grad(F.cross_entropy(net.logits(z), labels), [z, net.means])
+    assert all(torch.equal(a, b) for a, b in zip(masked, direct))
