@@ -55,20 +55,22 @@ def _jacobi(dim: int) -> tuple[np.ndarray, np.ndarray]:
 class _Quadrature(torch.autograd.Function):
     """φ_D(s) = Σ_k w_k exp(-s t²_k) with its derivative -Σ_k w_k t²_k exp(-s t²_k) computed from
     the same exponentials (one matrix product each way, no per-node intermediate gradients).
-    `wt2` is w·t², made once with the nodes (`_jacobi_tensors`)."""
+    `neg_t2` is -t², `wt2` w·t², made once with the nodes (`_jacobi_tensors`; s·(-t²) is (-s)·t²
+    bit for bit, one negation fewer a call)."""
 
     @staticmethod
-    def forward(ctx, s: torch.Tensor, t2: torch.Tensor, w: torch.Tensor, wt2: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
+    def forward(ctx, s: torch.Tensor, neg_t2: torch.Tensor, w: torch.Tensor, wt2: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
         # exponents below EXP_FLOOR are raised to it: exp of such a number is subnormal or zero,
         # and the vectorised exp takes a slow path for those (2.4x the time of a step's kernel
         # on far-apart latents); exp(-80) = 1.8e-35 is below float32 resolution of any φ here
-        e = (-s.unsqueeze(-1) * t2).clamp_(min=EXP_FLOOR).exp_()
-        ctx.e, ctx.wt2 = e, wt2  # not save_for_backward: e is no input or output, wt2 a constant
+        e = (s.unsqueeze(-1) * neg_t2).clamp_(min=EXP_FLOOR).exp_()
+        ctx.save_for_backward(e, wt2)  # saved, not ctx attributes: autograd frees e after backward
         return e @ w
 
     @staticmethod
     def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None, None, None]:  # type: ignore[override]
-        return -grad * (ctx.e @ ctx.wt2), None, None, None
+        e, wt2 = ctx.saved_tensors
+        return -grad * (e @ wt2), None, None, None
 
 
 def phi(s: torch.Tensor, dim: int) -> torch.Tensor:
@@ -84,11 +86,11 @@ def phi(s: torch.Tensor, dim: int) -> torch.Tensor:
 
 @lru_cache(maxsize=None)
 def _jacobi_tensors(dim: int, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """`_jacobi(dim)` as tensors t², w of `dtype`, and w·t² (the derivative's weights), made once
+    """-t², w and w·t² (the derivative's weights) of `_jacobi(dim)` as tensors of `dtype`, made once
     (a SeGMA step evaluates φ three times). Read-only: the quadrature never writes to them."""
     t2, w = _jacobi(dim)
     t2, w = torch.as_tensor(t2, dtype=dtype), torch.as_tensor(w, dtype=dtype)
-    return t2, w, w * t2
+    return -t2, w, w * t2
 
 
 def _sq_dists(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
