@@ -95,14 +95,17 @@ class _JointVAENet(nn.Module):
         self.task_logits = nn.Linear(width, cfg.n_tasks)
         self.decoder = mlp([cfg.n_tasks + cfg.style_dim, *reversed(cfg.hidden), flat_dim], "relu")
 
-    # layers called through `forward` (`run_mlp`): the same operations without the module-call
-    # machinery, a few per cent of a training step of these small networks
+    # layers run as their operations (`run_mlp`, `F.linear` on the layers' parameters), and
+    # submodules read from `_modules`: the same operations without the module-call machinery and
+    # `nn.Module.__getattr__`, a few per cent of a training step of these small networks
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        h = torch.relu(run_mlp(self.trunk, x))
-        return self.mu.forward(h), self.logvar.forward(h), self.task_logits.forward(h)
+        mods = self._modules
+        h = torch.relu(run_mlp(mods["trunk"], x))  # type: ignore[arg-type]
+        heads = (mods["mu"]._parameters, mods["logvar"]._parameters, mods["task_logits"]._parameters)  # type: ignore[union-attr]
+        return tuple(F.linear(h, p["weight"], p["bias"]) for p in heads)  # type: ignore[return-value]
 
     def decode(self, c: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        return run_mlp(self.decoder, torch.cat([c, z], dim=-1))
+        return run_mlp(self._modules["decoder"], torch.cat([c, z], dim=-1))  # type: ignore[arg-type]
 
     def loss(self, x: torch.Tensor, cfg: JointVAEConfig, ramp: float, generator: torch.Generator | None) -> torch.Tensor:
         """The loss of the module docstring at capacity fraction `ramp`; sampled with `generator`,
