@@ -19,7 +19,8 @@ load average 0.1 -> 1.5), one torch thread, `taskset -c 0`. A line's "same_weigh
 with that recording: meaningful on that host only (other CPUs give other float bits). CPU seconds
 on a shared machine move by +-30 % with the load (the same code measured 9 and 16 CPU s a model
 minutes apart), so compare before and after in one sitting: `PYTHONPATH=<old checkout>` then
-`PYTHONPATH=<new>`, alternately, and read the medians side by side.
+`PYTHONPATH=<new>`, alternately, and read the medians side by side; or time the two versions'
+steps alternated in one process (`benchmarks/diag_segma_step_ab.py`, SeGMA's step).
 """
 
 from __future__ import annotations
