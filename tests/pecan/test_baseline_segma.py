@@ -229,26 +229,42 @@ def test_segma_full_batch_when_the_set_fits_in_the_batch_and_seeded_when_it_does
 
 
 # ------------------------------------------------------------------ the training loop's precomputed terms
-def test_the_prepared_cramer_wold_terms_give_the_functions_values_and_gradients_bit_for_bit() -> None:
-    """`CramerWold` (constants worked out once per training) against `cramer_wold_sq` and
-    `cramer_wold_sq_sampled` in this process: the same values and gradients, exactly."""
-    from pecan.baselines.cramer_wold import CramerWold, cramer_wold_sq_sampled
+def test_the_prepared_cramer_wold_terms_give_the_formulas_values_and_gradients_bit_for_bit() -> None:
+    """`CramerWold` (constants worked out once per training) against the distance written out with
+    its constants computed in place, as `cramer_wold_sq` / `cramer_wold_sq_sampled` did before:
+    the same values and gradients exactly (in this process)."""
+    import math
+
+    from pecan.baselines.cramer_wold import CramerWold, _mean_phi_within, _sq_dists, _sum_phi_pairs
+
+    def written_out(zb: torch.Tensor, means: torch.Tensor, n: int) -> torch.Tensor:
+        b, dim = zb.shape
+        g = silverman_gamma(n)
+        if b == n:
+            zz = _mean_phi_within(zb, 4 * g, dim) / (2 * math.sqrt(math.pi * g))
+        else:
+            off = 2.0 * _sum_phi_pairs(zb, 4 * g, dim) / (b * (b - 1))
+            zz = (1.0 / n + (n - 1.0) / n * off) / (2 * math.sqrt(math.pi * g))
+        mm = _mean_phi_within(means, 4 * (1 + g), dim) / (2 * math.sqrt(math.pi * (1 + g)))
+        zm = phi(_sq_dists(zb, means) / (2 * (1 + 2 * g)), dim).mean() / math.sqrt(2 * math.pi * (1 + 2 * g))
+        return zz + mm - 2 * zm
 
     gen = torch.Generator().manual_seed(3)
-    z0, m0 = 2 * torch.randn(30, 4, generator=gen), 3 * torch.randn(3, 4, generator=gen)
-    rows = torch.randperm(30, generator=gen)[:12]
-    prepared = CramerWold(30, 4)
-    pairs = [(lambda z, m: cramer_wold_sq(z, m), prepared.full),
-             (lambda z, m: cramer_wold_sq_sampled(z[rows], m, 30), lambda z, m: prepared.sampled(z[rows], m))]
-    for reference, fast in pairs:
-        out = []
-        for f in (reference, fast):
-            z, m = z0.clone().requires_grad_(), m0.clone().requires_grad_()
-            v = torch.log(f(z, m))
-            v.backward()
-            out.append((v.detach(), z.grad, m.grad))
-        for a, b in zip(*out):
-            assert torch.equal(a, b)
+    for dim in (2, 4):
+        z0, m0 = 2 * torch.randn(30, dim, generator=gen), 3 * torch.randn(3, dim, generator=gen)
+        rows = torch.randperm(30, generator=gen)[:12]
+        prepared = CramerWold(30, dim)
+        pairs = [(lambda z, m: written_out(z, m, 30), prepared.full),
+                 (lambda z, m: written_out(z[rows], m, 30), lambda z, m: prepared.sampled(z[rows], m))]
+        for reference, fast in pairs:
+            out = []
+            for f in (reference, fast):
+                z, m = z0.clone().requires_grad_(), m0.clone().requires_grad_()
+                v = torch.log(f(z, m))
+                v.backward()
+                out.append((v.detach(), z.grad, m.grad))
+            for a, b in zip(*out):
+                assert torch.equal(a, b)
     assert float(CramerWold(30, 4, gamma=0.5).full(z0, m0)) == float(cramer_wold_sq(z0, m0, gamma=0.5))
 
 
