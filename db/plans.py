@@ -2,7 +2,7 @@
 
 The study layer (`study.plan`) writes the plan's Markdown and hashes; this module only stores
 them. A plan is replaced freely until the first participant enrolls (`frozen_at`, set by
-`db.repository.register_participant`); after that only `amend_plan` changes it, with a dated,
+`db.enrollment.register_participant`); after that only `amend_plan` changes it, with a dated,
 reasoned `plan_amendments` row. Every write is one short transaction.
 """
 
@@ -15,12 +15,9 @@ from typing import Any, Optional
 from sqlalchemy import Engine, func, select
 
 from db import validation as v
+from db.errors import PlanFrozen  # noqa: F401 (raised here; its home is db.errors)
 from db.models import PlanAmendment, RegisteredPlan, Session, Study, as_utc
 from db.session import run_write, session_scope
-
-
-class PlanFrozen(ValueError):
-    """The plan was frozen by the first enrollment; a change needs an amendment."""
 
 
 @dataclass(frozen=True)
@@ -36,12 +33,6 @@ class StoredPlan:
     registered_at: dt.datetime
     frozen_at: Optional[dt.datetime]
     amendments: int
-
-
-def _utc(now: object) -> dt.datetime:
-    if not isinstance(now, dt.datetime):
-        raise ValueError(f"now must be a datetime (UTC), got {now!r}")
-    return as_utc(now)
 
 
 def stored_plan(engine: Engine, study_id: str) -> Optional[StoredPlan]:
@@ -62,7 +53,7 @@ def save_plan(engine: Engine, study_id: str, plan: dict[str, Any], protocol: dic
     `PlanFrozen` once a participant has enrolled and the hashes differ. A plan first registered
     when the study already has sessions is frozen at once."""
     v.identifier(study_id, "study id")
-    now = _utc(now)
+    now = v.moment(now)
 
     def write(s) -> None:  # noqa: ANN001
         if s.get(Study, study_id) is None:
@@ -94,7 +85,7 @@ def amend_plan(engine: Engine, study_id: str, plan: dict[str, Any], protocol: di
     reason is empty or nothing changed) and make the amended version current."""
     if not isinstance(reason, str) or not reason.strip():
         raise ValueError("an amendment needs a reason (--amend REASON)")
-    now = _utc(now)
+    now = v.moment(now)
 
     def write(s) -> None:  # noqa: ANN001
         row = s.get(RegisteredPlan, study_id, with_for_update=True)

@@ -34,11 +34,13 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
-from sqlalchemy import Connection, Engine, create_engine, event, inspect
+from sqlalchemy import Connection, Engine, create_engine, event, inspect  # Engine: callers' type of a database handle
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.exc import ArgumentError, DBAPIError, IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 from sqlalchemy.pool import StaticPool
+
+from db.errors import NewerSchemaError, SchemaError  # noqa: F401 (raised here; their home is db.errors)
 
 ENV_URL = "PECAN_STUDY_DB_URL"
 DEFAULT_URL = "sqlite:///data/study.sqlite"
@@ -410,11 +412,6 @@ def init_db(url: str | URL, *, synchronous: str = "FULL") -> Engine:
     return engine
 
 
-class SchemaError(ValueError):
-    """The database is not (or no longer) what the migrations made: another program's file,
-    missing tables or columns, or SQLite's `quick_check` reports damage."""
-
-
 def check_not_foreign(path: Path, url: str | URL | None = None) -> None:
     """Refuse the SQLite file `path` when it holds tables but no schema version (another program's
     database, which `init_db` would otherwise fill with the study's tables) or is no SQLite
@@ -507,10 +504,6 @@ def known_revisions() -> set[str]:
     from alembic.script import ScriptDirectory
 
     return {rev.revision for rev in ScriptDirectory.from_config(alembic_config()).walk_revisions()}
-
-
-class NewerSchemaError(ValueError):
-    """The database was made by a newer version of this software (an unknown Alembic revision)."""
 
 
 def check_revision_known(engine: Engine, url: str | URL | None = None) -> str | None:

@@ -45,6 +45,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
+from db.errors import TokenKeyError, TokenKeyMismatch  # noqa: F401 (raised here; their home is db.errors)
+
 ENV_KEY = "PECAN_STUDY_TOKEN_KEY"
 ENV_KEY_FILE = "PECAN_STUDY_TOKEN_KEY_FILE"
 KEY_SUFFIX = ".token-key"
@@ -60,12 +62,8 @@ _VERIFIED: set[tuple[str, str]] = set()  # (database URL, fingerprint) checked i
 _MEMORY_KEY = secrets.token_bytes(32)
 
 
-class TokenKeyError(ValueError):
-    """No usable token key for this database (PostgreSQL without a configured key, a bad key)."""
 
 
-class TokenKeyMismatch(TokenKeyError):
-    """This process's token key is not the one the database's links were issued under."""
 
 
 @dataclass(frozen=True)

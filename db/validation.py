@@ -1,12 +1,16 @@
-"""Checks on values handed to the repository; each raises ValueError with a one-line message."""
+"""Checks on values handed to `db`'s write functions; each raises ValueError with a one-line message."""
 
 from __future__ import annotations
 
+import datetime as dt
+import json
 import math
 import re
 from collections.abc import Iterable
 from numbers import Integral, Real
 from typing import Any
+
+from db.models import as_utc
 
 LIKERT_MIN, LIKERT_MAX = 1, 7
 # the largest value of an integer column (PostgreSQL `integer` is 32-bit; SQLite refuses > 2**63-1)
@@ -93,3 +97,18 @@ def likert(item_id: str, value: Any) -> int:
     if not LIKERT_MIN <= value <= LIKERT_MAX:
         raise ValueError(f"answer to {item_id!r} is {value}, outside the Likert range 1-7")
     return int(value)
+
+
+def moment(now: Any) -> dt.datetime:
+    """The `now` a write is stamped with: an aware UTC datetime (a naive one is taken as UTC)."""
+    if not isinstance(now, dt.datetime):
+        raise ValueError(f"now must be a datetime (UTC), got {now!r}")
+    return as_utc(now)
+
+
+def json_value(value: Any, what: str) -> None:
+    """ValueError unless `value` can be stored as JSON (no NaN or infinity)."""
+    try:
+        json.dumps(value, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be JSON-serialisable: {exc}") from None
