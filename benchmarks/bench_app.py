@@ -27,7 +27,7 @@ os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 
 import numpy as np  # noqa: E402
 
-from db import repository as repo  # noqa: E402
+from db import enrollment  # noqa: E402
 from db.session import init_db  # noqa: E402
 from db.models import utcnow  # noqa: E402
 from study import models  # noqa: E402
@@ -38,9 +38,9 @@ from study.protocols import load_protocol  # noqa: E402
 def _session(engine, code: str, first: str) -> SessionEngine:
     """A driving session of `code` at its first target of method `first`."""
     p = load_protocol("followup")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     while True:
-        reg = repo.register_participant(engine, code, "followup", now=utcnow())
+        reg = enrollment.register_participant(engine, code, "followup", now=utcnow())
         if reg.condition_order[0] == first:
             break
         code += "x"
@@ -108,8 +108,8 @@ def bench_browser(runs: int) -> tuple[list[float], float]:
         url = f"sqlite:///{Path(tmp) / 'browser.sqlite'}"
         engine = init_db(url)
         p = load_protocol("followup")
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
-        reg = repo.register_participant(engine, "BENCH-B", "followup", now=utcnow())  # first: PECAN first
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        reg = enrollment.register_participant(engine, "BENCH-B", "followup", now=utcnow())  # first: PECAN first
         eng = SessionEngine.open(engine, reg.token, resources=models.load_resources)
         eng.accept_consent(); eng.finish_instructions(); eng.skip_practice()
         with socket.socket() as sock:

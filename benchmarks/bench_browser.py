@@ -32,7 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from db import repository as repo  # noqa: E402
+from db import enrollment  # noqa: E402
 from db.models import utcnow  # noqa: E402
 from db.session import init_db  # noqa: E402
 from study.protocols import load_protocol  # noqa: E402
@@ -245,18 +245,18 @@ def main() -> int:
         tokens: dict[str, list] = {"driving": []}
         for sid in ("driving", "robot"):
             p = load_protocol(sid)
-            repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+            enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
         from study.engine import SessionEngine
 
         args.engine, args.loader = engine, _loader(args.fakes)
         for i in range(5):  # even enrollments: PECAN (the square) first
-            reg = repo.register_participant(engine, f"BB{i:02d}", "driving", now=utcnow())
-            repo.register_participant(engine, f"BB{i:02d}x", "driving", now=utcnow())
+            reg = enrollment.register_participant(engine, f"BB{i:02d}", "driving", now=utcnow())
+            enrollment.register_participant(engine, f"BB{i:02d}x", "driving", now=utcnow())
             eng = SessionEngine.open(engine, reg.token, resources=args.loader)
             eng.accept_consent(); eng.finish_instructions()
             tokens["driving"].append(reg.token)
         try:
-            reg = repo.register_participant(engine, args.robot_code if not args.fakes else "BR01", "robot", now=utcnow())
+            reg = enrollment.register_participant(engine, args.robot_code if not args.fakes else "BR01", "robot", now=utcnow())
             eng = SessionEngine.open(engine, reg.token, resources=args.loader)
             eng.accept_consent(); eng.finish_instructions()
             tokens["robot"] = (eng.step().method, reg.token)

@@ -1,6 +1,6 @@
 """Latency of one participant action: the database write alone, and a click through the engine.
 
-- `record_attempt`: milliseconds per `db.repository.record_attempt` (one outcome per task, an
+- `record_attempt`: milliseconds per `db.recording.record_attempt` (one outcome per task, an
   action key), commit included. The app promises that an attempt is committed before its result
   is shown, so this latency is added to every click.
 - `click`: one driving click through `study.engine.SessionEngine` and SQLite, rendering excluded:
@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from db.repository import add_target, ensure_study, record_attempt, register_participant, start_block
+from db.enrollment import ensure_study, register_participant
+from db.recording import add_target, record_attempt, start_block
 from db.session import init_db
 from db.values import Attempt, NewTarget, Outcome
 

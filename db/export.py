@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-from sqlalchemy import JSON, Boolean, Engine, Float, Integer, String, Table, inspect, select
+from sqlalchemy import JSON, Boolean, Engine, Float, Integer, String, Table, func, inspect, select
 from sqlalchemy.engine import URL
 
 from db.dictionary import NOT_EXPORTED, describe
@@ -97,6 +97,13 @@ def read_tables(url_or_engine: str | URL | Engine) -> dict[str, pd.DataFrame]:
         if owned:
             engine.dispose()
     return frames
+
+
+def row_counts(engine: Engine) -> dict[str, int]:
+    """The number of rows of every study table (`pecan-study db info`), in dependency order."""
+    with engine.connect() as conn:
+        return {t.name: int(conn.execute(select(func.count()).select_from(t)).scalar_one())
+                for t in Base.metadata.sorted_tables}
 
 
 def neutralise_formula(text: str) -> str:

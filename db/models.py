@@ -351,7 +351,7 @@ class StudyLink(Base):
 class RegisteredPlan(Base):
     """A study's registered analysis plan (`pecan-study plan`): the plan as Markdown with its
     SHA-256, the protocol file's hash, and `frozen_at`, set when the first participant enrolls
-    (`db.repository.register_participant`). After that a change of the protocol is refused or
+    (`db.enrollment.register_participant`). After that a change of the protocol is refused or
     recorded as a `PlanAmendment`; `plan_hash` / `protocol_hash` / `markdown` / `plan` are then
     the amended version's."""
 

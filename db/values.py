@@ -1,14 +1,14 @@
 """The plain, frozen values `db` reads and writes for a session: one attempt, one session state.
 
 An attempt is modelled once: `Attempt` (with its per-task `Outcome`s) is what a caller hands to
-`db.repository.record_attempt` and what `db.repository.load_session_state` gives back. Styles are
+`db.recording.record_attempt` and what `db.study_sessions.load_session_state` gives back. Styles are
 tuples in the task's own units (driving: (km/h, ft); robot: (cm,)); how a tuple maps onto the
 `*_1`/`*_2` columns is decided here only (`style_columns`, `style_tuple`).
 
 Two rules of the study live here, once:
 - the target-ending rule (`target_end_status`): a target ends "succeeded" on a successful attempt,
   "exhausted" when its real attempts reach the limit, else it stays "open";
-- the duplicate rule (see `db.repository.record_attempt`): an action key recorded before returns the
+- the duplicate rule (see `db.recording.record_attempt`): an action key recorded before returns the
   earlier attempt unchanged (`Recorded.duplicate`), nothing new is written.
 """
 
@@ -22,6 +22,9 @@ from typing import Any, Optional, Sequence
 CONSENT_EVENT = "consent_accepted"
 INSTRUCTIONS_EVENT = "instructions_finished"
 MAX_STYLE_DIM = 2  # the schema has two style columns
+SESSION_STATUSES = ("registered", "in_progress", "completed", "withdrawn", "declined")
+# statuses of sessions no longer taking part: not counted when balancing the orders
+ENDED_WITHOUT_DATA = ("withdrawn", "declined")
 
 
 def style_columns(style: Sequence[Optional[float]]) -> tuple[Optional[float], Optional[float]]:
@@ -101,6 +104,7 @@ class TargetState:
     preview_allowed: bool
     status: str
     attempts: tuple[Attempt, ...] = ()
+    finished_at: Optional[dt.datetime] = None
 
     @property
     def real_attempts(self) -> int:
@@ -174,6 +178,28 @@ def target_end_status(
     if limit is not None and real_attempts >= limit:
         return "exhausted"
     return "open"
+
+
+@dataclass(frozen=True, kw_only=True)
+class SessionInfo:
+    """One enrolled session as listed (`db.study_sessions.list_sessions`): its participant's code
+    and withdrawal, its order, status and times (aware UTC datetimes)."""
+
+    id: int
+    study_id: str
+    code: str
+    withdrawn: bool
+    withdrawn_at: Optional[dt.datetime]
+    enrollment_index: int
+    order_index: int
+    condition_order: tuple[str, ...]
+    status: str
+    seed: int
+    simulated: bool
+    current_step: Optional[str]
+    created_at: dt.datetime
+    started_at: Optional[dt.datetime]
+    ended_at: Optional[dt.datetime]
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -7,7 +7,7 @@ the caller names (their robot data set written by `pecan-study data robot --out`
 Coffee recordings) and this process's in-memory entries derived from them (the loaded models of
 `study.models`, the rendered animations of `study.app.media` when the app is running).
 
-The database rows are removed by `db.repository.delete_participant`; call both (the CLI command
+The database rows are removed by `db.enrollment.delete_participant`; call both (the CLI command
 `participants delete` does). The code is validated first (`db.validation.participant_code`), so a
 code can never name a folder outside `<models dir>/robot/`.
 """

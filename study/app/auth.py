@@ -215,10 +215,10 @@ def client_id() -> str:
 def _log(kind: str, message: Optional[str], payload: dict[str, Any]) -> None:
     """An event in the app's database (a logging failure never opens or closes a door)."""
     try:
-        from db import repository as repo
+        from db import event_log
         from study.app import context
 
-        repo.log_event(context.db_engine(), kind, message, payload=payload, now=context.now())
+        event_log.log_event(context.db_engine(), kind, message, payload=payload, now=context.now())
     except Exception as exc:  # noqa: BLE001
         print(f"could not log {kind}: {exc}", file=sys.stderr)
 
@@ -322,7 +322,7 @@ def study_link_visit(study_id: Any, join_key: Any, client: str, join: Callable[[
     client may register at most JOINS_PER_WINDOW participants per JOIN_WINDOW_S (a reload keeps
     the participant: the page moves to `?token=`).
     """
-    from db.enrollment import BadStudyLink, StudyClosed
+    from db.errors import BadStudyLink, StudyClosed
 
     refused = not BAD_STUDY_LINKS.allowed(client)
     if not refused:
@@ -356,11 +356,11 @@ def participant_link_ok(token: Any) -> bool:
     a session; otherwise shows the message and returns False."""
     import streamlit as st
 
-    from db import repository as repo
+    from db import study_sessions
     from study.app import context
 
     message = token_check(token, client_id(),
-                          lambda t: repo.get_session_by_token(context.db_engine(), t) is not None)
+                          lambda t: study_sessions.get_session_by_token(context.db_engine(), t) is not None)
     if message:
         st.error(message)
         return False
@@ -372,9 +372,8 @@ def token_key_problem() -> Optional[str]:
     configured for a PostgreSQL database, or a key other than the one its links were issued
     under (the message names the variable to set); None when the key is right or nothing can
     be checked yet (a SQLite file not created, an unreachable database: the pages report that)."""
-    from sqlalchemy.exc import SQLAlchemyError
-
     from db import tokens
+    from db.errors import DatabaseError
     from db.session import default_url, make_engine, sqlite_path
 
     url = default_url()
@@ -389,7 +388,7 @@ def token_key_problem() -> Optional[str]:
         tokens.token_key(engine)
     except tokens.TokenKeyError as exc:
         return str(exc)
-    except SQLAlchemyError:
+    except DatabaseError:
         return None
     finally:
         engine.dispose()

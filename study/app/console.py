@@ -13,8 +13,7 @@ from typing import Any, Optional
 import pandas as pd
 import streamlit as st
 
-from db import enrollment
-from db import repository as repo
+from db import enrollment, event_log, study_links, study_sessions
 from db.export import export_csv
 from db.values import SessionProgress
 from study import models
@@ -43,10 +42,10 @@ def login() -> bool:
             st.session_state["logged_out"] = False
             st.session_state["set_cookie"] = st.session_state["console_cookie"] = console_session.issue()
             console_state.set_login(st.session_state["set_cookie"])
-            repo.log_event(context.db_engine(), "console_login", now=context.now())
+            event_log.log_event(context.db_engine(), "console_login", now=context.now())
             st.rerun()
         st.error("Wrong password.")
-        repo.log_event(context.db_engine(), "error", "console login refused", payload={"reason": "bad_password"},
+        event_log.log_event(context.db_engine(), "error", "console login refused", payload={"reason": "bad_password"},
                        now=context.now())
     return False
 
@@ -59,7 +58,7 @@ def logout_button() -> None:
         # revoked on the server: a copy of the cookie (another browser, a proxy's log) opens nothing
         for value in {console_session.from_browser(), st.session_state.pop("console_cookie", None)} - {None}:
             console_session.revoke(context.db_engine(), value)
-        repo.log_event(context.db_engine(), "console_logout", now=context.now())
+        event_log.log_event(context.db_engine(), "console_logout", now=context.now())
         st.session_state["admin"] = False
         st.session_state["logged_out"] = True  # the browser still sends the old cookie this session
         st.session_state["clear_cookie"] = True
@@ -102,7 +101,7 @@ def progress_table(study_id: str) -> pd.DataFrame:
     rows = [
         {"code": p.code, "order": " → ".join(p.condition_order), "status": status_text(p), "step": step_text(p),
          "real attempts (test)": p.real_attempts, "targets done": p.targets_done, "simulated": p.simulated}
-        for p in repo.session_progress(context.db_engine(), study_id)
+        for p in study_sessions.session_progress(context.db_engine(), study_id)
     ]
     return pd.DataFrame(rows)
 
@@ -137,10 +136,10 @@ def register(study_id: str) -> None:
             # protocol changed after the freeze (db.plans.PlanFrozen is a ValueError)
             ensure_plan(context.db_engine(), load_protocol(study_id), load_protocol_data(study_id),
                         now=context.now())
-            reg = repo.register_participant(context.db_engine(), code.strip(), study_id, now=context.now())
+            reg = enrollment.register_participant(context.db_engine(), code.strip(), study_id, now=context.now())
         except ValueError as exc:
             st.error(str(exc))
-            repo.log_event(context.db_engine(), "error", str(exc), payload={"reason": "register"}, now=context.now())
+            event_log.log_event(context.db_engine(), "error", str(exc), payload={"reason": "register"}, now=context.now())
             return
         st.session_state["pick"] = reg.code  # show the new participant's panel
         remember_link(reg.code, reg.token)
@@ -167,7 +166,7 @@ def link_panel(study_id: str, code: str) -> None:
                    "Issuing a new link makes the old one stop working.")
     if st.button("Issue a new link", key=f"reissue-{code}"):
         try:
-            token = repo.reissue_token(context.db_engine(), code, study_id, now=context.now())
+            token = enrollment.reissue_token(context.db_engine(), code, study_id, now=context.now())
         except ValueError as exc:
             st.error(str(exc))
             return
@@ -215,7 +214,7 @@ def prepare_models(study_id: str, code: str) -> None:
         st.warning("Prepare this participant's models before they reach the first target.")
     if st.button("Prepare models" if not ready else "Retrain models", key=f"prep-{code}"):
         asked = time.time()  # Prepare clicked on two servers at once: trained once (study.models.store)
-        expected = prepare_eta.expected_s(protocol.domain, repo.recent_event_payloads(context.db_engine(), "models_prepared"))
+        expected = prepare_eta.expected_s(protocol.domain, event_log.recent_event_payloads(context.db_engine(), "models_prepared"))
         bar = prepare_eta.MonotoneBar(st.progress(0.0))
         last = ["starting"]
 
@@ -235,10 +234,10 @@ def prepare_models(study_id: str, code: str) -> None:
                 models.clear_cache()
         except Exception as exc:
             flash("error", f"Model preparation failed: {exc}")
-            repo.log_event(context.db_engine(), "error", f"model preparation failed: {exc}",
+            event_log.log_event(context.db_engine(), "error", f"model preparation failed: {exc}",
                            payload={"reason": "models", "code": code}, now=context.now())
             st.rerun()
-        repo.log_event(context.db_engine(), "models_prepared", code, now=context.now(),
+        event_log.log_event(context.db_engine(), "models_prepared", code, now=context.now(),
                        payload={"domain": protocol.domain, "seconds": round(time.time() - asked, 1)})
         flash("success", "Models ready.")
         st.rerun()
@@ -247,7 +246,7 @@ def prepare_models(study_id: str, code: str) -> None:
 def participant_panel(study_id: str, code: str) -> None:
     """One participant: status, link, models and the actions; every action redraws the page."""
     eng = context.db_engine()
-    sess = next((s for s in repo.session_progress(eng, study_id) if s.code == code), None)
+    sess = next((s for s in study_sessions.session_progress(eng, study_id) if s.code == code), None)
     if sess is None:
         st.warning(f"{code} is not registered in this study.")
         return
@@ -278,7 +277,7 @@ def participant_panel(study_id: str, code: str) -> None:
             c1.caption("No practice in this protocol.")
         if c2.button("Mark withdrawn", key=f"wd-{code}"):
             try:  # (another console may have deleted them meanwhile)
-                repo.withdraw_participant(eng, code, now=context.now())  # logs the withdraw event itself
+                enrollment.withdraw_participant(eng, code, now=context.now())  # logs the withdraw event itself
                 flash("success", f"{code} withdrawn (kept, excluded from analysis). Reinstate undoes it.")
             except ValueError as exc:
                 flash("error", str(exc))
@@ -286,7 +285,7 @@ def participant_panel(study_id: str, code: str) -> None:
     confirm = c3.checkbox(f"Yes, delete all data of {code}", key=f"delc-{code}")
     if c3.button("Delete data", disabled=not confirm, key=f"del-{code}"):
         try:
-            repo.delete_participant(eng, code, now=context.now())  # logs participant_deleted, no code
+            enrollment.delete_participant(eng, code, now=context.now())  # logs participant_deleted, no code
             flash("success", f"All data of {code} deleted.")
             console_state.forget_link(code)
         except ValueError as exc:
@@ -317,7 +316,7 @@ def live_status(study_id: str, code: str, drawn: tuple[Any, ...]) -> None:
     """The status line, read again every LIVE_S seconds while the panel is open (the participant
     moves on meanwhile); the whole page is redrawn when the buttons must change (`panel_shape`),
     e.g. Skip practice enabled once they reach the practice, Mark withdrawn gone once they finish."""
-    sess = next((s for s in repo.session_progress(context.db_engine(), study_id) if s.code == code), None)
+    sess = next((s for s in study_sessions.session_progress(context.db_engine(), study_id) if s.code == code), None)
     if panel_shape(sess) != drawn:
         st.rerun(scope="app")
     st.markdown(status_line(sess))
@@ -346,12 +345,12 @@ def study_link_panel(study_id: str) -> None:
     """The study's anonymous link (`?study=<id>&join=<key>`, online panels): open, close, renew."""
     eng = context.db_engine()
     now = context.now()
-    link = enrollment.get_study_link(eng, study_id)
+    link = study_links.get_study_link(eng, study_id)
     st.markdown("**Anonymous study link** (online panels): each visitor is registered on arrival with "
                 "a counterbalanced order and a code W…; the console lists them like the others.")
     if link is None:
         if st.button("Create and open the study link", key="link-open"):
-            enrollment.open_study_link(eng, study_id, now=now)
+            study_links.open_study_link(eng, study_id, now=now)
             st.rerun()
         return
     url = links.study_link(study_id, link.join_key, base_url())
@@ -360,13 +359,13 @@ def study_link_panel(study_id: str) -> None:
                f"{link.changed_at:%Y-%m-%d %H:%M} UTC")
     c1, c2 = st.columns(2)
     if link.open and c1.button("Close the link", key="link-close"):
-        enrollment.close_study_link(eng, study_id, now=now)
+        study_links.close_study_link(eng, study_id, now=now)
         st.rerun()
     if not link.open and c1.button("Open the link", key="link-open"):
-        enrollment.open_study_link(eng, study_id, now=now)
+        study_links.open_study_link(eng, study_id, now=now)
         st.rerun()
     if c2.button("New link (the old one stops working)", key="link-renew"):
-        enrollment.new_study_link(eng, study_id, now=now)
+        study_links.new_study_link(eng, study_id, now=now)
         st.rerun()
 
 
@@ -386,7 +385,7 @@ def data_tools(study_id: str) -> None:
                     for p in paths:
                         z.write(p, Path(p).name)
             st.session_state["export_zip"] = (name, buf.getvalue())
-            repo.log_event(context.db_engine(), "export", f"{len(paths)} files", payload={"study": study},
+            event_log.log_event(context.db_engine(), "export", f"{len(paths)} files", payload={"study": study},
                            now=context.now())
         except ValueError as exc:
             st.error(f"The export failed: {exc}")
@@ -401,10 +400,10 @@ def data_tools(study_id: str) -> None:
             out = Path(tempfile.mkdtemp(prefix="pecan_report_"))
             html = build_report(db_url=url, out_dir=out, study=study, domains=study_domains())
             st.session_state["report_html"] = (name, Path(html).read_bytes())
-            repo.log_event(context.db_engine(), "report", str(html), payload={"study": study}, now=context.now())
+            event_log.log_event(context.db_engine(), "report", str(html), payload={"study": study}, now=context.now())
         except Exception as exc:
             st.error(f"The report could not be built: {exc}")
-            repo.log_event(context.db_engine(), "error", f"report failed: {exc}", payload={"reason": "report"},
+            event_log.log_event(context.db_engine(), "error", f"report failed: {exc}", payload={"reason": "report"},
                            now=context.now())
     if "report_html" in st.session_state:
         rname, data = st.session_state["report_html"]
@@ -422,7 +421,7 @@ def render() -> None:
     study_id = st.selectbox("Study", studies, index=console_state.picked_study(studies), key="study")
     protocol = load_protocol(study_id)
     if st.session_state.get("ensured") != study_id:
-        repo.ensure_study(context.db_engine(), protocol.id, protocol.title, protocol.conditions, now=context.now())
+        enrollment.ensure_study(context.db_engine(), protocol.id, protocol.title, protocol.conditions, now=context.now())
         st.session_state["ensured"] = study_id
     st.caption(protocol.title)
     if protocol.texts is not None and protocol.texts.unfilled:

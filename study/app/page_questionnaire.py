@@ -12,7 +12,7 @@ from typing import Any
 
 import streamlit as st
 
-from db import repository as repo
+from db import event_log
 from study.app import pages_fixed, results
 from study.engine import EngineError, SessionEngine, Step
 
@@ -29,7 +29,7 @@ def _save(eng: SessionEngine, page: str, question: str, widget_key: str) -> None
 def drafts(eng: SessionEngine, page: str) -> dict[str, Any]:
     """The latest answer given to each question of `page` (from the database)."""
     out: dict[str, Any] = {}
-    for p in repo.session_event_payloads(eng.engine, eng.session_id, DRAFT_EVENT):
+    for p in event_log.session_event_payloads(eng.engine, eng.session_id, DRAFT_EVENT):
         if p.get("page") == page and isinstance(p.get("question"), str):
             out[p["question"]] = p.get("value")
     return out

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import streamlit as st
 
-from db.enrollment import JOIN_EVENT
+from db.study_links import JOIN_EVENT
 from study.app import results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step

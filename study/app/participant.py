@@ -6,9 +6,8 @@ from typing import Optional
 
 import streamlit as st
 
-from db import enrollment
-from db.plans import PlanFrozen
-from db import repository as repo
+from db import event_log, study_links, study_sessions
+from db.errors import PlanFrozen
 from study.app import auth, context, timing, page_queries, page_questionnaire, page_slider, page_square, pages_fixed, results
 from study.domain import StudyDomain
 from study.engine import EngineError, SessionEngine, Step
@@ -21,7 +20,7 @@ def get_engine(token: str) -> Optional[SessionEngine]:
         cached = st.session_state.get("engine")
         if cached is not None and st.session_state.get("engine_token") == token:
             # a re-issued link invalidates this one at once, open tabs included (one indexed lookup)
-            if repo.session_id_for_token(cached.engine, token) == cached.session_id:
+            if study_sessions.session_id_for_token(cached.engine, token) == cached.session_id:
                 return cached
             st.session_state.pop("engine", None)
         if not auth.participant_link_ok(token):  # bad links: rate-limited, logged in aggregate
@@ -36,7 +35,7 @@ def get_engine(token: str) -> Optional[SessionEngine]:
 
 def join(study_id: object, join_key: object) -> None:
     """`?study=<id>&join=<key>`: register a new participant through the study's anonymous link
-    (`db.enrollment.join_study`, counterbalanced), move the address to their `?token=` (so a
+    (`db.study_links.join_study`, counterbalanced), move the address to their `?token=` (so a
     reload resumes, never registers again) and show their first page; or the closed/invalid page."""
     joined = st.session_state.get("joined_token")
     if joined is None:
@@ -50,14 +49,14 @@ def join(study_id: object, join_key: object) -> None:
 
             ensure_plan(eng, load_protocol(str(study_id)), load_protocol_data(str(study_id)),
                         now=context.now())
-            return enrollment.join_study(eng, study_id, join_key, now=context.now()).token
+            return study_links.join_study(eng, study_id, join_key, now=context.now()).token
 
         try:
             outcome = auth.study_link_visit(
                 study_id, join_key, auth.client_id(), join=register,
-                check=lambda: enrollment.check_study_link(eng, study_id, join_key))
+                check=lambda: study_links.check_study_link(eng, study_id, join_key))
         except PlanFrozen as exc:
-            repo.log_event(eng, "error", str(exc), payload={"reason": "join"}, now=context.now())
+            event_log.log_event(eng, "error", str(exc), payload={"reason": "join"}, now=context.now())
             st.error("This study cannot take new participants right now. Please contact the "
                      "investigator.")
             return

@@ -7,7 +7,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 import streamlit as st
 
-from db import repository as repo
+from db import event_log
 from db.values import Attempt
 from study.app import media
 from study.domain import StyleDim, StudyDomain
@@ -172,7 +172,7 @@ def _pending_ended(eng: SessionEngine) -> Optional[tuple[AttemptResult, tuple[fl
     ended_by_it = bool(a.success) or (a.is_real and target.limit is not None and target.real_attempts >= target.limit)
     if target.status == "open" or not ended_by_it:
         return None
-    if any(p.get("target_id") == target.id for p in repo.session_event_payloads(eng.engine, eng.session_id, CONTINUED_EVENT)):
+    if any(p.get("target_id") == target.id for p in event_log.session_event_payloads(eng.engine, eng.session_id, CONTINUED_EVENT)):
         return None
     return restored_result(eng, block.method, a, target.status), tuple(target.style), tuple(target.tolerance)
 

@@ -12,7 +12,7 @@ import typer
 from study.cli.common import fail, short_path
 
 if TYPE_CHECKING:
-    from sqlalchemy import Engine
+    from db.session import Engine
 
 UrlOption = Annotated[
     Optional[str],
@@ -35,15 +35,14 @@ def resolve_url(url: Optional[str]) -> str:
 @contextlib.contextmanager
 def db_errors() -> Iterator[None]:
     """Turn bad input and database failures into a one-line `error: ...` and exit status 1."""
-    from sqlalchemy.exc import SQLAlchemyError
-
+    from db.errors import DatabaseError
     from db.session import one_line
 
     try:
         yield
     except ValueError as exc:
         fail(one_line(exc))
-    except SQLAlchemyError as exc:
+    except DatabaseError as exc:
         fail(f"database error: {one_line(getattr(exc, 'orig', None) or exc)}")
     except OSError as exc:  # a file the command reads or writes (the database itself is checked)
         where = f"{short_path(exc.filename)}: " if getattr(exc, "filename", None) else ""
@@ -79,18 +78,12 @@ def init(url: UrlOption = None) -> None:
 def info(url: UrlOption = None) -> None:
     """Show the schema version (Alembic revision), the schema check and the row count of every table.
     A database missing a table or column, or failing SQLite's quick_check, is refused."""
-    from sqlalchemy import func, select
-
-    from db.models import Base
+    from db.export import row_counts
     from db.session import current_revision, describe_url, head_revision
 
     with existing_engine(url) as engine:
         revision, head = current_revision(engine), head_revision()
-        with engine.connect() as conn:
-            counts = {
-                t.name: conn.execute(select(func.count()).select_from(t)).scalar_one()
-                for t in Base.metadata.sorted_tables
-            }
+        counts = row_counts(engine)
     typer.echo(f"database: {describe_url(resolve_url(url))}")
     note = "latest" if revision == head else f"latest is {head}: run `pecan-study db init`"
     typer.echo(f"schema version: {revision} ({note})")
@@ -173,7 +166,7 @@ def add_attempt(
     """Enter an attempt by hand (e.g. one made while the app was down), numbered after the others."""
     from db import validation as v
     from db.models import utcnow
-    from db.repository import record_attempt
+    from db.recording import record_attempt
     from db.values import Attempt
 
     with db_errors():  # every number is checked before the database is opened

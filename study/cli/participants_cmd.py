@@ -32,7 +32,7 @@ def add(
     http://localhost:$PORT (the app's port, default 8501).
     """
     from db.models import utcnow
-    from db.repository import ensure_study, register_participant
+    from db.enrollment import ensure_study, register_participant
     from db.session import init_db
     from study.plan import ensure_plan
     from study.protocols import load_protocol, load_protocol_data
@@ -76,7 +76,7 @@ def reissue(
     """
     from db import validation as v
     from db.models import utcnow
-    from db.repository import reissue_token
+    from db.enrollment import reissue_token
     from study.app.links import participant_link
 
     with db_errors():
@@ -96,7 +96,7 @@ def list_(
     Links are not listed: the database keeps only a keyed hash of each token. A lost link is
     replaced with `participants reissue CODE` (the old one then stops working).
     """
-    from db.repository import list_sessions
+    from db.study_sessions import list_sessions
 
     with existing_engine(url) as engine:
         sessions = list_sessions(engine, study)
@@ -106,7 +106,7 @@ def list_(
     rows = [("code", "study", "#", "order", "status", "enrolled (UTC)")]
     rows += [
         (
-            s.participant.code + (" (sim)" if s.simulated else ""),
+            s.code + (" (sim)" if s.simulated else ""),
             s.study_id,
             str(s.enrollment_index),
             f"{s.order_index}: {' -> '.join(s.condition_order)}",
@@ -127,7 +127,7 @@ def withdraw(
 ) -> None:
     """Mark a participant withdrawn: rows are kept, later orders rebalance without them."""
     from db.models import utcnow
-    from db.repository import withdraw_participant
+    from db.enrollment import withdraw_participant
 
     with existing_engine(url) as engine:
         withdraw_participant(engine, code, now=utcnow())
@@ -162,7 +162,7 @@ def delete(
     Unlike `withdraw` nothing is kept. Models live in $PECAN_STUDY_MODELS_DIR (default data/models).
     """
     from db import validation as v
-    from db.repository import delete_participant
+    from db.enrollment import delete_participant, participant_exists
     from study.cli.common import fail, file_errors
     from db.models import utcnow
     from study.models import models_dir
@@ -172,14 +172,8 @@ def delete(
         v.participant_code(code)
     if not yes:
         fail(f"deleting {code} cannot be undone; pass --yes to confirm")
-    from sqlalchemy import select
-
-    from db.models import Participant
-    from db.session import session_scope
-
     with existing_engine(url) as engine:
-        with session_scope(engine, read_only=True) as s:
-            in_db = s.scalar(select(Participant.id).where(Participant.code == code)) is not None
+        in_db = participant_exists(engine, code)
         if in_db:
             delete_participant(engine, code, now=utcnow())
     with db_errors(), file_errors():  # files too when the rows were deleted earlier (the console)
@@ -212,7 +206,8 @@ def answers(
 ) -> None:
     """Enter Likert answers by hand (e.g. from a paper questionnaire); all or nothing is stored."""
     from db.models import utcnow
-    from db.repository import find_session, save_questionnaire
+    from db.questionnaires import save_questionnaire
+    from db.study_sessions import find_session
     from surveys import load_instrument
 
     with db_errors():

@@ -2,7 +2,7 @@
 
 See docs/engine.md. Entry point: `SessionEngine.open(db_url_or_engine, token, resources=...)`.
 The planner (`study.engine.planner.plan`) maps (session state, protocol, now) to the step; the
-database (`db.repository`, `db.values`) owns the session's data and its rules.
+database (`db.study_sessions`, `db.recording`, `db.values`) owns the session's data and its rules.
 """
 
 from db.values import Attempt, Outcome

@@ -17,8 +17,8 @@ before it was lost: every write is one committed transaction).
   the engine strips NULs before the database, this is the net under it): kind "bad_input";
 - a session that no longer exists (`LookupError`: deleted by the experimenter): "session_gone";
 - a protocol or questionnaire file that cannot be read (YAML errors): kind "protocol";
-- a refusal by `db.repository` (`ValueError`: e.g. "target N is already finished", "action_key
-  … already used"): kind "refused", the page shows the current step;
+- a refusal by `db` (a `ValueError` of `db.errors`: e.g. `TargetFinished`, `AttemptLimitReached`,
+  `ActionKeyReused`): kind "refused", the page shows the current step;
 - anything else: kind "internal", "please call the experimenter".
 """
 
@@ -77,7 +77,7 @@ def kind_of(exc: BaseException) -> str:
     except ImportError:  # pragma: no cover - yaml is a dependency
         pass
     if isinstance(exc, LookupError) and not isinstance(exc, (KeyError, IndexError)):
-        return "session_gone"  # db.repository.load_session_state: the session was deleted
+        return "session_gone"  # db.study_sessions.load_session_state: the session was deleted
     if isinstance(exc, ValueError):
         return "refused"
     return "internal"

@@ -4,7 +4,7 @@ State lives in the database only (see docs/engine.md). `step()` reads the sessio
 `db.values.SessionState`, asks the planner (`study.engine.planner.plan`) where the participant is,
 applies the writes the planner asks for first (start a block, create targets, close a finished
 block or target) and returns the `Step`. The actions check the step, compute what the action
-achieved with the injected resources, and record it with `db.repository.record_attempt`, which
+achieved with the injected resources, and record it with `db.recording.record_attempt`, which
 applies the duplicate rule and the target-ending rule in the same transaction.
 
 Time: every action reads the injected `clock` once; that `now` stamps every row the action writes
@@ -32,8 +32,9 @@ from typing import Any, Callable, Optional, Sequence, Union
 import numpy as np
 
 import surveys
-from db import repository as repo
+from db import event_log, questionnaires, recording, study_sessions
 from db.enrollment import record_decline
+from db.errors import AttemptLimitReached, TargetFinished
 from db.session import as_engine
 from db.values import INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
 from study.domain import StudyDomain
@@ -74,7 +75,7 @@ def _log_failure(engine: Any, error: EngineError, session_id: Optional[int], now
     """Write `error`'s detail to the events log; when the database cannot take it (disk full,
     unreachable) to the Python log (`study.engine`, stderr of the app) instead."""
     try:
-        repo.log_event(engine, "error", error.detail, session_id=session_id,
+        event_log.log_event(engine, "error", error.detail, session_id=session_id,
                        payload={"reason": error.kind, **payload}, now=now)
     except Exception as exc:  # the failure itself may be that the database cannot be written
         LOG.error("session %s: %s (%s); the event could not be written: %s", session_id, error.kind,
@@ -139,7 +140,7 @@ class SessionEngine:
         self._aprel: Optional[AprelState] = None
         self._corners: dict[str, dict] = {}
         # `state`: the session's state just read by the caller (`open`), saving a second read
-        self._state = state if state is not None and state.id == session_id else repo.load_session_state(engine, session_id)
+        self._state = state if state is not None and state.id == session_id else study_sessions.load_session_state(engine, session_id)
 
     # ---------------------------------------------------------------- opening
     @classmethod
@@ -156,7 +157,7 @@ class SessionEngine:
         EngineError (and an event) if the token is unusable."""
         engine = as_engine(db)
         try:
-            sid = repo.session_id_for_token(engine, token)
+            sid = study_sessions.session_id_for_token(engine, token)
         except Exception as exc:  # e.g. the database is unreachable or the token key unreadable
             error = from_exception(exc)
             _log_failure(engine, error, None, clock(), action="open")
@@ -165,7 +166,7 @@ class SessionEngine:
             # no part of the token: a mistyped link shares most of its characters with a valid one
             length = len(token) if isinstance(token, str) else None
             msg = "This participant link is not valid (unknown or expired token). Please ask the experimenter for a new link."
-            repo.log_event(engine, "error", msg, payload={"reason": "bad_token", "token_length": length}, now=clock())
+            event_log.log_event(engine, "error", msg, payload={"reason": "bad_token", "token_length": length}, now=clock())
             raise EngineError(msg, "bad_token")
         return cls.for_session(engine, sid, resources=resources, clock=clock, instrument=instrument)
 
@@ -184,7 +185,7 @@ class SessionEngine:
         engine = as_engine(db)
         sid = session_id
         try:
-            state = repo.load_session_state(engine, sid)
+            state = study_sessions.load_session_state(engine, sid)
             try:
                 protocol = load_protocol(state.study_id)
             except ValueError as exc:
@@ -207,7 +208,7 @@ class SessionEngine:
     @participant_action
     def log(self, kind: str, message: Optional[str] = None, **payload: Any) -> None:
         """Write an event of this session (e.g. page_shown) at the clock's now."""
-        repo.log_event(self.engine, kind, message, session_id=self.session_id, payload=payload or None,
+        event_log.log_event(self.engine, kind, message, session_id=self.session_id, payload=payload or None,
                        now=self.clock())
 
     @property
@@ -239,7 +240,7 @@ class SessionEngine:
         return self._instrument
 
     def _reload(self) -> SessionState:
-        self._state = repo.load_session_state(self.engine, self.session_id)
+        self._state = study_sessions.load_session_state(self.engine, self.session_id)
         return self._state
 
     def label(self, method: str) -> str:
@@ -258,13 +259,13 @@ class SessionEngine:
 
     def _apply(self, write: planner.Write, now: dt.datetime) -> None:
         if isinstance(write, planner.StartBlock):
-            repo.start_block(self.engine, self.session_id, write.method, write.position, write.kind, now=now)
+            recording.start_block(self.engine, self.session_id, write.method, write.position, write.kind, now=now)
         elif isinstance(write, planner.AddTargets):
-            repo.add_targets(self.engine, write.block_id, write.targets, now=now)
+            recording.add_targets(self.engine, write.block_id, write.targets, now=now)
         elif isinstance(write, planner.FinishBlock):
-            repo.finish_block(self.engine, write.block_id, now=now)
+            recording.finish_block(self.engine, write.block_id, now=now)
         elif isinstance(write, planner.SettleTarget):
-            repo.settle_target(self.engine, write.target_id, now=now)
+            recording.settle_target(self.engine, write.target_id, now=now)
         else:  # pragma: no cover - the planner returns nothing else
             raise TypeError(f"unknown write {write!r}")
 
@@ -282,7 +283,7 @@ class SessionEngine:
             state = self._reload()
         # withdrawn/declined: nothing is written any more (the console keeps showing where they were)
         if state.current_step != out.id and out.kind not in ("withdrawn", "declined"):
-            repo.set_current_step(self.engine, self.session_id, out.id)
+            study_sessions.set_current_step(self.engine, self.session_id, out.id)
             self._state = replace(state, current_step=out.id)
         return out
 
@@ -319,7 +320,7 @@ class SessionEngine:
         now = self.clock()
         step = self._step(now)
         if step.kind == "consent":
-            repo.record_consent(self.engine, self.session_id, now=now)  # event + status: one transaction
+            study_sessions.record_consent(self.engine, self.session_id, now=now)  # event + status: one transaction
         elif step.kind == "withdrawn":
             raise self._fail("withdrawn", "This session has ended; nothing was recorded.")
         return self._step(now)
@@ -343,7 +344,7 @@ class SessionEngine:
         now = self.clock()
         step = self._step(now)
         if step.kind == "instructions":
-            repo.log_event(self.engine, INSTRUCTIONS_EVENT, session_id=self.session_id, now=now)
+            event_log.log_event(self.engine, INSTRUCTIONS_EVENT, session_id=self.session_id, now=now)
         elif step.kind in ("consent", "withdrawn", "declined"):
             raise self._fail("wrong_step", f"The instructions are not shown now (the current step is {step.id!r}).")
         return self._step(now)
@@ -357,7 +358,7 @@ class SessionEngine:
             raise self._fail("wrong_step", f"There is no practice to skip (the current step is {step.id!r}).")
         if self.protocol.practice is not None and not self.protocol.practice.skippable:
             raise self._fail("protocol", "This protocol does not allow skipping the practice.")
-        repo.skip_block(self.engine, self.session_id, step.target.block_id, {"method": step.method}, now=now)
+        recording.skip_block(self.engine, self.session_id, step.target.block_id, {"method": step.method}, now=now)
         return self._step(now)
 
     # ---------------------------------------------------------------- attempts
@@ -366,7 +367,7 @@ class SessionEngine:
         `db`), or None."""
         if not action_key:
             return None
-        rec = repo.find_attempt(self.engine, action_key)
+        rec = recording.find_attempt(self.engine, action_key)
         if rec is None:
             return None
         return AttemptResult(rec.attempt, rec.target_status, {}, duplicate=True)
@@ -411,7 +412,7 @@ class SessionEngine:
             style_error=summary_error(attempt.outcomes), task_error=summary_task_error(attempt.outcomes),
         )
         try:
-            rec = repo.record_attempt(self.engine, step.target.target_id, attempt, now=now)
+            rec = recording.record_attempt(self.engine, step.target.target_id, attempt, now=now)
         except ValueError as exc:
             # another view acted between this action's step check and its write: the same key was
             # recorded (return that result), or the target ended (this action is stale)
@@ -420,7 +421,8 @@ class SessionEngine:
                 return self._same_or_stale(dup, step.target.target_id, asked)
             state = self._reload()
             target = next((t for b in state.blocks for t in b.targets if t.id == step.target.target_id), None)
-            if target is not None and (target.status != "open" or "real attempts" in str(exc)):
+            ended = isinstance(exc, (AttemptLimitReached, TargetFinished))
+            if target is not None and (target.status != "open" or ended):
                 raise self._stale(step.target.target_id) from exc
             raise
         result = AttemptResult(rec.attempt, rec.target_status, {} if rec.duplicate else trajectories,
@@ -624,14 +626,14 @@ class SessionEngine:
         opens = {qid: strip_nul(text).strip() for qid, text in (open_answers or {}).items()
                  if isinstance(text, str) and strip_nul(text).strip()}
         if done:
-            written, stored, stored_open = False, *repo.questionnaire_answers(self.engine, self.session_id, method)
+            written, stored, stored_open = False, *questionnaires.questionnaire_answers(self.engine, self.session_id, method)
         else:
             try:
                 surveys.validate_answers(self.instrument, self.protocol.id, clean)
             except ValueError as exc:
                 raise self._fail("bad_answers", f"Please answer every statement: {exc}") from exc
             scales = {item: scale for item, _, scale in step.items}
-            written, stored, stored_open = repo.submit_questionnaire(
+            written, stored, stored_open = questionnaires.submit_questionnaire(
                 self.engine, self.session_id, method, {k: int(v) for k, v in clean.items()}, scales, opens, now=now)
         if not written and (stored != clean or stored_open != opens):
             raise self._fail("already_submitted", "This questionnaire was already submitted (this session continues in "
@@ -661,14 +663,14 @@ class SessionEngine:
         if preferred is not None:
             final[qid] = preferred
         # answers + "completed" in one transaction; a second view's later submission writes nothing
-        if not repo.complete_session(self.engine, self.session_id, final, now=now):
+        if not questionnaires.complete_session(self.engine, self.session_id, final, now=now):
             self._refuse_other_final(preferred, comments)
         return self._step(now)
 
     def _refuse_other_final(self, preferred: Optional[str], comments: Any) -> None:
         """After completion: the already_submitted refusal if these final answers are not the
         stored ones (another view submitted first); nothing if they are (a double submit)."""
-        _, stored = repo.questionnaire_answers(self.engine, self.session_id, "final")
+        _, stored = questionnaires.questionnaire_answers(self.engine, self.session_id, "final")
         qid = self.instrument.final_question.id
         text = strip_nul(comments).strip() if isinstance(comments, str) else ""
         if stored.get(qid) != preferred or stored.get("comments", "") != text:

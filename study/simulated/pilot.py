@@ -31,7 +31,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from db import repository as repo
+from db import enrollment, event_log, study_sessions
 from db.session import default_url, init_db, make_engine, parse_url
 from study import models
 from study.engine import ResourcesFor, SessionEngine
@@ -107,13 +107,13 @@ def _prepare_db(url: str, protocol: Any, allow_live: bool, fresh: bool, now: dt.
         raise PilotError("--fresh deletes a SQLite pilot file; for other databases use a new, empty database")
     engine = init_db(url, synchronous=pilot_synchronous(allow_live))
     _refuse_real(engine, allow_live)
-    n = len(repo.list_sessions(engine, protocol.id))
+    n = len(study_sessions.list_sessions(engine, protocol.id))
     if n:
         raise PilotError(
             f"{url} already holds {n} session(s) of study {protocol.id!r}; use --fresh to start the "
             "pilot file over, or another --url"
         )
-    repo.ensure_study(engine, protocol.id, protocol.title, list(protocol.conditions), now=now)
+    enrollment.ensure_study(engine, protocol.id, protocol.title, list(protocol.conditions), now=now)
     if protocol.plan is not None:  # the report's confirmatory section follows the plan
         from study.plan import ensure_plan
         from study.protocols import read_protocol_file
@@ -130,7 +130,7 @@ def pilot_synchronous(allow_live: bool) -> str:
 
 def _refuse_real(url_or_engine: Any, allow_live: bool) -> None:
     engine = init_db(url_or_engine) if isinstance(url_or_engine, str) else url_or_engine
-    real = [s.participant.code for s in repo.list_sessions(engine) if not s.simulated]
+    real = [s.code for s in study_sessions.list_sessions(engine) if not s.simulated]
     if real and not allow_live:
         raise PilotError(
             f"the database holds {len(real)} real participant(s) (e.g. {real[0]!r}): it looks like a live "
@@ -223,7 +223,7 @@ def run_pilot(
         for i, child in enumerate(np.random.SeedSequence([seed, zlib.crc32(protocol.id.encode())]).spawn(participants)):
             code = participant_code(protocol.id, seed, i)
             db_seed = int(child.generate_state(1)[0] & 0x7FFFFFFF)
-            reg = repo.register_participant(engine, code, protocol.id, seed=db_seed, simulated=True, now=now())
+            reg = enrollment.register_participant(engine, code, protocol.id, seed=db_seed, simulated=True, now=now())
             result.codes.append(code)
             result.participants[code] = {"condition_order": list(reg.condition_order)}
             jobs.append((reg, child.spawn(1)[0]))
@@ -233,8 +233,8 @@ def run_pilot(
             if failure is not None:
                 result.failures[code] = failure
                 sid = next(reg.session_id for reg, _ in jobs if reg.code == code)
-                repo.log_event(engine, "error", f"pilot: {failure}", session_id=sid, payload={"reason": "pilot"}, now=now())
-                repo.withdraw_participant(engine, code, now=now())
+                event_log.log_event(engine, "error", f"pilot: {failure}", session_id=sid, payload={"reason": "pilot"}, now=now())
+                enrollment.withdraw_participant(engine, code, now=now())
             if progress is not None:
                 progress(done, participants, code)
     finally:

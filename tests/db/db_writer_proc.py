@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from db.models import utcnow
-from db.repository import record_attempt
+from db.recording import record_attempt
 from db.values import Attempt, Outcome
 from db.session import make_engine
 

@@ -10,11 +10,11 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from db import repository as repo
+from db import recording
 from db.models import utcnow
 from db.values import NewTarget
 from db.export import load_csv_export, read_tables
-from db.repository import list_sessions
+from db.study_sessions import list_sessions
 from db.session import head_revision, init_db
 from study.cli import db_cmd, participants_cmd
 
@@ -78,7 +78,7 @@ def test_url_defaults_to_env(cli, tmp_path: Path, monkeypatch) -> None:
     url = f"sqlite:///{tmp_path / 'env.sqlite'}"
     monkeypatch.setenv("PECAN_STUDY_DB_URL", url)
     assert run(cli, "participants", "add", "E01", "--study", "robot")[0] == 0
-    assert [s.participant.code for s in list_sessions(init_db(url))] == ["E01"]
+    assert [s.code for s in list_sessions(init_db(url))] == ["E01"]
 
 
 def test_default_sqlite_file_lives_under_data(cli, tmp_path: Path, monkeypatch) -> None:
@@ -184,8 +184,8 @@ def test_answers_for_unknown_participant_or_method(cli, sqlite_url: str) -> None
 def _target(url: str) -> int:
     engine = init_db(url)
     sid = list_sessions(engine)[0].id
-    block = repo.start_block(engine, sid, "pecan", 0, "test", now=utcnow())
-    tid = repo.add_target(engine, block, NewTarget(index=0, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0),
+    block = recording.start_block(engine, sid, "pecan", 0, "test", now=utcnow())
+    tid = recording.add_target(engine, block, NewTarget(index=0, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0),
                                                    limit=None, preview_allowed=False), now=utcnow())
     engine.dispose()
     return tid
@@ -215,7 +215,7 @@ def test_attempt_on_finished_or_unknown_target_fails(cli, db_url: str) -> None:
     _enrolled(cli, db_url)
     tid = _target(db_url)
     engine = init_db(db_url)
-    repo.finish_target(engine, tid, "succeeded", now=utcnow())
+    recording.finish_target(engine, tid, "succeeded", now=utcnow())
     engine.dispose()
     args = ["--kind", "click", "--latent", "0.1,0.1", "--url", db_url]
     _one_line_error(*run(cli, "db", "add-attempt", str(tid), *args),

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
-from db import repository as repo
+from db import enrollment, recording
 from db.models import Attempt as AttemptRow
 from db.models import AttemptOutcome, utcnow
 from db.values import Attempt, NewTarget
@@ -23,10 +23,10 @@ WRITER = Path(__file__).with_name("db_writer_proc.py")
 
 
 def _target(engine) -> int:
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
-    sid = repo.register_participant(engine, "C01", "driving", now=utcnow()).session_id
-    block = repo.start_block(engine, sid, "pecan", 0, "test", now=utcnow())
-    return repo.add_target(engine, block, NewTarget(index=0, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0),
+    enrollment.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
+    sid = enrollment.register_participant(engine, "C01", "driving", now=utcnow()).session_id
+    block = recording.start_block(engine, sid, "pecan", 0, "test", now=utcnow())
+    return recording.add_target(engine, block, NewTarget(index=0, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0),
                                                     limit=None, preview_allowed=False), now=utcnow())
 
 
@@ -67,7 +67,7 @@ def test_rows_acknowledged_before_sigkill_survive(db_url: str) -> None:
     assert numbers == list(range(1, len(numbers) + 1))
     # the target is still usable after the crash
     click = Attempt(kind="click", is_real=True, latent=(0.0, 0.0))
-    assert repo.record_attempt(engine, target_id, click, now=utcnow()).attempt.number == len(numbers) + 1
+    assert recording.record_attempt(engine, target_id, click, now=utcnow()).attempt.number == len(numbers) + 1
     engine.dispose()
 
 
@@ -106,9 +106,9 @@ def test_concurrent_registrations_stay_balanced(engine) -> None:
     """Stations enrolling at the same moment get distinct enrollment ranks and balanced orders."""
     from concurrent.futures import ThreadPoolExecutor
 
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
+    enrollment.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
     with ThreadPoolExecutor(max_workers=6) as pool:
-        regs = list(pool.map(lambda i: repo.register_participant(engine, f"S{i:02d}", "driving", now=utcnow()),
+        regs = list(pool.map(lambda i: enrollment.register_participant(engine, f"S{i:02d}", "driving", now=utcnow()),
                              range(24)))
     assert sorted(r.enrollment_index for r in regs) == list(range(24))
     assert sum(r.order_index for r in regs) == 12

@@ -8,7 +8,7 @@ import pandas as pd
 import pandas.testing as pdt
 import pytest
 
-from db import repository as repo
+from db import enrollment, event_log, questionnaires, recording
 from db.dictionary import DESCRIPTIONS, NOT_EXPORTED
 from db.export import DICTIONARY_FILE, data_dictionary, export_csv, load_csv_export, read_tables
 from db.models import Base
@@ -19,29 +19,29 @@ NOW = dt.datetime(2026, 3, 1, 9, 30, tzinfo=dt.timezone.utc)
 
 def _fill(engine) -> None:
     """A small study with every kind of row, including NULLs, JSON, unicode and commas."""
-    repo.ensure_study(engine, "driving", "Study 2: driving, PECAN vs APReL", ["pecan", "aprel"], now=NOW)
-    reg = repo.register_participant(engine, "P01", "driving", now=NOW)
-    repo.register_participant(engine, "P02", "driving", simulated=True, now=NOW)
-    repo.withdraw_participant(engine, "P02", now=NOW)
-    block = repo.start_block(engine, reg.session_id, "pecan", 0, "test", now=NOW)
-    tid = repo.add_target(engine, block, NewTarget(index=0, task=None, style=(72.5, 18.25), tolerance=(15.0, 5.0),
+    enrollment.ensure_study(engine, "driving", "Study 2: driving, PECAN vs APReL", ["pecan", "aprel"], now=NOW)
+    reg = enrollment.register_participant(engine, "P01", "driving", now=NOW)
+    enrollment.register_participant(engine, "P02", "driving", simulated=True, now=NOW)
+    enrollment.withdraw_participant(engine, "P02", now=NOW)
+    block = recording.start_block(engine, reg.session_id, "pecan", 0, "test", now=NOW)
+    tid = recording.add_target(engine, block, NewTarget(index=0, task=None, style=(72.5, 18.25), tolerance=(15.0, 5.0),
                                                    limit=None, preview_allowed=False), now=NOW)
     shown = dt.datetime(2026, 3, 1, 9, 30, 15, 123456, tzinfo=dt.timezone.utc)
-    repo.record_attempt(engine, tid, Attempt(
+    recording.record_attempt(engine, tid, Attempt(
         kind="click", is_real=True, latent=(0.123456789, -0.987654321),
         outcomes=(Outcome(task="highway", style=(70.1, 19.9), error=2.64, within=True),
                   Outcome(task="intersection", style=(68.0, 21.0), error=5.2, within=False)),
         style_error=3.92, success=False, shown_at=shown, decision_time_ms=1532.25,
         action_key="a-1", details={"note": "first, \"quoted\"", "values": [1, 2.5]},
     ), now=dt.datetime(2026, 3, 1, 9, 30, 16, 655706, tzinfo=dt.timezone.utc))
-    repo.record_attempt(engine, tid, Attempt(kind="click", is_real=True, latent=(0.5, 0.5), success=True), now=NOW)
-    repo.finish_target(engine, tid, "succeeded", now=NOW)
-    repo.finish_block(engine, block, now=NOW)
-    repo.save_questionnaire(engine, reg.session_id, "pecan", {"easy_1": 6, "easy_2": 2},
+    recording.record_attempt(engine, tid, Attempt(kind="click", is_real=True, latent=(0.5, 0.5), success=True), now=NOW)
+    recording.finish_target(engine, tid, "succeeded", now=NOW)
+    recording.finish_block(engine, block, now=NOW)
+    questionnaires.save_questionnaire(engine, reg.session_id, "pecan", {"easy_1": 6, "easy_2": 2},
                             {"easy_1": "easy", "easy_2": None}, now=NOW)
-    repo.save_open_answer(engine, reg.session_id, "pecan", "comments",
+    questionnaires.save_open_answer(engine, reg.session_id, "pecan", "comments",
                           "Smooth, but the corner at (1, -1) felt odd — très bien\nline two", now=NOW)
-    repo.log_event(engine, "page_shown", "consent", reg.session_id, {"page": "consent"}, now=NOW)
+    event_log.log_event(engine, "page_shown", "consent", reg.session_id, {"page": "consent"}, now=NOW)
 
 
 def test_export_round_trip(engine, tmp_path) -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from db import repository as repo
+from db import enrollment, recording
 from db.models import utcnow
 from db.values import Attempt, NewTarget, Outcome
 from db.dictionary import DESCRIPTIONS, DV_DEFINITIONS
@@ -18,26 +18,26 @@ from surveys import load_instrument
 def _fill(engine) -> int:
     """Two participants: P01 (pecan then aprel, 3 actions on one target, 2 tasks measured),
     P02 withdrawn. Returns P01's session id."""
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
-    reg = repo.register_participant(engine, "P01", "driving", now=utcnow())
-    other = repo.register_participant(engine, "P02", "driving", now=utcnow())
-    practice = repo.start_block(engine, reg.session_id, "pecan", 0, "practice", now=utcnow())
-    pt = repo.add_target(engine, practice, NewTarget(index=0, task=None, style=(60.0, 20.0), tolerance=(15.0, 5.0), limit=None, preview_allowed=False), now=utcnow())
-    repo.record_attempt(engine, pt, Attempt(kind="click", is_real=True, latent=(0.0, 0.0), style_error=9.0), now=utcnow())
-    block = repo.start_block(engine, reg.session_id, "pecan", 0, "test", now=utcnow())
-    tid = repo.add_target(engine, block, NewTarget(index=0, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0), limit=10, preview_allowed=False), now=utcnow())
-    repo.record_attempt(engine, tid, Attempt(kind="click", is_real=True, latent=(0.1, 0.2), style_error=30.0, outcomes=(Outcome(task="highway", style=(40.0, 10.0), error=31.6, within=False),)), now=utcnow())
-    repo.record_attempt(engine, tid, Attempt(kind="preview", is_real=False, latent=(0.3, 0.2)), now=utcnow())
-    repo.record_attempt(engine, tid, Attempt(kind="click", is_real=True, latent=(0.5, 0.5), style_error=5.0, success=True, decision_time_ms=1200.5, outcomes=(Outcome(task="highway", style=(73.0, 24.0), error=5.0, within=True),
+    enrollment.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
+    reg = enrollment.register_participant(engine, "P01", "driving", now=utcnow())
+    other = enrollment.register_participant(engine, "P02", "driving", now=utcnow())
+    practice = recording.start_block(engine, reg.session_id, "pecan", 0, "practice", now=utcnow())
+    pt = recording.add_target(engine, practice, NewTarget(index=0, task=None, style=(60.0, 20.0), tolerance=(15.0, 5.0), limit=None, preview_allowed=False), now=utcnow())
+    recording.record_attempt(engine, pt, Attempt(kind="click", is_real=True, latent=(0.0, 0.0), style_error=9.0), now=utcnow())
+    block = recording.start_block(engine, reg.session_id, "pecan", 0, "test", now=utcnow())
+    tid = recording.add_target(engine, block, NewTarget(index=0, task=None, style=(70.0, 20.0), tolerance=(15.0, 5.0), limit=10, preview_allowed=False), now=utcnow())
+    recording.record_attempt(engine, tid, Attempt(kind="click", is_real=True, latent=(0.1, 0.2), style_error=30.0, outcomes=(Outcome(task="highway", style=(40.0, 10.0), error=31.6, within=False),)), now=utcnow())
+    recording.record_attempt(engine, tid, Attempt(kind="preview", is_real=False, latent=(0.3, 0.2)), now=utcnow())
+    recording.record_attempt(engine, tid, Attempt(kind="click", is_real=True, latent=(0.5, 0.5), style_error=5.0, success=True, decision_time_ms=1200.5, outcomes=(Outcome(task="highway", style=(73.0, 24.0), error=5.0, within=True),
                   Outcome(task="intersection", style=(65.0, 18.0), error=5.39, within=True),)), now=utcnow())
-    repo.finish_target(engine, tid, "succeeded", now=utcnow())
-    b2 = repo.start_block(engine, reg.session_id, "aprel", 1, "test", now=utcnow())
-    t2 = repo.add_target(engine, b2, NewTarget(index=0, task=None, style=(50.0, 25.0), tolerance=(15.0, 5.0), limit=10, preview_allowed=False), now=utcnow())
-    repo.record_attempt(engine, t2, Attempt(kind="query", is_real=True, query=(1, 2), choice=0, style_error=12.0), now=utcnow())
-    b3 = repo.start_block(engine, other.session_id, "pecan", 0, "test", now=utcnow())
-    t3 = repo.add_target(engine, b3, NewTarget(index=0, task=None, style=(50.0, 25.0), tolerance=(15.0, 5.0), limit=10, preview_allowed=False), now=utcnow())
-    repo.record_attempt(engine, t3, Attempt(kind="click", is_real=True, latent=(0.0, 0.0), style_error=1.0), now=utcnow())
-    repo.withdraw_participant(engine, "P02", now=utcnow())
+    recording.finish_target(engine, tid, "succeeded", now=utcnow())
+    b2 = recording.start_block(engine, reg.session_id, "aprel", 1, "test", now=utcnow())
+    t2 = recording.add_target(engine, b2, NewTarget(index=0, task=None, style=(50.0, 25.0), tolerance=(15.0, 5.0), limit=10, preview_allowed=False), now=utcnow())
+    recording.record_attempt(engine, t2, Attempt(kind="query", is_real=True, query=(1, 2), choice=0, style_error=12.0), now=utcnow())
+    b3 = recording.start_block(engine, other.session_id, "pecan", 0, "test", now=utcnow())
+    t3 = recording.add_target(engine, b3, NewTarget(index=0, task=None, style=(50.0, 25.0), tolerance=(15.0, 5.0), limit=10, preview_allowed=False), now=utcnow())
+    recording.record_attempt(engine, t3, Attempt(kind="click", is_real=True, latent=(0.0, 0.0), style_error=1.0), now=utcnow())
+    enrollment.withdraw_participant(engine, "P02", now=utcnow())
     return reg.session_id
 
 

@@ -9,21 +9,21 @@ import pytest
 from sqlalchemy import text
 from sqlalchemy.exc import DBAPIError
 
-from db import repository as repo
+from db import enrollment, questionnaires
 from db.models import utcnow
 from db.session import failure_kind, session_scope
 
 
 def test_nul_in_free_text_is_refused_before_the_database(engine) -> None:
-    repo.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
-    reg = repo.register_participant(engine, "N01", "driving", now=utcnow())
+    enrollment.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
+    reg = enrollment.register_participant(engine, "N01", "driving", now=utcnow())
     with pytest.raises(ValueError, match="NUL"):
-        repo.save_open_answer(engine, reg.session_id, "final", "comments", "a\x00b", now=utcnow())
+        questionnaires.save_open_answer(engine, reg.session_id, "final", "comments", "a\x00b", now=utcnow())
     with pytest.raises(ValueError, match="NUL"):
-        repo.submit_questionnaire(engine, reg.session_id, "pecan", {"easy": 3}, {"easy": None},
+        questionnaires.submit_questionnaire(engine, reg.session_id, "pecan", {"easy": 3}, {"easy": None},
                                   {"comments": "x\x00"}, now=utcnow())
-    repo.save_open_answer(engine, reg.session_id, "final", "comments", "ab", now=utcnow())  # still works
-    assert repo.questionnaire_answers(engine, reg.session_id, "final")[1] == {"comments": "ab"}
+    questionnaires.save_open_answer(engine, reg.session_id, "final", "comments", "ab", now=utcnow())  # still works
+    assert questionnaires.questionnaire_answers(engine, reg.session_id, "final")[1] == {"comments": "ab"}
 
 
 def test_a_nul_that_reaches_postgresql_reads_as_bad_input(engine) -> None:

@@ -9,7 +9,7 @@ import pytest
 from alembic import command
 
 from db import plans
-from db import repository as repo
+from db import enrollment
 from db.export import read_tables
 from db.session import alembic_config, init_db, make_engine
 
@@ -19,7 +19,7 @@ NOW = dt.datetime(2026, 12, 24, 12, 0, tzinfo=dt.timezone.utc)
 @pytest.fixture
 def engine(tmp_path):
     eng = init_db(f"sqlite:///{tmp_path / 'db.sqlite'}")
-    repo.ensure_study(eng, "followup", "Follow-up", ["pecan", "aprel"], now=NOW)
+    enrollment.ensure_study(eng, "followup", "Follow-up", ["pecan", "aprel"], now=NOW)
     yield eng
     eng.dispose()
 
@@ -32,8 +32,8 @@ def test_first_enrollment_freezes_and_only_an_amendment_changes_it(engine) -> No
     assert plans.stored_plan(engine, "followup").plan == {"alpha": 0.01}
     with pytest.raises(ValueError, match="not frozen"):
         plans.amend_plan(engine, "followup", {}, {}, "", "d" * 64, "e" * 64, "why", [], now=NOW)
-    repo.register_participant(engine, "P01", "followup", now=NOW + dt.timedelta(hours=1))
-    repo.register_participant(engine, "P02", "followup", now=NOW + dt.timedelta(hours=2))
+    enrollment.register_participant(engine, "P01", "followup", now=NOW + dt.timedelta(hours=1))
+    enrollment.register_participant(engine, "P02", "followup", now=NOW + dt.timedelta(hours=2))
     stored = plans.stored_plan(engine, "followup")
     assert stored.frozen_at == NOW + dt.timedelta(hours=1)  # the first enrollment, not the last
     with pytest.raises(plans.PlanFrozen, match="frozen at 2026-12-24 13:00 UTC"):
@@ -69,7 +69,7 @@ def test_database_before_migration_0006_still_reads(tmp_path) -> None:
 
 
 def test_plan_registered_after_enrollment_is_frozen_at_once(engine) -> None:
-    repo.register_participant(engine, "P01", "followup", now=NOW)
+    enrollment.register_participant(engine, "P01", "followup", now=NOW)
     later = NOW + dt.timedelta(days=2)
     plans.save_plan(engine, "followup", {}, {}, "# p\n", "a" * 64, "b" * 64, now=later)
     assert plans.stored_plan(engine, "followup").frozen_at == later

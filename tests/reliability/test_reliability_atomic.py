@@ -10,7 +10,7 @@ import pytest
 from sqlalchemy import event, func, select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import init_db, session_scope
 from db.values import CONSENT_EVENT
@@ -25,7 +25,7 @@ def db(tmp_path: Path):
     engine = init_db(f"sqlite:///{tmp_path / 'atomic.sqlite'}")
     for sid in ("driving", "followup"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     engine.dispose()
 
@@ -63,7 +63,7 @@ def _session(engine):
 
 
 def _open(engine, study: str) -> SessionEngine:
-    reg = repo.register_participant(engine, "P01", study, now=utcnow())
+    reg = enrollment.register_participant(engine, "P01", study, now=utcnow())
     return SessionEngine.open(engine, reg.token, resources=fake_driving_resources(grid=(6, 5)))
 
 

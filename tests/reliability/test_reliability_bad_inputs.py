@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from db import repository as repo
+from db import enrollment, recording
 from db.models import utcnow
 from db.values import NewTarget
 from db.export import read_tables
@@ -132,10 +132,10 @@ def _bad_files(tmp: Path) -> None:
 def world(tmp_path: Path) -> dict[str, str]:
     url = f"sqlite:///{tmp_path / 'study.sqlite'}"
     engine = init_db(url)
-    repo.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"], now=utcnow())
-    reg = repo.register_participant(engine, "P01", "robot", now=utcnow())
-    block = repo.start_block(engine, reg.session_id, "pecan", 0, "test", now=utcnow())
-    target = repo.add_target(engine, block, NewTarget(index=0, task="place_cup", style=(10.0,), tolerance=(3.0,), limit=3, preview_allowed=True), now=utcnow())
+    enrollment.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"], now=utcnow())
+    reg = enrollment.register_participant(engine, "P01", "robot", now=utcnow())
+    block = recording.start_block(engine, reg.session_id, "pecan", 0, "test", now=utcnow())
+    target = recording.add_target(engine, block, NewTarget(index=0, task="place_cup", style=(10.0,), tolerance=(3.0,), limit=3, preview_allowed=True), now=utcnow())
     engine.dispose()
     _bad_files(tmp_path)
     return {"url": url, "tmp": str(tmp_path), "long": LONG, "target": str(target)}

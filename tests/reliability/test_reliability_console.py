@@ -11,7 +11,7 @@ from sqlalchemy import func, select
 from streamlit.testing.v1 import AppTest
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.app import auth, dev
@@ -191,7 +191,7 @@ def app_db(tmp_path: Path, monkeypatch, clock):
     dev.clear_cache()
     engine = init_db(url)
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     dev.clear_cache()
     engine.dispose()

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -38,7 +39,7 @@ import pytest
 from sqlalchemy import event, select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment, session
 from db.models import utcnow
 from db.session import _READ_ONLY, init_db, session_scope
 from db.values import CONSENT_EVENT, INSTRUCTIONS_EVENT
@@ -98,14 +99,20 @@ class CrashSwitch:
     @contextlib.contextmanager
     def armed(self):
         self.committing = None
-        self._real_run_write = repo.run_write
+        self._real_run_write = session.run_write
         event.listen(self.engine, "begin", self.on_begin)
         event.listen(self.engine, "commit", self.on_commit)
-        repo.run_write = self.run_write  # every write of db.repository goes through run_write
+        # every write of db goes through run_write: replaced in each db module that holds it
+        holders = [mod for name, mod in sorted(sys.modules.items())
+                   if name.startswith("db.") and getattr(mod, "run_write", None) is self._real_run_write]
+        assert {"db.enrollment", "db.recording", "db.study_sessions"} <= {mod.__name__ for mod in holders}
+        for mod in holders:
+            mod.run_write = self.run_write
         try:
             yield self
         finally:
-            repo.run_write = self._real_run_write
+            for mod in holders:
+                mod.run_write = self._real_run_write
             event.remove(self.engine, "begin", self.on_begin)
             event.remove(self.engine, "commit", self.on_commit)
 
@@ -241,8 +248,8 @@ def _final_state(engine) -> tuple:
 def _fresh(tmp_path: Path, name: str):
     engine = init_db(f"sqlite:///{tmp_path / f'{name}.sqlite'}")
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
-    reg = repo.register_participant(engine, "K01", "driving", now=utcnow())
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    reg = enrollment.register_participant(engine, "K01", "driving", now=utcnow())
     return engine, reg.token
 
 

@@ -246,15 +246,15 @@ def test_a_mistyped_link_leaves_no_part_of_the_token_in_the_events(tmp_path: Pat
     from sqlalchemy import select
 
     from db import models as m
-    from db import repository as repo
+    from db import enrollment
     from db.models import utcnow
     from db.session import init_db, session_scope
     from study.engine.session import EngineError, SessionEngine
     from study_fakes import fake_driving_resources
 
     engine = init_db(f"sqlite:///{tmp_path / 'study.sqlite'}")
-    repo.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
-    token = repo.register_participant(engine, "P01", "driving", now=utcnow()).token
+    enrollment.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
+    token = enrollment.register_participant(engine, "P01", "driving", now=utcnow()).token
     typo = token[:-1] + ("A" if token[-1] != "A" else "B")  # one character off a valid link
     with pytest.raises(EngineError):
         SessionEngine.open(engine, typo, resources=fake_driving_resources())

@@ -71,9 +71,9 @@ def test_two_working_directories_share_links_and_another_key_is_refused_at_start
     assert added.returncode == 0, added.stderr
     token = _token(added.stdout)
     # host B, another working directory, the same key: the link opens there
-    probe = ("import sys; from db.session import open_existing; from db import repository as r; "
+    probe = ("import sys; from db.session import open_existing; from db import study_sessions as r; "
              f"e = open_existing({pg_url!r}); s = r.get_session_by_token(e, {token!r}); "
-             "print(s.participant.code if s else 'NONE')")
+             "print(s.code if s else 'NONE')")
     opened = _run(host_b, dict(common, PECAN_STUDY_TOKEN_KEY=K1), "-c", probe)
     assert opened.returncode == 0 and opened.stdout.strip() == "P01", opened.stdout + opened.stderr
     ok = _run(host_b, dict(common, PECAN_STUDY_TOKEN_KEY=K1), "-m", "study.app.auth")
@@ -122,7 +122,7 @@ def test_sqlite_key_follows_the_database_file_not_the_working_directory(tmp_path
     added = _add(tmp_path / "one", env, "P01")
     assert added.returncode == 0, added.stderr
     token = _token(added.stdout)
-    probe = ("from db.session import open_existing; from db import repository as r; "
+    probe = ("from db.session import open_existing; from db import study_sessions as r; "
              f"e = open_existing('sqlite:///{db}'); print(bool(r.get_session_by_token(e, {token!r})))")
     assert _run(tmp_path / "two", env, "-c", probe).stdout.strip() == "True"
     assert (db.parent / "study.sqlite.token-key").is_file()

@@ -118,8 +118,7 @@ async def _visit(browser, base: str, query: str, client: str, expect: str, ctx=N
 def test_behind_nginx_each_client_has_its_own_limits_and_no_token_is_logged(tmp_path: Path, clean_env) -> None:
     from playwright.async_api import async_playwright
 
-    from db import enrollment
-    from db import repository as repo
+    from db import enrollment, study_links
     from db.models import utcnow
     from db.session import init_db, session_scope
 
@@ -127,9 +126,9 @@ def test_behind_nginx_each_client_has_its_own_limits_and_no_token_is_logged(tmp_
     db = tmp_path / "study.sqlite"
     url = f"sqlite:///{db}"
     engine = init_db(url)
-    repo.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
-    token = repo.register_participant(engine, "P01", "driving", now=utcnow()).token
-    link = enrollment.open_study_link(engine, "driving", now=utcnow())
+    enrollment.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
+    token = enrollment.register_participant(engine, "P01", "driving", now=utcnow()).token
+    link = study_links.open_study_link(engine, "driving", now=utcnow())
     env = dict(clean_env, PECAN_STUDY_RESOURCES=FAKES_APP, PECAN_STUDY_ADMIN_PASSWORD="proxy-test-password",
                PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"), PECAN_STUDY_WORKERS="0", PYTHONPATH=str(ROOT))
     app = rs.start_server(rs.free_port(), url, str(tmp_path / "models"), env, log=tmp_path / "app.log")

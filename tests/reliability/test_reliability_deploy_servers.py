@@ -79,7 +79,7 @@ def _free_ports(n: int) -> int:
 
 
 def test_one_of_two_servers_dies_the_other_serves_and_it_is_restarted(deploy_pg, tmp_path: Path, clean_env) -> None:
-    from db import repository as repo
+    from db import enrollment, study_sessions
     from db.models import utcnow
     from db.session import init_db
 
@@ -89,8 +89,8 @@ def test_one_of_two_servers_dies_the_other_serves_and_it_is_restarted(deploy_pg,
                PECAN_STUDY_ADMIN_PASSWORD="run-servers-test-pw", PECAN_STUDY_TOKEN_KEY=key)
     os.environ["PECAN_STUDY_TOKEN_KEY"] = key
     engine = init_db(url)
-    repo.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
-    token = repo.register_participant(engine, "R01", "driving", now=utcnow()).token
+    enrollment.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
+    token = enrollment.register_participant(engine, "R01", "driving", now=utcnow()).token
     base = _free_ports(2)
     sup = subprocess.Popen([sys.executable, str(SCRIPT), "--servers", "2", "--base-port", str(base), "--db-url", url,
                             "--models-dir", str(tmp_path / "models"), "--log-dir", str(tmp_path / "logs")],
@@ -107,12 +107,12 @@ def test_one_of_two_servers_dies_the_other_serves_and_it_is_restarted(deploy_pg,
         assert _healthy(base + 1) and sup.poll() is None  # the other one served throughout
         back = out.wait_for(rf"server http://127.0.0.1:{base} is back \(pid (\d+)\)")
         assert int(back.group(1)) != victim.pid and _healthy(base)
-        assert repo.session_id_for_token(engine, token) is not None  # the data is where it was
+        assert study_sessions.session_id_for_token(engine, token) is not None  # the data is where it was
         # SIGTERM (systemd stop): every server stops, the supervisor exits 0, the database stays
         sup.send_signal(signal.SIGTERM)
         assert sup.wait(60) == 0
         assert not _healthy(base) and not _healthy(base + 1)
-        assert repo.session_id_for_token(engine, token) is not None
+        assert study_sessions.session_id_for_token(engine, token) is not None
     finally:
         if sup.poll() is None:
             os.killpg(sup.pid, signal.SIGKILL)

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy.exc import OperationalError
 
-from db import repository as repo
+from db import enrollment, event_log
 from db.models import utcnow
 from db.export import read_tables
 from db.session import init_db
@@ -56,8 +56,8 @@ def _fill(path: Path) -> None:
 def test_full_disk_loses_no_acknowledged_row_and_recovers(small_disk: Path, run, one_line_error) -> None:
     url = f"sqlite:///{small_disk / 'study.sqlite'}"
     engine = init_db(url)
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
-    reg = repo.register_participant(engine, "P01", "driving", now=utcnow())
+    enrollment.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
+    reg = enrollment.register_participant(engine, "P01", "driving", now=utcnow())
     filler = small_disk / "filler"
     try:
         _fill(filler)
@@ -66,7 +66,7 @@ def test_full_disk_loses_no_acknowledged_row_and_recovers(small_disk: Path, run,
     acknowledged, error = [], None
     for i in range(5000):
         try:
-            acknowledged.append(repo.log_event(engine, "note", f"row {i} " + "x" * 2000, session_id=reg.session_id, now=utcnow()))
+            acknowledged.append(event_log.log_event(engine, "note", f"row {i} " + "x" * 2000, session_id=reg.session_id, now=utcnow()))
         except OperationalError as exc:
             error = exc
             break
@@ -81,6 +81,6 @@ def test_full_disk_loses_no_acknowledged_row_and_recovers(small_disk: Path, run,
     kept = read_tables(engine)["events"]
     assert set(acknowledged) <= set(kept["id"])  # every acknowledged row survived
     assert len(kept[kept["kind"] == "note"]) == len(acknowledged)  # the refused one was not half-written
-    repo.log_event(engine, "note", "after the disk was freed", session_id=reg.session_id, now=utcnow())  # retry works
+    event_log.log_event(engine, "note", "after the disk was freed", session_id=reg.session_id, now=utcnow())  # retry works
     assert run("participants", "add", "P02", "--study", "driving", "--url", url)[0] == 0
     engine.dispose()

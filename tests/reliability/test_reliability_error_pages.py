@@ -14,7 +14,7 @@ from sqlalchemy.exc import OperationalError
 from streamlit.testing.v1 import AppTest
 
 from db import models as m
-from db import repository as repo
+from db import enrollment, questionnaires, recording, study_sessions
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.app import auth, dev
@@ -39,7 +39,7 @@ def app_db(tmp_path: Path, monkeypatch):
     engine = init_db(url)
     for sid in ("robot", "driving"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     dev.clear_cache()
     engine.dispose()
@@ -79,8 +79,8 @@ def _attempts(db) -> int:
 
 def _participant(db, study: str, code: str, second: bool = False) -> tuple[str, SessionEngine]:
     if second:  # the second enrollment gets the other condition order
-        repo.register_participant(db, code + "x", study, now=utcnow())
-    reg = repo.register_participant(db, code, study, now=utcnow())
+        enrollment.register_participant(db, code + "x", study, now=utcnow())
+    reg = enrollment.register_participant(db, code, study, now=utcnow())
     res = fake_robot_resources() if study == "robot" else fake_driving_resources()
     obs = SessionEngine.open(db, reg.token, resources=res)
     obs.accept_consent()
@@ -93,13 +93,13 @@ def test_square_click_on_a_full_disk_then_again(app_db, monkeypatch) -> None:
     at = _app(token)
     t = obs.step().target
     assert t.interface == "square"
-    real = repo.record_attempt
-    monkeypatch.setattr(repo, "record_attempt", _full)
+    real = recording.record_attempt
+    monkeypatch.setattr(recording, "record_attempt", _full)
     at.session_state[f"sq-{t.target_id}-0-inject"] = (0.95, -0.95)
     at.run()
     _assert_call_page(at)
     assert _attempts(app_db) == 0
-    monkeypatch.setattr(repo, "record_attempt", real)
+    monkeypatch.setattr(recording, "record_attempt", real)
     at.session_state[f"sq-{t.target_id}-0-inject"] = (0.95, -0.95)  # the participant clicks again
     at.run()
     assert not at.exception and not at.error and _attempts(app_db) == 1
@@ -111,13 +111,13 @@ def test_slider_execute_on_a_full_disk_then_again(app_db, monkeypatch) -> None:
     token, obs = _participant(app_db, "robot", "R01")
     at = _app(token)
     t = obs.step().target
-    real = repo.record_attempt
-    monkeypatch.setattr(repo, "record_attempt", _full)
+    real = recording.record_attempt
+    monkeypatch.setattr(recording, "record_attempt", _full)
     at.button(key=f"ex-{t.target_id}-0").click().run()
     assert not at.exception
     errors = "\n".join(e.value for e in at.error)
     assert CALL in errors and RAW not in _shown(at)
-    monkeypatch.setattr(repo, "record_attempt", real)
+    monkeypatch.setattr(recording, "record_attempt", real)
     at.button(key=f"ex-{t.target_id}-0").click().run()
     assert not at.exception and not at.error and _attempts(app_db) == 1
 
@@ -127,41 +127,41 @@ def test_comparison_answer_on_a_full_disk_then_again(app_db, monkeypatch) -> Non
     t = obs.step().target
     assert t.interface == "queries"
     at = _app(token)
-    real = repo.record_attempt
-    monkeypatch.setattr(repo, "record_attempt", _full)
+    real = recording.record_attempt
+    monkeypatch.setattr(recording, "record_attempt", _full)
     at.button(key=f"pref-{t.target_id}-0-A").click().run()
     assert not at.exception
     assert CALL in "\n".join(e.value for e in at.error) and RAW not in _shown(at)
-    monkeypatch.setattr(repo, "record_attempt", real)
+    monkeypatch.setattr(recording, "record_attempt", real)
     at.button(key=f"pref-{t.target_id}-0-A").click().run()
     assert not at.exception and not at.error and _attempts(app_db) == 1
 
 
 def test_consent_with_the_database_unavailable_then_again(app_db, monkeypatch) -> None:
-    reg = repo.register_participant(app_db, "C01", "driving", now=utcnow())
+    reg = enrollment.register_participant(app_db, "C01", "driving", now=utcnow())
     at = _app(reg.token)
-    real = repo.record_consent
+    real = study_sessions.record_consent
 
     def unavailable(*args, **kwargs):
         raise OperationalError("UPDATE sessions ...", {}, sqlite3.OperationalError("unable to open database file"))
 
-    monkeypatch.setattr(repo, "record_consent", unavailable)
+    monkeypatch.setattr(study_sessions, "record_consent", unavailable)
     at.checkbox(key="consent_box").check().run()
     at.button(key="consent_go").click().run()
     _assert_call_page(at)
     assert "unable to open" not in _shown(at)
-    monkeypatch.setattr(repo, "record_consent", real)
+    monkeypatch.setattr(study_sessions, "record_consent", real)
     at.button(key="consent_go").click().run()
     assert not at.exception and "Instructions" in _shown(at)
 
 
 def test_the_link_check_with_the_database_unavailable(app_db, monkeypatch) -> None:
-    reg = repo.register_participant(app_db, "L01", "driving", now=utcnow())
+    reg = enrollment.register_participant(app_db, "L01", "driving", now=utcnow())
 
     def unavailable(*args, **kwargs):
         raise OperationalError("SELECT ...", {}, sqlite3.OperationalError("unable to open database file"))
 
-    monkeypatch.setattr(repo, "get_session_by_token", unavailable)
+    monkeypatch.setattr(study_sessions, "get_session_by_token", unavailable)
     at = _app(reg.token)
     _assert_call_page(at)
 
@@ -203,15 +203,15 @@ def test_questionnaire_with_a_nul_byte_and_a_full_disk(app_db, monkeypatch) -> N
     step = obs.step()
     at = _app(token)
     _fill(at, step, 3, "ok\x00 then")
-    real = repo.submit_questionnaire
-    monkeypatch.setattr(repo, "submit_questionnaire", _full)
+    real = questionnaires.submit_questionnaire
+    monkeypatch.setattr(questionnaires, "submit_questionnaire", _full)
     next(b for b in at.button if b.label == "Submit").click().run()
     assert not at.exception and CALL in "\n".join(e.value for e in at.error)
     assert obs.step().kind == "questionnaire"
-    monkeypatch.setattr(repo, "submit_questionnaire", real)
+    monkeypatch.setattr(questionnaires, "submit_questionnaire", real)
     next(b for b in at.button if b.label == "Submit").click().run()  # the answers are still on the page
     assert not at.exception and not at.error
-    likert, opens = repo.questionnaire_answers(app_db, obs.session_id, step.method)
+    likert, opens = questionnaires.questionnaire_answers(app_db, obs.session_id, step.method)
     assert set(likert.values()) == {3} and set(opens.values()) == {"ok then"}
     assert obs.step().kind != "questionnaire"
 
@@ -229,7 +229,7 @@ def test_a_stale_views_questionnaire_says_the_session_continues_elsewhere(app_db
     next(x for x in b.button if x.label == "Submit").click().run()
     assert not b.exception and not b.error
     assert "continues in another window" in "\n".join(w.value for w in b.warning)
-    likert, opens = repo.questionnaire_answers(app_db, obs.session_id, step.method)
+    likert, opens = questionnaires.questionnaire_answers(app_db, obs.session_id, step.method)
     assert set(likert.values()) == {2} and set(opens.values()) == {"from A"}
     assert f"Questions about {step.label}" not in _shown(b)  # B now shows the current step
 
@@ -266,14 +266,14 @@ def test_an_open_tab_when_the_database_goes_away(app_db, monkeypatch) -> None:
     token, obs = _participant(app_db, "driving", "G01")
     at = _app(token)
     assert not at.exception and not at.error
-    real = repo.session_id_for_token
+    real = study_sessions.session_id_for_token
 
     def unavailable(*args, **kwargs):
         raise OperationalError("SELECT ...", {}, sqlite3.OperationalError("unable to open database file"))
 
-    monkeypatch.setattr(repo, "session_id_for_token", unavailable)
+    monkeypatch.setattr(study_sessions, "session_id_for_token", unavailable)
     at.run()
     _assert_call_page(at)
-    monkeypatch.setattr(repo, "session_id_for_token", real)
+    monkeypatch.setattr(study_sessions, "session_id_for_token", real)
     at.button(key="retry_after_error").click().run()
     assert not at.exception and not at.error and "target 1 of 1" in _shown(at)

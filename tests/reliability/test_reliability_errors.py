@@ -20,7 +20,7 @@ from sqlalchemy import func, select
 from sqlalchemy.exc import DataError, OperationalError
 
 from db import models as m
-from db import repository as repo
+from db import enrollment, event_log, questionnaires, recording, study_sessions
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import EngineError, SessionEngine
@@ -36,13 +36,13 @@ def db(tmp_path: Path):
     engine = init_db(f"sqlite:///{tmp_path / 'errors.sqlite'}")
     for sid in ("driving", "robot"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     engine.dispose()
 
 
 def _at_target(db, study: str = "driving", code: str = "E01") -> SessionEngine:
-    reg = repo.register_participant(db, code, study, now=utcnow())
+    reg = enrollment.register_participant(db, code, study, now=utcnow())
     res = fake_driving_resources(grid=(6, 5)) if study == "driving" else fake_robot_resources()
     eng = SessionEngine.open(db, reg.token, resources=res)
     eng.accept_consent()
@@ -93,12 +93,12 @@ def test_every_failure_of_a_click_is_one_engine_error_and_the_click_can_be_repea
     eng = _at_target(db)
     t = eng.step().target
     eng.click((0.5, 0.5), action_key="first", target_id=t.target_id)  # acknowledged before the failure
-    real = repo.record_attempt
+    real = recording.record_attempt
 
     def failing(*args, **kwargs):
         raise exc
 
-    monkeypatch.setattr(repo, "record_attempt", failing)
+    monkeypatch.setattr(recording, "record_attempt", failing)
     with pytest.raises(EngineError) as info:
         eng.click((0.4, 0.4), action_key="second", target_id=t.target_id)
     err = info.value
@@ -108,7 +108,7 @@ def test_every_failure_of_a_click_is_one_engine_error_and_the_click_can_be_repea
         assert CALL in str(err) and "repeat this action" in str(err)
     message, payload = _errors(db)[-1]  # the detail is in the events log
     assert payload["reason"] == kind and payload["action"] == "click" and type(exc).__name__ in message
-    monkeypatch.setattr(repo, "record_attempt", real)
+    monkeypatch.setattr(recording, "record_attempt", real)
     result = eng.click((0.4, 0.4), action_key="second", target_id=t.target_id)  # the same action again
     assert not result.duplicate and result.attempt.number == 2
     assert eng.click((0.4, 0.4), action_key="second", target_id=t.target_id).duplicate
@@ -123,8 +123,8 @@ def test_a_failure_the_events_log_cannot_take_goes_to_the_python_log(db, monkeyp
     def failing(*args, **kwargs):
         raise full
 
-    monkeypatch.setattr(repo, "record_attempt", failing)
-    monkeypatch.setattr(repo, "log_event", failing)
+    monkeypatch.setattr(recording, "record_attempt", failing)
+    monkeypatch.setattr(event_log, "log_event", failing)
     with caplog.at_level(logging.ERROR, logger="study.engine"):
         with pytest.raises(EngineError) as info:
             eng.click((0.1, 0.1), action_key="k", target_id=t.target_id)
@@ -140,7 +140,7 @@ def test_every_participant_action_is_guarded(db, monkeypatch, action) -> None:
     def unavailable(*args, **kwargs):
         raise _op_error("server closed the connection unexpectedly")
 
-    monkeypatch.setattr(repo, "load_session_state", unavailable)
+    monkeypatch.setattr(study_sessions, "load_session_state", unavailable)
     call = {
         "step": lambda: eng.step(),
         "slider": lambda: eng.slider(0.0, t.task, False, action_key="s", target_id=t.target_id),
@@ -162,7 +162,7 @@ def test_opening_a_session_on_an_unreachable_database_is_an_engine_error(monkeyp
 
 def test_a_deleted_session_is_an_engine_error(db) -> None:
     eng = _at_target(db)
-    repo.delete_participant(db, "E01", now=utcnow())
+    enrollment.delete_participant(db, "E01", now=utcnow())
     with pytest.raises(EngineError) as info:
         eng.step()
     assert info.value.kind == "session_gone"
@@ -179,11 +179,11 @@ def test_a_nul_byte_in_free_text_is_stripped_before_the_database(db) -> None:
     opens = {q: "fine\x00 really\x00" for q, _ in step.open_questions}
     assert opens, "the driving questionnaire has an open question"
     assert eng.submit_questionnaire(step.method, answers, opens).kind != "questionnaire"  # not stuck
-    _, stored = repo.questionnaire_answers(db, eng.session_id, step.method)
+    _, stored = questionnaires.questionnaire_answers(db, eng.session_id, step.method)
     assert set(stored.values()) == {"fine really"}
     # the database layer refuses NUL for every other caller (the same on SQLite and PostgreSQL)
     with pytest.raises(ValueError, match="NUL"):
-        repo.save_open_answer(db, eng.session_id, "final", "comments", "a\x00b", now=utcnow())
+        questionnaires.save_open_answer(db, eng.session_id, "final", "comments", "a\x00b", now=utcnow())
 
 
 def test_from_exception_keeps_an_engine_error_and_strips_nul_from_the_detail() -> None:
@@ -205,7 +205,7 @@ def test_a_really_full_disk_refuses_a_click_and_the_same_click_succeeds_after(tm
     try:
         engine = init_db(f"sqlite:///{mount / 'study.sqlite'}")
         p = load_protocol("driving")
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
         eng = _at_target(engine)
         t = eng.step().target
         for i in range(3):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from db import repository as repo
+from db import enrollment, event_log, questionnaires, study_sessions
 from db.models import utcnow
 from db.export import data_dictionary, export_csv, load_csv_export, neutralise_formula, read_tables
 from db.session import init_db
@@ -40,11 +40,11 @@ def test_neutralise_formula_prefixes_exactly_the_dangerous_cells() -> None:
 def test_export_neutralises_formulas_and_round_trips(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 's.sqlite'}"
     engine = init_db(url)
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
-    reg = repo.register_participant(engine, "P01", "driving", now=utcnow())
+    enrollment.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
+    reg = enrollment.register_participant(engine, "P01", "driving", now=utcnow())
     for i, text in enumerate(INJECTIONS + PLAIN):
-        repo.save_open_answer(engine, reg.session_id, "final", f"q{i}", text, now=utcnow())
-    repo.log_event(engine, "note", "=1+2", session_id=reg.session_id, now=utcnow())
+        questionnaires.save_open_answer(engine, reg.session_id, "final", f"q{i}", text, now=utcnow())
+    event_log.log_event(engine, "note", "=1+2", session_id=reg.session_id, now=utcnow())
     export_csv(engine, tmp_path / "out")
     for path in (tmp_path / "out").glob("*.csv"):
         with path.open(newline="", encoding="utf-8") as fh:
@@ -81,7 +81,7 @@ def test_new_sqlite_files_are_private_whatever_the_umask(tmp_path: Path) -> None
     try:
         path = tmp_path / "new.sqlite"
         engine = init_db(f"sqlite:///{path}")
-        repo.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"], now=utcnow())
+        enrollment.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"], now=utcnow())
         wal, shm = Path(f"{path}-wal"), Path(f"{path}-shm")
         assert wal.is_file() and shm.is_file()  # WAL mode: both exist while the engine is open
         assert (_mode(path), _mode(wal), _mode(shm)) == (0o600, 0o600, 0o600)
@@ -154,7 +154,7 @@ def test_delete_removes_models_data_set_and_cache_of_that_participant_only(run, 
 
     url, models, tmp = two_participants
     engine = init_db(url)
-    seeds = [repo.find_session(engine, "P07", "robot").seed, participant_seed("P07")]
+    seeds = [study_sessions.find_session(engine, "P07", "robot").seed, participant_seed("P07")]
     engine.dispose()
     assert study_models.robot_models_ready("P07")
     code, out, err = run("participants", "delete", "P07", "--yes", "--also", tmp / "sets" / "robot_P07.npz",
@@ -186,7 +186,7 @@ def test_delete_erases_files_left_by_an_earlier_database_only_delete(run, two_pa
 
     url, _, _ = two_participants
     engine = init_db(url)
-    repo.delete_participant(engine, "P07", now=utcnow())
+    enrollment.delete_participant(engine, "P07", now=utcnow())
     engine.dispose()
     code, out, err = run("participants", "delete", "P07", "--yes", "--url", url)
     assert code == 0 and "no database rows" in out, err
@@ -196,7 +196,7 @@ def test_delete_erases_files_left_by_an_earlier_database_only_delete(run, two_pa
 def test_database_keeps_no_row_with_the_code_or_seed(run, two_participants) -> None:
     url, _, _ = two_participants
     engine = init_db(url)
-    seed = repo.find_session(engine, "P07", "robot").seed
+    seed = study_sessions.find_session(engine, "P07", "robot").seed
     engine.dispose()
     assert run("participants", "delete", "P07", "--yes", "--url", url)[0] == 0
     leftovers = []

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import study.protocols as protocols
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import init_db
 from study.engine import EngineError, SessionEngine
@@ -97,8 +97,8 @@ def test_cli_shows_the_yaml_error_on_one_line(run, one_line_error, protocol_dir:
 
 def test_engine_refuses_a_broken_protocol_with_its_error_type(protocol_dir: Path, tmp_path: Path) -> None:
     engine = init_db(f"sqlite:///{tmp_path / 'e.sqlite'}")
-    repo.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
-    reg = repo.register_participant(engine, "P01", "driving", now=utcnow())
+    enrollment.ensure_study(engine, "driving", "Study 2", ["pecan", "aprel"], now=utcnow())
+    reg = enrollment.register_participant(engine, "P01", "driving", now=utcnow())
     _edit(protocol_dir, "driving", "tolerance: [15.0, 5.0]", "tolerance: [.nan, 5]")
     with pytest.raises(EngineError, match="tolerance"):
         SessionEngine.open(engine, reg.token)

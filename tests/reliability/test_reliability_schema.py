@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import text
 
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.export import read_tables
 from db.session import NewerSchemaError, init_db, open_existing
@@ -37,8 +37,8 @@ def future_db(tmp_path: Path) -> dict[str, str]:
     path = tmp_path / "future.sqlite"
     url = f"sqlite:///{path}"
     engine = init_db(url)
-    repo.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"], now=utcnow())
-    repo.register_participant(engine, "P01", "robot", now=utcnow())
+    enrollment.ensure_study(engine, "robot", "Study 1", ["pecan", "segma"], now=utcnow())
+    enrollment.register_participant(engine, "P01", "robot", now=utcnow())
     with engine.begin() as conn:  # what a newer release's migration would leave behind
         conn.execute(text("UPDATE alembic_version SET version_num = :v"), {"v": FUTURE})
     engine.dispose()

@@ -17,7 +17,7 @@ import pytest
 from sqlalchemy import select, text
 from streamlit.testing.v1 import AppTest
 
-from db import repository as repo
+from db import enrollment, study_sessions
 from db import tokens
 from db.models import Event, Session, utcnow
 from db.session import alembic_config, init_db, make_engine, session_scope
@@ -43,7 +43,7 @@ def db(tmp_path: Path):
     url = f"sqlite:///{tmp_path / 'study.sqlite'}"
     engine = init_db(url)
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     engine.dispose()
 
@@ -53,8 +53,8 @@ def _file_bytes(db_path: Path) -> bytes:
 
 
 def test_the_database_file_holds_no_clear_token(db, tmp_path: Path) -> None:
-    regs = [repo.register_participant(db, f"T{i:02d}", "driving", now=utcnow()) for i in range(5)]
-    reissued = repo.reissue_token(db, "T03", now=utcnow())
+    regs = [enrollment.register_participant(db, f"T{i:02d}", "driving", now=utcnow()) for i in range(5)]
+    reissued = enrollment.reissue_token(db, "T03", now=utcnow())
     with session_scope(db, read_only=True) as s:
         stored = dict(s.execute(select(Session.id, Session.token)).all())
     key = (tmp_path / "study.sqlite.token-key").read_text().strip().encode()
@@ -70,21 +70,21 @@ def test_the_database_file_holds_no_clear_token(db, tmp_path: Path) -> None:
 
 
 def test_lookups_hash_the_presented_token(db) -> None:
-    reg = repo.register_participant(db, "T01", "driving", now=utcnow())
-    assert repo.session_id_for_token(db, reg.token) == reg.session_id
-    assert repo.get_session_by_token(db, reg.token).id == reg.session_id
+    reg = enrollment.register_participant(db, "T01", "driving", now=utcnow())
+    assert study_sessions.session_id_for_token(db, reg.token) == reg.session_id
+    assert study_sessions.get_session_by_token(db, reg.token).id == reg.session_id
     digest = tokens.hash_token(db, reg.token)
-    assert repo.session_id_for_token(db, digest) is None  # the stored hash is not a link
+    assert study_sessions.session_id_for_token(db, digest) is None  # the stored hash is not a link
     for bad in ("", " ", None, 42, "x" * 10_000, reg.token + "\x00"):
-        assert repo.session_id_for_token(db, bad) is None
+        assert study_sessions.session_id_for_token(db, bad) is None
 
 
 def test_reissue_invalidates_the_old_link(db) -> None:
-    reg = repo.register_participant(db, "T01", "driving", now=utcnow())
-    new = repo.reissue_token(db, "T01", "driving", now=utcnow())
+    reg = enrollment.register_participant(db, "T01", "driving", now=utcnow())
+    new = enrollment.reissue_token(db, "T01", "driving", now=utcnow())
     assert new != reg.token and len(new) == 32
-    assert repo.session_id_for_token(db, reg.token) is None
-    assert repo.session_id_for_token(db, new) == reg.session_id
+    assert study_sessions.session_id_for_token(db, reg.token) is None
+    assert study_sessions.session_id_for_token(db, new) == reg.session_id
     with pytest.raises(EngineError) as err:
         SessionEngine.open(db, reg.token, resources=fake_driving_resources())
     assert err.value.kind == "bad_token"
@@ -95,14 +95,14 @@ def test_reissue_invalidates_the_old_link(db) -> None:
 
 
 def test_reissue_refuses_unknown_and_withdrawn_codes(db) -> None:
-    repo.register_participant(db, "T01", "driving", now=utcnow())
+    enrollment.register_participant(db, "T01", "driving", now=utcnow())
     with pytest.raises(ValueError, match="unknown participant code 'T09'"):
-        repo.reissue_token(db, "T09", now=utcnow())
+        enrollment.reissue_token(db, "T09", now=utcnow())
     with pytest.raises(ValueError, match="not enrolled in study 'robot'"):
-        repo.reissue_token(db, "T01", "robot", now=utcnow())
-    repo.withdraw_participant(db, "T01", now=utcnow())
+        enrollment.reissue_token(db, "T01", "robot", now=utcnow())
+    enrollment.withdraw_participant(db, "T01", now=utcnow())
     with pytest.raises(ValueError, match="withdrawn"):
-        repo.reissue_token(db, "T01", now=utcnow())
+        enrollment.reissue_token(db, "T01", now=utcnow())
 
 
 def test_cli_reissue_prints_a_new_link_and_list_shows_none(db, tmp_path: Path, run, one_line_error) -> None:
@@ -113,7 +113,7 @@ def test_cli_reissue_prints_a_new_link_and_list_shows_none(db, tmp_path: Path, r
     code, out, err = run("participants", "reissue", "C01", "--url", url)
     assert code == 0, err
     new = out.strip().splitlines()[-1].split("?token=")[1]
-    assert repo.session_id_for_token(db, old) is None and repo.session_id_for_token(db, new) is not None
+    assert study_sessions.session_id_for_token(db, old) is None and study_sessions.session_id_for_token(db, new) is not None
     code, out, _ = run("participants", "list", "--url", url)
     assert code == 0 and old not in out and new not in out and "?token=" not in out
     one_line_error(run("participants", "reissue", "C99", "--url", url), "unknown participant code 'C99'")
@@ -128,15 +128,15 @@ def test_key_file_is_private_beside_the_database(db, tmp_path: Path) -> None:
 def test_key_from_the_environment(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setenv(tokens.ENV_KEY, "k" * 40)
     engine = init_db(f"sqlite:///{tmp_path / 'env.sqlite'}")
-    repo.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
-    reg = repo.register_participant(engine, "E01", "driving", now=utcnow())
+    enrollment.ensure_study(engine, "driving", "t", ["pecan", "aprel"], now=utcnow())
+    reg = enrollment.register_participant(engine, "E01", "driving", now=utcnow())
     assert not (tmp_path / "env.sqlite.token-key").exists()
     with session_scope(engine, read_only=True) as s:
         stored = s.scalar(select(Session.token))
     assert stored == hmac.new(b"k" * 40, reg.token.encode(), hashlib.sha256).hexdigest()
     monkeypatch.setenv(tokens.ENV_KEY, "too-short")
     with pytest.raises(ValueError, match="PECAN_STUDY_TOKEN_KEY must be at least 32 characters"):
-        repo.session_id_for_token(engine, reg.token)
+        study_sessions.session_id_for_token(engine, reg.token)
     engine.dispose()
 
 
@@ -159,7 +159,7 @@ def test_migration_hashes_clear_tokens_and_old_links_keep_working(tmp_path: Path
     with session_scope(engine, read_only=True) as s:
         stored = s.scalar(select(Session.token))
     assert stored != clear and stored == tokens.hash_token(engine, clear)
-    assert repo.session_id_for_token(engine, clear) == 1
+    assert study_sessions.session_id_for_token(engine, clear) == 1
     engine.dispose()
     assert clear.encode() not in (tmp_path / "old.sqlite").read_bytes()
 
@@ -179,7 +179,7 @@ def app_db(tmp_path: Path, monkeypatch):
     engine = init_db(url)
     for sid in ("driving",):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     dev.clear_cache()
     engine.dispose()
@@ -193,10 +193,10 @@ def _app(token: str | None = None) -> AppTest:
 
 
 def test_old_link_gets_the_unknown_link_page_also_in_an_open_tab(app_db) -> None:
-    reg = repo.register_participant(app_db, "A01", "driving", now=utcnow())
+    reg = enrollment.register_participant(app_db, "A01", "driving", now=utcnow())
     open_tab = _app(reg.token)
     assert not open_tab.exception and open_tab.button(key="consent_go")
-    new = repo.reissue_token(app_db, "A01", now=utcnow())
+    new = enrollment.reissue_token(app_db, "A01", now=utcnow())
     for at in (open_tab.run(), _app(reg.token)):
         assert not at.exception
         assert any("link is not valid" in e.value for e in at.error), [e.value for e in at.error]
@@ -215,14 +215,14 @@ def test_console_shows_the_link_once_and_reissues_it(app_db) -> None:
     first = "".join(c.value for c in at.code)
     assert "?token=" in first
     token = first.split("?token=")[1].strip()
-    assert repo.session_id_for_token(app_db, token) is not None
+    assert study_sessions.session_id_for_token(app_db, token) is not None
     at.button(key="reissue-C01").click().run()
     assert not at.exception
     second = "".join(c.value for c in at.code)
     new = second.split("?token=")[1].strip()
     assert new != token
-    assert repo.session_id_for_token(app_db, token) is None
-    assert repo.session_id_for_token(app_db, new) is not None
+    assert study_sessions.session_id_for_token(app_db, token) is None
+    assert study_sessions.session_id_for_token(app_db, new) is not None
     fresh = _app()  # another browser session: the link is not shown again
     fresh.text_input(key="admin_pw").input("secret-pw-0123")
     next(b for b in fresh.button if b.label == "Log in").click().run()

@@ -16,7 +16,7 @@ import pytest
 from sqlalchemy import select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment, questionnaires, recording
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import EngineError, SessionEngine
@@ -30,7 +30,7 @@ from study.protocols.schema import TargetSpec
 def db(tmp_path: Path):
     engine = init_db(f"sqlite:///{tmp_path / 'views.sqlite'}")
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     engine.dispose()
 
@@ -49,7 +49,7 @@ def _open(db, sid: int, res) -> SessionEngine:
 
 
 def _start(db) -> tuple[int, object]:
-    reg = repo.register_participant(db, "P01", "driving", now=utcnow())
+    reg = enrollment.register_participant(db, "P01", "driving", now=utcnow())
     res = fake_driving_resources(grid=(6, 5))
     eng = _open(db, reg.session_id, res)
     eng.accept_consent()
@@ -133,7 +133,7 @@ def test_a_stale_page_is_refused_and_recorded_nowhere(db) -> None:
     with pytest.raises(EngineError, match="continues there") as info:
         a.click(_hit(old.style), action_key="a1", target_id=old.target_id)
     assert info.value.kind == "stale_step"
-    assert repo.find_attempt(db, "a1") is None and b.step().target.history == ()
+    assert recording.find_attempt(db, "a1") is None and b.step().target.history == ()
     # the same key again (a repeated event of b's page) returns the recorded result, not a new one
     again = a.click(_hit(old.style), action_key="b1", target_id=old.target_id)
     assert again.duplicate and again.success and again.attempt.target_id == old.target_id
@@ -147,17 +147,17 @@ def test_a_write_that_loses_the_race_is_refused_as_stale(db, monkeypatch) -> Non
     token, res = _start(db)
     a, b = _open(db, token, res), _open(db, token, res)
     t = a.step().target
-    real = repo.record_attempt
+    real = recording.record_attempt
 
     def record_after_b(engine, target_id, attempt, *, now):
-        monkeypatch.setattr(repo, "record_attempt", real)
+        monkeypatch.setattr(recording, "record_attempt", real)
         b.click(_hit(t.style), action_key="b-wins", target_id=t.target_id)
         return real(engine, target_id, attempt, now=now)
 
-    monkeypatch.setattr(repo, "record_attempt", record_after_b)
+    monkeypatch.setattr(recording, "record_attempt", record_after_b)
     with pytest.raises(EngineError, match="another window") as info:
         a.click((-1.0, 1.0), action_key="a-late", target_id=t.target_id)
-    assert info.value.kind == "stale_step" and repo.find_attempt(db, "a-late") is None
+    assert info.value.kind == "stale_step" and recording.find_attempt(db, "a-late") is None
 
 
 # --------------------------------------------------------------------------- D2: questionnaires
@@ -165,7 +165,7 @@ def test_a_write_that_loses_the_race_is_refused_as_stale(db, monkeypatch) -> Non
 
 def _to_questionnaire(db) -> tuple[int, object]:
     """A driving session (one target per method) played up to its first questionnaire."""
-    reg = repo.register_participant(db, "Q01", "driving", now=utcnow())
+    reg = enrollment.register_participant(db, "Q01", "driving", now=utcnow())
     res = fake_driving_resources(grid=(6, 5))
     eng = SessionEngine.open(db, reg.token, resources=res)
     eng.accept_consent()
@@ -177,7 +177,7 @@ def _to_questionnaire(db) -> tuple[int, object]:
 
 
 def _stored(db, sid: int, method: str):
-    return repo.questionnaire_answers(db, sid, method)
+    return questionnaires.questionnaire_answers(db, sid, method)
 
 
 def test_a_second_views_questionnaire_is_refused_not_merged(db, monkeypatch) -> None:
@@ -249,8 +249,8 @@ def test_racing_questionnaire_submissions_keep_exactly_one(db, n_views) -> None:
 def test_stale_slider_and_query_actions_are_refused(db) -> None:
     """The slider (robot) and the APReL answer carry their target too."""
     p = load_protocol("robot")
-    repo.ensure_study(db, p.id, p.title, p.conditions, now=utcnow())
-    reg = repo.register_participant(db, "S01", "robot", now=utcnow())
+    enrollment.ensure_study(db, p.id, p.title, p.conditions, now=utcnow())
+    reg = enrollment.register_participant(db, "S01", "robot", now=utcnow())
     res = fake_robot_resources()
     a, b = (SessionEngine.open(db, reg.token, resources=res) for _ in range(2))
     a.accept_consent()
@@ -261,7 +261,7 @@ def test_stale_slider_and_query_actions_are_refused(db) -> None:
     assert b.slider(v, t.task, False, action_key="b-ex", target_id=t.target_id).target_status == "succeeded"
     with pytest.raises(EngineError, match="another window") as info:
         a.slider(v, t.task, True, action_key="a-pv", target_id=t.target_id)
-    assert info.value.kind == "stale_step" and repo.find_attempt(db, "a-pv") is None
+    assert info.value.kind == "stale_step" and recording.find_attempt(db, "a-pv") is None
 
     sid, dres = _to_questionnaire(db)
     eng = SessionEngine(db, sid, load_protocol("driving"), resources=dres)
@@ -272,5 +272,5 @@ def test_stale_slider_and_query_actions_are_refused(db) -> None:
     assert current.target.interface == "queries" and current.target.target_id != done_target
     with pytest.raises(EngineError, match="another window"):
         eng.answer_query(0, action_key="q-stale", target_id=done_target)
-    assert repo.find_attempt(db, "q-stale") is None
+    assert recording.find_attempt(db, "q-stale") is None
     assert eng.answer_query(0, action_key="q-ok", target_id=current.target.target_id).attempt.target_id == current.target.target_id

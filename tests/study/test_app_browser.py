@@ -16,7 +16,7 @@ import pytest
 from sqlalchemy import select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from study_fakes import FAKES_APP
 from db.session import init_db, session_scope
@@ -70,8 +70,8 @@ def setup(tmp_path: Path):
     url = f"sqlite:///{tmp_path / 'browser.sqlite'}"
     engine = init_db(url)
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
-    reg = repo.register_participant(engine, "B01", "driving", now=utcnow())  # first enrollment: PECAN first
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    reg = enrollment.register_participant(engine, "B01", "driving", now=utcnow())  # first enrollment: PECAN first
     env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_RESOURCES=FAKES_APP,
                PECAN_STUDY_ADMIN_PASSWORD="browser-test-pw", PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"))
     server = Server(env)

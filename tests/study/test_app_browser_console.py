@@ -16,7 +16,7 @@ import pytest
 from sqlalchemy import func, select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.protocols import load_protocol
@@ -43,7 +43,7 @@ def server(tmp_path_factory):
     engine = init_db(url)
     for sid in ("driving", "robot"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_RESOURCES=FAKES_APP,
                PECAN_STUDY_ADMIN_PASSWORD=PW, PECAN_STUDY_ADMIN_HASH_FILE=str(tmp / "h"),
                PECAN_STUDY_SESSION_KEY_FILE=str(tmp / "session.key"),
@@ -105,7 +105,7 @@ def test_console_after_withdraw_and_delete_and_login_kept_on_reload(world) -> No
 
     engine, server = world
     for code in ("W01", "W02"):
-        repo.register_participant(engine, code, "robot", now=utcnow())
+        enrollment.register_participant(engine, code, "robot", now=utcnow())
     with sync_playwright() as pw:
         browser = _browser(pw)
         page = browser.new_page()
@@ -140,7 +140,7 @@ def test_consent_decline_in_chromium(world) -> None:
     from playwright.sync_api import expect, sync_playwright
 
     engine, server = world
-    reg = repo.register_participant(engine, "D01", "driving", now=utcnow())
+    reg = enrollment.register_participant(engine, "D01", "driving", now=utcnow())
     with sync_playwright() as pw:
         browser = _browser(pw)
         page = browser.new_page()
@@ -168,7 +168,7 @@ def test_console_after_prepare_shows_ready_only(world) -> None:
     from playwright.sync_api import expect, sync_playwright
 
     engine, server = world
-    repo.register_participant(engine, "M01", "driving", now=utcnow())
+    enrollment.register_participant(engine, "M01", "driving", now=utcnow())
     with sync_playwright() as pw:
         browser = _browser(pw)
         page = browser.new_page()

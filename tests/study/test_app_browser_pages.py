@@ -16,7 +16,7 @@ import pytest
 from sqlalchemy import select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment, event_log
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import SessionEngine
@@ -44,7 +44,7 @@ def server(tmp_path: Path):
     engine = init_db(url)
     for sid in ("driving", "robot"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     port = _free_port()
     env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_RESOURCES=FAKES_APP, PORT=str(port), PY=sys.executable,
                PECAN_STUDY_ADMIN_PASSWORD="browser-test-pw", PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"))
@@ -98,8 +98,8 @@ def _participant(engine, study: str, avoid_corners: bool = False) -> tuple[Sessi
     target no corner of the fakes' square reaches (they decode z to 71.5 + 30 zx km/h, 20 + 10 zy ft)."""
     for i in range(0, 40, 2):
         code = f"{study[0].upper()}{i:02d}"
-        reg = repo.register_participant(engine, code, study, now=utcnow())
-        repo.register_participant(engine, code + "x", study, now=utcnow())  # keep PECAN first for the next pair
+        reg = enrollment.register_participant(engine, code, study, now=utcnow())
+        enrollment.register_participant(engine, code + "x", study, now=utcnow())  # keep PECAN first for the next pair
         obs = SessionEngine.open(engine, reg.token, resources=fake_robot_resources() if study == "robot" else fake_driving_resources())
         obs.accept_consent(); obs.finish_instructions()
         t = obs.step().target
@@ -182,7 +182,7 @@ def test_a_reload_restores_every_participant_page(server, browser) -> None:
     page.get_by_text("Questions about").wait_for(timeout=30000)
     radio = page.locator("[data-testid='stRadio']").first
     radio.get_by_text("6", exact=True).click()
-    _wait(lambda: repo.session_event_payloads(engine, obs.session_id, "answer_draft"))
+    _wait(lambda: event_log.session_event_payloads(engine, obs.session_id, "answer_draft"))
     page.reload()
     page.get_by_text("Questions about").wait_for(timeout=30000)
     assert page.locator("[data-testid='stRadio']").first.get_by_role("radio", name="6").is_checked()

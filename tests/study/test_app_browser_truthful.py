@@ -11,7 +11,7 @@ import pytest
 from sqlalchemy import select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import session_scope
 from study.engine import SessionEngine
@@ -83,7 +83,7 @@ def test_a_click_result_is_scrolled_into_view_on_a_phone(server, browser) -> Non
 
 def _queries_participant(engine) -> tuple[SessionEngine, str]:
     for i in range(10):
-        reg = repo.register_participant(engine, f"Q{i:02d}", "driving", now=utcnow())
+        reg = enrollment.register_participant(engine, f"Q{i:02d}", "driving", now=utcnow())
         obs = SessionEngine.open(engine, reg.token, resources=fake_driving_resources())
         obs.accept_consent(); obs.finish_instructions()
         if obs.step().target.interface == "queries":

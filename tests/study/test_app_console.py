@@ -14,9 +14,8 @@ import yaml
 from sqlalchemy import func, select
 from streamlit.testing.v1 import AppTest
 
-from db import enrollment as en
 from db import models as m
-from db import repository as repo
+from db import enrollment, errors, event_log, questionnaires, study_links, study_sessions
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study import models, protocols
@@ -42,7 +41,7 @@ def app_env(tmp_path: Path, monkeypatch):
     engine = init_db(url)
     for sid in ("robot", "driving", "followup"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     dev.clear_cache()
     engine.dispose()
@@ -98,7 +97,7 @@ def _console(study: str, code: str | None = None) -> AppTest:
 
 
 def test_consent_page_shows_the_protocols_text_and_contacts(app_env) -> None:
-    reg = repo.register_participant(app_env, "P01", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "P01", "robot", now=utcnow())
     at = _app(token=reg.token)
     texts = load_protocol("robot").texts
     shown = _texts(at)
@@ -108,7 +107,7 @@ def test_consent_page_shows_the_protocols_text_and_contacts(app_env) -> None:
 
 
 def test_decline_is_one_event_status_declined_and_nothing_more(app_env) -> None:
-    reg = repo.register_participant(app_env, "P02", "driving", now=utcnow())
+    reg = enrollment.register_participant(app_env, "P02", "driving", now=utcnow())
     at = _app(token=reg.token)
     before = _rows(app_env)
     at.button(key="consent_decline").click().run()
@@ -116,7 +115,7 @@ def test_decline_is_one_event_status_declined_and_nothing_more(app_env) -> None:
     assert "You chose not to take part" in _texts(at) and not at.button
     after = _rows(app_env)
     assert after["events"] == before["events"] + 1  # the decline itself; no page_shown afterwards
-    assert _count(app_env, m.Event, m.Event.kind == en.DECLINE_EVENT) == 1
+    assert _count(app_env, m.Event, m.Event.kind == enrollment.DECLINE_EVENT) == 1
     at.session_state["engine"].decline_consent()  # a second click that reached the server: still one
     at.run(); _app(token=reg.token)  # a reload and a new tab: the decline page, nothing written
     assert _rows(app_env) == after
@@ -138,9 +137,9 @@ def _protocols_with(tmp_path: Path, monkeypatch, study: str, **edit) -> None:
 def test_last_page_shows_debrief_contacts_code_and_the_panel_button(app_env, tmp_path, monkeypatch) -> None:
     url = "https://app.prolific.com/submissions/complete?cc=C1A2B3"
     _protocols_with(tmp_path, monkeypatch, "driving", completion={"code": "C1A2B3", "redirect_url": url})
-    reg = repo.register_participant(app_env, "P03", "driving", now=utcnow())
-    repo.record_consent(app_env, reg.session_id, now=utcnow())
-    repo.complete_session(app_env, reg.session_id, {}, now=utcnow())
+    reg = enrollment.register_participant(app_env, "P03", "driving", now=utcnow())
+    study_sessions.record_consent(app_env, reg.session_id, now=utcnow())
+    questionnaires.complete_session(app_env, reg.session_id, {}, now=utcnow())
     at = _app(token=reg.token)
     text = _texts(at)
     assert "Thank you!" in text and load_protocol("driving").texts.debrief in text
@@ -151,9 +150,9 @@ def test_last_page_shows_debrief_contacts_code_and_the_panel_button(app_env, tmp
 
 
 def test_last_page_without_completion_says_close_the_page(app_env) -> None:
-    reg = repo.register_participant(app_env, "P04", "robot", now=utcnow())
-    repo.record_consent(app_env, reg.session_id, now=utcnow())
-    repo.complete_session(app_env, reg.session_id, {}, now=utcnow())
+    reg = enrollment.register_participant(app_env, "P04", "robot", now=utcnow())
+    study_sessions.record_consent(app_env, reg.session_id, now=utcnow())
+    questionnaires.complete_session(app_env, reg.session_id, {}, now=utcnow())
     at = _app(token=reg.token)
     assert "You can close this page." in _texts(at) and not at.get("link_button") and not at.code
 
@@ -163,12 +162,12 @@ def test_last_page_without_completion_says_close_the_page(app_env) -> None:
 
 @pytest.mark.parametrize("case", ["unknown", "withdrawn", "deleted"])
 def test_a_bad_token_gets_one_clear_page_and_no_data(app_env, case) -> None:
-    reg = repo.register_participant(app_env, "P05", "driving", now=utcnow())
+    reg = enrollment.register_participant(app_env, "P05", "driving", now=utcnow())
     token = "no-such-token" if case == "unknown" else reg.token
     if case == "withdrawn":
-        repo.withdraw_participant(app_env, "P05", now=utcnow())
+        enrollment.withdraw_participant(app_env, "P05", now=utcnow())
     if case == "deleted":
-        repo.delete_participant(app_env, "P05", now=utcnow())
+        enrollment.delete_participant(app_env, "P05", now=utcnow())
     before = _rows(app_env)
     at = _app(token=token)
     assert not at.exception and not at.button
@@ -181,23 +180,23 @@ def test_a_bad_token_gets_one_clear_page_and_no_data(app_env, case) -> None:
 
 
 def test_deleted_while_the_page_is_open_shows_the_bad_link_page(app_env) -> None:
-    reg = repo.register_participant(app_env, "P06", "driving", now=utcnow())
+    reg = enrollment.register_participant(app_env, "P06", "driving", now=utcnow())
     at = _app(token=reg.token)
     assert "Welcome" in _texts(at)
-    repo.delete_participant(app_env, "P06", now=utcnow())
+    enrollment.delete_participant(app_env, "P06", now=utcnow())
     at.run()
     assert not at.exception and [e.value for e in at.error] == [auth.INVALID_LINK]
     assert _count(app_env, m.Session) == 0
 
 
 def test_actions_of_a_page_opened_before_withdrawal_record_nothing(app_env) -> None:
-    reg = repo.register_participant(app_env, "P07", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "P07", "robot", now=utcnow())
     obs = SessionEngine.open(app_env, reg.token, resources=fake_robot_resources())
     obs.accept_consent(); obs.finish_instructions()
     at = _app(token=reg.token)
     t = obs.step().target
     execute = at.button(key=f"ex-{t.target_id}-0")
-    repo.withdraw_participant(app_env, "P07", now=utcnow())
+    enrollment.withdraw_participant(app_env, "P07", now=utcnow())
     execute.click().run()
     assert _count(app_env, m.Attempt) == 0 and "Session ended" in _texts(at)
 
@@ -206,7 +205,7 @@ def test_actions_of_a_page_opened_before_withdrawal_record_nothing(app_env) -> N
 
 
 def test_console_withdraw_shows_withdrawn_and_reinstate_undoes_it(app_env) -> None:
-    reg = repo.register_participant(app_env, "C01", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "C01", "robot", now=utcnow())
     SessionEngine.open(app_env, reg.token, resources=fake_robot_resources()).accept_consent()
     at = _console("robot", "C01")
     assert "status: **in_progress**" in _texts(at)
@@ -222,8 +221,8 @@ def test_console_withdraw_shows_withdrawn_and_reinstate_undoes_it(app_env) -> No
 
 
 def test_console_delete_removes_the_panel_link_and_button(app_env) -> None:
-    repo.register_participant(app_env, "C02", "robot", now=utcnow())
-    repo.register_participant(app_env, "C03", "robot", now=utcnow())
+    enrollment.register_participant(app_env, "C02", "robot", now=utcnow())
+    enrollment.register_participant(app_env, "C03", "robot", now=utcnow())
     at = _console("robot", "C02")
     at.checkbox(key="delc-C02").check().run()
     at.button(key="del-C02").click().run()
@@ -243,7 +242,7 @@ def test_console_after_prepare_says_ready_only(app_env, monkeypatch, tmp_path) -
 
     monkeypatch.setattr(models, "prepare_robot_models", fake_prepare)
     monkeypatch.setattr(models, "robot_models_ready", lambda code: code in prepared)
-    repo.register_participant(app_env, "C04", "robot", now=utcnow())
+    enrollment.register_participant(app_env, "C04", "robot", now=utcnow())
     at = _console("robot", "C04")
     assert "Models: **not prepared**" in _texts(at)
     at.button(key="prep-C04").click().run()
@@ -252,13 +251,13 @@ def test_console_after_prepare_says_ready_only(app_env, monkeypatch, tmp_path) -
 
 
 def test_console_finished_declined_and_real_attempts_without_practice(app_env) -> None:
-    done = repo.register_participant(app_env, "C05", "followup", now=utcnow())
-    repo.record_consent(app_env, done.session_id, now=utcnow())
-    repo.set_current_step(app_env, done.session_id, "aprel/practice/0")  # a stale step id
-    repo.complete_session(app_env, done.session_id, {}, now=utcnow())
-    no = repo.register_participant(app_env, "C06", "followup", now=utcnow())
-    en.record_decline(app_env, no.session_id, now=utcnow())
-    busy = repo.register_participant(app_env, "C07", "followup", now=utcnow())
+    done = enrollment.register_participant(app_env, "C05", "followup", now=utcnow())
+    study_sessions.record_consent(app_env, done.session_id, now=utcnow())
+    study_sessions.set_current_step(app_env, done.session_id, "aprel/practice/0")  # a stale step id
+    questionnaires.complete_session(app_env, done.session_id, {}, now=utcnow())
+    no = enrollment.register_participant(app_env, "C06", "followup", now=utcnow())
+    enrollment.record_decline(app_env, no.session_id, now=utcnow())
+    busy = enrollment.register_participant(app_env, "C07", "followup", now=utcnow())
     obs = SessionEngine.open(app_env, busy.token, resources=fake_driving_resources())
     obs.accept_consent(); obs.finish_instructions()
     t = obs.step().target
@@ -316,8 +315,8 @@ def test_console_login_asks_the_browser_to_keep_the_cookie(app_env) -> None:
 
 
 def test_console_exports_one_study_or_all(app_env) -> None:
-    repo.register_participant(app_env, "E01", "robot", now=utcnow())
-    repo.register_participant(app_env, "E02", "driving", now=utcnow())
+    enrollment.register_participant(app_env, "E01", "robot", now=utcnow())
+    enrollment.register_participant(app_env, "E02", "driving", now=utcnow())
     at = _console("robot")
     at.button(key="export").click().run()
     name, data = at.session_state["export_zip"]
@@ -336,24 +335,24 @@ def test_console_exports_one_study_or_all(app_env) -> None:
 
 
 def test_study_link_registers_on_arrival_once_counterbalanced(app_env) -> None:
-    link = en.open_study_link(app_env, "driving", now=utcnow())
+    link = study_links.open_study_link(app_env, "driving", now=utcnow())
     at = _app(study="driving", join=link.join_key)
     assert not at.exception and "Welcome" in _texts(at)
     token = at.query_params["token"]
     assert "join" not in at.query_params and isinstance(token, str)
     at.run()  # a rerun in the same browser session registers nobody new
-    sessions = repo.list_sessions(app_env, "driving")
-    assert len(sessions) == 1 and sessions[0].participant.code.startswith("W")
+    sessions = study_sessions.list_sessions(app_env, "driving")
+    assert len(sessions) == 1 and sessions[0].code.startswith("W")
     second = _app(study="driving", join=link.join_key)  # another visitor
     assert second.query_params["token"] != token
-    assert [s.order_index for s in repo.list_sessions(app_env, "driving")] == [0, 1]
+    assert [s.order_index for s in study_sessions.list_sessions(app_env, "driving")] == [0, 1]
     at.button(key="consent_decline").click().run()  # the joined participant's page works as any other
-    assert sum(s.status == "declined" for s in repo.list_sessions(app_env, "driving")) == 1
+    assert sum(s.status == "declined" for s in study_sessions.list_sessions(app_env, "driving")) == 1
 
 
 def test_closed_and_wrong_study_links_register_nobody(app_env) -> None:
-    link = en.open_study_link(app_env, "driving", now=utcnow())
-    en.close_study_link(app_env, "driving", now=utcnow())
+    link = study_links.open_study_link(app_env, "driving", now=utcnow())
+    study_links.close_study_link(app_env, "driving", now=utcnow())
     at = _app(study="driving", join=link.join_key)
     assert [t.value for t in at.title] == ["This study is closed"] and not at.button
     bad = _app(study="driving", join="guessed")
@@ -365,7 +364,7 @@ def test_bad_study_links_are_rate_limited_and_logged_in_aggregate(app_env) -> No
     logged = []
     for _ in range(auth.BAD_STUDY_LINKS.per_window):
         out = auth.study_link_visit("driving", "bad", "1.2.3.4", join=lambda: "never",
-                                    check=lambda: (_ for _ in ()).throw(en.BadStudyLink("bad")),
+                                    check=lambda: (_ for _ in ()).throw(errors.BadStudyLink("bad")),
                                     log=lambda *a: logged.append(a))
         assert out.message == auth.INVALID_STUDY_LINK
     checked = []
@@ -390,12 +389,12 @@ def test_registrations_per_client_through_a_link_are_limited(app_env) -> None:
 def test_console_opens_closes_and_renews_the_study_link(app_env) -> None:
     at = _console("driving")
     at.button(key="link-open").click().run()
-    link = en.get_study_link(app_env, "driving")
+    link = study_links.get_study_link(app_env, "driving")
     assert link.open and any(f"join={link.join_key}" in c.value and "study=driving" in c.value for c in at.code)
     at.button(key="link-close").click().run()
-    assert not en.get_study_link(app_env, "driving").open and "Closed" in _texts(at)
+    assert not study_links.get_study_link(app_env, "driving").open and "Closed" in _texts(at)
     at.button(key="link-renew").click().run()
-    renewed = en.get_study_link(app_env, "driving")
+    renewed = study_links.get_study_link(app_env, "driving")
     assert renewed.open and renewed.join_key != link.join_key
 
 
@@ -403,7 +402,7 @@ def test_console_opens_closes_and_renews_the_study_link(app_env) -> None:
 
 
 def test_double_submit_of_a_questionnaire_and_the_final_page_records_once(app_env) -> None:
-    reg = repo.register_participant(app_env, "S01", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "S01", "robot", now=utcnow())
     obs = SessionEngine.open(app_env, reg.token, resources=fake_robot_resources())
     obs.accept_consent(); obs.finish_instructions()
     while obs.step().kind == "target":
@@ -439,9 +438,9 @@ def test_double_submit_of_a_questionnaire_and_the_final_page_records_once(app_en
 
 
 def test_console_action_on_a_participant_deleted_elsewhere_shows_them_gone(app_env) -> None:
-    repo.register_participant(app_env, "C09", "robot", now=utcnow())
+    enrollment.register_participant(app_env, "C09", "robot", now=utcnow())
     at = _console("robot", "C09")
-    repo.delete_participant(app_env, "C09", now=utcnow())  # e.g. from the CLI or another console
+    enrollment.delete_participant(app_env, "C09", now=utcnow())  # e.g. from the CLI or another console
     at.button(key="wd-C09").click().run()
     assert not at.exception and "**C09**" not in _texts(at) and not any(b.key == "wd-C09" for b in at.button)
     assert _count(app_env, m.Participant) == 0
@@ -488,7 +487,7 @@ def test_console_prepare_shows_an_estimate_and_keeps_the_time_taken(app_env, mon
     monkeypatch.setattr(models, "robot_models_ready", lambda code: code in prepared)
     monkeypatch.setitem(console.prepare_eta.TYPICAL_S, "robot", 360.0)  # the arithmetic below
     for code in ("C10", "C11"):
-        repo.register_participant(app_env, code, "robot", now=utcnow())
+        enrollment.register_participant(app_env, code, "robot", now=utcnow())
     at = _console("robot", "C10")
     at.button(key="prep-C10").click().run()
     assert shown[0] == (0.0, "starting · 0:00 elapsed · about 6:00 left (typically 6:00 on 2 cores)")
@@ -496,7 +495,7 @@ def test_console_prepare_shows_an_estimate_and_keeps_the_time_taken(app_env, mon
     assert shown[2] == (0.5, "training PECAN (seed 0) · 1:00 elapsed · about 5:00 left (typically 6:00 on 2 cores)")
     assert shown[3][0] == 0.5  # not back to 0.1
     assert shown[-1] == (1.0, "models ready · 2:00 elapsed · about 4:00 left (typically 6:00 on 2 cores)")
-    assert repo.recent_event_payloads(app_env, "models_prepared") == [{"domain": "robot", "seconds": 120.0}]
+    assert event_log.recent_event_payloads(app_env, "models_prepared") == [{"domain": "robot", "seconds": 120.0}]
     shown.clear()
     at.selectbox(key="pick").set_value("C11").run()
     at.button(key="prep-C11").click().run()

@@ -15,7 +15,7 @@ import pytest
 from sqlalchemy import select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.protocols import load_protocol
@@ -160,12 +160,12 @@ def _two_free_ports() -> int:
 def _enrol(pg_url: str):  # noqa: ANN202 - (engine, codes, tokens)
     engine = init_db(pg_url)  # migrated once, before the servers start
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     codes = ["M01", "M02", "M03"]
     tokens = {}
     for i, c in enumerate(codes):  # orders alternate (least used first): a filler takes each APReL-first order
-        tokens[c] = repo.register_participant(engine, c, "driving", now=utcnow()).token
-        repo.register_participant(engine, f"X{i:02d}", "driving", now=utcnow())
+        tokens[c] = enrollment.register_participant(engine, c, "driving", now=utcnow()).token
+        enrollment.register_participant(engine, f"X{i:02d}", "driving", now=utcnow())
     return engine, codes, tokens
 
 

@@ -14,7 +14,7 @@ from sqlalchemy import func, select
 from streamlit.testing.v1 import AppTest
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study import models
@@ -37,7 +37,7 @@ def app_env(tmp_path: Path, monkeypatch):
     engine = init_db(url)
     for sid in ("robot", "driving", "followup"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     dev.clear_cache()
     engine.dispose()
@@ -126,7 +126,7 @@ def _count(engine, model, *where) -> int:
 
 @pytest.mark.parametrize("study", ["robot", "driving"])
 def test_complete_session_in_the_app(app_env, study) -> None:
-    reg = repo.register_participant(app_env, "A01", study, now=utcnow())
+    reg = enrollment.register_participant(app_env, "A01", study, now=utcnow())
     at = _app(reg.token)
     seen = _drive(at, _observer(app_env, reg.token, study))
     assert seen[0] == "consent" and "final" in seen
@@ -141,7 +141,7 @@ def test_complete_session_in_the_app(app_env, study) -> None:
 
 @pytest.mark.slow
 def test_complete_followup_session_in_the_app(app_env) -> None:
-    reg = repo.register_participant(app_env, "A02", "followup", now=utcnow())
+    reg = enrollment.register_participant(app_env, "A02", "followup", now=utcnow())
     at = _app(reg.token)
     seen = _drive(at, _observer(app_env, reg.token, "followup"), max_runs=400)
     assert "final" in seen and ("aprel/practice/0" in seen or "pecan/practice/0" in seen)
@@ -151,7 +151,7 @@ def test_complete_followup_session_in_the_app(app_env) -> None:
 
 
 def test_practice_page_shows_timer_and_console_skip(app_env) -> None:
-    reg = repo.register_participant(app_env, "A03", "followup", now=utcnow())
+    reg = enrollment.register_participant(app_env, "A03", "followup", now=utcnow())
     obs = _observer(app_env, reg.token, "followup")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -163,7 +163,7 @@ def test_practice_page_shows_timer_and_console_skip(app_env) -> None:
 
 
 def test_double_click_on_execute_records_one_attempt(app_env) -> None:
-    reg = repo.register_participant(app_env, "A04", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "A04", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -181,7 +181,7 @@ def test_double_click_on_execute_records_one_attempt(app_env) -> None:
 def test_a_stale_tab_is_refused_and_shows_the_current_step(app_env) -> None:
     """Issue 19 D1: this tab still shows target 1 when another window finishes it; its Execute is
     refused with "continues in another window", nothing recorded, and the tab moves on."""
-    reg = repo.register_participant(app_env, "A14", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "A14", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -200,7 +200,7 @@ def test_a_stale_tab_is_refused_and_shows_the_current_step(app_env) -> None:
 
 
 def test_pour_coffee_preview_disabled(app_env) -> None:
-    reg = repo.register_participant(app_env, "A05", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "A05", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     while obs.step().target.task != "pour_coffee":
@@ -226,7 +226,7 @@ def test_bad_token_shows_message_and_logs(app_env) -> None:
 def test_model_failure_shows_message(app_env, monkeypatch) -> None:
     monkeypatch.delenv(dev.ENV)  # the real models, from an empty models folder
     monkeypatch.setenv("PECAN_STUDY_MODELS_DIR", "/nonexistent/models")
-    reg = repo.register_participant(app_env, "A06", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "A06", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -259,15 +259,15 @@ def test_console_password_register_withdraw_delete(app_env) -> None:
 
 
 def test_withdrawn_participant_sees_ended_page(app_env) -> None:
-    reg = repo.register_participant(app_env, "A07", "driving", now=utcnow())
+    reg = enrollment.register_participant(app_env, "A07", "driving", now=utcnow())
     at = _app(reg.token)
-    repo.withdraw_participant(app_env, "A07", now=utcnow())
+    enrollment.withdraw_participant(app_env, "A07", now=utcnow())
     at.run()
     assert "Session ended" in _texts(at) and not at.button
 
 
 def test_rendering_failure_is_shown_and_logged(app_env) -> None:
-    reg = repo.register_participant(app_env, "A08", "driving", now=utcnow())
+    reg = enrollment.register_participant(app_env, "A08", "driving", now=utcnow())
     obs = _observer(app_env, reg.token, "driving")
     obs.accept_consent(); obs.finish_instructions()
     res = dev.resources_for(load_protocol("driving"), "A08")  # the app's (fake) resources
@@ -284,7 +284,7 @@ def test_rendering_failure_is_shown_and_logged(app_env) -> None:
 
 
 def test_click_result_and_counter_in_the_same_run(app_env) -> None:
-    reg = repo.register_participant(app_env, "A09", "driving", now=utcnow())  # first enrollment: PECAN first
+    reg = enrollment.register_participant(app_env, "A09", "driving", now=utcnow())  # first enrollment: PECAN first
     obs = _observer(app_env, reg.token, "driving")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -310,7 +310,7 @@ def test_click_result_and_counter_in_the_same_run(app_env) -> None:
 
 
 def test_console_skips_practice_and_builds_report(app_env) -> None:
-    reg = repo.register_participant(app_env, "C02", "followup", now=utcnow())
+    reg = enrollment.register_participant(app_env, "C02", "followup", now=utcnow())
     obs = _observer(app_env, reg.token, "followup")
     obs.accept_consent(); obs.finish_instructions()
     assert obs.step().target.block_kind == "practice"
@@ -338,7 +338,7 @@ def test_console_prepares_robot_models_with_progress(app_env, monkeypatch, tmp_p
         return {}
 
     monkeypatch.setattr(models, "prepare_robot_models", fake_prepare)
-    repo.register_participant(app_env, "C03", "robot", now=utcnow())
+    enrollment.register_participant(app_env, "C03", "robot", now=utcnow())
     at = _app()
     at.text_input(key="admin_pw").input("secret-pw-0123")
     _button(at, "Log in").click().run()
@@ -367,7 +367,7 @@ def test_console_shows_the_decoded_quality_and_warns_below_the_floors(app_env, m
     for name in ("pecan", "segma"):
         (d / f"{name}.pt").write_bytes(b"x")
     (d / "meta.json").write_text(json.dumps({"decoded_quality": {"pecan": good, "segma": bad}}))
-    repo.register_participant(app_env, "C04", "robot", now=utcnow())
+    enrollment.register_participant(app_env, "C04", "robot", now=utcnow())
     at = _app()
     at.text_input(key="admin_pw").input("secret-pw-0123")
     _button(at, "Log in").click().run()
@@ -384,8 +384,8 @@ def test_console_shows_the_decoded_quality_and_warns_below_the_floors(app_env, m
 def test_history_lists_answers_in_the_participants_terms(app_env) -> None:
     from study.app.page_queries import answer_text
 
-    repo.register_participant(app_env, "Q00", "driving", now=utcnow())  # order 0: PECAN first
-    reg = repo.register_participant(app_env, "Q01", "driving", now=utcnow())  # order 1: APReL first
+    enrollment.register_participant(app_env, "Q00", "driving", now=utcnow())  # order 0: PECAN first
+    reg = enrollment.register_participant(app_env, "Q01", "driving", now=utcnow())  # order 1: APReL first
     obs = _observer(app_env, reg.token, "driving")
     obs.accept_consent(); obs.finish_instructions()
     assert obs.step().target.interface == "queries"
@@ -412,7 +412,7 @@ def _console(study: str, code: str) -> AppTest:
 @pytest.mark.parametrize("study", ["robot", "driving"])
 def test_console_offers_no_skip_practice_without_practice(app_env, study) -> None:
     assert load_protocol(study).practice is None
-    repo.register_participant(app_env, "K01", study, now=utcnow())
+    enrollment.register_participant(app_env, "K01", study, now=utcnow())
     at = _console(study, "K01")
     assert not at.exception
     assert not any(b.key == "skip-K01" for b in at.button)
@@ -420,7 +420,7 @@ def test_console_offers_no_skip_practice_without_practice(app_env, study) -> Non
 
 
 def test_console_skip_practice_only_during_practice(app_env) -> None:
-    reg = repo.register_participant(app_env, "K02", "followup", now=utcnow())
+    reg = enrollment.register_participant(app_env, "K02", "followup", now=utcnow())
     obs = _observer(app_env, reg.token, "followup")
     obs.accept_consent()
     obs.step()  # the instructions: the console's step column
@@ -433,14 +433,14 @@ def test_console_skip_practice_only_during_practice(app_env) -> None:
 
 
 def test_robot_console_says_where_the_demonstrations_come_from(app_env) -> None:
-    repo.register_participant(app_env, "K03", "robot", now=utcnow())
+    enrollment.register_participant(app_env, "K03", "robot", now=utcnow())
     text = _texts(_console("robot", "K03"))
     assert "no demonstration step" in text and "built-in demonstrator" in text
     assert "after their Pour Coffee demonstrations" not in text
 
 
 def _robot_at_target(app_env, code: str, task: str | None = None) -> tuple[SessionEngine, AppTest]:
-    reg = repo.register_participant(app_env, code, "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, code, "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     while task is not None and obs.step().target.task != task:

@@ -11,9 +11,8 @@ import pytest
 from sqlalchemy import select
 from streamlit.testing.v1 import AppTest
 
-from db import enrollment as en
 from db import models as m
-from db import repository as repo
+from db import enrollment, questionnaires, study_links, study_sessions
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.app import auth, context, dev, pages_fixed
@@ -36,7 +35,7 @@ def app_env(tmp_path: Path, monkeypatch):
     engine = init_db(url)
     for sid in ("robot", "driving"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     dev.clear_cache()
     engine.dispose()
@@ -64,7 +63,7 @@ def test_server_shown_at_is_when_the_next_square_was_drawn(app_env, monkeypatch)
     t0 = dt.datetime(2026, 6, 1, 9, 0, tzinfo=dt.timezone.utc)
     clock = [t0]
     monkeypatch.setattr(context, "now", lambda: clock[0])
-    reg = repo.register_participant(app_env, "S01", "driving", now=utcnow())  # first enrollment: the square first
+    reg = enrollment.register_participant(app_env, "S01", "driving", now=utcnow())  # first enrollment: the square first
     obs = _observer(app_env, reg.token, "driving")
     obs.accept_consent(); obs.finish_instructions()
     at = _app(reg.token)
@@ -93,7 +92,7 @@ def _to_questionnaire(obs: SessionEngine):
 
 
 def test_missing_answers_are_marked_not_only_counted(app_env) -> None:
-    reg = repo.register_participant(app_env, "S02", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "S02", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     step = _to_questionnaire(obs)
@@ -117,12 +116,12 @@ def test_missing_answers_are_marked_not_only_counted(app_env) -> None:
 @pytest.mark.parametrize("online", [False, True])
 def test_the_withdrawn_page_speaks_to_online_participants(app_env, online) -> None:
     if online:
-        link = en.open_study_link(app_env, "driving", now=utcnow())
-        reg = en.join_study(app_env, "driving", link.join_key, now=utcnow())
+        link = study_links.open_study_link(app_env, "driving", now=utcnow())
+        reg = study_links.join_study(app_env, "driving", link.join_key, now=utcnow())
     else:
-        reg = repo.register_participant(app_env, "S03", "driving", now=utcnow())
-    code = repo.session_progress(app_env, "driving")[0].code
-    repo.withdraw_participant(app_env, code, now=utcnow())
+        reg = enrollment.register_participant(app_env, "S03", "driving", now=utcnow())
+    code = study_sessions.session_progress(app_env, "driving")[0].code
+    enrollment.withdraw_participant(app_env, code, now=utcnow())
     at = _app(reg.token)
     text = _texts(at)
     assert [t.value for t in at.title] == ["Session ended"]
@@ -134,7 +133,7 @@ def test_the_withdrawn_page_speaks_to_online_participants(app_env, online) -> No
 
 
 def test_a_second_views_final_answers_get_the_notice(app_env) -> None:
-    reg = repo.register_participant(app_env, "S04", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "S04", "robot", now=utcnow())
     obs = _observer(app_env, reg.token, "robot")
     obs.accept_consent(); obs.finish_instructions()
     for _ in range(100):
@@ -156,5 +155,5 @@ def test_a_second_views_final_answers_get_the_notice(app_env) -> None:
     next(b for b in at.button if b.label == "Finish").click().run()
     text = _texts(at)
     assert "Thank you!" in text and "already answered" in text  # main: "Thank you!" and nothing said
-    _, stored = repo.questionnaire_answers(app_env, obs.session_id, "final")
+    _, stored = questionnaires.questionnaire_answers(app_env, obs.session_id, "final")
     assert stored["comments"] == "from the other window"

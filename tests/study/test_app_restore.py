@@ -11,7 +11,7 @@ from sqlalchemy import select
 from streamlit.testing.v1 import AppTest
 
 from db import models as m
-from db import repository as repo
+from db import enrollment, questionnaires
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.app import dev, page_slider
@@ -33,7 +33,7 @@ def app_env(tmp_path: Path, monkeypatch):
     engine = init_db(url)
     for sid in ("robot", "driving"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     dev.clear_cache()
     engine.dispose()
@@ -58,7 +58,7 @@ def _images(at: AppTest) -> int:
 
 
 def _driving_at_square(engine, code: str) -> tuple[SessionEngine, str]:
-    reg = repo.register_participant(engine, code, "driving", now=utcnow())  # first enrollment: PECAN first
+    reg = enrollment.register_participant(engine, code, "driving", now=utcnow())  # first enrollment: PECAN first
     obs = SessionEngine.open(engine, reg.token, resources=fake_driving_resources())
     obs.accept_consent(); obs.finish_instructions()
     while obs.step().target.block_kind == "practice":
@@ -106,7 +106,7 @@ def test_a_reload_mid_target_shows_the_last_results_clips_again(app_env) -> None
 
 
 def _robot_at_questionnaire(engine, code: str) -> tuple[SessionEngine, str]:
-    reg = repo.register_participant(engine, code, "robot", now=utcnow())
+    reg = enrollment.register_participant(engine, code, "robot", now=utcnow())
     obs = SessionEngine.open(engine, reg.token, resources=fake_robot_resources())
     obs.accept_consent(); obs.finish_instructions()
     for _ in range(200):
@@ -146,12 +146,12 @@ def test_a_partly_answered_questionnaire_survives_a_reload(app_env) -> None:
         if again.radio(key=f"q-{step.method}-{item}").value is None:
             again.radio(key=f"q-{step.method}-{item}").set_value(4)
     next(b for b in again.button if b.label == "Submit").click().run()
-    answers, _ = repo.questionnaire_answers(app_env, obs.session_id, step.method)
+    answers, _ = questionnaires.questionnaire_answers(app_env, obs.session_id, step.method)
     assert answers[first] == 3 and answers[second] == 2 and len(answers) == len(step.items)
 
 
 def test_the_browsers_times_give_the_decision_time(app_env) -> None:
-    reg = repo.register_participant(app_env, "RL04", "robot", now=utcnow())
+    reg = enrollment.register_participant(app_env, "RL04", "robot", now=utcnow())
     obs = SessionEngine.open(app_env, reg.token, resources=fake_robot_resources())
     obs.accept_consent(); obs.finish_instructions()
     t = obs.step().target

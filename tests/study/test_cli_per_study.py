@@ -7,7 +7,7 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from db import repository as repo
+from db import enrollment, event_log, study_sessions
 from db.models import utcnow
 from db.session import init_db
 from study.cli import app
@@ -19,10 +19,10 @@ def _db(tmp_path: Path) -> str:
     engine = init_db(url)
     for sid, code in (("robot", "R01"), ("driving", "D01"), ("driving", "D02")):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
-        reg = repo.register_participant(engine, code, sid, now=utcnow())
-        repo.record_consent(engine, reg.session_id, now=utcnow())
-    repo.log_event(engine, "console_login", now=utcnow())  # outside any session
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        reg = enrollment.register_participant(engine, code, sid, now=utcnow())
+        study_sessions.record_consent(engine, reg.session_id, now=utcnow())
+    event_log.log_event(engine, "console_login", now=utcnow())  # outside any session
     engine.dispose()
     return url
 

@@ -8,7 +8,7 @@ import pytest
 from sqlalchemy import func, select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import EngineError, SessionEngine
@@ -20,7 +20,7 @@ from study_fakes import fake_driving_resources
 def db(tmp_path: Path):
     engine = init_db(f"sqlite:///{tmp_path / 'engine.sqlite'}")
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     engine.dispose()
 
@@ -31,7 +31,7 @@ def _rows(engine) -> dict[str, int]:
 
 
 def _engine(db, code: str) -> SessionEngine:
-    reg = repo.register_participant(db, code, "driving", now=utcnow())
+    reg = enrollment.register_participant(db, code, "driving", now=utcnow())
     return SessionEngine.open(db, reg.token, resources=fake_driving_resources(grid=(6, 5)))
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from db import repository as repo
+from db import enrollment
 from db.session import init_db
 from db.models import utcnow
 from study import models
@@ -25,7 +25,7 @@ def db(tmp_path: Path, monkeypatch):
     engine = init_db(f"sqlite:///{tmp_path / 'real.sqlite'}")
     for sid in ("robot", "driving"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     models.clear_cache()
     engine.dispose()
@@ -34,7 +34,7 @@ def db(tmp_path: Path, monkeypatch):
 def test_driving_session_with_real_model_and_aprel(db) -> None:
     from study.envs.driving import render_trajectory
 
-    reg = repo.register_participant(db, "R01", "driving", now=utcnow())
+    reg = enrollment.register_participant(db, "R01", "driving", now=utcnow())
     eng = SessionEngine.open(db, reg.token, resources=models.load_resources)
     eng.accept_consent(); eng.finish_instructions()
     step = eng.step()
@@ -58,7 +58,7 @@ def test_driving_session_with_real_model_and_aprel(db) -> None:
 
 def test_robot_session_with_real_models_and_backend(db) -> None:
     models.prepare_robot_models("R02", tries=2)
-    reg = repo.register_participant(db, "R02", "robot", now=utcnow())
+    reg = enrollment.register_participant(db, "R02", "robot", now=utcnow())
     eng = SessionEngine.open(db, reg.token, resources=models.load_resources)
     eng.accept_consent(); eng.finish_instructions()
     t = eng.step().target

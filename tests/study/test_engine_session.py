@@ -10,7 +10,7 @@ import pytest
 from sqlalchemy import func, select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import EngineError, SessionEngine, planner
@@ -23,7 +23,7 @@ def db(tmp_path: Path):
     engine = init_db(f"sqlite:///{tmp_path / 'engine.sqlite'}")
     for sid in ("robot", "driving", "followup"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     engine.dispose()
 
@@ -40,7 +40,7 @@ def _errors(engine, reason: str) -> int:
 
 
 def _open(engine, code: str, study: str, res=None, **kw) -> SessionEngine:
-    reg = repo.register_participant(engine, code, study, now=utcnow())
+    reg = enrollment.register_participant(engine, code, study, now=utcnow())
     res = res or (fake_robot_resources() if study == "robot" else fake_driving_resources(grid=(6, 5)))
     return SessionEngine.open(engine, reg.token, resources=res, **kw), reg.token
 
@@ -297,14 +297,14 @@ def test_bad_input_is_refused_with_an_event_and_progress_untouched(db, monkeypat
 
 
 def test_unknown_protocol_and_withdrawn(db) -> None:
-    repo.ensure_study(db, "ghost", "A study without a protocol file", ["pecan", "aprel"], now=utcnow())
-    reg = repo.register_participant(db, "G01", "ghost", now=utcnow())
+    enrollment.ensure_study(db, "ghost", "A study without a protocol file", ["pecan", "aprel"], now=utcnow())
+    reg = enrollment.register_participant(db, "G01", "ghost", now=utcnow())
     with pytest.raises(EngineError, match="unknown study 'ghost'"):
         SessionEngine.open(db, reg.token)
     assert _errors(db, "protocol") == 1
     eng, _ = _open(db, "P08", "driving")
     eng.accept_consent()
-    repo.withdraw_participant(db, "P08", now=utcnow())
+    enrollment.withdraw_participant(db, "P08", now=utcnow())
     assert eng.step().kind == "withdrawn"
     with pytest.raises(EngineError):
         eng.finish_instructions()

@@ -10,7 +10,7 @@ import pytest
 from sqlalchemy import func, select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment, questionnaires
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import EngineError, SessionEngine
@@ -23,7 +23,7 @@ def db(tmp_path: Path):
     engine = init_db(f"sqlite:///{tmp_path / 'shown.sqlite'}")
     for sid in ("robot", "driving"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     engine.dispose()
 
@@ -34,7 +34,7 @@ def _count(engine, *where) -> int:
 
 
 def _two_views(db, code: str, study: str):
-    reg = repo.register_participant(db, code, study, now=utcnow())
+    reg = enrollment.register_participant(db, code, study, now=utcnow())
     res = fake_robot_resources() if study == "robot" else fake_driving_resources(grid=(6, 5))
     one = SessionEngine.open(db, reg.token, resources=res)
     one.accept_consent(); one.finish_instructions()
@@ -124,5 +124,5 @@ def test_a_second_views_different_final_answers_are_refused(db) -> None:
     with pytest.raises(EngineError) as err:  # main: silently discarded, the page said "Thank you!"
         two.submit_final(step.choices[1], "second view")
     assert err.value.kind == "already_submitted"
-    _, stored = repo.questionnaire_answers(db, one.session_id, "final")
+    _, stored = questionnaires.questionnaire_answers(db, one.session_id, "final")
     assert stored == {"preferred_method": step.choices[0], "comments": "first view"}

@@ -294,14 +294,14 @@ def test_live_database_is_refused_without_allow_live(tmp_path: Path, monkeypatch
 
 
 def test_database_with_real_participants_or_earlier_pilot_is_refused(tmp_path: Path) -> None:
-    from db import repository as repo
+    from db import enrollment
     from db.session import init_db
 
     url = f"sqlite:///{tmp_path / 'real.sqlite'}"
     p = load_protocol("robot")
     engine = init_db(url)
-    repo.ensure_study(engine, p.id, p.title, list(p.conditions), now=utcnow())
-    repo.register_participant(engine, "P01", "robot", now=utcnow())
+    enrollment.ensure_study(engine, p.id, p.title, list(p.conditions), now=utcnow())
+    enrollment.register_participant(engine, "P01", "robot", now=utcnow())
     engine.dispose()
     with pytest.raises(PilotError, match="1 real participant.*'P01'.*--allow-live"):
         run_pilot("robot", 1, 0, url, resources=_fake("robot"))
