@@ -42,8 +42,8 @@ def load_tables(url: str) -> dict[str, pd.DataFrame]:
 def redact_url(url: str) -> str:
     """`url` with any password replaced by ***, for printing in the report."""
     try:
-        from sqlalchemy.engine import make_url
+        from db.session import describe_url
 
-        return make_url(url).render_as_string(hide_password=True)
+        return describe_url(url)
     except Exception:  # noqa: BLE001 - an unparsable URL is shown as given, minus credentials
         return url.split("@")[-1] if "@" in url else url

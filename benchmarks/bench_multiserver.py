@@ -45,12 +45,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 
-from sqlalchemy import func, select  # noqa: E402
-
-from db import models as m  # noqa: E402
-from db import repository as repo  # noqa: E402
+from db import enrollment, study_sessions  # noqa: E402
+from db.export import row_counts  # noqa: E402
 from db.models import utcnow  # noqa: E402
-from db.session import init_db, session_scope  # noqa: E402
+from db.session import init_db  # noqa: E402
 from study.protocols import load_protocol  # noqa: E402
 
 CHROMIUM = "/usr/bin/chromium"
@@ -114,14 +112,14 @@ def _servers_module():
 def _register(engine, n: int) -> dict[str, str]:
     """`n` driving participants, all PECAN first (orders alternate: a filler takes each APReL-first one)."""
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     tokens = {}
     for i in range(n):
         code = f"BM{i:02d}"
-        reg = repo.register_participant(engine, code, "driving", now=utcnow())
+        reg = enrollment.register_participant(engine, code, "driving", now=utcnow())
         if reg.condition_order[0] == "pecan":
             tokens[code] = reg.token
-        repo.register_participant(engine, f"BX{i:02d}", "driving", now=utcnow())
+        enrollment.register_participant(engine, f"BX{i:02d}", "driving", now=utcnow())
     return tokens
 
 
@@ -194,32 +192,32 @@ def _where(engine, code: str, n: int, k: int, fakes: bool) -> tuple[float, float
     fy = 0.3 + 0.05 * ((n + k) % 10)
     if not fakes:
         return (3 + (n + k) % 5) / 400.0, fy
-    with session_scope(engine, read_only=True) as s:
-        speed = s.scalars(select(m.Target.target_style_1).join(m.Block, m.Target.block_id == m.Block.id)
-                          .join(m.Session, m.Block.session_id == m.Session.id)
-                          .join(m.Participant, m.Session.participant_id == m.Participant.id)
-                          .where(m.Participant.code == code, m.Target.status == "open")).one()
+    (target,) = _open_targets(engine, code)
+    speed = target.style[0]
     z1 = ((speed + 30.0 if speed < 70.0 else speed - 30.0) - 70.0) / 30.0
     return (z1 + 1.0) / 2.0, fy
 
 
+def _open_targets(engine, code: str) -> list:
+    """The open targets of participant `code`'s session (`db.values.TargetState`)."""
+    sid = next(s.id for s in study_sessions.list_sessions(engine) if s.code == code)
+    state = study_sessions.load_session_state(engine, sid)
+    return [t for b in state.blocks for t in b.targets if t.status == "open"]
+
+
 def _target_open(engine, code: str) -> bool:
-    with session_scope(engine, read_only=True) as s:
-        return s.scalar(select(func.count()).select_from(m.Target).join(m.Block, m.Target.block_id == m.Block.id)
-                        .join(m.Session, m.Block.session_id == m.Session.id)
-                        .join(m.Participant, m.Session.participant_id == m.Participant.id)
-                        .where(m.Participant.code == code, m.Target.status == "open")) == 1
+    return len(_open_targets(engine, code)) == 1
 
 
 def _attempt_numbers(engine) -> dict[str, list[int]]:
-    with session_scope(engine, read_only=True) as s:
-        q = (select(m.Participant.code, m.Attempt.number).join(m.Target, m.Attempt.target_id == m.Target.id)
-             .join(m.Block, m.Target.block_id == m.Block.id).join(m.Session, m.Block.session_id == m.Session.id)
-             .join(m.Participant, m.Session.participant_id == m.Participant.id).order_by(m.Attempt.id))
-        out: dict[str, list[int]] = {}
-        for code, number in s.execute(q):
-            out.setdefault(code, []).append(number)
-        return out
+    """Participant code -> the numbers of their attempts, in the order they were recorded."""
+    out: dict[str, list[int]] = {}
+    for s in study_sessions.list_sessions(engine):
+        attempts = sorted((a for b in study_sessions.load_session_state(engine, s.id).blocks
+                           for t in b.targets for a in t.attempts), key=lambda a: a.id)
+        if attempts:
+            out[s.code] = [a.number for a in attempts]
+    return out
 
 
 def cpu_by_group(pg_dir: str) -> dict[str, float]:
@@ -419,8 +417,7 @@ def main() -> int:
         load_before = os.getloadavg()
         asyncio.run(run())
         numbers = _attempt_numbers(engine)
-        with session_scope(engine, read_only=True) as s:
-            total = s.scalar(select(func.count()).select_from(m.Attempt))
+        total = row_counts(engine)["attempts"]
         engine.dispose()
     finally:
         for s in servers:

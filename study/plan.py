@@ -5,7 +5,7 @@ hypotheses (DV, direction, test), alpha, the correction over the hypotheses, the
 size with the pilot estimate that powers it, and the stopping rule. `plan_markdown` writes it as
 Markdown ending in its content hash (SHA-256 of the text above the hash line); `register_plan`
 stores it in the database before enrollment (`pecan-study plan --study ID --url URL`). The first
-enrollment freezes it (`db.repository.register_participant` sets `frozen_at`); afterwards a
+enrollment freezes it (`db.enrollment.register_participant` sets `frozen_at`); afterwards a
 changed protocol (plan or any other field, by the protocol content hash) is refused by
 `ensure_plan` (every enrollment path calls it) and by `register_plan`, unless recorded as a
 dated amendment with a reason (`--amend REASON`), which the report lists.
@@ -27,10 +27,9 @@ import math
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from sqlalchemy import Engine
-
 from analysis.power import paired_sample_size
 from analysis.selection import FILTER_RULES
+from db.session import Engine
 from study.protocols.schema import AnalysisPlan, Protocol
 
 WILCOXON_ARE = 0.864  # minimum asymptotic relative efficiency of the signed-rank test to t
@@ -213,7 +212,7 @@ def register_plan(engine: Engine, protocol: Protocol, data: dict[str, Any], *, n
     no-op, a changed one raises `db.plans.PlanFrozen` unless `amend` gives the reason, which
     records a dated amendment."""
     from db import plans
-    from db.repository import ensure_study
+    from db.enrollment import ensure_study
 
     markdown = plan_markdown(protocol, data)
     digest, proto = markdown_hash(markdown), content_hash(data)

@@ -107,39 +107,23 @@ def revoke(engine: Any, value: object, now: Optional[float] = None) -> bool:
     """Log `value` out on every server of `engine`'s database: from now on `revoked` is true for
     it. Rows of cookies that have expired meanwhile are deleted. False for a value that is no valid
     cookie (nothing to revoke)."""
-    from sqlalchemy import delete, select
-
-    from db.models import Setting
-    from db.session import run_write
+    from db.settings import add_pruning
 
     t = time.time() if now is None else now
     if not valid(value, now=t):
         return False
     name, expiry = _revocation_name(str(value)), str(value).split(".")[0]
-
-    def write(s: Any) -> None:
-        rows = s.execute(select(Setting.name, Setting.value).where(Setting.name.startswith(REVOKED_PREFIX))).all()
-        gone = [n for n, v in rows if not v.isdigit() or int(v) < t]
-        if gone:
-            s.execute(delete(Setting).where(Setting.name.in_(gone)))
-        if name not in {n for n, _ in rows}:
-            s.add(Setting(name=name, value=expiry))
-
-    run_write(engine, write)
+    add_pruning(engine, name, expiry, prefix=REVOKED_PREFIX, keep=lambda v: v.isdigit() and int(v) >= t)
     return True
 
 
 def revoked(engine: Any, value: object) -> bool:
     """Whether `value` was logged out (`revoke`). True also when the database cannot say (the
     console then asks for the password instead of trusting the cookie)."""
-    from sqlalchemy import select
-
-    from db.models import Setting
-    from db.session import session_scope
+    from db.settings import has_setting
 
     try:
-        with session_scope(engine, read_only=True) as s:
-            return s.scalar(select(Setting.name).where(Setting.name == _revocation_name(str(value)))) is not None
+        return has_setting(engine, _revocation_name(str(value)))
     except Exception:  # noqa: BLE001 - fail closed
         return True
 

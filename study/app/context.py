@@ -6,9 +6,8 @@ import datetime as dt
 import os
 
 import streamlit as st
-from sqlalchemy.engine import Engine
 
-from db.session import default_url, init_db
+from db.session import Engine, default_url, init_db
 from study.app import dev
 
 
