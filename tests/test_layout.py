@@ -74,6 +74,44 @@ def test_the_layout_check_sees_a_forbidden_import(tmp_path: Path) -> None:
     assert "sqlalchemy.orm" in names and "study.models.cache" in names
 
 
+# storage behind one door: only `db` speaks SQL (the app, the engine and the CLI get plain values)
+SQL_PACKAGES = ("sqlalchemy", "alembic", "psycopg", "sqlite3")
+SQL_FREE = ("study", "analysis", "surveys", "pecan", "aprel_baseline", "benchmarks", "scripts")
+# files that may, and why (nothing of the study's data)
+SQL_EXEMPT = {"scripts/run_servers.py": "creates its throwaway PostgreSQL cluster's empty database"}
+
+
+def sql_imports(path: Path) -> list[str]:
+    """The database libraries `path` imports (at any depth of the file), sorted."""
+    return sorted(n for n in _imported_modules(path) if n.split(".")[0] in SQL_PACKAGES)
+
+
+def test_only_db_imports_the_database_libraries() -> None:
+    offenders = []
+    for package in SQL_FREE:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            bad = sql_imports(path)
+            if bad and str(path.relative_to(ROOT)) not in SQL_EXEMPT:
+                offenders.append(f"{path.relative_to(ROOT)} imports {bad}")
+    assert not offenders, "\n".join(offenders)
+
+
+def test_the_sql_check_fails_on_a_planted_import(tmp_path: Path) -> None:
+    """A module of the app that imported SQLAlchemy (as auth.py did, inside a function) is seen."""
+    probe = tmp_path / "auth.py"
+    probe.write_text("def problem():\n    from sqlalchemy.exc import SQLAlchemyError\n    return SQLAlchemyError\n")
+    assert sql_imports(probe) == ["sqlalchemy.exc", "sqlalchemy.exc.SQLAlchemyError"]
+    probe.write_text("from db.errors import DatabaseError\n")
+    assert sql_imports(probe) == []
+
+
+def test_storage_is_one_module_per_job() -> None:
+    """`db/repository.py` (1.2k lines, six jobs) is gone; every module of `db` stays small."""
+    assert not (ROOT / "db" / "repository.py").exists()
+    long = {p.name: n for p in (ROOT / "db").glob("*.py") if (n := len(p.read_text().splitlines())) > 600}
+    assert not long, long
+
+
 def test_private_names_are_not_imported_across_modules() -> None:
     """A module's `_private` helpers stay inside it (e.g. robot_render used robot._spec)."""
     offenders = []
