@@ -9,7 +9,7 @@ from sqlalchemy import func, select
 
 from db import enrollment, event_log, questionnaires, recording, study_sessions
 from db.models import Attempt as AttemptRow
-from db.models import Participant, QuestionnaireAnswer, Session
+from db.models import Participant, QuestionnaireAnswer, Session, Target
 from db.session import session_scope
 from db.values import Attempt, NewTarget, Outcome, target_end_status
 
@@ -363,3 +363,69 @@ def test_browser_times_give_the_decision_time_and_are_kept_beside_the_servers(en
     with pytest.raises(ValueError, match="browser_acted_ms .* is before browser_shown_ms"):
         recording.record_attempt(engine, target_id, slider(0.3, task="place_cup", browser_shown_ms=2000.0,
                                                       browser_acted_ms=1000.0), now=at(9))
+
+
+def test_refusals_are_typed_and_still_value_errors(engine, target_id: int) -> None:
+    """Callers tell the rules apart by type (`db.errors`), never by the message."""
+    from db import errors
+
+    recording.finish_target(engine, target_id, "exhausted", now=at(2))
+    with pytest.raises(errors.TargetFinished) as finished:
+        recording.record_attempt(engine, target_id, slider(0.1), now=at(3))
+    assert isinstance(finished.value, ValueError) and finished.value.status == "exhausted"
+    block = recording.get_target(engine, target_id).block_id
+    one = recording.add_target(engine, block, cup(limit=1, index=1), now=at(4))
+    recording.record_attempt(engine, one, slider(0.2, action_key="k"), now=at(5))
+    with pytest.raises(errors.ActionKeyReused):
+        recording.record_attempt(engine, target_id, slider(0.2, action_key="k"), now=at(6))
+    with pytest.raises(errors.UnknownSession):
+        study_sessions.set_session_status(engine, 999, "completed", now=at(6))
+    with pytest.raises(errors.UnknownParticipant):
+        enrollment.withdraw_participant(engine, "NOBODY", now=at(6))
+    with pytest.raises(errors.ParticipantExists):
+        enrollment.register_participant(engine, "R01", "robot", now=at(6))
+    with pytest.raises(errors.NotEnrolled):
+        study_sessions.find_session(engine, "R01", "driving")
+    with pytest.raises(errors.SessionGone):
+        study_sessions.load_session_state(engine, 999)
+
+
+def test_the_attempt_limit_is_its_own_error(engine, session_id: int) -> None:
+    """A real attempt beyond the limit on a target still open (its end not recorded, e.g. a row
+    written before the target-ending rule) is AttemptLimitReached, whatever its message says."""
+    from db import errors
+
+    block = recording.start_block(engine, session_id, "pecan", 0, "test", now=T0)
+    tid = recording.add_target(engine, block, cup(limit=1), now=T0)
+    recording.record_attempt(engine, tid, slider(0.1), now=at(1))
+    with session_scope(engine) as s:  # the end was not recorded
+        s.get(Target, tid).status = "open"
+    with pytest.raises(errors.AttemptLimitReached) as limit:
+        recording.record_attempt(engine, tid, slider(0.2), now=at(2))
+    assert (limit.value.target_id, limit.value.limit) == (tid, 1) and isinstance(limit.value, ValueError)
+    # a preview is not counted: it is recorded, and its write applies the ending rule the first missed
+    preview = recording.record_attempt(engine, tid, Attempt(kind="preview", is_real=False, latent=(0.3,)), now=at(3))
+    assert (preview.attempt.number, preview.real_attempts, preview.target_status) == (2, 1, "exhausted")
+
+
+def test_only_plain_values_leave_the_storage_modules() -> None:
+    """No public function of db's job modules is annotated to return an ORM row."""
+    import inspect
+    import typing
+
+    from db import models, study_links
+
+    orm = {c for c in vars(models).values() if isinstance(c, type) and issubclass(c, (models.Base, models.DeploymentBase))}
+    offenders = []
+    for module in (enrollment, study_sessions, recording, questionnaires, event_log, study_links):
+        for name, fn in vars(module).items():
+            if name.startswith("_") or not inspect.isfunction(fn) or fn.__module__ != module.__name__:
+                continue
+            returned = typing.get_type_hints(fn).get("return")
+            seen = {returned, *typing.get_args(returned)} | {a for x in typing.get_args(returned) for a in typing.get_args(x)}
+            if seen & orm:
+                offenders.append(f"{module.__name__}.{name} -> {returned}")
+    assert not offenders, offenders
+    from db.values import SessionInfo
+
+    assert SessionInfo.__dataclass_params__.frozen

@@ -384,3 +384,29 @@ def test_contacts_of_an_executed_motion_are_kept_with_the_attempt(db) -> None:
     with session_scope(db, read_only=True) as s:
         stored = s.execute(select(m.Attempt.details).where(m.Attempt.action_key == "touch-1")).scalar_one()
     assert stored == {"contacts": ["the carried plate touched the user at waypoint 9.0"]}
+
+
+def test_the_attempt_limit_is_told_by_its_type_not_its_text(db, monkeypatch) -> None:
+    """A refused attempt is stale when db raised AttemptLimitReached, whatever its message; a
+    ValueError that merely mentions "real attempts" is an ordinary refusal (issue 36)."""
+    from db import errors, recording
+
+    eng, _ = _open(db, "P40", "driving")
+    eng.accept_consent(); eng.finish_instructions()
+    limit = errors.AttemptLimitReached(1, 30)
+    limit.args = ("no text to match",)
+
+    def raising(exc):
+        def record(*args, **kwargs):
+            raise exc
+        return record
+
+    monkeypatch.setattr(recording, "record_attempt", raising(limit))
+    with pytest.raises(EngineError) as stale:
+        eng.click((0.9, 0.9), action_key="x")
+    assert stale.value.kind == "stale_step"
+    monkeypatch.setattr(recording, "record_attempt", raising(ValueError("target 1 has used all 30 real attempts")))
+    with pytest.raises(EngineError) as other:
+        eng.click((0.9, 0.9), action_key="y")
+    assert other.value.kind == "refused"
+    assert _count(db, m.Attempt) == 0
