@@ -7,7 +7,7 @@ Units: styles are stored in the task's own units — driving: style_1 = maximum 
 style_2 = minimum bumper-to-bumper distance (ft); robot arm: style_1 = distance kept from the user
 (cm), style_2 is NULL. Times are UTC; decision times are milliseconds.
 
-Who stamps the times: every `db.repository` write sets them from its caller's explicit `now` (the
+Who stamps the times: every write of `db` sets them from its caller's explicit `now` (the
 session engine's clock), so timestamps and decision times share one clock. The `default=utcnow`
 column defaults only fill rows built directly with the ORM (test fixtures, hand-made rows).
 """

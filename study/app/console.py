@@ -46,7 +46,7 @@ def login() -> bool:
             st.rerun()
         st.error("Wrong password.")
         event_log.log_event(context.db_engine(), "error", "console login refused", payload={"reason": "bad_password"},
-                       now=context.now())
+                            now=context.now())
     return False
 
 
@@ -235,10 +235,10 @@ def prepare_models(study_id: str, code: str) -> None:
         except Exception as exc:
             flash("error", f"Model preparation failed: {exc}")
             event_log.log_event(context.db_engine(), "error", f"model preparation failed: {exc}",
-                           payload={"reason": "models", "code": code}, now=context.now())
+                                payload={"reason": "models", "code": code}, now=context.now())
             st.rerun()
         event_log.log_event(context.db_engine(), "models_prepared", code, now=context.now(),
-                       payload={"domain": protocol.domain, "seconds": round(time.time() - asked, 1)})
+                            payload={"domain": protocol.domain, "seconds": round(time.time() - asked, 1)})
         flash("success", "Models ready.")
         st.rerun()
 
@@ -386,7 +386,7 @@ def data_tools(study_id: str) -> None:
                         z.write(p, Path(p).name)
             st.session_state["export_zip"] = (name, buf.getvalue())
             event_log.log_event(context.db_engine(), "export", f"{len(paths)} files", payload={"study": study},
-                           now=context.now())
+                                now=context.now())
         except ValueError as exc:
             st.error(f"The export failed: {exc}")
     if "export_zip" in st.session_state:
@@ -404,7 +404,7 @@ def data_tools(study_id: str) -> None:
         except Exception as exc:
             st.error(f"The report could not be built: {exc}")
             event_log.log_event(context.db_engine(), "error", f"report failed: {exc}", payload={"reason": "report"},
-                           now=context.now())
+                                now=context.now())
     if "report_html" in st.session_state:
         rname, data = st.session_state["report_html"]
         c2.download_button(f"Download report of {rname} (HTML)", data, f"report_{rname}.html", key="report_dl")

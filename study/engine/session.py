@@ -76,7 +76,7 @@ def _log_failure(engine: Any, error: EngineError, session_id: Optional[int], now
     unreachable) to the Python log (`study.engine`, stderr of the app) instead."""
     try:
         event_log.log_event(engine, "error", error.detail, session_id=session_id,
-                       payload={"reason": error.kind, **payload}, now=now)
+                            payload={"reason": error.kind, **payload}, now=now)
     except Exception as exc:  # the failure itself may be that the database cannot be written
         LOG.error("session %s: %s (%s); the event could not be written: %s", session_id, error.kind,
                   error.detail, exc)
@@ -209,7 +209,7 @@ class SessionEngine:
     def log(self, kind: str, message: Optional[str] = None, **payload: Any) -> None:
         """Write an event of this session (e.g. page_shown) at the clock's now."""
         event_log.log_event(self.engine, kind, message, session_id=self.session_id, payload=payload or None,
-                       now=self.clock())
+                            now=self.clock())
 
     @property
     def state(self) -> SessionState:

@@ -38,9 +38,9 @@ def _fill(engine) -> None:
     recording.finish_target(engine, tid, "succeeded", now=NOW)
     recording.finish_block(engine, block, now=NOW)
     questionnaires.save_questionnaire(engine, reg.session_id, "pecan", {"easy_1": 6, "easy_2": 2},
-                            {"easy_1": "easy", "easy_2": None}, now=NOW)
+                                      {"easy_1": "easy", "easy_2": None}, now=NOW)
     questionnaires.save_open_answer(engine, reg.session_id, "pecan", "comments",
-                          "Smooth, but the corner at (1, -1) felt odd — très bien\nline two", now=NOW)
+                                    "Smooth, but the corner at (1, -1) felt odd — très bien\nline two", now=NOW)
     event_log.log_event(engine, "page_shown", "consent", reg.session_id, {"page": "consent"}, now=NOW)
 
 

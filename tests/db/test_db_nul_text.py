@@ -1,5 +1,5 @@
 """Issue 19 D3: a NUL byte in free text. PostgreSQL cannot store it in text (psycopg raises
-DataError), which left a participant stuck on the questionnaire; now `db.repository` refuses it
+DataError), which left a participant stuck on the questionnaire; now `db.questionnaires` refuses it
 with a clear ValueError on every backend, the engine strips it before the database, and a
 DataError that still got through reads as "bad_input" (`db.session.failure_kind`)."""
 
@@ -21,7 +21,7 @@ def test_nul_in_free_text_is_refused_before_the_database(engine) -> None:
         questionnaires.save_open_answer(engine, reg.session_id, "final", "comments", "a\x00b", now=utcnow())
     with pytest.raises(ValueError, match="NUL"):
         questionnaires.submit_questionnaire(engine, reg.session_id, "pecan", {"easy": 3}, {"easy": None},
-                                  {"comments": "x\x00"}, now=utcnow())
+                                            {"comments": "x\x00"}, now=utcnow())
     questionnaires.save_open_answer(engine, reg.session_id, "final", "comments", "ab", now=utcnow())  # still works
     assert questionnaires.questionnaire_answers(engine, reg.session_id, "final")[1] == {"comments": "ab"}
 

@@ -1,4 +1,4 @@
-"""Repository behaviour on SQLite and PostgreSQL: registration, blocks, attempts, answers, state."""
+"""Storage behaviour on SQLite and PostgreSQL: registration, blocks, attempts, answers, state, errors."""
 
 from __future__ import annotations
 
