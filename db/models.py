@@ -334,7 +334,7 @@ class StudyLink(Base):
 
     `join_key` is kept in clear so that the console can show the link again: unlike a session
     token it opens nobody's data; it only lets a visitor enroll, which is what a link posted on a
-    panel is for. A new key (`db.enrollment.new_study_link`) makes the old link invalid.
+    panel is for. A new key (`db.study_links.new_study_link`) makes the old link invalid.
     """
 
     __tablename__ = "study_links"

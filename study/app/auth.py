@@ -315,7 +315,7 @@ class JoinOutcome:
 def study_link_visit(study_id: Any, join_key: Any, client: str, join: Callable[[], str],
                      check: Callable[[], None], log: Callable[[str, Optional[str], dict], None] = _log) -> JoinOutcome:
     """A visit of `?study=<id>&join=<key>` (`study.app.participant.join`): `check()` raises
-    `db.enrollment.BadStudyLink`/`StudyClosed`, `join()` registers and returns the token.
+    `db.errors.BadStudyLink`/`StudyClosed`, `join()` registers and returns the token.
 
     Bad links are rate limited and logged in aggregate like bad tokens (`bad_study_link_visits`
     events; more than 10 a minute from one client are refused before any database lookup); one

@@ -38,7 +38,7 @@ def participant_link(token: str, base: Optional[str] = None) -> str:
 
 def study_link(study_id: str, join_key: str, base: Optional[str] = None) -> str:
     """A study's anonymous link, e.g. "http://localhost:8501/?study=driving&join=KEY": opening it
-    registers a new participant (`db.enrollment.join_study`); for online panels."""
+    registers a new participant (`db.study_links.join_study`); for online panels."""
     if not study_id or not join_key:
         raise ValueError("a study link needs the study id and its join key")
     root = (base if base is not None else base_url()).split("?")[0].rstrip("/")
