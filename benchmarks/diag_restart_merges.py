@@ -68,7 +68,8 @@ def main() -> None:
                     seen.append(net.task_logits(x).argmax(-1).numpy())
                 return steps
 
-            kwargs.update(extra_restarts=0, build_extra=None)  # the first restarts only
+            # the first restarts only, each through `fit` (not side by side) so each can be watched
+            kwargs.update(extra_restarts=0, build_extra=None, fit_together=None)
             return real(seed_, n_restarts, max_steps, build_and_look, fit_and_look, score, *rest, **kwargs)
 
         training.train_restarts = observed

@@ -161,6 +161,39 @@ def descend(optimizer: "LeanAdam | torch.optim.Optimizer", loss: torch.Tensor) -
     optimizer.step()
 
 
+class Plateau:
+    """`PlateauSchedule`'s rule for one training run, fed one epoch loss at a time: `update(loss)`
+    says whether to go on, to cut the learning rate now, or to stop (the plateau after the last
+    cut, or a non-finite loss: the run has diverged). `plateau_descent` runs one network by it;
+    `pecan.batched` runs several restarts side by side, each by its own."""
+
+    GO, DROP, STOP = "go", "drop", "stop"
+
+    def __init__(self, schedule: PlateauSchedule) -> None:
+        self.schedule = schedule
+        self.best, self.stale, self.drops, self.window_sum = math.inf, 0, 0, 0.0
+
+    def update(self, step: int, loss: float) -> str:
+        """The verdict after epoch `step` (1-based) with training loss `loss`."""
+        sched = self.schedule
+        if not math.isfinite(loss):
+            return self.STOP
+        self.window_sum += loss
+        if step % sched.window:
+            return self.GO
+        mean, self.window_sum = self.window_sum / sched.window, 0.0
+        if sched.improves(mean, self.best):
+            self.best, self.stale = mean, 0
+            return self.GO
+        self.stale += 1
+        if step < sched.min_steps or self.stale < sched.patience:
+            return self.GO
+        if self.drops >= sched.max_lr_drops:
+            return self.STOP
+        self.drops, self.stale = self.drops + 1, 0
+        return self.DROP
+
+
 def plateau_descent(
     params: Iterable[nn.Parameter],
     schedule: PlateauSchedule,
@@ -168,32 +201,22 @@ def plateau_descent(
     report: Callable[[float], None] | None = None,
 ) -> int:
     """Run `epoch(step, optimizer) -> loss` (it takes its own optimiser steps, `descend`) under
-    `schedule`; `report(loss)` after every epoch. Stops at the first non-finite epoch loss (the
-    restart has diverged; `train_restarts` then drops it). Returns the number of epochs run."""
+    `schedule` (`Plateau`); `report(loss)` after every finite epoch. Stops at the first non-finite
+    epoch loss (the restart has diverged; `train_restarts` then drops it). Returns the number of
+    epochs run."""
     opt = LeanAdam(params, schedule.lr)
-    best, stale, drops, window_sum = math.inf, 0, 0, 0.0
+    plateau = Plateau(schedule)
     step = 0
     for step in range(1, schedule.max_steps + 1):
         loss = epoch(step, opt)
-        if not math.isfinite(loss):
-            break
-        if report is not None:
+        if report is not None and math.isfinite(loss):
             report(loss)
-        window_sum += loss
-        if step % schedule.window:
-            continue
-        mean, window_sum = window_sum / schedule.window, 0.0
-        if schedule.improves(mean, best):
-            best, stale = mean, 0
-            continue
-        stale += 1
-        if step < schedule.min_steps or stale < schedule.patience:
-            continue
-        if drops >= schedule.max_lr_drops:
+        verdict = plateau.update(step, loss)
+        if verdict == Plateau.STOP:
             break
-        drops, stale = drops + 1, 0
-        for group in opt.param_groups:
-            group["lr"] *= schedule.lr_decay
+        if verdict == Plateau.DROP:
+            for group in opt.param_groups:
+                group["lr"] *= schedule.lr_decay
     return step
 
 
@@ -243,6 +266,7 @@ def train_restarts(
     build_extra: Callable[[torch.Generator], nn.Module] | None = None,
     check_winner: Callable[[nn.Module], bool] | None = None,
     build_challenger: Callable[[torch.Generator], nn.Module] | None = None,
+    fit_together: Callable[[list[nn.Module], list[torch.Generator], Callable[[float], None]], list[int]] | None = None,
 ) -> Restarts:
     """Train `n_restarts` initialisations and keep the one with the lowest final training loss.
 
@@ -264,6 +288,11 @@ def train_restarts(
     reconstruction term, label term) without sampling noise. Restarts whose loss is not finite are
     dropped; RuntimeError if all are. progress(step, total, loss): up to `PROGRESS_CALLS` times and
     once at the end with step == total = n_restarts * max_steps (early stopping jumps ahead).
+
+    With `fit_together(nets, generators, report) -> steps`, the first `n_restarts` networks are
+    built first (in order, each by its own generator) and trained side by side by it
+    (`pecan.batched`), `report` called once per restart and epoch; they are then scored and
+    compared in order exactly as above, and the extra restarts and the challenger go through `fit`.
     """
     if extra_restarts < 0:
         raise ValueError(f"extra_restarts must be >= 0; got {extra_restarts}")
@@ -277,23 +306,37 @@ def train_restarts(
     generators = restart_generators(seed, n_restarts + extra_restarts + (check_winner is not None))
     challenger = n_restarts + extra_restarts  # the index of the challenger's generator
     with torch_threads(num_threads):
+        together: dict[int, tuple[nn.Module, int]] = {}
+        if fit_together is not None and n_restarts > 0:
+            first = [build(gen) for gen in generators[:n_restarts]]
+            counter = {"step": 0}
+
+            def report_together(loss: float) -> None:
+                counter["step"] += 1
+                if progress is not None and counter["step"] % every == 0:
+                    progress(counter["step"], total_steps, loss)
+
+            together = dict(enumerate(zip(first, fit_together(first, generators[:n_restarts], report_together))))
         for r, gen in enumerate(generators):
             if challenger > r >= n_restarts and best_passed:
                 continue  # the extra restarts are not needed
             if r == challenger and (best is None or bool(check_winner(best[0]))):
                 break  # no challenger: nothing chosen yet (all diverged) or the winner passes
-            if r == challenger:
-                net = (build_challenger or build)(gen)
+            if r in together:
+                net, steps = together[r]
             else:
-                net = build(gen) if r < n_restarts or build_extra is None else build_extra(gen)
-            counter = {"step": r * max_steps}
+                if r == challenger:
+                    net = (build_challenger or build)(gen)
+                else:
+                    net = build(gen) if r < n_restarts or build_extra is None else build_extra(gen)
+                counter = {"step": r * max_steps}
 
-            def report(loss: float, extra: bool = r >= n_restarts) -> None:
-                counter["step"] += 1  # an extra restart's steps are past the announced total: not shown
-                if progress is not None and not extra and counter["step"] % every == 0:
-                    progress(counter["step"], total_steps, loss)
+                def report(loss: float, extra: bool = r >= n_restarts) -> None:
+                    counter["step"] += 1  # an extra restart's steps are past the announced total: not shown
+                    if progress is not None and not extra and counter["step"] % every == 0:
+                        progress(counter["step"], total_steps, loss)
 
-            steps = fit(net, gen, report)
+                steps = fit(net, gen, report)
             with torch.no_grad():
                 loss, recon, label = (float(v) for v in score(net))
             losses.append(loss)

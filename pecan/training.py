@@ -30,6 +30,8 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from . import batched
+from .batched import FullBatchObjective
 from .checkpoint import build_net
 from .clusters import (
     ClusterStandardizer,
@@ -251,6 +253,11 @@ def _weighted(weight: float, term: torch.Tensor) -> torch.Tensor:
     multiplication less forwards and backwards)."""
     return term if weight == 1.0 else weight * term
 
+
+# Whether full-batch restarts without the measured term train side by side with hand-written
+# gradients (`pecan.batched`: the same objective, schedule and random draws, ~3x faster); False
+# trains every restart through autograd (`_fit_restart`), e.g. to compare the two.
+SIDE_BY_SIDE = True
 
 # Points in the interface's box the measured term is scored on when the restarts are compared.
 SCORE_MEASURE_SAMPLES = 256
@@ -496,15 +503,36 @@ def train_pecan(
         net.task_encoder.requires_grad_(False)
         return net
 
+    full_batch = cfg.batch_size is None or cfg.batch_size >= n
+    objective = None
+    if SIDE_BY_SIDE and full_batch and measured is None and proj is None:
+        objective = FullBatchObjective(x, x_style, y, weights, pairs, n_classes, cfg.recon_weight, cfg.ce_weight,
+                                       cfg.interp_weight, cfg.interp_samples, cfg.gumbel_temperature, cfg.use_labels)
+
+    def fast(net: PecanNet) -> bool:
+        """Whether `pecan.batched` trains this network (a held task encoder goes per restart)."""
+        return objective is not None and batched.supports(net) and all(p.requires_grad for p in net.parameters())
+
+    def fit(net: PecanNet, gen: torch.Generator, report: Callable[[float], None]) -> int:
+        if fast(net):
+            return batched.fit_side_by_side([net], [gen], objective, schedule(cfg), report)[0]
+        return _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured)
+
+    def fit_together(nets: list[PecanNet], gens: list[torch.Generator], report: Callable[[float], None]) -> list[int]:
+        if all(fast(net) for net in nets):
+            return batched.fit_side_by_side(nets, gens, objective, schedule(cfg), report)
+        return [_fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured)
+                for net, gen in zip(nets, gens)]
+
     best = train_restarts(
-        seed, cfg.n_restarts, cfg.max_steps, build,
-        lambda net, gen, report: _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured),
+        seed, cfg.n_restarts, cfg.max_steps, build, fit,
         score, progress, cfg.num_threads,
         acceptable=uses_every_task if use_collapse_rule else None,
         extra_restarts=cfg.collapse_restarts if use_collapse_rule else 0,
         build_extra=build_at_groups if start_at_groups else None,
         check_winner=partitions_as_groups if use_challenger else None,
         build_challenger=build_challenger if use_challenger else None,
+        fit_together=fit_together if objective is not None else None,
     )
     best_net = best.net
     best_net.requires_grad_(True)  # a challenger's held task encoder is a trainable network again

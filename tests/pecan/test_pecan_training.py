@@ -243,6 +243,7 @@ def test_group_challenger_replaces_a_winner_that_misplaces_demos(toy) -> None:
 
         if build_challenger is not None:
             kwargs["build_challenger"] = build_marked
+        kwargs["fit_together"] = None  # the first restarts through `fit` too (so they stay untrained)
         return real(seed, n_restarts, max_steps, build_wrong, fit_challenger_only, score, *args, **kwargs)
 
     with mock.patch.object(training, "train_restarts", spy):
