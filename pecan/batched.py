@@ -165,13 +165,19 @@ class FullBatchObjective:
         self.mean_recon = 1.0 / n_feat
         self.mean_interp = 1.0 / max(self.samples * x.shape[1], 1)
         self.interp_scale = 2.0 * interp_weight * self.mean_interp
+        self._stacked_for = 0
 
-    def __call__(self, model: StackedPecan, generators: Sequence[torch.Generator]) -> torch.Tensor:
-        """One step's per-restart loss (R,), the gradients written into `model`'s buffers."""
+    def __call__(self, model: StackedPecan, generators: Sequence[torch.Generator],
+                 train_task: bool = True) -> torch.Tensor:
+        """One step's per-restart loss (R,), the gradients written into `model`'s buffers (the
+        task encoder's only if `train_task`)."""
         r_count, n, n_tasks = model.n, self.n, model.n_tasks
         x, xs = self.x, self.x_style
-        x_r = x.expand(r_count, *x.shape)
-        xs_r = xs.expand(r_count, *xs.shape)
+        if self._stacked_for != r_count:  # the inputs seen by every restart, and row offsets
+            self._stacked_for = r_count
+            self._x_r, self._xs_r = x.expand(r_count, *x.shape), xs.expand(r_count, *xs.shape)
+            self._offsets = torch.arange(r_count).repeat_interleave(self.samples) * n
+        x_r, xs_r = self._x_r, self._xs_r
         logits, task_inputs = model.task.forward(x_r)
         z_pre, style_inputs = model.style.forward(xs_r)
         z = torch.tanh(z_pre)
@@ -189,19 +195,19 @@ class FullBatchObjective:
         hard = one_hot(soft.argmax(dim=-1), n_tasks, x.dtype)
         dec_in = torch.cat([hard, z], dim=-1)
         if self.samples:
+            # rows gathered by index_select on flat (restart, row) indices: the same rows as
+            # advanced indexing, in a fraction of its time on these sizes
             first, second = self.pairs
-            pick = torch.stack(picks)  # (R, S)
-            lam = torch.stack(lams)  # (R, S, 1)
-            i, j = first[pick], second[pick]
+            pick = torch.cat(picks)  # (R * S,): restart r's draws at r * S
+            shape = (r_count, self.samples, -1)
+            lam = torch.cat(lams).view(shape)
+            i, j = first.index_select(0, pick), second.index_select(0, pick)
+            i_all, j_all = i + self._offsets, j + self._offsets  # rows of the (R * N) stack
             keep = 1 - lam
-            offsets = (torch.arange(r_count) * n)[:, None]
             z_flat = z.reshape(r_count * n, -1)
-            zmix = keep * z_flat[(i + offsets).flatten()].view(r_count, self.samples, -1) \
-                + lam * z_flat[(j + offsets).flatten()].view(r_count, self.samples, -1)
-            onehot_i = one_hot(logits.argmax(dim=-1).reshape(-1)[(i + offsets).flatten()], n_tasks, x.dtype).view(
-                r_count, self.samples, -1)
-            target = keep * x[i.flatten()].view(r_count, self.samples, -1) + lam * x[j.flatten()].view(
-                r_count, self.samples, -1)
+            zmix = keep * z_flat.index_select(0, i_all).view(shape) + lam * z_flat.index_select(0, j_all).view(shape)
+            onehot_i = one_hot(logits.argmax(dim=-1).reshape(-1).index_select(0, i_all), n_tasks, x.dtype).view(shape)
+            target = keep * x.index_select(0, i).view(shape) + lam * x.index_select(0, j).view(shape)
             dec_in = torch.cat([dec_in, torch.cat([onehot_i, zmix], dim=-1)], dim=1)
         out, dec_inputs = model.decoder.forward(dec_in)
 
@@ -212,7 +218,7 @@ class FullBatchObjective:
         grad_out = wdiff * self.recon_scale
         if self.samples:
             diff_mix = out[:, n:] - target
-            wmix = diff_mix if self.weights is None else diff_mix * self.weights[i.flatten()].view_as(diff_mix)
+            wmix = diff_mix if self.weights is None else diff_mix * self.weights.index_select(0, i).view_as(diff_mix)
             interp = (wmix * diff_mix).sum(dim=(1, 2)) * self.mean_interp
             loss = loss + (interp if self.interp_weight == 1.0 else self.interp_weight * interp)
             grad_out = torch.cat([grad_out, wmix * self.interp_scale], dim=1)
@@ -233,10 +239,11 @@ class FullBatchObjective:
             for g in model.classifier.grads():
                 g.zero_()
         model.style.backward(torch.ops.aten.tanh_backward(grad_z, z), style_inputs, need_input_grad=False)
-        grad_noisy = torch.ops.aten._softmax_backward_data(grad_hard, soft, -1, soft.dtype)
-        if self.temperature != 1.0:
-            grad_noisy = grad_noisy / self.temperature
-        model.task.backward(grad_noisy, task_inputs, need_input_grad=False)
+        if train_task:
+            grad_noisy = torch.ops.aten._softmax_backward_data(grad_hard, soft, -1, soft.dtype)
+            if self.temperature != 1.0:
+                grad_noisy = grad_noisy / self.temperature
+            model.task.backward(grad_noisy, task_inputs, need_input_grad=False)
         return loss
 
 
@@ -246,9 +253,10 @@ class _SideBySideAdam:
     on the stacked tensors; once their rates or stops differ, one call per running restart on
     its views. Adam is elementwise, so the two give each restart the same update."""
 
-    def __init__(self, model: StackedPecan, lr: float) -> None:
-        self.params = [p for part in model.parts for p in part.params()]
-        self.grads = [g for part in model.parts for g in part.grads()]
+    def __init__(self, model: StackedPecan, lr: float, train_task: bool = True) -> None:
+        parts = model.parts if train_task else [part for part in model.parts if part is not model.task]
+        self.params = [p for part in parts for p in part.params()]
+        self.grads = [g for part in parts for g in part.grads()]
         self.exp_avg = [torch.zeros_like(p) for p in self.params]
         self.exp_avg_sq = [torch.zeros_like(p) for p in self.params]
         self.counts = torch.zeros((model.n, len(self.params)))  # steps taken, per restart and tensor
@@ -282,19 +290,21 @@ def fit_side_by_side(
     objective: FullBatchObjective,
     schedule: PlateauSchedule,
     report: Callable[[float], None] | None = None,
+    train_task: bool = True,
 ) -> list[int]:
     """Train `nets` (restart r with generators[r]) side by side until each one's plateau stops
     it, then write the trained weights back into them; returns each restart's epoch count.
     A restart that stops (its plateau, or a non-finite loss) is frozen while the others go on.
-    `report(loss)` is called once per running restart per epoch."""
+    `report(loss)` is called once per running restart per epoch. `train_task=False` holds the
+    task encoders where they are (the group challenger of `pecan.training`)."""
     model = StackedPecan(nets)
-    adam = _SideBySideAdam(model, schedule.lr)
+    adam = _SideBySideAdam(model, schedule.lr, train_task)
     plateaus = [Plateau(schedule) for _ in nets]
     steps = [0] * model.n
     running = list(range(model.n))
     with torch.no_grad():
         for step in range(1, schedule.max_steps + 1):
-            losses = objective(model, generators).tolist()
+            losses = objective(model, generators, train_task).tolist()
             adam.step(running)  # as `plateau_descent`: the step is taken, then the verdict heard
             still = []
             for r in running:

@@ -509,17 +509,24 @@ def train_pecan(
         objective = FullBatchObjective(x, x_style, y, weights, pairs, n_classes, cfg.recon_weight, cfg.ce_weight,
                                        cfg.interp_weight, cfg.interp_samples, cfg.gumbel_temperature, cfg.use_labels)
 
+    def held_task_encoder(net: PecanNet) -> bool:
+        return not any(p.requires_grad for p in net.task_encoder.parameters())
+
     def fast(net: PecanNet) -> bool:
-        """Whether `pecan.batched` trains this network (a held task encoder goes per restart)."""
-        return objective is not None and batched.supports(net) and all(p.requires_grad for p in net.parameters())
+        """Whether `pecan.batched` trains this network: a layout it differentiates, every
+        parameter trained or the whole task encoder held (the challenger)."""
+        others = [p for name, p in net.named_parameters() if not name.startswith("task_encoder.")]
+        return objective is not None and batched.supports(net) and all(p.requires_grad for p in others) and (
+            held_task_encoder(net) or all(p.requires_grad for p in net.task_encoder.parameters()))
 
     def fit(net: PecanNet, gen: torch.Generator, report: Callable[[float], None]) -> int:
         if fast(net):
-            return batched.fit_side_by_side([net], [gen], objective, schedule(cfg), report)[0]
+            return batched.fit_side_by_side([net], [gen], objective, schedule(cfg), report,
+                                            train_task=not held_task_encoder(net))[0]
         return _fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured)
 
     def fit_together(nets: list[PecanNet], gens: list[torch.Generator], report: Callable[[float], None]) -> list[int]:
-        if all(fast(net) for net in nets):
+        if all(fast(net) and not held_task_encoder(net) for net in nets):
             return batched.fit_side_by_side(nets, gens, objective, schedule(cfg), report)
         return [_fit_restart(net, x, x_style, y, cfg, gen, report, weights, pairs, measured)
                 for net, gen in zip(nets, gens)]
