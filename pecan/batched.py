@@ -5,8 +5,9 @@ protocol), so a training step is not arithmetic but the fixed cost of each tenso
 autograd adds a graph node, a saved tensor and a dispatch for each. Here the `n_restarts`
 initialisations live in stacked tensors (restart r's layer weights are `weight[r]`), one batched
 matrix product serves every restart, and the gradients are written out layer by layer (the
-chain rule of these fixed networks) instead of being recorded and replayed. A step for two
-restarts costs about a third of two autograd steps (`benchmarks/bench_train_speed.py`).
+chain rule of these fixed networks) instead of being recorded and replayed. A step of two
+restarts costs under half of two autograd steps: the default's training on 16 driving demos took
+2.2 s CPU through autograd and takes 0.94 s here (`benchmarks/bench_train_speed.py`, one core).
 
 What it computes is what `pecan.training` computes for a full-batch step of the default loop:
 the reconstruction, label cross-entropy and latent-interpolation terms with their weights, the

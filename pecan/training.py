@@ -255,7 +255,7 @@ def _weighted(weight: float, term: torch.Tensor) -> torch.Tensor:
 
 
 # Whether full-batch restarts without the measured term train side by side with hand-written
-# gradients (`pecan.batched`: the same objective, schedule and random draws, ~3x faster); False
+# gradients (`pecan.batched`: the same objective, schedule and random draws, ~2.3x faster); False
 # trains every restart through autograd (`_fit_restart`), e.g. to compare the two.
 SIDE_BY_SIDE = True
 
