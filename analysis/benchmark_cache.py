@@ -14,9 +14,10 @@ from __future__ import annotations
 import hashlib
 import os
 import pickle
-import tempfile
 from importlib import metadata
 from pathlib import Path
+
+from atomic_files import write_atomic
 
 ENV_VAR = "PECAN_ANALYSIS_CACHE"
 # the modules whose code decides a file's analysis (their source is part of every key)
@@ -68,15 +69,11 @@ def _load(entry: Path) -> tuple | None:
 
 
 def _store(directory: Path, entry: Path, value: tuple) -> None:
-    directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".pkl")
-    try:
-        with os.fdopen(fd, "wb") as f:
+    def dump(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
             pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, entry)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    write_atomic(entry, dump, fsync=False)  # `entry` lies in `directory`
 
 
 def analyse_file(path: Path) -> tuple[bool, list, list[str]]:

@@ -19,13 +19,13 @@ Every way a file can fail to fit raises `CheckpointError` (a ValueError) naming 
 from __future__ import annotations
 
 import importlib
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import nn
+
+from atomic_files import write_atomic
 
 from .clusters import ClusterStandardizer
 from .codec import TrajectoryCodec
@@ -88,15 +88,7 @@ def save_checkpoint(model: Any, path: str | Path) -> None:
         **model.checkpoint_fields(),
         "state_dict": {k: v.detach().clone() for k, v in model.net.state_dict().items()},
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    write_atomic(path, lambda tmp: torch.save(payload, tmp), fsync=False)
 
 
 def read_payload(path: str | Path) -> dict[str, Any]:

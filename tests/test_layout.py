@@ -16,6 +16,8 @@ FORBIDDEN = {
     "surveys": {"study", "db", "analysis", "pecan", "aprel_baseline"},
     "db": {"study", "analysis", "pecan", "aprel_baseline", "surveys"},
     "analysis": {"study", "pecan", "aprel_baseline"},
+    # the one atomic file write, used by every package below: it imports none of them
+    "atomic_files": {"study", "db", "analysis", "pecan", "surveys", "aprel_baseline"},
 }
 
 

@@ -34,6 +34,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable, Optional
 
+from atomic_files import write_text_atomic
+
 ENV = "PECAN_STUDY_WORKERS"
 DEFAULT_WORKERS = 2
 CALL_TIMEOUT_S = 600.0  # one rendering, execution or training; a robot backend has its own timeout
@@ -180,9 +182,7 @@ def _with_progress(fn: Callable[..., Any], where: str, args: tuple, kwargs: dict
     """In a worker: run `fn(*args, progress, **kwargs)`, writing each progress report to `where`."""
 
     def report(frac: float, message: str) -> None:
-        tmp = f"{where}.tmp"
-        Path(tmp).write_text(json.dumps([float(frac), str(message)]))
-        os.replace(tmp, where)
+        write_text_atomic(where, json.dumps([float(frac), str(message)]), fsync=False)
 
     return fn(*args, report, **kwargs)
 

@@ -25,6 +25,8 @@ import sys
 from pathlib import Path
 from typing import Any, Iterable
 
+from atomic_files import write_text_atomic
+
 BASE_COLUMNS = ("env", "profile", "method", "run", "seed")
 DEFAULT_PROFILE = "ours"  # what a file without the profile column was trained under
 # old metric name -> new one, for files written before the rename (`is_old_naming`)
@@ -111,11 +113,8 @@ def read_sidecar(out: Path) -> dict[str, Any] | None:
 
 def write_sidecar(out: Path, data: dict[str, Any]) -> None:
     """Write the sidecar atomically."""
-    path = sidecar_path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)  # --out may name a folder that does not exist yet
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    # (the folder is created: --out may name one that does not exist yet)
+    write_text_atomic(sidecar_path(out), json.dumps(data, indent=2, sort_keys=True) + "\n", fsync=False)
 
 
 # The sources whose change can change a benchmark number: the methods, the data sets and

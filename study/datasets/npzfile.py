@@ -10,21 +10,17 @@ from typing import Any
 
 import numpy as np
 
+from atomic_files import write_atomic
+
 
 def write_npz_atomic(path: str | os.PathLike, arrays: dict[str, Any]) -> Path:
     """Write `arrays` to `path` compressed, through a temporary file renamed into place (a crash
     leaves the old file or none, never half of one)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    def save(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+
+    return write_atomic(path, save, fsync=False)
 
 
 def read_npz(path: str | os.PathLike, keys: tuple[str, ...], kind: str) -> dict[str, np.ndarray]:

@@ -7,7 +7,8 @@ Several app processes (on one machine or on hosts mounting the same directory) u
   the lock first trains, the others wait, then find the model current and only load it
   (`ensure`): a model is trained once however many processes ask at the same moment;
 - every file is written next to its final name and moved over it with `os.replace` (atomic on one
-  file system), so no reader ever sees half a checkpoint; readers of a model made of several files
+  file system; `atomic_files.write_atomic`, re-exported here), so no reader ever sees half a
+  checkpoint; readers of a model made of several files
   (a checkpoint and its sidecar) hold the shared lock (`locked(name, shared=True)`) while reading,
   so they never mix an old sidecar with a new checkpoint.
 
@@ -23,13 +24,14 @@ import fcntl
 import hashlib
 import os
 import re
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Callable, TypeVar
 
+from atomic_files import temporary_beside, write_atomic, write_text_atomic
 from study.models.paths import models_dir
 
+__all__ = ["ensure", "lock_path", "locked", "tmp_name", "write_atomic", "write_text_atomic"]
 T = TypeVar("T")
 _SAFE = re.compile(r"[^A-Za-z0-9_.-]")
 
@@ -73,31 +75,6 @@ def ensure(name: str, is_current: Callable[[], bool], build: Callable[[], T]) ->
         return build()
 
 
-def tmp_name(path: Path) -> Path:
-    """A temporary name beside `path`, unique to this process and thread (same file system, so
-    `os.replace` onto `path` is atomic)."""
-    return path.with_name(f".{path.stem}.{os.getpid()}.{threading.get_ident()}.tmp{path.suffix}")
-
-
-def write_atomic(path: Path, write: Callable[[Path], None]) -> Path:
-    """Write `path` through `write(tmp)` into a temporary file, flush it to disk and move it over
-    `path` in one step; on failure the old file is untouched and the temporary removed."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = tmp_name(path)
-    try:
-        write(tmp)
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
-
-
-def write_text_atomic(path: Path, text: str) -> Path:
-    """`write_atomic` for a text file (UTF-8)."""
-    return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+# the atomic writes of the store's files (the project's one rule, `atomic_files`): durable, each
+# file flushed to disk before it is moved into place
+tmp_name = temporary_beside

@@ -64,7 +64,7 @@ def test_two_full_builds_are_bit_identical(dataset: dd.DrivingDataset) -> None:
 
 def test_save_load_round_trip(dataset: dd.DrivingDataset, tmp_path: Path) -> None:
     path = dd.save_driving_dataset(dataset, tmp_path / "sub" / "d.npz")
-    assert path.is_file() and not list(path.parent.glob(".*.tmp"))
+    assert path.is_file() and sorted(p.name for p in path.parent.iterdir()) == ["d.npz"]  # no temporary left
     back = dd.load_driving_dataset(path)
     for field in ("states", "commanded", "measured", "task_ids"):
         assert np.array_equal(getattr(back, field), getattr(dataset, field))
