@@ -38,18 +38,16 @@ def test_two_processes_preparing_the_same_model_train_it_once(tmp_path: Path) ->
     assert digests[0] == digests[1] and len(digests[0]) == 64  # both loaded the same bytes
 
 
-def test_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path: Path) -> None:
-    target = tmp_path / "m.pt"
-    target.write_bytes(b"old")
+def test_the_store_writes_through_the_one_atomic_write() -> None:
+    """The store's writes are the project's one atomic write (its tests: tests/atomic_files),
+    durable by default (flushed to disk before the rename)."""
+    import inspect
 
-    def broken(tmp: Path) -> None:
-        tmp.write_bytes(b"half a checkp")
-        raise OSError("disk full")
+    import atomic_files
 
-    with pytest.raises(OSError, match="disk full"):
-        store.write_atomic(target, broken)
-    assert target.read_bytes() == b"old"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.pt"]
+    assert store.write_atomic is atomic_files.write_atomic
+    assert store.write_text_atomic is atomic_files.write_text_atomic
+    assert inspect.signature(store.write_atomic).parameters["fsync"].default is True
 
 
 def test_lock_names_are_kept_apart(tmp_path: Path, monkeypatch) -> None:
