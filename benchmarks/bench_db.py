@@ -22,7 +22,6 @@ usage: python benchmarks/bench_db.py [--runs 5] [--n 200] [--clicks 30] [--url U
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import statistics
 import tempfile
 import time
@@ -31,14 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
+from db.clock import utcnow
 from db.enrollment import ensure_study, register_participant
 from db.recording import add_target, record_attempt, start_block
 from db.session import init_db
 from db.values import Attempt, NewTarget, Outcome
 
 
-def _now() -> dt.datetime:
-    return dt.datetime.now(dt.timezone.utc)
+_now = utcnow
 
 
 def one_run(url: str, n: int) -> list[float]:

@@ -9,7 +9,8 @@ style_2 = minimum bumper-to-bumper distance (ft); robot arm: style_1 = distance 
 
 Who stamps the times: every write of `db` sets them from its caller's explicit `now` (the
 session engine's clock), so timestamps and decision times share one clock. The `default=utcnow`
-column defaults only fill rows built directly with the ORM (test fixtures, hand-made rows).
+column defaults (`db.clock`) only fill rows built directly with the ORM (test fixtures, hand-made
+rows).
 """
 
 from __future__ import annotations
@@ -33,10 +34,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-
-def utcnow() -> dt.datetime:
-    """Current UTC time (timezone-aware)."""
-    return dt.datetime.now(dt.timezone.utc)
+from db.clock import utcnow  # the column defaults' clock (importable here as before)
 
 
 class UTCDateTime(TypeDecorator[dt.datetime]):

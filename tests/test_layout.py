@@ -128,6 +128,36 @@ def test_private_names_are_not_imported_across_modules() -> None:
     assert not offenders, "\n".join(offenders)
 
 
+# one home per rule (issue 36 item 4): "now" is read in db/clock.py only
+CLOCK_HOME = "db/clock.py"
+
+
+def clock_reads(path: Path) -> list[int]:
+    """Lines of `path` that call `<something>.now(...)` or `utcnow(...)` on the datetime module."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    return sorted(node.lineno for node in ast.walk(tree)
+                  if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                  and node.func.attr in ("now", "utcnow") and "datetime" in ast.unparse(node.func.value))
+
+
+def test_now_is_read_in_one_place() -> None:
+    offenders = []
+    for package in ("study", "db", "analysis", "surveys", "pecan", "aprel_baseline", "benchmarks", "scripts"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            lines = clock_reads(path)
+            if lines and str(path.relative_to(ROOT)) != CLOCK_HOME:
+                offenders.append(f"{path.relative_to(ROOT)}:{lines}")
+    assert not offenders, "call db.clock.utcnow instead: " + ", ".join(offenders)
+
+
+def test_the_clock_check_sees_a_second_clock(tmp_path: Path) -> None:
+    probe = tmp_path / "probe.py"
+    probe.write_text("import datetime as dt\nfrom datetime import datetime\n"
+                     "a = dt.datetime.now(dt.timezone.utc)\nb = datetime.utcnow()\nc = dt.date.today()\n")
+    assert clock_reads(probe) == [3, 4]
+    assert clock_reads(ROOT / CLOCK_HOME)  # the home itself is seen
+
+
 def test_cli_help_lists_commands() -> None:
     from typer.testing import CliRunner
 

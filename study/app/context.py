@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import datetime as dt
 import os
 
 import streamlit as st
 
+from db.clock import utcnow
 from db.session import Engine, default_url, init_db
 from study.app import dev
 
@@ -26,9 +26,8 @@ def db_engine() -> Engine:
     return _engine(db_url())
 
 
-def now() -> dt.datetime:
-    """The app's clock (aware UTC): stamps every write the console makes and every page's display."""
-    return dt.datetime.now(dt.timezone.utc)
+# the app's clock (aware UTC, `db.clock`): stamps every write the console makes and every page's display
+now = utcnow
 
 
 # the session engines' resources: (protocol, participant code) -> models, measures (see study.app.dev)

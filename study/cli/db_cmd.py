@@ -165,7 +165,7 @@ def add_attempt(
 ) -> None:
     """Enter an attempt by hand (e.g. one made while the app was down), numbered after the others."""
     from db import validation as v
-    from db.models import utcnow
+    from db.clock import utcnow
     from db.recording import record_attempt
     from db.values import Attempt
 

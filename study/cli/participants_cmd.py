@@ -31,7 +31,7 @@ def add(
     replaced with `participants reissue CODE`. Its base is $PECAN_STUDY_BASE_URL, else
     http://localhost:$PORT (the app's port, default 8501).
     """
-    from db.models import utcnow
+    from db.clock import utcnow
     from db.enrollment import ensure_study, register_participant
     from db.session import init_db
     from study.plan import ensure_plan
@@ -75,7 +75,7 @@ def reissue(
     Use it when a link was lost (links are shown once: the database keeps only a keyed hash).
     """
     from db import validation as v
-    from db.models import utcnow
+    from db.clock import utcnow
     from db.enrollment import reissue_token
     from study.app.links import participant_link
 
@@ -126,7 +126,7 @@ def withdraw(
     url: UrlOption = None,
 ) -> None:
     """Mark a participant withdrawn: rows are kept, later orders rebalance without them."""
-    from db.models import utcnow
+    from db.clock import utcnow
     from db.enrollment import withdraw_participant
 
     with existing_engine(url) as engine:
@@ -140,7 +140,7 @@ def reinstate(
 ) -> None:
     """Undo `withdraw`: the participant counts again and continues where they were."""
     from db.enrollment import reinstate_participant
-    from db.models import utcnow
+    from db.clock import utcnow
 
     with existing_engine(url) as engine:
         n = reinstate_participant(engine, code, now=utcnow())
@@ -164,7 +164,7 @@ def delete(
     from db import validation as v
     from db.enrollment import delete_participant, participant_exists
     from study.cli.common import fail, file_errors
-    from db.models import utcnow
+    from db.clock import utcnow
     from study.models import models_dir
     from study.privacy import erase_participant_files
 
@@ -205,7 +205,7 @@ def answers(
     url: UrlOption = None,
 ) -> None:
     """Enter Likert answers by hand (e.g. from a paper questionnaire); all or nothing is stored."""
-    from db.models import utcnow
+    from db.clock import utcnow
     from db.questionnaires import save_questionnaire
     from db.study_sessions import find_session
     from surveys import load_instrument

@@ -32,7 +32,7 @@ def plan(
     database. Until the first participant enrolls the plan may be rewritten; the first
     enrollment freezes it, and a later change of the protocol is refused unless recorded with
     --amend REASON (the report lists amendments). Exits 1 with one line on any problem."""
-    from db.models import utcnow
+    from db.clock import utcnow
     from db.session import init_db
     from study.plan import check_pilot, markdown_hash, plan_markdown, register_plan
     from study.protocols import load_protocol, load_protocol_data

@@ -35,6 +35,7 @@ import surveys
 from db import event_log, questionnaires, recording, study_sessions
 from db.enrollment import record_decline
 from db.errors import AttemptLimitReached, TargetFinished
+from db.clock import utcnow  # the default clock
 from db.session import as_engine
 from db.values import INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
 from study.domain import StudyDomain
@@ -99,11 +100,6 @@ def participant_action(method: Callable) -> Callable:
             raise error from exc
 
     return guarded
-
-
-def utcnow() -> dt.datetime:
-    """Current time, timezone-aware UTC (the default clock)."""
-    return dt.datetime.now(dt.timezone.utc)
 
 
 class SessionEngine:

@@ -32,6 +32,7 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from db import enrollment, event_log, study_sessions
+from db.clock import utcnow
 from db.session import default_url, init_db, make_engine, parse_url
 from study import models
 from study.engine import ResourcesFor, SessionEngine
@@ -214,7 +215,7 @@ def run_pilot(
         raise PilotError("injected resources or clocks run in one process; use workers=1")
     params = params or ParticipantParams()
     url = db_url or pilot_db_url(protocol.id, seed)
-    now = clock or (lambda: dt.datetime.now(dt.timezone.utc))
+    now = clock or utcnow
     engine = _prepare_db(url, protocol, allow_live, fresh, now())
     result = PilotResult(protocol.id, url, seed, [], 0.0)
     t0 = time.perf_counter()
