@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from .codec import TrajectoryCodec
-from .stack import TrainingInfo
+from .stack import TrainingInfo, torch_threads
 
 
 @contextlib.contextmanager
@@ -26,15 +26,8 @@ def one_thread() -> Iterator[None]:
     These networks are tiny: extra threads only add synchronisation, and on a loaded machine a
     2-thread decode took ~15 ms instead of ~0.4 ms (measured; see docs/pecan.md).
     """
-    old = torch.get_num_threads()
-    if old != 1:
-        torch.set_num_threads(1)
-    try:
-        with torch.no_grad():
-            yield
-    finally:
-        if old != 1:
-            torch.set_num_threads(old)
+    with torch_threads(1), torch.no_grad():  # the one thread manager (pecan.stack)
+        yield
 
 
 class MethodModel:
