@@ -30,17 +30,16 @@ def _platforms(out: Path, seed: int, force: bool) -> None:
     from tqdm import tqdm
 
     from study.datasets import platforms as pds
+    from study.datasets.npzfile import read_cache
 
-    if out.exists() and not force:
-        try:
-            ds = pds.load_platforms_dataset(out)
-            if ds.seed == seed and ds.generator_version == pds.GENERATOR_VERSION:
-                typer.echo(f"{out} is up to date (generator {ds.generator_version}, seed {seed}); "
-                           "nothing to do (--force rebuilds it)")
-                return
-            typer.echo(f"{out} was made by generator {ds.generator_version} with seed {ds.seed}; rebuilding")
-        except ValueError as exc:
-            typer.echo(f"{exc}; rebuilding")
+    if not force:
+        ds, why = read_cache(out, pds.load_platforms_dataset, seed, pds.GENERATOR_VERSION)
+        if ds is not None:
+            typer.echo(f"{out} is up to date (generator {ds.generator_version}, seed {seed}); "
+                       "nothing to do (--force rebuilds it)")
+            return
+        if why:
+            typer.echo(f"{why}; rebuilding")
     with tqdm(total=None, desc="platforms demos", unit="demo") as bar:
         def progress(done: int, total: int, note: str) -> None:
             bar.total = total

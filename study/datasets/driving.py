@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from study.datasets.npzfile import read_npz, write_npz_atomic
+from study.datasets.npzfile import load_or_build, read_npz, write_npz_atomic
 from study.envs.driving import TASKS, generate_trajectory, measure_style
 
 log = logging.getLogger(__name__)
@@ -169,18 +169,9 @@ def load_or_build_driving_dataset(path: str | os.PathLike | None = None, seed: i
     """The cached data set at ``path`` (default ``data/driving_dataset.npz`` under the working
     directory); built and written there when missing, unreadable, stale (other generator version)
     or built with another seed."""
-    path = Path(path) if path is not None else DEFAULT_PATH
-    if path.is_file():
-        try:
-            ds = load_driving_dataset(path)
-            if ds.seed == seed and ds.generator_version == GENERATOR_VERSION:
-                return ds
-            log.warning("%s: stale driving data set (seed or generator changed); rebuilding", path)
-        except ValueError as exc:
-            log.warning("%s; rebuilding", exc)
-    ds = build_driving_dataset(seed=seed)
-    save_driving_dataset(ds, path)
-    return ds
+    return load_or_build(Path(path) if path is not None else DEFAULT_PATH, load_driving_dataset,
+                         lambda: build_driving_dataset(seed=seed), save_driving_dataset, seed,
+                         GENERATOR_VERSION, log)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from study.datasets.npzfile import read_npz, write_npz_atomic
+from study.datasets.npzfile import load_or_build, read_npz, write_npz_atomic
 from study.envs import platforms as env
 
 log = logging.getLogger(__name__)
@@ -168,16 +168,6 @@ def load_or_build_platforms_dataset(
 ) -> PlatformsDataset:
     """The cached data set at ``path`` (default data/platforms_dataset.npz); built and written
     when missing, unreadable, from another generator version or another seed."""
-    path = Path(path) if path is not None else DEFAULT_PATH
-    if path.is_file():
-        try:
-            ds = load_platforms_dataset(path)
-            if ds.seed == seed and ds.generator_version == GENERATOR_VERSION:
-                return ds
-            log.warning("%s: made by generator %s with seed %d (now %s, seed %d); rebuilding",
-                        path, ds.generator_version, ds.seed, GENERATOR_VERSION, seed)
-        except ValueError as exc:
-            log.warning("%s; rebuilding", exc)
-    ds = build_platforms_dataset(seed=seed, progress=progress)
-    save_platforms_dataset(ds, path)
-    return ds
+    return load_or_build(Path(path) if path is not None else DEFAULT_PATH, load_platforms_dataset,
+                         lambda: build_platforms_dataset(seed=seed, progress=progress), save_platforms_dataset,
+                         seed, GENERATOR_VERSION, log)
