@@ -38,7 +38,8 @@ def stale_click(eng: SessionEngine, step: Step) -> bool:
     """A click on a square this view drew before another window moved the session on (finished
     the target, or clicked it, so the page would now draw another square) arrives in the next run.
     It is sent with the target and click number it was made on: refused by the engine as stale if
-    the target ended, or met by the other window's click under the same key; either way the page
+    the target ended, or if the other window's click holds the same key at another point (the
+    duplicate rule, `study.engine.duplicates`; the page does not compare again); either way the page
     shows "this session continues in another window" above the current step and nothing of this
     click is recorded. (A click on the still-current target under a new key is recorded as usual.)
     True if it recorded this click (the caller reads the step again)."""
@@ -58,20 +59,9 @@ def stale_click(eng: SessionEngine, step: Step) -> bool:
         if not results.refused_as_stale(exc):
             raise
         return False
-    if _other_windows_click(result, z):
-        st.session_state[results.STALE_NOTICE] = eng.STALE_MESSAGE
-        return False
     if t is not None and t.target_id == target_id:
         results.remember(t, result)
     return not result.duplicate
-
-
-def _other_windows_click(result, z) -> bool:
-    """True if `result` is another window's click recorded under this click's key (same target,
-    same click number), not this view's: this view's click was not recorded."""
-    latent = result.attempt.latent
-    return bool(result.duplicate and latent[0] is not None
-                and (abs(latent[0] - z[0]) > 1e-9 or abs((latent[1] or 0.0) - z[1]) > 1e-9))
 
 
 def corner_caption(eng: SessionEngine, task: str, style: tuple[float, ...]) -> str:
@@ -162,9 +152,6 @@ def render(eng: SessionEngine, step: Step, shown_at: dt.datetime) -> Step:
             raise
         timing.mark("clicked", n=n)
         results.remember(t, result)
-        if _other_windows_click(result, z):
-            st.session_state[results.STALE_NOTICE] = eng.STALE_MESSAGE
-            st.rerun()  # the current state (the other window's click) with the notice
         if result.target_status != "open":
             st.rerun()  # the ended page
         now = eng.step()

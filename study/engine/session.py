@@ -5,7 +5,8 @@ State lives in the database only (see docs/engine.md). `step()` reads the sessio
 applies the writes the planner asks for first (start a block, create targets, close a finished
 block or target) and returns the `Step`. The actions check the step, compute what the action
 achieved with the injected resources, and record it with `db.recording.record_attempt`, which
-applies the duplicate rule and the target-ending rule in the same transaction.
+applies the duplicate rule (`study.engine.duplicates`) and the target-ending rule in the same
+transaction.
 
 Time: every action reads the injected `clock` once; that `now` stamps every row the action writes
 and is the end of the server's decision time (`now - shown_at`). A fake clock therefore gives exact
@@ -39,7 +40,7 @@ from db.clock import utcnow  # the default clock
 from db.session import as_engine
 from db.values import INSTRUCTIONS_EVENT, Attempt, Outcome, SessionState
 from study.domain import StudyDomain
-from study.engine import planner
+from study.engine import duplicates, planner
 from study.engine.aprel import AprelState
 from study.engine.errors import EngineError, from_exception, strip_nul
 from study.engine.resources import DrivingResources, Resources, ResourcesFor, RobotResources
@@ -58,15 +59,6 @@ def _browser(times: BrowserTimes) -> dict[str, Optional[float]]:
     """The attempt fields of `browser_times` (both None when the page sent none)."""
     shown, acted = times if times is not None else (None, None)
     return {"browser_shown_ms": shown, "browser_acted_ms": acted}
-
-
-def _asked_latent(values: Any) -> dict[str, Any]:
-    """{"latent": (floats)} of the position a page sent, for the duplicate comparison; {} when it
-    is not a list of numbers (the action itself refuses it)."""
-    try:
-        return {"latent": tuple(float(x) for x in values)}
-    except (TypeError, ValueError):
-        return {}
 
 
 LOG = logging.getLogger("study.engine")
@@ -376,28 +368,15 @@ class SessionEngine:
         the page sent, e.g. choice=1, latent=(0.2, -0.4)) is another view's: this one is refused as
         stale, nothing recorded."""
         state = self._reload()
-        if action_key:
-            for block in state.blocks:
-                for target in block.targets:
-                    for a in target.attempts:
-                        if a.action_key == action_key:
-                            return state, self._same_or_stale(
-                                AttemptResult(a, target.status, {}, duplicate=True), target_id, asked)
-        return state, None
+        recorded = duplicates.recorded_in(state, action_key)
+        if recorded is None:
+            return state, None
+        return state, self._same_or_stale(AttemptResult(recorded[0], recorded[1], {}, duplicate=True), target_id, asked)
 
     def _same_or_stale(self, dup: AttemptResult, target_id: Optional[int], asked: dict[str, Any]) -> AttemptResult:
         """`dup` if the recorded attempt is the action `asked` describes, else the stale refusal."""
-        recorded = dup.attempt
-        for name, want in asked.items():
-            have = getattr(recorded, name)
-            if isinstance(want, tuple):
-                same = len(have) >= len(want) and all(
-                    (w is None and h is None) or (w is not None and h is not None and abs(float(h) - float(w)) <= 1e-9)
-                    for h, w in zip(have, want))
-            else:
-                same = have == want
-            if not same:
-                raise self._stale(target_id if target_id is not None else recorded.target_id)
+        if not duplicates.same_action(dup.attempt, asked):
+            raise self._stale(target_id if target_id is not None else dup.attempt.target_id)
         return dup
 
     def _record(self, step: Step, attempt: Attempt, trajectories: dict[str, np.ndarray], now: dt.datetime,
@@ -447,7 +426,7 @@ class SessionEngine:
         `browser_times`: (stimulus on screen, press) in the browser's epoch ms, the decision time's
         source when given (see `db.values.Attempt`). A click recorded under the same `action_key`
         at another point (another view's) refuses this one as stale."""
-        state, dup = self._read_for_action(action_key, target_id, **_asked_latent(z))
+        state, dup = self._read_for_action(action_key, target_id, **duplicates.asked_latent(z))
         if dup is not None:
             return dup
         now = self.clock()
@@ -485,7 +464,7 @@ class SessionEngine:
         `target_id`: the target the page showed (refused as stale if it is no longer current); an
         action recorded under the same `action_key` with another position, task or kind (another
         view's) refuses this one as stale."""
-        asked = {"kind": "preview" if preview else "slider", "task": task, **_asked_latent([value])}
+        asked = {"kind": "preview" if preview else "slider", "task": task, **duplicates.asked_latent([value])}
         state, dup = self._read_for_action(action_key, target_id, **asked)
         if dup is not None:
             return dup
