@@ -1,7 +1,8 @@
-"""Shared test helpers of the study suite: the fakes module, importable as `study_fakes`.
+"""Shared test helpers of the study suite: the fakes module, importable as `study_fakes`, and the
+browser tests' helpers (tests/study/browser_helpers.py), importable as `study_browser_helpers`.
 
-The tests are not a package (pytest runs with --import-mode=importlib), so tests/study/fakes.py is
-loaded by path here, before any test module of this folder is imported.
+The tests are not a package (pytest runs with --import-mode=importlib), so both are loaded by path
+here, before any test module of this folder is imported.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import sys
 from pathlib import Path
 
 FAKES_PATH = Path(__file__).with_name("fakes.py")
+BROWSER_HELPERS_PATH = Path(__file__).with_name("browser_helpers.py")
 
 
 def _load_fakes():
@@ -29,4 +31,14 @@ def _load_fakes():
     return module
 
 
+def _load_browser_helpers():
+    if "study_browser_helpers" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("study_browser_helpers", BROWSER_HELPERS_PATH)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["study_browser_helpers"] = module
+        spec.loader.exec_module(module)
+    return sys.modules["study_browser_helpers"]
+
+
 _load_fakes()
+_load_browser_helpers()

@@ -18,6 +18,7 @@ from sqlalchemy import select
 from db import models as m
 from db import enrollment
 from db.models import utcnow
+from study_browser_helpers import wait_for
 from study_fakes import FAKES_APP
 from db.session import init_db, session_scope
 from study.protocols import load_protocol
@@ -85,16 +86,6 @@ def _attempts(engine) -> list[tuple[int, float, float]]:
         return [(a.number, a.latent_1, a.latent_2) for a in s.scalars(select(m.Attempt).order_by(m.Attempt.id))]
 
 
-def _wait(pred, timeout: float = 20.0):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        value = pred()
-        if value:
-            return value
-        time.sleep(0.2)
-    raise AssertionError("timed out waiting")
-
-
 def _square_frame(page):
     """The square component's frame (the page's browser-clock component in square mode)."""
     frame = page.frame_locator("iframe[title*='browser_clock']").first
@@ -130,7 +121,7 @@ def test_click_in_square_then_restart_resumes(setup) -> None:
         box = _square(page)
         # upper right quarter of the square: z ≈ (0.5, 0.5)
         page.mouse.click(box["x"] + 0.75 * box["width"], box["y"] + 0.25 * box["width"])
-        rows = _wait(lambda: _attempts(engine))
+        rows = wait_for(lambda: _attempts(engine))
         assert len(rows) == 1 and rows[0][1] == pytest.approx(0.5, abs=0.05) and rows[0][2] == pytest.approx(0.5, abs=0.05)
         page.get_by_text("Your click 1").wait_for(timeout=20000)
 
@@ -142,7 +133,7 @@ def test_click_in_square_then_restart_resumes(setup) -> None:
         assert len(_attempts(engine)) == 1  # nothing duplicated by the reload
         box = _square(page)
         page.mouse.click(box["x"] + 0.2 * box["width"], box["y"] + 0.8 * box["width"])
-        rows = _wait(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
+        rows = wait_for(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
         assert [r[0] for r in rows] == [1, 2] and rows[1][1] < -0.4 and rows[1][2] < -0.4
         browser.close()
     with session_scope(engine, read_only=True) as s:
@@ -189,11 +180,11 @@ def test_two_views_of_one_participant_clicking(setup) -> None:
             a.mouse.click(*_z_to_pixel(_square(a), (miss[0], miss[1] * (0.9 - 0.1 * i))))
             b.bring_to_front()
             b.mouse.click(*_z_to_pixel(_square(b), (miss[0] * (0.9 - 0.1 * i), miss[1])))
-            _wait(lambda: len(_attempts(engine)) > i, timeout=30)
+            wait_for(lambda: len(_attempts(engine)) > i, timeout=30)
         a.wait_for_timeout(2000)  # let the last clicks land
         a.bring_to_front()
         a.mouse.click(*_z_to_pixel(_square(a), hit))
-        _wait(lambda: _target_status(engine) == "succeeded", timeout=30)
+        wait_for(lambda: _target_status(engine) == "succeeded", timeout=30)
         a.get_by_text("Target reached").wait_for(timeout=20000)
         before = len(_attempts(engine))
         b.bring_to_front()

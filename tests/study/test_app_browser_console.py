@@ -20,6 +20,7 @@ from db import enrollment
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.protocols import load_protocol
+from study_browser_helpers import wait_for
 from study_fakes import FAKES_APP
 
 _spec = importlib.util.spec_from_file_location("pecan_browser_helpers", Path(__file__).with_name("test_app_browser.py"))
@@ -110,7 +111,7 @@ def test_console_after_withdraw_and_delete_and_login_kept_on_reload(world) -> No
         browser = _browser(pw)
         page = browser.new_page()
         _log_in(page, server.port)
-        _helpers._wait(lambda: any(c["name"] == "pecan_console" for c in page.context.cookies()))
+        wait_for(lambda: any(c["name"] == "pecan_console" for c in page.context.cookies()))
         cookie = next(c for c in page.context.cookies() if c["name"] == "pecan_console")
         assert cookie["expires"] == -1 and cookie["sameSite"] == "Strict"  # a browser-session cookie
         page.reload()  # the signed cookie keeps this browser logged in

@@ -21,6 +21,7 @@ from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import SessionEngine
 from study.protocols import load_protocol
+from study_browser_helpers import wait_for
 from study_fakes import FAKES_APP, fake_driving_resources, fake_robot_resources
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -83,16 +84,6 @@ def _attempts(engine) -> list:
                 for a in s.scalars(select(m.Attempt).order_by(m.Attempt.id))]
 
 
-def _wait(pred, timeout: float = 30.0):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        value = pred()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise AssertionError("timed out waiting")
-
-
 def _participant(engine, study: str, avoid_corners: bool = False) -> tuple[SessionEngine, str]:
     """A participant past consent and instructions (PECAN first). With `avoid_corners`, one whose
     target no corner of the fakes' square reaches (they decode z to 71.5 + 30 zx km/h, 20 + 10 zy ft)."""
@@ -140,7 +131,7 @@ def test_waiting_2_s_before_a_click_records_2_s_from_the_browsers_clock(server, 
     box = _square_box(page)
     page.wait_for_timeout(2000 - (page.evaluate(NOW) - ready))
     page.mouse.click(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
-    rows = _wait(lambda: _attempts(engine))
+    rows = wait_for(lambda: _attempts(engine))
     assert rows[0][4] == "browser" and rows[0][3] == pytest.approx(2000.0, abs=200.0), rows
 
     # the robot's Execute button is timed the same way (the invisible timer)
@@ -154,7 +145,7 @@ def test_waiting_2_s_before_a_click_records_2_s_from_the_browsers_clock(server, 
     button.hover()
     page.wait_for_timeout(2000 - (page.evaluate(NOW) - ready))
     page.mouse.down(); page.mouse.up()
-    rows = _wait(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
+    rows = wait_for(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
     assert rows[1][0] == "slider" and rows[1][4] == "browser" and rows[1][3] == pytest.approx(2000.0, abs=200.0), rows
 
 
@@ -182,7 +173,7 @@ def test_a_reload_restores_every_participant_page(server, browser) -> None:
     page.get_by_text("Questions about").wait_for(timeout=30000)
     radio = page.locator("[data-testid='stRadio']").first
     radio.get_by_text("6", exact=True).click()
-    _wait(lambda: event_log.session_event_payloads(engine, obs.session_id, "answer_draft"))
+    wait_for(lambda: event_log.session_event_payloads(engine, obs.session_id, "answer_draft"))
     page.reload()
     page.get_by_text("Questions about").wait_for(timeout=30000)
     assert page.locator("[data-testid='stRadio']").first.get_by_role("radio", name="6").is_checked()
@@ -205,7 +196,7 @@ def test_the_square_fits_360_px_and_reaches_all_four_corners(server, browser) ->
         box = _square_box(page)
         assert box["x"] >= 0 and box["x"] + box["width"] <= 360, box  # the whole square on screen
         page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
-        _wait(lambda: len(_attempts(engine)) == n + 1)
+        wait_for(lambda: len(_attempts(engine)) == n + 1)
         page.get_by_text(f"Your click {n + 1}").wait_for(timeout=30000)
         _stimulus_on_screen(page, 2)
     corners = [(a[1], a[2]) for a in _attempts(engine)]
@@ -217,5 +208,5 @@ def test_the_square_fits_360_px_and_reaches_all_four_corners(server, browser) ->
         frame.locator("svg").press("Shift+ArrowRight")
     frame.locator("svg").press("ArrowDown")
     frame.locator("svg").press("Enter")
-    _wait(lambda: len(_attempts(engine)) == 5)
+    wait_for(lambda: len(_attempts(engine)) == 5)
     assert _attempts(engine)[4][1:3] == (pytest.approx(1.0), pytest.approx(-0.04))

@@ -15,6 +15,7 @@ from db import enrollment
 from db.models import utcnow
 from db.session import session_scope
 from study.engine import SessionEngine
+from study_browser_helpers import wait_for
 from study_fakes import fake_driving_resources
 
 # the fixtures and helpers of the browser page tests (the tests are not a package: loaded by path)
@@ -22,8 +23,7 @@ _spec = importlib.util.spec_from_file_location("pecan_browser_pages", Path(__fil
 _pages = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_pages)
 server, browser, pytestmark = _pages.server, _pages.browser, _pages.pytestmark
-_participant, _square_box, _stimulus_on_screen, _wait = (_pages._participant, _pages._square_box,
-                                                         _pages._stimulus_on_screen, _pages._wait)
+_participant, _square_box, _stimulus_on_screen = _pages._participant, _pages._square_box, _pages._stimulus_on_screen
 
 
 def _slider_latents(engine) -> list:
@@ -53,13 +53,13 @@ def test_the_slider_comes_back_where_the_preview_was_made(server, browser) -> No
     assert _value(thumb) == pytest.approx(-0.2), thumb.evaluate("e => e.outerHTML")
     page.get_by_role("button", name="Preview").click()
     page.get_by_text("Preview (simulation)").first.wait_for(timeout=30000)
-    assert _wait(lambda: _slider_latents(engine)) == [("preview", pytest.approx(-0.2))]
+    assert wait_for(lambda: _slider_latents(engine)) == [("preview", pytest.approx(-0.2))]
     page.reload()
     page.get_by_text("Preview (simulation)").first.wait_for(timeout=30000)  # the clip of -0.20 ...
     thumb = page.get_by_role("slider")
     assert _value(thumb) == pytest.approx(-0.2)  # ... and the slider at -0.20 (main: 0.00)
     page.get_by_role("button", name="Execute").click()
-    rows = _wait(lambda: len(_slider_latents(engine)) == 2 and _slider_latents(engine))
+    rows = wait_for(lambda: len(_slider_latents(engine)) == 2 and _slider_latents(engine))
     assert rows[1] == ("slider", pytest.approx(-0.2))  # the real attempt runs the position previewed
 
 
@@ -78,7 +78,7 @@ def test_a_click_result_is_scrolled_into_view_on_a_phone(server, browser) -> Non
     page.mouse.click(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
     page.get_by_text("Your click 1").wait_for(timeout=30000)
     # the first task's line with its ✓/✗ on screen without scrolling (main: below the fold)
-    _wait(lambda: _in_view(page, "Highway: max speed"))
+    wait_for(lambda: _in_view(page, "Highway: max speed"))
 
 
 def _queries_participant(engine) -> tuple[SessionEngine, str]:
@@ -99,10 +99,10 @@ def test_a_fast_double_click_shows_the_last_recorded_answer(server, browser) -> 
     page.get_by_role("button", name="I prefer B").wait_for(timeout=120000)  # both clips rendered (a loaded machine)
     _stimulus_on_screen(page, 2)
     page.get_by_role("button", name="I prefer A").dblclick()
-    _wait(lambda: obs.step().target.history)
+    wait_for(lambda: obs.step().target.history)
     page.wait_for_load_state("networkidle")
     page.get_by_text("Your previous answers").wait_for(timeout=60000)  # main: never, until a reload
-    _wait(lambda: page.locator("[data-testid='stStatusWidget']").count() == 0, 30)
+    wait_for(lambda: page.locator("[data-testid='stStatusWidget']").count() == 0, 30)
     history = obs.step().target.history
     listed = page.locator("li", has_text="you preferred").count()  # "1. you preferred …": a list item
     assert listed == len(history) == 1, (listed, len(history))

@@ -63,9 +63,10 @@ import urllib.request
 import warnings
 from collections import Counter
 from pathlib import Path
-from typing import Callable, Iterator, Optional
+from typing import Iterator, Optional
 
 import pytest
+from study_browser_helpers import wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
@@ -150,16 +151,6 @@ def app(tmp_path: Path) -> Iterator[FreshClone]:
         yield fresh
     finally:
         fresh.stop()
-
-
-def _wait(pred: Callable[[], object], timeout: float = 60.0, what: str = "a condition") -> object:
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        value = pred()
-        if value:
-            return value
-        time.sleep(0.2)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 # ------------------------------------------------------------------ what every page must not show
@@ -296,7 +287,7 @@ def questionnaire(page, method: str, shift: int, app: FreshClone) -> list[int]:
     check_page(page, f"{method} questionnaire, one missing")
     radios.nth(2).get_by_text(str(answers[2]), exact=True).click()
     expect(radios.nth(2).get_by_role("radio", name=str(answers[2]), exact=True)).to_be_checked(timeout=30_000)
-    _wait(lambda: drafts(app, method) >= len(answers), what="every answer saved as a draft")
+    wait_for(lambda: drafts(app, method) >= len(answers), timeout=60, what="every answer saved as a draft")
     page.reload()
     page.get_by_text("Questions about").first.wait_for(timeout=120_000)
     page.get_by_role("button", name="Submit").wait_for(timeout=120_000)
@@ -366,7 +357,7 @@ def answer(page, app: FreshClone, choice: str, n: int, double: bool = False) -> 
     for again in (False, True):
         button.dblclick() if double else button.click()
         try:
-            _wait(lambda: recorded_queries(app) > before, timeout=30, what="the answer recorded")
+            wait_for(lambda: recorded_queries(app) > before, timeout=30, what="the answer recorded")
             break
         except AssertionError:
             if again:
@@ -447,7 +438,7 @@ def _session(app: FreshClone, browser, console, page, link: str, password: str, 
     assert not in_view(phone, "Highway: max speed", 740)  # the result is below the square, off screen
     click_square(phone, (miss(style)[0], 0.5), 2, tap=True)  # a miss too: the practice target stays open
     clicks["pecan/practice"] += 1
-    _wait(lambda: in_view(phone, "Highway: max speed", 740), timeout=60, what="the result scrolled into view")
+    wait_for(lambda: in_view(phone, "Highway: max speed", 740), timeout=60, what="the result scrolled into view")
     check_page(phone, "phone")
     phone_ctx.close()
 
