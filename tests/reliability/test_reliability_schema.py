@@ -7,12 +7,24 @@ import hashlib
 from pathlib import Path
 
 import pytest
+from alembic import command
 from sqlalchemy import text
 
 from db import enrollment
 from db.models import utcnow
 from db.export import read_tables
-from db.session import NewerSchemaError, init_db, open_existing
+from db.session import (
+    NewerSchemaError,
+    alembic_config,
+    check_revision_known,
+    current_revision,
+    head_revision,
+    init_db,
+    known_revisions,
+    make_engine,
+    open_existing,
+    schema_problems,
+)
 
 FUTURE = "0099_from_the_future"
 MESSAGE = f"this database was made by a newer version (revision {FUTURE})"
@@ -64,7 +76,35 @@ def test_python_api_refuses_it_too(future_db) -> None:
             call(future_db["url"])
 
 
-def test_known_older_revisions_still_open(tmp_path: Path) -> None:
-    url = f"sqlite:///{tmp_path / 'ok.sqlite'}"
-    init_db(url).dispose()
-    open_existing(url).dispose()
+# every schema revision a release has shipped, oldest first: a database made by any of them must
+# open (a revision dropped from db/migrations, or a check that took an older one for a newer one,
+# would lock a study out of its own data). A new migration adds its id here.
+RELEASED = ("0001", "0002", "0003", "0004", "0005", "0006")
+
+
+def test_every_released_revision_is_still_shipped() -> None:
+    assert set(RELEASED) <= known_revisions(), f"dropped: {sorted(set(RELEASED) - known_revisions())}"
+    assert RELEASED[-1] == head_revision(), "a new migration: add its id to RELEASED"
+
+
+@pytest.mark.parametrize("rev", RELEASED[:-1])
+def test_known_older_revisions_still_open(tmp_path: Path, rev: str) -> None:
+    """A database left at an older revision opens as it is (not refused as newer, not migrated
+    behind the user's back), and `db init` (`init_db`) migrates it to the latest schema."""
+    url = f"sqlite:///{tmp_path / f'at-{rev}.sqlite'}"
+    engine = make_engine(url)
+    try:
+        command.upgrade(alembic_config(engine), rev)  # the database as that release left it
+    finally:
+        engine.dispose()
+    opened = open_existing(url)
+    try:
+        assert current_revision(opened) == rev
+        assert check_revision_known(opened) == rev
+    finally:
+        opened.dispose()
+    migrated = init_db(url)
+    try:
+        assert current_revision(migrated) == head_revision() and schema_problems(migrated) == []
+    finally:
+        migrated.dispose()
