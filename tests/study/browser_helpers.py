@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import time
+import urllib.request
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -21,3 +22,12 @@ def wait_for(pred: Callable[[], T], timeout: float = 30.0, what: str = "a condit
             return value
         time.sleep(poll)
     raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def healthy(base: str) -> bool:
+    """True if the app server at `base` (e.g. "http://127.0.0.1:8501") answers Streamlit's health
+    check with "ok"; False while it is not up yet."""
+    try:
+        return urllib.request.urlopen(f"{base}/_stcore/health", timeout=2).read() == b"ok"
+    except OSError:
+        return False

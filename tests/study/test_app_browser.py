@@ -8,8 +8,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
@@ -18,7 +16,7 @@ from sqlalchemy import select
 from db import models as m
 from db import enrollment
 from db.models import utcnow
-from study_browser_helpers import wait_for
+from study_browser_helpers import healthy, wait_for
 from study_fakes import FAKES_APP
 from db.session import init_db, session_scope
 from study.protocols import load_protocol
@@ -51,14 +49,8 @@ class Server:
         env = dict(self.env, PORT=str(self.port), PY=sys.executable)
         self.proc = subprocess.Popen(["bash", str(ROOT / "scripts" / "run_app.sh")], env=env, cwd=ROOT,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            try:
-                if urllib.request.urlopen(f"http://127.0.0.1:{self.port}/_stcore/health", timeout=2).read() == b"ok":
-                    return self
-            except OSError:
-                time.sleep(0.3)
-        raise RuntimeError("the app did not answer its health check within 60 s")
+        wait_for(lambda: healthy(f"http://127.0.0.1:{self.port}"), 60, "the app's health check", poll=0.3)
+        return self
 
     def kill(self) -> None:
         if self.proc is not None and self.proc.poll() is None:

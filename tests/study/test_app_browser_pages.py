@@ -8,8 +8,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
@@ -21,7 +19,7 @@ from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import SessionEngine
 from study.protocols import load_protocol
-from study_browser_helpers import wait_for
+from study_browser_helpers import healthy, wait_for
 from study_fakes import FAKES_APP, fake_driving_resources, fake_robot_resources
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -52,15 +50,7 @@ def server(tmp_path: Path):
     proc = subprocess.Popen(["bash", str(ROOT / "scripts" / "run_app.sh")], env=env, cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        deadline = time.time() + 60
-        while True:
-            try:
-                if urllib.request.urlopen(f"http://127.0.0.1:{port}/_stcore/health", timeout=2).read() == b"ok":
-                    break
-            except OSError:
-                if time.time() > deadline:
-                    raise RuntimeError("the app did not answer its health check within 60 s")
-                time.sleep(0.3)
+        wait_for(lambda: healthy(f"http://127.0.0.1:{port}"), 60, "the app's health check", poll=0.3)
         yield engine, f"http://127.0.0.1:{port}"
     finally:
         os.killpg(proc.pid, signal.SIGKILL)

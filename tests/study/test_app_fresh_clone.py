@@ -59,14 +59,13 @@ import sqlite3
 import subprocess
 import sys
 import time
-import urllib.request
 import warnings
 from collections import Counter
 from pathlib import Path
 from typing import Iterator, Optional
 
 import pytest
-from study_browser_helpers import wait_for
+from study_browser_helpers import healthy, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
@@ -122,16 +121,13 @@ class FreshClone:
         with open(self.log, "wb") as log:
             self.proc = subprocess.Popen(["make", "-o", ".venv/.installed", "app", f"PORT={self.port}"], cwd=self.dir,
                                          env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-        deadline = time.time() + 180
-        while True:
-            try:
-                if urllib.request.urlopen(f"{self.base}/_stcore/health", timeout=2).read() == b"ok":
-                    return
-            except OSError:
-                pass
-            if self.proc.poll() is not None or time.time() > deadline:
-                raise AssertionError(f"`make app` did not come up:\n{self.log.read_text()}")
-            time.sleep(0.3)  # polling the health check, not waiting for a guessed time
+        try:  # polling the health check (until up, or the server died), not waiting for a guessed time
+            wait_for(lambda: self.proc.poll() is not None or healthy(self.base), 180, "`make app`", poll=0.3)
+            if self.proc.poll() is None:
+                return
+        except AssertionError:
+            pass
+        raise AssertionError(f"`make app` did not come up:\n{self.log.read_text()}")
 
     def stop(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
