@@ -7,9 +7,10 @@ Units: styles are stored in the task's own units — driving: style_1 = maximum 
 style_2 = minimum bumper-to-bumper distance (ft); robot arm: style_1 = distance kept from the user
 (cm), style_2 is NULL. Times are UTC; decision times are milliseconds.
 
-Who stamps the times: every `db.repository` write sets them from its caller's explicit `now` (the
+Who stamps the times: every write of `db` sets them from its caller's explicit `now` (the
 session engine's clock), so timestamps and decision times share one clock. The `default=utcnow`
-column defaults only fill rows built directly with the ORM (test fixtures, hand-made rows).
+column defaults (`db.clock`) only fill rows built directly with the ORM (test fixtures, hand-made
+rows).
 """
 
 from __future__ import annotations
@@ -33,10 +34,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-
-def utcnow() -> dt.datetime:
-    """Current UTC time (timezone-aware)."""
-    return dt.datetime.now(dt.timezone.utc)
+from db.clock import utcnow  # the column defaults' clock (importable here as before)
 
 
 class UTCDateTime(TypeDecorator[dt.datetime]):
@@ -334,7 +332,7 @@ class StudyLink(Base):
 
     `join_key` is kept in clear so that the console can show the link again: unlike a session
     token it opens nobody's data; it only lets a visitor enroll, which is what a link posted on a
-    panel is for. A new key (`db.enrollment.new_study_link`) makes the old link invalid.
+    panel is for. A new key (`db.study_links.new_study_link`) makes the old link invalid.
     """
 
     __tablename__ = "study_links"
@@ -351,7 +349,7 @@ class StudyLink(Base):
 class RegisteredPlan(Base):
     """A study's registered analysis plan (`pecan-study plan`): the plan as Markdown with its
     SHA-256, the protocol file's hash, and `frozen_at`, set when the first participant enrolls
-    (`db.repository.register_participant`). After that a change of the protocol is refused or
+    (`db.enrollment.register_participant`). After that a change of the protocol is refused or
     recorded as a `PlanAmendment`; `plan_hash` / `protocol_hash` / `markdown` / `plan` are then
     the amended version's."""
 

@@ -8,16 +8,15 @@ import signal
 import socket
 import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
 from sqlalchemy import select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
+from study_browser_helpers import healthy, wait_for
 from study_fakes import FAKES_APP
 from db.session import init_db, session_scope
 from study.protocols import load_protocol
@@ -50,14 +49,8 @@ class Server:
         env = dict(self.env, PORT=str(self.port), PY=sys.executable)
         self.proc = subprocess.Popen(["bash", str(ROOT / "scripts" / "run_app.sh")], env=env, cwd=ROOT,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            try:
-                if urllib.request.urlopen(f"http://127.0.0.1:{self.port}/_stcore/health", timeout=2).read() == b"ok":
-                    return self
-            except OSError:
-                time.sleep(0.3)
-        raise RuntimeError("the app did not answer its health check within 60 s")
+        wait_for(lambda: healthy(f"http://127.0.0.1:{self.port}"), 60, "the app's health check", poll=0.3)
+        return self
 
     def kill(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
@@ -70,8 +63,8 @@ def setup(tmp_path: Path):
     url = f"sqlite:///{tmp_path / 'browser.sqlite'}"
     engine = init_db(url)
     p = load_protocol("driving")
-    repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
-    reg = repo.register_participant(engine, "B01", "driving", now=utcnow())  # first enrollment: PECAN first
+    enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+    reg = enrollment.register_participant(engine, "B01", "driving", now=utcnow())  # first enrollment: PECAN first
     env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_RESOURCES=FAKES_APP,
                PECAN_STUDY_ADMIN_PASSWORD="browser-test-pw", PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"))
     server = Server(env)
@@ -83,16 +76,6 @@ def setup(tmp_path: Path):
 def _attempts(engine) -> list[tuple[int, float, float]]:
     with session_scope(engine, read_only=True) as s:
         return [(a.number, a.latent_1, a.latent_2) for a in s.scalars(select(m.Attempt).order_by(m.Attempt.id))]
-
-
-def _wait(pred, timeout: float = 20.0):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        value = pred()
-        if value:
-            return value
-        time.sleep(0.2)
-    raise AssertionError("timed out waiting")
 
 
 def _square_frame(page):
@@ -130,7 +113,7 @@ def test_click_in_square_then_restart_resumes(setup) -> None:
         box = _square(page)
         # upper right quarter of the square: z ≈ (0.5, 0.5)
         page.mouse.click(box["x"] + 0.75 * box["width"], box["y"] + 0.25 * box["width"])
-        rows = _wait(lambda: _attempts(engine))
+        rows = wait_for(lambda: _attempts(engine))
         assert len(rows) == 1 and rows[0][1] == pytest.approx(0.5, abs=0.05) and rows[0][2] == pytest.approx(0.5, abs=0.05)
         page.get_by_text("Your click 1").wait_for(timeout=20000)
 
@@ -142,7 +125,7 @@ def test_click_in_square_then_restart_resumes(setup) -> None:
         assert len(_attempts(engine)) == 1  # nothing duplicated by the reload
         box = _square(page)
         page.mouse.click(box["x"] + 0.2 * box["width"], box["y"] + 0.8 * box["width"])
-        rows = _wait(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
+        rows = wait_for(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
         assert [r[0] for r in rows] == [1, 2] and rows[1][1] < -0.4 and rows[1][2] < -0.4
         browser.close()
     with session_scope(engine, read_only=True) as s:
@@ -189,11 +172,11 @@ def test_two_views_of_one_participant_clicking(setup) -> None:
             a.mouse.click(*_z_to_pixel(_square(a), (miss[0], miss[1] * (0.9 - 0.1 * i))))
             b.bring_to_front()
             b.mouse.click(*_z_to_pixel(_square(b), (miss[0] * (0.9 - 0.1 * i), miss[1])))
-            _wait(lambda: len(_attempts(engine)) > i, timeout=30)
+            wait_for(lambda: len(_attempts(engine)) > i, timeout=30)
         a.wait_for_timeout(2000)  # let the last clicks land
         a.bring_to_front()
         a.mouse.click(*_z_to_pixel(_square(a), hit))
-        _wait(lambda: _target_status(engine) == "succeeded", timeout=30)
+        wait_for(lambda: _target_status(engine) == "succeeded", timeout=30)
         a.get_by_text("Target reached").wait_for(timeout=20000)
         before = len(_attempts(engine))
         b.bring_to_front()

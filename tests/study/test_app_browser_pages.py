@@ -8,19 +8,18 @@ import signal
 import socket
 import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
 from sqlalchemy import select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment, event_log
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import SessionEngine
 from study.protocols import load_protocol
+from study_browser_helpers import healthy, wait_for
 from study_fakes import FAKES_APP, fake_driving_resources, fake_robot_resources
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -44,22 +43,14 @@ def server(tmp_path: Path):
     engine = init_db(url)
     for sid in ("driving", "robot"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     port = _free_port()
     env = dict(os.environ, PECAN_STUDY_DB_URL=url, PECAN_STUDY_RESOURCES=FAKES_APP, PORT=str(port), PY=sys.executable,
                PECAN_STUDY_ADMIN_PASSWORD="browser-test-pw", PECAN_STUDY_ADMIN_HASH_FILE=str(tmp_path / "h"))
     proc = subprocess.Popen(["bash", str(ROOT / "scripts" / "run_app.sh")], env=env, cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        deadline = time.time() + 60
-        while True:
-            try:
-                if urllib.request.urlopen(f"http://127.0.0.1:{port}/_stcore/health", timeout=2).read() == b"ok":
-                    break
-            except OSError:
-                if time.time() > deadline:
-                    raise RuntimeError("the app did not answer its health check within 60 s")
-                time.sleep(0.3)
+        wait_for(lambda: healthy(f"http://127.0.0.1:{port}"), 60, "the app's health check", poll=0.3)
         yield engine, f"http://127.0.0.1:{port}"
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
@@ -83,23 +74,13 @@ def _attempts(engine) -> list:
                 for a in s.scalars(select(m.Attempt).order_by(m.Attempt.id))]
 
 
-def _wait(pred, timeout: float = 30.0):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        value = pred()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise AssertionError("timed out waiting")
-
-
 def _participant(engine, study: str, avoid_corners: bool = False) -> tuple[SessionEngine, str]:
     """A participant past consent and instructions (PECAN first). With `avoid_corners`, one whose
     target no corner of the fakes' square reaches (they decode z to 71.5 + 30 zx km/h, 20 + 10 zy ft)."""
     for i in range(0, 40, 2):
         code = f"{study[0].upper()}{i:02d}"
-        reg = repo.register_participant(engine, code, study, now=utcnow())
-        repo.register_participant(engine, code + "x", study, now=utcnow())  # keep PECAN first for the next pair
+        reg = enrollment.register_participant(engine, code, study, now=utcnow())
+        enrollment.register_participant(engine, code + "x", study, now=utcnow())  # keep PECAN first for the next pair
         obs = SessionEngine.open(engine, reg.token, resources=fake_robot_resources() if study == "robot" else fake_driving_resources())
         obs.accept_consent(); obs.finish_instructions()
         t = obs.step().target
@@ -140,7 +121,7 @@ def test_waiting_2_s_before_a_click_records_2_s_from_the_browsers_clock(server, 
     box = _square_box(page)
     page.wait_for_timeout(2000 - (page.evaluate(NOW) - ready))
     page.mouse.click(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
-    rows = _wait(lambda: _attempts(engine))
+    rows = wait_for(lambda: _attempts(engine))
     assert rows[0][4] == "browser" and rows[0][3] == pytest.approx(2000.0, abs=200.0), rows
 
     # the robot's Execute button is timed the same way (the invisible timer)
@@ -154,7 +135,7 @@ def test_waiting_2_s_before_a_click_records_2_s_from_the_browsers_clock(server, 
     button.hover()
     page.wait_for_timeout(2000 - (page.evaluate(NOW) - ready))
     page.mouse.down(); page.mouse.up()
-    rows = _wait(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
+    rows = wait_for(lambda: len(_attempts(engine)) == 2 and _attempts(engine))
     assert rows[1][0] == "slider" and rows[1][4] == "browser" and rows[1][3] == pytest.approx(2000.0, abs=200.0), rows
 
 
@@ -182,7 +163,7 @@ def test_a_reload_restores_every_participant_page(server, browser) -> None:
     page.get_by_text("Questions about").wait_for(timeout=30000)
     radio = page.locator("[data-testid='stRadio']").first
     radio.get_by_text("6", exact=True).click()
-    _wait(lambda: repo.session_event_payloads(engine, obs.session_id, "answer_draft"))
+    wait_for(lambda: event_log.session_event_payloads(engine, obs.session_id, "answer_draft"))
     page.reload()
     page.get_by_text("Questions about").wait_for(timeout=30000)
     assert page.locator("[data-testid='stRadio']").first.get_by_role("radio", name="6").is_checked()
@@ -205,7 +186,7 @@ def test_the_square_fits_360_px_and_reaches_all_four_corners(server, browser) ->
         box = _square_box(page)
         assert box["x"] >= 0 and box["x"] + box["width"] <= 360, box  # the whole square on screen
         page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
-        _wait(lambda: len(_attempts(engine)) == n + 1)
+        wait_for(lambda: len(_attempts(engine)) == n + 1)
         page.get_by_text(f"Your click {n + 1}").wait_for(timeout=30000)
         _stimulus_on_screen(page, 2)
     corners = [(a[1], a[2]) for a in _attempts(engine)]
@@ -217,5 +198,5 @@ def test_the_square_fits_360_px_and_reaches_all_four_corners(server, browser) ->
         frame.locator("svg").press("Shift+ArrowRight")
     frame.locator("svg").press("ArrowDown")
     frame.locator("svg").press("Enter")
-    _wait(lambda: len(_attempts(engine)) == 5)
+    wait_for(lambda: len(_attempts(engine)) == 5)
     assert _attempts(engine)[4][1:3] == (pytest.approx(1.0), pytest.approx(-0.04))

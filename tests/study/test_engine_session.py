@@ -10,7 +10,7 @@ import pytest
 from sqlalchemy import func, select
 
 from db import models as m
-from db import repository as repo
+from db import enrollment
 from db.models import utcnow
 from db.session import init_db, session_scope
 from study.engine import EngineError, SessionEngine, planner
@@ -23,7 +23,7 @@ def db(tmp_path: Path):
     engine = init_db(f"sqlite:///{tmp_path / 'engine.sqlite'}")
     for sid in ("robot", "driving", "followup"):
         p = load_protocol(sid)
-        repo.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
+        enrollment.ensure_study(engine, p.id, p.title, p.conditions, now=utcnow())
     yield engine
     engine.dispose()
 
@@ -40,7 +40,7 @@ def _errors(engine, reason: str) -> int:
 
 
 def _open(engine, code: str, study: str, res=None, **kw) -> SessionEngine:
-    reg = repo.register_participant(engine, code, study, now=utcnow())
+    reg = enrollment.register_participant(engine, code, study, now=utcnow())
     res = res or (fake_robot_resources() if study == "robot" else fake_driving_resources(grid=(6, 5)))
     return SessionEngine.open(engine, reg.token, resources=res, **kw), reg.token
 
@@ -297,14 +297,14 @@ def test_bad_input_is_refused_with_an_event_and_progress_untouched(db, monkeypat
 
 
 def test_unknown_protocol_and_withdrawn(db) -> None:
-    repo.ensure_study(db, "ghost", "A study without a protocol file", ["pecan", "aprel"], now=utcnow())
-    reg = repo.register_participant(db, "G01", "ghost", now=utcnow())
+    enrollment.ensure_study(db, "ghost", "A study without a protocol file", ["pecan", "aprel"], now=utcnow())
+    reg = enrollment.register_participant(db, "G01", "ghost", now=utcnow())
     with pytest.raises(EngineError, match="unknown study 'ghost'"):
         SessionEngine.open(db, reg.token)
     assert _errors(db, "protocol") == 1
     eng, _ = _open(db, "P08", "driving")
     eng.accept_consent()
-    repo.withdraw_participant(db, "P08", now=utcnow())
+    enrollment.withdraw_participant(db, "P08", now=utcnow())
     assert eng.step().kind == "withdrawn"
     with pytest.raises(EngineError):
         eng.finish_instructions()
@@ -384,3 +384,29 @@ def test_contacts_of_an_executed_motion_are_kept_with_the_attempt(db) -> None:
     with session_scope(db, read_only=True) as s:
         stored = s.execute(select(m.Attempt.details).where(m.Attempt.action_key == "touch-1")).scalar_one()
     assert stored == {"contacts": ["the carried plate touched the user at waypoint 9.0"]}
+
+
+def test_the_attempt_limit_is_told_by_its_type_not_its_text(db, monkeypatch) -> None:
+    """A refused attempt is stale when db raised AttemptLimitReached, whatever its message; a
+    ValueError that merely mentions "real attempts" is an ordinary refusal (issue 36)."""
+    from db import errors, recording
+
+    eng, _ = _open(db, "P40", "driving")
+    eng.accept_consent(); eng.finish_instructions()
+    limit = errors.AttemptLimitReached(1, 30)
+    limit.args = ("no text to match",)
+
+    def raising(exc):
+        def record(*args, **kwargs):
+            raise exc
+        return record
+
+    monkeypatch.setattr(recording, "record_attempt", raising(limit))
+    with pytest.raises(EngineError) as stale:
+        eng.click((0.9, 0.9), action_key="x")
+    assert stale.value.kind == "stale_step"
+    monkeypatch.setattr(recording, "record_attempt", raising(ValueError("target 1 has used all 30 real attempts")))
+    with pytest.raises(EngineError) as other:
+        eng.click((0.9, 0.9), action_key="y")
+    assert other.value.kind == "refused"
+    assert _count(db, m.Attempt) == 0
