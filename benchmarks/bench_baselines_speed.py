@@ -34,6 +34,8 @@ import statistics
 import time
 import warnings
 
+from _seeds import parse_seeds
+
 # (env, method) -> (median CPU s of seeds 0,1,2, {seed: weights sha256[:16]}) before the speed work
 BEFORE: dict[tuple[str, str], tuple[float, dict[int, str]]] = {
     ("polynomial-4", "segma"): (8.96, {0: "7875d8e7e3541404", 1: "0147292102227983", 2: "da514c2b3784fc14"}),
@@ -64,12 +66,7 @@ def main() -> None:
     parser.add_argument("--seeds", default="0,1,2", help="benchmark runs / model seeds (comma-separated)")
     parser.add_argument("--profile", help="write a cProfile of the timed trainings to this file")
     args = parser.parse_args()
-    try:
-        seeds = [int(s) for s in args.seeds.split(",")]
-    except ValueError:
-        raise SystemExit(f"--seeds must be comma-separated integers; got {args.seeds!r}") from None
-    if not seeds or min(seeds) < 0:
-        raise SystemExit(f"--seeds needs at least one seed >= 0; got {args.seeds!r}")
+    seeds = parse_seeds(args.seeds)
 
     import torch
 

@@ -27,6 +27,8 @@ import warnings
 
 import numpy as np
 
+from _seeds import parse_seeds
+
 METRICS = ("task_accuracy", "monotonicity", "inconsistency", "trajectory_error", "decoded_agreement",
            "decoded_monotonicity")
 
@@ -35,12 +37,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0,1,2", help="training selections / model seeds (comma-separated)")
     args = parser.parse_args()
-    try:
-        seeds = [int(s) for s in args.seeds.split(",")]
-    except ValueError:
-        raise SystemExit(f"--seeds must be comma-separated integers; got {args.seeds!r}") from None
-    if not seeds or min(seeds) < 0:
-        raise SystemExit(f"--seeds needs at least one seed >= 0; got {args.seeds!r}")
+    seeds = parse_seeds(args.seeds)
 
     import torch
 
