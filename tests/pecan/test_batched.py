@@ -155,15 +155,34 @@ def test_a_diverged_restart_is_frozen_while_the_other_trains():
     assert any(not torch.equal(v, before[k]) for k, v in nets[1].state_dict().items())
 
 
-def test_each_restart_cuts_its_own_learning_rate():
-    """A restart whose loss stops improving is cut and stopped by its own plateau, not the other's."""
+def test_each_restart_stops_at_its_own_plateau():
+    """Both restarts end by their plateau rule, long before max_steps."""
     data = _data(torch.float32)
     nets = _nets("relu", torch.float32)
     objective = FullBatchObjective(data["x"], data["x_style"], data["labels"], None, data["pairs"], M,
                                    1.0, 1.0, 1.0, 8, 1.0, True)
     schedule = PlateauSchedule(lr=3e-3, max_steps=3000, patience=5, lr_decay=0.5, max_lr_drops=1, rel_tol=0.02)
     steps = fit_side_by_side(nets, [torch.Generator().manual_seed(r) for r in range(2)], objective, schedule)
-    assert all(1 < s < 3000 for s in steps) and steps[0] != steps[1]
+    assert all(1 < s < 3000 for s in steps)
+
+
+def test_each_restart_steps_at_its_own_learning_rate():
+    """Once the rates differ, Adam updates each restart with its own: a rate of 0 leaves restart 1
+    where it was while restart 0 moves; a restart that is not running is not touched either."""
+    from pecan.batched import _SideBySideAdam
+
+    model = StackedPecan(_nets("relu", torch.float32))
+    for g in (g for part in model.parts for g in part.grads()):
+        g.fill_(0.5)
+    adam = _SideBySideAdam(model, lr=1e-2)
+    before = [p.clone() for p in adam.params]
+    adam.lrs = [1e-2, 0.0]
+    adam.step([0, 1])
+    assert all(not torch.equal(p[0], b[0]) and torch.equal(p[1], b[1]) for p, b in zip(adam.params, before))
+    moved = [p.clone() for p in adam.params]
+    adam.lrs = [1e-2, 1e-2]
+    adam.step([1])  # restart 0 stopped
+    assert all(torch.equal(p[0], m[0]) and not torch.equal(p[1], m[1]) for p, m in zip(adam.params, moved))
 
 
 def test_layouts_it_does_not_differentiate_go_through_autograd():
