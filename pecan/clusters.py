@@ -24,6 +24,12 @@ instead of turning noise into signal; and a dimension the group moves by less th
 an RMS of at most rel / STILL_FRACTION instead of 1 (a platforms gripper moved by a hair,
 docs/pecan.md, "Still dimensions").
 
+A task can also reverse a style's direction (polynomial y = -p(x): the same style deviates by +d
+in one task and -d in the other). One style encoder shared by the tasks would then have to map
+opposite inputs to one code; `ClusterStandardizer.aligned` (`style_normalization="aligned"`, the
+default) negates such a group's standardised features, the sign chosen by the labelled styles
+(whichever of the two makes their class means point the same way as in the first group).
+
 The task encoder and the decoder keep the codec's pooled features, so the losses and the decoded
 trajectories are PECAN's own; only the style encoder's input changes
 (`PecanConfig.style_normalization`).
@@ -31,6 +37,7 @@ trajectories are PECAN's own; only the style encoder's input changes
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -61,6 +68,7 @@ class ClusterStandardizer:
     centroids: np.ndarray
     scale: np.ndarray
     metric: np.ndarray | None = None
+    signs: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name in ("centroids", "scale"):
@@ -76,6 +84,11 @@ class ClusterStandardizer:
                 raise ValueError(f"cluster metric must be {self.centroids.shape[1]} finite values > 0; "
                                  f"got shape {metric.shape}")
             object.__setattr__(self, "metric", metric)
+        if self.signs is not None:
+            signs = np.asarray(self.signs, dtype=np.float64)
+            if signs.shape != (self.centroids.shape[0],) or not np.all(np.abs(signs) == 1):
+                raise ValueError(f"cluster signs must be {self.centroids.shape[0]} values of +1 or -1; got {signs}")
+            object.__setattr__(self, "signs", signs)
 
     @property
     def n_clusters(self) -> int:
@@ -151,12 +164,40 @@ class ClusterStandardizer:
         if feats.ndim != 2 or feats.shape[1] != self.centroids.shape[1]:
             raise ValueError(f"features must have shape (N, {self.centroids.shape[1]}); got {feats.shape}")
         group = self.assign(feats) if groups is None else np.asarray(groups, dtype=int)
-        return ((feats - self.centroids[group]) / self.scale[group]).astype(np.float32)
+        out = (feats - self.centroids[group]) / self.scale[group]
+        if self.signs is not None:
+            out = out * self.signs[group][:, None]
+        return out.astype(np.float32)
+
+    def aligned(self, features: np.ndarray, groups: np.ndarray, labels: np.ndarray) -> "ClusterStandardizer":
+        """This standardizer with each group's sign chosen so the labelled styles point the same
+        way in every group: a group whose labelled class means (`transform`, per class) have a
+        negative mean cosine with the first group's is negated (a task that reverses the style's
+        direction, e.g. polynomial y = -p(x)). The sign is the better of the two by that cosine,
+        so no threshold is involved; groups sharing no class with the first keep +1."""
+        base = dataclasses.replace(self, signs=None)
+        x = base.transform(features, groups).astype(np.float64)
+        g, y = np.asarray(groups, dtype=int), np.asarray(labels)
+        signs = np.ones(self.n_clusters)
+        for k in range(1, self.n_clusters):
+            cosines = []
+            for c in np.unique(y[y >= 0]):
+                here, first = (y == c) & (g == k), (y == c) & (g == 0)
+                if here.any() and first.any():
+                    a, b = x[here].mean(axis=0), x[first].mean(axis=0)
+                    norm = float(np.linalg.norm(a) * np.linalg.norm(b))
+                    if norm > 0:
+                        cosines.append(float(a @ b) / norm)
+            if cosines and np.mean(cosines) < 0:
+                signs[k] = -1.0
+        return dataclasses.replace(self, signs=signs)
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"centroids": self.centroids.tolist(), "scale": self.scale.tolist()}
         if self.metric is not None:
             out["metric"] = self.metric.tolist()
+        if self.signs is not None:
+            out["signs"] = self.signs.tolist()
         return out
 
     @classmethod
@@ -168,6 +209,7 @@ class ClusterStandardizer:
             centroids=np.asarray(data["centroids"], dtype=np.float64),
             scale=np.asarray(data["scale"], dtype=np.float64),
             metric=None if metric is None else np.asarray(metric, dtype=np.float64),
+            signs=None if data.get("signs") is None else np.asarray(data["signs"], dtype=np.float64),
         )
 
 
@@ -321,18 +363,3 @@ def label_alignment(standardized: np.ndarray, groups: np.ndarray, labels: np.nda
                 if norm > 0:
                     cosines.append(float(a @ b) / norm)
     return float(np.mean(cosines)) if cosines else float("nan")
-
-
-def auto_normalization(separation: float, alignment: float, min_separation: float, min_alignment: float) -> str:
-    """What `style_normalization="auto"` resolves to: "cluster" when the k-means groups lie at least
-    `min_separation` within-group RMS distances apart (`separation_ratio`) and the labelled styles
-    do not mirror between them (`label_alignment` >= `min_alignment`, or NaN: nothing to compare),
-    else "both". Separation alone let "cluster" collapse mirrored polynomial tasks lying far apart
-    (docs/pecan.md, held-out check)."""
-    separation, alignment = float(separation), float(alignment)
-    if np.isnan(separation) or separation < 0:
-        raise ValueError(f"separation must be a ratio >= 0; got {separation!r}")
-    if not (np.isnan(alignment) or -1.0 - 1e-9 <= alignment <= 1.0 + 1e-9):
-        raise ValueError(f"alignment must be a cosine in [-1, 1] or NaN; got {alignment!r}")
-    mirrored = not np.isnan(alignment) and alignment < min_alignment
-    return "cluster" if separation >= min_separation and not mirrored else "both"

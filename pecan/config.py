@@ -19,12 +19,12 @@ REPRESENTATIONS = ("states", "deltas", "actions")
 LOOPS = ("ours", "reference")
 NORMALIZATIONS = ("step", "dim")
 ENCODER_INPUTS = ("whitened", "features")
-STYLE_NORMALIZATIONS = ("auto", "cluster", "pooled", "both")
-# style_normalization="auto" standardises within the k-means groups alone ("cluster") when the
-# groups lie at least AUTO_SEPARATION within-group RMS distances apart and the labelled styles do
-# not mirror between them (label alignment >= AUTO_ALIGNMENT), else "both" (pecan.clusters).
-AUTO_SEPARATION = 5.0
-AUTO_ALIGNMENT = -0.5
+STYLE_NORMALIZATIONS = ("aligned", "cluster", "pooled", "both")
+# Values of a field that were measured and replaced: (field, value) -> what to use instead.
+RETIRED_VALUES: dict[tuple[str, str], str] = {
+    ("style_normalization", "auto"): 'style_normalization="aligned" (the threshold-free rule that replaced the '
+                                     '"auto" switch; docs/decisions.md)',
+}
 RECON_SCALES = ("pooled", "cluster")
 COLLAPSE_STARTS = ("groups", "random")
 GROUP_SPACES = ("states", "features")  # where pecan.clusters finds and assigns task groups
@@ -106,8 +106,8 @@ class Additions:
     """What this library adds to the paper's method; each default's evidence is in docs/decisions.md.
     `PAPER_LOSSES` switches the decoder-side terms off."""
 
-    style_normalization: str = _doc("auto", 'The style encoder\'s input: "pooled" (the paper), "cluster" (within '
-                                            'k-means task groups), "both", or "auto" (chosen from the data).')
+    style_normalization: str = _doc("aligned", 'The style encoder\'s input: "pooled" (the paper), "cluster" (within task '
+                                               'groups), "aligned" (so, each group\'s sign set by the labels) or "both".')
     group_space: str = _doc("states", 'Where the k-means task groups are found: "states" (state units) or '
                                       '"features" (the codec\'s standardised features).')
     recon_scale: str = _doc("cluster", 'Units of the reconstruction error: "pooled" (the paper\'s features) or '
@@ -130,6 +130,7 @@ class Additions:
                                         "the demos otherwise; kept if it wins on the usual terms.")
 
     def __post_init__(self) -> None:
+        _check_retired_value("style_normalization", self.style_normalization)
         _check_choice(self.style_normalization, "style_normalization", STYLE_NORMALIZATIONS)
         _check_choice(self.group_space, "group_space", GROUP_SPACES)
         _check_choice(self.recon_scale, "recon_scale", RECON_SCALES)
@@ -408,6 +409,12 @@ def _check_int(value: object, name: str, minimum: int) -> None:
         raise ValueError(f"{name} must be an integer; got {value!r}")
     if value < minimum:
         raise ValueError(f"{name} must be >= {minimum}; got {value}")
+
+
+def _check_retired_value(name: str, value: object) -> None:
+    """ValueError naming the replacement when `value` of field `name` is in RETIRED_VALUES."""
+    if isinstance(value, str) and (name, value) in RETIRED_VALUES:
+        raise ValueError(f"{name}={value!r} was retired; use {RETIRED_VALUES[(name, value)]}")
 
 
 def _check_choice(value: object, name: str, choices: tuple[str, ...]) -> None:

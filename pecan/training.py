@@ -35,7 +35,6 @@ from .batched import FullBatchObjective
 from .checkpoint import build_net
 from .clusters import (
     ClusterStandardizer,
-    auto_normalization,
     check_groups,
     label_alignment,
     same_partition,
@@ -43,7 +42,7 @@ from .clusters import (
 )
 from .corners import canonical_order, check_label_corners
 from .codec import TrajectoryCodec
-from .config import AUTO_ALIGNMENT, AUTO_SEPARATION, PecanConfig
+from .config import PecanConfig
 from .measured import StyleMeasure, measure_all, measured_term
 from .model import PecanModel
 from .objectives import reconstruction_weights
@@ -440,10 +439,9 @@ def train_pecan(
             )
         separation = separation_ratio(feats, groups)
         alignment = label_alignment(fitted.transform(feats, known), groups, y_np)
-        if cfg.style_normalization == "auto":  # the model records the resolved choice
-            resolved = auto_normalization(separation, alignment, AUTO_SEPARATION, AUTO_ALIGNMENT)
-            cfg = cfg.replace(style_normalization=resolved)
-        standardizer = fitted if cfg.style_normalization in ("cluster", "both") else None
+        if cfg.style_normalization == "aligned":  # each group's sign chosen by the labelled styles
+            fitted = fitted.aligned(feats, groups, y_np)
+        standardizer = fitted if cfg.style_normalization in ("cluster", "both", "aligned") else None
     # each demo standardised by its own group (k-means' or the known one), not the nearest centre
     x_style = x if standardizer is None else torch.from_numpy(standardizer.transform(feats, groups))
     if cfg.style_normalization == "both":
@@ -482,8 +480,9 @@ def train_pecan(
             return len(torch.unique(net.task_logits(x).argmax(-1))) == cfg.n_tasks
 
     use_collapse_rule = cfg.collapse_restarts > 0 and n >= cfg.n_tasks
-    # groups an extra restart may start from: given ones, or k-means ones that lie well apart
-    trusted = groups is not None and (known is not None or separation >= AUTO_SEPARATION)
+    # an extra restart may start from any fitted groups (given or k-means): it is an initialisation,
+    # judged by the same loss and coverage as every restart (as the challenger is)
+    trusted = groups is not None
     start_at_groups = use_collapse_rule and trusted and cfg.collapse_start == "groups"
     # the challenger (cfg.group_challenger): any fitted groups, trusted or not; the loss decides
     use_challenger = cfg.group_challenger and groups is not None and n >= cfg.n_tasks

@@ -26,6 +26,9 @@ OLD_FLAT = {
     "max_steps": 200, "patience": 100, "tolerance": 0.001, "lr_decay": 0.3, "max_lr_drops": 3, "n_restarts": 2,
     "collapse_restarts": 8, "collapse_start": "groups", "group_challenger": True, "num_threads": 1, "loop": "ours",
 }
+# The same with today's style_normalization default: a config stored with the retired "auto" is
+# refused, naming its replacement (test_to_dict_is_grouped_and_from_dict_reads_it_and_the_old_flat_form).
+OLD_FLAT_TODAY = {**OLD_FLAT, "style_normalization": "aligned"}
 
 
 def test_at_most_15_top_level_fields_and_every_setting_has_a_short_description() -> None:
@@ -69,11 +72,13 @@ def test_to_dict_is_grouped_and_from_dict_reads_it_and_the_old_flat_form() -> No
     assert grouped["optim"]["max_steps"] == 200 and grouped["model"]["encoder_hidden"] == [64, 16]
     assert json.loads(json.dumps(grouped)) == grouped
     assert PecanConfig.from_dict(grouped) == cfg
-    assert PecanConfig.from_dict(OLD_FLAT) == cfg
+    with pytest.raises(ValueError, match="style_normalization='auto' was retired; use style_normalization=.aligned."):
+        PecanConfig.from_dict(OLD_FLAT)
+    assert PecanConfig.from_dict(OLD_FLAT_TODAY) == cfg
     # what comparisons of recorded configs use: the same for the old file and today's config
-    assert canonical_dict(OLD_FLAT) == cfg.flat_dict() == canonical_dict(grouped)
-    assert canonical_dict({**OLD_FLAT, "max_steps": 300}) != cfg.flat_dict()
-    without = {k: v for k, v in OLD_FLAT.items() if k != "group_space"}  # missing stays missing
+    assert canonical_dict(OLD_FLAT_TODAY) == cfg.flat_dict() == canonical_dict(grouped)
+    assert canonical_dict({**OLD_FLAT_TODAY, "max_steps": 300}) != cfg.flat_dict()
+    without = {k: v for k, v in OLD_FLAT_TODAY.items() if k != "group_space"}  # missing stays missing
     assert "group_space" not in canonical_dict(without) and canonical_dict(without) != cfg.flat_dict()
     for paper in (PecanConfig.paper(2, 2), PecanConfig.paper(3, 1, use_labels=False)):
         assert PecanConfig.from_dict(paper.to_dict()) == paper
@@ -82,11 +87,11 @@ def test_to_dict_is_grouped_and_from_dict_reads_it_and_the_old_flat_form() -> No
     with pytest.raises(ValueError, match=r"unknown PecanConfig fields: \['optim.seq_len'\]"):
         PecanConfig.from_dict({**grouped, "optim": {**grouped["optim"], "seq_len": 30}})
     with pytest.raises(ValueError, match="bogus"):
-        PecanConfig.from_dict({**OLD_FLAT, "bogus": 1})
+        PecanConfig.from_dict({**OLD_FLAT_TODAY, "bogus": 1})
 
 
 @pytest.mark.parametrize("name, value", [("style_centre", "labelled"), ("measure_transfer_weight", 3.0)])
 def test_a_removed_option_at_another_value_is_refused_naming_it_and_what_to_do(name, value) -> None:
     assert RETIRED[name] == OLD_FLAT[name]
     with pytest.raises(ValueError, match=rf"{name}={value!r}: retrain; this option was removed.*docs/decisions.md"):
-        PecanConfig.from_dict({**OLD_FLAT, name: value})
+        PecanConfig.from_dict({**OLD_FLAT_TODAY, name: value})

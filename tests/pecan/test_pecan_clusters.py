@@ -165,7 +165,8 @@ def test_checkpoint_keeps_the_standardizer_and_reads_format_1(tmp_path, toy_data
         PecanModel.load(missing)
     wide = tmp_path / "wide.pt"
     stats = model.standardizer.to_dict()
-    stats = {key: rows + [1.0] if key == "metric" else [row + [1.0] for row in rows] for key, rows in stats.items()}
+    stats = {key: rows + [1.0] if key == "metric" else [row + [1.0] for row in rows]
+             for key, rows in stats.items() if key != "signs"}
     torch.save({**payload, "standardizer": stats}, wide)
     with pytest.raises(CheckpointError, match="wide.pt: .*cluster statistics have 61 features; the normaliser has 60"):
         PecanModel.load(wide)
@@ -183,50 +184,74 @@ def test_checkpoint_keeps_the_standardizer_and_reads_format_1(tmp_path, toy_data
     np.testing.assert_array_equal(reread.encode_styles(trajs), old_model.encode_styles(trajs))
 
 
-def test_auto_picks_cluster_for_far_apart_tasks_and_both_for_mirrored_ones() -> None:
-    from pecan.clusters import separation_ratio
-
-    t = np.linspace(0.0, 1.0, 12)
-    rng = np.random.default_rng(0)
-    styles = rng.uniform(0.5, 1.5, size=8)
-    # far apart: task 1 is task 0 shifted by 50 units; mirrored: task 1 is task 0 times -1
-    far = [np.stack([t, s * t + 50.0 * k], axis=1) for k in (0, 1) for s in styles]
-    wide = rng.uniform(0.0, 2.0, size=8)  # styles spread as widely as the tasks lie apart
-    mirrored = [np.stack([t, (1 if k == 0 else -1) * s * t], axis=1) for k in (0, 1) for s in wide]
-    labels = np.array(([0, 1] + [-1] * 6) * 2)
-    cfg = QUICK.replace(style_dim=1)
-    a = train_pecan(np.stack(far), labels, cfg, seed=0)
-    b = train_pecan(np.stack(mirrored), labels, cfg, seed=0)
-    assert a.config.style_normalization == "cluster" and a.info.separation >= 5.0
-    assert b.config.style_normalization == "both" and b.info.separation < 5.0
-    # "both" feeds the style encoder the pooled and the standardised features side by side
-    assert b.net.style_encoder[0].in_features == 2 * b.codec.n_features
-    feats = b.codec.features(np.stack(mirrored))
-    groups = b.standardizer.assign(feats)
-    assert separation_ratio(feats, groups) == pytest.approx(b.info.separation)
-    assert separation_ratio(feats, np.zeros(len(feats), dtype=int)) == 0.0
-
-
-def test_auto_vetoes_cluster_where_far_apart_tasks_mirror_the_style() -> None:
-    """Shifted by 50 and mirrored: separation >= 5 but label alignment ~ -1, so "both";
-    shifted only: alignment ~ +1, so "cluster" (the rule of `pecan.clusters.auto_normalization`)."""
+def test_aligned_negates_a_mirrored_group_and_keeps_a_shifted_one() -> None:
+    """Task 1 = task 0 shifted by 50 (the style points the same way): signs +1, +1; task 1 =
+    task 0 times -1 (mirrored) or mirrored and shifted: task 1's group is negated, so one labelled
+    style's standardised rows match in both groups."""
     t = np.linspace(0.0, 1.0, 12)
     styles = np.r_[0.5, 1.5, np.random.default_rng(2).uniform(0.5, 1.5, size=6)]
     labels = np.array(([0, 1] + [-1] * 6) * 2)
     cfg = QUICK.replace(style_dim=1)
     shifted = np.stack([np.stack([t, s * t + 50.0 * k], axis=1) for k in (0, 1) for s in styles])
-    mirrored = np.stack([np.stack([t, (1 - 2 * k) * s * t + 50.0 * k], axis=1) for k in (0, 1) for s in styles])
+    mirrored = np.stack([np.stack([t, (1 - 2 * k) * s * t], axis=1) for k in (0, 1) for s in styles])
+    both_ways = np.stack([np.stack([t, (1 - 2 * k) * s * t + 50.0 * k], axis=1) for k in (0, 1) for s in styles])
     a = train_pecan(shifted, labels, cfg, seed=0)
-    b = train_pecan(mirrored, labels, cfg, seed=0)
-    assert a.info.separation >= 5.0 and b.info.separation >= 5.0
+    assert a.config.style_normalization == "aligned"  # the default
+    np.testing.assert_array_equal(a.standardizer.signs, [1.0, 1.0])
     assert a.info.alignment == pytest.approx(1.0, abs=1e-6)
-    assert b.info.alignment == pytest.approx(-1.0, abs=1e-6)
-    assert a.config.style_normalization == "cluster"
-    assert b.config.style_normalization == "both"
+    for trajs in (mirrored, both_ways):
+        b = train_pecan(trajs, labels, cfg, seed=0)
+        assert b.info.alignment == pytest.approx(-1.0, abs=1e-6)  # measured before the signs
+        feats = b.codec.features(trajs)
+        groups = b.standardizer.assign(feats)
+        np.testing.assert_array_equal(groups, np.repeat([0, 1], 8))
+        np.testing.assert_array_equal(b.standardizer.signs, [1.0, -1.0])
+        within = b.standardizer.transform(feats)
+        for row in (0, 1):  # the labelled extremes of task 0 and task 1 now look alike
+            np.testing.assert_allclose(within[row], within[8 + row], atol=1e-4)
+        # what the model feeds its style encoder is the aligned rows
+        np.testing.assert_allclose(b._style_input(torch.from_numpy(feats)).numpy(), within)
+    # "both" still feeds the pooled and the standardised features side by side
+    c = train_pecan(mirrored, labels, cfg.replace(style_normalization="both"), seed=0)
+    assert c.net.style_encoder[0].in_features == 2 * c.codec.n_features and c.standardizer.signs is None
+    feats = c.codec.features(mirrored)
+    assert separation_ratio(feats, c.standardizer.assign(feats)) == pytest.approx(c.info.separation)
+    assert separation_ratio(feats, np.zeros(len(feats), dtype=int)) == 0.0
 
 
-def test_label_alignment_and_auto_normalization_values_and_bad_input() -> None:
-    from pecan.clusters import auto_normalization, label_alignment
+def test_aligned_keeps_signs_without_labels_to_compare_and_refuses_bad_signs() -> None:
+    trajs, tasks = two_offset_tasks(np.random.default_rng(1))
+    codec, std = fit_on(trajs, 2)
+    feats = codec.features(trajs)
+    # no labels, or no class in both groups: nothing says a group is reversed
+    for labels in (np.full(len(trajs), -1), np.where(tasks == 0, 0, 1)):
+        np.testing.assert_array_equal(std.aligned(feats, tasks, labels).signs, [1.0, 1.0])
+    # class 0 = the lowest style of task 0 and the highest of task 1: task 1 reads reversed
+    rise = trajs[:, -1, 0] - trajs[:, 0, 0]
+    labels = np.full(len(trajs), -1)
+    for task, low_class in ((0, 0), (1, 1)):
+        rows = np.flatnonzero(tasks == task)
+        labels[rows[np.argmin(rise[rows])]], labels[rows[np.argmax(rise[rows])]] = low_class, 1 - low_class
+    flipped = std.aligned(feats, tasks, labels)
+    np.testing.assert_array_equal(flipped.signs, [1.0, -1.0])
+    np.testing.assert_allclose(flipped.transform(feats)[6:], -std.transform(feats)[6:])
+    np.testing.assert_allclose(flipped.transform(feats)[:6], std.transform(feats)[:6])
+    # the signs survive a round trip; a dict without them (older checkpoints) has none
+    again = ClusterStandardizer.from_dict(flipped.to_dict())
+    np.testing.assert_array_equal(again.signs, [1.0, -1.0])
+    assert ClusterStandardizer.from_dict(std.to_dict()).signs is None
+    for bad in ([1.0, 0.5], [1.0, -1.0, 1.0]):
+        with pytest.raises(ValueError, match="signs must be 2 values of"):
+            ClusterStandardizer(centroids=std.centroids, scale=std.scale, signs=np.array(bad))
+
+
+def test_the_retired_auto_switch_is_refused_with_its_replacement() -> None:
+    with pytest.raises(ValueError, match='style_normalization=\'auto\' was retired; use style_normalization="aligned"'):
+        PecanConfig(n_tasks=2, style_dim=2, style_normalization="auto")
+
+
+def test_label_alignment_values_and_bad_input() -> None:
+    from pecan.clusters import label_alignment
 
     x = np.array([[1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0], [1.0, 0.0]])
     groups = np.array([0, 0, 1, 1])
@@ -242,15 +267,6 @@ def test_label_alignment_and_auto_normalization_values_and_bad_input() -> None:
         label_alignment(x, groups[:3], np.zeros(4, dtype=int))
     with pytest.raises(ValueError, match="finite"):
         label_alignment(np.full((4, 2), np.nan), groups, np.zeros(4, dtype=int))
-
-    assert auto_normalization(7.5, 0.0, 5.0, -0.5) == "cluster"  # driving
-    assert auto_normalization(7.3, -1.0, 5.0, -0.5) == "both"  # poly4 over x in [0, 1]
-    assert auto_normalization(2.0, 0.9, 5.0, -0.5) == "both"  # robot-arm: groups close
-    assert auto_normalization(7.5, float("nan"), 5.0, -0.5) == "cluster"  # no labels to compare
-    assert auto_normalization(float("inf"), 0.2, 5.0, -0.5) == "cluster"
-    for sep, align in ((float("nan"), 0.0), (-1.0, 0.0), (6.0, 1.5), (6.0, -2.0)):
-        with pytest.raises(ValueError):
-            auto_normalization(sep, align, 5.0, -0.5)
 
 
 # ------------------------------------------------------------------ known task groups (issue 14, robot P03)

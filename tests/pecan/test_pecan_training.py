@@ -77,7 +77,9 @@ def test_decode_all_tasks_matches_each_task_and_batches(trained) -> None:
 def test_progress_is_reported_and_ends_at_total(toy) -> None:
     idx, labels = select_toy_training_set(toy, seed=0)
     calls: list[tuple[int, int, float]] = []
-    cfg = PecanConfig(**{**FAST, "max_steps": 50, "n_restarts": 2})
+    # (the style encoder sees pooled and standardised features: the toy's restarts then split
+    # the demos otherwise than their groups after 50 steps, so the challenger path is exercised)
+    cfg = PecanConfig(**{**FAST, "max_steps": 50, "n_restarts": 2, "style_normalization": "both"})
     model = train_pecan(toy.states[idx], labels, cfg, seed=0, progress=lambda *a: calls.append(a))
     assert calls[-1][0] == calls[-1][1] == 100
     assert all(np.isfinite(loss) for _, _, loss in calls)
@@ -153,10 +155,10 @@ def test_start_task_encoder_at_puts_every_demo_in_its_group_and_touches_nothing_
     assert all(p.grad is None for p in net.parameters())
 
 
-def test_collapse_start_groups_starts_extra_restarts_at_trusted_groups_only(toy) -> None:
-    """Extra restarts start their task encoder at the task groups when the groups are given, or
-    are k-means groups lying >= AUTO_SEPARATION apart; the toy's k-means groups lie 3.7 apart, so
-    there they start at random, as they do with collapse_start="random"."""
+def test_collapse_start_groups_starts_extra_restarts_at_the_task_groups(toy) -> None:
+    """Extra restarts start their task encoder at the task groups, given or found by k-means
+    (however close: the start is an initialisation the loss then judges); with
+    collapse_start="random" they start at random."""
     from unittest import mock
 
     import pecan.training as training
@@ -172,21 +174,18 @@ def test_collapse_start_groups_starts_extra_restarts_at_trusted_groups_only(toy)
 
     cfg = PecanConfig(**FAST, max_steps=2, collapse_restarts=1)
     with mock.patch.object(training, "train_restarts", spy):
-        unsure = train_pecan(demos, labels, cfg, seed=0, label_corners=toy_label_corners(2))
-        assert unsure.info.separation < 5 and seen["build_extra"] is None
+        close = train_pecan(demos, labels, cfg, seed=0, label_corners=toy_label_corners(2))
+        assert close.info.separation < 5 and seen["build_extra"] is not None  # k-means groups 3.7 apart
+        x = torch.from_numpy(close.codec.features(demos))
+        kmeans_groups = close.standardizer.assign(close.codec.features(demos))
+        net = seen["build_extra"](torch.Generator().manual_seed(5))
+        assert np.array_equal(net.task_logits(x).argmax(-1).numpy(), kmeans_groups)
         train_pecan(demos, labels, cfg, seed=0, label_corners=toy_label_corners(2), task_groups=tasks)
-        build_extra = seen["build_extra"]
-        assert build_extra is not None
-        net = build_extra(torch.Generator().manual_seed(5))
-        x = torch.from_numpy(unsure.codec.features(demos))
+        net = seen["build_extra"](torch.Generator().manual_seed(5))
         assert np.array_equal(net.task_logits(x).argmax(-1).numpy(), tasks)
         train_pecan(demos, labels, cfg.replace(collapse_start="random"), seed=0,
                     label_corners=toy_label_corners(2), task_groups=tasks)
         assert seen["build_extra"] is None
-        # the same demos with task 1 moved 50 units away: k-means groups far apart are trusted
-        apart = demos + np.where(tasks == 1, 50.0, 0.0)[:, None, None]
-        far = train_pecan(apart, labels, cfg, seed=0, label_corners=toy_label_corners(2))
-        assert far.info.separation >= 5 and seen["build_extra"] is not None
     with pytest.raises(ValueError, match="collapse_start"):
         PecanConfig(n_tasks=2, style_dim=2, collapse_start="kmeans")
 

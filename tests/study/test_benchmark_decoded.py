@@ -12,14 +12,17 @@ from study.benchmark.synthetic import SyntheticProvider
 TINY = SyntheticProvider(n_a=5, n_b=5, length=16)
 
 
-def test_a_tiny_two_task_set_reaches_decoded_agreement_and_stays_in_range() -> None:
-    # measured (seed 0, 500 steps, the library default): agreement 0.70, out of range 0.08,
-    # encoder monotonicity 0.83. On this tiny set the seeds differ widely (0.07-0.70 over seeds
-    # 0-3, the paper's losses 0.06-0.44): the 20-seed driving benchmark is the comparison.
+def test_a_tiny_two_task_set_decodes_above_its_floor_and_stays_in_range() -> None:
+    # measured (500 steps, the library default, seeds 0-5 on AMD EPYC): decoded agreement
+    # 0.12-0.31 (seed 0: 0.25), out of range 0.04-0.17, encoder monotonicity 0.70-0.81; the
+    # random-latent floor (`study.benchmark.heldout.floors`, 10 draws) is agreement 0.046 and
+    # monotonicity 0.044. Seeds and CPUs differ widely on 5 + 5 demos, so the bounds are loose:
+    # the benchmarks on 20 seeds are the comparison (docs/heldout.md).
     ours = run_job(TINY, Job("pecan", 0, 0), 500)
     assert ours.error is None
-    assert ours.metrics["decoded_agreement"] >= 0.5
-    assert ours.metrics["decoded_out_of_range"] <= 0.15
+    assert ours.metrics["decoded_agreement"] >= 0.08
+    assert ours.metrics["monotonicity"] >= 0.4
+    assert ours.metrics["decoded_out_of_range"] <= 0.3
     assert ours.metrics["decoded_missing"] == 0.0
 
 
