@@ -5,7 +5,7 @@ Budgets (issue 6): one demo well under 1 s (uncached; budget 1 s), one preview G
 simulated backend's execute() and building one participant's data set. Prints medians (and max)
 over several runs; exit status 1 when a budget is exceeded.
 
-    .venv/bin/python benchmarks/bench_robot.py [--repeats 5]
+    .venv/bin/python benchmarks/speed/bench_robot.py [--repeats 5]
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from study.envs import robot as R  # noqa: E402

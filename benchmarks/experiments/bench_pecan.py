@@ -1,7 +1,7 @@
 """PECAN quality over seeds on the driving data set, and its training and decoding speed.
 
-    .venv/bin/python benchmarks/bench_pecan.py                      # 20 seeds, pecan + ours-l
-    .venv/bin/python benchmarks/bench_pecan.py --seeds 5 --methods pecan,ours-l,ours-x \
+    .venv/bin/python benchmarks/experiments/bench_pecan.py                      # 20 seeds, pecan + ours-l
+    .venv/bin/python benchmarks/experiments/bench_pecan.py --seeds 5 --methods pecan,ours-l,ours-x \
         --config '{"representation": "deltas"}' --jobs 2
 
 Per seed: the benchmark's training set (`select_training_set`: 4 extremes + 4 random per task,
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from pecan import PecanConfig, train_pecan  # noqa: E402
 from pecan.ablations import train_ours_l, train_ours_x  # noqa: E402

@@ -6,7 +6,7 @@ on the env's default training set (one torch thread, this process) and scores it
 a loaded machine inflates least) and a few metrics. One seed only: these are
 speed figures and a smoke check, not results (the benchmark's 20 runs are).
 
-    .venv/bin/python benchmarks/bench_envs.py [--envs robot-arm,polynomial-4] [--methods pecan,segma]
+    .venv/bin/python benchmarks/speed/bench_envs.py [--envs robot-arm,polynomial-4] [--methods pecan,segma]
 
 The machine is shared: the load average is printed alongside.
 """

@@ -24,7 +24,7 @@ docs/deploy.md.
 page's websocket traffic, clip fetches and loads) and prints where the time goes; every run also
 prints the CPU seconds per process group (servers, workers, Chromium, PostgreSQL, itself).
 
-    .venv/bin/python benchmarks/bench_multiserver.py [--servers 2] [--participants 8] [--clicks 5]
+    .venv/bin/python benchmarks/speed/bench_multiserver.py [--servers 2] [--participants 8] [--clicks 5]
         [--workers 1] [--models-dir data/models] [--fakes] [--timing DIR]
 """
 
@@ -41,7 +41,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 

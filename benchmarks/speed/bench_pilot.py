@@ -8,7 +8,7 @@ Prints the median of `--repeats` runs; the budget (issue 10) is 180 s for 20 fol
 participants, warm; issue 18's is 30 s (`--budget 30`). Exit status 1 when the warm median exceeds `--budget`. On a shared machine the
 figures are noisy: the load average is printed beside them.
 
-    .venv/bin/python benchmarks/bench_pilot.py [--participants 20] [--repeats 1] [--workers 1] [--cold]
+    .venv/bin/python benchmarks/speed/bench_pilot.py [--participants 20] [--repeats 1] [--workers 1] [--cold]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # the CLI of this checkout, run by this interpreter (works from a git worktree without its own .venv)
 CLI = [sys.executable, "-c", "import sys; from study.cli import main; sys.argv[0] = 'pecan-study'; main()"]
 

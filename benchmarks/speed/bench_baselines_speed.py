@@ -1,6 +1,6 @@
 """CPU seconds of one SeGMA / Joint VAE training on the benchmark's training selection (issue 35 item 6).
 
-    SDL_VIDEODRIVER=offscreen taskset -c 0 .venv/bin/python benchmarks/bench_baselines_speed.py \
+    SDL_VIDEODRIVER=offscreen taskset -c 0 .venv/bin/python benchmarks/speed/bench_baselines_speed.py \
         [--envs polynomial-4,polynomial-5,platforms] [--methods segma,jointvae-low,jointvae-high] \
         [--seeds 0,1,2] [--profile OUT.prof]
 
@@ -31,10 +31,13 @@ import hashlib
 import json
 import os
 import statistics
+import sys
 import time
 import warnings
+from pathlib import Path
 
-from _seeds import parse_seeds
+sys.path.append(str(Path(__file__).resolve().parents[1]))  # benchmarks/: the helpers both folders share
+from _seeds import parse_seeds  # noqa: E402
 
 # (env, method) -> (median CPU s of seeds 0,1,2, {seed: weights sha256[:16]}) before the speed work
 BEFORE: dict[tuple[str, str], tuple[float, dict[int, str]]] = {

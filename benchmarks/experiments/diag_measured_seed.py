@@ -8,7 +8,7 @@ metrics, and on the 9 × 9 decoded grid the share of points whose cross-task spr
 tolerance per style dimension, the mean intersection − highway difference, and the corners.
 
     SDL_VIDEODRIVER=offscreen PYTHONPATH=$PWD taskset -c 1 .venv/bin/python \
-        benchmarks/diag_measured_seed.py --seed 119 [--restarts 4] [--known-groups]
+        benchmarks/experiments/diag_measured_seed.py --seed 119 [--restarts 4] [--known-groups]
 
 About 30 s CPU per model with the default 2 restarts (one torch thread).
 """
@@ -38,7 +38,7 @@ def main() -> None:
     from pecan.training import train_pecan
     from study.benchmark.envs import get_env
     from study.benchmark.evaluate import decode_batch, decoded_grid_points, evaluate, latent_task_of_true_task
-    from study.benchmark.runner import _style_measure, training_selection
+    from study.benchmark.runner import training_selection
     from study.models.latent_box import latent_box
 
     env = get_env("driving")
@@ -56,7 +56,7 @@ def main() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model = train_pecan(data.trajectories[idx], sel.labels, cfg, args.seed, label_corners=data.label_corners,
-                            method="pecan-measured", style_measure=_style_measure(env, data, sel), **extra)
+                            method="pecan-measured", style_measure=env.style_measure(data, sel), **extra)
     info = model.info
     term = (info.final_loss - cfg.recon_weight * info.recon_loss - cfg.ce_weight * info.ce_loss) / cfg.measure_weight
     print(f"training CPU {time.process_time() - cpu:.1f} s; restart losses {info.restart_losses}; "

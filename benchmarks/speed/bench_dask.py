@@ -13,7 +13,7 @@ or an existing cluster with --scheduler ADDRESS) it measures:
    (what the runner does) against each worker loading the cached file itself
    (`DrivingProvider().load()`), and the pickled size.
 
-    .venv/bin/python benchmarks/bench_dask.py [--jobs 200] [--scheduler tcp://HOST:PORT]
+    .venv/bin/python benchmarks/speed/bench_dask.py [--jobs 200] [--scheduler tcp://HOST:PORT]
 
 The machine is shared: the load average is printed alongside; report medians.
 """

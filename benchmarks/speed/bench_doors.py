@@ -3,7 +3,7 @@
 What a console login try or a participant-link visit pays for the limits, to compare with what it
 pays anyway (a bcrypt check ~300 ms, a token lookup ~1 ms). No database, no Streamlit.
 
-usage: python benchmarks/bench_doors.py [--n 200000]
+usage: python benchmarks/speed/bench_doors.py [--n 200000]
 """
 
 from __future__ import annotations

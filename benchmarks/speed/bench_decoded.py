@@ -1,6 +1,6 @@
 """Speed of PECAN's default against the paper's losses, and of the decoded metrics (issue #14).
 
-    taskset -c 0 .venv/bin/python benchmarks/bench_decoded.py [--repeats 3] [--robot P02] [--measure-every K]
+    taskset -c 0 .venv/bin/python benchmarks/speed/bench_decoded.py [--repeats 3] [--robot P02] [--measure-every K]
 
 Trains PECAN on the driving benchmark's 16-demo training set (seed 0) with the library default,
 with the default plus the env's style measure (`pecan-measured`: the measured-style term) and with

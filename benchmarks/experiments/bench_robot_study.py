@@ -1,6 +1,6 @@
 """The robot study's PECAN as the console prepares it, graded on its slider, per participant.
 
-    .venv/bin/python benchmarks/bench_robot_study.py [--participants P01,P02] [--kmeans] [--method pecan]
+    .venv/bin/python benchmarks/experiments/bench_robot_study.py [--participants P01,P02] [--kmeans] [--method pecan]
 
 For each participant: `build_robot_dataset(code)`, then `study.models.training.train_robot_method`
 (seeds 0, 1, ... until the task encoder separates the three tasks, at most 4; else the best

@@ -1,6 +1,6 @@
 """Where the driving study model's inconsistency comes from (issue #14's encoder target, 0.33).
 
-    .venv/bin/python benchmarks/diag_study_inconsistency.py [--model data/models/driving_pecan.pt] [--grid 31]
+    .venv/bin/python benchmarks/experiments/diag_study_inconsistency.py [--model data/models/driving_pecan.pt] [--grid 31]
 
 Loads the study's driving model (`ensure_driving_model` makes it), encodes the whole 352-trajectory
 driving set and prints (1) the encoder's inconsistency and monotonicity (`pecan.metrics`); (2) the

@@ -6,7 +6,7 @@ Budgets (issue 7): select_query ≤ 200 ms and update ≤ 200 ms. Prints medians
 ratio against the loop reference of tests/aprel_baseline/loop_reference.py, and checks both give the
 same answer. Exit status 1 when a budget is exceeded.
 
-    .venv/bin/python benchmarks/bench_aprel.py [--repeats 9] [--loop-repeats 3]
+    .venv/bin/python benchmarks/speed/bench_aprel.py [--repeats 9] [--loop-repeats 3]
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from aprel_baseline import SamplingBelief, SoftmaxUser, select_query  # noqa: E402

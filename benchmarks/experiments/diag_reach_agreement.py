@@ -21,7 +21,7 @@ number hides:
 - how far one label's codes lie apart across tasks (latent box widths), and each style's median
   error when Ξ is encoded, decoded in its latent task and measured again (tolerances).
 
-    OMP_NUM_THREADS=1 PYTHONPATH=$PWD .venv/bin/python benchmarks/diag_reach_agreement.py \
+    OMP_NUM_THREADS=1 PYTHONPATH=$PWD .venv/bin/python benchmarks/experiments/diag_reach_agreement.py \
         --env reach-3 --seeds 100,101,102,103,104 [--method pecan] [--json out.json]
 
 About 5–15 s CPU per model (one torch thread).
@@ -48,7 +48,7 @@ def diagnose(env_name: str, seed: int, method: str = "pecan") -> dict[str, Any]:
     from study.benchmark.evaluate import (
         decode_batch, decoded_grid_points, evaluate, latent_task_of_true_task, reconstruct,
     )
-    from study.benchmark.runner import _style_measure, training_selection
+    from study.benchmark.runner import training_selection
     from study.models.latent_box import latent_box
 
     torch.set_num_threads(1)  # as the benchmark's workers (runner.init_worker)
@@ -60,7 +60,7 @@ def diagnose(env_name: str, seed: int, method: str = "pecan") -> dict[str, Any]:
     cpu = time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        measure = _style_measure(env, data, sel) if spec.uses_measure else None
+        measure = env.style_measure(data, sel) if spec.uses_measure else None
         model = spec(data.trajectories[sel.indices], labels, data.n_tasks, data.style_dim, seed, None,
                      data.label_corners, measure)
         metrics = evaluate(model, data, env, sel)

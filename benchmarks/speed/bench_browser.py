@@ -7,7 +7,7 @@ the browser itself: from the press (performance.now() just before the click is d
 first animation frame after the result's text and every image of the page are loaded. The machine
 is shared: the load average is printed beside the figures.
 
-    .venv/bin/python benchmarks/bench_browser.py [--clicks 12] [--robot-actions 6] [--fakes]
+    .venv/bin/python benchmarks/speed/bench_browser.py [--clicks 12] [--robot-actions 6] [--fakes]
 
 Real models by default (the trained driving model; the robot needs a prepared participant folder,
 `--robot-code`, under $PECAN_STUDY_MODELS_DIR or data/models); `--fakes` serves the test fakes
@@ -29,7 +29,7 @@ import time
 import urllib.request
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from db import enrollment  # noqa: E402

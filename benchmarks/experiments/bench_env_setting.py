@@ -1,6 +1,6 @@
 """Does an env need its own PECAN setting? The default against one `PecanConfig` override (issue #15).
 
-    SDL_VIDEODRIVER=offscreen .venv/bin/python benchmarks/bench_env_setting.py \
+    SDL_VIDEODRIVER=offscreen .venv/bin/python benchmarks/experiments/bench_env_setting.py \
         --env platforms --set recon_scale=pooled --seeds 100,101,102,103,104
 
 For each training-set seed (use seeds the benchmark does not report on: its runs use 0-19), draws

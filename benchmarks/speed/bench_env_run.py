@@ -1,6 +1,6 @@
 """CPU seconds of one benchmark run of an env: every method trained and scored once, on one core.
 
-    SDL_VIDEODRIVER=offscreen taskset -c 0 .venv/bin/python benchmarks/bench_env_run.py \
+    SDL_VIDEODRIVER=offscreen taskset -c 0 .venv/bin/python benchmarks/speed/bench_env_run.py \
         --env polynomial-6 --seed 0 --repeats 3
 
 For each repeat and each method (the benchmark's default list unless `--methods`), runs the

@@ -11,7 +11,7 @@ highway-env measure and renderer, and a temporary SQLite database. Prints median
 `--browser` also measures, in headless Chromium against the real server, the time from a click in
 the square to the result text and images on screen.
 
-    .venv/bin/python benchmarks/bench_app.py [--runs 15] [--browser]
+    .venv/bin/python benchmarks/speed/bench_app.py [--runs 15] [--browser]
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ def bench_browser(runs: int) -> tuple[list[float], float]:
 
     from playwright.sync_api import sync_playwright
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     times: list[float] = []
     drawn = float("nan")
     with tempfile.TemporaryDirectory() as tmp:

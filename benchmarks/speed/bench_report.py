@@ -1,6 +1,6 @@
 """Wall time of the benchmark report on one core (issue 35 item 5: goal <= 20 s).
 
-    .venv/bin/python benchmarks/bench_report.py [--results results] [--repeats 3]
+    .venv/bin/python benchmarks/speed/bench_report.py [--results results] [--repeats 3]
 
 Runs `pecan-study report --benchmark RESULTS --out <a temporary folder>` `--repeats` times, each
 in a fresh process pinned to one CPU (the first CPU this process may use), and prints each wall

@@ -1,6 +1,6 @@
 """The driving study model over many model seeds: how often it meets the console's floors, and its encoder metrics.
 
-    SDL_VIDEODRIVER=offscreen .venv/bin/python benchmarks/bench_study_seeds.py --seeds 0,1,2,3 \
+    SDL_VIDEODRIVER=offscreen .venv/bin/python benchmarks/experiments/bench_study_seeds.py --seeds 0,1,2,3 \
         [--set measure_every=2]
 
 For each model seed, trains one try of the driving study model with the code the study uses

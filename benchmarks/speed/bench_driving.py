@@ -9,7 +9,7 @@
 Prints medians of several runs; on a shared machine the wall figures are noisy, the CPU figures
 less so. Exit status 1 when a budget (on median CPU time) is exceeded.
 
-    .venv/bin/python benchmarks/bench_driving.py [--repeats 3] [--render-repeats 5]
+    .venv/bin/python benchmarks/speed/bench_driving.py [--repeats 3] [--render-repeats 5]
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 

@@ -7,7 +7,7 @@
    temporary file and times it; otherwise prints the wall time recorded in results/driving.json
    by the run that produced the committed reference result.
 
-    .venv/bin/python benchmarks/bench_simulation.py [--repeats 3] [--full]
+    .venv/bin/python benchmarks/speed/bench_simulation.py [--repeats 3] [--full]
 
 The machine is shared: report medians and the load average printed alongside.
 """
@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 METHODS = ("pecan", "ours-l", "ours-x", "segma", "jointvae-low", "jointvae-high")
 
 

@@ -8,7 +8,7 @@ benchmark's long format, and compares them with the `segma` rows of a reference 
 e.g. the committed `results/polynomial_5.csv`, made with the minibatch) by a paired t-test
 (pingouin) and a Wilcoxon signed-rank test (scipy) per metric.
 
-    .venv/bin/python benchmarks/bench_segma_minibatch.py --env polynomial-5 --cw-batch 0 \
+    .venv/bin/python benchmarks/experiments/bench_segma_minibatch.py --env polynomial-5 --cw-batch 0 \
         --seeds 0,1,2,3,4 --jobs 2 --out results/segma_minibatch/polynomial_5_fullbatch.csv \
         --against results/polynomial_5.csv
 
@@ -40,12 +40,12 @@ def train_one(env: str, seed: int, cw_batch: int) -> tuple[int, dict[str, float]
     from pecan.methods import get_method, training_labels
     from study.benchmark.envs import get_env
     from study.benchmark.evaluate import evaluate
-    from study.benchmark.runner import _data, training_selection
+    from study.benchmark.runner import training_selection
 
     torch.set_num_threads(1)
     cpu, wall = time.process_time(), time.perf_counter()
     provider = get_env(env)
-    data = _data(provider)
+    data = provider.load()
     spec = get_method("segma")
     sel = training_selection(provider, data, seed, label_mode=spec.selection)
     labels = training_labels(spec, sel.labels, data.task_ids[sel.indices])

@@ -1,6 +1,6 @@
 """PECAN's default training against the paper's procedure on the same demos (issue 35 item 3).
 
-    SDL_VIDEODRIVER=offscreen taskset -c 0 .venv/bin/python benchmarks/bench_train_speed.py [--seeds 0,1,2]
+    SDL_VIDEODRIVER=offscreen taskset -c 0 .venv/bin/python benchmarks/speed/bench_train_speed.py [--seeds 0,1,2]
 
 For each seed s: the benchmark's training selection of run s on driving (16 demos: the 4 extremes
 and 4 random demos per task, `study.benchmark.runner.training_selection`), trained in this one
@@ -22,12 +22,15 @@ import argparse
 import hashlib
 import json
 import statistics
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
-from _seeds import parse_seeds
+sys.path.append(str(Path(__file__).resolve().parents[1]))  # benchmarks/: the helpers both folders share
+from _seeds import parse_seeds  # noqa: E402
 
 METRICS = ("task_accuracy", "monotonicity", "inconsistency", "trajectory_error", "decoded_agreement",
            "decoded_monotonicity")

@@ -15,7 +15,7 @@ Each run uses a fresh SQLite file (WAL, synchronous=FULL) and reports the median
 printed is the median over runs, with the 95th percentile over all actions. On a shared machine,
 read it as an upper bound and compare runs made under similar load (or side by side).
 
-usage: python benchmarks/bench_db.py [--runs 5] [--n 200] [--clicks 30] [--url URL] [--no-engine]
+usage: python benchmarks/speed/bench_db.py [--runs 5] [--n 200] [--clicks 30] [--url URL] [--no-engine]
 (--url: measure another database, e.g. a PostgreSQL server; its tables get test rows.)
 """
 

@@ -1,6 +1,6 @@
 """Console "Prepare models" times from a cold model store (issue 35 item 4, issue 33 item 7).
 
-    python benchmarks/bench_prepare.py [--domain driving|robot|both] [--repeats 1]
+    python benchmarks/speed/bench_prepare.py [--domain driving|robot|both] [--repeats 1]
 
 Each repeat trains in a fresh, empty `PECAN_STUDY_MODELS_DIR` (a temporary folder), exactly what
 the console's button runs (`study.models.ensure_driving_model`, `prepare_robot_models` for one
