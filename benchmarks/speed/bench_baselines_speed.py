@@ -20,7 +20,8 @@ with that recording: meaningful on that host only (other CPUs give other float b
 on a shared machine move by +-30 % with the load (the same code measured 9 and 16 CPU s a model
 minutes apart), so compare before and after in one sitting: `PYTHONPATH=<old checkout>` then
 `PYTHONPATH=<new>`, alternately, and read the medians side by side; or time the two versions'
-steps alternated in one process (`benchmarks/diag_segma_step_ab.py`, SeGMA's step).
+steps alternated in one process (`benchmarks/diag_segma_step_ab.py`, SeGMA's step; the script is at
+commit cc7261e: `git show cc7261e:benchmarks/diag_segma_step_ab.py`).
 """
 
 from __future__ import annotations
