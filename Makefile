@@ -20,7 +20,7 @@ help:
 	@echo "make app    - start the study app on http://localhost:$(PORT) (PORT=NNNN to change)"
 	@echo "make test   - install everything on first use, then run the default (fast) test suite"
 	@echo "make test-all - also run the tests marked slow"
-	@echo "make bench  - run the speed benchmarks in benchmarks/"
+	@echo "make bench  - run the speed benchmarks in benchmarks/speed/ (BENCH=\"db report\" for some)"
 	@echo "make results - rebuild every committed benchmark result from today's code (hours), then results/claims/"
 	@echo "make clean  - remove .venv and caches"
 
@@ -49,7 +49,7 @@ test-all: $(STAMP) sysdeps
 	$(PY) -m pytest -n 2 -m ""
 
 bench: $(STAMP)
-	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+	$(PY) benchmarks/speed/run.py $(BENCH)
 
 # Every committed result rerun with its own sidecar's arguments (study/benchmark/rebuild.py);
 # `$(PY) -m study.benchmark.rebuild status` lists the stale ones first.
