@@ -18,7 +18,7 @@ port while the others keep serving; one that dies RESTART_LIMIT times within RES
 reported and left stopped (`--no-restart`: never restarted). The database is never stopped or
 deleted while any server lives; everything stops on Ctrl-C or SIGTERM, or once no server is left.
 docs/deploy.md puts a reverse proxy in front for a real study; the tests and
-benchmarks/bench_multiserver.py import this file for the same layout (`start_postgres`,
+benchmarks/speed/bench_multiserver.py import this file for the same layout (`start_postgres`,
 `start_server`).
 """
 

@@ -1,7 +1,7 @@
 """Straightforward per-pair, per-sample, per-answer loop implementations of the aprel_baseline formulas.
 
 The reference the vectorised package is checked against (tests) and timed against
-(benchmarks/bench_aprel.py). Plain Python floats and `math`, written from SPEC §5 directly.
+(benchmarks/speed/bench_aprel.py). Plain Python floats and `math`, written from SPEC §5 directly.
 """
 
 from __future__ import annotations
