@@ -158,6 +158,130 @@ def test_the_clock_check_sees_a_second_clock(tmp_path: Path) -> None:
     assert clock_reads(ROOT / CLOCK_HOME)  # the home itself is seen
 
 
+# scripts sorted (issue 36 item 5): speed benchmarks and experiments run the code as a user would
+BENCH_FOLDERS = ("benchmarks/speed", "benchmarks/experiments")
+MOCK_MODULES = ("unittest.mock", "mock")
+PROJECT = ("pecan", "study", "db", "analysis", "surveys", "aprel_baseline", "atomic_files")
+
+
+def _imported_names(tree: ast.AST) -> dict[str, str]:
+    """name bound by an import in `tree` -> the module or object it names (`import a.b` binds a)."""
+    bound: dict[str, str] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                bound[alias.asname or alias.name.split(".")[0]] = alias.name if alias.asname else alias.name.split(".")[0]
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            for alias in node.names:
+                bound[alias.asname or alias.name] = f"{node.module}.{alias.name}"
+    return bound
+
+
+def _root(node: ast.AST) -> str | None:
+    """The name an attribute chain starts from (`a` of `a.b.c`), None for anything else."""
+    while isinstance(node, ast.Attribute):
+        node = node.value
+    return node.id if isinstance(node, ast.Name) else None
+
+
+def patches(path: Path) -> list[str]:
+    """How `path` patches code it imports, as 'line: what': a mock import, an assignment to (or
+    deletion of) an attribute of an imported name (`training.fit = ...`, also inside a tuple, at any
+    depth of the file), a `setattr`/`delattr` on one."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    bound = _imported_names(tree)
+    found: list[tuple[int, str]] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, f"import {a.name}") for a in node.names if a.name.startswith(MOCK_MODULES)]
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names = [f"{node.module}.{a.name}" for a in node.names]
+            found += [(node.lineno, f"from {node.module} import {n.rpartition('.')[2]}") for n in names
+                      if node.module.startswith(MOCK_MODULES) or n.startswith(MOCK_MODULES)]
+        targets: list[ast.AST] = []
+        if isinstance(node, ast.Assign):
+            targets = list(node.targets)
+        elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
+            targets = [node.target]
+        elif isinstance(node, ast.Delete):
+            targets = list(node.targets)
+        while targets:
+            target = targets.pop()
+            if isinstance(target, (ast.Tuple, ast.List)):
+                targets += target.elts
+            elif isinstance(target, ast.Attribute) and _root(target) in bound:
+                found.append((node.lineno, f"assigns {ast.unparse(target)}"))
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("setattr", "delattr")
+                and node.args and _root(node.args[0]) in bound):
+            found.append((node.lineno, f"{node.func.id}({ast.unparse(node.args[0])}, ...)"))
+    return [f"{line}: {what}" for line, what in sorted(found)]
+
+
+def private_uses(path: Path) -> list[str]:
+    """The project's `_private` names `path` imports or reads off an imported project module, as
+    'line: name'."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    bound = {k: v for k, v in _imported_names(tree).items() if v.split(".")[0] in PROJECT}
+    found: list[tuple[int, str]] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] in PROJECT:
+            found += [(node.lineno, f"{node.module}.{a.name}") for a in node.names
+                      if a.name.startswith("_") and not a.name.startswith("__")]
+        elif (isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__")
+              and _root(node) in bound):
+            found.append((node.lineno, ast.unparse(node)))
+    return [f"{line}: {name}" for line, name in sorted(found)]
+
+
+def test_speed_benchmarks_and_experiments_patch_nothing() -> None:
+    """Nor do the helpers they share (benchmarks/_*.py: _group_fits.py patched for the diagnostics)."""
+    offenders = [f"{path.relative_to(ROOT)}:{hit}" for folder in ("benchmarks", *BENCH_FOLDERS)
+                 for path in sorted((ROOT / folder).glob("*.py")) for hit in patches(path)]
+    assert not offenders, "a diagnostic that patches internals is deleted, not kept:\n" + "\n".join(offenders)
+
+
+def test_experiments_use_the_public_api() -> None:
+    offenders = [f"{path.relative_to(ROOT)}:{hit}" for path in sorted((ROOT / "benchmarks/experiments").glob("*.py"))
+                 for hit in private_uses(path)]
+    assert not offenders, "\n".join(offenders)
+
+
+def test_benchmarks_holds_no_loose_scripts() -> None:
+    """Every script is in speed/ or experiments/; the top level keeps only `_helpers` both share."""
+    loose = sorted(p.name for p in (ROOT / "benchmarks").glob("*.py") if not p.name.startswith("_"))
+    assert not loose, loose
+    assert sorted((ROOT / "benchmarks/speed").glob("bench_*.py")) and sorted((ROOT / "benchmarks/experiments").glob("*.py"))
+
+
+def test_every_script_names_its_own_path() -> None:
+    """The usage line of each script's docstring runs it from where it is."""
+    stale = [str(p.relative_to(ROOT)) for folder in BENCH_FOLDERS for p in sorted((ROOT / folder).glob("*.py"))
+             if str(p.relative_to(ROOT)) not in (ast.get_docstring(ast.parse(p.read_text(encoding="utf-8"))) or "")]
+    assert not stale, stale
+
+
+def test_the_script_checks_see_a_planted_patch(tmp_path: Path) -> None:
+    """What the deleted diagnostics did is seen (diag_restart_merges, diag_group_challenger,
+    _group_fits), and ordinary attribute writes are not."""
+    probe = tmp_path / "diag_probe.py"
+    probe.write_text("from unittest import mock\nimport pecan.training as training\n"
+                     "from study.benchmark.runner import _style_measure, run_job\n"
+                     "def main(spy, fit, args):\n"
+                     "    training.train_restarts = spy\n"
+                     "    training.train_restarts, training.TrajectoryCodec.fit = spy, staticmethod(fit)\n"
+                     "    setattr(training, 'train_pecan', spy)\n"
+                     "    with mock.patch.object(training.ClusterStandardizer, 'fit', fit):\n"
+                     "        return training._restart_seed(args.seed), run_job\n")
+    assert patches(probe) == ["1: from unittest import mock", "5: assigns training.train_restarts",
+                              "6: assigns training.TrajectoryCodec.fit", "6: assigns training.train_restarts",
+                              "7: setattr(training, ...)"]
+    assert private_uses(probe) == ["3: study.benchmark.runner._style_measure", "9: training._restart_seed"]
+    probe.write_text("import argparse\nimport numpy as np\nfrom study.benchmark.envs import get_env\n"
+                     "args = argparse.Namespace()\nargs.seeds = [0]\nclass Row:\n    pass\nrow = Row()\n"
+                     "row.value = np.zeros(2)\nenv = get_env('driving')\nmeasure = env.style_measure\n")
+    assert patches(probe) == [] and private_uses(probe) == []
+
+
 def test_cli_help_lists_commands() -> None:
     from typer.testing import CliRunner
 
