@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Optional
 
-# benchmarks/bench_prepare.py --repeats 2 on 2 idle cores (AMD EPYC, 25 Dec 2026; cold model store,
+# benchmarks/speed/bench_prepare.py --repeats 2 on 2 idle cores (AMD EPYC, 25 Dec 2026; cold model store,
 # data sets cached): driving 12 s, robot 26 s per participant (PECAN and SeGMA side by side). A
 # loaded server's own last preparation (the events) replaces these.
 TYPICAL_S = {"driving": 12.0, "robot": 26.0}

@@ -1,4 +1,4 @@
-"""Optional timestamps of a click's path through the server, for benchmarks/bench_multiserver.py.
+"""Optional timestamps of a click's path through the server, for benchmarks/speed/bench_multiserver.py.
 
 With `$PECAN_STUDY_TIMING` set to a file path, `mark(event, **fields)` appends one JSON line
 {"t": Unix epoch ms, "ev": event, "pid": process id, "who": the participant, "cpu_ms": the

@@ -20,7 +20,7 @@ so a queue would let one crashing run use up its neighbours' retry.
 Data: the client builds the data set once (`provider.load()`, from its cached file) and registers
 it as a worker plugin (`SharedData`); the scheduler keeps it and gives it to every worker that
 connects, also those that join later or restart after a crash, so a worker never needs the data
-file. (Scattering it instead lost it when the workers holding it died; `benchmarks/bench_dask.py`
+file. (Scattering it instead lost it when the workers holding it died; `benchmarks/speed/bench_dask.py`
 measures the plugin against each worker loading the cached file itself.)
 
 Code: each task returns its worker's code fingerprint (`store.code_fingerprint`); a row computed by

@@ -261,7 +261,7 @@ def robot_trainers(ds: Any, progress: Optional[Progress] = None, known_tasks: bo
     tasks lie closer together than the 20-40 cm styles spread, so k-means grouped demos by style
     for P02-P05 and the interpolation and measured terms then mixed tasks (docs/robot.md). The
     task encoder itself is still not told the tasks. `known_tasks=False`: k-means groups, as
-    before (for the A/B in `benchmarks/bench_robot_study.py`). `max_steps`: cap both methods'
+    before (for the A/B in `benchmarks/experiments/bench_robot_study.py`). `max_steps`: cap both methods'
     training steps (smoke tests only).
     """
     trajs, ids, tasks = np.asarray(ds.trajectories), np.asarray(ds.task_ids), tuple(ds.tasks)
