@@ -13,7 +13,7 @@ the Ours-L ablation (no labels) with and without the override instead of PECAN; 
 pecan-measured` trains PECAN with the env's differentiable style measure (`pecan.measured`), as the
 benchmark's `pecan-measured` and the study models do. `--set ''` trains
 the default alone: run it from two checkouts (`PYTHONPATH=<worktree>`) to compare a change of the
-code on the same seeds (docs/pecan.md, "Still dimensions").
+code on the same seeds (docs/decisions.md, "Still dimensions in the reconstruction scale").
 """
 
 from __future__ import annotations

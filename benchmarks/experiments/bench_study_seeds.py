@@ -11,7 +11,7 @@ decoded monotonicity per task; `study.models.quality.decoded_quality`), whether 
 console floor (what makes `_train_driving` keep a seed), and the encoder's inconsistency and
 monotonicity on all 352 driving trajectories (`pecan.metrics`, commanded styles). The study keeps
 the first seed that meets the floors; this script shows the distribution that rule draws from
-(docs/pecan.md, "The demo-transfer weight"; docs/decisions.md). `--set NAME=VALUE` (repeatable)
+(docs/decisions.md, "The demo-transfer weight"). `--set NAME=VALUE` (repeatable)
 overrides one `PecanConfig` setting by its flat name. ~25 s CPU per seed on one torch thread.
 """
 

@@ -1,4 +1,4 @@
-"""Why does one `pecan-measured` driving benchmark seed fail? (docs/pecan.md, "Why seed 119 fails")
+"""Why does one `pecan-measured` driving benchmark seed fail? (docs/decisions.md, "Why seed 119 fails")
 
 Trains the model `run_job` trains for one seed (same selection, config and seed; optionally with
 more restarts or the true task groups) and prints: the training set (commanded styles, labels),

@@ -9,7 +9,7 @@ for the *measure-inverse* codes: each trajectory gets the point of a grid over [
 decode in the trajectory's own latent task measures closest to the trajectory's measured style
 (in tolerance units). (3) is what an encoder that inverts this decoder through the environment's
 measure would score: a floor for any encoder of this decoder, not a method (it needs the measure
-at encoding time). docs/pecan.md, "inconsistency ≤ 0.33", records the figures.
+at encoding time). docs/decisions.md, "inconsistency ≤ 0.33", records the figures.
 """
 
 from __future__ import annotations
