@@ -22,7 +22,7 @@ from study.protocols import load_protocol
 from study_browser_helpers import healthy, wait_for
 from study_fakes import FAKES_APP, fake_driving_resources, fake_robot_resources
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-gpu", "--disable-component-update",
         "--disable-sync", "--no-first-run"]

@@ -43,7 +43,7 @@ found. The walkthrough now presses once more after 30 s, as a participant would,
 the presses it repeated; a second lost press fails it.
 
 1.7-3 min at load average 4-6 on the shared 2-core machine (most of it Streamlit's page runs);
-`.venv/bin/python -m pytest -m slow tests/study/test_app_fresh_clone.py`.
+`.venv/bin/python -m pytest -m slow tests/study/app/test_app_fresh_clone.py`.
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ from typing import Iterator, Optional
 import pytest
 from study_browser_helpers import healthy, wait_for
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-gpu", "--disable-component-update",
         "--disable-sync", "--no-first-run"]

@@ -23,7 +23,7 @@ from study.engine import SessionEngine
 from study.protocols import load_protocol
 from study_fakes import FAKES_APP, fake_driving_resources, fake_robot_resources
 
-MAIN = str(Path(__file__).resolve().parents[2] / "study" / "app" / "main.py")
+MAIN = str(Path(__file__).resolve().parents[3] / "study" / "app" / "main.py")
 
 
 @pytest.fixture()

@@ -190,7 +190,7 @@ def test_committed_tables_are_up_to_date(tmp_path) -> None:
     """results/claims/ is what the generator makes of the committed results (minutes on one core)."""
     from pathlib import Path
 
-    results = Path(__file__).resolve().parents[2] / "results"
+    results = Path(__file__).resolve().parents[3] / "results"
     written = write_tables(results, tmp_path)
     for name, md in written.items():
         assert (results / "claims" / name).read_text(encoding="utf-8") == md, name

@@ -19,7 +19,7 @@ import pytest
 from study.benchmark import store
 from study.benchmark.rebuild import result_files
 
-RESULTS = Path(__file__).resolve().parents[2] / "results"
+RESULTS = Path(__file__).resolve().parents[3] / "results"
 OTHER_CPU_RTOL = 1e-6
 FILES = result_files(RESULTS)
 MAIN = [f for f in FILES if f.config.get("style_dims") is None and f.config.get("n_demos") is None

@@ -157,7 +157,7 @@ def test_workers_of_a_server_killed_with_sigkill_end_too(tmp_path: Path) -> None
 
     import psutil
 
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     server = subprocess.Popen([sys.executable, "-c", _SERVER_WITH_WORKERS], stdout=subprocess.PIPE, text=True,
                               env=dict(os.environ, PYTHONPATH=str(root)), cwd=tmp_path)
     try:

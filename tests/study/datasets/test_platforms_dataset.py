@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from study.datasets import platforms as pds
 from study.envs import platforms as P
 
-COMMITTED = Path(__file__).resolve().parents[2] / "data" / "platforms_dataset.npz"
+COMMITTED = Path(__file__).resolve().parents[3] / "data" / "platforms_dataset.npz"
 
 
 def fake_demo(robot: str, style, seed: int = 0) -> P.PlatformDemo:

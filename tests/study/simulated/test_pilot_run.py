@@ -61,7 +61,7 @@ def pilots(tmp_path_factory) -> dict[str, tuple[object, dict[str, pd.DataFrame]]
 _UNSTABLE = {"created_at", "started_at", "ended_at", "finished_at", "shown_at", "acted_at", "decision_time_ms",
              "answered_at", "withdrawn_at", "token"}
 _TABLES = ("sessions", "blocks", "targets", "attempts", "attempt_outcomes", "questionnaire_answers", "open_answers")
-# Recorded with `PECAN_RECORD_PILOT_ROWS=1 pytest tests/study/test_pilot_run.py -k recorded`: the
+# Recorded with `PECAN_RECORD_PILOT_ROWS=1 pytest tests/study/simulated/test_pilot_run.py -k recorded`: the
 # rows of the fixture's three pilots, plus the commit and the CPU they were recorded on. The pilots'
 # decisions do not depend on the CPU: APReL's tied acquisition scores (mirror-image pairs of the
 # fake grid) are broken by position within a tolerance (`aprel_baseline.acquisition.TIE_TOLERANCE`),

@@ -17,7 +17,7 @@ from PIL import Image
 from study.app import media, timing, workers
 from study.envs.driving import DT_S, generate_trajectory
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture(scope="module")

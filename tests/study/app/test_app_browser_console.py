@@ -2,7 +2,7 @@
 across a reload), and a participant who does not consent.
 
 The server is `scripts/run_app.sh` on a free port with its own SQLite file and the tests' fake
-models, started as tests/study/test_app_browser.py does (its `Server` is loaded from that file).
+models, started as tests/study/app/test_app_browser.py does (its `Server` is loaded from that file).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ from study.benchmark.envs import available_envs, get_env
 from study.benchmark.evaluate import DECODED_METRICS, ENCODER_METRICS
 from study.benchmark.runner import BenchmarkConfig, run_benchmark
 
-COMMITTED = Path(__file__).resolve().parents[2] / "data" / "platforms_dataset.npz"
+COMMITTED = Path(__file__).resolve().parents[3] / "data" / "platforms_dataset.npz"
 ENVS = ["polynomial-4", "polynomial-5", "robot-arm", "reach-3", "reach-2",
         # ~50 s: SeGMA trains its minimum 600 steps on the 730-demo training set whatever max_steps
         pytest.param("polynomial-6", marks=pytest.mark.slow),
