@@ -282,6 +282,57 @@ def test_the_script_checks_see_a_planted_patch(tmp_path: Path) -> None:
     assert patches(probe) == [] and private_uses(probe) == []
 
 
+# tests mirror the packages (issue 36 item 6): tests/study/app/ holds the tests of study/app/
+CROSS_CUTTING_TESTS = {"reliability": "failure modes across the app, the database and the CLI together"}
+
+
+def misplaced_tests(root: Path) -> list[str]:
+    """Python files under `root`/tests that break the mirror, as 'path: why': a file in
+    tests/<pkg>/<sub>/ with no package <pkg>/<sub>/ (an __init__.py) in the source tree, a top
+    folder that is neither a package nor listed in CROSS_CUTTING_TESTS, or a test named after a
+    sub-package (tests/study/test_engine_x.py) left outside that sub-package's folder.
+    Files directly in tests/ test the whole project."""
+    found: list[str] = []
+    for path in sorted((root / "tests").rglob("*.py")):
+        rel = path.relative_to(root / "tests")
+        if len(rel.parts) == 1 or rel.parts[0] in CROSS_CUTTING_TESTS:
+            continue
+        source = root.joinpath(*rel.parts[:-1])
+        if not (source / "__init__.py").is_file():
+            found.append(f"tests/{rel.as_posix()}: no package {source.relative_to(root).as_posix()}/")
+            continue
+        subpackages = {d.name for d in source.iterdir() if (d / "__init__.py").is_file()}
+        named = next((s for s in sorted(subpackages) if path.name.startswith(f"test_{s}_")), None)
+        if named:
+            found.append(f"tests/{rel.as_posix()}: belongs in tests/{rel.parent.as_posix()}/{named}/")
+    return found
+
+
+def test_tests_mirror_the_package_layout() -> None:
+    offenders = misplaced_tests(ROOT)
+    assert not offenders, "move each test to the folder of the package it tests:\n" + "\n".join(offenders)
+
+
+def test_the_mirror_check_sees_a_planted_misplaced_test(tmp_path: Path) -> None:
+    """A test folder with no package behind it, an unlisted top folder and a sub-package's test
+    left at the top are seen; the mirrored, top-level, cross-cutting and data files are not."""
+    for package in ("study", "study/app", "study/engine"):
+        (tmp_path / package).mkdir(parents=True)
+        (tmp_path / package / "__init__.py").write_text("")
+    for test in ("test_layout.py", "study/conftest.py", "study/test_plan.py", "study/app/test_app_pages.py",
+                 "study/engine/test_engine_session.py", "reliability/test_reliability_tokens.py",
+                 "study/simulated/test_pilot_run.py", "study/test_engine_decline.py", "scratch/test_x.py"):
+        (tmp_path / "tests" / test).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / "tests" / test).write_text("")
+    (tmp_path / "tests/study/app/data").mkdir()
+    (tmp_path / "tests/study/app/data/rows.json").write_text("{}")
+    assert misplaced_tests(tmp_path) == [
+        "tests/scratch/test_x.py: no package scratch/",
+        "tests/study/simulated/test_pilot_run.py: no package study/simulated/",
+        "tests/study/test_engine_decline.py: belongs in tests/study/engine/",
+    ]
+
+
 def test_cli_help_lists_commands() -> None:
     from typer.testing import CliRunner
 
