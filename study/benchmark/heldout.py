@@ -102,10 +102,14 @@ def split_methods(methods: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
     return {p: tuple(v) for p, v in out.items() if v}
 
 
-def set_file(directory: Path, name: str, profile: str) -> Path:
-    """<dir>/<set>.csv (profile ours) or <dir>/paper/<set>.csv, '-' written '_' as results/ does."""
+def set_file(directory: Path, name: str, profile: str, preset_dir: Path | None = None) -> Path:
+    """<dir>/<set>.csv (profile ours) or <dir>/paper/<set>.csv, '-' written '_' as results/ does;
+    with `preset_dir`, the paper profile's file is <preset_dir>/<set>.csv instead (a new default's
+    rows in their own folder, read beside the preset's existing files)."""
     stem = name.replace("-", "_") + ".csv"
-    return Path(directory) / stem if profile == "ours" else Path(directory) / profile / stem
+    if profile == "ours":
+        return Path(directory) / stem
+    return Path(preset_dir) / stem if preset_dir is not None else Path(directory) / profile / stem
 
 
 def _held_runs(out: Path, cfg: Any) -> int | None:
@@ -133,10 +137,11 @@ def _grow(out: Path, runs: int) -> None:
 def run_heldout(sets: tuple[str, ...], methods: tuple[str, ...], runs: int, directory: Path = DEFAULT_DIR,
                 jobs: int = 1, max_steps: int | None = None, force: bool = False,
                 on_result: Callable[[str, Any, int, int], None] | None = None,
-                envs: dict[str, Any] | None = None) -> list[Any]:
+                envs: dict[str, Any] | None = None, preset_dir: Path | None = None) -> list[Any]:
     """Train (or resume) every set × profile file; the failed `JobResult`s. A file may grow in
     runs; one that holds more runs than `runs` is left as it is (the table reads its first
-    `runs`; a missing one among them is retried by asking for the file's own number of runs)."""
+    `runs`; a missing one among them is retried by asking for the file's own number of runs).
+    `preset_dir`: where the paper preset's files live (`set_file`)."""
     from study.benchmark.envs import available_envs
     from study.benchmark.runner import BenchmarkConfig, run_benchmark
 
@@ -148,7 +153,7 @@ def run_heldout(sets: tuple[str, ...], methods: tuple[str, ...], runs: int, dire
             raise ValueError(f"held-out set {name}: env {hs.env!r} is not available here ({', '.join(envs)})")
         for profile, names in split_methods(methods).items():
             cfg = BenchmarkConfig(hs.env, names, runs, HELDOUT_SEED, max_steps=max_steps, profile=profile)
-            out = set_file(directory, name, profile)
+            out = set_file(directory, name, profile, preset_dir)
             held = None if force else _held_runs(out, cfg)
             if held is not None and held > runs:
                 continue
@@ -207,17 +212,19 @@ def goal_marks(means: dict[str, float], preset: dict[str, float] | None) -> list
 
 def heldout_frame(sets: tuple[str, ...], runs: int, directory: Path = DEFAULT_DIR,
                   methods: tuple[str, ...] = DEFAULT_METHODS, envs: dict[str, Any] | None = None,
-                  floor_draws: int = FLOOR_DRAWS) -> pd.DataFrame:
+                  floor_draws: int = FLOOR_DRAWS, preset_dir: Path | None = None) -> pd.DataFrame:
     """One row per set × method (+ a `ref: random latent` row per set): set, status, method, n
     runs, each metric's mean and `<metric>_floor`, `<metric>_ok` (threshold met; None without a
-    threshold or value) and `goals` ('met' / 'missed: …' for `pecan`, '' for the others)."""
+    threshold or value) and `goals` ('met' / 'missed: …' for `pecan`, '' for the others).
+    `preset_dir`: where the paper preset's files live (`set_file`)."""
     from study.benchmark.envs import available_envs
 
     envs = available_envs() if envs is None else envs
     rows: list[dict[str, Any]] = []
     for name in sets:
         hs = SETS[name]
-        parts = [_read(set_file(directory, name, p), runs, "" if p == "ours" else p + ":") for p in ("ours", "paper")]
+        parts = [_read(set_file(directory, name, p, preset_dir), runs, "" if p == "ours" else p + ":")
+                 for p in ("ours", "paper")]
         df = pd.concat([p for p in parts if not p.empty]) if any(not p.empty for p in parts) else parts[0]
         floor = floors(envs[hs.env], floor_draws) if hs.env in envs else {}
         means = {m: df[df["method"] == m].groupby("metric")["value"].mean().to_dict() for m in methods}

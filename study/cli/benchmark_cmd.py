@@ -64,6 +64,10 @@ def benchmark(
     no_train: bool = typer.Option(False, "--no-train", help="With --heldout: print the table from the files as "
                                                             "they are, training nothing."),
     markdown: bool = typer.Option(False, "--markdown", help="With --heldout: print the table as markdown."),
+    preset_dir: Optional[Path] = typer.Option(
+        None, "--preset-dir", help="With --heldout: the folder of the paper preset's files "
+                                   "(<preset-dir>/<set>.csv; default <out>/paper), e.g. a new default's rows "
+                                   "in their own --out beside the preset's files in results/heldout/paper."),
 ) -> None:
     """Train every method RUNS times, score each on the full trajectory set, append to a CSV.
 
@@ -72,11 +76,12 @@ def benchmark(
     from study.benchmark.cli_support import run_from_cli
 
     if heldout:
-        _heldout(runs, jobs, out, methods, sets, max_steps, force, no_train, markdown,
+        _heldout(runs, jobs, out, methods, sets, max_steps, force, no_train, markdown, preset_dir,
                  {"--env": env, "--style-dims": style_dims, "--n-demos": n_demos, "--data": data,
                   "--scheduler": scheduler, "--seed": seed or None, "--profile": None if profile == "ours" else profile})
         return
-    unused = [o for o, v in (("--sets", sets), ("--no-train", no_train), ("--markdown", markdown)) if v]
+    unused = [o for o, v in (("--sets", sets), ("--no-train", no_train), ("--markdown", markdown),
+                             ("--preset-dir", preset_dir)) if v]
     if unused:
         fail(f"{', '.join(unused)} only apply with --heldout")
     env = env or "driving"
@@ -108,7 +113,7 @@ def benchmark(
 
 def _heldout(runs: int, jobs: int, out: Optional[Path], methods: Optional[str], sets: Optional[str],
              max_steps: Optional[int], force: bool, no_train: bool, as_markdown: bool,
-             refused: dict[str, object]) -> None:
+             preset_dir: Optional[Path], refused: dict[str, object]) -> None:
     """`benchmark --heldout`: train what is missing (unless --no-train), then print the table."""
     from rich.console import Console
 
@@ -135,8 +140,9 @@ def _heldout(runs: int, jobs: int, out: Optional[Path], methods: Optional[str], 
         # build-time banner, from C) goes to stderr with the progress
         with stdout_to_stderr():
             if not no_train:
-                failures = ho.run_heldout(names, method_names, runs, folder, jobs, max_steps, force, progress)
-            frame = ho.heldout_frame(names, runs, folder, method_names)
+                failures = ho.run_heldout(names, method_names, runs, folder, jobs, max_steps, force, progress,
+                                          preset_dir=preset_dir)
+            frame = ho.heldout_frame(names, runs, folder, method_names, preset_dir=preset_dir)
     except (ValueError, ConnectionError) as exc:
         fail(str(exc))
     if as_markdown:

@@ -102,6 +102,24 @@ def test_the_command_trains_reads_and_marks_the_goals(tmp_path) -> None:
     assert json.loads(ho.set_file(tmp_path, "reach-3", "ours").with_suffix(".json").read_text())["config"]["runs"] == 2
 
 
+def test_the_preset_can_live_in_its_own_folder(tmp_path) -> None:
+    """--preset-dir: a new default's rows in their own --out, the preset's files in another
+    folder (results/heldout/paper), trained and read there."""
+    rows, preset = tmp_path / "rows", tmp_path / "preset"
+    res = _invoke("--sets", "reach-3", "--max-steps", "5", "--methods", "pecan,paper:pecan", "--out", str(rows),
+                  "--preset-dir", str(preset), "--runs", "1", "--markdown")
+    assert res.exit_code == 0, res.output
+    assert ho.set_file(rows, "reach-3", "paper", preset) == preset / "reach_3.csv"
+    assert (rows / "reach_3.csv").is_file() and (preset / "reach_3.csv").is_file() and not (rows / "paper").exists()
+    assert "| reach-3 (held-out family) | paper:pecan | 1 |" in res.output
+    beside = ho.heldout_frame(("reach-3",), 1, rows, ("pecan", "paper:pecan"), preset_dir=preset)
+    alone = ho.heldout_frame(("reach-3",), 1, rows, ("pecan", "paper:pecan"))
+    assert beside["n"].tolist() == [1, 1] and alone["n"].tolist() == [1, 0]
+    assert "no paper preset" in alone["goals"].iloc[0] and "no paper preset" not in beside["goals"].iloc[0]
+    res = CliRunner().invoke(app, ["benchmark", "--preset-dir", str(preset)])
+    assert res.exit_code == 1 and "--preset-dir only apply with --heldout" in res.output
+
+
 def test_a_set_without_files_is_shown_not_run(tmp_path) -> None:
     frame = ho.heldout_frame(("reach-2",), 20, tmp_path, ("pecan", "paper:pecan"))
     assert frame["n"].tolist() == [0, 0] and frame["goals"].tolist() == ["not run", "not run"]
