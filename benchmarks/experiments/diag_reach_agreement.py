@@ -9,7 +9,7 @@ number hides:
 - the run's figures (task accuracy, decoded agreement and monotonicity), to check they reproduce
   the committed file's rows;
 - training: chosen restart, final loss and its terms, every restart's loss, k-means separation
-  ratio and label alignment, and what `style_normalization="auto"` resolved to;
+  ratio and label alignment, and the style input the model trained with (`style_normalization`; "auto" resolved it before `16cb2fd`);
 - agreement at the grid corners (the labelled extremes), on its border and inside;
 - on the decoded grid (the benchmark's: `decoded_grid_points`, mapped onto the latent box):
   per style dimension the share of points whose cross-task spread (max − min over tasks) is
@@ -131,7 +131,7 @@ def main() -> None:
         rows.append(r)
         print(f"{r['env']} {r['method']} seed {seed}: task acc {r['task_accuracy']:.3f}, dec. agreement "
               f"{r['decoded_agreement']:.3f}, dec. monotonicity {r['decoded_monotonicity']:.3f}, "
-              f"auto -> {r['resolved_normalization']}, separation {r['separation']:.2f}, "
+              f"style input {r['resolved_normalization']}, separation {r['separation']:.2f}, "
               f"alignment {r['alignment']:.2f}, final loss {r['final_loss']:.4f} (recon {r['recon_loss']:.4f}, "
               f"ce {r['ce_loss']:.4f}), restart {r['restart']} of {np.round(r['restart_losses'], 4).tolist()}")
         print(f"    agreement at the grid's corners {r['agree_corners']:.3f}, on its border "
